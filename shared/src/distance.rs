@@ -73,6 +73,23 @@ impl Metric {
     /// Indices are the caller's to keep in range; [`crate::rp`] does.
     #[inline]
     pub fn between<F: Real>(self, x: &[F], i: usize, j: usize, dimension: usize, delay: usize) -> F {
+        self.between_shifted(x, F::ZERO, i, j, dimension, delay)
+    }
+
+    /// As [`Metric::between`] for the points `pivot + x[..]`, where `x` holds
+    /// deviations from `pivot`: differences are taken between deviations (no
+    /// precision lost to the level), and only canberra's and braycurtis'
+    /// denominators, which depend on the level, add the pivot back.
+    #[inline]
+    pub fn between_shifted<F: Real>(
+        self,
+        x: &[F],
+        pivot: F,
+        i: usize,
+        j: usize,
+        dimension: usize,
+        delay: usize,
+    ) -> F {
         let coords = (0..dimension).map(|k| (x[i + k * delay], x[j + k * delay]));
         match self {
             Metric::Euclidean => {
@@ -94,7 +111,7 @@ impl Metric {
             Metric::Canberra => {
                 let mut s = F::ZERO;
                 for (u, v) in coords {
-                    let den = u.abs() + v.abs();
+                    let den = (pivot + u).abs() + (pivot + v).abs();
                     if den > F::ZERO {
                         s = s + (u - v).abs() / den;
                     }
@@ -106,7 +123,7 @@ impl Metric {
                 let mut den = F::ZERO;
                 for (u, v) in coords {
                     num = num + (u - v).abs();
-                    den = den + (u + v).abs();
+                    den = den + (pivot + pivot + u + v).abs();
                 }
                 if den > F::ZERO {
                     num / den

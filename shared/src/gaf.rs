@@ -48,8 +48,10 @@ pub fn polar<F: Real>(
             got: cos.len().min(sin.len()),
         });
     }
+    // Min-max scaling is shift-invariant: work on deviations from the first
+    // sample, where f32 keeps the window's variation.
     let mut reduced = [F::ZERO; MAX_IMAGE_SIZE];
-    paa::paa(series, size, Segmentation::Disjoint, &mut reduced)?;
+    paa::paa_deviations(series, size, Segmentation::Disjoint, &mut reduced)?;
     let reduced = &reduced[..size];
     let (mut lo, mut hi) = (reduced[0], reduced[0]);
     for &v in reduced {

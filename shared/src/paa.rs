@@ -64,6 +64,11 @@ pub fn segment(n: usize, s: usize, j: usize, mode: Segmentation) -> (usize, usiz
 
 /// Writes the `size` segment means of `series` into `out[..size]`.
 ///
+/// The means are accumulated as deviations from the first sample and shifted
+/// back at the end: a magnetometer window sits at 20-60 uT and varies by far
+/// less, and summing the raw values in `f32` would lose the variation (the
+/// golden tests measured 7e-5 errors that way).
+///
 /// # Errors
 /// [`Error::BadImageSize`] for `size == 0` or above [`crate::MAX_IMAGE_SIZE`],
 /// [`Error::SeriesTooShort`] when `series.len() < size`,
@@ -74,6 +79,28 @@ pub fn paa<F: Real>(
     mode: Segmentation,
     out: &mut [F],
 ) -> Result<(), Error> {
+    let pivot = paa_deviations(series, size, mode, out)?;
+    for o in &mut out[..size] {
+        *o = pivot + *o;
+    }
+    Ok(())
+}
+
+/// The segment means of `series` as deviations from its first sample, which
+/// is returned (the pivot): `mean_j = pivot + out[j]`.
+///
+/// The transforms work on these deviations, where `f32` keeps its full
+/// precision; only the scale-dependent distances (canberra, braycurtis) look
+/// at the pivot again.
+///
+/// # Errors
+/// As [`paa`].
+pub fn paa_deviations<F: Real>(
+    series: &[F],
+    size: usize,
+    mode: Segmentation,
+    out: &mut [F],
+) -> Result<F, Error> {
     check_size(series.len(), size)?;
     if out.len() < size {
         return Err(Error::BufferTooSmall {
@@ -82,15 +109,16 @@ pub fn paa<F: Real>(
         });
     }
     let n = series.len();
+    let pivot = series[0];
     for (j, o) in out[..size].iter_mut().enumerate() {
         let (a, b) = segment(n, size, j, mode);
         let mut sum = F::ZERO;
         for &v in &series[a..b] {
-            sum = sum + v;
+            sum = sum + (v - pivot);
         }
         *o = sum / F::from_usize(b - a);
     }
-    Ok(())
+    Ok(pivot)
 }
 
 /// Checks `1 <= size <= MAX_IMAGE_SIZE` and `size <= n`.

@@ -71,8 +71,8 @@ pub fn recurrence_plot<F: Real>(
     crate::real::check_finite(series)?;
     params.side(size)?;
     let mut reduced = [F::ZERO; MAX_IMAGE_SIZE];
-    paa::paa(series, size, Segmentation::Disjoint, &mut reduced)?;
-    recurrence_plot_of_points(&reduced[..size], params, out)
+    let pivot = paa::paa_deviations(series, size, Segmentation::Disjoint, &mut reduced)?;
+    plot(&reduced[..size], pivot, params, out)
 }
 
 /// The recurrence plot of points that are already reduced (no PAA).
@@ -84,6 +84,13 @@ pub fn recurrence_plot_of_points<F: Real>(
     params: &RpParams,
     out: &mut [F],
 ) -> Result<usize, Error> {
+    crate::real::check_finite(points)?;
+    plot(points, F::ZERO, params, out)
+}
+
+/// The plot of the points `pivot + deviations[..]`.
+fn plot<F: Real>(deviations: &[F], pivot: F, params: &RpParams, out: &mut [F]) -> Result<usize, Error> {
+    let points = deviations;
     let side = params.side(points.len())?;
     let cells = side * side;
     if out.len() < cells {
@@ -99,7 +106,7 @@ pub fn recurrence_plot_of_points<F: Real>(
         for j in (i + 1)..side {
             let d = params
                 .metric
-                .between(points, i, j, params.dimension, params.time_delay);
+                .between_shifted(points, pivot, i, j, params.dimension, params.time_delay);
             out[i * side + j] = d;
             out[j * side + i] = d;
             max = max.max_of(d);
