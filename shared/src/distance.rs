@@ -72,7 +72,14 @@ impl Metric {
     ///
     /// Indices are the caller's to keep in range; [`crate::rp`] does.
     #[inline]
-    pub fn between<F: Real>(self, x: &[F], i: usize, j: usize, dimension: usize, delay: usize) -> F {
+    pub fn between<F: Real>(
+        self,
+        x: &[F],
+        i: usize,
+        j: usize,
+        dimension: usize,
+        delay: usize,
+    ) -> F {
         self.between_shifted(x, F::ZERO, i, j, dimension, delay)
     }
 

@@ -47,15 +47,19 @@ impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
             Error::SeriesTooShort { needed, got } => {
-                write!(f, "series has {got} points, the transform needs at least {needed}")
+                write!(
+                    f,
+                    "series has {got} points, the transform needs at least {needed}"
+                )
             }
-            Error::BadImageSize(s) => write!(
-                f,
-                "image size {s} is not in 1..={}",
-                crate::MAX_IMAGE_SIZE
-            ),
+            Error::BadImageSize(s) => {
+                write!(f, "image size {s} is not in 1..={}", crate::MAX_IMAGE_SIZE)
+            }
             Error::BadBins(q) => write!(f, "number of bins {q} is not in 2..={}", crate::MAX_BINS),
-            Error::BadEmbedding { dimension, time_delay } => write!(
+            Error::BadEmbedding {
+                dimension,
+                time_delay,
+            } => write!(
                 f,
                 "time-delay embedding (dimension {dimension}, time_delay {time_delay}) is invalid \
                  (both >= 1, dimension <= {}, and at least one trajectory)",

@@ -31,7 +31,12 @@ pub enum Transform {
 
 impl Transform {
     /// Every transform, in the paper's order.
-    pub const ALL: [Transform; 4] = [Transform::Rp, Transform::Gasf, Transform::Gadf, Transform::Mtf];
+    pub const ALL: [Transform; 4] = [
+        Transform::Rp,
+        Transform::Gasf,
+        Transform::Gadf,
+        Transform::Mtf,
+    ];
 
     /// The name used in configs and on the command line.
     pub const fn name(self) -> &'static str {
@@ -84,7 +89,12 @@ impl FeatureSpec {
     /// # Errors
     /// [`Error::BadChannelSet`] for another channel count; the checks of
     /// [`FeatureSpec::validate`].
-    pub fn paper(channels: usize, window_len: usize, step: usize, image_size: usize) -> Result<Self, Error> {
+    pub fn paper(
+        channels: usize,
+        window_len: usize,
+        step: usize,
+        image_size: usize,
+    ) -> Result<Self, Error> {
         use Projection::*;
         use Transform::*;
         let (p, t): (&[Projection], &[Transform]) = match channels {
@@ -165,7 +175,8 @@ impl FeatureSpec {
                 });
             }
         }
-        if self.transforms.contains(&Transform::Mtf) && !(2..=crate::MAX_BINS).contains(&self.bins) {
+        if self.transforms.contains(&Transform::Mtf) && !(2..=crate::MAX_BINS).contains(&self.bins)
+        {
             return Err(Error::BadBins(self.bins));
         }
         if self.window_len < self.image_size {
@@ -187,11 +198,19 @@ impl FeatureSpec {
     /// not `window_len` long, [`Error::BufferTooSmall`] for `out` or
     /// `scratch`, [`Error::NonFinite`] for a NaN or infinite reading (its
     /// sample index).
-    pub fn compute<F: Real>(&self, mag: &[[F; 3]], scratch: &mut [F], out: &mut [F]) -> Result<(), Error> {
+    pub fn compute<F: Real>(
+        &self,
+        mag: &[[F; 3]],
+        scratch: &mut [F],
+        out: &mut [F],
+    ) -> Result<(), Error> {
         self.validate()?;
         let n = self.window_len;
         if mag.len() != n {
-            return Err(Error::SeriesTooShort { needed: n, got: mag.len() });
+            return Err(Error::SeriesTooShort {
+                needed: n,
+                got: mag.len(),
+            });
         }
         if scratch.len() < self.scratch_len() {
             return Err(Error::BufferTooSmall {
@@ -218,9 +237,25 @@ impl FeatureSpec {
                     Transform::Rp => {
                         rp::recurrence_plot(series, self.rp_points(), &self.rp, img)?;
                     }
-                    Transform::Gasf => gaf::gramian_angular_field(series, self.image_size, GafKind::Summation, img)?,
-                    Transform::Gadf => gaf::gramian_angular_field(series, self.image_size, GafKind::Difference, img)?,
-                    Transform::Mtf => mtf::markov_transition_field(series, self.image_size, self.bins, sort_scratch, img)?,
+                    Transform::Gasf => gaf::gramian_angular_field(
+                        series,
+                        self.image_size,
+                        GafKind::Summation,
+                        img,
+                    )?,
+                    Transform::Gadf => gaf::gramian_angular_field(
+                        series,
+                        self.image_size,
+                        GafKind::Difference,
+                        img,
+                    )?,
+                    Transform::Mtf => mtf::markov_transition_field(
+                        series,
+                        self.image_size,
+                        self.bins,
+                        sort_scratch,
+                        img,
+                    )?,
                 }
                 channel += 1;
             }
@@ -240,14 +275,23 @@ mod tests {
             assert_eq!(s.channels(), c);
             assert_eq!(s.transforms.len(), t);
         }
-        assert_eq!(FeatureSpec::paper(4, 350, 50, 32), Err(Error::BadChannelSet));
+        assert_eq!(
+            FeatureSpec::paper(4, 350, 50, 32),
+            Err(Error::BadChannelSet)
+        );
     }
 
     #[test]
     fn inconsistent_specs_are_refused() {
         let mut s = FeatureSpec::paper(12, 350, 50, 32).unwrap();
         s.window_len = 20;
-        assert_eq!(s.validate(), Err(Error::SeriesTooShort { needed: 32, got: 20 }));
+        assert_eq!(
+            s.validate(),
+            Err(Error::SeriesTooShort {
+                needed: 32,
+                got: 20
+            })
+        );
         let mut s = FeatureSpec::paper(12, 350, 50, 32).unwrap();
         s.bins = 1;
         assert_eq!(s.validate(), Err(Error::BadBins(1)));
@@ -262,7 +306,11 @@ mod tests {
         let mag: std::vec::Vec<[f64; 3]> = (0..100)
             .map(|i| {
                 let t = i as f64 * 0.1;
-                [20.0 + libm::sin(t), -5.0 + libm::cos(0.7 * t), 40.0 + 0.1 * t]
+                [
+                    20.0 + libm::sin(t),
+                    -5.0 + libm::cos(0.7 * t),
+                    40.0 + 0.1 * t,
+                ]
             })
             .collect();
         let mut scratch = vec![0.0; spec.scratch_len()];

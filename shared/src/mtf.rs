@@ -101,11 +101,11 @@ pub fn markov_transition_field<F: Real>(
     let mut transitions = [[0u32; MAX_BINS]; MAX_BINS];
     let mut counts = [[0u32; MAX_BINS]; MAX_IMAGE_SIZE];
     let mut prev_bin: Option<usize> = None;
-    for j in 0..size {
+    for (j, seg_counts) in counts.iter_mut().enumerate().take(size) {
         let (a, b) = paa::segment(n, size, j, Segmentation::Disjoint);
         for &v in &series[a..b] {
             let bin = bin_of(v);
-            counts[j][bin] += 1;
+            seg_counts[bin] += 1;
             if let Some(p) = prev_bin {
                 transitions[p][bin] += 1;
             }

@@ -89,7 +89,12 @@ pub fn recurrence_plot_of_points<F: Real>(
 }
 
 /// The plot of the points `pivot + deviations[..]`.
-fn plot<F: Real>(deviations: &[F], pivot: F, params: &RpParams, out: &mut [F]) -> Result<usize, Error> {
+fn plot<F: Real>(
+    deviations: &[F],
+    pivot: F,
+    params: &RpParams,
+    out: &mut [F],
+) -> Result<usize, Error> {
     let points = deviations;
     let side = params.side(points.len())?;
     let cells = side * side;
@@ -104,9 +109,14 @@ fn plot<F: Real>(deviations: &[F], pivot: F, params: &RpParams, out: &mut [F]) -
     for i in 0..side {
         out[i * side + i] = F::ZERO;
         for j in (i + 1)..side {
-            let d = params
-                .metric
-                .between_shifted(points, pivot, i, j, params.dimension, params.time_delay);
+            let d = params.metric.between_shifted(
+                points,
+                pivot,
+                i,
+                j,
+                params.dimension,
+                params.time_delay,
+            );
             out[i * side + j] = d;
             out[j * side + i] = d;
             max = max.max_of(d);
@@ -131,7 +141,10 @@ mod tests {
         let x = [4.2f64; 40];
         let mut out = [0.0; 64];
         for m in Metric::ALL {
-            let p = RpParams { metric: m, ..Default::default() };
+            let p = RpParams {
+                metric: m,
+                ..Default::default()
+            };
             assert_eq!(recurrence_plot(&x, 8, &p, &mut out), Ok(8));
             assert!(out.iter().all(|&v| v == 1.0), "{m:?}");
         }
@@ -141,7 +154,10 @@ mod tests {
     fn diagonal_is_one_and_farthest_pair_is_zero() {
         let x = [0.0f64, 1.0, 3.0, 2.0];
         let mut out = [0.0; 16];
-        let p = RpParams { metric: Metric::Euclidean, ..Default::default() };
+        let p = RpParams {
+            metric: Metric::Euclidean,
+            ..Default::default()
+        };
         recurrence_plot(&x, 4, &p, &mut out).unwrap();
         for i in 0..4 {
             assert_eq!(out[i * 5], 1.0);
@@ -154,10 +170,21 @@ mod tests {
     fn embedding_shrinks_the_side_and_is_checked() {
         let x: [f64; 20] = core::array::from_fn(|i| i as f64);
         let mut out = [0.0; 400];
-        let p = RpParams { metric: Metric::Euclidean, dimension: 3, time_delay: 2 };
+        let p = RpParams {
+            metric: Metric::Euclidean,
+            dimension: 3,
+            time_delay: 2,
+        };
         assert_eq!(recurrence_plot(&x, 10, &p, &mut out), Ok(6));
-        let p = RpParams { metric: Metric::Euclidean, dimension: 6, time_delay: 2 };
-        assert!(matches!(recurrence_plot(&x, 10, &p, &mut out), Err(Error::BadEmbedding { .. })));
+        let p = RpParams {
+            metric: Metric::Euclidean,
+            dimension: 6,
+            time_delay: 2,
+        };
+        assert!(matches!(
+            recurrence_plot(&x, 10, &p, &mut out),
+            Err(Error::BadEmbedding { .. })
+        ));
     }
 
     #[test]

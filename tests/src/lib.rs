@@ -67,7 +67,8 @@ pub fn repo_root() -> PathBuf {
 /// When the file is missing or malformed (with its path).
 pub fn load_golden() -> Result<Golden> {
     let path = repo_root().join("tests/fixtures/golden.json");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
 }
 
@@ -91,7 +92,8 @@ pub fn run_case<F: Real>(case: &Case, input: &[f64]) -> Result<Vec<f64>> {
             s
         }
         "rp" => {
-            let metric = Metric::from_name(case.metric.as_deref().unwrap_or("euclidean")).map_err(e)?;
+            let metric =
+                Metric::from_name(case.metric.as_deref().unwrap_or("euclidean")).map_err(e)?;
             let p = RpParams {
                 metric,
                 dimension: case.dimension.unwrap_or(1),
@@ -111,7 +113,8 @@ pub fn run_case<F: Real>(case: &Case, input: &[f64]) -> Result<Vec<f64>> {
         }
         "mtf" => {
             let mut scratch = vec![F::ZERO; x.len()];
-            mtf::markov_transition_field(&x, s, case.bins.unwrap_or(8), &mut scratch, &mut out).map_err(e)?;
+            mtf::markov_transition_field(&x, s, case.bins.unwrap_or(8), &mut scratch, &mut out)
+                .map_err(e)?;
             s * s
         }
         other => bail!("{}: unknown method {other}", case.name),

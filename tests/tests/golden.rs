@@ -31,7 +31,9 @@ fn check<F: magloc_shared::Real>(label: &str, skip: fn(&magloc_tests::Case, &[f6
         }
         let got = run_case::<F>(case, input).unwrap();
         let (margin, at) = worst_margin(&got, &case.expected, RTOL);
-        let entry = per_method.entry(case.method.clone()).or_insert((0, f64::NEG_INFINITY));
+        let entry = per_method
+            .entry(case.method.clone())
+            .or_insert((0, f64::NEG_INFINITY));
         entry.0 += 1;
         entry.1 = entry.1.max(margin);
         if !allclose(&got, &case.expected, RTOL, ATOL) {
@@ -46,7 +48,10 @@ fn check<F: magloc_shared::Real>(label: &str, skip: fn(&magloc_tests::Case, &[f6
         }
     }
     println!("{label}: {skipped} ill-conditioned cases left to the f64 check");
-    assert!(skipped < golden.cases.len() / 20, "{label}: too many cases skipped");
+    assert!(
+        skipped < golden.cases.len() / 20,
+        "{label}: too many cases skipped"
+    );
     for (m, (n, worst)) in &per_method {
         println!("{label} {m}: {n} cases, worst |a-e| - rtol|e| = {worst:.3e}");
     }
@@ -77,14 +82,24 @@ fn fixture_covers_every_method_metric_and_edge_case() {
     }
     for metric in magloc_shared::Metric::ALL {
         assert!(
-            g.cases.iter().any(|c| c.metric.as_deref() == Some(metric.name())),
+            g.cases
+                .iter()
+                .any(|c| c.metric.as_deref() == Some(metric.name())),
             "no {} case",
             metric.name()
         );
     }
-    for s in ["constant_350", "two_valued_350", "ipin_t01r01_x", "aalto_invensense1_norm"] {
+    for s in [
+        "constant_350",
+        "two_valued_350",
+        "ipin_t01r01_x",
+        "aalto_invensense1_norm",
+    ] {
         assert!(g.series.contains_key(s), "no series {s}");
     }
-    assert!(g.cases.iter().any(|c| c.dimension == Some(3)), "no time-delay case");
+    assert!(
+        g.cases.iter().any(|c| c.dimension == Some(3)),
+        "no time-delay case"
+    );
     assert!(g.versions.contains_key("pyts"));
 }
