@@ -39,7 +39,10 @@ fn ipin_magn() -> Vec<[f64; 3]> {
         .filter(|l| l.starts_with("MAGN;"))
         .map(|l| {
             let f: Vec<&str> = l.split(';').collect();
-            let v = |i: usize| f[i].parse::<f64>().unwrap_or_else(|e| panic!("{}: {l}: {e}", path.display()));
+            let v = |i: usize| {
+                f[i].parse::<f64>()
+                    .unwrap_or_else(|e| panic!("{}: {l}: {e}", path.display()))
+            };
             [v(3), v(4), v(5)]
         })
         .collect()
@@ -95,21 +98,24 @@ fn single(c: &mut Criterion, all: &[[f64; 3]]) {
     g.bench_function("gasf", |b| {
         b.iter(|| {
             for s in &series {
-                gaf::gramian_angular_field(black_box(s), SIZE, GafKind::Summation, &mut out).unwrap();
+                gaf::gramian_angular_field(black_box(s), SIZE, GafKind::Summation, &mut out)
+                    .unwrap();
             }
         })
     });
     g.bench_function("gadf", |b| {
         b.iter(|| {
             for s in &series {
-                gaf::gramian_angular_field(black_box(s), SIZE, GafKind::Difference, &mut out).unwrap();
+                gaf::gramian_angular_field(black_box(s), SIZE, GafKind::Difference, &mut out)
+                    .unwrap();
             }
         })
     });
     g.bench_function("mtf_q8", |b| {
         b.iter(|| {
             for s in &series {
-                mtf::markov_transition_field(black_box(s), SIZE, 8, &mut scratch, &mut out).unwrap();
+                mtf::markov_transition_field(black_box(s), SIZE, 8, &mut scratch, &mut out)
+                    .unwrap();
             }
         })
     });
@@ -118,7 +124,10 @@ fn single(c: &mut Criterion, all: &[[f64; 3]]) {
 
 fn benches(c: &mut Criterion) {
     let all = ipin_magn();
-    assert!(all.len() >= FIRST + (WINDOWS - 1) * STEP + WINDOW, "recording too short");
+    assert!(
+        all.len() >= FIRST + (WINDOWS - 1) * STEP + WINDOW,
+        "recording too short"
+    );
     stack::<f32>(c, "f32", &all);
     stack::<f64>(c, "f64", &all);
     single(c, &all);

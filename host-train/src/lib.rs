@@ -1,0 +1,8 @@
+//! The host side of magloc: the commands behind the `magloc` binary.
+//!
+//! Everything numeric is computed by `magloc-shared`, the same code the
+//! firmware runs; this crate reads files, writes files and reports errors
+//! that name the file, the line and the field.
+
+pub mod atomic;
+pub mod images;
