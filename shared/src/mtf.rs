@@ -98,12 +98,16 @@ pub fn markov_transition_field<F: Real>(
     let bin_of = |v: F| edges[..n_edges].iter().take_while(|&&e| e < v).count();
 
     // 2. Transition counts, and per-segment bin counts, in one pass.
+    let mut bounds = [0usize; MAX_IMAGE_SIZE + 1];
+    for (j, b) in bounds.iter_mut().enumerate().take(size + 1) {
+        *b = paa::segment(n, size, j.min(size - 1), Segmentation::Disjoint).0;
+    }
+    bounds[size] = n;
     let mut transitions = [[0u32; MAX_BINS]; MAX_BINS];
     let mut counts = [[0u32; MAX_BINS]; MAX_IMAGE_SIZE];
     let mut prev_bin: Option<usize> = None;
     for (j, seg_counts) in counts.iter_mut().enumerate().take(size) {
-        let (a, b) = paa::segment(n, size, j, Segmentation::Disjoint);
-        for &v in &series[a..b] {
+        for &v in &series[bounds[j]..bounds[j + 1]] {
             let bin = bin_of(v);
             seg_counts[bin] += 1;
             if let Some(p) = prev_bin {
@@ -120,29 +124,36 @@ pub fn markov_transition_field<F: Real>(
             *x = F::from_usize(c as usize) / total;
         }
     }
+    // Counts as floats, divided by the segment length: shares[b][k] is the
+    // fraction of segment k's samples that fall in bin b (bin-major, so the
+    // loop below runs along k with no dependency between pixels).
+    let mut shares = [[F::ZERO; MAX_IMAGE_SIZE]; MAX_BINS];
+    for k in 0..size {
+        let len = F::from_usize(bounds[k + 1] - bounds[k]);
+        for b in 0..bins {
+            shares[b][k] = F::from_usize(counts[k][b] as usize) / len;
+        }
+    }
 
-    // 3. Block means of the field, from the bin counts of each segment.
+    // 3. Block means of the field: pixel (j, k) = sum_ab sj[a] W[a][b] sk[b],
+    // summed over b in order for every pixel.
     for j in 0..size {
-        let (a, b) = paa::segment(n, size, j, Segmentation::Disjoint);
-        let len_j = b - a;
-        // r[bb] = sum_a cnt_j[a] W[a][bb]
         let mut r = [F::ZERO; MAX_BINS];
-        for (aa, &c) in counts[j][..bins].iter().enumerate() {
-            if c == 0 {
+        for (aa, wa) in w.iter().enumerate().take(bins) {
+            let c = shares[aa][j];
+            if c == F::ZERO {
                 continue;
             }
-            let c = F::from_usize(c as usize);
-            for (rb, &wab) in r.iter_mut().zip(w[aa].iter()).take(bins) {
+            for (rb, &wab) in r.iter_mut().zip(wa.iter()).take(bins) {
                 *rb = *rb + c * wab;
             }
         }
-        for k in 0..size {
-            let (c0, c1) = paa::segment(n, size, k, Segmentation::Disjoint);
-            let mut s = F::ZERO;
-            for (&rb, &c) in r.iter().zip(counts[k].iter()).take(bins) {
-                s = s + rb * F::from_usize(c as usize);
+        let row = &mut out[j * size..(j + 1) * size];
+        row.fill(F::ZERO);
+        for (&rb, sb) in r[..bins].iter().zip(shares.iter()) {
+            for (o, &c) in row.iter_mut().zip(sb[..size].iter()) {
+                *o = *o + rb * c;
             }
-            out[j * size + k] = s / F::from_usize(len_j * (c1 - c0));
         }
     }
     Ok(())
