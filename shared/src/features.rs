@@ -10,6 +10,7 @@ use heapless::Vec;
 
 use crate::gaf::{self, GafKind};
 use crate::mtf;
+use crate::paa::{self, Segmentation};
 use crate::rp::{self, RpParams};
 use crate::{Error, Metric, Projection, Real, MAX_IMAGE_SIZE};
 
@@ -224,40 +225,50 @@ impl FeatureSpec {
                 got: out.len(),
             });
         }
-        let s2 = self.image_size * self.image_size;
+        let s = self.image_size;
+        let s2 = s * s;
+        let n_proj = self.projections.len();
         let (series, sort_scratch) = scratch.split_at_mut(n);
-        let mut channel = 0;
-        for &t in &self.transforms {
-            for &p in &self.projections {
-                for (v, m) in series.iter_mut().zip(mag) {
-                    *v = p.apply(*m);
+        // Projection-major: each projection is formed, checked and reduced
+        // once, and feeds every transform; channels stay transform-major.
+        for (pi, &p) in self.projections.iter().enumerate() {
+            for (k, (v, m)) in series.iter_mut().zip(mag).enumerate() {
+                *v = p.apply(*m);
+                if !v.is_finite() {
+                    return Err(Error::NonFinite(k));
                 }
+            }
+            let mut reduced = [F::ZERO; MAX_IMAGE_SIZE];
+            let pivot = paa::paa_deviations(series, s, Segmentation::Disjoint, &mut reduced)?;
+            let mut cos = [F::ZERO; MAX_IMAGE_SIZE];
+            let mut sin = [F::ZERO; MAX_IMAGE_SIZE];
+            if self
+                .transforms
+                .iter()
+                .any(|t| matches!(t, Transform::Gasf | Transform::Gadf))
+            {
+                gaf::polar_of_reduced(&reduced[..s], &mut cos, &mut sin);
+            }
+            for (ti, &t) in self.transforms.iter().enumerate() {
+                let channel = ti * n_proj + pi;
                 let img = &mut out[channel * s2..(channel + 1) * s2];
                 match t {
+                    Transform::Rp if self.rp_points() == s => {
+                        rp::plot(&reduced[..s], pivot, &self.rp, img)?;
+                    }
                     Transform::Rp => {
                         rp::recurrence_plot(series, self.rp_points(), &self.rp, img)?;
                     }
-                    Transform::Gasf => gaf::gramian_angular_field(
-                        series,
-                        self.image_size,
-                        GafKind::Summation,
-                        img,
-                    )?,
-                    Transform::Gadf => gaf::gramian_angular_field(
-                        series,
-                        self.image_size,
-                        GafKind::Difference,
-                        img,
-                    )?,
-                    Transform::Mtf => mtf::markov_transition_field(
-                        series,
-                        self.image_size,
-                        self.bins,
-                        sort_scratch,
-                        img,
-                    )?,
+                    Transform::Gasf => {
+                        gaf::field_of_polar(&cos[..s], &sin[..s], GafKind::Summation, img)?
+                    }
+                    Transform::Gadf => {
+                        gaf::field_of_polar(&cos[..s], &sin[..s], GafKind::Difference, img)?
+                    }
+                    Transform::Mtf => {
+                        mtf::markov_transition_field(series, s, self.bins, sort_scratch, img)?
+                    }
                 }
-                channel += 1;
             }
         }
         Ok(())
@@ -316,10 +327,33 @@ mod tests {
         let mut scratch = vec![0.0; spec.scratch_len()];
         let mut out = vec![0.0; spec.image_len()];
         spec.compute(&mag, &mut scratch, &mut out).unwrap();
-        let z: std::vec::Vec<f64> = mag.iter().map(|m| m[2]).collect();
-        let mut gadf = vec![0.0; 256];
-        gaf::gramian_angular_field(&z, 16, GafKind::Difference, &mut gadf).unwrap();
-        // GADF is transform 2, z is projection 2: channel 2 * 3 + 2 = 8.
-        assert_eq!(&out[8 * 256..9 * 256], &gadf[..]);
+        // Every channel equals its transform run alone on its projection.
+        let mut alone = vec![0.0; 256];
+        let mut sort = vec![0.0; 100];
+        for (ti, t) in spec.transforms.iter().enumerate() {
+            for (pi, p) in spec.projections.iter().enumerate() {
+                let x: std::vec::Vec<f64> = mag.iter().map(|m| p.apply(*m)).collect();
+                match t {
+                    Transform::Rp => {
+                        rp::recurrence_plot(&x, 16, &spec.rp, &mut alone).unwrap();
+                    }
+                    Transform::Gasf => {
+                        gaf::gramian_angular_field(&x, 16, GafKind::Summation, &mut alone).unwrap()
+                    }
+                    Transform::Gadf => {
+                        gaf::gramian_angular_field(&x, 16, GafKind::Difference, &mut alone).unwrap()
+                    }
+                    Transform::Mtf => {
+                        mtf::markov_transition_field(&x, 16, 8, &mut sort, &mut alone).unwrap()
+                    }
+                }
+                let c = ti * 3 + pi;
+                assert_eq!(
+                    &out[c * 256..(c + 1) * 256],
+                    &alone[..],
+                    "channel {c}: {t:?} of {p:?}"
+                );
+            }
+        }
     }
 }

@@ -52,7 +52,19 @@ pub fn polar<F: Real>(
     // sample, where f32 keeps the window's variation.
     let mut reduced = [F::ZERO; MAX_IMAGE_SIZE];
     paa::paa_deviations(series, size, Segmentation::Disjoint, &mut reduced)?;
-    let reduced = &reduced[..size];
+    polar_of_reduced(&reduced[..size], cos, sin);
+    Ok(())
+}
+
+/// `cos(phi)` and `sin(phi)` of points already reduced by PAA (any common
+/// shift of them, such as [`crate::paa::paa_deviations`], gives the same
+/// result: min-max scaling removes it). `cos` and `sin` hold at least
+/// `reduced.len()` values; `reduced` is not empty.
+pub fn polar_of_reduced<F: Real>(reduced: &[F], cos: &mut [F], sin: &mut [F]) {
+    let size = reduced.len();
+    if size == 0 {
+        return;
+    }
     let (mut lo, mut hi) = (reduced[0], reduced[0]);
     for &v in reduced {
         lo = lo.min_of(v);
@@ -62,7 +74,7 @@ pub fn polar<F: Real>(
     if range.to_f64() < CONSTANT_RANGE {
         cos[..size].fill(-F::ONE);
         sin[..size].fill(F::ZERO);
-        return Ok(());
+        return;
     }
     for (k, &v) in reduced.iter().enumerate() {
         let below = v - lo; // (1 + x) * range / 2, exact when close
@@ -70,7 +82,6 @@ pub fn polar<F: Real>(
         cos[k] = (below - above) / range;
         sin[k] = F::TWO * (above * below).sqrt() / range;
     }
-    Ok(())
 }
 
 /// The Gramian Angular Field of `series` at side `size`, row-major into
@@ -88,6 +99,21 @@ pub fn gramian_angular_field<F: Real>(
     let mut cos = [F::ZERO; MAX_IMAGE_SIZE];
     let mut sin = [F::ZERO; MAX_IMAGE_SIZE];
     polar(series, size, &mut cos, &mut sin)?;
+    field_of_polar(&cos[..size], &sin[..size], kind, out)
+}
+
+/// The field of precomputed `cos(phi)`, `sin(phi)` (equal lengths `S`),
+/// row-major into `out[..S * S]`.
+///
+/// # Errors
+/// [`Error::BufferTooSmall`] when `out` holds fewer than `S^2` values.
+pub fn field_of_polar<F: Real>(
+    cos: &[F],
+    sin: &[F],
+    kind: GafKind,
+    out: &mut [F],
+) -> Result<(), Error> {
+    let size = cos.len().min(sin.len());
     if out.len() < size * size {
         return Err(Error::BufferTooSmall {
             needed: size * size,

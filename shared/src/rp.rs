@@ -88,8 +88,12 @@ pub fn recurrence_plot_of_points<F: Real>(
     plot(points, F::ZERO, params, out)
 }
 
-/// The plot of the points `pivot + deviations[..]`.
-fn plot<F: Real>(
+/// The plot of the points `pivot + deviations[..]`, as
+/// [`crate::paa::paa_deviations`] gives them; returns the side.
+///
+/// # Errors
+/// [`Error::BadEmbedding`], [`Error::BufferTooSmall`].
+pub fn plot<F: Real>(
     deviations: &[F],
     pivot: F,
     params: &RpParams,

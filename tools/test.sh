@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The test command: formatting, lints, the no_std build of magloc-shared for
+# the Cortex-M4F, every host test, and the firmware under QEMU.
+# Needs: the thumbv7em-none-eabihf target and qemu-system-arm (.ci/run installs both).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n== %s\n' "$*"; }
+
+step "rustfmt"
+cargo fmt --all --check
+(cd firmware && cargo fmt --check)
+
+step "clippy (host workspace, firmware), warnings denied"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+(cd firmware && cargo clippy --release --locked -- -D warnings)
+
+step "magloc-shared, no_std, for thumbv7em-none-eabihf"
+cargo build -p magloc-shared --no-default-features --target thumbv7em-none-eabihf --locked
+cargo build -p magloc-shared --no-default-features --features defmt,serde --target thumbv7em-none-eabihf --locked
+
+step "firmware release build and its size"
+(cd firmware && cargo build --release --locked)
+
+step "host tests, golden vectors, CLI, and the firmware under QEMU"
+cargo test --workspace --locked
