@@ -17,7 +17,7 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 
 step "magloc-shared, no_std, for thumbv7em-none-eabihf"
 cargo build -p magloc-shared --no-default-features --target thumbv7em-none-eabihf --locked
-cargo build -p magloc-shared --no-default-features --features defmt,serde --target thumbv7em-none-eabihf --locked
+cargo build -p magloc-shared --no-default-features --features defmt --target thumbv7em-none-eabihf --locked
 
 step "firmware release build and its size"
 (cd firmware && cargo build --release --locked)

@@ -17,8 +17,8 @@ use crate::{Error, Metric, Projection, Real, MAX_IMAGE_SIZE};
 /// A 1D-to-2D transform.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(rename_all = "lowercase"))]
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Transform {
     /// Recurrence plot ([`crate::rp`]).
     Rp,
@@ -62,8 +62,7 @@ impl Transform {
 }
 
 /// What turns a window of magnetic readings into a `C x S x S` image.
-#[derive(Debug, Clone, PartialEq, Eq)]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct FeatureSpec {
     /// Window length in samples (7-10 s of the trace's sample rate).
     pub window_len: usize,

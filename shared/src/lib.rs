@@ -19,6 +19,7 @@
 //! `tests/` check this against vectors produced by those libraries).
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 
+pub mod crc;
 pub mod distance;
 pub mod error;
 pub mod features;
@@ -28,6 +29,7 @@ pub mod paa;
 pub mod projection;
 pub mod real;
 pub mod rp;
+pub mod trace;
 pub mod window;
 
 pub use distance::Metric;

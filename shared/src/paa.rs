@@ -13,7 +13,7 @@ use crate::{Error, Real};
 /// How the `S` segments cover the series.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[derive(serde::Serialize, serde::Deserialize)]
 pub enum Segmentation {
     /// Adjacent segments of width `floor(n/S)` or `ceil(n/S)` (pyts'
     /// `overlapping=False`, what `GramianAngularField` and

@@ -5,8 +5,8 @@ use crate::{Error, Real};
 /// One scalar view of the field `m = (m_x, m_y, m_z)`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(rename_all = "lowercase"))]
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Projection {
     /// `m_x` (east, in the global frame).
     X,

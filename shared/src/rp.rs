@@ -12,7 +12,7 @@ use crate::{Error, Metric, Real, MAX_DIMENSION, MAX_IMAGE_SIZE};
 /// Parameters of a recurrence plot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
-#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[derive(serde::Serialize, serde::Deserialize)]
 pub struct RpParams {
     /// The distance between points.
     pub metric: Metric,
