@@ -4,8 +4,10 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use magloc_shared::trace::Geodetic;
 use magloc_shared::Metric;
 use magloc_train::images::{self, Method, Precision};
+use magloc_train::import::{self, Format, OwnedTrace};
 
 #[derive(Parser)]
 #[command(
@@ -53,6 +55,64 @@ enum Command {
         #[arg(long)]
         output: PathBuf,
     },
+    /// Import real recordings into traces (one .mlt file per recording).
+    Import {
+        /// ipin (GetSensorData logfile), ilc (Indoor Location Competition 2.0), aalto (N-mag.csv).
+        #[arg(long)]
+        format: Format,
+        /// Input files.
+        #[arg(long, num_args = 1.., required = true)]
+        input: Vec<PathBuf>,
+        /// Output directory.
+        #[arg(long)]
+        output: PathBuf,
+        /// Rate of the common clock, Hz.
+        #[arg(long, default_value_t = 50.0)]
+        rate: f64,
+        /// Refuse a file at its first malformed line (default: skip and count).
+        #[arg(long)]
+        strict: bool,
+        /// Origin LAT,LON of the local frame (default: first reference point, on a 0.001 degree grid).
+        #[arg(long, value_parser = parse_origin)]
+        origin: Option<Geodetic>,
+        /// Use the uncalibrated magnetometer stream (ILC).
+        #[arg(long)]
+        uncalibrated_mag: bool,
+        /// Also write each trace as CSV beside it.
+        #[arg(long)]
+        csv: bool,
+    },
+    /// Print a trace's header and a summary of its samples.
+    Info {
+        /// Trace files.
+        #[arg(required = true)]
+        traces: Vec<PathBuf>,
+    },
+    /// Export a trace as CSV.
+    Csv {
+        /// Trace file.
+        #[arg(long)]
+        trace: PathBuf,
+        /// CSV file to write.
+        #[arg(long)]
+        output: PathBuf,
+    },
+}
+
+fn parse_origin(s: &str) -> Result<Geodetic, String> {
+    let (lat, lon) = s.split_once(',').ok_or("expected LAT,LON")?;
+    let lat: f64 = lat
+        .trim()
+        .parse()
+        .map_err(|_| format!("latitude {lat:?} is not a number"))?;
+    let lon: f64 = lon
+        .trim()
+        .parse()
+        .map_err(|_| format!("longitude {lon:?} is not a number"))?;
+    if !(-90.0..=90.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
+        return Err(format!("{lat},{lon} is not a latitude,longitude"));
+    }
+    Ok(Geodetic { lat, lon })
 }
 
 fn parse_metric(s: &str) -> Result<Metric, String> {
@@ -63,6 +123,57 @@ fn parse_metric(s: &str) -> Result<Metric, String> {
             names.join(", ")
         )
     })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_import(
+    format: Format,
+    inputs: &[PathBuf],
+    out_dir: &std::path::Path,
+    rate: f64,
+    strict: bool,
+    origin: Option<Geodetic>,
+    uncalibrated_mag: bool,
+    csv: bool,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        rate.is_finite() && rate > 0.0,
+        "--rate must be positive (got {rate})"
+    );
+    let opts = import::Options {
+        rate,
+        strict,
+        origin,
+        uncalibrated_mag,
+    };
+    for d in import::import(format, inputs, out_dir, &opts)? {
+        if csv {
+            d.trace.write_csv(&d.output.with_extension("csv"))?;
+        }
+        let s = &d.issues;
+        eprintln!(
+            "{} -> {}: {} samples, {:.1} s{}{}",
+            d.input.display(),
+            d.output.display(),
+            d.trace.samples.len(),
+            d.trace.samples.len() as f64 / d.trace.sample_rate_hz as f64,
+            if s.skipped > 0 {
+                format!(
+                    ", {} malformed lines skipped ({})",
+                    s.skipped,
+                    s.examples.join("; ")
+                )
+            } else {
+                String::new()
+            },
+            if s.out_of_order > 0 {
+                format!(", {} out-of-order readings dropped", s.out_of_order)
+            } else {
+                String::new()
+            },
+        );
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -92,6 +203,33 @@ fn main() -> ExitCode {
             };
             images::run(&opts, &input, &output)
                 .map(|n| eprintln!("{n} images -> {}", output.display()))
+        }
+        Command::Import {
+            format,
+            input,
+            output,
+            rate,
+            strict,
+            origin,
+            uncalibrated_mag,
+            csv,
+        } => run_import(
+            format,
+            &input,
+            &output,
+            rate,
+            strict,
+            origin,
+            uncalibrated_mag,
+            csv,
+        ),
+        Command::Info { traces } => traces.iter().try_for_each(|t| {
+            let tr = OwnedTrace::read(t)?;
+            println!("{}", magloc_train::report::trace_summary(&tr));
+            Ok(())
+        }),
+        Command::Csv { trace, output } => {
+            OwnedTrace::read(&trace).and_then(|t| t.write_csv(&output))
         }
     };
     match result {
