@@ -5,6 +5,7 @@
 //! that name the file, the line and the field.
 
 pub mod atomic;
+pub mod attitude;
 pub mod geo;
 pub mod images;
 pub mod import;

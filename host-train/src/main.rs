@@ -82,6 +82,28 @@ enum Command {
         #[arg(long)]
         csv: bool,
     },
+    /// Compare the attitude filter with the phones' own orientation (median and
+    /// 95th percentile tilt and heading differences), 6-axis and 9-axis.
+    Attitude {
+        /// Device-frame traces with orientation (IPIN, ILC).
+        #[arg(required = true)]
+        traces: Vec<PathBuf>,
+        /// Seconds at the start of each trace left out while the filter settles.
+        #[arg(long, default_value_t = 5.0)]
+        settle: f32,
+        /// Proportional gain on gravity.
+        #[arg(long, default_value_t = 1.0)]
+        kp: f32,
+        /// Integral gain (gyroscope bias).
+        #[arg(long, default_value_t = 0.02)]
+        ki: f32,
+        /// Proportional gain on the magnetic heading (9-axis).
+        #[arg(long, default_value_t = 0.2)]
+        kp_mag: f32,
+        /// One line per trace as well as the totals.
+        #[arg(long)]
+        per_trace: bool,
+    },
     /// Print a trace's header and a summary of its samples.
     Info {
         /// Trace files.
@@ -176,6 +198,62 @@ fn run_import(
     Ok(())
 }
 
+fn run_attitude(
+    traces: &[PathBuf],
+    settle: f32,
+    kp: f32,
+    ki: f32,
+    kp_mag: f32,
+    per_trace: bool,
+) -> anyhow::Result<()> {
+    use magloc_train::attitude::{percentile, Comparison};
+    let config = magloc_shared::attitude::MahonyConfig {
+        kp,
+        ki,
+        kp_mag,
+        ..Default::default()
+    };
+    let mut totals = [Comparison::default(), Comparison::default()];
+    println!(
+        "| trace | filter | samples | tilt median | tilt p95 | heading median | heading p95 |"
+    );
+    println!("|---|---|---:|---:|---:|---:|---:|");
+    let row = |name: &str, label: &str, c: &Comparison| {
+        println!(
+            "| {name} | {label} | {} | {:.2} deg | {:.2} deg | {:.1} deg | {:.1} deg |",
+            c.tilt.len(),
+            percentile(&c.tilt, 50.0),
+            percentile(&c.tilt, 95.0),
+            percentile(&c.heading, 50.0),
+            percentile(&c.heading, 95.0)
+        )
+    };
+    for path in traces {
+        let t = OwnedTrace::read(path)?;
+        anyhow::ensure!(
+            t.has_orientation && t.has_imu,
+            "{}: no IMU or no recorded orientation to compare with",
+            path.display()
+        );
+        for (k, (use_mag, label)) in [
+            (false, "6-axis (acc+gyro)"),
+            (true, "9-axis (+mag heading)"),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let c = Comparison::of(&t, config, use_mag, settle);
+            if per_trace {
+                row(&t.recording, label, &c);
+            }
+            totals[k].extend(c);
+        }
+    }
+    row("all", "6-axis (acc+gyro)", &totals[0]);
+    row("all", "9-axis (+mag heading)", &totals[1]);
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -223,6 +301,14 @@ fn main() -> ExitCode {
             uncalibrated_mag,
             csv,
         ),
+        Command::Attitude {
+            traces,
+            settle,
+            kp,
+            ki,
+            kp_mag,
+            per_trace,
+        } => run_attitude(&traces, settle, kp, ki, kp_mag, per_trace),
         Command::Info { traces } => traces.iter().try_for_each(|t| {
             let tr = OwnedTrace::read(t)?;
             println!("{}", magloc_train::report::trace_summary(&tr));

@@ -19,6 +19,7 @@
 //! `tests/` check this against vectors produced by those libraries).
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 
+pub mod attitude;
 pub mod crc;
 pub mod distance;
 pub mod error;

@@ -1,0 +1,92 @@
+//! Attitude on traces: the shared Mahony filter run over a recording, the
+//! field rotated into the world frame, and the comparison with the phone's
+//! own orientation (`magloc attitude`).
+
+use magloc_shared::attitude::{quat, tilt_and_heading_difference, Mahony, MahonyConfig};
+use magloc_shared::trace::Frame;
+
+use crate::import::OwnedTrace;
+
+/// Runs the filter over `trace`; returns each sample's device-to-world
+/// quaternion `[w, x, y, z]`. A world-frame trace gives the identity.
+pub fn orientations(trace: &OwnedTrace, config: MahonyConfig, use_mag: bool) -> Vec<[f32; 4]> {
+    let mut f = Mahony::new(config);
+    let dt = 1.0 / trace.sample_rate_hz;
+    let mut last_t = None;
+    trace
+        .samples
+        .iter()
+        .map(|s| {
+            if trace.frame == Frame::World || !trace.has_imu {
+                return [1.0, 0.0, 0.0, 0.0];
+            }
+            let step = last_t.map_or(dt, |t: f32| (s.t - t).max(1e-4));
+            last_t = Some(s.t);
+            if !f.is_initialised() {
+                // The first reading sets tilt and heading from gravity and the field.
+                f.update(s.gyro, s.acc, Some(s.mag), step);
+            } else {
+                f.update(s.gyro, s.acc, use_mag.then_some(s.mag), step);
+            }
+            let q = f.orientation();
+            [q.w, q.i, q.j, q.k]
+        })
+        .collect()
+}
+
+/// The field of every sample in the world frame (x east, y north, z up).
+pub fn world_field(trace: &OwnedTrace, config: MahonyConfig) -> Vec<[f32; 3]> {
+    let qs = orientations(trace, config, config.kp_mag > 0.0);
+    trace
+        .samples
+        .iter()
+        .zip(qs)
+        .map(|(s, q)| magloc_shared::attitude::rotate(quat(q), s.mag))
+        .collect()
+}
+
+/// Tilt and heading differences against the trace's own orientation, degrees.
+#[derive(Debug, Clone, Default)]
+pub struct Comparison {
+    /// Tilt differences.
+    pub tilt: Vec<f64>,
+    /// Absolute heading differences.
+    pub heading: Vec<f64>,
+}
+
+impl Comparison {
+    /// Compares the filter with the recorded orientation, skipping the first
+    /// `settle` seconds.
+    pub fn of(trace: &OwnedTrace, config: MahonyConfig, use_mag: bool, settle: f32) -> Self {
+        let qs = orientations(trace, config, use_mag);
+        let mut c = Comparison::default();
+        for (s, q) in trace.samples.iter().zip(qs) {
+            let Some(phone) = s.orientation else { continue };
+            if s.t < settle {
+                continue;
+            }
+            let (tilt, heading) = tilt_and_heading_difference(quat(q), quat(phone));
+            c.tilt.push(tilt.to_degrees() as f64);
+            c.heading.push(heading.abs().to_degrees() as f64);
+        }
+        c
+    }
+
+    /// Appends another comparison.
+    pub fn extend(&mut self, other: Comparison) {
+        self.tilt.extend(other.tilt);
+        self.heading.extend(other.heading);
+    }
+}
+
+/// The `p`-th percentile (0-100, linear interpolation) of `v`.
+pub fn percentile(v: &[f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let x = p / 100.0 * (s.len() - 1) as f64;
+    let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
+    s[lo] + (s[hi] - s[lo]) * (x - lo as f64)
+}
