@@ -6,6 +6,7 @@
 
 pub mod atomic;
 pub mod attitude;
+pub mod calibrate;
 pub mod geo;
 pub mod images;
 pub mod import;

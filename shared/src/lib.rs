@@ -20,6 +20,7 @@
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 
 pub mod attitude;
+pub mod calibration;
 pub mod crc;
 pub mod distance;
 pub mod error;
