@@ -61,7 +61,7 @@ fn sphere(m: &[[f64; 3]]) -> Result<Fit> {
         .map_err(|e| anyhow::anyhow!("sphere fit: {e}"))?;
     let b = [x[0], x[1], x[2]];
     let r2 = x[3] + b.iter().map(|v| v * v).sum::<f64>();
-    if !(r2 > 0.0) {
+    if r2.is_nan() || r2 <= 0.0 {
         bail!("sphere fit is degenerate (the readings do not turn enough)");
     }
     Ok(Fit {
@@ -104,7 +104,7 @@ fn ellipsoid(m: &[[f64; 3]]) -> Result<(Fit, f64)> {
     let k = 1.0 + (b.transpose() * a * b)[0];
     let a1 = a / k;
     let eig = a1.symmetric_eigen();
-    if eig.eigenvalues.iter().any(|&l| !(l > 0.0)) {
+    if eig.eigenvalues.iter().any(|&l| l.is_nan() || l <= 0.0) {
         bail!("ellipsoid fit is not an ellipsoid (the readings do not cover enough directions)");
     }
     let max = eig.eigenvalues.max();
