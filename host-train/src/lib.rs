@@ -10,4 +10,6 @@ pub mod calibrate;
 pub mod geo;
 pub mod images;
 pub mod import;
+pub mod plot;
 pub mod report;
+pub mod sim;

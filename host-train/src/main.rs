@@ -123,6 +123,56 @@ enum Command {
         #[arg(long)]
         output: Option<PathBuf>,
     },
+    /// Simulate a building and walks/drives through it, written as traces.
+    Simulate {
+        /// Seed: the same seed gives the same building and the same traces.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output directory.
+        #[arg(long, default_value = "out/sim")]
+        output: PathBuf,
+        /// Pedestrian routes.
+        #[arg(long, default_value_t = 1)]
+        walkers: usize,
+        /// Robots.
+        #[arg(long, default_value_t = 2)]
+        robots: usize,
+        /// Passes over each route.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Corridor segments per route.
+        #[arg(long, default_value_t = 8)]
+        legs: usize,
+        /// Earth's field intensity, uT.
+        #[arg(long, default_value_t = 48.0)]
+        intensity: f64,
+        /// Inclination, degrees (positive down).
+        #[arg(long, default_value_t = 64.0)]
+        inclination: f64,
+        /// Declination, degrees.
+        #[arg(long, default_value_t = 3.0)]
+        declination: f64,
+        /// Also draw the field map and each trace (PNG).
+        #[arg(long)]
+        plot: bool,
+    },
+    /// Draw a trace's ground-truth path coloured by |m|, or a simulated
+    /// building's field map (PNG).
+    Plot {
+        /// A trace with ground-truth positions.
+        #[arg(
+            long,
+            conflicts_with = "building",
+            required_unless_present = "building"
+        )]
+        trace: Option<PathBuf>,
+        /// A simulation's building.json.
+        #[arg(long)]
+        building: Option<PathBuf>,
+        /// PNG to write.
+        #[arg(long)]
+        output: PathBuf,
+    },
     /// Print a trace's header and a summary of its samples.
     Info {
         /// Trace files.
@@ -322,6 +372,42 @@ fn run_calibrate(
     Ok(())
 }
 
+fn run_simulate(
+    cfg: &magloc_train::sim::Config,
+    output: &std::path::Path,
+    plot: bool,
+) -> anyhow::Result<()> {
+    let start = std::time::Instant::now();
+    let sim = magloc_train::sim::simulate(cfg);
+    let paths = magloc_train::sim::write(&sim, output)?;
+    let n: usize = sim.traces.iter().map(|t| t.samples.len()).sum();
+    eprintln!(
+        "building: {:.0} x {:.0} m, {} dipoles, {} corridor segments; {} traces, {} samples ({:.1} s of recording) in {:.2} s",
+        sim.building.size[0],
+        sim.building.size[1],
+        sim.building.dipoles.len(),
+        sim.building.edges.len(),
+        sim.traces.len(),
+        n,
+        n as f64 / cfg.rate,
+        start.elapsed().as_secs_f64()
+    );
+    for p in &paths {
+        eprintln!("  {}", p.display());
+    }
+    if plot {
+        let map = output.join("field-map.png");
+        magloc_train::plot::field_map(&sim.building, &sim.traces, &map)?;
+        eprintln!("  {}", map.display());
+        for (t, p) in sim.traces.iter().zip(&paths) {
+            let png = p.with_extension("png");
+            magloc_train::plot::trace_path(t, &png)?;
+            eprintln!("  {}", png.display());
+        }
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -384,6 +470,41 @@ fn main() -> ExitCode {
             to,
             output,
         } => run_calibrate(&trace, method, from, to, output.as_deref()),
+        Command::Simulate {
+            seed,
+            output,
+            walkers,
+            robots,
+            repeats,
+            legs,
+            intensity,
+            inclination,
+            declination,
+            plot,
+        } => {
+            let cfg = magloc_train::sim::Config {
+                seed,
+                walkers,
+                robots,
+                repeats,
+                legs,
+                earth: [intensity, inclination, declination],
+                ..Default::default()
+            };
+            run_simulate(&cfg, &output, plot)
+        }
+        Command::Plot {
+            trace,
+            building,
+            output,
+        } => match (trace, building) {
+            (Some(t), _) => {
+                OwnedTrace::read(&t).and_then(|t| magloc_train::plot::trace_path(&t, &output))
+            }
+            (None, Some(b)) => magloc_train::sim::read_building(&b)
+                .and_then(|b| magloc_train::plot::field_map(&b, &[], &output)),
+            (None, None) => unreachable!("clap requires one of them"),
+        },
         Command::Info { traces } => traces.iter().try_for_each(|t| {
             let tr = OwnedTrace::read(t)?;
             println!("{}", magloc_train::report::trace_summary(&tr));

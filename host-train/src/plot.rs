@@ -1,0 +1,253 @@
+//! Pictures people look at before they trust a dataset (`magloc plot`): a
+//! trace's ground-truth path coloured by the field magnitude, and a simulated
+//! building's field map with its corridors and routes. PNG, via plotters.
+//!
+//! Text needs a font: DejaVu Sans is loaded from the system when it is there
+//! (Debian's fonts-dejavu-core); without it the plots are drawn without
+//! labels rather than failing.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use anyhow::{anyhow, Result};
+use plotters::prelude::*;
+
+use crate::import::OwnedTrace;
+use crate::sim::building::Building;
+
+const FONT_PATHS: [&str; 2] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+];
+
+/// Registers a system font once; true when one was found.
+fn font() -> bool {
+    static FOUND: OnceLock<bool> = OnceLock::new();
+    *FOUND.get_or_init(|| {
+        for p in FONT_PATHS {
+            if let Ok(bytes) = std::fs::read(p) {
+                let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+                if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
+                    return true;
+                }
+            }
+        }
+        false
+    })
+}
+
+/// A perceptual-ish colour map (dark blue, cyan, yellow, red) for `x` in [0, 1].
+pub fn colour(x: f64) -> RGBColor {
+    let x = x.clamp(0.0, 1.0);
+    let stops = [
+        (0.0, (20, 30, 120)),
+        (0.35, (30, 170, 200)),
+        (0.65, (240, 220, 60)),
+        (1.0, (200, 30, 30)),
+    ];
+    for w in stops.windows(2) {
+        let ((a, ca), (b, cb)) = (w[0], w[1]);
+        if x <= b {
+            let t = (x - a) / (b - a);
+            let l = |p: u8, q: u8| (p as f64 + (q as f64 - p as f64) * t) as u8;
+            return RGBColor(l(ca.0, cb.0), l(ca.1, cb.1), l(ca.2, cb.2));
+        }
+    }
+    RGBColor(200, 30, 30)
+}
+
+fn err<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> anyhow::Error + '_ {
+    move |e| anyhow!("drawing {}: {e:?}", path.display())
+}
+
+fn bounds(points: impl Iterator<Item = [f64; 2]>) -> Option<([f64; 2], [f64; 2])> {
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    for p in points {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo[0].is_finite()).then(|| {
+        let pad = 0.05 * (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1.0);
+        ([lo[0] - pad, lo[1] - pad], [hi[0] + pad, hi[1] + pad])
+    })
+}
+
+/// Draws a trace's ground-truth path, each sample coloured by `|m|`.
+///
+/// # Errors
+/// A trace without positions, or a drawing/encoding error naming the file.
+pub fn trace_path(t: &OwnedTrace, path: &Path) -> Result<()> {
+    let pts: Vec<([f64; 2], f64)> = t
+        .samples
+        .iter()
+        .filter_map(|s| {
+            let p = s.position?;
+            let m = s
+                .mag
+                .iter()
+                .map(|v| (*v as f64).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            Some(([p[0] as f64, p[1] as f64], m))
+        })
+        .collect();
+    let (lo, hi) = bounds(pts.iter().map(|p| p.0))
+        .ok_or_else(|| anyhow!("{}: no ground-truth positions to draw", t.recording))?;
+    let (mut mmin, mut mmax) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in &pts {
+        mmin = mmin.min(p.1);
+        mmax = mmax.max(p.1);
+    }
+    let e = err(path);
+    let root = BitMapBackend::new(path, (900, 760)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let (main, bar) = root.split_horizontally(820);
+    let has_font = font();
+    let mut b = ChartBuilder::on(&main);
+    b.margin(12);
+    if has_font {
+        b.caption(
+            format!("{}: ground truth coloured by |m|", t.recording),
+            ("sans-serif", 18),
+        )
+        .x_label_area_size(32)
+        .y_label_area_size(44);
+    }
+    let mut chart = b
+        .build_cartesian_2d(lo[0]..hi[0], lo[1]..hi[1])
+        .map_err(&e)?;
+    if has_font {
+        chart
+            .configure_mesh()
+            .x_desc("x (m)")
+            .y_desc("y (m)")
+            .draw()
+            .map_err(&e)?;
+    }
+    let span = (mmax - mmin).max(1e-9);
+    chart
+        .draw_series(
+            pts.iter()
+                .map(|(p, m)| Circle::new((p[0], p[1]), 2, colour((m - mmin) / span).filled())),
+        )
+        .map_err(&e)?;
+    colour_bar(&bar, mmin, mmax, has_font).map_err(&e)?;
+    root.present().map_err(&e)?;
+    Ok(())
+}
+
+fn colour_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    lo: f64,
+    hi: f64,
+    text: bool,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let (w, h) = area.dim_in_pixel();
+    let (top, bottom) = (40i32, h as i32 - 40);
+    for y in top..bottom {
+        let x = 1.0 - (y - top) as f64 / (bottom - top) as f64;
+        area.draw(&Rectangle::new([(10, y), (30, y + 1)], colour(x).filled()))?;
+    }
+    if text {
+        let style = ("sans-serif", 13).into_font();
+        area.draw(&Text::new(format!("{hi:.1}"), (4, top - 16), style.clone()))?;
+        area.draw(&Text::new(
+            format!("{lo:.1}"),
+            (4, bottom + 4),
+            style.clone(),
+        ))?;
+        area.draw(&Text::new("uT", (w as i32 / 2 - 8, h as i32 / 2), style))?;
+    }
+    Ok(())
+}
+
+/// Draws a simulated building's field magnitude at phone height (1.2 m),
+/// its corridors, and the traces' paths.
+///
+/// # Errors
+/// A drawing/encoding error naming the file.
+pub fn field_map(b: &Building, traces: &[OwnedTrace], path: &Path) -> Result<()> {
+    let e = err(path);
+    let res = 0.25;
+    let (nx, ny) = ((b.size[0] / res) as usize, (b.size[1] / res) as usize);
+    let mut grid = vec![0.0; nx * ny];
+    for j in 0..ny {
+        for i in 0..nx {
+            let f = b.field([(i as f64 + 0.5) * res, (j as f64 + 0.5) * res, 1.2]);
+            grid[j * nx + i] = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+        }
+    }
+    // Clip the colour scale to the 2nd-98th percentiles: next to the lift
+    // the field is far out of the range that matters along the corridors.
+    let mut sorted = grid.clone();
+    sorted.sort_by(f64::total_cmp);
+    let (lo, hi) = (sorted[sorted.len() / 50], sorted[sorted.len() * 49 / 50]);
+    let root = BitMapBackend::new(path, (1000, 780)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let (main, bar) = root.split_horizontally(920);
+    let has_font = font();
+    let mut cb = ChartBuilder::on(&main);
+    cb.margin(12);
+    if has_font {
+        cb.caption(
+            format!(
+                "simulated building (seed {}): |B| at 1.2 m, corridors, routes",
+                b.seed
+            ),
+            ("sans-serif", 18),
+        )
+        .x_label_area_size(32)
+        .y_label_area_size(44);
+    }
+    let mut chart = cb
+        .build_cartesian_2d(0.0..b.size[0], 0.0..b.size[1])
+        .map_err(&e)?;
+    if has_font {
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("x east (m)")
+            .y_desc("y north (m)")
+            .draw()
+            .map_err(&e)?;
+    }
+    chart
+        .draw_series(
+            (0..ny)
+                .flat_map(|j| (0..nx).map(move |i| (i, j)))
+                .map(|(i, j)| {
+                    let (x, y) = (i as f64 * res, j as f64 * res);
+                    Rectangle::new(
+                        [(x, y), (x + res, y + res)],
+                        colour((grid[j * nx + i] - lo) / (hi - lo)).filled(),
+                    )
+                }),
+        )
+        .map_err(&e)?;
+    for &(i, k) in &b.edges {
+        let (p, q) = (b.nodes[i], b.nodes[k]);
+        chart
+            .draw_series(LineSeries::new(
+                [(p[0], p[1]), (q[0], q[1])],
+                WHITE.stroke_width(1),
+            ))
+            .map_err(&e)?;
+    }
+    for t in traces {
+        let pts: Vec<(f64, f64)> = t
+            .samples
+            .iter()
+            .step_by(10)
+            .filter_map(|s| s.position.map(|p| (p[0] as f64, p[1] as f64)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(pts, BLACK.stroke_width(1)))
+            .map_err(&e)?;
+    }
+    colour_bar(&bar, lo, hi, has_font).map_err(&e)?;
+    root.present().map_err(&e)?;
+    Ok(())
+}

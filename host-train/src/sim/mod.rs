@@ -1,0 +1,177 @@
+//! `magloc simulate`: a building, people walking repeated routes through it
+//! with a phone, and robots driving them, written as traces. The built-in
+//! default for people with no recordings, and unlimited training data.
+//!
+//! Deterministic: one seed gives the same building, routes and readings
+//! (SplitMix64, no dependency whose stream could change).
+
+pub mod building;
+pub mod motion;
+pub mod rng;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use magloc_shared::trace::{Frame, MagUnit};
+
+use crate::import::{resample::Stream, OwnedTrace};
+use building::{earth_field, Building};
+use motion::{Carrier, Footprint, Noise};
+use rng::Rng;
+
+/// What to simulate.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Seed.
+    pub seed: u64,
+    /// Floor size, metres.
+    pub size: [f64; 2],
+    /// Earth's field intensity (uT), inclination and declination (degrees).
+    pub earth: [f64; 3],
+    /// Pedestrian routes (each walked `repeats` times).
+    pub walkers: usize,
+    /// Robots (each drives its own route `repeats` times).
+    pub robots: usize,
+    /// Passes over each route.
+    pub repeats: usize,
+    /// Corridor segments per route.
+    pub legs: usize,
+    /// Output rate, Hz.
+    pub rate: f64,
+    /// Sensor errors.
+    pub noise: Noise,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            seed: 1,
+            size: [40.0, 30.0],
+            earth: [48.0, 64.0, 3.0],
+            walkers: 1,
+            robots: 2,
+            repeats: 3,
+            legs: 8,
+            rate: 50.0,
+            noise: Noise::default(),
+        }
+    }
+}
+
+/// A simulation's output.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    /// The building.
+    pub building: Building,
+    /// The robots' footprints, by robot.
+    pub footprints: Vec<Footprint>,
+    /// The traces.
+    pub traces: Vec<OwnedTrace>,
+}
+
+/// Runs a simulation.
+pub fn simulate(cfg: &Config) -> Simulation {
+    let mut rng = Rng::new(cfg.seed);
+    let building = Building::generate(
+        cfg.seed,
+        cfg.size,
+        earth_field(cfg.earth[0], cfg.earth[1], cfg.earth[2]),
+    );
+    let mut traces = Vec::new();
+    let mut footprints = Vec::new();
+    let make = |name: String, device: &str, samples| OwnedTrace {
+        source: "magloc-sim".into(),
+        recording: name,
+        device: device.into(),
+        sample_rate_hz: cfg.rate as f32,
+        t0: 0.0,
+        frame: Frame::Device,
+        mag_unit: MagUnit::MicroTesla,
+        has_imu: true,
+        has_orientation: true,
+        has_position: true,
+        origin: None,
+        floor: Some(0),
+        samples,
+        reference_points: Stream::default(),
+    };
+    for w in 0..cfg.walkers {
+        let mut r = rng.fork(100 + w as u64);
+        let path = motion::route(&building, &mut r, cfg.legs);
+        for k in 0..cfg.repeats {
+            let mut rr = r.fork(k as u64);
+            let speed = rr.range(1.0, 1.5);
+            let lateral = rr.range(-0.3, 0.3);
+            let s = motion::traverse(
+                &building,
+                &path,
+                Carrier::Pedestrian,
+                speed,
+                lateral,
+                cfg.rate,
+                &cfg.noise,
+                &mut rr,
+            );
+            traces.push(make(format!("walk{w:02}-rep{:02}", k + 1), "sim-phone", s));
+        }
+    }
+    for b in 0..cfg.robots {
+        let mut r = rng.fork(200 + b as u64);
+        let fp = Footprint::random(&mut r);
+        footprints.push(fp);
+        let path = motion::route(&building, &mut r, cfg.legs);
+        for k in 0..cfg.repeats {
+            let mut rr = r.fork(k as u64);
+            let speed = rr.range(0.4, 0.6);
+            let lateral = rr.range(-0.1, 0.1);
+            let s = motion::traverse(
+                &building,
+                &path,
+                Carrier::Robot(fp),
+                speed,
+                lateral,
+                cfg.rate,
+                &cfg.noise,
+                &mut rr,
+            );
+            traces.push(make(format!("robot{b:02}-rep{:02}", k + 1), "sim-robot", s));
+        }
+    }
+    Simulation {
+        building,
+        footprints,
+        traces,
+    }
+}
+
+/// Writes the traces (`NAME.mlt`) and `building.json` into `dir`.
+///
+/// # Errors
+/// I/O errors with the path.
+pub fn write(sim: &Simulation, dir: &Path) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut out = Vec::new();
+    for t in &sim.traces {
+        let p = dir.join(format!("{}.mlt", t.recording));
+        t.write(&p)?;
+        out.push(p);
+    }
+    let meta = serde_json::json!({ "building": sim.building, "footprints": sim.footprints });
+    let p = dir.join("building.json");
+    let text = serde_json::to_string(&meta)?;
+    crate::atomic::write_atomically(&p, |w| Ok(w.write_all(text.as_bytes())?))?;
+    Ok(out)
+}
+
+/// Reads the building of a simulation's `building.json`.
+///
+/// # Errors
+/// Unreadable or malformed file, with its path.
+pub fn read_building(path: &Path) -> Result<Building> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    serde_json::from_value(v["building"].clone())
+        .with_context(|| format!("{}: no valid \"building\"", path.display()))
+}

@@ -1,0 +1,137 @@
+//! The simulator: deterministic, physically consistent readings, and plots.
+
+use magloc_shared::attitude::{quat, rotate, tilt_and_heading_difference, MahonyConfig};
+use magloc_train::attitude::{orientations, percentile};
+use magloc_train::sim::{self, Config};
+
+fn small() -> Config {
+    Config {
+        legs: 4,
+        repeats: 2,
+        robots: 1,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn same_seed_same_bytes_other_seed_other_building() {
+    let a = sim::simulate(&small());
+    let b = sim::simulate(&small());
+    assert_eq!(a.traces.len(), 4);
+    for (x, y) in a.traces.iter().zip(&b.traces) {
+        assert_eq!(x.encode().unwrap(), y.encode().unwrap(), "{}", x.recording);
+    }
+    let c = sim::simulate(&Config { seed: 2, ..small() });
+    assert_ne!(a.traces[0].encode().unwrap(), c.traces[0].encode().unwrap());
+}
+
+#[test]
+fn readings_are_consistent_with_the_motion_and_the_building() {
+    let s = sim::simulate(&small());
+    for t in &s.traces {
+        let n = t.samples.len();
+        assert!(n > 500, "{}: {n} samples", t.recording);
+        // Accelerometer: on average it reads gravity.
+        let mean_acc: f64 = t
+            .samples
+            .iter()
+            .map(|s| {
+                s.acc
+                    .iter()
+                    .map(|v| (*v as f64).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .sum::<f64>()
+            / n as f64;
+        assert!(
+            (mean_acc - 9.81).abs() < 0.3,
+            "{}: mean |acc| {mean_acc}",
+            t.recording
+        );
+        // Speed from the ground truth.
+        let (a, b) = (
+            t.samples[0].position.unwrap(),
+            t.samples[n - 1].position.unwrap(),
+        );
+        let mut dist = 0.0;
+        for w in t.samples.windows(2) {
+            let (p, q) = (w[0].position.unwrap(), w[1].position.unwrap());
+            dist += ((q[0] - p[0]) as f64).hypot((q[1] - p[1]) as f64);
+        }
+        let speed = dist / (n as f64 / t.sample_rate_hz as f64);
+        let pedestrian = t.recording.starts_with("walk");
+        let range = if pedestrian { 1.0..1.6 } else { 0.35..0.65 };
+        assert!(
+            range.contains(&speed),
+            "{}: speed {speed} ({a:?} -> {b:?})",
+            t.recording
+        );
+        // The field, rotated by the true attitude, is the building's field at
+        // the true position (plus the sensor noise), for pedestrians; robots
+        // add their own footprint on top.
+        if pedestrian {
+            let mut err = Vec::new();
+            for s0 in t.samples.iter().step_by(25) {
+                let w = rotate(quat(s0.orientation.unwrap()), s0.mag);
+                let p = s0.position.unwrap();
+                // Height 1.2 m +- 3 cm of step bounce.
+                let f = s.building.field([p[0] as f64, p[1] as f64, 1.2]);
+                err.push(
+                    (0..3)
+                        .map(|k| (w[k] as f64 - f[k]).powi(2))
+                        .sum::<f64>()
+                        .sqrt(),
+                );
+            }
+            assert!(
+                percentile(&err, 50.0) < 1.5,
+                "{}: median field error {}",
+                t.recording,
+                percentile(&err, 50.0)
+            );
+        }
+    }
+}
+
+#[test]
+fn attitude_filter_tracks_the_true_attitude_of_a_simulated_walk() {
+    let s = sim::simulate(&small());
+    let t = &s.traces[0];
+    let q = orientations(t, MahonyConfig::default(), true);
+    let tilts: Vec<f64> = t
+        .samples
+        .iter()
+        .zip(&q)
+        .skip(250)
+        .map(|(s, q)| {
+            tilt_and_heading_difference(quat(*q), quat(s.orientation.unwrap()))
+                .0
+                .to_degrees() as f64
+        })
+        .collect();
+    assert!(
+        percentile(&tilts, 50.0) < 2.0,
+        "median tilt error {}",
+        percentile(&tilts, 50.0)
+    );
+}
+
+#[test]
+fn writes_traces_building_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = sim::simulate(&small());
+    let paths = sim::write(&s, dir.path()).unwrap();
+    assert_eq!(paths.len(), 4);
+    let back = magloc_train::import::OwnedTrace::read(&paths[0]).unwrap();
+    assert_eq!(back.samples, s.traces[0].samples);
+    let b = sim::read_building(&dir.path().join("building.json")).unwrap();
+    assert_eq!(b.dipoles.len(), s.building.dipoles.len());
+    let map = dir.path().join("map.png");
+    magloc_train::plot::field_map(&b, &s.traces, &map).unwrap();
+    let png = std::fs::read(&map).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let tp = dir.path().join("t.png");
+    magloc_train::plot::trace_path(&back, &tp).unwrap();
+    assert!(std::fs::metadata(&tp).unwrap().len() > 1000);
+}
