@@ -70,8 +70,10 @@ fn bounds(points: impl Iterator<Item = [f64; 2]>) -> Option<([f64; 2], [f64; 2])
         }
     }
     (lo[0].is_finite()).then(|| {
-        let pad = 0.05 * (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1.0);
-        ([lo[0] - pad, lo[1] - pad], [hi[0] + pad, hi[1] + pad])
+        // Equal scales on both axes: a square window around the path.
+        let half = 0.55 * (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1.0);
+        let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+        ([c[0] - half, c[1] - half], [c[0] + half, c[1] + half])
     })
 }
 
@@ -96,11 +98,11 @@ pub fn trace_path(t: &OwnedTrace, path: &Path) -> Result<()> {
         .collect();
     let (lo, hi) = bounds(pts.iter().map(|p| p.0))
         .ok_or_else(|| anyhow!("{}: no ground-truth positions to draw", t.recording))?;
-    let (mut mmin, mut mmax) = (f64::INFINITY, f64::NEG_INFINITY);
-    for p in &pts {
-        mmin = mmin.min(p.1);
-        mmax = mmax.max(p.1);
-    }
+    // Colour scale over the 2nd-98th percentiles, so that one pass next to
+    // a steel pillar does not wash out the rest of the walk.
+    let mut mags: Vec<f64> = pts.iter().map(|p| p.1).collect();
+    mags.sort_by(f64::total_cmp);
+    let (mmin, mmax) = (mags[mags.len() / 50], mags[(mags.len() * 49 / 50).min(mags.len() - 1)]);
     let e = err(path);
     let root = BitMapBackend::new(path, (900, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(&e)?;

@@ -117,7 +117,7 @@ impl Building {
                 let s = k as f64 * len / count as f64 + rng.range(-0.8, 0.8);
                 let side = if rng.uniform() < 0.5 { -1.0 } else { 1.0 } * rng.range(1.3, 2.0);
                 let (x, y) = (p[0] + ux * s + nx * side, p[1] + uy * s + ny * side);
-                let strength = rng.range(150.0, 600.0);
+                let strength = rng.range(100.0, 400.0);
                 for z in [0.4, 1.4, 2.4] {
                     add(
                         &mut rng,
