@@ -102,7 +102,10 @@ pub fn trace_path(t: &OwnedTrace, path: &Path) -> Result<()> {
     // a steel pillar does not wash out the rest of the walk.
     let mut mags: Vec<f64> = pts.iter().map(|p| p.1).collect();
     mags.sort_by(f64::total_cmp);
-    let (mmin, mmax) = (mags[mags.len() / 50], mags[(mags.len() * 49 / 50).min(mags.len() - 1)]);
+    let (mmin, mmax) = (
+        mags[mags.len() / 50],
+        mags[(mags.len() * 49 / 50).min(mags.len() - 1)],
+    );
     let e = err(path);
     let root = BitMapBackend::new(path, (900, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(&e)?;
