@@ -7,9 +7,14 @@
 pub mod atomic;
 pub mod attitude;
 pub mod calibrate;
+pub mod config;
+pub mod dataset;
+pub mod eval;
 pub mod geo;
 pub mod images;
 pub mod import;
+pub mod knn;
 pub mod plot;
 pub mod report;
 pub mod sim;
+pub mod training;

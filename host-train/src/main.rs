@@ -173,6 +173,19 @@ enum Command {
         #[arg(long)]
         output: PathBuf,
     },
+    /// The yardsticks of ../shared/data/README.md on a config's split, measured
+    /// by our code: kNN (k = 1) on |m| and on world-frame levels, and the mean.
+    Baseline {
+        /// A training config (its data split and window length/step are used).
+        #[arg(long)]
+        config: PathBuf,
+        /// Attitude for the world frame: mahony (ours) or phone (the recording's own).
+        #[arg(long, default_value = "phone")]
+        attitude: String,
+        /// PAA points per level series.
+        #[arg(long, default_value_t = 32)]
+        points: usize,
+    },
     /// Print a trace's header and a summary of its samples.
     Info {
         /// Trace files.
@@ -408,6 +421,54 @@ fn run_simulate(
     Ok(())
 }
 
+fn run_baseline(config: &std::path::Path, attitude: &str, points: usize) -> anyhow::Result<()> {
+    use magloc_train::dataset::{AttitudeSource, Dataset, WindowSpec};
+    use magloc_train::eval::Errors;
+    use magloc_train::knn::{predict, predict_mean, KnnInput};
+    let mut cfg = magloc_train::config::Config::read(config)?;
+    cfg.features.image_size = points;
+    cfg.features.channels = 1;
+    cfg.features.attitude = match attitude {
+        "phone" => AttitudeSource::Phone,
+        "mahony" => AttitudeSource::Mahony,
+        other => anyhow::bail!("--attitude {other:?}: expected phone or mahony"),
+    };
+    let spec = WindowSpec {
+        features: cfg.feature_spec()?,
+        attitude: cfg.features.attitude,
+    };
+    let (train, test) = magloc_train::training::load_split(&cfg)?;
+    let train = Dataset::build(&train, &spec)?;
+    let test = Dataset::build(&test, &spec)?;
+    let truth: Vec<[f32; 2]> = test.windows.iter().map(|w| w.target).collect();
+    println!(
+        "{}: {} training windows, {} test windows ({attitude} attitude)",
+        cfg.name,
+        train.windows.len(),
+        test.windows.len()
+    );
+    println!("| yardstick | mean | median | p75 | p90 |");
+    println!("|---|---:|---:|---:|---:|");
+    for (name, pred) in [
+        (
+            "kNN (k=1) on |m|",
+            predict(&train, &test, points, KnnInput::Magnitude),
+        ),
+        (
+            "kNN (k=1) on world-frame levels",
+            predict(&train, &test, points, KnnInput::Levels),
+        ),
+        ("predict the training mean", predict_mean(&train, &test)),
+    ] {
+        let e = Errors::of(&pred, &truth);
+        println!(
+            "| {name} | {:.1} m | {:.1} m | {:.1} m | {:.1} m |",
+            e.mean, e.median, e.p75, e.p90
+        );
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -505,6 +566,11 @@ fn main() -> ExitCode {
                 .and_then(|b| magloc_train::plot::field_map(&b, &[], &output)),
             (None, None) => unreachable!("clap requires one of them"),
         },
+        Command::Baseline {
+            config,
+            attitude,
+            points,
+        } => run_baseline(&config, &attitude, points),
         Command::Info { traces } => traces.iter().try_for_each(|t| {
             let tr = OwnedTrace::read(t)?;
             println!("{}", magloc_train::report::trace_summary(&tr));

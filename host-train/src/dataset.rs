@@ -1,0 +1,224 @@
+//! Traces to model inputs: sliding windows of the world-frame field, turned
+//! into the feature spec's `C x S x S` images by `magloc-shared` (the code
+//! the board runs), plus level channels, with the position at each window's
+//! end as the target.
+//!
+//! Level channels: RP and GAF rescale every window on its own and so throw
+//! away the absolute field level, which on real data carries most of the
+//! information. The levels are the window's `|m_h|`, `m_z` and `|m|` after PAA
+//! to `S` points, standardised with the training set's mean and deviation
+//! (one pair per projection, stored with the model), never per window.
+
+use anyhow::{bail, Result};
+use magloc_shared::attitude::{quat, rotate, MahonyConfig};
+use magloc_shared::paa::{paa, Segmentation};
+use magloc_shared::{FeatureSpec, Projection};
+use serde::{Deserialize, Serialize};
+
+use crate::import::OwnedTrace;
+
+/// Which attitude brings the field into the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AttitudeSource {
+    /// magloc's own Mahony filter (what the board runs).
+    #[default]
+    Mahony,
+    /// The recording device's own orientation (IPIN `AHRS`, ILC rotation vector).
+    Phone,
+}
+
+/// The projections the level channels use.
+pub const LEVELS: [Projection; 3] = [Projection::Xy, Projection::Z, Projection::Xyz];
+
+/// One window.
+#[derive(Debug, Clone)]
+pub struct Window {
+    /// Index of its trace in [`Dataset::traces`].
+    pub trace: usize,
+    /// Sample index of its last sample.
+    pub end: usize,
+    /// Time of its end in the recording's own time base, seconds.
+    pub t: f64,
+    /// Position at its end, metres.
+    pub target: [f32; 2],
+    /// `C x S x S` images, row-major per channel.
+    pub images: Vec<f32>,
+    /// `3 x S` level values (`|m_h|`, `m_z`, `|m|`), not standardised.
+    pub levels: Vec<f32>,
+}
+
+/// A trace's windows, in time order.
+#[derive(Debug, Clone)]
+pub struct TraceWindows {
+    /// The trace's name.
+    pub name: String,
+    /// The trace's `t0`.
+    pub t0: f64,
+    /// The trace's geodetic origin.
+    pub origin: Option<magloc_shared::trace::Geodetic>,
+    /// Indices into [`Dataset::windows`].
+    pub windows: Vec<usize>,
+}
+
+/// Windows of several traces.
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    /// Every window.
+    pub windows: Vec<Window>,
+    /// Per trace.
+    pub traces: Vec<TraceWindows>,
+}
+
+/// How windows are cut and featurised.
+#[derive(Debug, Clone)]
+pub struct WindowSpec {
+    /// The images.
+    pub features: FeatureSpec,
+    /// Attitude used to rotate the field into the world frame.
+    pub attitude: AttitudeSource,
+}
+
+/// The field of every sample in the world frame.
+pub fn world_field(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32; 3]>> {
+    if t.frame == magloc_shared::trace::Frame::World {
+        return Ok(t.samples.iter().map(|s| s.mag).collect());
+    }
+    match attitude {
+        AttitudeSource::Mahony => Ok(crate::attitude::world_field(t, MahonyConfig::default())),
+        AttitudeSource::Phone => {
+            // Samples outside the orientation stream's span (its first reading
+            // can come after the clock's start) take the nearest orientation.
+            let first = t.samples.iter().find_map(|s| s.orientation);
+            let Some(mut last) = first else {
+                bail!(
+                    "{}: attitude = \"phone\" but the trace has no orientation",
+                    t.recording
+                )
+            };
+            Ok(t.samples
+                .iter()
+                .map(|s| {
+                    if let Some(q) = s.orientation {
+                        last = q;
+                    }
+                    rotate(quat(last), s.mag)
+                })
+                .collect())
+        }
+    }
+}
+
+/// The `3 x S` level values of a window of world-frame readings.
+pub fn levels(window: &[[f32; 3]], size: usize) -> Result<Vec<f32>> {
+    let mut out = vec![0.0f32; LEVELS.len() * size];
+    for (k, p) in LEVELS.iter().enumerate() {
+        let series: Vec<f32> = window.iter().map(|m| p.apply(*m)).collect();
+        paa(
+            &series,
+            size,
+            Segmentation::Disjoint,
+            &mut out[k * size..(k + 1) * size],
+        )?;
+    }
+    Ok(out)
+}
+
+impl Dataset {
+    /// Cuts every trace into windows ending at a sample with ground truth.
+    ///
+    /// # Errors
+    /// A window longer than a trace (naming it), a feature-spec error, or a
+    /// phone-attitude request on a trace without orientation.
+    pub fn build(traces: &[OwnedTrace], spec: &WindowSpec) -> Result<Self> {
+        let f = &spec.features;
+        f.validate()
+            .map_err(|e| anyhow::anyhow!("feature spec: {e}"))?;
+        let mut ds = Dataset {
+            windows: Vec::new(),
+            traces: Vec::new(),
+        };
+        let mut scratch = vec![0.0f32; f.scratch_len()];
+        for (ti, t) in traces.iter().enumerate() {
+            if t.samples.len() < f.window_len {
+                bail!(
+                    "{}: the window ({} samples) is longer than the trace ({} samples)",
+                    t.recording,
+                    f.window_len,
+                    t.samples.len()
+                );
+            }
+            let world = world_field(t, spec.attitude)?;
+            let mut tw = TraceWindows {
+                name: t.recording.clone(),
+                t0: t.t0,
+                origin: t.origin,
+                windows: Vec::new(),
+            };
+            let mut end = f.window_len - 1;
+            while end < t.samples.len() {
+                if let Some(p) = t.samples[end].position {
+                    let w = &world[end + 1 - f.window_len..=end];
+                    let mut images = vec![0.0f32; f.image_len()];
+                    f.compute(w, &mut scratch, &mut images)
+                        .map_err(|e| anyhow::anyhow!("{} at sample {end}: {e}", t.recording))?;
+                    tw.windows.push(ds.windows.len());
+                    ds.windows.push(Window {
+                        trace: ti,
+                        end,
+                        t: t.t0 + t.samples[end].t as f64,
+                        target: p,
+                        images,
+                        levels: levels(w, f.image_size)?,
+                    });
+                }
+                end += f.step;
+            }
+            ds.traces.push(tw);
+        }
+        Ok(ds)
+    }
+}
+
+/// Mean and standard deviation of each level projection.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct LevelNorm {
+    /// Per projection of [`LEVELS`].
+    pub mean: Vec<f32>,
+    /// Per projection (at least 1e-3).
+    pub std: Vec<f32>,
+}
+
+impl LevelNorm {
+    /// Fitted on the training windows.
+    pub fn fit(ds: &Dataset, size: usize) -> Self {
+        let k = LEVELS.len();
+        let mut sum = vec![0.0f64; k];
+        let mut sq = vec![0.0f64; k];
+        let mut n = 0usize;
+        for w in &ds.windows {
+            for p in 0..k {
+                for v in &w.levels[p * size..(p + 1) * size] {
+                    sum[p] += *v as f64;
+                    sq[p] += (*v as f64).powi(2);
+                }
+            }
+            n += size;
+        }
+        let n = n.max(1) as f64;
+        let mean: Vec<f32> = sum.iter().map(|s| (s / n) as f32).collect();
+        let std = (0..k)
+            .map(|p| ((sq[p] / n - (sum[p] / n).powi(2)).max(0.0).sqrt() as f32).max(1e-3))
+            .collect();
+        LevelNorm { mean, std }
+    }
+
+    /// Standardised levels of a window.
+    pub fn apply(&self, levels: &[f32], size: usize) -> Vec<f32> {
+        levels
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (v - self.mean[i / size]) / self.std[i / size])
+            .collect()
+    }
+}

@@ -1,0 +1,43 @@
+//! Localisation errors: mean, median, 75th and 90th percentile, per trace
+//! and overall.
+
+use serde::Serialize;
+
+/// Error statistics, metres.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Errors {
+    /// Number of predictions.
+    pub n: usize,
+    /// Mean error.
+    pub mean: f64,
+    /// Median error.
+    pub median: f64,
+    /// 75th percentile.
+    pub p75: f64,
+    /// 90th percentile.
+    pub p90: f64,
+}
+
+impl Errors {
+    /// Statistics of the distances between `pred` and `truth`.
+    pub fn of(pred: &[[f32; 2]], truth: &[[f32; 2]]) -> Self {
+        let d: Vec<f64> = pred
+            .iter()
+            .zip(truth)
+            .map(|(p, t)| ((p[0] - t[0]) as f64).hypot((p[1] - t[1]) as f64))
+            .collect();
+        Self::of_distances(&d)
+    }
+
+    /// Statistics of error distances.
+    pub fn of_distances(d: &[f64]) -> Self {
+        use crate::attitude::percentile;
+        Errors {
+            n: d.len(),
+            mean: d.iter().sum::<f64>() / d.len().max(1) as f64,
+            median: percentile(d, 50.0),
+            p75: percentile(d, 75.0),
+            p90: percentile(d, 90.0),
+        }
+    }
+}
