@@ -23,6 +23,22 @@ pub struct Config {
     /// The windows and images.
     #[serde(default)]
     pub features: Features,
+    /// The network.
+    #[serde(default = "default_model")]
+    pub model: crate::model::ModelConfig,
+    /// The training.
+    #[serde(default)]
+    pub train: crate::training::TrainConfig,
+}
+
+fn default_model() -> crate::model::ModelConfig {
+    crate::model::ModelConfig {
+        kind: "gru".into(),
+        conv: [8, 16],
+        embedding: 64,
+        hidden: 64,
+        max_steps: 16,
+    }
 }
 
 /// Where the recordings are and how they split.
@@ -137,6 +153,30 @@ impl Config {
             }
         }
         self.feature_spec()?;
+        if !["gru", "fc"].contains(&self.model.kind.as_str()) {
+            bail!("model.kind = {:?}: expected gru or fc", self.model.kind);
+        }
+        if self.features.channels > 0 && self.features.image_size % 4 != 0 {
+            bail!(
+                "features.image_size = {}: the CNN pools twice by 2, so it must be a multiple of 4",
+                self.features.image_size
+            );
+        }
+        if !(1..=64).contains(&self.model.max_steps) {
+            bail!(
+                "model.max_steps = {} is not in 1..=64",
+                self.model.max_steps
+            );
+        }
+        if self.train.epochs == 0 || self.train.batch == 0 {
+            bail!("train.epochs and train.batch must be at least 1");
+        }
+        if !(0.0..=1.0).contains(&self.train.p_teach) {
+            bail!(
+                "train.p_teach = {} is not a probability",
+                self.train.p_teach
+            );
+        }
         Ok(())
     }
 

@@ -14,6 +14,7 @@ pub mod geo;
 pub mod images;
 pub mod import;
 pub mod knn;
+pub mod model;
 pub mod plot;
 pub mod report;
 pub mod sim;

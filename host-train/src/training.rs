@@ -51,3 +51,477 @@ pub fn load_split(cfg: &Config) -> Result<(Vec<OwnedTrace>, Vec<OwnedTrace>)> {
     };
     Ok((to_traces(tr)?, to_traces(te)?))
 }
+
+use std::path::Path;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::{Dataset, LevelNorm, WindowSpec};
+use crate::eval::Errors;
+use crate::model::{FcNet, GruNet, InputShape, ModelConfig};
+use crate::sim::rng::Rng;
+
+/// How to train.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Passes over the training windows.
+    pub epochs: usize,
+    /// Windows (FC) or sequences (GRU) per step.
+    pub batch: usize,
+    /// Adam's learning rate.
+    pub lr: f64,
+    /// `mse`, `mae` or `huber`.
+    pub loss: String,
+    /// Seed of initialisation, shuffling and noise.
+    pub seed: u64,
+    /// Probability of feeding the true previous position while training (GRU).
+    pub p_teach: f64,
+    /// Standard deviation of the start position's noise, metres (GRU; the
+    /// paper's stand-in for a Wi-Fi fix).
+    pub start_noise_m: f64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            epochs: 30,
+            batch: 32,
+            lr: 1e-3,
+            loss: "mse".into(),
+            seed: 1,
+            p_teach: 0.5,
+            start_noise_m: 3.0,
+        }
+    }
+}
+
+/// Everything a trained model needs besides its weights.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ModelMeta {
+    /// Architecture.
+    pub model: ModelConfig,
+    /// Input shapes.
+    pub shape: InputShape,
+    /// Level standardisation (when levels are used).
+    pub level_norm: Option<LevelNorm>,
+    /// Mean of the training positions, metres.
+    pub pos_mean: [f32; 2],
+    /// Scale of the positions, metres.
+    pub pos_scale: f32,
+}
+
+impl ModelMeta {
+    fn norm(&self, p: [f32; 2]) -> [f32; 2] {
+        [
+            (p[0] - self.pos_mean[0]) / self.pos_scale,
+            (p[1] - self.pos_mean[1]) / self.pos_scale,
+        ]
+    }
+    fn denorm(&self, p: [f32; 2]) -> [f32; 2] {
+        [
+            p[0] * self.pos_scale + self.pos_mean[0],
+            p[1] * self.pos_scale + self.pos_mean[1],
+        ]
+    }
+}
+
+/// The tensors of a set of windows.
+fn inputs(
+    ds: &Dataset,
+    idx: &[usize],
+    meta: &ModelMeta,
+    device: &Device,
+) -> (Option<Tensor<4>>, Option<Tensor<2>>) {
+    let s = meta.shape;
+    let images = (s.channels > 0).then(|| {
+        let mut v = Vec::with_capacity(idx.len() * s.channels * s.size * s.size);
+        for &i in idx {
+            v.extend_from_slice(&ds.windows[i].images);
+        }
+        Tensor::<4>::from_data(
+            TensorData::new(v, [idx.len(), s.channels, s.size, s.size]),
+            device,
+        )
+    });
+    let levels = meta.level_norm.as_ref().map(|n| {
+        let mut v = Vec::with_capacity(idx.len() * s.levels);
+        for &i in idx {
+            v.extend(n.apply(&ds.windows[i].levels, s.size));
+        }
+        Tensor::<2>::from_data(TensorData::new(v, [idx.len(), s.levels]), device)
+    });
+    (images, levels)
+}
+
+fn loss_of(kind: &str, pred: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
+    let d = pred - target;
+    match kind {
+        "mae" => d.abs().mean(),
+        "huber" => {
+            // delta = 1 (in standardised units)
+            let a = d.abs();
+            let quad = a.clone().clamp_max(1.0);
+            (quad.clone().powf_scalar(2.0).mul_scalar(0.5) + (a - quad)).mean()
+        }
+        _ => d.powf_scalar(2.0).mean(),
+    }
+}
+
+fn to_vec2(t: Tensor<2>) -> Vec<[f32; 2]> {
+    let v = t.into_data().try_to_vec::<f32>().expect("f32 tensor");
+    v.chunks(2).map(|c| [c[0], c[1]]).collect()
+}
+
+/// A trained network.
+pub enum Trained {
+    /// CNN+FC regression.
+    Fc(FcNet),
+    /// CNN+GRU regression.
+    Gru(GruNet),
+}
+
+/// The result of a training run.
+pub struct Outcome {
+    /// The network (in evaluation mode).
+    pub net: Trained,
+    /// Its metadata.
+    pub meta: ModelMeta,
+    /// Seconds spent training.
+    pub seconds: f64,
+}
+
+/// Predictions in the deployable mode: only each trace's start is known
+/// (with noise); every later step runs on the model's own predictions. With
+/// `restart_from_truth` the previous positions are the true ones instead: a
+/// diagnostic only, never a result.
+pub fn predict(
+    net: &Trained,
+    meta: &ModelMeta,
+    ds: &Dataset,
+    start_noise_m: f64,
+    seed: u64,
+    restart_from_truth: bool,
+    device: &Device,
+) -> Vec<[f32; 2]> {
+    let mut out = vec![[0.0f32; 2]; ds.windows.len()];
+    match net {
+        Trained::Fc(n) => {
+            let all: Vec<usize> = (0..ds.windows.len()).collect();
+            for chunk in all.chunks(256) {
+                let (im, lv) = inputs(ds, chunk, meta, device);
+                for (i, p) in chunk.iter().zip(to_vec2(n.forward(im, lv))) {
+                    out[*i] = meta.denorm(p);
+                }
+            }
+        }
+        Trained::Gru(n) => {
+            let mut rng = Rng::new(seed ^ 0x5eed);
+            for tw in &ds.traces {
+                let idx = &tw.windows;
+                if idx.is_empty() {
+                    continue;
+                }
+                let (im, lv) = inputs(ds, idx, meta, device);
+                let emb = n.encoder.forward(im, lv); // [T, E]
+                let e = meta.model.embedding;
+                let t0 = ds.windows[idx[0]].target;
+                let start = [
+                    t0[0] + (rng.normal() * start_noise_m) as f32,
+                    t0[1] + (rng.normal() * start_noise_m) as f32,
+                ];
+                let mut preds: Vec<[f32; 2]> = Vec::with_capacity(idx.len());
+                for t in 0..idx.len() {
+                    let k = (t + 1).min(meta.model.max_steps);
+                    let first = t + 1 - k;
+                    let mut prev = Vec::with_capacity(k * 2);
+                    for j in first..=t {
+                        let p = if j == 0 {
+                            start
+                        } else if restart_from_truth {
+                            ds.windows[idx[j - 1]].target
+                        } else {
+                            preds[j - 1]
+                        };
+                        prev.extend(meta.norm(p));
+                    }
+                    let seq = emb.clone().narrow(0, first, k).reshape([1, k, e]);
+                    let prev = Tensor::<3>::from_data(TensorData::new(prev, [1, k, 2]), device);
+                    let p = meta.denorm(to_vec2(n.forward_embedded(seq, prev))[0]);
+                    preds.push(p);
+                }
+                for (i, p) in idx.iter().zip(preds) {
+                    out[*i] = p;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Trains a network on `train`, reporting progress; `test` is only used for
+/// the per-epoch validation line.
+///
+/// # Errors
+/// An unknown model kind or loss.
+pub fn train(
+    model: &ModelConfig,
+    tc: &TrainConfig,
+    spec: &WindowSpec,
+    levels: bool,
+    train: &Dataset,
+    test: &Dataset,
+    progress: bool,
+) -> Result<Outcome> {
+    anyhow::ensure!(
+        ["mse", "mae", "huber"].contains(&tc.loss.as_str()),
+        "train.loss = {:?}: expected mse, mae or huber",
+        tc.loss
+    );
+    anyhow::ensure!(
+        train.windows.len() > 1,
+        "no training windows with ground truth"
+    );
+    let start = std::time::Instant::now();
+    let f = &spec.features;
+    let shape = InputShape {
+        channels: if f.transforms.is_empty() {
+            0
+        } else {
+            f.channels()
+        },
+        size: f.image_size,
+        levels: if levels {
+            crate::dataset::LEVELS.len() * f.image_size
+        } else {
+            0
+        },
+    };
+    let n = train.windows.len() as f32;
+    let mean = train.windows.iter().fold([0.0f32; 2], |a, w| {
+        [a[0] + w.target[0] / n, a[1] + w.target[1] / n]
+    });
+    let var = train
+        .windows
+        .iter()
+        .map(|w| (w.target[0] - mean[0]).powi(2) + (w.target[1] - mean[1]).powi(2))
+        .sum::<f32>()
+        / (2.0 * n);
+    let meta = ModelMeta {
+        model: model.clone(),
+        shape,
+        level_norm: levels.then(|| LevelNorm::fit(train, f.image_size)),
+        pos_mean: mean,
+        pos_scale: var.sqrt().max(1e-3),
+    };
+    let device = Device::default().autodiff();
+    device.seed(tc.seed);
+    let mut rng = Rng::new(tc.seed);
+    let mut opt = AdamConfig::new().init();
+    let bar = progress.then(|| {
+        let b = indicatif::ProgressBar::new(tc.epochs as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:30}] epoch {pos}/{len} {msg} eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b.set_prefix(model.kind.clone());
+        b
+    });
+    let net = match model.kind.as_str() {
+        "fc" => {
+            let mut net = FcNet::new(model, shape, 2, &device);
+            let mut order: Vec<usize> = (0..train.windows.len()).collect();
+            for epoch in 0..tc.epochs {
+                shuffle(&mut order, &mut rng);
+                let mut total = 0.0;
+                for chunk in order.chunks(tc.batch) {
+                    let (im, lv) = inputs(train, chunk, &meta, &device);
+                    let tg: Vec<f32> = chunk
+                        .iter()
+                        .flat_map(|&i| meta.norm(train.windows[i].target))
+                        .collect();
+                    let tg = Tensor::<2>::from_data(TensorData::new(tg, [chunk.len(), 2]), &device);
+                    let loss = loss_of(&tc.loss, net.forward(im, lv), tg);
+                    total += loss.clone().into_data().try_to_vec::<f32>().unwrap()[0] as f64
+                        * chunk.len() as f64;
+                    let grads = GradientsParams::from_grads(loss.backward(), &net);
+                    net = opt.step(tc.lr, net, grads);
+                }
+                report(&bar, epoch, total / order.len() as f64, || {
+                    let p = predict(
+                        &Trained::Fc(net.valid()),
+                        &meta,
+                        test,
+                        0.0,
+                        tc.seed,
+                        false,
+                        &device.clone().inner(),
+                    );
+                    Errors::of(
+                        &p,
+                        &test.windows.iter().map(|w| w.target).collect::<Vec<_>>(),
+                    )
+                    .mean
+                });
+            }
+            Trained::Fc(net.valid())
+        }
+        "gru" => {
+            let mut net = GruNet::new(model, shape, &device);
+            // Last epoch's prediction for every training window: fed back as the
+            // previous position when teacher forcing is not drawn.
+            let mut cache: Vec<[f32; 2]> = train
+                .windows
+                .iter()
+                .map(|w| {
+                    [
+                        w.target[0] + (rng.normal() * tc.start_noise_m) as f32,
+                        w.target[1] + (rng.normal() * tc.start_noise_m) as f32,
+                    ]
+                })
+                .collect();
+            // (trace, position in trace) of every sequence end.
+            let mut ends: Vec<(usize, usize)> = Vec::new();
+            for (ti, tw) in train.traces.iter().enumerate() {
+                for t in 0..tw.windows.len() {
+                    ends.push((ti, t));
+                }
+            }
+            for epoch in 0..tc.epochs {
+                // Bucket by sequence length so that a batch has one length.
+                shuffle(&mut ends, &mut rng);
+                let mut buckets: std::collections::BTreeMap<usize, Vec<(usize, usize)>> =
+                    Default::default();
+                for &(ti, t) in &ends {
+                    buckets
+                        .entry((t + 1).min(model.max_steps))
+                        .or_default()
+                        .push((ti, t));
+                }
+                let mut batches: Vec<(usize, Vec<(usize, usize)>)> = Vec::new();
+                for (k, b) in buckets {
+                    for c in b.chunks(tc.batch) {
+                        batches.push((k, c.to_vec()));
+                    }
+                }
+                shuffle(&mut batches, &mut rng);
+                let starts: Vec<[f32; 2]> = train
+                    .traces
+                    .iter()
+                    .map(|tw| {
+                        let t0 = tw
+                            .windows
+                            .first()
+                            .map(|&i| train.windows[i].target)
+                            .unwrap_or([0.0; 2]);
+                        [
+                            t0[0] + (rng.normal() * tc.start_noise_m) as f32,
+                            t0[1] + (rng.normal() * tc.start_noise_m) as f32,
+                        ]
+                    })
+                    .collect();
+                let mut total = 0.0;
+                for (k, batch) in &batches {
+                    let k = *k;
+                    let mut idx = Vec::with_capacity(batch.len() * k);
+                    let mut prev = Vec::with_capacity(batch.len() * k * 2);
+                    let mut tg = Vec::with_capacity(batch.len() * 2);
+                    for &(ti, t) in batch {
+                        let w = &train.traces[ti].windows;
+                        for j in (t + 1 - k)..=t {
+                            idx.push(w[j]);
+                            let p = if j == 0 {
+                                starts[ti]
+                            } else if rng.uniform() < tc.p_teach {
+                                train.windows[w[j - 1]].target
+                            } else {
+                                cache[w[j - 1]]
+                            };
+                            prev.extend(meta.norm(p));
+                        }
+                        tg.extend(meta.norm(train.windows[w[t]].target));
+                    }
+                    let (im, lv) = inputs(train, &idx, &meta, &device);
+                    let emb =
+                        net.encoder
+                            .forward(im, lv)
+                            .reshape([batch.len(), k, model.embedding]);
+                    let prev =
+                        Tensor::<3>::from_data(TensorData::new(prev, [batch.len(), k, 2]), &device);
+                    let tg = Tensor::<2>::from_data(TensorData::new(tg, [batch.len(), 2]), &device);
+                    let pred = net.forward_embedded(emb, prev);
+                    for (&(ti, t), p) in batch.iter().zip(to_vec2(pred.clone().detach())) {
+                        cache[train.traces[ti].windows[t]] = meta.denorm(p);
+                    }
+                    let loss = loss_of(&tc.loss, pred, tg);
+                    total += loss.clone().into_data().try_to_vec::<f32>().unwrap()[0] as f64
+                        * batch.len() as f64;
+                    let grads = GradientsParams::from_grads(loss.backward(), &net);
+                    net = opt.step(tc.lr, net, grads);
+                }
+                report(&bar, epoch, total / ends.len() as f64, || {
+                    let p = predict(
+                        &Trained::Gru(net.valid()),
+                        &meta,
+                        test,
+                        tc.start_noise_m,
+                        tc.seed,
+                        false,
+                        &device.clone().inner(),
+                    );
+                    Errors::of(
+                        &p,
+                        &test.windows.iter().map(|w| w.target).collect::<Vec<_>>(),
+                    )
+                    .mean
+                });
+            }
+            Trained::Gru(net.valid())
+        }
+        other => anyhow::bail!("model.kind = {other:?}: expected gru or fc"),
+    };
+    if let Some(b) = bar {
+        b.finish();
+    }
+    Ok(Outcome {
+        net,
+        meta,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+fn report(
+    bar: &Option<indicatif::ProgressBar>,
+    epoch: usize,
+    loss: f64,
+    validate: impl FnOnce() -> f64,
+) {
+    let val = validate();
+    match bar {
+        Some(b) => {
+            b.set_message(format!("loss {loss:.4} val mean {val:.2} m"));
+            b.inc(1);
+        }
+        None => eprintln!(
+            "epoch {}: loss {loss:.4}, validation mean error {val:.2} m",
+            epoch + 1
+        ),
+    }
+}
+
+fn shuffle<T>(v: &mut [T], rng: &mut Rng) {
+    for i in (1..v.len()).rev() {
+        let j = rng.below(i + 1);
+        v.swap(i, j);
+    }
+}
+
+/// Unused path helper kept for the checkpoint layout.
+pub fn checkpoint_dir(out: &Path) -> std::path::PathBuf {
+    out.join("checkpoint")
+}

@@ -1,0 +1,170 @@
+//! The networks, in burn: a small CNN that embeds one window (its images and
+//! its level channels), and two heads on it: fully connected (CNN+FC, position
+//! regression or landmark classification) and two GRU layers (CNN+GRU).
+//!
+//! Sizes are kept for a microcontroller: with the defaults the CNN+GRU has
+//! about 60 k parameters (60 KiB as int8).
+
+use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::nn::{Gru, GruConfig, Linear, LinearConfig, PaddingConfig2d};
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+/// Architecture.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// `gru` (CNN+GRU regression), `fc` (CNN+FC regression) or `landmarks`
+    /// (CNN+FC classification of the nearest landmark).
+    pub kind: String,
+    /// Output channels of the two 3 x 3 convolutions.
+    #[serde(default = "default_conv")]
+    pub conv: [usize; 2],
+    /// Size of a window's embedding.
+    #[serde(default = "default_embedding")]
+    pub embedding: usize,
+    /// GRU hidden size (both layers).
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Longest GRU input sequence (the paper: 10-20).
+    #[serde(default = "default_max_steps")]
+    pub max_steps: usize,
+}
+
+fn default_conv() -> [usize; 2] {
+    [8, 16]
+}
+fn default_embedding() -> usize {
+    64
+}
+fn default_hidden() -> usize {
+    64
+}
+fn default_max_steps() -> usize {
+    16
+}
+
+/// Shapes of the inputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InputShape {
+    /// Image channels (0: no images).
+    pub channels: usize,
+    /// Image side.
+    pub size: usize,
+    /// Level values per window (0: no levels).
+    pub levels: usize,
+}
+
+/// The window encoder: two conv + ReLU + 2x2 max-pool blocks, flattened,
+/// the standardised levels appended, one dense layer + ReLU.
+#[derive(Module, Debug)]
+pub struct Encoder {
+    conv1: Option<Conv2d>,
+    conv2: Option<Conv2d>,
+    pool: MaxPool2d,
+    dense: Linear,
+}
+
+impl Encoder {
+    /// A fresh encoder.
+    pub fn new(cfg: &ModelConfig, shape: InputShape, device: &Device) -> Self {
+        let conv = |i: usize, o: usize| {
+            Conv2dConfig::new([i, o], [3, 3])
+                .with_padding(PaddingConfig2d::Same)
+                .init(device)
+        };
+        let (conv1, conv2, flat) = if shape.channels > 0 {
+            let side = shape.size / 4;
+            (
+                Some(conv(shape.channels, cfg.conv[0])),
+                Some(conv(cfg.conv[0], cfg.conv[1])),
+                cfg.conv[1] * side * side,
+            )
+        } else {
+            (None, None, 0)
+        };
+        Encoder {
+            conv1,
+            conv2,
+            pool: MaxPool2dConfig::new([2, 2]).init(),
+            dense: LinearConfig::new(flat + shape.levels, cfg.embedding).init(device),
+        }
+    }
+
+    /// `images` `[N, C, S, S]` (None without images), `levels` `[N, L]` (None
+    /// without levels) to `[N, E]`.
+    pub fn forward(&self, images: Option<Tensor<4>>, levels: Option<Tensor<2>>) -> Tensor<2> {
+        let mut parts = Vec::new();
+        if let (Some(c1), Some(c2), Some(x)) = (&self.conv1, &self.conv2, images) {
+            let h = self.pool.forward(relu(c1.forward(x)));
+            let h = self.pool.forward(relu(c2.forward(h)));
+            parts.push(h.flatten::<2>(1, 3));
+        }
+        if let Some(l) = levels {
+            parts.push(l);
+        }
+        relu(self.dense.forward(Tensor::cat(parts, 1)))
+    }
+}
+
+/// CNN + fully connected layers: `outputs` values per window (2 for a
+/// position, the number of landmarks for classification).
+#[derive(Module, Debug)]
+pub struct FcNet {
+    /// The encoder.
+    pub encoder: Encoder,
+    hidden: Linear,
+    out: Linear,
+}
+
+impl FcNet {
+    /// A fresh network.
+    pub fn new(cfg: &ModelConfig, shape: InputShape, outputs: usize, device: &Device) -> Self {
+        FcNet {
+            encoder: Encoder::new(cfg, shape, device),
+            hidden: LinearConfig::new(cfg.embedding, cfg.embedding).init(device),
+            out: LinearConfig::new(cfg.embedding, outputs).init(device),
+        }
+    }
+
+    /// `[N, outputs]`.
+    pub fn forward(&self, images: Option<Tensor<4>>, levels: Option<Tensor<2>>) -> Tensor<2> {
+        let e = self.encoder.forward(images, levels);
+        self.out.forward(relu(self.hidden.forward(e)))
+    }
+}
+
+/// CNN + 2 GRU layers: each step's input is the window's embedding and the
+/// previous position (standardised); the output of the last step is the position.
+#[derive(Module, Debug)]
+pub struct GruNet {
+    /// The encoder.
+    pub encoder: Encoder,
+    gru1: Gru,
+    gru2: Gru,
+    out: Linear,
+}
+
+impl GruNet {
+    /// A fresh network.
+    pub fn new(cfg: &ModelConfig, shape: InputShape, device: &Device) -> Self {
+        GruNet {
+            encoder: Encoder::new(cfg, shape, device),
+            gru1: GruConfig::new(cfg.embedding + 2, cfg.hidden, true).init(device),
+            gru2: GruConfig::new(cfg.hidden, cfg.hidden, true).init(device),
+            out: LinearConfig::new(cfg.hidden, 2).init(device),
+        }
+    }
+
+    /// `embeddings` `[B, K, E]`, `prev` `[B, K, 2]` to the position at the last step `[B, 2]`.
+    pub fn forward_embedded(&self, embeddings: Tensor<3>, prev: Tensor<3>) -> Tensor<2> {
+        let [_, k, _] = embeddings.shape().dims();
+        let x = Tensor::cat(vec![embeddings, prev], 2);
+        let h = self.gru2.forward(self.gru1.forward(x, None), None);
+        let last = h.narrow(1, k - 1, 1).squeeze_dim::<2>(1);
+        self.out.forward(last)
+    }
+}
