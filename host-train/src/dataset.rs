@@ -131,6 +131,19 @@ impl Dataset {
     /// A window longer than a trace (naming it), a feature-spec error, or a
     /// phone-attitude request on a trace without orientation.
     pub fn build(traces: &[OwnedTrace], spec: &WindowSpec) -> Result<Self> {
+        Self::build_with(traces, spec, true)
+    }
+
+    /// As [`Dataset::build`]; with `require_truth = false` every window is
+    /// kept, and one without ground truth has a NaN target.
+    ///
+    /// # Errors
+    /// As [`Dataset::build`].
+    pub fn build_with(
+        traces: &[OwnedTrace],
+        spec: &WindowSpec,
+        require_truth: bool,
+    ) -> Result<Self> {
         let f = &spec.features;
         f.validate()
             .map_err(|e| anyhow::anyhow!("feature spec: {e}"))?;
@@ -157,7 +170,10 @@ impl Dataset {
             };
             let mut end = f.window_len - 1;
             while end < t.samples.len() {
-                if let Some(p) = t.samples[end].position {
+                let truth = t.samples[end]
+                    .position
+                    .or((!require_truth).then_some([f32::NAN; 2]));
+                if let Some(p) = truth {
                     let w = &world[end + 1 - f.window_len..=end];
                     let mut images = vec![0.0f32; f.image_len()];
                     f.compute(w, &mut scratch, &mut images)

@@ -13,6 +13,7 @@ pub mod eval;
 pub mod geo;
 pub mod images;
 pub mod import;
+pub mod inference;
 pub mod knn;
 pub mod model;
 pub mod plot;

@@ -208,6 +208,41 @@ enum Command {
         #[arg(long)]
         kind: Option<String>,
     },
+    /// Positions for traces (.mlt, or raw recordings with --format), in the
+    /// deployable mode: CSV trace,t,x,y[,lat,lon].
+    Predict {
+        /// Model directory (from magloc train).
+        #[arg(long)]
+        model: PathBuf,
+        /// Traces, or raw recordings with --format.
+        #[arg(long, num_args = 1.., required = true)]
+        input: Vec<PathBuf>,
+        /// Raw recording format (ipin, ilc, aalto).
+        #[arg(long)]
+        format: Option<Format>,
+        /// Start position X,Y (metres) instead of the first ground truth plus noise.
+        #[arg(long, value_parser = parse_xy)]
+        start: Option<[f32; 2]>,
+        /// CSV to write.
+        #[arg(long)]
+        output: PathBuf,
+    },
+    /// Evaluate a model on traces with ground truth: report.json, report.md,
+    /// predictions.csv, cdf.png, paths.png.
+    Eval {
+        /// Model directory.
+        #[arg(long)]
+        model: PathBuf,
+        /// Traces, or raw recordings with --format.
+        #[arg(long, num_args = 1.., required = true)]
+        input: Vec<PathBuf>,
+        /// Raw recording format.
+        #[arg(long)]
+        format: Option<Format>,
+        /// Output directory.
+        #[arg(long)]
+        output: PathBuf,
+    },
     /// Print a trace's header and a summary of its samples.
     Info {
         /// Trace files.
@@ -578,8 +613,86 @@ fn run_train(
         let d = Errors::of(&diag, &truth);
         println!("  diagnostic only (previous positions restarted from the truth): mean {:.2} m, median {:.2} m", d.mean, d.median);
     }
+    let saved = magloc_train::inference::SavedModel {
+        name: cfg.name.clone(),
+        meta: out.meta.clone(),
+        features: build_spec.features.clone(),
+        images: cfg.features.channels > 0,
+        attitude: cfg.features.attitude,
+        start_noise_m: cfg.train.start_noise_m,
+        seed: cfg.train.seed,
+        origin: tr.iter().find_map(|t| t.origin),
+        rate: cfg.data.rate,
+    };
+    magloc_train::inference::Model::save(&saved, &out.net, output)?;
+    let report = magloc_train::inference::Report::of(&cfg.name, &test_ds, &deploy);
+    let json = serde_json::to_string_pretty(&serde_json::json!({
+        "config": cfg.name, "kind": cfg.model.kind, "channels": cfg.features.channels, "levels": cfg.features.levels,
+        "train_seconds": out.seconds, "validation": report,
+    }))?;
+    magloc_train::atomic::write_atomically(&output.join("report.json"), |w| {
+        Ok(w.write_all(json.as_bytes())?)
+    })?;
+    eprintln!("model -> {}", output.display());
+    Ok(())
+}
+
+fn parse_xy(s: &str) -> Result<[f32; 2], String> {
+    let (x, y) = s.split_once(',').ok_or("expected X,Y")?;
+    Ok([
+        x.trim()
+            .parse()
+            .map_err(|_| format!("{x:?} is not a number"))?,
+        y.trim()
+            .parse()
+            .map_err(|_| format!("{y:?} is not a number"))?,
+    ])
+}
+
+fn run_predict(
+    model: &std::path::Path,
+    input: &[PathBuf],
+    format: Option<Format>,
+    start: Option<[f32; 2]>,
+    output: &std::path::Path,
+) -> anyhow::Result<()> {
+    use magloc_train::inference::{read_inputs, write_predictions, Model};
+    let m = Model::load(model)?;
+    let traces = read_inputs(input, format, m.saved.rate, m.saved.origin)?;
+    let (ds, pred) = m.predict(&traces, start)?;
+    write_predictions(output, &traces, &ds, &pred)?;
+    eprintln!("{} positions -> {}", pred.len(), output.display());
+    Ok(())
+}
+
+fn run_eval(
+    model: &std::path::Path,
+    input: &[PathBuf],
+    format: Option<Format>,
+    output: &std::path::Path,
+) -> anyhow::Result<()> {
+    use magloc_train::inference::{read_inputs, write_predictions, Model, Report};
+    let m = Model::load(model)?;
+    let traces = read_inputs(input, format, m.saved.rate, m.saved.origin)?;
+    anyhow::ensure!(
+        traces.iter().all(|t| t.has_position),
+        "eval needs traces with ground truth"
+    );
+    let (ds, pred) = m.predict(&traces, None)?;
     std::fs::create_dir_all(output)?;
-    let _ = output;
+    write_predictions(&output.join("predictions.csv"), &traces, &ds, &pred)?;
+    let report = Report::of(&m.saved.name, &ds, &pred);
+    let json = serde_json::to_string_pretty(&report)?;
+    magloc_train::atomic::write_atomically(&output.join("report.json"), |w| {
+        Ok(w.write_all(json.as_bytes())?)
+    })?;
+    let md = report.markdown();
+    magloc_train::atomic::write_atomically(&output.join("report.md"), |w| {
+        Ok(w.write_all(md.as_bytes())?)
+    })?;
+    magloc_train::plot::error_cdf(&ds, &pred, &output.join("cdf.png"))?;
+    magloc_train::plot::predicted_paths(&ds, &pred, &output.join("paths.png"))?;
+    print!("{md}");
     Ok(())
 }
 
@@ -693,6 +806,19 @@ fn main() -> ExitCode {
             levels,
             kind,
         } => run_train(&config, &output, epochs, channels, levels, kind),
+        Command::Predict {
+            model,
+            input,
+            format,
+            start,
+            output,
+        } => run_predict(&model, &input, format, start, &output),
+        Command::Eval {
+            model,
+            input,
+            format,
+            output,
+        } => run_eval(&model, &input, format, &output),
         Command::Info { traces } => traces.iter().try_for_each(|t| {
             let tr = OwnedTrace::read(t)?;
             println!("{}", magloc_train::report::trace_summary(&tr));

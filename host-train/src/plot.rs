@@ -256,3 +256,107 @@ pub fn field_map(b: &Building, traces: &[OwnedTrace], path: &Path) -> Result<()>
     root.present().map_err(&e)?;
     Ok(())
 }
+
+/// The cumulative distribution of localisation errors.
+///
+/// # Errors
+/// A drawing/encoding error naming the file.
+pub fn error_cdf(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &Path) -> Result<()> {
+    let mut d: Vec<f64> = ds
+        .windows
+        .iter()
+        .zip(pred)
+        .filter(|(w, _)| !w.target[0].is_nan())
+        .map(|(w, p)| ((p[0] - w.target[0]) as f64).hypot((p[1] - w.target[1]) as f64))
+        .collect();
+    d.sort_by(f64::total_cmp);
+    let max = d.last().copied().unwrap_or(1.0).max(1.0);
+    let e = err(path);
+    let root = BitMapBackend::new(path, (800, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let has_font = font();
+    let mut b = ChartBuilder::on(&root);
+    b.margin(14);
+    if has_font {
+        b.caption("localisation error CDF", ("sans-serif", 18))
+            .x_label_area_size(32)
+            .y_label_area_size(44);
+    }
+    let mut chart = b.build_cartesian_2d(0.0..max, 0.0..1.0).map_err(&e)?;
+    if has_font {
+        chart
+            .configure_mesh()
+            .x_desc("error (m)")
+            .y_desc("fraction of windows")
+            .draw()
+            .map_err(&e)?;
+    }
+    let n = d.len().max(1) as f64;
+    chart
+        .draw_series(LineSeries::new(
+            d.iter().enumerate().map(|(i, v)| (*v, (i + 1) as f64 / n)),
+            BLUE.stroke_width(2),
+        ))
+        .map_err(&e)?;
+    root.present().map_err(&e)?;
+    Ok(())
+}
+
+/// Predicted (red) against true (black) paths of every trace.
+///
+/// # Errors
+/// A drawing/encoding error naming the file.
+pub fn predicted_paths(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &Path) -> Result<()> {
+    let pts = ds
+        .windows
+        .iter()
+        .map(|w| w.target)
+        .chain(pred.iter().copied())
+        .filter(|p| p[0].is_finite())
+        .map(|p| [p[0] as f64, p[1] as f64]);
+    let (lo, hi) = bounds(pts).ok_or_else(|| anyhow!("nothing to draw"))?;
+    let e = err(path);
+    let root = BitMapBackend::new(path, (820, 820)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let has_font = font();
+    let mut b = ChartBuilder::on(&root);
+    b.margin(14);
+    if has_font {
+        b.caption("true (black) and predicted (red) paths", ("sans-serif", 18))
+            .x_label_area_size(32)
+            .y_label_area_size(44);
+    }
+    let mut chart = b
+        .build_cartesian_2d(lo[0]..hi[0], lo[1]..hi[1])
+        .map_err(&e)?;
+    if has_font {
+        chart
+            .configure_mesh()
+            .x_desc("x (m)")
+            .y_desc("y (m)")
+            .draw()
+            .map_err(&e)?;
+    }
+    for tw in &ds.traces {
+        let truth: Vec<(f64, f64)> = tw
+            .windows
+            .iter()
+            .map(|&i| ds.windows[i].target)
+            .filter(|p| p[0].is_finite())
+            .map(|p| (p[0] as f64, p[1] as f64))
+            .collect();
+        let guess: Vec<(f64, f64)> = tw
+            .windows
+            .iter()
+            .map(|&i| (pred[i][0] as f64, pred[i][1] as f64))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(truth, BLACK.stroke_width(2)))
+            .map_err(&e)?;
+        chart
+            .draw_series(LineSeries::new(guess, RED.mix(0.6).stroke_width(1)))
+            .map_err(&e)?;
+    }
+    root.present().map_err(&e)?;
+    Ok(())
+}

@@ -52,8 +52,6 @@ pub fn load_split(cfg: &Config) -> Result<(Vec<OwnedTrace>, Vec<OwnedTrace>)> {
     Ok((to_traces(tr)?, to_traces(te)?))
 }
 
-use std::path::Path;
-
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor, TensorData};
@@ -83,6 +81,16 @@ pub struct TrainConfig {
     /// Standard deviation of the start position's noise, metres (GRU; the
     /// paper's stand-in for a Wi-Fi fix).
     pub start_noise_m: f64,
+    /// Standard deviation of an offset added to all previous positions of a
+    /// training sequence, metres (GRU): it stands for the drift the model
+    /// meets when it runs on its own predictions, and teaches it to correct
+    /// towards what the field says. One sequence in five gets four times as much.
+    #[serde(default = "default_prev_noise")]
+    pub prev_noise_m: f64,
+}
+
+fn default_prev_noise() -> f64 {
+    2.0
 }
 
 impl Default for TrainConfig {
@@ -95,6 +103,7 @@ impl Default for TrainConfig {
             seed: 1,
             p_teach: 0.5,
             start_noise_m: 3.0,
+            prev_noise_m: default_prev_noise(),
         }
     }
 }
@@ -177,6 +186,7 @@ fn to_vec2(t: Tensor<2>) -> Vec<[f32; 2]> {
 }
 
 /// A trained network.
+#[allow(clippy::large_enum_variant)] // one per model, never in a collection
 pub enum Trained {
     /// CNN+FC regression.
     Fc(FcNet),
@@ -433,14 +443,19 @@ pub fn train(
                     let mut tg = Vec::with_capacity(batch.len() * 2);
                     for &(ti, t) in batch {
                         let w = &train.traces[ti].windows;
+                        let scale = if rng.uniform() < 0.2 { 4.0 } else { 1.0 } * tc.prev_noise_m;
+                        let offset = [(rng.normal() * scale) as f32, (rng.normal() * scale) as f32];
                         for j in (t + 1 - k)..=t {
                             idx.push(w[j]);
                             let p = if j == 0 {
                                 starts[ti]
-                            } else if rng.uniform() < tc.p_teach {
-                                train.windows[w[j - 1]].target
                             } else {
-                                cache[w[j - 1]]
+                                let p = if rng.uniform() < tc.p_teach {
+                                    train.windows[w[j - 1]].target
+                                } else {
+                                    cache[w[j - 1]]
+                                };
+                                [p[0] + offset[0], p[1] + offset[1]]
                             };
                             prev.extend(meta.norm(p));
                         }
@@ -519,9 +534,4 @@ fn shuffle<T>(v: &mut [T], rng: &mut Rng) {
         let j = rng.below(i + 1);
         v.swap(i, j);
     }
-}
-
-/// Unused path helper kept for the checkpoint layout.
-pub fn checkpoint_dir(out: &Path) -> std::path::PathBuf {
-    out.join("checkpoint")
 }

@@ -1,0 +1,271 @@
+//! Saved models, and predictions with them (`magloc predict`, `magloc eval`).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use burn::module::Module;
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::{AttitudeSource, Dataset, WindowSpec};
+use crate::eval::Errors;
+use crate::import::OwnedTrace;
+use crate::model::{FcNet, GruNet};
+use crate::training::{predict, ModelMeta, Trained};
+
+/// What `model.json` holds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SavedModel {
+    /// The config's name.
+    pub name: String,
+    /// Network metadata.
+    pub meta: ModelMeta,
+    /// The feature spec the windows are made with.
+    pub features: magloc_shared::FeatureSpec,
+    /// Whether images are used (false: levels only).
+    pub images: bool,
+    /// Attitude for the world frame.
+    pub attitude: AttitudeSource,
+    /// Start-position noise, metres, and the seed it is drawn with.
+    pub start_noise_m: f64,
+    /// Seed.
+    pub seed: u64,
+    /// The geodetic origin of the training traces' local frame.
+    pub origin: Option<magloc_shared::trace::Geodetic>,
+    /// Sample rate of the traces it was trained on, Hz.
+    pub rate: f64,
+}
+
+/// A loaded model.
+pub struct Model {
+    /// Metadata.
+    pub saved: SavedModel,
+    /// The network.
+    pub net: Trained,
+}
+
+impl Model {
+    /// Writes `model.json` and `model.bpk` into `dir`.
+    ///
+    /// # Errors
+    /// I/O errors with the path.
+    pub fn save(saved: &SavedModel, net: &Trained, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let json = serde_json::to_string_pretty(saved)?;
+        crate::atomic::write_atomically(&dir.join("model.json"), |w| {
+            Ok(w.write_all(json.as_bytes())?)
+        })?;
+        let tmp = dir.join("model.bpk.tmp");
+        let record = match net {
+            Trained::Fc(n) => n.clone().into_record(),
+            Trained::Gru(n) => n.clone().into_record(),
+        };
+        record
+            .save(&tmp)
+            .map_err(|e| anyhow::anyhow!("writing {}: {e:?}", tmp.display()))?;
+        std::fs::rename(&tmp, dir.join("model.bpk"))
+            .with_context(|| format!("writing {}", dir.join("model.bpk").display()))?;
+        Ok(())
+    }
+
+    /// Reads a model directory.
+    ///
+    /// # Errors
+    /// Missing or malformed files, with their paths.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let jp = dir.join("model.json");
+        let text =
+            std::fs::read_to_string(&jp).with_context(|| format!("reading {}", jp.display()))?;
+        let saved: SavedModel =
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", jp.display()))?;
+        let bp = dir.join("model.bpk");
+        let record = burn::store::ModuleRecord::load(&bp)
+            .map_err(|e| anyhow::anyhow!("reading {}: {e:?}", bp.display()))?;
+        let device = Device::default();
+        let m = &saved.meta;
+        let net = match m.model.kind.as_str() {
+            "fc" => Trained::Fc(FcNet::new(&m.model, m.shape, 2, &device).load_record(record)),
+            "gru" => Trained::Gru(GruNet::new(&m.model, m.shape, &device).load_record(record)),
+            k => bail!("{}: unknown model kind {k:?}", jp.display()),
+        };
+        Ok(Model { saved, net })
+    }
+
+    /// Positions for every window of `traces` (deployable mode). The GRU
+    /// starts from each trace's first ground-truth position plus the model's
+    /// start noise (fixed seed), or from `start`.
+    ///
+    /// # Errors
+    /// A trace too short for one window, or a GRU trace with neither ground
+    /// truth at its first window nor `start`.
+    pub fn predict(
+        &self,
+        traces: &[OwnedTrace],
+        start: Option<[f32; 2]>,
+    ) -> Result<(Dataset, Vec<[f32; 2]>)> {
+        let s = &self.saved;
+        // A levels-only model (`images = false`) ignores the images: its
+        // input shape has no channels.
+        let spec = WindowSpec {
+            features: s.features.clone(),
+            attitude: s.attitude,
+        };
+        let mut ds = Dataset::build_with(traces, &spec, false)?;
+        let truth_targets: Vec<[f32; 2]> = ds.windows.iter().map(|w| w.target).collect();
+        let mut noise = s.start_noise_m;
+        if let Some(p) = start {
+            // An explicit start: every trace begins there, without added noise.
+            for tw in &ds.traces {
+                if let Some(&i) = tw.windows.first() {
+                    ds.windows[i].target = p;
+                }
+            }
+            noise = 0.0;
+        } else if matches!(self.net, Trained::Gru(_)) {
+            for tw in &ds.traces {
+                if let Some(&i) = tw.windows.first() {
+                    if ds.windows[i].target[0].is_nan() {
+                        bail!("{}: no ground truth at the first window to start from; give --start X,Y", tw.name);
+                    }
+                }
+            }
+        }
+        let p = predict(
+            &self.net,
+            &s.meta,
+            &ds,
+            noise,
+            s.seed,
+            false,
+            &Device::default(),
+        );
+        for (w, t) in ds.windows.iter_mut().zip(truth_targets) {
+            w.target = t;
+        }
+        Ok((ds, p))
+    }
+}
+
+/// Reads traces given as `.mlt` files, or raw recordings with `format`
+/// (imported in the model's frame).
+///
+/// # Errors
+/// The reader's or the importer's.
+pub fn read_inputs(
+    inputs: &[PathBuf],
+    format: Option<crate::import::Format>,
+    rate: f64,
+    origin: Option<magloc_shared::trace::Geodetic>,
+) -> Result<Vec<OwnedTrace>> {
+    inputs
+        .iter()
+        .map(|p| match format {
+            None => OwnedTrace::read(p),
+            Some(f) => {
+                let opts = crate::import::Options {
+                    rate,
+                    ..Default::default()
+                };
+                crate::import::parse(f, p, &opts)?
+                    .to_trace(rate, origin)
+                    .with_context(|| format!("{}", p.display()))
+            }
+        })
+        .collect()
+}
+
+/// Writes `trace,t,x,y` (and `lat,lon` where the trace has an origin) for every window.
+///
+/// # Errors
+/// I/O errors with the path.
+pub fn write_predictions(
+    path: &Path,
+    traces: &[OwnedTrace],
+    ds: &Dataset,
+    pred: &[[f32; 2]],
+) -> Result<()> {
+    crate::atomic::write_atomically(path, |w| {
+        let geo = traces.iter().any(|t| t.origin.is_some());
+        writeln!(
+            w,
+            "{}",
+            if geo {
+                "trace,t,x,y,lat,lon"
+            } else {
+                "trace,t,x,y"
+            }
+        )?;
+        for (win, p) in ds.windows.iter().zip(pred) {
+            let t = &traces[win.trace];
+            let mut line = format!("{},{:.4},{:.3},{:.3}", t.recording, win.t, p[0], p[1]);
+            if geo {
+                match t.origin {
+                    Some(o) => {
+                        let g = crate::geo::to_geodetic(o, p[0] as f64, p[1] as f64);
+                        line.push_str(&format!(",{:.9},{:.9}", g.lat, g.lon));
+                    }
+                    None => line.push_str(",,"),
+                }
+            }
+            writeln!(w, "{line}")?;
+        }
+        Ok(())
+    })
+}
+
+/// Error statistics per trace and overall, for windows with ground truth.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// The model's name.
+    pub model: String,
+    /// Mode of evaluation.
+    pub mode: String,
+    /// All windows.
+    pub overall: Errors,
+    /// By trace name.
+    pub per_trace: Vec<(String, Errors)>,
+}
+
+impl Report {
+    /// Compares predictions with the ground truth.
+    pub fn of(model: &str, ds: &Dataset, pred: &[[f32; 2]]) -> Self {
+        let mut all = Vec::new();
+        let mut per_trace = Vec::new();
+        for tw in &ds.traces {
+            let d: Vec<f64> = tw
+                .windows
+                .iter()
+                .filter(|&&i| !ds.windows[i].target[0].is_nan())
+                .map(|&i| {
+                    let (p, t) = (pred[i], ds.windows[i].target);
+                    ((p[0] - t[0]) as f64).hypot((p[1] - t[1]) as f64)
+                })
+                .collect();
+            all.extend(d.iter().copied());
+            per_trace.push((tw.name.clone(), Errors::of_distances(&d)));
+        }
+        Report {
+            model: model.into(),
+            mode: "deployable (start position with noise, then the model's own predictions)".into(),
+            overall: Errors::of_distances(&all),
+            per_trace,
+        }
+    }
+
+    /// A Markdown table.
+    pub fn markdown(&self) -> String {
+        let mut s = format!("Model `{}`, {}.\n\n| trace | windows | mean | median | p75 | p90 |\n|---|---:|---:|---:|---:|---:|\n", self.model, self.mode);
+        for (name, e) in self
+            .per_trace
+            .iter()
+            .map(|(n, e)| (n.as_str(), e))
+            .chain([("all", &self.overall)])
+        {
+            s.push_str(&format!(
+                "| {name} | {} | {:.2} m | {:.2} m | {:.2} m | {:.2} m |\n",
+                e.n, e.mean, e.median, e.p75, e.p90
+            ));
+        }
+        s
+    }
+}

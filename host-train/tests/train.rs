@@ -1,0 +1,150 @@
+//! The trainer on a tiny configuration (configs/sim-tiny.toml): it trains,
+//! saves, loads and predicts the same positions; a seed gives the same
+//! result twice; inconsistent configs are refused with the field named.
+
+use std::path::Path;
+use std::process::Command;
+
+use magloc_train::config::Config;
+
+fn config(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../configs")
+        .join(name)
+}
+
+fn magloc(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_magloc"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn report_mean(dir: &Path) -> f64 {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    v["validation"]["overall"]["mean"].as_f64().unwrap()
+}
+
+#[test]
+fn trains_saves_loads_and_predicts_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let cfg = config("sim-tiny.toml");
+    for out in [&a, &b] {
+        let o = magloc(&[
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--output",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(out.join("model.bpk").exists() && out.join("model.json").exists());
+    }
+    // The same seed gives the same validation error (the weight files carry
+    // random parameter ids, so the predictions are compared below instead).
+    assert_eq!(report_mean(&a), report_mean(&b));
+
+    // A loaded model predicts what the trained one scored: eval on the same
+    // validation trace reproduces the training report.
+    let traces = dir.path().join("sim");
+    let o = magloc(&[
+        "simulate",
+        "--seed",
+        "1",
+        "--output",
+        traces.to_str().unwrap(),
+        "--robots",
+        "0",
+    ]);
+    assert!(o.status.success());
+    let ev = dir.path().join("eval");
+    let o = magloc(&[
+        "eval",
+        "--model",
+        a.to_str().unwrap(),
+        "--input",
+        traces.join("walk00-rep03.mlt").to_str().unwrap(),
+        "--output",
+        ev.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(ev.join("report.json")).unwrap()).unwrap();
+    assert!((v["overall"]["mean"].as_f64().unwrap() - report_mean(&a)).abs() < 1e-9);
+    for f in ["report.md", "cdf.png", "paths.png", "predictions.csv"] {
+        assert!(ev.join(f).exists(), "{f}");
+    }
+    // predict: one row per window, in the CSV layout; both models agree.
+    let mut outputs = Vec::new();
+    for (m, name) in [(&a, "pa.csv"), (&b, "pb.csv")] {
+        let csv = dir.path().join(name);
+        let o = magloc(&[
+            "predict",
+            "--model",
+            m.to_str().unwrap(),
+            "--input",
+            traces.join("walk00-rep01.mlt").to_str().unwrap(),
+            "--start",
+            "3,3",
+            "--output",
+            csv.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        outputs.push(std::fs::read_to_string(&csv).unwrap());
+    }
+    assert!(outputs[0].starts_with("trace,t,x,y\n") && outputs[0].lines().count() > 50);
+    assert!(
+        outputs[0] == outputs[1],
+        "the same seed gave different predictions"
+    );
+}
+
+#[test]
+fn inconsistent_configs_name_the_field() {
+    let base = std::fs::read_to_string(config("sim-tiny.toml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    for (from, to, expect) in [
+        ("channels = 3", "channels = 5", "features.channels = 5"),
+        ("image_size = 8", "image_size = 10", "multiple of 4"),
+        ("kind = \"gru\"", "kind = \"lstm\"", "model.kind"),
+        ("p_teach = 0.5", "p_teach = 1.5", "train.p_teach"),
+        (
+            "metric = \"canberra\"",
+            "metric = \"hamming\"",
+            "features.metric",
+        ),
+        ("epochs = 2", "epochs = 2\nbogus = 1", "bogus"),
+    ] {
+        let p = dir.path().join("c.toml");
+        std::fs::write(&p, base.replace(from, to)).unwrap();
+        let err = format!("{:#}", Config::read(&p).unwrap_err());
+        assert!(err.contains(expect), "{to}: {err}");
+    }
+    // A window longer than a trace is refused when the windows are cut.
+    let p = dir.path().join("long.toml");
+    std::fs::write(&p, base.replace("window_s = 4.0", "window_s = 400.0")).unwrap();
+    let o = magloc(&[
+        "train",
+        "--config",
+        p.to_str().unwrap(),
+        "--output",
+        dir.path().join("o").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("longer than the trace"),
+        "{err}"
+    );
+}
+
+#[test]
+fn every_checked_in_config_parses() {
+    for e in std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            Config::read(&p).unwrap_or_else(|e| panic!("{}: {e:#}", p.display()));
+        }
+    }
+}
