@@ -94,6 +94,10 @@ pub struct Features {
     pub levels: bool,
     /// Attitude for the world frame.
     pub attitude: AttitudeSource,
+    /// Feed the GRU the IMU's motion cues (heading, heading change, step
+    /// intensity) as well: beyond the paper.
+    #[serde(default)]
+    pub motion: bool,
 }
 
 impl Default for Features {
@@ -107,6 +111,7 @@ impl Default for Features {
             bins: 8,
             levels: true,
             attitude: AttitudeSource::Mahony,
+            motion: false,
         }
     }
 }

@@ -46,6 +46,8 @@ pub struct Window {
     pub images: Vec<f32>,
     /// `3 x S` level values (`|m_h|`, `m_z`, `|m|`), not standardised.
     pub levels: Vec<f32>,
+    /// Motion cues of the last step ([`magloc_shared::motion::cues`]).
+    pub cues: [f32; magloc_shared::motion::CUES],
 }
 
 /// A trace's windows, in time order.
@@ -79,13 +81,17 @@ pub struct WindowSpec {
     pub attitude: AttitudeSource,
 }
 
-/// The field of every sample in the world frame.
-pub fn world_field(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32; 3]>> {
+/// The device-to-world attitude of every sample (identity for a world-frame trace).
+pub fn attitudes(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32; 4]>> {
     if t.frame == magloc_shared::trace::Frame::World {
-        return Ok(t.samples.iter().map(|s| s.mag).collect());
+        return Ok(vec![[1.0, 0.0, 0.0, 0.0]; t.samples.len()]);
     }
     match attitude {
-        AttitudeSource::Mahony => Ok(crate::attitude::world_field(t, MahonyConfig::default())),
+        AttitudeSource::Mahony => Ok(crate::attitude::orientations(
+            t,
+            MahonyConfig::default(),
+            true,
+        )),
         AttitudeSource::Phone => {
             // Samples outside the orientation stream's span (its first reading
             // can come after the clock's start) take the nearest orientation.
@@ -102,11 +108,21 @@ pub fn world_field(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32;
                     if let Some(q) = s.orientation {
                         last = q;
                     }
-                    rotate(quat(last), s.mag)
+                    last
                 })
                 .collect())
         }
     }
+}
+
+/// The field of every sample in the world frame.
+pub fn world_field(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32; 3]>> {
+    let q = attitudes(t, attitude)?;
+    Ok(t.samples
+        .iter()
+        .zip(q)
+        .map(|(s, q)| rotate(quat(q), s.mag))
+        .collect())
 }
 
 /// The `3 x S` level values of a window of world-frame readings.
@@ -132,6 +148,58 @@ impl Dataset {
     /// phone-attitude request on a trace without orientation.
     pub fn build(traces: &[OwnedTrace], spec: &WindowSpec) -> Result<Self> {
         Self::build_with(traces, spec, true)
+    }
+
+    /// As [`Dataset::build`], and each trace once more walked backwards:
+    /// the same places in the opposite order (data augmentation by reversing
+    /// tracks). The world-frame field does not depend on which way the walker
+    /// faces; the device's heading turns by 180 degrees.
+    ///
+    /// # Errors
+    /// As [`Dataset::build`].
+    pub fn build_augmented(traces: &[OwnedTrace], spec: &WindowSpec) -> Result<Self> {
+        let half_turn = nalgebra::UnitQuaternion::from_axis_angle(
+            &nalgebra::Vector3::z_axis(),
+            core::f32::consts::PI,
+        );
+        let mut reversed: Vec<OwnedTrace> = Vec::new();
+        for t in traces {
+            let mut r = t.clone();
+            r.recording = format!("{}-reversed", t.recording);
+            r.samples.reverse();
+            let last = t.samples.last().map_or(0.0, |s| s.t);
+            let att = attitudes(t, spec.attitude)?;
+            for (s, q) in r.samples.iter_mut().zip(att.iter().rev()) {
+                s.t = last - s.t;
+                s.gyro = s.gyro.map(|v| -v);
+                // The field in the world frame stays as it was; it is stored
+                // with the attitude turned by half a turn about the vertical.
+                let world = rotate(quat(*q), s.mag);
+                let turned = half_turn * quat(*q);
+                s.mag = rotate(turned.inverse(), world);
+                s.orientation = Some([turned.w, turned.i, turned.j, turned.k]);
+            }
+            r.has_orientation = true;
+            reversed.push(r);
+        }
+        let mut ds = Self::build_with(traces, spec, true)?;
+        // The reversed copies carry their attitude: use it.
+        let carried = WindowSpec {
+            features: spec.features.clone(),
+            attitude: AttitudeSource::Phone,
+        };
+        let rev = Self::build_with(&reversed, &carried, true)?;
+        let offset = ds.windows.len();
+        let toff = ds.traces.len();
+        for mut w in rev.windows {
+            w.trace += toff;
+            ds.windows.push(w);
+        }
+        for mut tw in rev.traces {
+            tw.windows.iter_mut().for_each(|i| *i += offset);
+            ds.traces.push(tw);
+        }
+        Ok(ds)
     }
 
     /// As [`Dataset::build`]; with `require_truth = false` every window is
@@ -161,7 +229,14 @@ impl Dataset {
                     t.samples.len()
                 );
             }
-            let world = world_field(t, spec.attitude)?;
+            let att = attitudes(t, spec.attitude)?;
+            let world: Vec<[f32; 3]> = t
+                .samples
+                .iter()
+                .zip(&att)
+                .map(|(s, q)| rotate(quat(*q), s.mag))
+                .collect();
+            let acc: Vec<[f32; 3]> = t.samples.iter().map(|s| s.acc).collect();
             let mut tw = TraceWindows {
                 name: t.recording.clone(),
                 t0: t.t0,
@@ -186,6 +261,10 @@ impl Dataset {
                         target: p,
                         images,
                         levels: levels(w, f.image_size)?,
+                        cues: magloc_shared::motion::cues(
+                            &att[end + 1 - f.step.min(end + 1)..=end],
+                            &acc[end + 1 - f.step.min(end + 1)..=end],
+                        ),
                     });
                 }
                 end += f.step;

@@ -207,6 +207,9 @@ enum Command {
         /// Override the model kind (gru, fc).
         #[arg(long)]
         kind: Option<String>,
+        /// Override: feed the GRU the IMU's motion cues or not.
+        #[arg(long)]
+        motion: Option<bool>,
     },
     /// Positions for traces (.mlt, or raw recordings with --format), in the
     /// deployable mode: CSV trace,t,x,y[,lat,lon].
@@ -533,6 +536,7 @@ fn run_train(
     channels: Option<usize>,
     levels: Option<bool>,
     kind: Option<String>,
+    motion: Option<bool>,
 ) -> anyhow::Result<()> {
     use magloc_train::dataset::{Dataset, WindowSpec};
     use magloc_train::eval::Errors;
@@ -550,6 +554,9 @@ fn run_train(
     if let Some(k) = kind {
         cfg.model.kind = k;
     }
+    if let Some(m) = motion {
+        cfg.features.motion = m;
+    }
     cfg.check()?;
     let mut spec = WindowSpec {
         features: cfg.feature_spec()?,
@@ -563,10 +570,12 @@ fn run_train(
         features: cfg.feature_spec()?,
         attitude: cfg.features.attitude,
     };
-    let (train_ds, test_ds) = (
-        Dataset::build(&tr, &build_spec)?,
-        Dataset::build(&te, &build_spec)?,
-    );
+    let train_ds = if cfg.train.reverse {
+        Dataset::build_augmented(&tr, &build_spec)?
+    } else {
+        Dataset::build(&tr, &build_spec)?
+    };
+    let test_ds = Dataset::build(&te, &build_spec)?;
     eprintln!(
         "{}: {} training windows from {} traces, {} validation windows from {} traces",
         cfg.name,
@@ -580,6 +589,7 @@ fn run_train(
         &cfg.train,
         &spec,
         cfg.features.levels,
+        cfg.features.motion,
         &train_ds,
         &test_ds,
         true,
@@ -597,8 +607,8 @@ fn run_train(
     );
     let e = Errors::of(&deploy, &truth);
     println!(
-        "{} {} channels={} levels={}: deployable mean {:.2} m, median {:.2} m, p75 {:.2} m, p90 {:.2} m ({} windows); trained in {:.0} s",
-        cfg.name, cfg.model.kind, cfg.features.channels, cfg.features.levels, e.mean, e.median, e.p75, e.p90, e.n, out.seconds
+        "{} {} channels={} levels={} motion={}: deployable mean {:.2} m, median {:.2} m, p75 {:.2} m, p90 {:.2} m ({} windows); trained in {:.0} s",
+        cfg.name, cfg.model.kind, cfg.features.channels, cfg.features.levels, cfg.features.motion, e.mean, e.median, e.p75, e.p90, e.n, out.seconds
     );
     if cfg.model.kind == "gru" {
         let diag = predict(
@@ -627,7 +637,7 @@ fn run_train(
     magloc_train::inference::Model::save(&saved, &out.net, output)?;
     let report = magloc_train::inference::Report::of(&cfg.name, &test_ds, &deploy);
     let json = serde_json::to_string_pretty(&serde_json::json!({
-        "config": cfg.name, "kind": cfg.model.kind, "channels": cfg.features.channels, "levels": cfg.features.levels,
+        "config": cfg.name, "kind": cfg.model.kind, "channels": cfg.features.channels, "levels": cfg.features.levels, "motion": cfg.features.motion,
         "train_seconds": out.seconds, "validation": report,
     }))?;
     magloc_train::atomic::write_atomically(&output.join("report.json"), |w| {
@@ -805,7 +815,8 @@ fn main() -> ExitCode {
             channels,
             levels,
             kind,
-        } => run_train(&config, &output, epochs, channels, levels, kind),
+            motion,
+        } => run_train(&config, &output, epochs, channels, levels, kind, motion),
         Command::Predict {
             model,
             input,

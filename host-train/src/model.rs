@@ -56,6 +56,9 @@ pub struct InputShape {
     pub size: usize,
     /// Level values per window (0: no levels).
     pub levels: usize,
+    /// Motion cues per GRU step (0: none).
+    #[serde(default)]
+    pub cues: usize,
 }
 
 /// The window encoder: two conv + ReLU + 2x2 max-pool blocks, flattened,
@@ -137,8 +140,9 @@ impl FcNet {
     }
 }
 
-/// CNN + 2 GRU layers: each step's input is the window's embedding and the
-/// previous position (standardised); the output of the last step is the position.
+/// CNN + 2 GRU layers: each step's input is the window's embedding, the
+/// previous position (standardised) and, optionally, the motion cues; the
+/// output of the last step is the position.
 #[derive(Module, Debug)]
 pub struct GruNet {
     /// The encoder.
@@ -153,13 +157,14 @@ impl GruNet {
     pub fn new(cfg: &ModelConfig, shape: InputShape, device: &Device) -> Self {
         GruNet {
             encoder: Encoder::new(cfg, shape, device),
-            gru1: GruConfig::new(cfg.embedding + 2, cfg.hidden, true).init(device),
+            gru1: GruConfig::new(cfg.embedding + 2 + shape.cues, cfg.hidden, true).init(device),
             gru2: GruConfig::new(cfg.hidden, cfg.hidden, true).init(device),
             out: LinearConfig::new(cfg.hidden, 2).init(device),
         }
     }
 
-    /// `embeddings` `[B, K, E]`, `prev` `[B, K, 2]` to the position at the last step `[B, 2]`.
+    /// `embeddings` `[B, K, E]`, `prev` `[B, K, 2 + cues]` (previous position,
+    /// then the step's cues) to the position at the last step `[B, 2]`.
     pub fn forward_embedded(&self, embeddings: Tensor<3>, prev: Tensor<3>) -> Tensor<2> {
         let [_, k, _] = embeddings.shape().dims();
         let x = Tensor::cat(vec![embeddings, prev], 2);

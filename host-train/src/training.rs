@@ -87,6 +87,9 @@ pub struct TrainConfig {
     /// towards what the field says. One sequence in five gets four times as much.
     #[serde(default = "default_prev_noise")]
     pub prev_noise_m: f64,
+    /// Add every training trace walked backwards (data augmentation).
+    #[serde(default)]
+    pub reverse: bool,
 }
 
 fn default_prev_noise() -> f64 {
@@ -104,6 +107,7 @@ impl Default for TrainConfig {
             p_teach: 0.5,
             start_noise_m: 3.0,
             prev_noise_m: default_prev_noise(),
+            reverse: false,
         }
     }
 }
@@ -257,9 +261,13 @@ pub fn predict(
                             preds[j - 1]
                         };
                         prev.extend(meta.norm(p));
+                        prev.extend_from_slice(&ds.windows[idx[j]].cues[..meta.shape.cues]);
                     }
                     let seq = emb.clone().narrow(0, first, k).reshape([1, k, e]);
-                    let prev = Tensor::<3>::from_data(TensorData::new(prev, [1, k, 2]), device);
+                    let prev = Tensor::<3>::from_data(
+                        TensorData::new(prev, [1, k, 2 + meta.shape.cues]),
+                        device,
+                    );
                     let p = meta.denorm(to_vec2(n.forward_embedded(seq, prev))[0]);
                     preds.push(p);
                 }
@@ -277,11 +285,13 @@ pub fn predict(
 ///
 /// # Errors
 /// An unknown model kind or loss.
+#[allow(clippy::too_many_arguments)]
 pub fn train(
     model: &ModelConfig,
     tc: &TrainConfig,
     spec: &WindowSpec,
     levels: bool,
+    motion: bool,
     train: &Dataset,
     test: &Dataset,
     progress: bool,
@@ -306,6 +316,11 @@ pub fn train(
         size: f.image_size,
         levels: if levels {
             crate::dataset::LEVELS.len() * f.image_size
+        } else {
+            0
+        },
+        cues: if motion && model.kind == "gru" {
+            magloc_shared::motion::CUES
         } else {
             0
         },
@@ -458,6 +473,7 @@ pub fn train(
                                 [p[0] + offset[0], p[1] + offset[1]]
                             };
                             prev.extend(meta.norm(p));
+                            prev.extend_from_slice(&train.windows[w[j]].cues[..meta.shape.cues]);
                         }
                         tg.extend(meta.norm(train.windows[w[t]].target));
                     }
@@ -466,8 +482,10 @@ pub fn train(
                         net.encoder
                             .forward(im, lv)
                             .reshape([batch.len(), k, model.embedding]);
-                    let prev =
-                        Tensor::<3>::from_data(TensorData::new(prev, [batch.len(), k, 2]), &device);
+                    let prev = Tensor::<3>::from_data(
+                        TensorData::new(prev, [batch.len(), k, 2 + meta.shape.cues]),
+                        &device,
+                    );
                     let tg = Tensor::<2>::from_data(TensorData::new(tg, [batch.len(), 2]), &device);
                     let pred = net.forward_embedded(emb, prev);
                     for (&(ti, t), p) in batch.iter().zip(to_vec2(pred.clone().detach())) {

@@ -26,6 +26,7 @@ pub mod distance;
 pub mod error;
 pub mod features;
 pub mod gaf;
+pub mod motion;
 pub mod mtf;
 pub mod paa;
 pub mod projection;
