@@ -4,6 +4,7 @@
 # report.json). Usage: tools/table.sh CONFIG OUTDIR "gru:9:true fc:9:false ..."
 # (kind:channels:levels[:reverse]). Build first: cargo build --release --bin magloc.
 set -euo pipefail
+mkdir -p "$2"
 config=$1; out=$2; runs=$3
 magloc=${MAGLOC:-target/release/magloc}
 echo "| model | channels | levels | reverse | mean | median | p75 | p90 | train time |"

@@ -222,12 +222,21 @@ impl Dataset {
         let mut scratch = vec![0.0f32; f.scratch_len()];
         for (ti, t) in traces.iter().enumerate() {
             if t.samples.len() < f.window_len {
-                bail!(
-                    "{}: the window ({} samples) is longer than the trace ({} samples)",
+                // Too short for one window: it contributes nothing. Only when
+                // no trace is long enough is the config refused (below).
+                eprintln!(
+                    "warning: {}: the window ({} samples) is longer than the trace ({} samples); skipped",
                     t.recording,
                     f.window_len,
                     t.samples.len()
                 );
+                ds.traces.push(TraceWindows {
+                    name: t.recording.clone(),
+                    t0: t.t0,
+                    origin: t.origin,
+                    windows: Vec::new(),
+                });
+                continue;
             }
             let att = attitudes(t, spec.attitude)?;
             let world: Vec<[f32; 3]> = t
@@ -270,6 +279,28 @@ impl Dataset {
                 end += f.step;
             }
             ds.traces.push(tw);
+        }
+        if !traces.is_empty() && traces.iter().all(|t| t.samples.len() < f.window_len) {
+            bail!(
+                "the window ({} samples) is longer than the trace{}: no window fits",
+                f.window_len,
+                if traces.len() == 1 {
+                    ""
+                } else {
+                    "s, every one of them"
+                }
+            );
+        }
+        if !traces.is_empty() && traces.iter().all(|t| t.samples.len() < f.window_len) {
+            bail!(
+                "the window ({} samples) is longer than the trace{}: no window fits",
+                f.window_len,
+                if traces.len() == 1 {
+                    ""
+                } else {
+                    "s, every one of them"
+                }
+            );
         }
         Ok(ds)
     }
