@@ -291,17 +291,6 @@ impl Dataset {
                 }
             );
         }
-        if !traces.is_empty() && traces.iter().all(|t| t.samples.len() < f.window_len) {
-            bail!(
-                "the window ({} samples) is longer than the trace{}: no window fits",
-                f.window_len,
-                if traces.len() == 1 {
-                    ""
-                } else {
-                    "s, every one of them"
-                }
-            );
-        }
         Ok(ds)
     }
 }

@@ -36,6 +36,42 @@ fn font() -> bool {
     })
 }
 
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// A chart over `x` by `y` on `area`, with a caption and axis descriptions
+/// when a font is available; `mesh` draws the grid lines too.
+fn framed<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, plotters::coord::Shift>,
+    caption: &str,
+    desc: (&str, &str),
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    mesh: bool,
+) -> Result<Chart<'a, 'b>, DrawingAreaErrorKind<<BitMapBackend<'b> as DrawingBackend>::ErrorType>> {
+    let has_font = font();
+    let mut b = ChartBuilder::on(area);
+    b.margin(12);
+    if has_font {
+        b.caption(caption, ("sans-serif", 18))
+            .x_label_area_size(32)
+            .y_label_area_size(44);
+    }
+    let mut chart = b.build_cartesian_2d(x, y)?;
+    if has_font {
+        let mut m = chart.configure_mesh();
+        m.x_desc(desc.0).y_desc(desc.1);
+        if !mesh {
+            m.disable_mesh();
+        }
+        m.draw()?;
+    }
+    Ok(chart)
+}
+
 /// A perceptual-ish colour map (dark blue, cyan, yellow, red) for `x` in [0, 1].
 pub fn colour(x: f64) -> RGBColor {
     let x = x.clamp(0.0, 1.0);
@@ -111,27 +147,15 @@ pub fn trace_path(t: &OwnedTrace, path: &Path) -> Result<()> {
     root.fill(&WHITE).map_err(&e)?;
     let (main, bar) = root.split_horizontally(820);
     let has_font = font();
-    let mut b = ChartBuilder::on(&main);
-    b.margin(12);
-    if has_font {
-        b.caption(
-            format!("{}: ground truth coloured by |m|", t.recording),
-            ("sans-serif", 18),
-        )
-        .x_label_area_size(32)
-        .y_label_area_size(44);
-    }
-    let mut chart = b
-        .build_cartesian_2d(lo[0]..hi[0], lo[1]..hi[1])
-        .map_err(&e)?;
-    if has_font {
-        chart
-            .configure_mesh()
-            .x_desc("x (m)")
-            .y_desc("y (m)")
-            .draw()
-            .map_err(&e)?;
-    }
+    let mut chart = framed(
+        &main,
+        &format!("{}: ground truth coloured by |m|", t.recording),
+        ("x (m)", "y (m)"),
+        lo[0]..hi[0],
+        lo[1]..hi[1],
+        true,
+    )
+    .map_err(&e)?;
     let span = (mmax - mmin).max(1e-9);
     chart
         .draw_series(
@@ -194,31 +218,18 @@ pub fn field_map(b: &Building, traces: &[OwnedTrace], path: &Path) -> Result<()>
     root.fill(&WHITE).map_err(&e)?;
     let (main, bar) = root.split_horizontally(920);
     let has_font = font();
-    let mut cb = ChartBuilder::on(&main);
-    cb.margin(12);
-    if has_font {
-        cb.caption(
-            format!(
-                "simulated building (seed {}): |B| at 1.2 m, corridors, routes",
-                b.seed
-            ),
-            ("sans-serif", 18),
-        )
-        .x_label_area_size(32)
-        .y_label_area_size(44);
-    }
-    let mut chart = cb
-        .build_cartesian_2d(0.0..b.size[0], 0.0..b.size[1])
-        .map_err(&e)?;
-    if has_font {
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("x east (m)")
-            .y_desc("y north (m)")
-            .draw()
-            .map_err(&e)?;
-    }
+    let mut chart = framed(
+        &main,
+        &format!(
+            "simulated building (seed {}): |B| at 1.2 m, corridors, routes",
+            b.seed
+        ),
+        ("x east (m)", "y north (m)"),
+        0.0..b.size[0],
+        0.0..b.size[1],
+        false,
+    )
+    .map_err(&e)?;
     chart
         .draw_series(
             (0..ny)
@@ -274,23 +285,15 @@ pub fn error_cdf(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &Path) -
     let e = err(path);
     let root = BitMapBackend::new(path, (800, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(&e)?;
-    let has_font = font();
-    let mut b = ChartBuilder::on(&root);
-    b.margin(14);
-    if has_font {
-        b.caption("localisation error CDF", ("sans-serif", 18))
-            .x_label_area_size(32)
-            .y_label_area_size(44);
-    }
-    let mut chart = b.build_cartesian_2d(0.0..max, 0.0..1.0).map_err(&e)?;
-    if has_font {
-        chart
-            .configure_mesh()
-            .x_desc("error (m)")
-            .y_desc("fraction of windows")
-            .draw()
-            .map_err(&e)?;
-    }
+    let mut chart = framed(
+        &root,
+        "localisation error CDF",
+        ("error (m)", "fraction of windows"),
+        0.0..max,
+        0.0..1.0,
+        true,
+    )
+    .map_err(&e)?;
     let n = d.len().max(1) as f64;
     chart
         .draw_series(LineSeries::new(
@@ -318,25 +321,15 @@ pub fn predicted_paths(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &P
     let e = err(path);
     let root = BitMapBackend::new(path, (820, 820)).into_drawing_area();
     root.fill(&WHITE).map_err(&e)?;
-    let has_font = font();
-    let mut b = ChartBuilder::on(&root);
-    b.margin(14);
-    if has_font {
-        b.caption("true (black) and predicted (red) paths", ("sans-serif", 18))
-            .x_label_area_size(32)
-            .y_label_area_size(44);
-    }
-    let mut chart = b
-        .build_cartesian_2d(lo[0]..hi[0], lo[1]..hi[1])
-        .map_err(&e)?;
-    if has_font {
-        chart
-            .configure_mesh()
-            .x_desc("x (m)")
-            .y_desc("y (m)")
-            .draw()
-            .map_err(&e)?;
-    }
+    let mut chart = framed(
+        &root,
+        "true (black) and predicted (red) paths",
+        ("x (m)", "y (m)"),
+        lo[0]..hi[0],
+        lo[1]..hi[1],
+        true,
+    )
+    .map_err(&e)?;
     for tw in &ds.traces {
         let truth: Vec<(f64, f64)> = tw
             .windows

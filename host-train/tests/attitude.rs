@@ -3,34 +3,15 @@
 //! README, from `magloc attitude`), but a wrong frame convention, an inverted
 //! quaternion or a sign error in the corrections breaks them by far.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::{data, ipin_slice};
 
 use magloc_shared::attitude::MahonyConfig;
 use magloc_train::attitude::{percentile, world_field, Comparison};
 use magloc_train::import::{self, Format, Options, OwnedTrace};
 
-fn data() -> PathBuf {
-    std::env::var_os("MAGLOC_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"))
-}
-
 fn ipin_trace(name: &str, until: f64) -> OwnedTrace {
-    let path = data()
-        .join("ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)")
-        .join(name);
-    let text = std::fs::read_to_string(path).unwrap();
-    let slice: String = text
-        .lines()
-        .filter(|l| {
-            l.starts_with('%')
-                || l.split(';')
-                    .nth(1)
-                    .and_then(|t| t.parse::<f64>().ok())
-                    .is_some_and(|t| t <= until)
-        })
-        .map(|l| format!("{l}\n"))
-        .collect();
+    let slice = ipin_slice(name, until);
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join(name);
     std::fs::write(&input, slice).unwrap();

@@ -2,35 +2,15 @@
 //! counts, the common clock, ground truth through every reference point,
 //! malformed lines, and nothing half-written.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+
+mod common;
+use common::{data, ipin_slice, IPIN};
 use std::process::Command;
 
 use magloc_shared::trace::Geodetic;
 use magloc_train::geo;
 use magloc_train::import::{self, Format, Options, OwnedTrace};
-
-fn data() -> PathBuf {
-    std::env::var_os("MAGLOC_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"))
-}
-
-const IPIN: &str = "ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)";
-
-/// The lines of an IPIN logfile up to AppTimestamp `until` (header included).
-fn ipin_slice(name: &str, until: f64) -> String {
-    let text = std::fs::read_to_string(data().join(IPIN).join(name)).unwrap();
-    text.lines()
-        .filter(|l| {
-            l.starts_with('%')
-                || l.split(';')
-                    .nth(1)
-                    .and_then(|t| t.parse::<f64>().ok())
-                    .is_some_and(|t| t <= until)
-        })
-        .map(|l| format!("{l}\n"))
-        .collect()
-}
 
 fn first_last(text: &str, kind: &str) -> (f64, f64) {
     let ts: Vec<f64> = text
