@@ -210,6 +210,9 @@ enum Command {
         /// Override: feed the GRU the IMU's motion cues or not.
         #[arg(long)]
         motion: Option<bool>,
+        /// Continue from OUTPUT/checkpoint (written after every epoch).
+        #[arg(long)]
+        resume: bool,
     },
     /// Positions for traces (.mlt, or raw recordings with --format), in the
     /// deployable mode: CSV trace,t,x,y[,lat,lon].
@@ -529,6 +532,7 @@ fn run_baseline(config: &std::path::Path, attitude: &str, points: usize) -> anyh
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_train(
     config: &std::path::Path,
     output: &std::path::Path,
@@ -537,6 +541,7 @@ fn run_train(
     levels: Option<bool>,
     kind: Option<String>,
     motion: Option<bool>,
+    resume: bool,
 ) -> anyhow::Result<()> {
     use magloc_train::dataset::{Dataset, WindowSpec};
     use magloc_train::eval::Errors;
@@ -593,6 +598,8 @@ fn run_train(
         &train_ds,
         &test_ds,
         true,
+        Some(&output.join("checkpoint")),
+        resume,
     )?;
     let device = burn::tensor::Device::default();
     let truth: Vec<[f32; 2]> = test_ds.windows.iter().map(|w| w.target).collect();
@@ -816,7 +823,10 @@ fn main() -> ExitCode {
             levels,
             kind,
             motion,
-        } => run_train(&config, &output, epochs, channels, levels, kind, motion),
+            resume,
+        } => run_train(
+            &config, &output, epochs, channels, levels, kind, motion, resume,
+        ),
         Command::Predict {
             model,
             input,

@@ -295,6 +295,8 @@ pub fn train(
     train: &Dataset,
     test: &Dataset,
     progress: bool,
+    checkpoint: Option<&std::path::Path>,
+    resume: bool,
 ) -> Result<Outcome> {
     anyhow::ensure!(
         ["mse", "mae", "huber"].contains(&tc.loss.as_str()),
@@ -361,7 +363,20 @@ pub fn train(
         "fc" => {
             let mut net = FcNet::new(model, shape, 2, &device);
             let mut order: Vec<usize> = (0..train.windows.len()).collect();
-            for epoch in 0..tc.epochs {
+            let mut first = 0;
+            if let Some(ck) = Checkpoint::resume(checkpoint, resume)? {
+                net = net.load_record(ck.record);
+                opt = opt
+                    .from_bytes(ck.optim)
+                    .map_err(|e| anyhow::anyhow!("checkpoint optimizer: {e:?}"))?;
+                rng = Rng::from_state(ck.state.rng);
+                order = ck.state.order;
+                first = ck.state.epoch;
+            }
+            if let Some(b) = &bar {
+                b.set_position(first as u64);
+            }
+            for epoch in first..tc.epochs {
                 shuffle(&mut order, &mut rng);
                 let mut total = 0.0;
                 for chunk in order.chunks(tc.batch) {
@@ -393,6 +408,16 @@ pub fn train(
                     )
                     .mean
                 });
+                if let Some(dir) = checkpoint {
+                    let state = CheckpointState {
+                        epoch: epoch + 1,
+                        rng: rng.state(),
+                        order: order.clone(),
+                        ends: Vec::new(),
+                        cache: Vec::new(),
+                    };
+                    Checkpoint::save(dir, net.clone().into_record(), &opt, &state)?;
+                }
             }
             Trained::Fc(net.valid())
         }
@@ -417,7 +442,21 @@ pub fn train(
                     ends.push((ti, t));
                 }
             }
-            for epoch in 0..tc.epochs {
+            let mut first = 0;
+            if let Some(ck) = Checkpoint::resume(checkpoint, resume)? {
+                net = net.load_record(ck.record);
+                opt = opt
+                    .from_bytes(ck.optim)
+                    .map_err(|e| anyhow::anyhow!("checkpoint optimizer: {e:?}"))?;
+                rng = Rng::from_state(ck.state.rng);
+                ends = ck.state.ends;
+                cache = ck.state.cache;
+                first = ck.state.epoch;
+            }
+            if let Some(b) = &bar {
+                b.set_position(first as u64);
+            }
+            for epoch in first..tc.epochs {
                 // Bucket by sequence length so that a batch has one length.
                 shuffle(&mut ends, &mut rng);
                 let mut buckets: std::collections::BTreeMap<usize, Vec<(usize, usize)>> =
@@ -513,6 +552,16 @@ pub fn train(
                     )
                     .mean
                 });
+                if let Some(dir) = checkpoint {
+                    let state = CheckpointState {
+                        epoch: epoch + 1,
+                        rng: rng.state(),
+                        order: Vec::new(),
+                        ends: ends.clone(),
+                        cache: cache.clone(),
+                    };
+                    Checkpoint::save(dir, net.clone().into_record(), &opt, &state)?;
+                }
             }
             Trained::Gru(net.valid())
         }
@@ -551,5 +600,90 @@ fn shuffle<T>(v: &mut [T], rng: &mut Rng) {
     for i in (1..v.len()).rev() {
         let j = rng.below(i + 1);
         v.swap(i, j);
+    }
+}
+
+/// What a checkpoint holds besides the weights and the optimizer.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CheckpointState {
+    /// Epochs completed.
+    epoch: usize,
+    /// The shuffling/noise generator.
+    rng: u64,
+    /// FC: the window order (shuffled in place every epoch).
+    order: Vec<usize>,
+    /// GRU: the sequence ends (shuffled in place every epoch).
+    ends: Vec<(usize, usize)>,
+    /// GRU: the last epoch's predictions.
+    cache: Vec<[f32; 2]>,
+}
+
+/// A checkpoint directory: `model.bpk`, `optim.bin`, `state.json`, written
+/// into `checkpoint.new` and swapped in whole, so an interruption leaves the
+/// previous checkpoint intact.
+struct Checkpoint {
+    record: burn::store::ModuleRecord,
+    optim: burn::tensor::Bytes,
+    state: CheckpointState,
+}
+
+impl Checkpoint {
+    fn save(
+        dir: &std::path::Path,
+        record: burn::store::ModuleRecord,
+        opt: &burn::optim::ModuleOptimizer,
+        state: &CheckpointState,
+    ) -> Result<()> {
+        let new = dir.with_extension("new");
+        let old = dir.with_extension("old");
+        let _ = std::fs::remove_dir_all(&new);
+        std::fs::create_dir_all(&new).with_context(|| format!("creating {}", new.display()))?;
+        record
+            .save(new.join("model.bpk"))
+            .map_err(|e| anyhow::anyhow!("writing checkpoint: {e:?}"))?;
+        let bytes = opt
+            .into_bytes()
+            .map_err(|e| anyhow::anyhow!("checkpoint optimizer: {e:?}"))?;
+        std::fs::write(new.join("optim.bin"), &bytes[..])
+            .with_context(|| format!("writing {}", new.display()))?;
+        std::fs::write(new.join("state.json"), serde_json::to_vec(state)?)
+            .with_context(|| format!("writing {}", new.display()))?;
+        let _ = std::fs::remove_dir_all(&old);
+        if dir.exists() {
+            std::fs::rename(dir, &old).with_context(|| format!("replacing {}", dir.display()))?;
+        }
+        std::fs::rename(&new, dir).with_context(|| format!("replacing {}", dir.display()))?;
+        let _ = std::fs::remove_dir_all(&old);
+        Ok(())
+    }
+
+    /// The checkpoint to resume from: `dir`, or its `.old` copy when an
+    /// interruption fell between the two renames of [`Checkpoint::save`].
+    fn resume(dir: Option<&std::path::Path>, resume: bool) -> Result<Option<Self>> {
+        let Some(dir) = dir.filter(|_| resume) else {
+            return Ok(None);
+        };
+        let dir = if dir.join("state.json").exists() {
+            dir.to_path_buf()
+        } else {
+            dir.with_extension("old")
+        };
+        if !dir.join("state.json").exists() {
+            return Ok(None);
+        }
+        let state: CheckpointState =
+            serde_json::from_slice(&std::fs::read(dir.join("state.json"))?)
+                .with_context(|| format!("parsing {}", dir.join("state.json").display()))?;
+        let record = burn::store::ModuleRecord::load(dir.join("model.bpk"))
+            .map_err(|e| anyhow::anyhow!("reading {}: {e:?}", dir.display()))?;
+        let optim = burn::tensor::Bytes::from_bytes_vec(
+            std::fs::read(dir.join("optim.bin"))
+                .with_context(|| format!("reading {}", dir.display()))?,
+        );
+        Ok(Some(Checkpoint {
+            record,
+            optim,
+            state,
+        }))
     }
 }

@@ -148,3 +148,57 @@ fn every_checked_in_config_parses() {
         }
     }
 }
+
+#[test]
+fn an_interrupted_run_resumed_from_its_checkpoint_ends_where_an_uninterrupted_one_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config("sim-tiny.toml");
+    let cfg = cfg.to_str().unwrap();
+    let (full, cut) = (dir.path().join("full"), dir.path().join("cut"));
+    let o = magloc(&[
+        "train",
+        "--config",
+        cfg,
+        "--output",
+        full.to_str().unwrap(),
+        "--epochs",
+        "3",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // "Interrupted" after one epoch: its checkpoint is there.
+    let o = magloc(&[
+        "train",
+        "--config",
+        cfg,
+        "--output",
+        cut.to_str().unwrap(),
+        "--epochs",
+        "1",
+    ]);
+    assert!(o.status.success());
+    assert!(cut.join("checkpoint/state.json").exists());
+    let o = magloc(&[
+        "train",
+        "--config",
+        cfg,
+        "--output",
+        cut.to_str().unwrap(),
+        "--epochs",
+        "3",
+        "--resume",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(report_mean(&full), report_mean(&cut));
+    // Without --resume the run starts over (and gives the one-epoch result).
+    let o = magloc(&[
+        "train",
+        "--config",
+        cfg,
+        "--output",
+        cut.to_str().unwrap(),
+        "--epochs",
+        "1",
+    ]);
+    assert!(o.status.success());
+    assert_ne!(report_mean(&full), report_mean(&cut));
+}

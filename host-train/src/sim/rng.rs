@@ -12,6 +12,16 @@ impl Rng {
         Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
     }
 
+    /// The internal state (to checkpoint a run).
+    pub fn state(&self) -> u64 {
+        self.0
+    }
+
+    /// A generator continuing from a [`Rng::state`].
+    pub fn from_state(state: u64) -> Self {
+        Rng(state)
+    }
+
     /// A generator derived from this one for a sub-task (stable under
     /// changes to how many numbers other sub-tasks draw).
     pub fn fork(&mut self, tag: u64) -> Rng {
