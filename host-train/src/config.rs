@@ -158,8 +158,11 @@ impl Config {
             }
         }
         self.feature_spec()?;
-        if !["gru", "fc"].contains(&self.model.kind.as_str()) {
-            bail!("model.kind = {:?}: expected gru or fc", self.model.kind);
+        if !["gru", "fc", "landmarks"].contains(&self.model.kind.as_str()) {
+            bail!(
+                "model.kind = {:?}: expected gru, fc or landmarks",
+                self.model.kind
+            );
         }
         if self.features.channels > 0 && self.features.image_size % 4 != 0 {
             bail!(

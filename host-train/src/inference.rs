@@ -57,7 +57,7 @@ impl Model {
         })?;
         let tmp = dir.join("model.bpk.tmp");
         let record = match net {
-            Trained::Fc(n) => n.clone().into_record(),
+            Trained::Fc(n) | Trained::Landmarks(n) => n.clone().into_record(),
             Trained::Gru(n) => n.clone().into_record(),
         };
         record
@@ -86,6 +86,9 @@ impl Model {
         let net = match m.model.kind.as_str() {
             "fc" => Trained::Fc(FcNet::new(&m.model, m.shape, 2, &device).load_record(record)),
             "gru" => Trained::Gru(GruNet::new(&m.model, m.shape, &device).load_record(record)),
+            "landmarks" => Trained::Landmarks(
+                FcNet::new(&m.model, m.shape, m.landmarks.len(), &device).load_record(record),
+            ),
             k => bail!("{}: unknown model kind {k:?}", jp.display()),
         };
         Ok(Model { saved, net })

@@ -15,6 +15,7 @@ pub mod images;
 pub mod import;
 pub mod inference;
 pub mod knn;
+pub mod landmarks;
 pub mod model;
 pub mod plot;
 pub mod report;

@@ -581,6 +581,13 @@ fn run_train(
         Dataset::build(&tr, &build_spec)?
     };
     let test_ds = Dataset::build(&te, &build_spec)?;
+    let landmarks = if cfg.model.kind == "landmarks" {
+        let l = magloc_train::landmarks::find(&tr, magloc_train::landmarks::Params::default());
+        eprintln!("{} landmarks in the training traces", l.len());
+        l
+    } else {
+        Vec::new()
+    };
     eprintln!(
         "{}: {} training windows from {} traces, {} validation windows from {} traces",
         cfg.name,
@@ -600,6 +607,7 @@ fn run_train(
         true,
         Some(&output.join("checkpoint")),
         resume,
+        &landmarks,
     )?;
     let device = burn::tensor::Device::default();
     let truth: Vec<[f32; 2]> = test_ds.windows.iter().map(|w| w.target).collect();

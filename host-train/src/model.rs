@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
     /// `gru` (CNN+GRU regression), `fc` (CNN+FC regression) or `landmarks`
-    /// (CNN+FC classification of the nearest landmark).
+    /// (CNN+FC classification of the nearest landmark, the AMID baseline).
     pub kind: String,
     /// Output channels of the two 3 x 3 convolutions.
     #[serde(default = "default_conv")]

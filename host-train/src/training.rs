@@ -125,6 +125,9 @@ pub struct ModelMeta {
     pub pos_mean: [f32; 2],
     /// Scale of the positions, metres.
     pub pos_scale: f32,
+    /// Landmark positions, metres (the landmark classifier's classes).
+    #[serde(default)]
+    pub landmarks: Vec<[f32; 2]>,
 }
 
 impl ModelMeta {
@@ -196,6 +199,8 @@ pub enum Trained {
     Fc(FcNet),
     /// CNN+GRU regression.
     Gru(GruNet),
+    /// CNN+FC classification of the nearest landmark (AMID).
+    Landmarks(FcNet),
 }
 
 /// The result of a training run.
@@ -229,6 +234,20 @@ pub fn predict(
                 let (im, lv) = inputs(ds, chunk, meta, device);
                 for (i, p) in chunk.iter().zip(to_vec2(n.forward(im, lv))) {
                     out[*i] = meta.denorm(p);
+                }
+            }
+        }
+        Trained::Landmarks(n) => {
+            let all: Vec<usize> = (0..ds.windows.len()).collect();
+            for chunk in all.chunks(256) {
+                let (im, lv) = inputs(ds, chunk, meta, device);
+                let classes = n.forward(im, lv).argmax(1).into_data();
+                let classes: Vec<i64> = classes
+                    .convert::<i64>()
+                    .try_to_vec::<i64>()
+                    .expect("int tensor");
+                for (i, c) in chunk.iter().zip(classes) {
+                    out[*i] = meta.landmarks[c as usize];
                 }
             }
         }
@@ -297,6 +316,7 @@ pub fn train(
     progress: bool,
     checkpoint: Option<&std::path::Path>,
     resume: bool,
+    landmarks: &[[f32; 2]],
 ) -> Result<Outcome> {
     anyhow::ensure!(
         ["mse", "mae", "huber"].contains(&tc.loss.as_str()),
@@ -343,6 +363,19 @@ pub fn train(
         level_norm: levels.then(|| LevelNorm::fit(train, f.image_size)),
         pos_mean: mean,
         pos_scale: var.sqrt().max(1e-3),
+        landmarks: landmarks.to_vec(),
+    };
+    let classify = model.kind == "landmarks";
+    anyhow::ensure!(
+        !classify || landmarks.len() >= 2,
+        "fewer than 2 landmarks found in the training traces"
+    );
+    let wrap = |n: FcNet| {
+        if classify {
+            Trained::Landmarks(n)
+        } else {
+            Trained::Fc(n)
+        }
     };
     let device = Device::default().autodiff();
     device.seed(tc.seed);
@@ -360,8 +393,9 @@ pub fn train(
         b
     });
     let net = match model.kind.as_str() {
-        "fc" => {
-            let mut net = FcNet::new(model, shape, 2, &device);
+        "fc" | "landmarks" => {
+            let outputs = if classify { landmarks.len() } else { 2 };
+            let mut net = FcNet::new(model, shape, outputs, &device);
             let mut order: Vec<usize> = (0..train.windows.len()).collect();
             let mut first = 0;
             if let Some(ck) = Checkpoint::resume(checkpoint, resume)? {
@@ -381,12 +415,32 @@ pub fn train(
                 let mut total = 0.0;
                 for chunk in order.chunks(tc.batch) {
                     let (im, lv) = inputs(train, chunk, &meta, &device);
-                    let tg: Vec<f32> = chunk
-                        .iter()
-                        .flat_map(|&i| meta.norm(train.windows[i].target))
-                        .collect();
-                    let tg = Tensor::<2>::from_data(TensorData::new(tg, [chunk.len(), 2]), &device);
-                    let loss = loss_of(&tc.loss, net.forward(im, lv), tg);
+                    let out = net.forward(im, lv);
+                    let loss = if classify {
+                        // Cross-entropy against the nearest landmark.
+                        let mut onehot = vec![0.0f32; chunk.len() * outputs];
+                        for (r, &i) in chunk.iter().enumerate() {
+                            onehot[r * outputs
+                                + crate::landmarks::nearest(landmarks, train.windows[i].target)] =
+                                1.0;
+                        }
+                        let onehot = Tensor::<2>::from_data(
+                            TensorData::new(onehot, [chunk.len(), outputs]),
+                            &device,
+                        );
+                        (burn::tensor::activation::log_softmax(out, 1) * onehot)
+                            .sum_dim(1)
+                            .mean()
+                            .neg()
+                    } else {
+                        let tg: Vec<f32> = chunk
+                            .iter()
+                            .flat_map(|&i| meta.norm(train.windows[i].target))
+                            .collect();
+                        let tg =
+                            Tensor::<2>::from_data(TensorData::new(tg, [chunk.len(), 2]), &device);
+                        loss_of(&tc.loss, out, tg)
+                    };
                     total += loss.clone().into_data().try_to_vec::<f32>().unwrap()[0] as f64
                         * chunk.len() as f64;
                     let grads = GradientsParams::from_grads(loss.backward(), &net);
@@ -394,7 +448,7 @@ pub fn train(
                 }
                 report(&bar, epoch, total / order.len() as f64, || {
                     let p = predict(
-                        &Trained::Fc(net.valid()),
+                        &wrap(net.valid()),
                         &meta,
                         test,
                         0.0,
@@ -419,7 +473,7 @@ pub fn train(
                     Checkpoint::save(dir, net.clone().into_record(), &opt, &state)?;
                 }
             }
-            Trained::Fc(net.valid())
+            wrap(net.valid())
         }
         "gru" => {
             let mut net = GruNet::new(model, shape, &device);
@@ -565,7 +619,7 @@ pub fn train(
             }
             Trained::Gru(net.valid())
         }
-        other => anyhow::bail!("model.kind = {other:?}: expected gru or fc"),
+        other => anyhow::bail!("model.kind = {other:?}: expected gru, fc or landmarks"),
     };
     if let Some(b) = bar {
         b.finish();
