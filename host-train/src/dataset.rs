@@ -295,6 +295,32 @@ impl Dataset {
     }
 }
 
+impl Dataset {
+    /// The same windows without those before each trace's first window with
+    /// ground truth.
+    pub fn from_first_truth(self) -> Self {
+        let mut out = Dataset {
+            windows: Vec::new(),
+            traces: Vec::new(),
+        };
+        for mut tw in self.traces {
+            let first = tw
+                .windows
+                .iter()
+                .position(|&i| !self.windows[i].target[0].is_nan())
+                .unwrap_or(tw.windows.len());
+            let kept: Vec<usize> = tw.windows[first..].to_vec();
+            tw.windows = Vec::new();
+            for i in kept {
+                tw.windows.push(out.windows.len());
+                out.windows.push(self.windows[i].clone());
+            }
+            out.traces.push(tw);
+        }
+        out
+    }
+}
+
 /// Mean and standard deviation of each level projection.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct LevelNorm {

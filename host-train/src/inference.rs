@@ -114,6 +114,12 @@ impl Model {
             attitude: s.attitude,
         };
         let mut ds = Dataset::build_with(traces, &spec, false)?;
+        if start.is_none() && matches!(self.net, Trained::Gru(_)) {
+            // The GRU starts at a trace's first ground-truth position: the
+            // windows before it (the walker not yet at the first reference
+            // point) are left out.
+            ds = ds.from_first_truth();
+        }
         let truth_targets: Vec<[f32; 2]> = ds.windows.iter().map(|w| w.target).collect();
         let mut noise = s.start_noise_m;
         if let Some(p) = start {
