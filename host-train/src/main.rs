@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use burn::module::Module as _;
 use clap::{Parser, Subcommand};
 use magloc_shared::trace::Geodetic;
 use magloc_shared::Metric;
@@ -625,6 +626,16 @@ fn run_train(
         "{} {} channels={} levels={} motion={}: deployable mean {:.2} m, median {:.2} m, p75 {:.2} m, p90 {:.2} m ({} windows); trained in {:.0} s",
         cfg.name, cfg.model.kind, cfg.features.channels, cfg.features.levels, cfg.features.motion, e.mean, e.median, e.p75, e.p90, e.n, out.seconds
     );
+    let params = match &out.net {
+        magloc_train::training::Trained::Fc(n) | magloc_train::training::Trained::Landmarks(n) => {
+            n.num_params()
+        }
+        magloc_train::training::Trained::Gru(n) => n.num_params(),
+    };
+    println!(
+        "  {params} parameters: {:.1} KiB as int8 weights (budget 128 KiB)",
+        params as f64 / 1024.0
+    );
     if cfg.model.kind == "gru" {
         let diag = predict(
             &out.net,
@@ -653,7 +664,7 @@ fn run_train(
     let report = magloc_train::inference::Report::of(&cfg.name, &test_ds, &deploy);
     let json = serde_json::to_string_pretty(&serde_json::json!({
         "config": cfg.name, "kind": cfg.model.kind, "channels": cfg.features.channels, "levels": cfg.features.levels, "motion": cfg.features.motion,
-        "train_seconds": out.seconds, "validation": report,
+        "train_seconds": out.seconds, "parameters": params, "validation": report,
     }))?;
     magloc_train::atomic::write_atomically(&output.join("report.json"), |w| {
         Ok(w.write_all(json.as_bytes())?)
