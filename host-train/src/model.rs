@@ -2,8 +2,8 @@
 //! its level channels), and two heads on it: fully connected (CNN+FC, position
 //! regression or landmark classification) and two GRU layers (CNN+GRU).
 //!
-//! Sizes are kept for a microcontroller: with the defaults the CNN+GRU has
-//! about 60 k parameters (60 KiB as int8).
+//! Sizes are kept for a microcontroller: with the defaults (9 channels of
+//! 16 x 16, levels) the CNN+GRU has 71,778 parameters, 70 KiB as int8.
 
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
