@@ -399,16 +399,9 @@ pub fn train(
             let mut order: Vec<usize> = (0..train.windows.len()).collect();
             let mut first = 0;
             if let Some(ck) = Checkpoint::resume(checkpoint, resume)? {
-                net = net.load_record(ck.record);
-                opt = opt
-                    .from_bytes(ck.optim)
-                    .map_err(|e| anyhow::anyhow!("checkpoint optimizer: {e:?}"))?;
-                rng = Rng::from_state(ck.state.rng);
-                order = ck.state.order;
-                first = ck.state.epoch;
-            }
-            if let Some(b) = &bar {
-                b.set_position(first as u64);
+                let st = ck.restore(&mut net, &mut opt, &mut rng, &bar)?;
+                order = st.order;
+                first = st.epoch;
             }
             for epoch in first..tc.epochs {
                 shuffle(&mut order, &mut rng);
@@ -498,17 +491,10 @@ pub fn train(
             }
             let mut first = 0;
             if let Some(ck) = Checkpoint::resume(checkpoint, resume)? {
-                net = net.load_record(ck.record);
-                opt = opt
-                    .from_bytes(ck.optim)
-                    .map_err(|e| anyhow::anyhow!("checkpoint optimizer: {e:?}"))?;
-                rng = Rng::from_state(ck.state.rng);
-                ends = ck.state.ends;
-                cache = ck.state.cache;
-                first = ck.state.epoch;
-            }
-            if let Some(b) = &bar {
-                b.set_position(first as u64);
+                let st = ck.restore(&mut net, &mut opt, &mut rng, &bar)?;
+                ends = st.ends;
+                cache = st.cache;
+                first = st.epoch;
             }
             for epoch in first..tc.epochs {
                 // Bucket by sequence length so that a batch has one length.
@@ -709,6 +695,26 @@ impl Checkpoint {
         std::fs::rename(&new, dir).with_context(|| format!("replacing {}", dir.display()))?;
         let _ = std::fs::remove_dir_all(&old);
         Ok(())
+    }
+
+    /// Puts the weights, the optimizer's state and the generator back, moves
+    /// the progress bar to the epoch reached; returns the rest of the state.
+    fn restore<M: Module>(
+        self,
+        net: &mut M,
+        opt: &mut burn::optim::ModuleOptimizer,
+        rng: &mut Rng,
+        bar: &Option<indicatif::ProgressBar>,
+    ) -> Result<CheckpointState> {
+        *net = net.clone().load_record(self.record);
+        *opt = std::mem::replace(opt, AdamConfig::new().init())
+            .from_bytes(self.optim)
+            .map_err(|e| anyhow::anyhow!("checkpoint optimizer: {e:?}"))?;
+        *rng = Rng::from_state(self.state.rng);
+        if let Some(b) = bar {
+            b.set_position(self.state.epoch as u64);
+        }
+        Ok(self.state)
     }
 
     /// The checkpoint to resume from: `dir`, or its `.old` copy when an
