@@ -115,16 +115,6 @@ pub fn attitudes(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32; 4
     }
 }
 
-/// The field of every sample in the world frame.
-pub fn world_field(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32; 3]>> {
-    let q = attitudes(t, attitude)?;
-    Ok(t.samples
-        .iter()
-        .zip(q)
-        .map(|(s, q)| rotate(quat(q), s.mag))
-        .collect())
-}
-
 /// The `3 x S` level values of a window of world-frame readings.
 pub fn levels(window: &[[f32; 3]], size: usize) -> Result<Vec<f32>> {
     let mut out = vec![0.0f32; LEVELS.len() * size];

@@ -440,20 +440,14 @@ pub fn train(
                     net = opt.step(tc.lr, net, grads);
                 }
                 report(&bar, epoch, total / order.len() as f64, || {
-                    let p = predict(
+                    validation_mean(
                         &wrap(net.valid()),
                         &meta,
                         test,
                         0.0,
                         tc.seed,
-                        false,
                         &device.clone().inner(),
-                    );
-                    Errors::of(
-                        &p,
-                        &test.windows.iter().map(|w| w.target).collect::<Vec<_>>(),
                     )
-                    .mean
                 });
                 if let Some(dir) = checkpoint {
                     let state = CheckpointState {
@@ -577,20 +571,14 @@ pub fn train(
                     net = opt.step(tc.lr, net, grads);
                 }
                 report(&bar, epoch, total / ends.len() as f64, || {
-                    let p = predict(
+                    validation_mean(
                         &Trained::Gru(net.valid()),
                         &meta,
                         test,
                         tc.start_noise_m,
                         tc.seed,
-                        false,
                         &device.clone().inner(),
-                    );
-                    Errors::of(
-                        &p,
-                        &test.windows.iter().map(|w| w.target).collect::<Vec<_>>(),
                     )
-                    .mean
                 });
                 if let Some(dir) = checkpoint {
                     let state = CheckpointState {
@@ -615,6 +603,23 @@ pub fn train(
         meta,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// The deployable mean error on `test`, for the per-epoch progress line.
+fn validation_mean(
+    net: &Trained,
+    meta: &ModelMeta,
+    test: &Dataset,
+    start_noise_m: f64,
+    seed: u64,
+    device: &Device,
+) -> f64 {
+    let p = predict(net, meta, test, start_noise_m, seed, false, device);
+    Errors::of(
+        &p,
+        &test.windows.iter().map(|w| w.target).collect::<Vec<_>>(),
+    )
+    .mean
 }
 
 fn report(

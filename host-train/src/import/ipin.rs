@@ -9,7 +9,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use magloc_shared::trace::Frame;
 
 use super::{numbers, Options, Recording};
@@ -19,12 +19,7 @@ use super::{numbers, Options, Recording};
 /// # Errors
 /// Unreadable file, no `MAGN` record, or (strict) a malformed line.
 pub fn parse(path: &Path, opts: &Options) -> Result<Recording> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let text = String::from_utf8_lossy(&bytes);
-    let name = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let (text, name) = super::read_text(path)?;
     let mut rec = Recording::new("ipin2023-track3", &name, Frame::Device);
     let (mut maker, mut model) = (String::new(), String::new());
     for (i, line) in text.lines().enumerate() {

@@ -453,6 +453,17 @@ pub fn import(
     Ok(done)
 }
 
+/// A text recording's contents (invalid UTF-8 replaced, so a stray byte
+/// cannot refuse the whole file) and its name (the file stem).
+pub(crate) fn read_text(path: &Path) -> Result<(String, String)> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    Ok((String::from_utf8_lossy(&bytes).into_owned(), name))
+}
+
 /// Splits a line into fields and parses fields `range` as numbers.
 pub(crate) fn numbers<const N: usize>(
     fields: &[&str],
