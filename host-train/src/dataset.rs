@@ -11,7 +11,6 @@
 
 use anyhow::{bail, Result};
 use magloc_shared::attitude::{quat, rotate, MahonyConfig};
-use magloc_shared::paa::{paa, Segmentation};
 use magloc_shared::{FeatureSpec, Projection};
 use serde::{Deserialize, Serialize};
 
@@ -29,7 +28,7 @@ pub enum AttitudeSource {
 }
 
 /// The projections the level channels use.
-pub const LEVELS: [Projection; 3] = [Projection::Xy, Projection::Z, Projection::Xyz];
+pub const LEVELS: [Projection; 3] = magloc_shared::levels::PROJECTIONS;
 
 /// One window.
 #[derive(Debug, Clone)]
@@ -115,18 +114,16 @@ pub fn attitudes(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32; 4
     }
 }
 
-/// The `3 x S` level values of a window of world-frame readings.
+/// The `3 x S` level values of a window of world-frame readings
+/// ([`magloc_shared::levels::levels`]).
+///
+/// # Errors
+/// The shared function's (a size of 0 or longer than the window).
 pub fn levels(window: &[[f32; 3]], size: usize) -> Result<Vec<f32>> {
     let mut out = vec![0.0f32; LEVELS.len() * size];
-    for (k, p) in LEVELS.iter().enumerate() {
-        let series: Vec<f32> = window.iter().map(|m| p.apply(*m)).collect();
-        paa(
-            &series,
-            size,
-            Segmentation::Disjoint,
-            &mut out[k * size..(k + 1) * size],
-        )?;
-    }
+    let mut series = vec![0.0f32; window.len()];
+    magloc_shared::levels::levels(window, size, &mut series, &mut out)
+        .map_err(|e| anyhow::anyhow!("levels: {e}"))?;
     Ok(out)
 }
 
@@ -311,45 +308,40 @@ impl Dataset {
     }
 }
 
-/// Mean and standard deviation of each level projection.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct LevelNorm {
-    /// Per projection of [`LEVELS`].
-    pub mean: Vec<f32>,
-    /// Per projection (at least 1e-3).
-    pub std: Vec<f32>,
+/// Mean and standard deviation of each level projection over the training
+/// set (the type is shared with the board).
+pub use magloc_shared::levels::LevelNorm;
+
+/// Fits the level standardisation on the training windows.
+pub fn fit_level_norm(ds: &Dataset, size: usize) -> LevelNorm {
+    let k = LEVELS.len();
+    let mut sum = vec![0.0f64; k];
+    let mut sq = vec![0.0f64; k];
+    let mut n = 0usize;
+    for w in &ds.windows {
+        for p in 0..k {
+            for v in &w.levels[p * size..(p + 1) * size] {
+                sum[p] += *v as f64;
+                sq[p] += (*v as f64).powi(2);
+            }
+        }
+        n += size;
+    }
+    let n = n.max(1) as f64;
+    let mut norm = LevelNorm {
+        mean: [0.0; 3],
+        std: [1.0; 3],
+    };
+    for p in 0..k {
+        norm.mean[p] = (sum[p] / n) as f32;
+        norm.std[p] = ((sq[p] / n - (sum[p] / n).powi(2)).max(0.0).sqrt() as f32).max(1e-3);
+    }
+    norm
 }
 
-impl LevelNorm {
-    /// Fitted on the training windows.
-    pub fn fit(ds: &Dataset, size: usize) -> Self {
-        let k = LEVELS.len();
-        let mut sum = vec![0.0f64; k];
-        let mut sq = vec![0.0f64; k];
-        let mut n = 0usize;
-        for w in &ds.windows {
-            for p in 0..k {
-                for v in &w.levels[p * size..(p + 1) * size] {
-                    sum[p] += *v as f64;
-                    sq[p] += (*v as f64).powi(2);
-                }
-            }
-            n += size;
-        }
-        let n = n.max(1) as f64;
-        let mean: Vec<f32> = sum.iter().map(|s| (s / n) as f32).collect();
-        let std = (0..k)
-            .map(|p| ((sq[p] / n - (sum[p] / n).powi(2)).max(0.0).sqrt() as f32).max(1e-3))
-            .collect();
-        LevelNorm { mean, std }
-    }
-
-    /// Standardised levels of a window.
-    pub fn apply(&self, levels: &[f32], size: usize) -> Vec<f32> {
-        levels
-            .iter()
-            .enumerate()
-            .map(|(i, v)| (v - self.mean[i / size]) / self.std[i / size])
-            .collect()
-    }
+/// Standardised copy of a window's levels.
+pub fn standardised(norm: &LevelNorm, levels: &[f32], size: usize) -> Vec<f32> {
+    let mut v = levels.to_vec();
+    norm.apply(&mut v, size);
+    v
 }

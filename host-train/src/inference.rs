@@ -34,6 +34,14 @@ pub struct SavedModel {
     pub origin: Option<magloc_shared::trace::Geodetic>,
     /// Sample rate of the traces it was trained on, Hz.
     pub rate: f64,
+    /// Whether the training traces were in the world frame already (a robot's
+    /// fixed mount): no attitude filter then.
+    #[serde(default)]
+    pub world_frame: bool,
+    /// The training config, for calibrating the quantization on its
+    /// training windows (`magloc export`).
+    #[serde(default)]
+    pub config: Option<crate::config::Config>,
 }
 
 /// A loaded model.
@@ -152,6 +160,220 @@ impl Model {
             w.target = t;
         }
         Ok((ds, p))
+    }
+}
+
+/// A quantized model: a weight file, run by `magloc-shared`'s pipeline
+/// exactly as the board runs it.
+pub struct QuantModel {
+    /// Where it was read from.
+    pub path: PathBuf,
+    /// The file's bytes (the decoded weights borrow from them).
+    pub bytes: Vec<u8>,
+}
+
+/// Either kind of model `magloc predict` and `magloc eval` take.
+pub enum AnyModel {
+    /// A model directory from `magloc train` (burn, f32).
+    Float(Box<Model>),
+    /// A weight file from `magloc export` (int8, via `magloc-shared`).
+    Int8(QuantModel),
+}
+
+impl AnyModel {
+    /// A weight file when `path` is a file, a model directory otherwise.
+    ///
+    /// # Errors
+    /// The loaders', naming the path.
+    pub fn load(path: &Path) -> Result<Self> {
+        if path.is_file() {
+            Ok(AnyModel::Int8(QuantModel::load(path)?))
+        } else {
+            Ok(AnyModel::Float(Box::new(Model::load(path)?)))
+        }
+    }
+
+    /// The model's name.
+    pub fn name(&self) -> String {
+        match self {
+            AnyModel::Float(m) => m.saved.name.clone(),
+            AnyModel::Int8(q) => q.weights().name.to_string(),
+        }
+    }
+
+    /// The sample rate raw recordings are imported at, and the frame's origin.
+    pub fn rate_and_origin(&self) -> (f64, Option<magloc_shared::trace::Geodetic>) {
+        match self {
+            AnyModel::Float(m) => (m.saved.rate, m.saved.origin),
+            AnyModel::Int8(q) => {
+                let w = q.weights();
+                (w.sample_rate_hz as f64, w.origin)
+            }
+        }
+    }
+
+    /// Positions in the deployable mode (see [`Model::predict`] and
+    /// [`QuantModel::predict`]).
+    ///
+    /// # Errors
+    /// The predictors'.
+    pub fn predict(
+        &self,
+        traces: &[OwnedTrace],
+        start: Option<[f32; 2]>,
+    ) -> Result<(Dataset, Vec<[f32; 2]>)> {
+        match self {
+            AnyModel::Float(m) => m.predict(traces, start),
+            AnyModel::Int8(q) => q.predict(traces, start, DEFAULT_START_NOISE_M, DEFAULT_SEED),
+        }
+    }
+
+    /// How the report names the mode.
+    pub fn mode(&self) -> &'static str {
+        match self {
+            AnyModel::Float(_) => "deployable, float (start position with noise, then the model's own predictions)",
+            AnyModel::Int8(_) => "deployable, int8 via magloc-shared as on the board (start position with noise, then the model's own predictions)",
+        }
+    }
+}
+
+/// Start-position noise of a weight file's GRU, metres (the paper's 3 m).
+pub const DEFAULT_START_NOISE_M: f64 = 3.0;
+/// Seed of that noise (the training configs' seed).
+pub const DEFAULT_SEED: u64 = 1;
+
+impl QuantModel {
+    /// Reads and checks a weight file.
+    ///
+    /// # Errors
+    /// I/O errors and the decoder's, naming the file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        magloc_shared::weights::Weights::from_bytes(&bytes)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        magloc_shared::locator::HostLocator::new(
+            magloc_shared::weights::Weights::from_bytes(&bytes).expect("decoded above"),
+        )
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        Ok(QuantModel {
+            path: path.to_path_buf(),
+            bytes,
+        })
+    }
+
+    /// The decoded weights.
+    pub fn weights(&self) -> magloc_shared::weights::Weights<'_> {
+        magloc_shared::weights::Weights::from_bytes(&self.bytes).expect("checked by load")
+    }
+
+    /// Runs every trace through a fresh [`magloc_shared::locator::Locator`]
+    /// from its first reading, or, for a GRU without `start`, from the
+    /// first window that ends at a ground-truth position, which starts the
+    /// GRU with `start_noise_m` of Gaussian noise (drawn as the float
+    /// model's evaluation draws it, so both start from the same point).
+    ///
+    /// # Errors
+    /// A trace at another sample rate than the weights', or a GRU trace with
+    /// no ground truth to start from and no `start`.
+    pub fn predict(
+        &self,
+        traces: &[OwnedTrace],
+        start: Option<[f32; 2]>,
+        start_noise_m: f64,
+        seed: u64,
+    ) -> Result<(Dataset, Vec<[f32; 2]>)> {
+        use magloc_shared::locator::{HostLocator, Reading};
+        use magloc_shared::weights::Head;
+        let w = self.weights();
+        let gru = matches!(w.head, Head::Gru { .. });
+        let (wl, step) = (w.features.window_len, w.features.step);
+        let mut rng = crate::sim::rng::Rng::new(seed ^ 0x5eed);
+        let mut ds = Dataset {
+            windows: Vec::new(),
+            traces: Vec::new(),
+        };
+        let mut pred = Vec::new();
+        for (ti, t) in traces.iter().enumerate() {
+            if (t.sample_rate_hz - w.sample_rate_hz).abs() > 1e-3 {
+                bail!(
+                    "{}: sampled at {} Hz, the weights expect {} Hz (import it with --rate {})",
+                    t.recording,
+                    t.sample_rate_hz,
+                    w.sample_rate_hz,
+                    w.sample_rate_hz
+                );
+            }
+            let mut tw = crate::dataset::TraceWindows {
+                name: t.recording.clone(),
+                t0: t.t0,
+                origin: t.origin,
+                windows: Vec::new(),
+            };
+            let n = t.samples.len();
+            let mut offset = 0;
+            let mut first = None;
+            if gru && start.is_none() {
+                let end = (wl.saturating_sub(1)..n)
+                    .step_by(step)
+                    .find(|&e| t.samples[e].position.is_some());
+                match end {
+                    Some(e) => {
+                        offset = e + 1 - wl;
+                        first = t.samples[e].position;
+                    }
+                    None if n >= wl => bail!(
+                        "{}: no ground truth at any window's end to start from; give --start X,Y",
+                        t.recording
+                    ),
+                    None => {}
+                }
+            }
+            let mut loc = Box::new(
+                HostLocator::new(w.clone()).map_err(|e| anyhow::anyhow!("{e}"))?,
+            );
+            if let Some(p) = start {
+                loc.set_start(p);
+            } else if let Some(p) = first {
+                loc.set_start([
+                    p[0] + (rng.normal() * start_noise_m) as f32,
+                    p[1] + (rng.normal() * start_noise_m) as f32,
+                ]);
+            }
+            let mut refused = 0usize;
+            for s in &t.samples[offset..] {
+                let r = Reading {
+                    acc: s.acc,
+                    gyro: s.gyro,
+                    mag: s.mag,
+                };
+                match loc.push(r) {
+                    Ok(Some(fix)) => {
+                        let end = offset + fix.index as usize;
+                        tw.windows.push(ds.windows.len());
+                        ds.windows.push(crate::dataset::Window {
+                            trace: ti,
+                            end,
+                            t: t.t0 + t.samples[end].t as f64,
+                            target: t.samples[end].position.unwrap_or([f32::NAN; 2]),
+                            images: Vec::new(),
+                            levels: Vec::new(),
+                            cues: [0.0; magloc_shared::motion::CUES],
+                        });
+                        pred.push(fix.position);
+                    }
+                    Ok(None) => {}
+                    Err(_) => refused += 1,
+                }
+            }
+            if refused > 0 {
+                eprintln!(
+                    "warning: {}: {refused} readings refused (NaN or infinite); each restarted the window",
+                    t.recording
+                );
+            }
+            ds.traces.push(tw);
+        }
+        Ok((ds, pred))
     }
 }
 

@@ -3,7 +3,7 @@
 //! world-frame levels (`|m_h|`, `m_z`, `|m|`, 32 points each, standardised
 //! with the training set).
 
-use crate::dataset::{Dataset, LevelNorm};
+use crate::dataset::{fit_level_norm, standardised, Dataset};
 
 /// Which vector the neighbours are found by.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -16,11 +16,11 @@ pub enum KnnInput {
 
 /// Predicts each test window's position as that of its nearest training window.
 pub fn predict(train: &Dataset, test: &Dataset, size: usize, input: KnnInput) -> Vec<[f32; 2]> {
-    let norm = LevelNorm::fit(train, size);
+    let norm = fit_level_norm(train, size);
     let vec_of = |levels: &[f32]| -> Vec<f32> {
         match input {
             KnnInput::Magnitude => levels[2 * size..3 * size].to_vec(),
-            KnnInput::Levels => norm.apply(levels, size),
+            KnnInput::Levels => standardised(&norm, levels, size),
         }
     };
     let train_vecs: Vec<Vec<f32>> = train.windows.iter().map(|w| vec_of(&w.levels)).collect();

@@ -18,6 +18,7 @@ pub mod knn;
 pub mod landmarks;
 pub mod model;
 pub mod plot;
+pub mod quantize;
 pub mod report;
 pub mod sim;
 pub mod training;

@@ -218,7 +218,7 @@ enum Command {
     /// Positions for traces (.mlt, or raw recordings with --format), in the
     /// deployable mode: CSV trace,t,x,y[,lat,lon].
     Predict {
-        /// Model directory (from magloc train).
+        /// Model directory (from magloc train), or a weight file (from magloc export).
         #[arg(long)]
         model: PathBuf,
         /// Traces, or raw recordings with --format.
@@ -237,7 +237,7 @@ enum Command {
     /// Evaluate a model on traces with ground truth: report.json, report.md,
     /// predictions.csv, cdf.png, paths.png.
     Eval {
-        /// Model directory.
+        /// Model directory, or a weight file.
         #[arg(long)]
         model: PathBuf,
         /// Traces, or raw recordings with --format.
@@ -247,6 +247,22 @@ enum Command {
         #[arg(long)]
         format: Option<Format>,
         /// Output directory.
+        #[arg(long)]
+        output: PathBuf,
+    },
+    /// Quantize a trained model to int8 (calibrated on its training windows)
+    /// and write the weight file the board and `magloc predict` run.
+    Export {
+        /// Model directory (from magloc train).
+        #[arg(long)]
+        model: PathBuf,
+        /// Training config to calibrate on (default: the one stored with the model).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Training windows to calibrate on (evenly spread).
+        #[arg(long, default_value_t = 2000)]
+        windows: usize,
+        /// Weight file to write (.mlw).
         #[arg(long)]
         output: PathBuf,
     },
@@ -659,6 +675,10 @@ fn run_train(
         seed: cfg.train.seed,
         origin: tr.iter().find_map(|t| t.origin),
         rate: cfg.data.rate,
+        world_frame: tr
+            .iter()
+            .all(|t| t.frame == magloc_shared::trace::Frame::World),
+        config: Some(cfg.clone()),
     };
     magloc_train::inference::Model::save(&saved, &out.net, output)?;
     let report = magloc_train::inference::Report::of(&cfg.name, &test_ds, &deploy);
@@ -692,9 +712,10 @@ fn run_predict(
     start: Option<[f32; 2]>,
     output: &std::path::Path,
 ) -> anyhow::Result<()> {
-    use magloc_train::inference::{read_inputs, write_predictions, Model};
-    let m = Model::load(model)?;
-    let traces = read_inputs(input, format, m.saved.rate, m.saved.origin)?;
+    use magloc_train::inference::{read_inputs, write_predictions, AnyModel};
+    let m = AnyModel::load(model)?;
+    let (rate, origin) = m.rate_and_origin();
+    let traces = read_inputs(input, format, rate, origin)?;
     let (ds, pred) = m.predict(&traces, start)?;
     write_predictions(output, &traces, &ds, &pred)?;
     eprintln!("{} positions -> {}", pred.len(), output.display());
@@ -707,9 +728,10 @@ fn run_eval(
     format: Option<Format>,
     output: &std::path::Path,
 ) -> anyhow::Result<()> {
-    use magloc_train::inference::{read_inputs, write_predictions, Model, Report};
-    let m = Model::load(model)?;
-    let traces = read_inputs(input, format, m.saved.rate, m.saved.origin)?;
+    use magloc_train::inference::{read_inputs, write_predictions, AnyModel, Report};
+    let m = AnyModel::load(model)?;
+    let (rate, origin) = m.rate_and_origin();
+    let traces = read_inputs(input, format, rate, origin)?;
     anyhow::ensure!(
         traces.iter().all(|t| t.has_position),
         "eval needs traces with ground truth"
@@ -717,7 +739,8 @@ fn run_eval(
     let (ds, pred) = m.predict(&traces, None)?;
     std::fs::create_dir_all(output)?;
     write_predictions(&output.join("predictions.csv"), &traces, &ds, &pred)?;
-    let report = Report::of(&m.saved.name, &ds, &pred);
+    let mut report = Report::of(&m.name(), &ds, &pred);
+    report.mode = m.mode().into();
     let json = serde_json::to_string_pretty(&report)?;
     magloc_train::atomic::write_atomically(&output.join("report.json"), |w| {
         Ok(w.write_all(json.as_bytes())?)
@@ -729,6 +752,54 @@ fn run_eval(
     magloc_train::plot::error_cdf(&ds, &pred, &output.join("cdf.png"))?;
     magloc_train::plot::predicted_paths(&ds, &pred, &output.join("paths.png"))?;
     print!("{md}");
+    Ok(())
+}
+
+fn run_export(
+    model: &std::path::Path,
+    config: Option<&std::path::Path>,
+    windows: usize,
+    output: &std::path::Path,
+) -> anyhow::Result<()> {
+    use magloc_train::dataset::{Dataset, WindowSpec};
+    use magloc_train::inference::Model;
+    let m = Model::load(model)?;
+    let cfg = match config {
+        Some(p) => magloc_train::config::Config::read(p)?,
+        None => m.saved.config.clone().ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: model.json does not carry its training config (trained by an older magloc); give --config FILE",
+                model.display()
+            )
+        })?,
+    };
+    let (tr, _) = magloc_train::training::load_split(&cfg)?;
+    let spec = WindowSpec {
+        features: m.saved.features.clone(),
+        attitude: m.saved.attitude,
+    };
+    let ds = Dataset::build(&tr, &spec)?;
+    let ranges = magloc_train::quantize::calibrate(&m, &ds, windows);
+    eprintln!(
+        "calibrated on {} of {} training windows: {ranges:?}",
+        windows.min(ds.windows.len()),
+        ds.windows.len()
+    );
+    let bytes = magloc_train::quantize::export(&m, &ranges)?;
+    magloc_train::atomic::write_atomically(output, |w| Ok(w.write_all(&bytes)?))?;
+    let w = magloc_shared::weights::Weights::from_bytes(&bytes).expect("checked by export");
+    let board = magloc_shared::locator::BoardLocator::new(w.clone());
+    println!(
+        "{}: {} bytes ({:.1} KiB; weights, biases and scales {:.1} KiB, budget 128 KiB); {}",
+        output.display(),
+        bytes.len(),
+        bytes.len() as f64 / 1024.0,
+        w.parameter_bytes() as f64 / 1024.0,
+        match board {
+            Ok(_) => "fits the board's buffers".to_string(),
+            Err(e) => format!("does NOT fit the board: {e}"),
+        }
+    );
     Ok(())
 }
 
@@ -859,6 +930,12 @@ fn main() -> ExitCode {
             format,
             output,
         } => run_eval(&model, &input, format, &output),
+        Command::Export {
+            model,
+            config,
+            windows,
+            output,
+        } => run_export(&model, config.as_deref(), windows, &output),
         Command::Info { traces } => traces.iter().try_for_each(|t| {
             let tr = OwnedTrace::read(t)?;
             println!("{}", magloc_train::report::trace_summary(&tr));

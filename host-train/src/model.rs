@@ -65,10 +65,14 @@ pub struct InputShape {
 /// the standardised levels appended, one dense layer + ReLU.
 #[derive(Module, Debug)]
 pub struct Encoder {
-    conv1: Option<Conv2d>,
-    conv2: Option<Conv2d>,
-    pool: MaxPool2d,
-    dense: Linear,
+    /// First 3 x 3 convolution (None without images).
+    pub conv1: Option<Conv2d>,
+    /// Second 3 x 3 convolution.
+    pub conv2: Option<Conv2d>,
+    /// 2 x 2 max pooling after each convolution.
+    pub pool: MaxPool2d,
+    /// Flattened features and levels to the embedding.
+    pub dense: Linear,
 }
 
 impl Encoder {
@@ -119,8 +123,10 @@ impl Encoder {
 pub struct FcNet {
     /// The encoder.
     pub encoder: Encoder,
-    hidden: Linear,
-    out: Linear,
+    /// Hidden dense layer.
+    pub hidden: Linear,
+    /// Output layer.
+    pub out: Linear,
 }
 
 impl FcNet {
@@ -147,9 +153,12 @@ impl FcNet {
 pub struct GruNet {
     /// The encoder.
     pub encoder: Encoder,
-    gru1: Gru,
-    gru2: Gru,
-    out: Linear,
+    /// First GRU layer.
+    pub gru1: Gru,
+    /// Second GRU layer.
+    pub gru2: Gru,
+    /// Output layer.
+    pub out: Linear,
 }
 
 impl GruNet {

@@ -146,7 +146,7 @@ impl ModelMeta {
 }
 
 /// The tensors of a set of windows.
-fn inputs(
+pub(crate) fn inputs(
     ds: &Dataset,
     idx: &[usize],
     meta: &ModelMeta,
@@ -166,7 +166,7 @@ fn inputs(
     let levels = meta.level_norm.as_ref().map(|n| {
         let mut v = Vec::with_capacity(idx.len() * s.levels);
         for &i in idx {
-            v.extend(n.apply(&ds.windows[i].levels, s.size));
+            v.extend(crate::dataset::standardised(n, &ds.windows[i].levels, s.size));
         }
         Tensor::<2>::from_data(TensorData::new(v, [idx.len(), s.levels]), device)
     });
@@ -360,7 +360,7 @@ pub fn train(
     let meta = ModelMeta {
         model: model.clone(),
         shape,
-        level_norm: levels.then(|| LevelNorm::fit(train, f.image_size)),
+        level_norm: levels.then(|| crate::dataset::fit_level_norm(train, f.image_size)),
         pos_mean: mean,
         pos_scale: var.sqrt().max(1e-3),
         landmarks: landmarks.to_vec(),

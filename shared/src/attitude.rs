@@ -21,7 +21,7 @@
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// Gains and limits of the filter.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct MahonyConfig {
     /// Proportional gain on the gravity direction, rad/s per unit error.

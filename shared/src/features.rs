@@ -205,6 +205,56 @@ impl FeatureSpec {
         out: &mut [F],
     ) -> Result<(), Error> {
         self.validate()?;
+        self.check_buffers(mag, scratch)?;
+        if out.len() < self.image_len() {
+            return Err(Error::BufferTooSmall {
+                needed: self.image_len(),
+                got: out.len(),
+            });
+        }
+        let s2 = self.image_size * self.image_size;
+        let n_proj = self.projections.len();
+        // Projection-major: each projection is formed, checked and reduced
+        // once, and feeds every transform; channels stay transform-major.
+        for pi in 0..n_proj {
+            self.projection_into(pi, mag, scratch, out, pi * s2, n_proj * s2)?;
+        }
+        Ok(())
+    }
+
+    /// The channels of projection `pi` alone (one per transform, in order)
+    /// into `out[..transforms.len() * S * S]`: what [`FeatureSpec::compute`]
+    /// puts at channels `t * projections.len() + pi`. A board computes one
+    /// projection at a time to keep one projection's floats in RAM, not the
+    /// whole stack's.
+    ///
+    /// # Errors
+    /// As [`FeatureSpec::compute`], and [`Error::BadChannelSet`] for a `pi`
+    /// out of range.
+    pub fn compute_projection<F: Real>(
+        &self,
+        pi: usize,
+        mag: &[[F; 3]],
+        scratch: &mut [F],
+        out: &mut [F],
+    ) -> Result<(), Error> {
+        self.validate()?;
+        if pi >= self.projections.len() {
+            return Err(Error::BadChannelSet);
+        }
+        self.check_buffers(mag, scratch)?;
+        let s2 = self.image_size * self.image_size;
+        let needed = self.transforms.len() * s2;
+        if out.len() < needed {
+            return Err(Error::BufferTooSmall {
+                needed,
+                got: out.len(),
+            });
+        }
+        self.projection_into(pi, mag, scratch, out, 0, s2)
+    }
+
+    fn check_buffers<F: Real>(&self, mag: &[[F; 3]], scratch: &[F]) -> Result<(), Error> {
         let n = self.window_len;
         if mag.len() != n {
             return Err(Error::SeriesTooShort {
@@ -218,55 +268,59 @@ impl FeatureSpec {
                 got: scratch.len(),
             });
         }
-        if out.len() < self.image_len() {
-            return Err(Error::BufferTooSmall {
-                needed: self.image_len(),
-                got: out.len(),
-            });
-        }
+        Ok(())
+    }
+
+    /// Projection `pi`'s channels, transform `t` at `out[base + t * stride..]`.
+    fn projection_into<F: Real>(
+        &self,
+        pi: usize,
+        mag: &[[F; 3]],
+        scratch: &mut [F],
+        out: &mut [F],
+        base: usize,
+        stride: usize,
+    ) -> Result<(), Error> {
+        let n = self.window_len;
         let s = self.image_size;
         let s2 = s * s;
-        let n_proj = self.projections.len();
+        let p = self.projections[pi];
         let (series, sort_scratch) = scratch.split_at_mut(n);
-        // Projection-major: each projection is formed, checked and reduced
-        // once, and feeds every transform; channels stay transform-major.
-        for (pi, &p) in self.projections.iter().enumerate() {
-            for (k, (v, m)) in series.iter_mut().zip(mag).enumerate() {
-                *v = p.apply(*m);
-                if !v.is_finite() {
-                    return Err(Error::NonFinite(k));
+        for (k, (v, m)) in series.iter_mut().zip(mag).enumerate() {
+            *v = p.apply(*m);
+            if !v.is_finite() {
+                return Err(Error::NonFinite(k));
+            }
+        }
+        let mut reduced = [F::ZERO; MAX_IMAGE_SIZE];
+        let pivot = paa::paa_deviations(series, s, Segmentation::Disjoint, &mut reduced)?;
+        let mut cos = [F::ZERO; MAX_IMAGE_SIZE];
+        let mut sin = [F::ZERO; MAX_IMAGE_SIZE];
+        if self
+            .transforms
+            .iter()
+            .any(|t| matches!(t, Transform::Gasf | Transform::Gadf))
+        {
+            gaf::polar_of_reduced(&reduced[..s], &mut cos, &mut sin);
+        }
+        for (ti, &t) in self.transforms.iter().enumerate() {
+            let at = base + ti * stride;
+            let img = &mut out[at..at + s2];
+            match t {
+                Transform::Rp if self.rp_points() == s => {
+                    rp::plot(&reduced[..s], pivot, &self.rp, img)?;
                 }
-            }
-            let mut reduced = [F::ZERO; MAX_IMAGE_SIZE];
-            let pivot = paa::paa_deviations(series, s, Segmentation::Disjoint, &mut reduced)?;
-            let mut cos = [F::ZERO; MAX_IMAGE_SIZE];
-            let mut sin = [F::ZERO; MAX_IMAGE_SIZE];
-            if self
-                .transforms
-                .iter()
-                .any(|t| matches!(t, Transform::Gasf | Transform::Gadf))
-            {
-                gaf::polar_of_reduced(&reduced[..s], &mut cos, &mut sin);
-            }
-            for (ti, &t) in self.transforms.iter().enumerate() {
-                let channel = ti * n_proj + pi;
-                let img = &mut out[channel * s2..(channel + 1) * s2];
-                match t {
-                    Transform::Rp if self.rp_points() == s => {
-                        rp::plot(&reduced[..s], pivot, &self.rp, img)?;
-                    }
-                    Transform::Rp => {
-                        rp::recurrence_plot(series, self.rp_points(), &self.rp, img)?;
-                    }
-                    Transform::Gasf => {
-                        gaf::field_of_polar(&cos[..s], &sin[..s], GafKind::Summation, img)?
-                    }
-                    Transform::Gadf => {
-                        gaf::field_of_polar(&cos[..s], &sin[..s], GafKind::Difference, img)?
-                    }
-                    Transform::Mtf => {
-                        mtf::markov_transition_field(series, s, self.bins, sort_scratch, img)?
-                    }
+                Transform::Rp => {
+                    rp::recurrence_plot(series, self.rp_points(), &self.rp, img)?;
+                }
+                Transform::Gasf => {
+                    gaf::field_of_polar(&cos[..s], &sin[..s], GafKind::Summation, img)?
+                }
+                Transform::Gadf => {
+                    gaf::field_of_polar(&cos[..s], &sin[..s], GafKind::Difference, img)?
+                }
+                Transform::Mtf => {
+                    mtf::markov_transition_field(series, s, self.bins, sort_scratch, img)?
                 }
             }
         }

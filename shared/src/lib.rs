@@ -26,13 +26,17 @@ pub mod distance;
 pub mod error;
 pub mod features;
 pub mod gaf;
+pub mod levels;
+pub mod locator;
 pub mod motion;
 pub mod mtf;
 pub mod paa;
 pub mod projection;
+pub mod quant;
 pub mod real;
 pub mod rp;
 pub mod trace;
+pub mod weights;
 pub mod window;
 
 pub use distance::Metric;

@@ -20,42 +20,88 @@ pub const CUES: usize = 4;
 /// 0.1-0.3 when walking).
 ///
 /// `orientation` and `acc` are the step's samples (device to world
-/// quaternions `[w, x, y, z]`, accelerometer in m/s^2), oldest first; an
-/// empty step gives zeros.
+/// quaternions `[w, x, y, z]`, accelerometer in m/s^2), oldest first, paired
+/// up; an empty step gives zeros. The same as pushing them one by one into a
+/// [`CueAccumulator`], which the board does.
 pub fn cues(orientation: &[[f32; 4]], acc: &[[f32; 3]]) -> [f32; CUES] {
-    if orientation.is_empty() || acc.is_empty() {
-        return [0.0; CUES];
+    let mut a = CueAccumulator::new();
+    for (q, f) in orientation.iter().zip(acc) {
+        a.push(*q, *f);
     }
-    let heading = |q: [f32; 4]| {
-        let y = quat(q) * Vector3::y();
-        libm::atan2f(y.x, y.y)
-    };
-    let (mut s, mut c) = (0.0f32, 0.0f32);
-    for q in orientation {
-        let h = heading(*q);
-        s += libm::sinf(h);
-        c += libm::cosf(h);
+    a.finish()
+}
+
+/// [`cues`], one sample at a time, in constant memory.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CueAccumulator {
+    sin: f32,
+    cos: f32,
+    first: f32,
+    last: f32,
+    sum: f32,
+    sq: f32,
+    n: u32,
+}
+
+impl CueAccumulator {
+    /// Nothing seen.
+    pub const fn new() -> Self {
+        CueAccumulator {
+            sin: 0.0,
+            cos: 0.0,
+            first: 0.0,
+            last: 0.0,
+            sum: 0.0,
+            sq: 0.0,
+            n: 0,
+        }
     }
-    let n = libm::sqrtf(s * s + c * c);
-    let (sin_h, cos_h) = if n > 1e-6 { (s / n, c / n) } else { (0.0, 1.0) };
-    let mut dh = heading(orientation[orientation.len() - 1]) - heading(orientation[0]);
-    let pi = core::f32::consts::PI;
-    if dh > pi {
-        dh -= 2.0 * pi;
-    } else if dh <= -pi {
-        dh += 2.0 * pi;
+
+    /// Adds one sample: the device-to-world quaternion `[w, x, y, z]` and the
+    /// accelerometer reading in m/s^2.
+    pub fn push(&mut self, orientation: [f32; 4], acc: [f32; 3]) {
+        let y = quat(orientation) * Vector3::y();
+        let h = libm::atan2f(y.x, y.y);
+        self.sin += libm::sinf(h);
+        self.cos += libm::cosf(h);
+        if self.n == 0 {
+            self.first = h;
+        }
+        self.last = h;
+        let g = libm::sqrtf(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]) / G;
+        self.sum += g;
+        self.sq += g * g;
+        self.n += 1;
     }
-    let mut mean = 0.0f32;
-    for a in acc {
-        mean += libm::sqrtf(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) / G;
+
+    /// The cues of what was pushed (zeros when nothing was).
+    pub fn finish(&self) -> [f32; CUES] {
+        if self.n == 0 {
+            return [0.0; CUES];
+        }
+        let norm = libm::sqrtf(self.sin * self.sin + self.cos * self.cos);
+        let (sin_h, cos_h) = if norm > 1e-6 {
+            (self.sin / norm, self.cos / norm)
+        } else {
+            (0.0, 1.0)
+        };
+        let pi = core::f32::consts::PI;
+        let mut dh = self.last - self.first;
+        if dh > pi {
+            dh -= 2.0 * pi;
+        } else if dh <= -pi {
+            dh += 2.0 * pi;
+        }
+        let n = self.n as f32;
+        let mean = self.sum / n;
+        let var = (self.sq / n - mean * mean).max(0.0);
+        [sin_h, cos_h, dh, libm::sqrtf(var)]
     }
-    mean /= acc.len() as f32;
-    let mut var = 0.0f32;
-    for a in acc {
-        let d = libm::sqrtf(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) / G - mean;
-        var += d * d;
+
+    /// Forgets what was pushed.
+    pub fn clear(&mut self) {
+        *self = CueAccumulator::new();
     }
-    [sin_h, cos_h, dh, libm::sqrtf(var / acc.len() as f32)]
 }
 
 #[cfg(test)]

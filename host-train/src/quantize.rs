@@ -1,0 +1,339 @@
+//! Post-training quantization (`magloc export`): activation ranges
+//! calibrated on training windows with the float network, weights quantized
+//! per output channel, all written as the shared weight file
+//! (`magloc_shared::weights`).
+
+use anyhow::{bail, Context, Result};
+use burn::nn::conv::Conv2d;
+use burn::nn::Linear;
+use burn::tensor::activation::relu;
+use burn::tensor::{Device, Tensor};
+use magloc_shared::quant::{Conv, GruLayer, Matrix, QParams};
+use magloc_shared::weights::{self, Attitude, Head, Images, Levels, Output, Weights};
+
+use crate::dataset::{AttitudeSource, Dataset};
+use crate::inference::Model;
+use crate::training::Trained;
+
+/// Activation ranges seen on the calibration windows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ranges {
+    /// Image values.
+    pub images: [f32; 2],
+    /// Largest output of each convolution (after ReLU).
+    pub conv: [f32; 2],
+    /// Largest embedding value (after ReLU).
+    pub embedding: f32,
+    /// Standardised levels.
+    pub levels: [f32; 2],
+    /// GRU step inputs besides the embedding: standardised positions and cues.
+    pub prev: [f32; 2],
+    /// Largest FC hidden value (after ReLU).
+    pub hidden: f32,
+}
+
+fn max_of(t: Tensor<2>) -> f32 {
+    t.max().into_data().try_to_vec::<f32>().expect("f32")[0]
+}
+fn min_of(t: Tensor<2>) -> f32 {
+    t.min().into_data().try_to_vec::<f32>().expect("f32")[0]
+}
+fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().expect("f32 tensor")
+}
+
+/// Runs the float network over up to `max_windows` windows of `ds` (evenly
+/// spread) and records every quantized tensor's range.
+pub fn calibrate(model: &Model, ds: &Dataset, max_windows: usize) -> Ranges {
+    let device = Device::default();
+    let meta = &model.saved.meta;
+    let n = ds.windows.len();
+    let take = max_windows.clamp(1, n.max(1));
+    let idx: Vec<usize> = (0..take).map(|k| k * n / take).collect();
+    let mut r = Ranges {
+        images: [f32::INFINITY, f32::NEG_INFINITY],
+        conv: [0.0; 2],
+        embedding: 0.0,
+        levels: [f32::INFINITY, f32::NEG_INFINITY],
+        prev: [f32::INFINITY, f32::NEG_INFINITY],
+        hidden: 0.0,
+    };
+    let encoder = match &model.net {
+        Trained::Fc(n) | Trained::Landmarks(n) => &n.encoder,
+        Trained::Gru(n) => &n.encoder,
+    };
+    for chunk in idx.chunks(256) {
+        let (im, lv) = crate::training::inputs(ds, chunk, meta, &device);
+        if let Some(x) = &im {
+            let flat = x.clone().flatten::<2>(0, 3);
+            r.images = [
+                r.images[0].min(min_of(flat.clone())),
+                r.images[1].max(max_of(flat)),
+            ];
+        }
+        if let Some(l) = &lv {
+            r.levels = [
+                r.levels[0].min(min_of(l.clone())),
+                r.levels[1].max(max_of(l.clone())),
+            ];
+        }
+        if let (Some(c1), Some(c2), Some(x)) = (&encoder.conv1, &encoder.conv2, im.clone()) {
+            let a1 = relu(c1.forward(x));
+            r.conv[0] = r.conv[0].max(max_of(a1.clone().flatten::<2>(0, 3)));
+            let a2 = relu(c2.forward(encoder.pool.forward(a1)));
+            r.conv[1] = r.conv[1].max(max_of(a2.flatten::<2>(0, 3)));
+        }
+        let e = encoder.forward(im, lv);
+        r.embedding = r.embedding.max(max_of(e.clone()));
+        if let Trained::Fc(n) | Trained::Landmarks(n) = &model.net {
+            r.hidden = r.hidden.max(max_of(relu(n.hidden.forward(e))));
+        }
+    }
+    if matches!(model.net, Trained::Gru(_)) {
+        let c = meta.shape.cues;
+        for w in &ds.windows {
+            let p = [
+                (w.target[0] - meta.pos_mean[0]) / meta.pos_scale,
+                (w.target[1] - meta.pos_mean[1]) / meta.pos_scale,
+            ];
+            for v in p.iter().chain(&w.cues[..c]) {
+                r.prev = [r.prev[0].min(*v), r.prev[1].max(*v)];
+            }
+        }
+        // Deployed, the previous position is the model's own estimate, which
+        // can stray past the training area: a quarter more room.
+        r.prev = [r.prev[0] * 1.25, r.prev[1] * 1.25];
+    }
+    r
+}
+
+/// A matrix with its buffers, before it is borrowed into a [`Matrix`].
+#[derive(Debug, Clone)]
+struct Owned {
+    inputs: u16,
+    outputs: u16,
+    weights: Vec<u8>,
+    bias: Vec<u8>,
+    scales: Vec<u8>,
+}
+
+impl Owned {
+    fn view(&self) -> Matrix<'_> {
+        Matrix {
+            inputs: self.inputs,
+            outputs: self.outputs,
+            weights: &self.weights,
+            bias: &self.bias,
+            scales: &self.scales,
+        }
+    }
+}
+
+/// Quantizes `rows` (`outputs` rows of `inputs` weights) per row,
+/// symmetric, and `bias` in the scale `row scale * in_scale`.
+fn quantize_rows(rows: &[Vec<f32>], bias: &[f32], in_scale: f32) -> Result<Owned> {
+    let inputs = rows.first().map_or(0, |r| r.len());
+    let (ni, no) = (
+        u16::try_from(inputs).context("layer too wide")?,
+        u16::try_from(rows.len()).context("layer too tall")?,
+    );
+    let mut out = Owned {
+        inputs: ni,
+        outputs: no,
+        weights: Vec::with_capacity(inputs * rows.len()),
+        bias: Vec::new(),
+        scales: Vec::new(),
+    };
+    for (row, b) in rows.iter().zip(bias) {
+        let peak = row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let scale = if peak > 0.0 { peak / 127.0 } else { 1.0 };
+        for v in row {
+            out.weights
+                .push(magloc_shared::quant::round(v / scale).clamp(-127.0, 127.0) as i8 as u8);
+        }
+        let q = (*b as f64 / (scale as f64 * in_scale as f64)).round();
+        let q = q.clamp(i32::MIN as f64, i32::MAX as f64) as i32;
+        out.bias.extend(q.to_le_bytes());
+        out.scales.extend(scale.to_le_bytes());
+    }
+    Ok(out)
+}
+
+/// A burn `Linear` (`[in][out]`) as rows `[out][in]`, and its bias.
+fn linear_rows(l: &Linear) -> (Vec<Vec<f32>>, Vec<f32>) {
+    let dims = l.weight.val().shape().dims::<2>();
+    let w = values(l.weight.val());
+    let (ni, no) = (dims[0], dims[1]);
+    let rows = (0..no)
+        .map(|o| (0..ni).map(|i| w[i * no + o]).collect())
+        .collect();
+    let bias = l
+        .bias
+        .as_ref()
+        .map_or(vec![0.0; no], |b| values(b.val()));
+    (rows, bias)
+}
+
+fn conv_rows(c: &Conv2d) -> (Vec<Vec<f32>>, Vec<f32>) {
+    let dims = c.weight.val().shape().dims::<4>();
+    let w = values(c.weight.val());
+    let per = dims[1] * dims[2] * dims[3];
+    let rows = w.chunks(per).map(|r| r.to_vec()).collect();
+    let bias = c
+        .bias
+        .as_ref()
+        .map_or(vec![0.0; dims[0]], |b| values(b.val()));
+    (rows, bias)
+}
+
+/// The three gates' `Linear`s of a burn GRU stacked in the order reset,
+/// update, new: (input rows, input bias, hidden rows, hidden bias).
+fn gru_rows(g: &burn::nn::Gru) -> (Vec<Vec<f32>>, Vec<f32>, Vec<Vec<f32>>, Vec<f32>) {
+    let mut out = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for gate in [&g.reset_gate, &g.update_gate, &g.new_gate] {
+        let (r, b) = linear_rows(&gate.input_transform);
+        out.0.extend(r);
+        out.1.extend(b);
+        let (r, b) = linear_rows(&gate.hidden_transform);
+        out.2.extend(r);
+        out.3.extend(b);
+    }
+    out
+}
+
+/// The weight file of `model`, with activations quantized to `ranges`.
+///
+/// # Errors
+/// A model the format cannot hold (a layer wider than 65535), or one that
+/// fails the shared decoder's checks.
+pub fn export(model: &Model, ranges: &Ranges) -> Result<Vec<u8>> {
+    let s = &model.saved;
+    let meta = &s.meta;
+    let encoder = match &model.net {
+        Trained::Fc(n) | Trained::Landmarks(n) => &n.encoder,
+        Trained::Gru(n) => &n.encoder,
+    };
+    let relu_q = |hi: f32| QParams::covering(0.0, hi);
+    let image_q = QParams::covering(ranges.images[0], ranges.images[1]);
+    let conv_q = [relu_q(ranges.conv[0]), relu_q(ranges.conv[1])];
+    let convs = match (&encoder.conv1, &encoder.conv2) {
+        (Some(c1), Some(c2)) if s.images => {
+            let (r1, b1) = conv_rows(c1);
+            let (r2, b2) = conv_rows(c2);
+            Some([
+                quantize_rows(&r1, &b1, image_q.scale)?,
+                quantize_rows(&r2, &b2, conv_q[0].scale)?,
+            ])
+        }
+        _ => None,
+    };
+    let levels = meta.level_norm.map(|norm| Levels {
+        norm,
+        q: QParams::covering(ranges.levels[0], ranges.levels[1]),
+    });
+    let first_scale = match (&convs, &levels) {
+        (Some(_), _) => conv_q[1].scale,
+        (None, Some(l)) => l.q.scale,
+        (None, None) => bail!("the model has neither images nor levels"),
+    };
+    let (er, eb) = linear_rows(&encoder.dense);
+    let embedding = quantize_rows(&er, &eb, first_scale)?;
+    let embedding_q = relu_q(ranges.embedding);
+    let hidden_q = relu_q(ranges.hidden);
+    let prev_q = QParams::covering(ranges.prev[0], ranges.prev[1]);
+    let mut owned_head: Vec<Owned> = Vec::new();
+    let mut positions: Vec<u8> = Vec::new();
+    match &model.net {
+        Trained::Fc(n) | Trained::Landmarks(n) => {
+            let (hr, hb) = linear_rows(&n.hidden);
+            owned_head.push(quantize_rows(&hr, &hb, embedding_q.scale)?);
+            let (or, ob) = linear_rows(&n.out);
+            owned_head.push(quantize_rows(&or, &ob, hidden_q.scale)?);
+            for p in &meta.landmarks {
+                positions.extend(p[0].to_le_bytes());
+                positions.extend(p[1].to_le_bytes());
+            }
+        }
+        Trained::Gru(n) => {
+            for (g, in_scale) in [(&n.gru1, embedding_q.scale), (&n.gru2, QParams::UNIT.scale)] {
+                let (ir, ib, hr, hb) = gru_rows(g);
+                owned_head.push(quantize_rows(&ir, &ib, in_scale)?);
+                owned_head.push(quantize_rows(&hr, &hb, QParams::UNIT.scale)?);
+            }
+            let (or, ob) = linear_rows(&n.out);
+            owned_head.push(quantize_rows(&or, &ob, QParams::UNIT.scale)?);
+        }
+    }
+    let head = match &model.net {
+        Trained::Fc(_) => Head::Fc {
+            hidden: owned_head[0].view(),
+            hidden_q,
+            out: owned_head[1].view(),
+        },
+        Trained::Landmarks(_) => Head::Landmarks {
+            hidden: owned_head[0].view(),
+            hidden_q,
+            out: owned_head[1].view(),
+            positions: &positions,
+        },
+        Trained::Gru(_) => Head::Gru {
+            max_steps: u16::try_from(meta.model.max_steps).context("max_steps")?,
+            cues: meta.shape.cues as u8,
+            prev_q,
+            layers: [
+                GruLayer {
+                    input: owned_head[0].view(),
+                    hidden: owned_head[1].view(),
+                },
+                GruLayer {
+                    input: owned_head[2].view(),
+                    hidden: owned_head[3].view(),
+                },
+            ],
+            out: owned_head[4].view(),
+        },
+    };
+    let w = Weights {
+        version: weights::VERSION,
+        name: &s.name,
+        sample_rate_hz: s.rate as f32,
+        features: s.features.clone(),
+        attitude: match s.attitude {
+            AttitudeSource::Mahony => {
+                Attitude::Mahony(magloc_shared::attitude::MahonyConfig::default())
+            }
+            AttitudeSource::Phone => bail!(
+                "the model was trained with attitude = \"phone\" (the recording phone's own \
+                 orientation), which a board does not have; train with attitude = \"mahony\""
+            ),
+        },
+        calibration: None,
+        alignment: None,
+        images: convs.as_ref().map(|c| Images {
+            input: image_q,
+            conv: [
+                Conv {
+                    kernel: c[0].view(),
+                    out: conv_q[0],
+                },
+                Conv {
+                    kernel: c[1].view(),
+                    out: conv_q[1],
+                },
+            ],
+        }),
+        levels,
+        embedding: embedding.view(),
+        embedding_q,
+        head,
+        output: Output {
+            mean: meta.pos_mean,
+            scale: meta.pos_scale,
+        },
+        origin: s.origin,
+        start: None,
+    };
+    let bytes = w.to_bytes().context("encoding the weight file")?;
+    Weights::from_bytes(&bytes).context("the exported file does not decode")?;
+    Ok(bytes)
+}

@@ -1,0 +1,463 @@
+//! The streaming pipeline, the same on the board and on the host: readings
+//! in, positions out.
+//!
+//! Per reading: calibration, the Mahony attitude, the field in the world
+//! frame (and the alignment, when the weights carry one), the window ring
+//! buffer and the step's motion cues. At the end of every window (each
+//! `step` readings once `window_len` have come): the feature spec's images
+//! and the level channels, quantized; the int8 CNN embedding; then the head
+//! (for the GRU: the last `max_steps` windows from a zero state, each with
+//! the position predicted before it, so the input grows at start-up as in
+//! training).
+//!
+//! Every buffer is inside the struct, sized by const generics: `WIN`
+//! readings of window, `PLANES` floats of one projection's channels
+//! (`T x S x S`, the images are made one projection at a time), `IMG` int8
+//! image codes (`C x S x S`), `ACT` int8 activations (twice: the largest
+//! convolution output). [`Locator::new`] refuses
+//! weights that need more. Nothing allocates and nothing panics on bad
+//! readings: a non-finite reading is refused and restarts the window.
+
+use heapless::HistoryBuf;
+
+use crate::attitude::{rotate, Mahony};
+use crate::levels::{self, COUNT as LEVEL_COUNT};
+use crate::motion::{CueAccumulator, CUES};
+use crate::quant::{self, f32_at, GruScratch, QParams, Segment};
+use crate::weights::{Attitude, Head, WeightError, Weights};
+use crate::{Error, SlidingWindow, MAX_IMAGE_SIZE};
+
+/// The widest embedding (and FC hidden layer) a build runs.
+pub const MAX_EMBEDDING: usize = 128;
+/// The largest GRU hidden size.
+pub const MAX_HIDDEN: usize = 64;
+/// The longest GRU input sequence.
+pub const MAX_STEPS: usize = 20;
+/// The most landmarks a classifier may score.
+pub const MAX_CLASSES: usize = 256;
+
+/// The pipeline as the firmware builds it: windows up to 512 readings (10 s
+/// at 50 Hz), images up to 9 channels of 32 x 32 (or 12 of 16 x 16),
+/// convolutions up to 8 channels of 32 x 32. Weights for it fit the board.
+pub type BoardLocator<'w> = Locator<'w, 512, { 3 * 32 * 32 }, { 9 * 32 * 32 }, { 8 * 32 * 32 }>;
+
+/// The pipeline as the host builds it: every size the transforms allow.
+pub type HostLocator<'w> = Locator<
+    'w,
+    4096,
+    { 4 * MAX_IMAGE_SIZE * MAX_IMAGE_SIZE },
+    { 12 * MAX_IMAGE_SIZE * MAX_IMAGE_SIZE },
+    { 32 * MAX_IMAGE_SIZE * MAX_IMAGE_SIZE },
+>;
+
+/// One reading of the sensors, in SI units in the device's frame:
+/// specific force in m/s^2, angular rate in rad/s, field in uT (or the
+/// training data's unit).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Reading {
+    /// Accelerometer.
+    pub acc: [f32; 3],
+    /// Gyroscope.
+    pub gyro: [f32; 3],
+    /// Magnetometer.
+    pub mag: [f32; 3],
+}
+
+/// A position estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Fix {
+    /// Index of the reading that ended the window (0 = the first reading
+    /// pushed since [`Locator::new`]).
+    pub index: u32,
+    /// Metres in the model's local east-north frame.
+    pub position: [f32; 2],
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    embedding: [i8; MAX_EMBEDDING],
+    /// Standardised previous position, then the cues.
+    prev: [f32; 2 + CUES],
+}
+
+/// The pipeline with its buffers.
+pub struct Locator<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usize> {
+    w: Weights<'w>,
+    ahrs: Option<Mahony>,
+    window: SlidingWindow<[f32; 3], WIN>,
+    cues: CueAccumulator,
+    /// Readings since the window last restarted.
+    filled: u32,
+    /// Readings pushed in all.
+    index: u32,
+    start: [f32; 2],
+    last: Option<[f32; 2]>,
+    history: HistoryBuf<Step, MAX_STEPS>,
+    linear: [[f32; 3]; WIN],
+    scratch: [[f32; 2]; WIN],
+    planes: [f32; PLANES],
+    codes: [i8; IMG],
+    act_a: [i8; ACT],
+    act_b: [i8; ACT],
+    levels: [f32; LEVEL_COUNT * MAX_IMAGE_SIZE],
+    levels_q: [i8; LEVEL_COUNT * MAX_IMAGE_SIZE],
+    values: [f32; MAX_CLASSES],
+    embedding: [i8; MAX_EMBEDDING],
+    hidden_q: [i8; MAX_EMBEDDING],
+}
+
+fn too_large(what: &'static str, needed: usize, capacity: usize) -> Result<(), WeightError> {
+    if needed > capacity {
+        Err(WeightError::TooLarge {
+            what,
+            needed: needed as u32,
+            capacity: capacity as u32,
+        })
+    } else {
+        Ok(())
+    }
+}
+
+impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usize>
+    Locator<'w, WIN, PLANES, IMG, ACT>
+{
+    /// A pipeline for `weights` (decoded and checked by
+    /// [`Weights::from_bytes`]), starting at the weights' start position, or
+    /// the training positions' mean without one.
+    ///
+    /// # Errors
+    /// [`WeightError::TooLarge`] when the weights need more than this build's
+    /// buffers (naming the buffer); [`Weights::check`]'s errors.
+    pub fn new(weights: Weights<'w>) -> Result<Self, WeightError> {
+        weights.check()?;
+        let f = &weights.features;
+        let s = f.image_size;
+        too_large("window", f.window_len, WIN)?;
+        if let Some(im) = &weights.images {
+            too_large("images", f.image_len(), IMG)?;
+            too_large("image planes", f.transforms.len() * s * s, PLANES)?;
+            let [c1, c2] = [im.conv[0].out_channels(), im.conv[1].out_channels()];
+            too_large("conv[0] output", c1 * s * s, ACT)?;
+            too_large("conv[1] output", c2 * (s / 2) * (s / 2), ACT)?;
+        }
+        too_large("embedding", weights.embedding.outputs as usize, MAX_EMBEDDING)?;
+        match &weights.head {
+            Head::Fc { hidden, .. } => {
+                too_large("head.hidden", hidden.outputs as usize, MAX_EMBEDDING)?
+            }
+            Head::Landmarks { hidden, out, .. } => {
+                too_large("head.hidden", hidden.outputs as usize, MAX_EMBEDDING)?;
+                too_large("landmarks", out.outputs as usize, MAX_CLASSES)?;
+            }
+            Head::Gru {
+                max_steps, layers, ..
+            } => {
+                too_large("max_steps", *max_steps as usize, MAX_STEPS)?;
+                for l in layers {
+                    too_large("gru hidden", l.hidden_size(), MAX_HIDDEN)?;
+                }
+            }
+        }
+        let start = weights.start.unwrap_or(weights.output.mean);
+        Ok(Locator {
+            ahrs: match weights.attitude {
+                Attitude::World => None,
+                Attitude::Mahony(c) => Some(Mahony::new(c)),
+            },
+            w: weights,
+            window: SlidingWindow::new(),
+            cues: CueAccumulator::new(),
+            filled: 0,
+            index: 0,
+            start,
+            last: None,
+            history: HistoryBuf::new(),
+            linear: [[0.0; 3]; WIN],
+            scratch: [[0.0; 2]; WIN],
+            planes: [0.0; PLANES],
+            codes: [0; IMG],
+            act_a: [0; ACT],
+            act_b: [0; ACT],
+            levels: [0.0; LEVEL_COUNT * MAX_IMAGE_SIZE],
+            levels_q: [0; LEVEL_COUNT * MAX_IMAGE_SIZE],
+            values: [0.0; MAX_CLASSES],
+            embedding: [0; MAX_EMBEDDING],
+            hidden_q: [0; MAX_EMBEDDING],
+        })
+    }
+
+    /// The weights it runs.
+    pub fn weights(&self) -> &Weights<'w> {
+        &self.w
+    }
+
+    /// Sets the start position (metres) and forgets the positions so far,
+    /// so that the next window starts a new trial.
+    pub fn set_start(&mut self, start: [f32; 2]) {
+        self.start = start;
+        self.last = None;
+        self.history.clear();
+    }
+
+    /// Adds one reading; returns a fix when it ends a window.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] (the axis, 0-8 over acc, gyro, mag) for a NaN or
+    /// infinite reading, which is dropped and restarts the window (the
+    /// positions so far are kept). A transform's error (none is expected
+    /// with checked weights) drops that window.
+    pub fn push(&mut self, r: Reading) -> Result<Option<Fix>, Error> {
+        let index = self.index;
+        self.index = self.index.wrapping_add(1);
+        let all = [r.acc, r.gyro, r.mag];
+        if let Some(k) = all.iter().flatten().position(|v| !v.is_finite()) {
+            self.window.clear();
+            self.cues.clear();
+            self.filled = 0;
+            return Err(Error::NonFinite(k));
+        }
+        let wl = self.w.features.window_len as u32;
+        let step = self.w.features.step as u32;
+        let k = self.filled;
+        self.filled += 1;
+        let mag = match &self.w.calibration {
+            Some(c) => c.apply(r.mag),
+            None => r.mag,
+        };
+        let dt = 1.0 / self.w.sample_rate_hz;
+        let q = match &mut self.ahrs {
+            Some(f) => {
+                f.update(r.gyro, r.acc, Some(mag), dt);
+                let q = f.orientation();
+                [q.w, q.i, q.j, q.k]
+            }
+            None => [1.0, 0.0, 0.0, 0.0],
+        };
+        let mut world = rotate(crate::attitude::quat(q), mag);
+        if let Some(a) = &self.w.alignment {
+            world = a.apply(world);
+        }
+        // The cues cover the `step` readings that end at a window's end.
+        if (k + step - wl % step) % step == 0 {
+            self.cues.clear();
+        }
+        self.cues.push(q, r.acc);
+        self.window.push(world);
+        if k + 1 < wl || (k + 1 - wl) % step != 0 {
+            return Ok(None);
+        }
+        let cues = self.cues.finish();
+        let position = self.window_done(cues)?;
+        self.last = Some(position);
+        Ok(Some(Fix { index, position }))
+    }
+
+    /// Quantized images and levels of the window just completed, the
+    /// embedding, the head.
+    fn window_done(&mut self, cues: [f32; CUES]) -> Result<[f32; 2], Error> {
+        let f = &self.w.features;
+        let wl = f.window_len;
+        let s = f.image_size;
+        let skip = self.window.len() - wl;
+        for (d, m) in self.linear.iter_mut().zip(self.window.iter().skip(skip)) {
+            *d = *m;
+        }
+        let window = &self.linear[..wl];
+        let mut flat_len = 0;
+        if let Some(im) = &self.w.images {
+            let n = f.image_len();
+            let s2 = s * s;
+            let n_proj = f.projections.len();
+            let scratch = self.scratch.as_flattened_mut();
+            for pi in 0..n_proj {
+                let planes = &mut self.planes[..f.transforms.len() * s2];
+                f.compute_projection(pi, window, scratch, planes)?;
+                for (ti, plane) in planes.chunks_exact(s2).enumerate() {
+                    let at = (ti * n_proj + pi) * s2;
+                    for (c, v) in self.codes[at..at + s2].iter_mut().zip(plane) {
+                        *c = im.input.quantize(*v);
+                    }
+                }
+            }
+            let (c1, c2) = (&im.conv[0], &im.conv[1]);
+            let (n1, n2) = (c1.out_channels(), c2.out_channels());
+            quant::conv3x3_relu(c1, im.input, s, &self.codes[..n], &mut self.act_a);
+            quant::maxpool2(n1, s, &self.act_a, &mut self.act_b);
+            quant::conv3x3_relu(c2, c1.out, s / 2, &self.act_b, &mut self.act_a);
+            quant::maxpool2(n2, s / 2, &self.act_a, &mut self.act_b);
+            flat_len = n2 * (s / 4) * (s / 4);
+        }
+        let mut segments: heapless::Vec<Segment<'_>, 2> = heapless::Vec::new();
+        if let Some(im) = &self.w.images {
+            let _ = segments.push(Segment {
+                codes: &self.act_b[..flat_len],
+                q: im.conv[1].out,
+            });
+        }
+        if let Some(l) = &self.w.levels {
+            let n = LEVEL_COUNT * s;
+            let series = &mut self.scratch.as_flattened_mut()[..wl];
+            levels::levels(window, s, series, &mut self.levels[..n])?;
+            l.norm.apply(&mut self.levels[..n], s);
+            for (c, v) in self.levels_q[..n].iter_mut().zip(&self.levels[..n]) {
+                *c = l.q.quantize(*v);
+            }
+            let _ = segments.push(Segment {
+                codes: &self.levels_q[..n],
+                q: l.q,
+            });
+        }
+        let e = self.w.embedding.outputs as usize;
+        quant::dense_relu_q(
+            &self.w.embedding,
+            &segments,
+            self.w.embedding_q,
+            &mut self.values,
+            &mut self.embedding[..e],
+        );
+        let emb = Segment {
+            codes: &self.embedding[..e],
+            q: self.w.embedding_q,
+        };
+        let out = &self.w.output;
+        let denorm = |p: [f32; 2]| {
+            [
+                p[0] * out.scale + out.mean[0],
+                p[1] * out.scale + out.mean[1],
+            ]
+        };
+        let position = match &self.w.head {
+            Head::Fc {
+                hidden,
+                hidden_q,
+                out: o,
+            } => {
+                let h = hidden.outputs as usize;
+                quant::dense_relu_q(
+                    hidden,
+                    &[emb],
+                    *hidden_q,
+                    &mut self.values,
+                    &mut self.hidden_q[..h],
+                );
+                let seg = Segment {
+                    codes: &self.hidden_q[..h],
+                    q: *hidden_q,
+                };
+                quant::dense(o, &[seg], &mut self.values[..2]);
+                denorm([self.values[0], self.values[1]])
+            }
+            Head::Landmarks {
+                hidden,
+                hidden_q,
+                out: o,
+                positions,
+            } => {
+                let h = hidden.outputs as usize;
+                quant::dense_relu_q(
+                    hidden,
+                    &[emb],
+                    *hidden_q,
+                    &mut self.values,
+                    &mut self.hidden_q[..h],
+                );
+                let seg = Segment {
+                    codes: &self.hidden_q[..h],
+                    q: *hidden_q,
+                };
+                let l = o.outputs as usize;
+                quant::dense(o, &[seg], &mut self.values[..l]);
+                let mut best = 0;
+                for (i, v) in self.values[..l].iter().enumerate() {
+                    if *v > self.values[best] {
+                        best = i;
+                    }
+                }
+                [f32_at(positions, 2 * best), f32_at(positions, 2 * best + 1)]
+            }
+            Head::Gru {
+                max_steps,
+                cues: n_cues,
+                prev_q,
+                layers,
+                out: o,
+            } => {
+                let p = self.last.unwrap_or(self.start);
+                let mut step = Step {
+                    embedding: [0; MAX_EMBEDDING],
+                    prev: [0.0; 2 + CUES],
+                };
+                step.embedding[..e].copy_from_slice(&self.embedding[..e]);
+                step.prev[0] = (p[0] - out.mean[0]) / out.scale;
+                step.prev[1] = (p[1] - out.mean[1]) / out.scale;
+                step.prev[2..].copy_from_slice(&cues);
+                self.history.write(step);
+                let k = self.history.len().min(*max_steps as usize);
+                let skip = self.history.len() - k;
+                let nc = *n_cues as usize;
+                let (h1n, h2n) = (layers[0].hidden_size(), layers[1].hidden_size());
+                let mut h1 = [0.0f32; MAX_HIDDEN];
+                let mut h2 = [0.0f32; MAX_HIDDEN];
+                let mut gi = [0.0f32; 3 * MAX_HIDDEN];
+                let mut gh = [0.0f32; 3 * MAX_HIDDEN];
+                let mut hq = [0i8; MAX_HIDDEN];
+                let mut h1q = [0i8; MAX_HIDDEN];
+                for st in self.history.oldest_ordered().skip(skip) {
+                    let mut pq = [0i8; 2 + CUES];
+                    for (c, v) in pq.iter_mut().zip(&st.prev[..2 + nc]) {
+                        *c = prev_q.quantize(*v);
+                    }
+                    let input = [
+                        Segment {
+                            codes: &st.embedding[..e],
+                            q: self.w.embedding_q,
+                        },
+                        Segment {
+                            codes: &pq[..2 + nc],
+                            q: *prev_q,
+                        },
+                    ];
+                    quant::gru_step(
+                        &layers[0],
+                        &input,
+                        &mut h1[..h1n],
+                        GruScratch {
+                            gi: &mut gi[..3 * h1n],
+                            gh: &mut gh[..3 * h1n],
+                            hq: &mut hq[..h1n],
+                        },
+                    );
+                    for (c, v) in h1q[..h1n].iter_mut().zip(&h1[..h1n]) {
+                        *c = QParams::UNIT.quantize(*v);
+                    }
+                    let input = [Segment {
+                        codes: &h1q[..h1n],
+                        q: QParams::UNIT,
+                    }];
+                    quant::gru_step(
+                        &layers[1],
+                        &input,
+                        &mut h2[..h2n],
+                        GruScratch {
+                            gi: &mut gi[..3 * h2n],
+                            gh: &mut gh[..3 * h2n],
+                            hq: &mut hq[..h2n],
+                        },
+                    );
+                }
+                for (c, v) in hq[..h2n].iter_mut().zip(&h2[..h2n]) {
+                    *c = QParams::UNIT.quantize(*v);
+                }
+                let seg = Segment {
+                    codes: &hq[..h2n],
+                    q: QParams::UNIT,
+                };
+                quant::dense(o, &[seg], &mut self.values[..2]);
+                denorm([self.values[0], self.values[1]])
+            }
+        };
+        Ok(position)
+    }
+}

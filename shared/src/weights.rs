@@ -1,0 +1,471 @@
+//! The weight file: a quantized network and everything the board needs to
+//! run it (feature spec, attitude, normalisation, output frame). The byte
+//! layout is specified in `docs/weight-format.md`.
+//!
+//! A weight file is `MAGIC | postcard(Weights) | CRC-32`, with the CRC over
+//! every byte before it. Decoding borrows: every weight, bias and scale is a
+//! slice of the input buffer (the flash image on the board), so nothing is
+//! copied into RAM; multi-byte values are little-endian bytes read in place
+//! ([`crate::quant::f32_at`]), so the slices need no alignment.
+
+use serde::{Deserialize, Serialize};
+
+use crate::attitude::MahonyConfig;
+use crate::calibration::Calibration;
+use crate::levels::LevelNorm;
+use crate::quant::{Conv, GruLayer, Matrix, QParams};
+use crate::trace::Geodetic;
+use crate::FeatureSpec;
+
+/// The first 8 bytes of every weight file.
+pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
+/// The layout version this code reads and writes.
+pub const VERSION: u16 = 1;
+
+/// How the device's readings are brought into the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Attitude {
+    /// The readings already are in the world frame (a robot's fixed mount).
+    World,
+    /// The shared Mahony filter on the accelerometer, gyroscope and field.
+    Mahony(MahonyConfig),
+}
+
+/// The images' part of the encoder.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Images<'a> {
+    /// Quantization of the feature spec's images.
+    pub input: QParams,
+    /// Two 3 x 3 convolutions, each followed by ReLU and 2 x 2 max pooling.
+    #[serde(borrow)]
+    pub conv: [Conv<'a>; 2],
+}
+
+/// The level channels' standardisation and quantization.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Levels {
+    /// Training-set mean and deviation of each projection.
+    pub norm: LevelNorm,
+    /// Quantization of the standardised values.
+    pub q: QParams,
+}
+
+/// What follows the window's embedding.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Head<'a> {
+    /// CNN+FC regression: dense + ReLU, then dense to the standardised
+    /// position.
+    Fc {
+        /// `[E][E]`.
+        #[serde(borrow)]
+        hidden: Matrix<'a>,
+        /// Quantization of the hidden layer's output.
+        hidden_q: QParams,
+        /// `[2][E]`.
+        #[serde(borrow)]
+        out: Matrix<'a>,
+    },
+    /// CNN+FC classification of the nearest landmark (the AMID baseline).
+    Landmarks {
+        /// `[E][E]`.
+        #[serde(borrow)]
+        hidden: Matrix<'a>,
+        /// Quantization of the hidden layer's output.
+        hidden_q: QParams,
+        /// `[L][E]`: one score per landmark.
+        #[serde(borrow)]
+        out: Matrix<'a>,
+        /// `L` positions `[x, y]` in metres, little-endian `f32` pairs.
+        #[serde(borrow)]
+        positions: &'a [u8],
+    },
+    /// CNN+GRU regression: each step's input is the window's embedding, the
+    /// previous position (standardised) and the motion cues; two GRU layers
+    /// run over the last `max_steps` steps from a zero state; a dense layer
+    /// maps the last hidden state to the standardised position.
+    Gru {
+        /// The longest input sequence.
+        max_steps: u16,
+        /// Motion cues per step (0 or [`crate::motion::CUES`]).
+        cues: u8,
+        /// Quantization of the previous position and the cues.
+        prev_q: QParams,
+        /// The two layers; the first's inputs are `E + 2 + cues`.
+        #[serde(borrow)]
+        layers: [GruLayer<'a>; 2],
+        /// `[2][H]`.
+        #[serde(borrow)]
+        out: Matrix<'a>,
+    },
+}
+
+/// The model's output frame: `position = mean + scale * output`, metres in
+/// the training traces' local east-north frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Output {
+    /// Mean of the training positions.
+    pub mean: [f32; 2],
+    /// Scale of the positions.
+    pub scale: f32,
+}
+
+/// A map of one sensor's world-frame readings onto another's:
+/// `m' = scale * R m + offset` (filled in by the alignment step).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Alignment {
+    /// Rotation `R`, row-major.
+    pub rotation: [[f32; 3]; 3],
+    /// Scale.
+    pub scale: f32,
+    /// Offset, in the field's unit.
+    pub offset: [f32; 3],
+}
+
+impl Alignment {
+    /// `scale * R m + offset`.
+    pub fn apply(&self, m: [f32; 3]) -> [f32; 3] {
+        let r = &self.rotation;
+        let mut out = [0.0f32; 3];
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.scale * (r[i][0] * m[0] + r[i][1] * m[1] + r[i][2] * m[2]) + self.offset[i];
+        }
+        out
+    }
+}
+
+/// A decoded weight file; every slice borrows from the file's bytes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Weights<'a> {
+    /// Layout version ([`VERSION`]); first, so that a reader can name an
+    /// unknown one.
+    pub version: u16,
+    /// The model's name (its training config's).
+    #[serde(borrow)]
+    pub name: &'a str,
+    /// Samples per second the model expects.
+    pub sample_rate_hz: f32,
+    /// Windows and images.
+    pub features: FeatureSpec,
+    /// How readings reach the world frame.
+    pub attitude: Attitude,
+    /// Magnetometer calibration applied before the attitude.
+    pub calibration: Option<Calibration>,
+    /// Map onto the training sensor, applied in the world frame.
+    pub alignment: Option<Alignment>,
+    /// The images' encoder (None: the model uses levels only).
+    #[serde(borrow)]
+    pub images: Option<Images<'a>>,
+    /// The level channels (None: images only).
+    pub levels: Option<Levels>,
+    /// The embedding: dense + ReLU over the flattened image features, then
+    /// the levels.
+    #[serde(borrow)]
+    pub embedding: Matrix<'a>,
+    /// Quantization of the embedding.
+    pub embedding_q: QParams,
+    /// The head.
+    #[serde(borrow)]
+    pub head: Head<'a>,
+    /// Output frame.
+    pub output: Output,
+    /// Geodetic origin of the local frame.
+    pub origin: Option<Geodetic>,
+    /// Default start position for the GRU, metres.
+    pub start: Option<[f32; 2]>,
+}
+
+/// Why a weight file was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum WeightError {
+    /// The file does not start with [`MAGIC`].
+    BadMagic,
+    /// A layout version this code does not read.
+    UnsupportedVersion(u16),
+    /// The file ends before its CRC (or before its version).
+    Truncated,
+    /// The CRC does not match the contents.
+    BadCrc {
+        /// CRC stored in the file.
+        stored: u32,
+        /// CRC of the contents.
+        computed: u32,
+    },
+    /// The contents could not be decoded.
+    Malformed,
+    /// Bytes remain between the contents and the CRC.
+    TrailingBytes,
+    /// A layer's slices do not match its shape, or a layer's inputs do not
+    /// match what feeds it. Names the layer.
+    Shape(&'static str),
+    /// A value is out of range (a non-finite scale, say). Names the field.
+    BadValue(&'static str),
+    /// The model needs more than the firmware was built for. Names the
+    /// buffer.
+    TooLarge {
+        /// The buffer.
+        what: &'static str,
+        /// Values the model needs.
+        needed: u32,
+        /// Values compiled in.
+        capacity: u32,
+    },
+    /// The feature spec is invalid.
+    Features(crate::Error),
+}
+
+impl core::fmt::Display for WeightError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            WeightError::BadMagic => write!(f, "not a magloc weight file (bad magic)"),
+            WeightError::UnsupportedVersion(v) => {
+                write!(f, "weight format version {v} is not supported (this build reads {VERSION})")
+            }
+            WeightError::Truncated => write!(f, "weight file is truncated"),
+            WeightError::BadCrc { stored, computed } => write!(
+                f,
+                "weight file CRC mismatch: stored {stored:#010x}, computed {computed:#010x}"
+            ),
+            WeightError::Malformed => write!(f, "weight file contents could not be decoded"),
+            WeightError::TrailingBytes => write!(f, "bytes left between the contents and the CRC"),
+            WeightError::Shape(l) => write!(f, "layer `{l}`: shape mismatch"),
+            WeightError::BadValue(v) => write!(f, "field `{v}` out of range"),
+            WeightError::TooLarge {
+                what,
+                needed,
+                capacity,
+            } => write!(
+                f,
+                "`{what}` needs {needed} values, this build holds {capacity}"
+            ),
+            WeightError::Features(e) => write!(f, "feature spec: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for WeightError {}
+
+impl<'a> Weights<'a> {
+    /// Decodes and checks a weight file, borrowing every slice from `bytes`.
+    ///
+    /// Checks, in order: the magic, the version, the CRC, the contents, then
+    /// every layer's shape against its neighbours and every scale's range
+    /// ([`Weights::check`]). Capacities of a build are checked by
+    /// [`crate::net::Network::new`].
+    ///
+    /// # Errors
+    /// A [`WeightError`] naming what was wrong; never panics.
+    pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, WeightError> {
+        if bytes.len() < MAGIC.len() {
+            return Err(if MAGIC.starts_with(bytes) {
+                WeightError::Truncated
+            } else {
+                WeightError::BadMagic
+            });
+        }
+        if bytes[..MAGIC.len()] != MAGIC {
+            return Err(WeightError::BadMagic);
+        }
+        let rest = &bytes[MAGIC.len()..];
+        // The version comes first: name it even when the rest is unreadable.
+        let (version, _) =
+            postcard::take_from_bytes::<u16>(rest).map_err(|_| WeightError::Truncated)?;
+        if version != VERSION {
+            return Err(WeightError::UnsupportedVersion(version));
+        }
+        if rest.len() < 4 {
+            return Err(WeightError::Truncated);
+        }
+        let (body, crc) = bytes.split_at(bytes.len() - 4);
+        let stored = u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]);
+        let computed = crate::crc::crc32(body);
+        if stored != computed {
+            return Err(WeightError::BadCrc { stored, computed });
+        }
+        let (w, left) = postcard::take_from_bytes::<Weights<'a>>(&body[MAGIC.len()..])
+            .map_err(|_| WeightError::Malformed)?;
+        if !left.is_empty() {
+            return Err(WeightError::TrailingBytes);
+        }
+        w.check()?;
+        Ok(w)
+    }
+
+    /// Checks shapes and values (what [`Weights::from_bytes`] does after
+    /// decoding).
+    ///
+    /// # Errors
+    /// [`WeightError::Shape`], [`WeightError::BadValue`],
+    /// [`WeightError::Features`].
+    pub fn check(&self) -> Result<(), WeightError> {
+        self.features.validate().map_err(WeightError::Features)?;
+        if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
+            return Err(WeightError::BadValue("sample_rate_hz"));
+        }
+        let s = self.features.image_size;
+        let matrix = |m: &Matrix<'_>, name: &'static str| {
+            if !m.is_consistent() {
+                return Err(WeightError::Shape(name));
+            }
+            if !m.scales_valid() {
+                return Err(WeightError::BadValue(name));
+            }
+            Ok(())
+        };
+        let qp = |q: &QParams, name: &'static str| {
+            if q.is_valid() {
+                Ok(())
+            } else {
+                Err(WeightError::BadValue(name))
+            }
+        };
+        let mut flat = 0usize;
+        if let Some(im) = &self.images {
+            qp(&im.input, "images.input")?;
+            let names = ["images.conv[0]", "images.conv[1]"];
+            let mut cin = self.features.channels();
+            for (c, name) in im.conv.iter().zip(names) {
+                matrix(&c.kernel, name)?;
+                qp(&c.out, name)?;
+                if c.kernel.inputs as usize != 9 * cin || c.kernel.inputs % 9 != 0 {
+                    return Err(WeightError::Shape(name));
+                }
+                cin = c.out_channels();
+            }
+            if s < 4 {
+                return Err(WeightError::Shape("images.conv[1]"));
+            }
+            flat = cin * (s / 4) * (s / 4);
+        }
+        let mut levels = 0usize;
+        if let Some(l) = &self.levels {
+            if !l.norm.is_valid() {
+                return Err(WeightError::BadValue("levels.norm"));
+            }
+            qp(&l.q, "levels.q")?;
+            levels = crate::levels::COUNT * s;
+        }
+        if flat + levels == 0 {
+            return Err(WeightError::Shape("embedding"));
+        }
+        matrix(&self.embedding, "embedding")?;
+        qp(&self.embedding_q, "embedding_q")?;
+        if self.embedding.inputs as usize != flat + levels {
+            return Err(WeightError::Shape("embedding"));
+        }
+        let e = self.embedding.outputs as usize;
+        match &self.head {
+            Head::Fc {
+                hidden,
+                hidden_q,
+                out,
+            }
+            | Head::Landmarks {
+                hidden,
+                hidden_q,
+                out,
+                ..
+            } => {
+                matrix(hidden, "head.hidden")?;
+                qp(hidden_q, "head.hidden_q")?;
+                matrix(out, "head.out")?;
+                if hidden.inputs as usize != e || out.inputs != hidden.outputs {
+                    return Err(WeightError::Shape("head"));
+                }
+                if let Head::Landmarks { positions, .. } = &self.head {
+                    if out.outputs == 0 || positions.len() != 8 * out.outputs as usize {
+                        return Err(WeightError::Shape("head.positions"));
+                    }
+                } else if out.outputs != 2 {
+                    return Err(WeightError::Shape("head.out"));
+                }
+            }
+            Head::Gru {
+                max_steps,
+                cues,
+                prev_q,
+                layers,
+                out,
+            } => {
+                if *max_steps == 0 {
+                    return Err(WeightError::BadValue("head.max_steps"));
+                }
+                if !(*cues == 0 || *cues as usize == crate::motion::CUES) {
+                    return Err(WeightError::BadValue("head.cues"));
+                }
+                qp(prev_q, "head.prev_q")?;
+                let mut inputs = e + 2 + *cues as usize;
+                let names = [
+                    ("head.layers[0].input", "head.layers[0].hidden"),
+                    ("head.layers[1].input", "head.layers[1].hidden"),
+                ];
+                for (l, (ni, nh)) in layers.iter().zip(names) {
+                    matrix(&l.input, ni)?;
+                    matrix(&l.hidden, nh)?;
+                    let h = l.hidden_size();
+                    if h == 0
+                        || l.input.inputs as usize != inputs
+                        || l.input.outputs as usize != 3 * h
+                        || l.hidden.outputs as usize != 3 * h
+                    {
+                        return Err(WeightError::Shape(ni));
+                    }
+                    inputs = h;
+                }
+                matrix(out, "head.out")?;
+                if out.inputs as usize != inputs || out.outputs != 2 {
+                    return Err(WeightError::Shape("head.out"));
+                }
+            }
+        }
+        if !(self.output.scale.is_finite()
+            && self.output.scale > 0.0
+            && self.output.mean.iter().all(|m| m.is_finite()))
+        {
+            return Err(WeightError::BadValue("output"));
+        }
+        Ok(())
+    }
+
+    /// Bytes of weights, biases and scales (what the budget counts).
+    pub fn parameter_bytes(&self) -> usize {
+        let m = |m: &Matrix<'_>| m.weights.len() + m.bias.len() + m.scales.len();
+        let mut n = m(&self.embedding);
+        if let Some(im) = &self.images {
+            n += m(&im.conv[0].kernel) + m(&im.conv[1].kernel);
+        }
+        n += match &self.head {
+            Head::Fc { hidden, out, .. } => m(hidden) + m(out),
+            Head::Landmarks {
+                hidden,
+                out,
+                positions,
+                ..
+            } => m(hidden) + m(out) + positions.len(),
+            Head::Gru { layers, out, .. } => {
+                layers
+                    .iter()
+                    .map(|l| m(&l.input) + m(&l.hidden))
+                    .sum::<usize>()
+                    + m(out)
+            }
+        };
+        n
+    }
+
+    /// Encodes the file: magic, contents, CRC.
+    ///
+    /// # Errors
+    /// postcard's, which for these types means out of memory only.
+    #[cfg(feature = "std")]
+    pub fn to_bytes(&self) -> Result<std::vec::Vec<u8>, postcard::Error> {
+        let mut out = MAGIC.to_vec();
+        out.extend(postcard::to_stdvec(self)?);
+        let crc = crate::crc::crc32(&out);
+        out.extend_from_slice(&crc.to_le_bytes());
+        Ok(out)
+    }
+}
