@@ -761,6 +761,7 @@ fn run_export(
     windows: usize,
     output: &std::path::Path,
 ) -> anyhow::Result<()> {
+    use anyhow::Context as _;
     use magloc_train::dataset::{Dataset, WindowSpec};
     use magloc_train::inference::Model;
     let m = Model::load(model)?;
@@ -786,6 +787,9 @@ fn run_export(
         ds.windows.len()
     );
     let bytes = magloc_train::quantize::export(&m, &ranges)?;
+    if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     magloc_train::atomic::write_atomically(output, |w| Ok(w.write_all(&bytes)?))?;
     let w = magloc_shared::weights::Weights::from_bytes(&bytes).expect("checked by export");
     let board = magloc_shared::locator::BoardLocator::new(w.clone());

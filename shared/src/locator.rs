@@ -461,3 +461,90 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         Ok(position)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::weights::tests::{owned, weights};
+
+    fn reading(k: usize) -> Reading {
+        let a = k as f32 * 0.05;
+        Reading {
+            acc: [0.1 * libm::sinf(a), 0.0, 9.8],
+            gyro: [0.0, 0.0, 0.05],
+            mag: [20.0 + 5.0 * libm::sinf(a), -3.0 * libm::cosf(0.7 * a), -40.0],
+        }
+    }
+
+    #[test]
+    fn a_fix_per_step_once_the_window_is_full() {
+        let o = owned();
+        let mut loc: Locator<'_, 64, 256, 256, 512> = Locator::new(weights(&o)).unwrap();
+        let mut fixes = std::vec::Vec::new();
+        for k in 0..100 {
+            if let Some(f) = loc.push(reading(k)).unwrap() {
+                assert!(f.position.iter().all(|v| v.is_finite()));
+                fixes.push(f.index);
+            }
+        }
+        // window 40, step 10: readings 39, 49, ..., 99 end windows.
+        assert_eq!(fixes, [39, 49, 59, 69, 79, 89, 99]);
+        // The same readings give the same positions (no hidden state left
+        // behind by set_start).
+        let mut again: Locator<'_, 64, 256, 256, 512> = Locator::new(weights(&o)).unwrap();
+        let mut first = None;
+        for k in 0..40 {
+            if let Some(f) = again.push(reading(k)).unwrap() {
+                first = Some(f.position);
+            }
+        }
+        let mut loc2: Locator<'_, 64, 256, 256, 512> = Locator::new(weights(&o)).unwrap();
+        let mut p = None;
+        for k in 0..40 {
+            p = loc2.push(reading(k)).unwrap().map(|f| f.position).or(p);
+        }
+        assert_eq!(first, p);
+    }
+
+    #[test]
+    fn a_bad_reading_restarts_the_window() {
+        let o = owned();
+        let mut loc: Locator<'_, 64, 256, 256, 512> = Locator::new(weights(&o)).unwrap();
+        for k in 0..30 {
+            assert_eq!(loc.push(reading(k)), Ok(None));
+        }
+        let mut bad = reading(30);
+        bad.mag[1] = f32::NAN;
+        assert_eq!(loc.push(bad), Err(Error::NonFinite(7)));
+        let mut ends = std::vec::Vec::new();
+        for k in 31..120 {
+            if let Some(f) = loc.push(reading(k)).unwrap() {
+                ends.push(f.index);
+            }
+        }
+        // 40 good readings after the bad one (index 30) end the first window.
+        assert_eq!(ends[0], 70);
+    }
+
+    #[test]
+    fn weights_larger_than_the_build_are_refused() {
+        let o = owned();
+        let r = Locator::<'_, 32, 256, 256, 512>::new(weights(&o));
+        assert!(matches!(
+            r.err(),
+            Some(WeightError::TooLarge {
+                what: "window",
+                needed: 40,
+                capacity: 32
+            })
+        ));
+        let r = Locator::<'_, 64, 256, 256, 100>::new(weights(&o));
+        assert!(matches!(
+            r.err(),
+            Some(WeightError::TooLarge {
+                what: "conv[0] output",
+                ..
+            })
+        ));
+    }
+}

@@ -469,3 +469,191 @@ impl<'a> Weights<'a> {
         Ok(out)
     }
 }
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::quant::{Conv, GruLayer, Matrix, QParams};
+    use std::vec::Vec;
+
+    /// Buffers of a small model with pseudo-random weights: 3 channels of
+    /// 8 x 8, convolutions of 4 and 4 channels, levels, embedding 8, a GRU
+    /// of hidden size 6 with cues.
+    pub(crate) struct Owned {
+        pub(crate) mats: Vec<(u16, u16, Vec<u8>, Vec<u8>, Vec<u8>)>,
+    }
+
+    pub(crate) fn owned() -> Owned {
+        let mut seed = 0x1234_5678u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        let shapes = [
+            (27u16, 4u16), // conv 0: 3 channels x 9
+            (36, 4),       // conv 1
+            (4 * 2 * 2 + 24, 8),
+            (8 + 2 + 4, 18),
+            (6, 18),
+            (6, 18),
+            (6, 18),
+            (6, 2),
+        ];
+        let mats = shapes
+            .iter()
+            .map(|&(i, o)| {
+                let w: Vec<u8> = (0..i as usize * o as usize).map(|_| next() as u8).collect();
+                let b: Vec<u8> = (0..o)
+                    .flat_map(|_| ((next() % 2001) as i32 - 1000).to_le_bytes())
+                    .collect();
+                let s: Vec<u8> = (0..o).flat_map(|_| (0.004f32).to_le_bytes()).collect();
+                (i, o, w, b, s)
+            })
+            .collect();
+        Owned { mats }
+    }
+
+    pub(crate) fn weights(o: &Owned) -> Weights<'_> {
+        let m = |k: usize| {
+            let (i, out, w, b, s) = &o.mats[k];
+            Matrix {
+                inputs: *i,
+                outputs: *out,
+                weights: w,
+                bias: b,
+                scales: s,
+            }
+        };
+        let relu = QParams {
+            scale: 0.02,
+            zero: -128,
+        };
+        Weights {
+            version: VERSION,
+            name: "test",
+            sample_rate_hz: 50.0,
+            features: FeatureSpec::paper(3, 40, 10, 8).unwrap(),
+            attitude: Attitude::Mahony(MahonyConfig::default()),
+            calibration: None,
+            alignment: None,
+            images: Some(Images {
+                input: QParams {
+                    scale: 1.0 / 127.0,
+                    zero: 0,
+                },
+                conv: [
+                    Conv {
+                        kernel: m(0),
+                        out: relu,
+                    },
+                    Conv {
+                        kernel: m(1),
+                        out: relu,
+                    },
+                ],
+            }),
+            levels: Some(Levels {
+                norm: LevelNorm {
+                    mean: [30.0, -20.0, 45.0],
+                    std: [5.0, 5.0, 5.0],
+                },
+                q: QParams::covering(-4.0, 4.0),
+            }),
+            embedding: m(2),
+            embedding_q: relu,
+            head: Head::Gru {
+                max_steps: 5,
+                cues: 4,
+                prev_q: QParams::covering(-4.0, 4.0),
+                layers: [
+                    GruLayer {
+                        input: m(3),
+                        hidden: m(4),
+                    },
+                    GruLayer {
+                        input: m(5),
+                        hidden: m(6),
+                    },
+                ],
+                out: m(7),
+            },
+            output: Output {
+                mean: [10.0, 20.0],
+                scale: 5.0,
+            },
+            origin: None,
+            start: Some([1.0, 2.0]),
+        }
+    }
+
+    #[test]
+    fn round_trips_and_borrows() {
+        let o = owned();
+        let w = weights(&o);
+        w.check().unwrap();
+        let bytes = w.to_bytes().unwrap();
+        let back = Weights::from_bytes(&bytes).unwrap();
+        assert_eq!(back, w);
+        // Zero-copy: the decoded weights point into the file's bytes.
+        let range = bytes.as_ptr_range();
+        assert!(range.contains(&back.embedding.weights.as_ptr()));
+    }
+
+    #[test]
+    fn every_truncation_and_flip_is_refused() {
+        let o = owned();
+        let bytes = weights(&o).to_bytes().unwrap();
+        for n in 0..bytes.len() {
+            assert!(Weights::from_bytes(&bytes[..n]).is_err(), "truncated to {n}");
+        }
+        for i in 0..bytes.len() {
+            for bit in [0x01u8, 0x80] {
+                let mut b = bytes.clone();
+                b[i] ^= bit;
+                let e = Weights::from_bytes(&b).unwrap_err();
+                if i < 8 {
+                    assert_eq!(e, WeightError::BadMagic);
+                } else if i >= 9 {
+                    assert!(matches!(e, WeightError::BadCrc { .. }), "byte {i}: {e:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn unknown_version_and_bad_shapes_are_named() {
+        let o = owned();
+        let mut w = weights(&o);
+        w.version = 7;
+        let bytes = w.to_bytes().unwrap();
+        assert_eq!(
+            Weights::from_bytes(&bytes),
+            Err(WeightError::UnsupportedVersion(7))
+        );
+        // A consistent file (CRC right) whose embedding does not match its inputs.
+        let mut w = weights(&o);
+        w.embedding.inputs -= 1;
+        let (i, out, wt, b, s) = &o.mats[2];
+        let short = &wt[..(*i as usize - 1) * *out as usize];
+        w.embedding = Matrix {
+            inputs: i - 1,
+            outputs: *out,
+            weights: short,
+            bias: b,
+            scales: s,
+        };
+        let bytes = w.to_bytes().unwrap();
+        assert_eq!(
+            Weights::from_bytes(&bytes),
+            Err(WeightError::Shape("embedding"))
+        );
+        let mut w = weights(&o);
+        w.embedding_q.scale = f32::NAN;
+        assert_eq!(w.check(), Err(WeightError::BadValue("embedding_q")));
+        let mut w = weights(&o);
+        w.features.window_len = 4;
+        assert!(matches!(w.check(), Err(WeightError::Features(_))));
+    }
+}
