@@ -1,0 +1,99 @@
+//! The sensor drivers against transaction lists (embedded-hal-mock), and the
+//! real `lsm303agr` crate against the trace replayer.
+
+use core::cell::RefCell;
+
+use embedded_hal_bus::i2c::RefCellDevice;
+use embedded_hal_mock::eh1::i2c::{Mock, Transaction};
+use magloc_shared::locator::Reading;
+use magloc_shared::replay::Replayer;
+use magloc_shared::sensors::lsm6dsl::{self, AccelRange, DataRate, GyroRange, Lsm6dsl};
+use magloc_shared::sensors::{round_trip, Settings};
+
+const A: u8 = lsm6dsl::ADDRESS_SA0_HIGH;
+
+#[test]
+fn lsm6dsl_init_writes_rate_and_range() {
+    let expectations = [
+        Transaction::write_read(A, vec![0x0F], vec![0x6A]),
+        Transaction::write(A, vec![0x12, 0x44]),
+        // 52 Hz (0011), +-4 g (10): 0011_1000
+        Transaction::write(A, vec![0x10, 0x38]),
+        // 52 Hz, +-1000 dps (10): 0011_1000
+        Transaction::write(A, vec![0x11, 0x38]),
+        Transaction::write_read(A, vec![0x1E], vec![0x03]),
+        Transaction::write_read(
+            A,
+            vec![0x22],
+            vec![1, 0, 0xFF, 0xFF, 0, 0x80, 0x00, 0x20, 0, 0, 0xFF, 0x7F],
+        ),
+    ];
+    let mut i2c = Mock::new(&expectations);
+    let mut imu = Lsm6dsl::new(&mut i2c, A);
+    imu.init(DataRate::Hz52, AccelRange::G4, GyroRange::Dps1000)
+        .unwrap();
+    assert_eq!(imu.data_ready().unwrap(), (true, true));
+    let (g, a) = imu.read_raw().unwrap();
+    assert_eq!(g, [1, -1, i16::MIN]);
+    assert_eq!(a, [0x2000, 0, i16::MAX]);
+    i2c.done();
+}
+
+#[test]
+fn lsm6dsl_refuses_another_device() {
+    let expectations = [Transaction::write_read(A, vec![0x0F], vec![0x69])];
+    let mut i2c = Mock::new(&expectations);
+    let mut imu = Lsm6dsl::new(&mut i2c, A);
+    assert_eq!(
+        imu.init(DataRate::Hz52, AccelRange::G4, GyroRange::Dps1000),
+        Err(lsm6dsl::Error::WrongDevice(0x69))
+    );
+    i2c.done();
+}
+
+#[test]
+fn lsm6dsl_carries_the_bus_error() {
+    let expectations = [Transaction::write_read(A, vec![0x0F], vec![0])
+        .with_error(embedded_hal::i2c::ErrorKind::Bus)];
+    let mut i2c = Mock::new(&expectations);
+    let mut imu = Lsm6dsl::new(&mut i2c, A);
+    assert_eq!(
+        imu.init(DataRate::Hz52, AccelRange::G4, GyroRange::Dps1000),
+        Err(lsm6dsl::Error::Bus(embedded_hal::i2c::ErrorKind::Bus))
+    );
+    i2c.done();
+}
+
+/// Both real drivers on one replayed bus read exactly `round_trip` of the
+/// loaded reading: the host's conversion is the board's.
+#[test]
+fn both_drivers_on_the_replayer_match_the_round_trip() {
+    let bus = RefCell::new(Replayer::new());
+    let mut imu = Lsm6dsl::new(RefCellDevice::new(&bus), A);
+    imu.init(DataRate::Hz52, AccelRange::G4, GyroRange::Dps1000)
+        .unwrap();
+    let mut agr = lsm303agr::Lsm303agr::new_with_i2c(RefCellDevice::new(&bus));
+    agr.init().unwrap();
+    assert_eq!(agr.magnetometer_id().unwrap().raw(), 0x40);
+    let mut agr = agr.into_mag_continuous().ok().unwrap();
+    for k in 0..50 {
+        let t = k as f32 * 0.37;
+        let r = Reading {
+            acc: [3.0 * t.sin(), -9.8 + t.cos(), 0.3 * t],
+            gyro: [0.2 * t.cos(), -1.5 * t.sin(), 0.01 * t],
+            mag: [25.0 * t.sin(), -30.0 + 4.0 * t.cos(), -41.0 + t],
+        };
+        bus.borrow_mut().load(&r);
+        assert!(agr.mag_status().unwrap().xyz_new_data());
+        let m = agr.magnetic_field().unwrap();
+        assert!(!agr.mag_status().unwrap().xyz_new_data());
+        let (g, a) = imu.read().unwrap();
+        let want = round_trip(&r, Settings::BOARD);
+        let (x, y, z) = m.xyz_nt();
+        assert_eq!(magloc_shared::sensors::mag_ut_from_nt([x, y, z]), want.mag, "{k}");
+        assert_eq!((g, a), (want.gyro, want.acc), "{k}");
+        for i in 0..3 {
+            assert!((want.mag[i] - r.mag[i]).abs() <= 0.075 + 1e-4);
+        }
+    }
+}
