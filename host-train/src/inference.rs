@@ -283,10 +283,8 @@ impl QuantModel {
         seed: u64,
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
         use magloc_shared::locator::{HostLocator, Reading};
-        use magloc_shared::weights::Head;
+        use magloc_shared::sensors::{round_trip, Settings};
         let w = self.weights();
-        let gru = matches!(w.head, Head::Gru { .. });
-        let (wl, step) = (w.features.window_len, w.features.step);
         let mut rng = crate::sim::rng::Rng::new(seed ^ 0x5eed);
         let mut ds = Dataset {
             windows: Vec::new(),
@@ -309,43 +307,25 @@ impl QuantModel {
                 origin: t.origin,
                 windows: Vec::new(),
             };
-            let n = t.samples.len();
-            let mut offset = 0;
-            let mut first = None;
-            if gru && start.is_none() {
-                let end = (wl.saturating_sub(1)..n)
-                    .step_by(step)
-                    .find(|&e| t.samples[e].position.is_some());
-                match end {
-                    Some(e) => {
-                        offset = e + 1 - wl;
-                        first = t.samples[e].position;
-                    }
-                    None if n >= wl => bail!(
-                        "{}: no ground truth at any window's end to start from; give --start X,Y",
-                        t.recording
-                    ),
-                    None => {}
-                }
-            }
+            let plan = StartPlan::of(t, &w, start, &mut rng, start_noise_m)?;
+            let offset = plan.offset;
             let mut loc = Box::new(
                 HostLocator::new(w.clone()).map_err(|e| anyhow::anyhow!("{e}"))?,
             );
-            if let Some(p) = start {
+            if let Some(p) = plan.start {
                 loc.set_start(p);
-            } else if let Some(p) = first {
-                loc.set_start([
-                    p[0] + (rng.normal() * start_noise_m) as f32,
-                    p[1] + (rng.normal() * start_noise_m) as f32,
-                ]);
             }
             let mut refused = 0usize;
             for s in &t.samples[offset..] {
-                let r = Reading {
-                    acc: s.acc,
-                    gyro: s.gyro,
-                    mag: s.mag,
-                };
+                // What the board's drivers read for this sample.
+                let r = round_trip(
+                    &Reading {
+                        acc: s.acc,
+                        gyro: s.gyro,
+                        mag: s.mag,
+                    },
+                    Settings::BOARD,
+                );
                 match loc.push(r) {
                     Ok(Some(fix)) => {
                         let end = offset + fix.index as usize;
@@ -374,6 +354,57 @@ impl QuantModel {
             ds.traces.push(tw);
         }
         Ok((ds, pred))
+    }
+}
+
+/// Where a trace's run starts and from which position: for a GRU without an
+/// explicit start, at the first window that ends at a ground-truth position,
+/// from that position plus Gaussian noise; otherwise at the first reading,
+/// from `start` (or the weights' default).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StartPlan {
+    /// Readings skipped at the start of the trace.
+    pub offset: usize,
+    /// The start position, when one is set.
+    pub start: Option<[f32; 2]>,
+}
+
+impl StartPlan {
+    /// The plan for `t`; draws two normals from `rng` when it adds noise
+    /// (the float evaluation draws the same, trace by trace).
+    ///
+    /// # Errors
+    /// A GRU trace with no ground truth at any window's end and no `start`.
+    pub fn of(
+        t: &OwnedTrace,
+        w: &magloc_shared::weights::Weights<'_>,
+        start: Option<[f32; 2]>,
+        rng: &mut crate::sim::rng::Rng,
+        start_noise_m: f64,
+    ) -> Result<Self> {
+        let gru = matches!(w.head, magloc_shared::weights::Head::Gru { .. });
+        let (wl, step) = (w.features.window_len, w.features.step);
+        let n = t.samples.len();
+        if !gru || start.is_some() || n < wl {
+            return Ok(StartPlan { offset: 0, start });
+        }
+        let Some(e) = (wl - 1..n)
+            .step_by(step)
+            .find(|&e| t.samples[e].position.is_some())
+        else {
+            bail!(
+                "{}: no ground truth at any window's end to start from; give --start X,Y",
+                t.recording
+            );
+        };
+        let p = t.samples[e].position.expect("found");
+        Ok(StartPlan {
+            offset: e + 1 - wl,
+            start: Some([
+                p[0] + (rng.normal() * start_noise_m) as f32,
+                p[1] + (rng.normal() * start_noise_m) as f32,
+            ]),
+        })
     }
 }
 

@@ -38,6 +38,7 @@ pub mod replay;
 pub mod rp;
 pub mod sensors;
 pub mod trace;
+pub mod trace_stream;
 pub mod weights;
 pub mod window;
 
