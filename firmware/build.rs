@@ -22,9 +22,16 @@ const CASES: &[&str] = &[
 
 fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").unwrap());
-    fs::copy("memory.x", out.join("memory.x")).unwrap();
+    // The real board (feature `nucleo`) has its own memory layout.
+    let memory = if env::var_os("CARGO_FEATURE_NUCLEO").is_some() {
+        "memory-nucleo.x"
+    } else {
+        "memory.x"
+    };
+    fs::copy(memory, out.join("memory.x")).unwrap();
     println!("cargo:rustc-link-search={}", out.display());
     println!("cargo:rerun-if-changed=memory.x");
+    println!("cargo:rerun-if-changed=memory-nucleo.x");
 
     let fixture = PathBuf::from("../tests/fixtures/golden.json");
     println!("cargo:rerun-if-changed={}", fixture.display());

@@ -1,133 +1,248 @@
-//! magloc firmware, first light: boots on the QEMU board `netduinoplus2`
-//! (STM32F405, Cortex-M4F), computes golden cases of every image transform
-//! with `magloc-shared` in `f32` (the board's FPU type) and in `f64`, and
-//! reports the images over defmt (semihosting) as raw IEEE-754 bits, so the
-//! host can compare them bit for bit with its own computation and, to 1e-5,
-//! with pyts/scipy. Exits through semihosting: status 0 when every case
-//! computed, 1 otherwise.
+//! magloc on the QEMU board `netduinoplus2` (STM32F405, Cortex-M4F): the
+//! real drivers and the real pipeline on a recorded trace. The I2C bus is
+//! `magloc_shared::replay::Replayer`, which answers the drivers' register
+//! reads with the trace's samples as sensor counts; the trace is read over
+//! semihosting, a chunk at a time. Weights come from the flash slot
+//! (`memory.x`), put there by `qemu -device loader`.
+//!
+//! Arguments (semihosting command line): `TRACE [skip=N] [start=XBITS:YBITS]`
+//! — the trace file, readings to skip before the first, and the start
+//! position as hexadecimal IEEE-754 bits (what `magloc qemu` passes so that
+//! the board starts exactly where `magloc predict` does).
+//!
+//! Logs every position (`fix ...`, with its bits), a summary with the
+//! instructions per update, and exits through semihosting: 0 when the
+//! whole trace was read and its CRC matched, 1 otherwise. Bad weights are
+//! reported and the firmware waits for good ones, re-reading the slot.
 #![no_std]
 #![no_main]
 
-use cortex_m as _; // its critical-section implementation (single core)
+use core::cell::RefCell;
+
+use cortex_m as _;
 use cortex_m_rt::entry;
 use defmt_semihosting as _;
-use magloc_shared::gaf::{self, GafKind};
-use magloc_shared::paa::{self, Segmentation};
-use magloc_shared::rp::{self, RpParams};
-use magloc_shared::{mtf, Error, Metric, Real};
+use magloc_firmware::cycles::Stopwatch;
+use magloc_firmware::sensors::Sensors;
+use magloc_firmware::{report_fix, slot};
+use magloc_shared::locator::{BoardLocator, Reading};
+use magloc_shared::replay::Replayer;
+use magloc_shared::trace_stream::{StreamError, TraceStream};
+use semihosting::fs::File;
+use semihosting::io::Read as _;
 
-/// A transform, as the golden fixture names it.
-#[derive(Clone, Copy, defmt::Format)]
-enum Method {
-    Paa,
-    Rp,
-    Gasf,
-    Gadf,
-    Mtf,
+struct Args {
+    trace: heapless::String<120>,
+    skip: u32,
+    start: Option<[f32; 2]>,
 }
 
-/// One case of tests/fixtures/golden.json, embedded by build.rs.
-struct GoldenCase {
-    name: &'static str,
-    method: Method,
-    size: usize,
-    metric: &'static str,
-    dimension: usize,
-    time_delay: usize,
-    bins: usize,
-    input: &'static [f32],
+fn parse_hex(s: &str) -> Option<u32> {
+    u32::from_str_radix(s.trim_start_matches("0x"), 16).ok()
 }
 
-mod golden {
-    use super::{GoldenCase, Method};
-    include!(concat!(env!("OUT_DIR"), "/golden_cases.rs"));
+fn args() -> Option<Args> {
+    let args = semihosting::experimental::env::args::<256>().ok()?;
+    let mut it = (&args).filter_map(|a| a.ok());
+    let _program = it.next()?;
+    let mut out = Args {
+        trace: heapless::String::new(),
+        skip: 0,
+        start: None,
+    };
+    for a in it {
+        if let Some(v) = a.strip_prefix("skip=") {
+            out.skip = v.parse().ok()?;
+        } else if let Some(v) = a.strip_prefix("start=") {
+            let (x, y) = v.split_once(':')?;
+            out.start = Some([
+                f32::from_bits(parse_hex(x)?),
+                f32::from_bits(parse_hex(y)?),
+            ]);
+        } else {
+            out.trace.push_str(a).ok()?;
+        }
+    }
+    (!out.trace.is_empty()).then_some(out)
 }
 
-const MAX_SERIES: usize = 512;
-const MAX_CELLS: usize = magloc_shared::MAX_IMAGE_SIZE * magloc_shared::MAX_IMAGE_SIZE / 4;
+/// Busy-waits about `n` instructions.
+fn pause(n: u32) {
+    cortex_m::asm::delay(n);
+}
 
-/// Runs one case in the float type `F`; returns the number of output values.
-fn run<F: Real>(case: &GoldenCase, out: &mut [F; MAX_CELLS]) -> Result<usize, Error> {
-    let n = case.input.len();
-    if n > MAX_SERIES {
-        return Err(Error::BufferTooSmall {
-            needed: n,
-            got: MAX_SERIES,
-        });
+/// A `DelayNs` for the drivers' power-on waits (the replayer needs none).
+struct Spin;
+impl embedded_hal::delay::DelayNs for Spin {
+    fn delay_ns(&mut self, ns: u32) {
+        pause(ns / 6 + 1);
     }
-    let mut x = [F::ZERO; MAX_SERIES];
-    for (d, &s) in x.iter_mut().zip(case.input) {
-        *d = F::from_f64(s as f64);
-    }
-    let x = &x[..n];
-    let s = case.size;
-    match case.method {
-        Method::Paa => {
-            paa::paa(x, s, Segmentation::Disjoint, out)?;
-            Ok(s)
-        }
-        Method::Rp => {
-            let p = RpParams {
-                metric: Metric::from_name(case.metric)?,
-                dimension: case.dimension,
-                time_delay: case.time_delay,
-            };
-            let side = rp::recurrence_plot(x, s, &p, out)?;
-            Ok(side * side)
-        }
-        Method::Gasf => gaf::gramian_angular_field(x, s, GafKind::Summation, out).map(|()| s * s),
-        Method::Gadf => gaf::gramian_angular_field(x, s, GafKind::Difference, out).map(|()| s * s),
-        Method::Mtf => {
-            let mut scratch = [F::ZERO; MAX_SERIES];
-            mtf::markov_transition_field(x, s, case.bins, &mut scratch, out).map(|()| s * s)
-        }
-    }
+}
+
+fn finish(code: i32) -> ! {
+    semihosting::process::exit(code)
 }
 
 #[entry]
 fn main() -> ! {
+    let cp = cortex_m::Peripherals::take().expect("first and only take");
+    let mut clock = Stopwatch::new(cp.SYST);
+    clock.calibrate();
     defmt::println!(
-        "magloc-firmware {=str}: transforms self-check, {=usize} golden cases",
+        "magloc-firmware {=str} on netduinoplus2 (QEMU): sensors replayed from a trace; {=u32} instructions per 1024 SysTick ticks",
         env!("CARGO_PKG_VERSION"),
-        golden::CASES.len()
+        clock.instr_per_1024_ticks
     );
-    let mut failed = 0usize;
-    for case in golden::CASES {
-        let mut out32 = [0.0f32; MAX_CELLS];
-        match run::<f32>(case, &mut out32) {
-            Ok(len) => {
-                let mut bits = [0u32; MAX_CELLS];
-                for (b, v) in bits.iter_mut().zip(&out32[..len]) {
-                    *b = v.to_bits();
-                }
-                defmt::println!("case {=str} f32 {=[?]}", case.name, &bits[..len]);
-            }
+    let Some(args) = args() else {
+        defmt::error!("usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS]");
+        finish(2)
+    };
+    // The weights: refused ones are reported, and the slot is read again
+    // until it holds good ones (a host tool re-flashes it).
+    let weights = loop {
+        match slot::decode(slot::flash()) {
+            Ok(w) => break w,
             Err(e) => {
-                defmt::error!("case {=str} f32 failed: {}", case.name, e);
-                failed += 1;
+                defmt::error!("weights refused: {}; waiting for new weights", e);
+                pause(50_000_000);
             }
         }
-        let mut out64 = [0.0f64; MAX_CELLS];
-        match run::<f64>(case, &mut out64) {
-            Ok(len) => {
-                let mut bits = [0u64; MAX_CELLS];
-                for (b, v) in bits.iter_mut().zip(&out64[..len]) {
-                    *b = v.to_bits();
-                }
-                defmt::println!("case {=str} f64 {=[?]}", case.name, &bits[..len]);
-            }
+    };
+    let mut loc = loop {
+        match BoardLocator::new(weights.clone()) {
+            Ok(l) => break l,
             Err(e) => {
-                defmt::error!("case {=str} f64 failed: {}", case.name, e);
-                failed += 1;
+                defmt::error!("weights do not fit this build: {}; waiting for new weights", e);
+                pause(50_000_000);
             }
         }
+    };
+    loc.set_clock(|| cortex_m::peripheral::SYST::get_current());
+    if let Some(p) = args.start {
+        loc.set_start(p);
     }
     defmt::println!(
-        "done: {=usize} cases, {=usize} failed",
-        golden::CASES.len(),
-        failed
+        "weights {=str}: {=usize} bytes of parameters; window {=usize} readings, step {=usize}, {=usize} channels of {=usize}x{=usize}",
+        weights.name,
+        weights.parameter_bytes(),
+        weights.features.window_len,
+        weights.features.step,
+        weights.features.channels(),
+        weights.features.image_size,
+        weights.features.image_size
     );
-    semihosting::process::exit(if failed == 0 { 0 } else { 1 })
+
+    let bus = RefCell::new(Replayer::new());
+    let mut sensors = match Sensors::new(&bus, weights.sample_rate_hz, &mut Spin) {
+        Ok(s) => s,
+        Err(e) => {
+            defmt::error!("sensors: {}", e);
+            finish(1)
+        }
+    };
+
+    let mut path = [0u8; 121];
+    path[..args.trace.len()].copy_from_slice(args.trace.as_bytes());
+    let Ok(cpath) = core::ffi::CStr::from_bytes_until_nul(&path) else {
+        finish(2)
+    };
+    let mut file = match File::open(cpath) {
+        Ok(f) => f,
+        Err(_) => {
+            defmt::error!("cannot open trace {=str}", args.trace.as_str());
+            finish(1)
+        }
+    };
+    let mut read = |buf: &mut [u8]| file.read(buf);
+    let mut stream: TraceStream<512> = TraceStream::new();
+    let header = match stream.header(&mut read) {
+        Ok(h) => h,
+        Err(StreamError::Trace(e)) => {
+            defmt::error!("trace {=str}: {}", args.trace.as_str(), e);
+            finish(1)
+        }
+        Err(StreamError::Read(_)) => {
+            defmt::error!("trace {=str}: read error", args.trace.as_str());
+            finish(1)
+        }
+    };
+    if (header.sample_rate_hz - weights.sample_rate_hz).abs() > 1e-3 {
+        defmt::error!(
+            "trace at {=f32} Hz, weights at {=f32} Hz",
+            header.sample_rate_hz,
+            weights.sample_rate_hz
+        );
+        finish(1)
+    }
+
+    let (mut readings, mut fixes, mut errors) = (0u32, 0u32, 0u32);
+    let (mut total, mut worst) = (0u64, 0u64);
+    let (mut t_tr, mut t_cnn, mut t_head) = (0u64, 0u64, 0u64);
+    let mut index = 0u32;
+    let status = loop {
+        let sample = match stream.next_sample(&mut read) {
+            Ok(Some(s)) => s,
+            Ok(None) => break 0,
+            Err(StreamError::Trace(e)) => {
+                defmt::error!("trace: {}", e);
+                break 1;
+            }
+            Err(StreamError::Read(_)) => {
+                defmt::error!("trace: read error");
+                break 1;
+            }
+        };
+        index += 1;
+        if index <= args.skip {
+            continue;
+        }
+        bus.borrow_mut().load(&Reading {
+            acc: sample.acc,
+            gyro: sample.gyro,
+            mag: sample.mag,
+        });
+        let reading = match sensors.read() {
+            Ok(r) => r,
+            Err(e) => {
+                errors += 1;
+                defmt::warn!("reading {=u32}: sensors: {}", readings, e);
+                continue;
+            }
+        };
+        readings += 1;
+        let t = clock.now();
+        match loc.push(reading) {
+            Ok(Some(fix)) => {
+                let n = clock.instructions(clock.ticks_since(t));
+                total += n;
+                worst = worst.max(n);
+                let p = loc.profile();
+                t_tr += clock.instructions(p.transforms);
+                t_cnn += clock.instructions(p.cnn);
+                t_head += clock.instructions(p.head);
+                fixes += 1;
+                report_fix(&fix);
+            }
+            Ok(None) => {}
+            Err(e) => {
+                errors += 1;
+                defmt::warn!("reading {=u32} refused: {}", readings, e);
+            }
+        }
+    };
+    let per = |v: u64| if fixes > 0 { v / fixes as u64 } else { 0 };
+    defmt::println!(
+        "done: {=u32} readings, {=u32} fixes, {=u32} errors; instructions per update: mean {=u64}, max {=u64} (transforms {=u64}, CNN {=u64}, head {=u64})",
+        readings,
+        fixes,
+        errors,
+        per(total),
+        worst,
+        per(t_tr),
+        per(t_cnn),
+        per(t_head)
+    );
+    finish(status)
 }
 
 #[panic_handler]

@@ -106,6 +106,21 @@ pub struct Locator<'w, const WIN: usize, const PLANES: usize, const IMG: usize, 
     values: [f32; MAX_CLASSES],
     embedding: [i8; MAX_EMBEDDING],
     hidden_q: [i8; MAX_EMBEDDING],
+    clock: Option<fn() -> u32>,
+    profile: Profile,
+}
+
+/// Where the last window's time went, in the ticks of the clock given to
+/// [`Locator::set_clock`] (a down-counter such as SysTick); zeros without one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Profile {
+    /// Images and levels, quantized.
+    pub transforms: u32,
+    /// Convolutions and the embedding.
+    pub cnn: u32,
+    /// The head (the GRU over its steps, or the FC layers).
+    pub head: u32,
 }
 
 fn too_large(what: &'static str, needed: usize, capacity: usize) -> Result<(), WeightError> {
@@ -185,7 +200,24 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
             values: [0.0; MAX_CLASSES],
             embedding: [0; MAX_EMBEDDING],
             hidden_q: [0; MAX_EMBEDDING],
+            clock: None,
+            profile: Profile::default(),
         })
+    }
+
+    /// Times the phases of every window with `clock`, a down-counter of
+    /// 24 bits (SysTick's current value); see [`Locator::profile`].
+    pub fn set_clock(&mut self, clock: fn() -> u32) {
+        self.clock = Some(clock);
+    }
+
+    /// The phases of the last window.
+    pub fn profile(&self) -> Profile {
+        self.profile
+    }
+
+    fn tick(&self) -> u32 {
+        self.clock.map_or(0, |c| c())
     }
 
     /// The weights it runs.
@@ -264,6 +296,8 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         for (d, m) in self.linear.iter_mut().zip(self.window.iter().skip(skip)) {
             *d = *m;
         }
+        let t0 = self.tick();
+        let mut t_cnn = 0u32; // ticks inside the convolutions
         let window = &self.linear[..wl];
         let mut flat_len = 0;
         if let Some(im) = &self.w.images {
@@ -281,6 +315,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
                     }
                 }
             }
+            let tc = self.clock.map_or(0, |c| c());
             let (c1, c2) = (&im.conv[0], &im.conv[1]);
             let (n1, n2) = (c1.out_channels(), c2.out_channels());
             quant::conv3x3_relu(c1, im.input, s, &self.codes[..n], &mut self.act_a);
@@ -288,6 +323,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
             quant::conv3x3_relu(c2, c1.out, s / 2, &self.act_b, &mut self.act_a);
             quant::maxpool2(n2, s / 2, &self.act_a, &mut self.act_b);
             flat_len = n2 * (s / 4) * (s / 4);
+            t_cnn = tc.wrapping_sub(self.clock.map_or(0, |c| c())) & 0x00FF_FFFF;
         }
         let mut segments: heapless::Vec<Segment<'_>, 2> = heapless::Vec::new();
         if let Some(im) = &self.w.images {
@@ -309,6 +345,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
                 q: l.q,
             });
         }
+        let t1 = self.clock.map_or(0, |c| c());
         let e = self.w.embedding.outputs as usize;
         quant::dense_relu_q(
             &self.w.embedding,
@@ -317,6 +354,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
             &mut self.values,
             &mut self.embedding[..e],
         );
+        let t2 = self.clock.map_or(0, |c| c());
         let emb = Segment {
             codes: &self.embedding[..e],
             q: self.w.embedding_q,
@@ -457,6 +495,13 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
                 quant::dense(o, &[seg], &mut self.values[..2]);
                 denorm([self.values[0], self.values[1]])
             }
+        };
+        let t3 = self.clock.map_or(0, |c| c());
+        let d = |a: u32, b: u32| a.wrapping_sub(b) & 0x00FF_FFFF;
+        self.profile = Profile {
+            transforms: d(t0, t1).wrapping_sub(t_cnn),
+            cnn: t_cnn + d(t1, t2),
+            head: d(t2, t3),
         };
         Ok(position)
     }

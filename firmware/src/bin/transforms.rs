@@ -1,0 +1,137 @@
+//! The transforms self-check: boots on the QEMU board `netduinoplus2`
+//! (STM32F405, Cortex-M4F), computes golden cases of every image transform
+//! with `magloc-shared` in `f32` (the board's FPU type) and in `f64`, and
+//! reports the images over defmt (semihosting) as raw IEEE-754 bits, so the
+//! host can compare them bit for bit with its own computation and, to 1e-5,
+//! with pyts/scipy. Exits through semihosting: status 0 when every case
+//! computed, 1 otherwise.
+#![no_std]
+#![no_main]
+
+use cortex_m as _; // its critical-section implementation (single core)
+use cortex_m_rt::entry;
+use defmt_semihosting as _;
+use magloc_shared::gaf::{self, GafKind};
+use magloc_shared::paa::{self, Segmentation};
+use magloc_shared::rp::{self, RpParams};
+use magloc_shared::{mtf, Error, Metric, Real};
+
+/// A transform, as the golden fixture names it.
+#[derive(Clone, Copy, defmt::Format)]
+enum Method {
+    Paa,
+    Rp,
+    Gasf,
+    Gadf,
+    Mtf,
+}
+
+/// One case of tests/fixtures/golden.json, embedded by build.rs.
+struct GoldenCase {
+    name: &'static str,
+    method: Method,
+    size: usize,
+    metric: &'static str,
+    dimension: usize,
+    time_delay: usize,
+    bins: usize,
+    input: &'static [f32],
+}
+
+mod golden {
+    use super::{GoldenCase, Method};
+    include!(concat!(env!("OUT_DIR"), "/golden_cases.rs"));
+}
+
+const MAX_SERIES: usize = 512;
+const MAX_CELLS: usize = magloc_shared::MAX_IMAGE_SIZE * magloc_shared::MAX_IMAGE_SIZE / 4;
+
+/// Runs one case in the float type `F`; returns the number of output values.
+fn run<F: Real>(case: &GoldenCase, out: &mut [F; MAX_CELLS]) -> Result<usize, Error> {
+    let n = case.input.len();
+    if n > MAX_SERIES {
+        return Err(Error::BufferTooSmall {
+            needed: n,
+            got: MAX_SERIES,
+        });
+    }
+    let mut x = [F::ZERO; MAX_SERIES];
+    for (d, &s) in x.iter_mut().zip(case.input) {
+        *d = F::from_f64(s as f64);
+    }
+    let x = &x[..n];
+    let s = case.size;
+    match case.method {
+        Method::Paa => {
+            paa::paa(x, s, Segmentation::Disjoint, out)?;
+            Ok(s)
+        }
+        Method::Rp => {
+            let p = RpParams {
+                metric: Metric::from_name(case.metric)?,
+                dimension: case.dimension,
+                time_delay: case.time_delay,
+            };
+            let side = rp::recurrence_plot(x, s, &p, out)?;
+            Ok(side * side)
+        }
+        Method::Gasf => gaf::gramian_angular_field(x, s, GafKind::Summation, out).map(|()| s * s),
+        Method::Gadf => gaf::gramian_angular_field(x, s, GafKind::Difference, out).map(|()| s * s),
+        Method::Mtf => {
+            let mut scratch = [F::ZERO; MAX_SERIES];
+            mtf::markov_transition_field(x, s, case.bins, &mut scratch, out).map(|()| s * s)
+        }
+    }
+}
+
+#[entry]
+fn main() -> ! {
+    defmt::println!(
+        "magloc-firmware {=str}: transforms self-check, {=usize} golden cases",
+        env!("CARGO_PKG_VERSION"),
+        golden::CASES.len()
+    );
+    let mut failed = 0usize;
+    for case in golden::CASES {
+        let mut out32 = [0.0f32; MAX_CELLS];
+        match run::<f32>(case, &mut out32) {
+            Ok(len) => {
+                let mut bits = [0u32; MAX_CELLS];
+                for (b, v) in bits.iter_mut().zip(&out32[..len]) {
+                    *b = v.to_bits();
+                }
+                defmt::println!("case {=str} f32 {=[?]}", case.name, &bits[..len]);
+            }
+            Err(e) => {
+                defmt::error!("case {=str} f32 failed: {}", case.name, e);
+                failed += 1;
+            }
+        }
+        let mut out64 = [0.0f64; MAX_CELLS];
+        match run::<f64>(case, &mut out64) {
+            Ok(len) => {
+                let mut bits = [0u64; MAX_CELLS];
+                for (b, v) in bits.iter_mut().zip(&out64[..len]) {
+                    *b = v.to_bits();
+                }
+                defmt::println!("case {=str} f64 {=[?]}", case.name, &bits[..len]);
+            }
+            Err(e) => {
+                defmt::error!("case {=str} f64 failed: {}", case.name, e);
+                failed += 1;
+            }
+        }
+    }
+    defmt::println!(
+        "done: {=usize} cases, {=usize} failed",
+        golden::CASES.len(),
+        failed
+    );
+    semihosting::process::exit(if failed == 0 { 0 } else { 1 })
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    defmt::error!("panic: {}", defmt::Display2Format(info));
+    semihosting::process::exit(101)
+}

@@ -1,0 +1,25 @@
+//! The magloc application, the same on every board: the sensors over an
+//! `embedded_hal::i2c::I2c` bus, the weights from their flash slot, and the
+//! shared pipeline (`magloc_shared::locator`) from readings to positions.
+//! A board's binary supplies the bus and the loop: `src/main.rs` the QEMU
+//! board (sensors replayed from a recorded trace), `src/bin/nucleo.rs` the
+//! NUCLEO-F401RE with an X-NUCLEO-IKS01A2.
+#![no_std]
+
+#[cfg(target_os = "none")]
+pub mod cycles;
+pub mod sensors;
+pub mod slot;
+
+/// Position updates are logged with their raw IEEE-754 bits, so that the
+/// host compares them exactly (`magloc qemu` parses this line).
+pub fn report_fix(fix: &magloc_shared::locator::Fix) {
+    defmt::println!(
+        "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}",
+        fix.index,
+        fix.position[0],
+        fix.position[1],
+        fix.position[0].to_bits(),
+        fix.position[1].to_bits()
+    );
+}

@@ -1,0 +1,96 @@
+//! The board's two sensors on one I2C bus: LSM6DSL (accelerometer and
+//! gyroscope, magloc's driver) and LSM303AGR (magnetometer, the `lsm303agr`
+//! crate), configured for the model's sample rate, read into SI units with
+//! `magloc-shared`'s conversions.
+
+use core::cell::RefCell;
+
+use embedded_hal::i2c::I2c;
+use embedded_hal_bus::i2c::RefCellDevice;
+use lsm303agr::{mode, Lsm303agr, MagMode, MagOutputDataRate};
+use magloc_shared::locator::Reading;
+use magloc_shared::sensors::lsm6dsl::{self, DataRate, Lsm6dsl};
+use magloc_shared::sensors::{mag_ut_from_nt, Settings};
+
+type Agr<'a, B> = Lsm303agr<lsm303agr::interface::I2cInterface<RefCellDevice<'a, B>>, mode::MagContinuous>;
+
+/// Why the sensors failed; `E` is the bus error.
+#[derive(Debug, defmt::Format)]
+pub enum SensorError<E> {
+    /// The IMU.
+    Imu(lsm6dsl::Error<E>),
+    /// The magnetometer (the `lsm303agr` crate's error, its bus error inside).
+    Mag,
+    /// No new data within the polls allowed.
+    NotReady,
+}
+
+/// Both sensors.
+pub struct Sensors<'a, B: I2c> {
+    imu: Lsm6dsl<RefCellDevice<'a, B>>,
+    mag: Agr<'a, B>,
+}
+
+/// Data-ready polls before a read gives up.
+pub const MAX_POLLS: u32 = 1000;
+
+impl<'a, B: I2c> Sensors<'a, B> {
+    /// Identifies and configures both chips on `bus`: the IMU at the rate at
+    /// or above `rate_hz` with [`Settings::BOARD`]'s ranges, the
+    /// magnetometer continuous at 50 Hz (or 100 Hz above that).
+    ///
+    /// # Errors
+    /// The chip that failed.
+    pub fn new(
+        bus: &'a RefCell<B>,
+        rate_hz: f32,
+        delay: &mut impl embedded_hal::delay::DelayNs,
+    ) -> Result<Self, SensorError<B::Error>> {
+        let s = Settings::BOARD;
+        let mut imu = Lsm6dsl::new(RefCellDevice::new(bus), lsm6dsl::ADDRESS_SA0_HIGH);
+        imu.init(DataRate::at_least(rate_hz), s.acc, s.gyro)
+            .map_err(SensorError::Imu)?;
+        let mut agr = Lsm303agr::new_with_i2c(RefCellDevice::new(bus));
+        agr.init().map_err(|_| SensorError::Mag)?;
+        let odr = if rate_hz > 50.0 {
+            MagOutputDataRate::Hz100
+        } else {
+            MagOutputDataRate::Hz50
+        };
+        agr.set_mag_mode_and_odr(delay, MagMode::HighResolution, odr)
+            .map_err(|_| SensorError::Mag)?;
+        let mag = agr.into_mag_continuous().map_err(|_| SensorError::Mag)?;
+        Ok(Sensors { imu, mag })
+    }
+
+    /// Waits for new data from both chips and reads one reading.
+    ///
+    /// # Errors
+    /// [`SensorError::NotReady`] after [`MAX_POLLS`] polls; the chips'.
+    pub fn read(&mut self) -> Result<Reading, SensorError<B::Error>> {
+        let mut polls = 0;
+        loop {
+            let (xl, g) = self.imu.data_ready().map_err(SensorError::Imu)?;
+            let m = self
+                .mag
+                .mag_status()
+                .map_err(|_| SensorError::Mag)?
+                .xyz_new_data();
+            if xl && g && m {
+                break;
+            }
+            polls += 1;
+            if polls >= MAX_POLLS {
+                return Err(SensorError::NotReady);
+            }
+        }
+        let (gyro, acc) = self.imu.read().map_err(SensorError::Imu)?;
+        let f = self.mag.magnetic_field().map_err(|_| SensorError::Mag)?;
+        let (x, y, z) = f.xyz_nt();
+        Ok(Reading {
+            acc,
+            gyro,
+            mag: mag_ut_from_nt([x, y, z]),
+        })
+    }
+}
