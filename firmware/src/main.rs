@@ -55,10 +55,7 @@ fn args() -> Option<Args> {
             out.skip = v.parse().ok()?;
         } else if let Some(v) = a.strip_prefix("start=") {
             let (x, y) = v.split_once(':')?;
-            out.start = Some([
-                f32::from_bits(parse_hex(x)?),
-                f32::from_bits(parse_hex(y)?),
-            ]);
+            out.start = Some([f32::from_bits(parse_hex(x)?), f32::from_bits(parse_hex(y)?)]);
         } else {
             out.trace.push_str(a).ok()?;
         }
@@ -112,12 +109,15 @@ fn main() -> ! {
         match BoardLocator::new(weights.clone()) {
             Ok(l) => break l,
             Err(e) => {
-                defmt::error!("weights do not fit this build: {}; waiting for new weights", e);
+                defmt::error!(
+                    "weights do not fit this build: {}; waiting for new weights",
+                    e
+                );
                 pause(50_000_000);
             }
         }
     };
-    loc.set_clock(|| cortex_m::peripheral::SYST::get_current());
+    loc.set_clock(cortex_m::peripheral::SYST::get_current);
     if let Some(p) = args.start {
         loc.set_start(p);
     }

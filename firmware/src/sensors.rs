@@ -12,7 +12,8 @@ use magloc_shared::locator::Reading;
 use magloc_shared::sensors::lsm6dsl::{self, DataRate, Lsm6dsl};
 use magloc_shared::sensors::{mag_ut_from_nt, Settings};
 
-type Agr<'a, B> = Lsm303agr<lsm303agr::interface::I2cInterface<RefCellDevice<'a, B>>, mode::MagContinuous>;
+type Agr<'a, B> =
+    Lsm303agr<lsm303agr::interface::I2cInterface<RefCellDevice<'a, B>>, mode::MagContinuous>;
 
 /// Why the sensors failed; `E` is the bus error.
 #[derive(Debug, defmt::Format)]

@@ -309,9 +309,8 @@ impl QuantModel {
             };
             let plan = StartPlan::of(t, &w, start, &mut rng, start_noise_m)?;
             let offset = plan.offset;
-            let mut loc = Box::new(
-                HostLocator::new(w.clone()).map_err(|e| anyhow::anyhow!("{e}"))?,
-            );
+            let mut loc =
+                Box::new(HostLocator::new(w.clone()).map_err(|e| anyhow::anyhow!("{e}"))?);
             if let Some(p) = plan.start {
                 loc.set_start(p);
             }

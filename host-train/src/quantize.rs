@@ -167,10 +167,7 @@ fn linear_rows(l: &Linear) -> (Vec<Vec<f32>>, Vec<f32>) {
     let rows = (0..no)
         .map(|o| (0..ni).map(|i| w[i * no + o]).collect())
         .collect();
-    let bias = l
-        .bias
-        .as_ref()
-        .map_or(vec![0.0; no], |b| values(b.val()));
+    let bias = l.bias.as_ref().map_or(vec![0.0; no], |b| values(b.val()));
     (rows, bias)
 }
 

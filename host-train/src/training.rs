@@ -166,7 +166,11 @@ pub(crate) fn inputs(
     let levels = meta.level_norm.as_ref().map(|n| {
         let mut v = Vec::with_capacity(idx.len() * s.levels);
         for &i in idx {
-            v.extend(crate::dataset::standardised(n, &ds.windows[i].levels, s.size));
+            v.extend(crate::dataset::standardised(
+                n,
+                &ds.windows[i].levels,
+                s.size,
+            ));
         }
         Tensor::<2>::from_data(TensorData::new(v, [idx.len(), s.levels]), device)
     });

@@ -13,7 +13,7 @@
 //! Every buffer is inside the struct, sized by const generics: `WIN`
 //! readings of window, `PLANES` floats of one projection's channels
 //! (`T x S x S`, the images are made one projection at a time), `IMG` int8
-//! image codes (`C x S x S`), `ACT` int8 activations (twice: the largest
+//! image codes (`C x (S+2) x (S+2)`: padded), `ACT` int8 activations (twice: the largest
 //! convolution output). [`Locator::new`] refuses
 //! weights that need more. Nothing allocates and nothing panics on bad
 //! readings: a non-finite reading is refused and restarts the window.
@@ -39,14 +39,14 @@ pub const MAX_CLASSES: usize = 256;
 /// The pipeline as the firmware builds it: windows up to 512 readings (10 s
 /// at 50 Hz), images up to 9 channels of 32 x 32 (or 12 of 16 x 16),
 /// convolutions up to 8 channels of 32 x 32. Weights for it fit the board.
-pub type BoardLocator<'w> = Locator<'w, 512, { 3 * 32 * 32 }, { 9 * 32 * 32 }, { 8 * 32 * 32 }>;
+pub type BoardLocator<'w> = Locator<'w, 512, { 3 * 32 * 32 }, { 9 * 34 * 34 }, { 8 * 32 * 32 }>;
 
 /// The pipeline as the host builds it: every size the transforms allow.
 pub type HostLocator<'w> = Locator<
     'w,
     4096,
     { 4 * MAX_IMAGE_SIZE * MAX_IMAGE_SIZE },
-    { 12 * MAX_IMAGE_SIZE * MAX_IMAGE_SIZE },
+    { 12 * (MAX_IMAGE_SIZE + 2) * (MAX_IMAGE_SIZE + 2) },
     { 32 * MAX_IMAGE_SIZE * MAX_IMAGE_SIZE },
 >;
 
@@ -151,13 +151,18 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         let s = f.image_size;
         too_large("window", f.window_len, WIN)?;
         if let Some(im) = &weights.images {
-            too_large("images", f.image_len(), IMG)?;
+            too_large("images", quant::padded_len(f.channels(), s), IMG)?;
             too_large("image planes", f.transforms.len() * s * s, PLANES)?;
             let [c1, c2] = [im.conv[0].out_channels(), im.conv[1].out_channels()];
             too_large("conv[0] output", c1 * s * s, ACT)?;
+            too_large("conv[1] input", quant::padded_len(c1, s / 2), ACT)?;
             too_large("conv[1] output", c2 * (s / 2) * (s / 2), ACT)?;
         }
-        too_large("embedding", weights.embedding.outputs as usize, MAX_EMBEDDING)?;
+        too_large(
+            "embedding",
+            weights.embedding.outputs as usize,
+            MAX_EMBEDDING,
+        )?;
         match &weights.head {
             Head::Fc { hidden, .. } => {
                 too_large("head.hidden", hidden.outputs as usize, MAX_EMBEDDING)?
@@ -301,7 +306,6 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         let window = &self.linear[..wl];
         let mut flat_len = 0;
         if let Some(im) = &self.w.images {
-            let n = f.image_len();
             let s2 = s * s;
             let n_proj = f.projections.len();
             let scratch = self.scratch.as_flattened_mut();
@@ -309,19 +313,25 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
                 let planes = &mut self.planes[..f.transforms.len() * s2];
                 f.compute_projection(pi, window, scratch, planes)?;
                 for (ti, plane) in planes.chunks_exact(s2).enumerate() {
-                    let at = (ti * n_proj + pi) * s2;
-                    for (c, v) in self.codes[at..at + s2].iter_mut().zip(plane) {
-                        *c = im.input.quantize(*v);
+                    // Padded planes: the first convolution's input.
+                    let at = (ti * n_proj + pi) * (s + 2) * (s + 2);
+                    for (y, row) in plane.chunks_exact(s).enumerate() {
+                        let r = at + (y + 1) * (s + 2) + 1;
+                        for (c, v) in self.codes[r..r + s].iter_mut().zip(row) {
+                            *c = im.input.quantize(*v);
+                        }
                     }
                 }
             }
             let tc = self.clock.map_or(0, |c| c());
             let (c1, c2) = (&im.conv[0], &im.conv[1]);
             let (n1, n2) = (c1.out_channels(), c2.out_channels());
-            quant::conv3x3_relu(c1, im.input, s, &self.codes[..n], &mut self.act_a);
-            quant::maxpool2(n1, s, &self.act_a, &mut self.act_b);
+            quant::pad_border(&mut self.codes, f.channels(), s, im.input.zero);
+            quant::conv3x3_relu(c1, im.input, s, &self.codes, &mut self.act_a);
+            quant::maxpool2(n1, s, &self.act_a, &mut self.act_b, true);
+            quant::pad_border(&mut self.act_b, n1, s / 2, c1.out.zero);
             quant::conv3x3_relu(c2, c1.out, s / 2, &self.act_b, &mut self.act_a);
-            quant::maxpool2(n2, s / 2, &self.act_a, &mut self.act_b);
+            quant::maxpool2(n2, s / 2, &self.act_a, &mut self.act_b, false);
             flat_len = n2 * (s / 4) * (s / 4);
             t_cnn = tc.wrapping_sub(self.clock.map_or(0, |c| c())) & 0x00FF_FFFF;
         }
@@ -517,14 +527,18 @@ mod tests {
         Reading {
             acc: [0.1 * libm::sinf(a), 0.0, 9.8],
             gyro: [0.0, 0.0, 0.05],
-            mag: [20.0 + 5.0 * libm::sinf(a), -3.0 * libm::cosf(0.7 * a), -40.0],
+            mag: [
+                20.0 + 5.0 * libm::sinf(a),
+                -3.0 * libm::cosf(0.7 * a),
+                -40.0,
+            ],
         }
     }
 
     #[test]
     fn a_fix_per_step_once_the_window_is_full() {
         let o = owned();
-        let mut loc: Locator<'_, 64, 256, 256, 512> = Locator::new(weights(&o)).unwrap();
+        let mut loc: Locator<'_, 64, 256, 320, 512> = Locator::new(weights(&o)).unwrap();
         let mut fixes = std::vec::Vec::new();
         for k in 0..100 {
             if let Some(f) = loc.push(reading(k)).unwrap() {
@@ -536,14 +550,14 @@ mod tests {
         assert_eq!(fixes, [39, 49, 59, 69, 79, 89, 99]);
         // The same readings give the same positions (no hidden state left
         // behind by set_start).
-        let mut again: Locator<'_, 64, 256, 256, 512> = Locator::new(weights(&o)).unwrap();
+        let mut again: Locator<'_, 64, 256, 320, 512> = Locator::new(weights(&o)).unwrap();
         let mut first = None;
         for k in 0..40 {
             if let Some(f) = again.push(reading(k)).unwrap() {
                 first = Some(f.position);
             }
         }
-        let mut loc2: Locator<'_, 64, 256, 256, 512> = Locator::new(weights(&o)).unwrap();
+        let mut loc2: Locator<'_, 64, 256, 320, 512> = Locator::new(weights(&o)).unwrap();
         let mut p = None;
         for k in 0..40 {
             p = loc2.push(reading(k)).unwrap().map(|f| f.position).or(p);
@@ -554,7 +568,7 @@ mod tests {
     #[test]
     fn a_bad_reading_restarts_the_window() {
         let o = owned();
-        let mut loc: Locator<'_, 64, 256, 256, 512> = Locator::new(weights(&o)).unwrap();
+        let mut loc: Locator<'_, 64, 256, 320, 512> = Locator::new(weights(&o)).unwrap();
         for k in 0..30 {
             assert_eq!(loc.push(reading(k)), Ok(None));
         }
@@ -574,7 +588,7 @@ mod tests {
     #[test]
     fn weights_larger_than_the_build_are_refused() {
         let o = owned();
-        let r = Locator::<'_, 32, 256, 256, 512>::new(weights(&o));
+        let r = Locator::<'_, 32, 256, 320, 512>::new(weights(&o));
         assert!(matches!(
             r.err(),
             Some(WeightError::TooLarge {
@@ -583,7 +597,7 @@ mod tests {
                 capacity: 32
             })
         ));
-        let r = Locator::<'_, 64, 256, 256, 100>::new(weights(&o));
+        let r = Locator::<'_, 64, 256, 320, 100>::new(weights(&o));
         assert!(matches!(
             r.err(),
             Some(WeightError::TooLarge {

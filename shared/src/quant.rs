@@ -173,65 +173,95 @@ impl Conv<'_> {
     }
 }
 
-/// `input` (`C_in x S x S` codes in `in_q`) through `conv` and ReLU into
-/// `out` (`C_out x S x S` codes in `conv.out`).
+/// Values of a `channels x side x side` image stored padded: each plane
+/// with a one-pixel border, `(side + 2)^2` codes.
+pub const fn padded_len(channels: usize, side: usize) -> usize {
+    channels * (side + 2) * (side + 2)
+}
+
+/// Sets the border of every padded plane of `buf` to `zero` (the code of
+/// real 0, what `same` padding adds).
+///
+/// # Panics
+/// If `buf` is shorter than [`padded_len`].
+pub fn pad_border(buf: &mut [i8], channels: usize, side: usize, zero: i8) {
+    let p = side + 2;
+    for plane in buf[..padded_len(channels, side)].chunks_exact_mut(p * p) {
+        plane[..p].fill(zero);
+        plane[(p - 1) * p..].fill(zero);
+        for y in 1..p - 1 {
+            plane[y * p] = zero;
+            plane[y * p + p - 1] = zero;
+        }
+    }
+}
+
+/// `input` (`C_in` padded planes of `side x side` codes in `in_q`, border
+/// at the zero point: see [`padded_len`], [`pad_border`]) through `conv`
+/// and ReLU into `out` (`C_out x side x side` codes in `conv.out`, not
+/// padded).
+///
+/// With the border at the zero point every pixel takes all nine taps, so
+/// `sum w (x - z)` is computed as `sum w x - z sum w`, with the weights' sum
+/// taken once per output channel: the inner loop is loads and
+/// multiply-adds only.
 ///
 /// # Panics
 /// If the slices are shorter than the shapes say; callers check shapes once
-/// ([`crate::net::Network::new`]).
+/// ([`crate::locator::Locator::new`]).
 pub fn conv3x3_relu(conv: &Conv<'_>, in_q: QParams, side: usize, input: &[i8], out: &mut [i8]) {
     let cin = conv.in_channels();
     let s = side;
+    let p = s + 2;
     let zin = in_q.zero as i32;
-    let floor = conv.out.zero; // ReLU: real 0
+    let floor = conv.out.zero as f32; // ReLU: real 0
+    let input = &input[..padded_len(cin, s)];
     for o in 0..conv.out_channels() {
         let m = f32_at(conv.kernel.scales, o) * in_q.scale / conv.out.scale;
-        let bias = i32_at(conv.kernel.bias, o);
         let w = &conv.kernel.weights[o * cin * 9..(o + 1) * cin * 9];
+        let wsum: i32 = w.iter().map(|&v| v as i8 as i32).sum();
+        let base = i32_at(conv.kernel.bias, o) - zin * wsum;
+        let plane_out = &mut out[o * s * s..(o + 1) * s * s];
         for y in 0..s {
             for x in 0..s {
-                let mut acc = bias;
-                for c in 0..cin {
-                    let plane = &input[c * s * s..(c + 1) * s * s];
-                    let wk = &w[c * 9..c * 9 + 9];
-                    for ky in 0..3 {
-                        let iy = y + ky;
-                        if iy == 0 || iy > s {
-                            continue; // padding: real 0 contributes nothing
-                        }
-                        let row = &plane[(iy - 1) * s..iy * s];
-                        for kx in 0..3 {
-                            let ix = x + kx;
-                            if ix == 0 || ix > s {
-                                continue;
-                            }
-                            acc += (wk[ky * 3 + kx] as i8 as i32) * (row[ix - 1] as i32 - zin);
-                        }
-                    }
+                let mut acc = base;
+                let i0 = y * p + x;
+                for (k, plane) in w.chunks_exact(9).zip(input.chunks_exact(p * p)) {
+                    let r0 = &plane[i0..i0 + 3];
+                    let r1 = &plane[i0 + p..i0 + p + 3];
+                    let r2 = &plane[i0 + 2 * p..i0 + 2 * p + 3];
+                    let t = |kk: u8, v: i8| (kk as i8 as i32) * (v as i32);
+                    acc += t(k[0], r0[0]) + t(k[1], r0[1]) + t(k[2], r0[2]);
+                    acc += t(k[3], r1[0]) + t(k[4], r1[1]) + t(k[5], r1[2]);
+                    acc += t(k[6], r2[0]) + t(k[7], r2[1]) + t(k[8], r2[2]);
                 }
                 let v = round(acc as f32 * m) + conv.out.zero as f32;
-                out[o * s * s + y * s + x] = v.clamp(floor as f32, 127.0) as i8;
+                plane_out[y * s + x] = v.clamp(floor, 127.0) as i8;
             }
         }
     }
 }
 
 /// 2 x 2 max pooling, stride 2 (floor), per channel: `C x S x S` to
-/// `C x S/2 x S/2`. Exact on codes (the quantization is monotonic).
+/// `C x S/2 x S/2`, written padded when `padded` (the next convolution's
+/// input; the border is left to [`pad_border`]). Exact on codes (the
+/// quantization is monotonic).
 ///
 /// # Panics
 /// If the slices are shorter than the shapes say.
-pub fn maxpool2(channels: usize, side: usize, input: &[i8], out: &mut [i8]) {
+pub fn maxpool2(channels: usize, side: usize, input: &[i8], out: &mut [i8], padded: bool) {
     let h = side / 2;
+    let (q, off) = if padded { (h + 2, 1) } else { (h, 0) };
     for c in 0..channels {
         let plane = &input[c * side * side..(c + 1) * side * side];
+        let dst = &mut out[c * q * q..(c + 1) * q * q];
         for y in 0..h {
             for x in 0..h {
                 let a = plane[2 * y * side + 2 * x];
                 let b = plane[2 * y * side + 2 * x + 1];
                 let d = plane[(2 * y + 1) * side + 2 * x];
                 let e = plane[(2 * y + 1) * side + 2 * x + 1];
-                out[c * h * h + y * h + x] = a.max(b).max(d).max(e);
+                dst[(y + off) * q + x + off] = a.max(b).max(d).max(e);
             }
         }
     }
@@ -257,22 +287,56 @@ pub struct Segment<'s> {
 /// than `m.outputs`.
 pub fn dense(m: &Matrix<'_>, segments: &[Segment<'_>], out: &mut [f32]) {
     let n_in = m.inputs as usize;
-    for (o, y) in out.iter_mut().enumerate().take(m.outputs as usize) {
-        let row = &m.weights[o * n_in..(o + 1) * n_in];
-        let mut col = 0;
-        let mut total = 0.0f32;
-        for (k, seg) in segments.iter().enumerate() {
-            let z = seg.q.zero as i32;
-            let mut acc: i32 = if k == 0 { i32_at(m.bias, o) } else { 0 };
-            for (w, x) in row[col..col + seg.codes.len()].iter().zip(seg.codes) {
-                acc += (*w as i8 as i32) * (*x as i32 - z);
+    let n_out = m.outputs as usize;
+    let covered: usize = segments.iter().map(|s| s.codes.len()).sum();
+    assert_eq!(covered, n_in, "segments cover the matrix's columns");
+    // The codes, centred once: every row reuses them.
+    let mut centred = [0i16; DENSE_COLUMNS];
+    let mut col = 0;
+    for (k, seg) in segments.iter().enumerate() {
+        let z = seg.q.zero as i16;
+        let mut done = 0;
+        while done < seg.codes.len() {
+            let n = (seg.codes.len() - done).min(DENSE_COLUMNS);
+            for (c, x) in centred.iter_mut().zip(&seg.codes[done..done + n]) {
+                *c = *x as i16 - z;
             }
-            col += seg.codes.len();
-            total += seg.q.scale * acc as f32;
+            let first = k == 0 && done == 0;
+            for (o, y) in out.iter_mut().enumerate().take(n_out) {
+                let row = &m.weights[o * n_in + col + done..o * n_in + col + done + n];
+                let mut acc: i32 = if first { i32_at(m.bias, o) } else { 0 };
+                acc += dot(row, &centred[..n]);
+                let part = seg.q.scale * acc as f32;
+                *y = if first { part } else { *y + part };
+            }
+            done += n;
         }
-        assert_eq!(col, n_in, "segments cover the matrix's columns");
-        *y = f32_at(m.scales, o) * total;
+        col += seg.codes.len();
     }
+    for (o, y) in out.iter_mut().enumerate().take(n_out) {
+        *y *= f32_at(m.scales, o);
+    }
+}
+
+/// Columns centred at a time by [`dense`] (a stack buffer of `i16`).
+const DENSE_COLUMNS: usize = 512;
+
+/// `sum w x` over int8 weights (as bytes) and centred codes, four at a time.
+#[inline]
+fn dot(w: &[u8], x: &[i16]) -> i32 {
+    let mut acc = 0i32;
+    let mut wc = w.chunks_exact(4);
+    let mut xc = x.chunks_exact(4);
+    for (a, b) in (&mut wc).zip(&mut xc) {
+        acc += (a[0] as i8 as i32) * (b[0] as i32)
+            + (a[1] as i8 as i32) * (b[1] as i32)
+            + (a[2] as i8 as i32) * (b[2] as i32)
+            + (a[3] as i8 as i32) * (b[3] as i32);
+    }
+    for (a, b) in wc.remainder().iter().zip(xc.remainder()) {
+        acc += (*a as i8 as i32) * (*b as i32);
+    }
+    acc
 }
 
 /// [`dense`], then ReLU and quantization into `out_q`.
@@ -425,7 +489,11 @@ mod tests {
             for i in 0..4 {
                 expect += w[o * 4 + i] as f64 * scales[o] as f64 * x[i] as f64;
             }
-            assert!((out[o] as f64 - expect).abs() < 1e-4, "{o}: {} {expect}", out[o]);
+            assert!(
+                (out[o] as f64 - expect).abs() < 1e-4,
+                "{o}: {} {expect}",
+                out[o]
+            );
         }
     }
 
@@ -454,14 +522,107 @@ mod tests {
             zero: 4,
         };
         let input: Vec<i8> = (0..9).map(|v| v as i8).collect(); // real v - 4
+        let mut padded = [0i8; 25];
+        pad_border(&mut padded, 1, 3, inq.zero);
+        for y in 0..3 {
+            padded[(y + 1) * 5 + 1..(y + 1) * 5 + 4].copy_from_slice(&input[y * 3..y * 3 + 3]);
+        }
         let mut out = [0i8; 9];
-        conv3x3_relu(&conv, inq, 3, &input, &mut out);
+        conv3x3_relu(&conv, inq, 3, &padded, &mut out);
         let real: Vec<i32> = out.iter().map(|&q| q as i32 + 10).collect();
         // Column 0 gets padding (0); others in(y, x-1) - 4, clipped at 0.
         assert_eq!(real, [0, 0, 0, 0, 0, 0, 0, 2, 3]);
         let mut pooled = [0i8; 1];
-        maxpool2(1, 3, &out, &mut pooled);
+        maxpool2(1, 3, &out, &mut pooled, false);
         assert_eq!(pooled[0], out[0].max(out[1]).max(out[3]).max(out[4]));
+    }
+
+    /// The direct sum of a pixel, skipping the taps on the padding.
+    fn border_pixel(
+        w: &[u8],
+        input: &[i8],
+        s: usize,
+        y: usize,
+        x: usize,
+        zin: i32,
+        bias: i32,
+    ) -> i32 {
+        let mut acc = bias;
+        for (k, plane) in w.chunks_exact(9).zip(input.chunks_exact(s * s)) {
+            for ky in 0..3 {
+                let iy = y + ky;
+                if iy == 0 || iy > s {
+                    continue; // padding: real 0 contributes nothing
+                }
+                let row = &plane[(iy - 1) * s..iy * s];
+                for kx in 0..3 {
+                    let ix = x + kx;
+                    if ix == 0 || ix > s {
+                        continue;
+                    }
+                    acc += (k[ky * 3 + kx] as i8 as i32) * (row[ix - 1] as i32 - zin);
+                }
+            }
+        }
+        acc
+    }
+
+    /// The padded shortcut gives the integer the direct sum gives, at the
+    /// border too.
+    #[test]
+    fn conv_equals_direct_sum() {
+        let (cin, cout, s) = (3usize, 2usize, 6usize);
+        let w: Vec<u8> = (0..cout * cin * 9).map(|k| (k * 97 % 256) as u8).collect();
+        let input: Vec<i8> = (0..cin * s * s)
+            .map(|k| (k * 53 % 256) as u8 as i8)
+            .collect();
+        let (sb, bb) = (bytes_f32(&[0.01, 0.02]), bytes_i32(&[37, -90]));
+        let conv = Conv {
+            kernel: Matrix {
+                inputs: (cin * 9) as u16,
+                outputs: cout as u16,
+                weights: &w,
+                bias: &bb,
+                scales: &sb,
+            },
+            out: QParams {
+                scale: 0.5,
+                zero: -128,
+            },
+        };
+        let inq = QParams {
+            scale: 0.05,
+            zero: 7,
+        };
+        let mut padded = vec![0i8; padded_len(cin, s)];
+        pad_border(&mut padded, cin, s, inq.zero);
+        for c in 0..cin {
+            for y in 0..s {
+                let at = c * (s + 2) * (s + 2) + (y + 1) * (s + 2) + 1;
+                padded[at..at + s]
+                    .copy_from_slice(&input[c * s * s + y * s..c * s * s + y * s + s]);
+            }
+        }
+        let mut out = vec![0i8; cout * s * s];
+        conv3x3_relu(&conv, inq, s, &padded, &mut out);
+        for o in 0..cout {
+            let m = 0.01 * (o + 1) as f32 * inq.scale / 0.5;
+            for y in 0..s {
+                for x in 0..s {
+                    let acc = border_pixel(
+                        &w[o * cin * 9..(o + 1) * cin * 9],
+                        &input,
+                        s,
+                        y,
+                        x,
+                        7,
+                        i32_at(&bb, o),
+                    );
+                    let want = (round(acc as f32 * m) - 128.0).clamp(-128.0, 127.0) as i8;
+                    assert_eq!(out[o * s * s + y * s + x], want, "{o} {y} {x}");
+                }
+            }
+        }
     }
 
     /// A GRU step against the float equations on the dequantized weights.
@@ -531,7 +692,11 @@ mod tests {
             let z = sig(g(hs + j, true) + g(hs + j, false));
             let n = (g(2 * hs + j, true) + r * g(2 * hs + j, false)).tanh();
             let expect = (1.0 - z) * n + z * h0[j] as f64;
-            assert!((h[j] as f64 - expect).abs() < 1e-5, "{j}: {} {expect}", h[j]);
+            assert!(
+                (h[j] as f64 - expect).abs() < 1e-5,
+                "{j}: {} {expect}",
+                h[j]
+            );
         }
     }
 }

@@ -237,7 +237,10 @@ mod tests {
         let mut bus = Replayer::new();
         bus.fail_next(1);
         let mut imu = Lsm6dsl::new(&mut bus, ADDRESS_SA0_HIGH);
-        assert_eq!(imu.data_ready(), Err(lsm6dsl::Error::Bus(ReplayError::Injected)));
+        assert_eq!(
+            imu.data_ready(),
+            Err(lsm6dsl::Error::Bus(ReplayError::Injected))
+        );
         assert_eq!(imu.data_ready(), Ok((false, false)));
     }
 }

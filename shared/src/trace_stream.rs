@@ -198,11 +198,15 @@ impl<const N: usize> TraceStream<N> {
                 }
                 Err(postcard::Error::DeserializeUnexpectedEnd) => {
                     if !self.fill(&mut read)? {
-                        return Err(StreamError::Trace(TraceError::BadSample { index: self.next }));
+                        return Err(StreamError::Trace(TraceError::BadSample {
+                            index: self.next,
+                        }));
                     }
                 }
                 Err(_) => {
-                    return Err(StreamError::Trace(TraceError::BadSample { index: self.next }))
+                    return Err(StreamError::Trace(TraceError::BadSample {
+                        index: self.next,
+                    }))
                 }
             }
         }
@@ -258,7 +262,10 @@ mod tests {
     #[test]
     fn streams_what_the_reader_reads() {
         let bytes = trace();
-        let want: Vec<Sample> = TraceReader::new(&bytes).unwrap().map(|s| s.unwrap()).collect();
+        let want: Vec<Sample> = TraceReader::new(&bytes)
+            .unwrap()
+            .map(|s| s.unwrap())
+            .collect();
         for size in [1, 7, 64, 4096] {
             let mut s: TraceStream<256> = TraceStream::new();
             let mut read = chunks(&bytes, size);

@@ -222,7 +222,10 @@ impl core::fmt::Display for WeightError {
         match *self {
             WeightError::BadMagic => write!(f, "not a magloc weight file (bad magic)"),
             WeightError::UnsupportedVersion(v) => {
-                write!(f, "weight format version {v} is not supported (this build reads {VERSION})")
+                write!(
+                    f,
+                    "weight format version {v} is not supported (this build reads {VERSION})"
+                )
             }
             WeightError::Truncated => write!(f, "weight file is truncated"),
             WeightError::BadCrc { stored, computed } => write!(
@@ -606,7 +609,10 @@ pub(crate) mod tests {
         let o = owned();
         let bytes = weights(&o).to_bytes().unwrap();
         for n in 0..bytes.len() {
-            assert!(Weights::from_bytes(&bytes[..n]).is_err(), "truncated to {n}");
+            assert!(
+                Weights::from_bytes(&bytes[..n]).is_err(),
+                "truncated to {n}"
+            );
         }
         for i in 0..bytes.len() {
             for bit in [0x01u8, 0x80] {

@@ -90,7 +90,11 @@ fn both_drivers_on_the_replayer_match_the_round_trip() {
         let (g, a) = imu.read().unwrap();
         let want = round_trip(&r, Settings::BOARD);
         let (x, y, z) = m.xyz_nt();
-        assert_eq!(magloc_shared::sensors::mag_ut_from_nt([x, y, z]), want.mag, "{k}");
+        assert_eq!(
+            magloc_shared::sensors::mag_ut_from_nt([x, y, z]),
+            want.mag,
+            "{k}"
+        );
         assert_eq!((g, a), (want.gyro, want.acc), "{k}");
         for i in 0..3 {
             assert!((want.mag[i] - r.mag[i]).abs() <= 0.075 + 1e-4);

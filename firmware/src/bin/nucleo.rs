@@ -1,0 +1,102 @@
+//! magloc on a real board: NUCLEO-F401RE (STM32F401RE, Cortex-M4F at
+//! 84 MHz) with an X-NUCLEO-IKS01A2 shield (LSM6DSL at 0x6B, LSM303AGR) on
+//! I2C1 (PB8 SCL, PB9 SDA: the Arduino D15/D14 pins). The same drivers and
+//! pipeline as the QEMU board, on stm32f4xx-hal's I2C; defmt over RTT
+//! (probe-rs). Readings are paced at the weights' sample rate by TIM2.
+//!
+//! Build: `cargo build --release --bin nucleo --features nucleo` (in
+//! `firmware/`); flash the weight slot with `magloc flash`.
+#![no_std]
+#![no_main]
+
+use core::cell::RefCell;
+
+use cortex_m_rt::entry;
+use defmt_rtt as _;
+use magloc_firmware::sensors::Sensors;
+use magloc_firmware::{report_fix, slot};
+use magloc_shared::locator::BoardLocator;
+use stm32f4xx_hal::i2c::{I2c, Mode};
+use stm32f4xx_hal::pac;
+use stm32f4xx_hal::prelude::*;
+use stm32f4xx_hal::rcc::Config;
+
+#[entry]
+fn main() -> ! {
+    let dp = pac::Peripherals::take().expect("first and only take");
+    let mut rcc = dp.RCC.freeze(Config::hsi().sysclk(84.MHz()));
+    let gpiob = dp.GPIOB.split(&mut rcc);
+    let i2c = I2c::new(
+        dp.I2C1,
+        (gpiob.pb8, gpiob.pb9),
+        Mode::standard(400.kHz()),
+        &mut rcc,
+    );
+    let mut delay = dp.TIM5.delay_us(&mut rcc);
+    defmt::println!(
+        "magloc-firmware {=str} on NUCLEO-F401RE + X-NUCLEO-IKS01A2",
+        env!("CARGO_PKG_VERSION")
+    );
+
+    let weights = loop {
+        match slot::decode(slot::flash()) {
+            Ok(w) => break w,
+            Err(e) => {
+                defmt::error!("weights refused: {}; waiting for new weights", e);
+                delay.delay_ms(1000);
+            }
+        }
+    };
+    let mut loc = loop {
+        match BoardLocator::new(weights.clone()) {
+            Ok(l) => break l,
+            Err(e) => {
+                defmt::error!(
+                    "weights do not fit this build: {}; waiting for new weights",
+                    e
+                );
+                delay.delay_ms(1000);
+            }
+        }
+    };
+    if let Some(p) = weights.start {
+        loc.set_start(p);
+    }
+
+    let bus = RefCell::new(i2c);
+    let mut sensors = loop {
+        match Sensors::new(&bus, weights.sample_rate_hz, &mut delay) {
+            Ok(s) => break s,
+            Err(e) => {
+                defmt::error!("sensors: {}; retrying", defmt::Debug2Format(&e));
+                delay.delay_ms(1000);
+            }
+        }
+    };
+    let mut timer = dp.TIM2.counter_hz(&mut rcc);
+    let rate = (weights.sample_rate_hz as u32).max(1);
+    if timer.start(rate.Hz()).is_err() {
+        defmt::error!("TIM2 cannot tick at {=u32} Hz", rate);
+    }
+    let mut n = 0u32;
+    loop {
+        let _ = nb::block!(timer.wait());
+        match sensors.read() {
+            Ok(r) => match loc.push(r) {
+                Ok(Some(fix)) => report_fix(&fix),
+                Ok(None) => {}
+                Err(e) => defmt::warn!("reading {=u32} refused: {}", n, e),
+            },
+            Err(e) => defmt::warn!("reading {=u32}: sensors: {}", n, defmt::Debug2Format(&e)),
+        }
+        n = n.wrapping_add(1);
+    }
+}
+
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    defmt::error!("panic: {}", defmt::Display2Format(info));
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
