@@ -6,6 +6,7 @@
 
 pub mod atomic;
 pub mod attitude;
+pub mod board;
 pub mod calibrate;
 pub mod config;
 pub mod dataset;

@@ -266,6 +266,31 @@ enum Command {
         #[arg(long)]
         output: PathBuf,
     },
+    /// Run the firmware under QEMU (netduinoplus2) with a weight file on
+    /// traces: the board's own positions, in predict's CSV layout.
+    Qemu {
+        /// Weight file (from magloc export).
+        #[arg(long)]
+        weights: PathBuf,
+        /// Traces, or raw recordings with --format.
+        #[arg(long, num_args = 1.., required = true)]
+        trace: Vec<PathBuf>,
+        /// Raw recording format (ipin, ilc, aalto).
+        #[arg(long)]
+        format: Option<Format>,
+        /// Start position X,Y (metres) instead of the first ground truth plus noise.
+        #[arg(long, value_parser = parse_xy)]
+        start: Option<[f32; 2]>,
+        /// CSV to write.
+        #[arg(long)]
+        output: PathBuf,
+        /// A firmware ELF to run (default: build firmware/ in release).
+        #[arg(long)]
+        elf: Option<PathBuf>,
+        /// Seconds before a run is killed.
+        #[arg(long, default_value_t = 600)]
+        timeout: u64,
+    },
     /// Print a trace's header and a summary of its samples.
     Info {
         /// Trace files.
@@ -807,6 +832,63 @@ fn run_export(
     Ok(())
 }
 
+fn run_qemu(
+    weights: &std::path::Path,
+    input: &[PathBuf],
+    format: Option<Format>,
+    start: Option<[f32; 2]>,
+    output: &std::path::Path,
+    elf: Option<&std::path::Path>,
+    timeout: u64,
+) -> anyhow::Result<()> {
+    use magloc_train::inference::{
+        read_inputs, write_predictions, QuantModel, Report, StartPlan, DEFAULT_SEED,
+        DEFAULT_START_NOISE_M,
+    };
+    let m = QuantModel::load(weights)?;
+    let w = m.weights();
+    let traces = read_inputs(input, format, w.sample_rate_hz as f64, w.origin)?;
+    let elf = magloc_train::board::firmware_elf(elf)?;
+    let mut rng = magloc_train::sim::rng::Rng::new(DEFAULT_SEED ^ 0x5eed);
+    let mut runs = Vec::new();
+    let mut failed = false;
+    for t in &traces {
+        let plan = StartPlan::of(t, &w, start, &mut rng, DEFAULT_START_NOISE_M)?;
+        eprintln!("{}: running on the board ...", t.recording);
+        let r = magloc_train::board::run(
+            &m,
+            &elf,
+            t,
+            plan,
+            std::time::Duration::from_secs(timeout),
+        )?;
+        for p in &r.problems {
+            eprintln!("  board: {p}");
+        }
+        eprintln!(
+            "  board: {} (exit status {})",
+            r.summary,
+            r.exit_code.map_or("none, killed".into(), |c| c.to_string())
+        );
+        failed |= r.exit_code != Some(0);
+        runs.push(r);
+    }
+    let (ds, pred) = magloc_train::board::as_dataset(&traces, &runs);
+    write_predictions(output, &traces, &ds, &pred)?;
+    eprintln!("{} positions -> {}", pred.len(), output.display());
+    if ds.windows.iter().any(|w| !w.target[0].is_nan()) {
+        let r = Report::of(&m.weights().name.to_string(), &ds, &pred);
+        println!(
+            "board (QEMU): mean error {:.2} m, median {:.2} m over {} positions",
+            r.overall.mean, r.overall.median, r.overall.n
+        );
+    }
+    if failed {
+        anyhow::bail!("the firmware did not finish every trace cleanly (see above)");
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -940,6 +1022,15 @@ fn main() -> ExitCode {
             windows,
             output,
         } => run_export(&model, config.as_deref(), windows, &output),
+        Command::Qemu {
+            weights,
+            trace,
+            format,
+            start,
+            output,
+            elf,
+            timeout,
+        } => run_qemu(&weights, &trace, format, start, &output, elf.as_deref(), timeout),
         Command::Info { traces } => traces.iter().try_for_each(|t| {
             let tr = OwnedTrace::read(t)?;
             println!("{}", magloc_train::report::trace_summary(&tr));
