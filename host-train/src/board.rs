@@ -142,6 +142,41 @@ pub fn run(
     Ok(run)
 }
 
+/// Runs every trace on the board, with starts planned as `magloc predict`
+/// plans them (its seed and noise), printing the board's problems and
+/// summaries; returns the positions as [`as_dataset`] does and each run.
+///
+/// # Errors
+/// A trace with no start to plan, or QEMU failing to run.
+pub fn predict(
+    model: &QuantModel,
+    elf: &Path,
+    traces: &[OwnedTrace],
+    start: Option<[f32; 2]>,
+    timeout: Duration,
+) -> Result<(Dataset, Vec<[f32; 2]>, Vec<BoardRun>)> {
+    use crate::inference::{DEFAULT_SEED, DEFAULT_START_NOISE_M};
+    let w = model.weights();
+    let mut rng = crate::sim::rng::Rng::new(DEFAULT_SEED ^ 0x5eed);
+    let mut runs = Vec::new();
+    for t in traces {
+        let plan = StartPlan::of(t, &w, start, &mut rng, DEFAULT_START_NOISE_M)?;
+        eprintln!("{}: running on the board ...", t.recording);
+        let r = run(model, elf, t, plan, timeout)?;
+        for p in &r.problems {
+            eprintln!("  board: {p}");
+        }
+        eprintln!(
+            "  board: {} (exit status {})",
+            r.summary,
+            r.exit_code.map_or("none, killed".into(), |c| c.to_string())
+        );
+        runs.push(r);
+    }
+    let (ds, pred) = as_dataset(traces, &runs);
+    Ok((ds, pred, runs))
+}
+
 /// The board's positions as a [`Dataset`] (windows with their times and
 /// truth) and predictions, in `magloc predict`'s order.
 pub fn as_dataset(traces: &[OwnedTrace], runs: &[BoardRun]) -> (Dataset, Vec<[f32; 2]>) {
@@ -159,7 +194,9 @@ pub fn as_dataset(traces: &[OwnedTrace], runs: &[BoardRun]) -> (Dataset, Vec<[f3
         };
         for &(index, p) in &r.fixes {
             let end = r.offset + index as usize;
-            let Some(s) = t.samples.get(end) else { continue };
+            let Some(s) = t.samples.get(end) else {
+                continue;
+            };
             tw.windows.push(ds.windows.len());
             ds.windows.push(Window {
                 trace: ti,
