@@ -10,6 +10,8 @@
 pub mod cycles;
 pub mod sensors;
 pub mod slot;
+#[cfg(target_os = "none")]
+pub mod stack;
 
 /// Position updates are logged with their raw IEEE-754 bits, so that the
 /// host compares them exactly (`magloc qemu` parses this line).

@@ -82,6 +82,7 @@ fn finish(code: i32) -> ! {
 
 #[entry]
 fn main() -> ! {
+    let _ = magloc_firmware::stack::paint();
     let cp = cortex_m::Peripherals::take().expect("first and only take");
     let mut clock = Stopwatch::new(cp.SYST);
     clock.calibrate();
@@ -121,6 +122,10 @@ fn main() -> ! {
     if let Some(p) = args.start {
         loc.set_start(p);
     }
+    defmt::println!(
+        "pipeline state (BoardLocator: window, images, activations, GRU history): {=usize} bytes",
+        core::mem::size_of::<BoardLocator<'static>>()
+    );
     defmt::println!(
         "weights {=str}: {=usize} bytes of parameters; window {=usize} readings, step {=usize}, {=usize} channels of {=usize}x{=usize}",
         weights.name,
@@ -179,6 +184,9 @@ fn main() -> ! {
     let (mut total, mut worst) = (0u64, 0u64);
     let (mut t_tr, mut t_cnn, mut t_head) = (0u64, 0u64, 0u64);
     let mut index = 0u32;
+    // Painted again: what the loop (drivers, pipeline, kernels) adds below
+    // main's frame is then measured on its own.
+    let base = magloc_firmware::stack::paint();
     let status = loop {
         let sample = match stream.next_sample(&mut read) {
             Ok(Some(s)) => s,
@@ -231,6 +239,14 @@ fn main() -> ! {
         }
     };
     let per = |v: u64| if fixes > 0 { v / fixes as u64 } else { 0 };
+    let (stack, free) = magloc_firmware::stack::peak();
+    defmt::println!(
+        "memory: peak stack {=usize} bytes of the {=usize} the statics leave; main's frame {=usize} bytes (the pipeline state inside it), the loop's calls {=usize} bytes below it",
+        stack,
+        free,
+        base,
+        stack.saturating_sub(base)
+    );
     defmt::println!(
         "done: {=u32} readings, {=u32} fixes, {=u32} errors; instructions per update: mean {=u64}, max {=u64} (transforms {=u64}, CNN {=u64}, head {=u64})",
         readings,
