@@ -41,14 +41,11 @@ pub const MAX_CLASSES: usize = 256;
 /// convolutions up to 8 channels of 32 x 32. Weights for it fit the board.
 pub type BoardLocator<'w> = Locator<'w, 512, { 3 * 32 * 32 }, { 9 * 34 * 34 }, { 8 * 32 * 32 }>;
 
-/// The pipeline as the host builds it: every size the transforms allow.
-pub type HostLocator<'w> = Locator<
-    'w,
-    4096,
-    { 4 * MAX_IMAGE_SIZE * MAX_IMAGE_SIZE },
-    { 12 * (MAX_IMAGE_SIZE + 2) * (MAX_IMAGE_SIZE + 2) },
-    { 32 * MAX_IMAGE_SIZE * MAX_IMAGE_SIZE },
->;
+/// The pipeline as the host builds it: windows up to 2048 readings, up to 12
+/// channels of 32 x 32, convolutions up to 32 channels of 32 x 32 (larger
+/// models are refused by name, [`WeightError::TooLarge`]). About 200 KB:
+/// keep it in a `Box` or on a main thread's stack.
+pub type HostLocator<'w> = Locator<'w, 2048, { 4 * 32 * 32 }, { 12 * 34 * 34 }, { 32 * 32 * 32 }>;
 
 /// One reading of the sensors, in SI units in the device's frame:
 /// specific force in m/s^2, angular rate in rad/s, field in uT (or the

@@ -1,0 +1,194 @@
+//! The firmware application on the emulated STM32F405 (QEMU netduinoplus2)
+//! against the host: a weight file exported from a CNN+GRU trained on IPIN
+//! floor 0 (`tests/fixtures/ipin-floor0.mlw`, from `magloc export`), on real
+//! IPIN walks it never trained on, read by the board over semihosting and
+//! replayed through its real sensor drivers. The board's positions must be
+//! `magloc predict`'s, bit for bit; bad weights must be refused without a
+//! panic; the binary's sizes are pinned.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::time::Duration;
+
+use magloc_tests::repo_root;
+use magloc_train::import::{self, Format, OwnedTrace};
+use magloc_train::inference::{QuantModel, DEFAULT_SEED, DEFAULT_START_NOISE_M};
+
+const IPIN: &str = "ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)";
+
+fn data() -> PathBuf {
+    std::env::var_os("MAGLOC_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("../shared/data"))
+}
+
+fn elf() -> &'static Path {
+    static ELF: OnceLock<PathBuf> = OnceLock::new();
+    ELF.get_or_init(|| {
+        magloc_qemu::build_firmware(&repo_root(), "magloc-firmware", true).expect("firmware builds")
+    })
+}
+
+fn model() -> QuantModel {
+    QuantModel::load(&repo_root().join("tests/fixtures/ipin-floor0.mlw")).unwrap()
+}
+
+/// A validation walk (repetition 3) up to `seconds` after its first
+/// ground-truth point, in the model's frame.
+fn walk(trial: u32, seconds: f32, m: &QuantModel) -> OwnedTrace {
+    let w = m.weights();
+    let p = data().join(IPIN).join(format!(
+        "IPIN2023_T3_TrainingTrial{trial:02}_repetition03.txt"
+    ));
+    let opts = import::Options {
+        rate: w.sample_rate_hz as f64,
+        ..Default::default()
+    };
+    let mut t = import::parse(Format::Ipin, &p, &opts)
+        .unwrap()
+        .to_trace(w.sample_rate_hz as f64, w.origin)
+        .unwrap();
+    let first = t
+        .samples
+        .iter()
+        .find(|s| s.position.is_some())
+        .expect("the walk has ground truth")
+        .t;
+    t.samples.retain(|s| s.t < first + seconds);
+    t
+}
+
+#[test]
+fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
+    let m = model();
+    let traces = [walk(2, 60.0, &m), walk(5, 60.0, &m)];
+    let (hds, host) = m
+        .predict(&traces, None, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    let (bds, board, runs) =
+        magloc_train::board::predict(&m, elf(), &traces, None, Duration::from_secs(300)).unwrap();
+    for r in &runs {
+        assert_eq!(r.exit_code, Some(0), "{r:?}");
+        assert!(r.problems.is_empty(), "{:?}", r.problems);
+        assert!(r.summary.contains(", 0 errors"), "{}", r.summary);
+    }
+    // Both walks give positions (a 7 s window every second after the first).
+    for tw in &bds.traces {
+        assert!(tw.windows.len() >= 40, "{}: {}", tw.name, tw.windows.len());
+    }
+    assert_eq!(board.len(), host.len());
+    for (k, (b, h)) in board.iter().zip(&host).enumerate() {
+        assert_eq!(
+            [b[0].to_bits(), b[1].to_bits()],
+            [h[0].to_bits(), h[1].to_bits()],
+            "position {k}: board {b:?}, host {h:?}"
+        );
+        assert_eq!(bds.windows[k].end, hds.windows[k].end);
+    }
+}
+
+/// Runs the board with `slot` in its weight slot for a few seconds.
+fn run_with_slot(slot: &[u8], trace: &OwnedTrace) -> magloc_qemu::Outcome {
+    let dir = tempfile::tempdir().unwrap();
+    let s = dir.path().join("slot.bin");
+    std::fs::write(&s, slot).unwrap();
+    let t = dir.path().join("trace.mlt");
+    trace.write(&t).unwrap();
+    let qemu = magloc_qemu::Qemu {
+        timeout: Duration::from_secs(4),
+        extra_args: vec![
+            "-semihosting-config".into(),
+            format!("arg=fw,arg={}", t.display()),
+            "-device".into(),
+            format!(
+                "loader,file={},addr={:#x}",
+                s.display(),
+                magloc_train::board::WEIGHT_SLOT
+            ),
+        ],
+        ..Default::default()
+    };
+    qemu.run(elf()).unwrap()
+}
+
+#[test]
+fn bad_weights_are_refused_and_the_board_waits_for_good_ones() {
+    let m = model();
+    let trace = walk(2, 10.0, &m);
+    let good = magloc_train::board::slot_image(&m.bytes).unwrap();
+    let mut flipped = good.clone();
+    flipped[4 + m.bytes.len() / 2] ^= 0x04;
+    let mut truncated = good[..4 + m.bytes.len() / 3].to_vec();
+    truncated[..4].copy_from_slice(&(m.bytes.len() as u32 / 3).to_le_bytes());
+    let mut version = good.clone();
+    version[4 + 8] = 9; // the version varint right after the magic
+    let mut too_long = good.clone();
+    too_long[..4].copy_from_slice(&(200_000u32).to_le_bytes());
+    let cases: [(&str, Vec<u8>, &str); 5] = [
+        ("flipped bit", flipped, "Refused(BadCrc"),
+        // A cut file ends in the wrong four bytes for a CRC.
+        ("truncated", truncated, "Refused(BadCrc"),
+        ("longer than the slot", too_long, "TooLong(200000)"),
+        ("future version", version, "Refused(UnsupportedVersion(9))"),
+        ("empty slot", vec![0u8; 16], "Empty"),
+    ];
+    for (what, slot, expect) in cases {
+        let out = run_with_slot(&slot, &trace);
+        let log: Vec<String> = out.lines.iter().map(|l| l.to_string()).collect();
+        assert!(
+            log.iter()
+                .any(|l| l.starts_with("ERROR weights refused: ") && l.contains(expect)),
+            "{what}: no refusal naming {expect} in {log:#?}"
+        );
+        // It neither panicked nor ran: it is still waiting when QEMU is stopped.
+        assert!(out.timed_out, "{what}: the firmware exited: {log:#?}");
+        assert!(
+            !log.iter()
+                .any(|l| l.starts_with("fix ") || l.contains("panic")),
+            "{what}: {log:#?}"
+        );
+    }
+}
+
+/// Sizes of the firmware's sections, pinned as rtic pins its examples'
+/// (`ci/expected/*.size`): a change that grows them fails until the file is
+/// updated on purpose.
+#[test]
+fn the_firmware_stays_within_its_pinned_sizes() {
+    use object::{Object, ObjectSection, SectionKind};
+    let bytes = std::fs::read(elf()).unwrap();
+    let file = object::File::parse(&*bytes).unwrap();
+    let (mut text, mut data, mut bss) = (0u64, 0u64, 0u64);
+    for s in file.sections() {
+        let name = s.name().unwrap_or("");
+        match s.kind() {
+            SectionKind::Text | SectionKind::ReadOnlyData | SectionKind::ReadOnlyString
+                if s.address() != 0 && !name.starts_with(".defmt") =>
+            {
+                text += s.size()
+            }
+            SectionKind::Data => data += s.size(),
+            SectionKind::UninitializedData => bss += s.size(),
+            _ => {}
+        }
+    }
+    let path = repo_root().join("tests/expected/magloc-firmware.size");
+    let expected = std::fs::read_to_string(&path).unwrap();
+    let get = |key: &str| -> u64 {
+        expected
+            .lines()
+            .find_map(|l| l.strip_prefix(key)?.trim().parse().ok())
+            .unwrap_or_else(|| panic!("{}: no {key}", path.display()))
+    };
+    let now = format!("text {text}\ndata {data}\nbss {bss}\n");
+    for (key, v) in [("text", text), ("data", data), ("bss", bss)] {
+        assert!(
+            v <= get(key),
+            "{key} grew to {v} bytes (pinned {}): if on purpose, update {} to\n{now}",
+            get(key),
+            path.display()
+        );
+    }
+    // The budgets: code within 128 KiB of flash.
+    assert!(text <= 128 * 1024, "{now}");
+}
