@@ -14,13 +14,15 @@ cargo fmt --all --check
 step "clippy (host workspace, firmware), warnings denied"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 (cd firmware && cargo clippy --release --locked -- -D warnings)
+(cd firmware && cargo clippy --release --locked --bin nucleo --features nucleo -- -D warnings)
 
 step "magloc-shared, no_std, for thumbv7em-none-eabihf"
 cargo build -p magloc-shared --no-default-features --target thumbv7em-none-eabihf --locked
 cargo build -p magloc-shared --no-default-features --features defmt --target thumbv7em-none-eabihf --locked
 
-step "firmware release build and its size"
+step "firmware release builds: the QEMU board, and the real board (NUCLEO-F401RE + X-NUCLEO-IKS01A2)"
 (cd firmware && cargo build --release --locked)
+(cd firmware && cargo build --release --locked --bin nucleo --features nucleo)
 
 step "host tests, golden vectors, CLI, and the firmware under QEMU"
 cargo test --workspace --locked

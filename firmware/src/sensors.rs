@@ -85,12 +85,12 @@ impl<'a, B: I2c> Sensors<'a, B> {
                 return Err(SensorError::NotReady);
             }
         }
-        let (gyro, acc) = self.imu.read().map_err(SensorError::Imu)?;
+        let imu = self.imu.read().map_err(SensorError::Imu)?;
         let f = self.mag.magnetic_field().map_err(|_| SensorError::Mag)?;
         let (x, y, z) = f.xyz_nt();
         Ok(Reading {
-            acc,
-            gyro,
+            acc: imu.acc,
+            gyro: imu.gyro,
             mag: mag_ut_from_nt([x, y, z]),
         })
     }

@@ -876,7 +876,7 @@ fn run_qemu(
     write_predictions(output, &traces, &ds, &pred)?;
     eprintln!("{} positions -> {}", pred.len(), output.display());
     if ds.windows.iter().any(|w| !w.target[0].is_nan()) {
-        let r = Report::of(&m.weights().name.to_string(), &ds, &pred);
+        let r = Report::of(m.weights().name, &ds, &pred);
         println!(
             "board (QEMU): mean error {:.2} m, median {:.2} m over {} positions",
             r.overall.mean, r.overall.median, r.overall.n

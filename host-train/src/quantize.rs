@@ -183,19 +183,22 @@ fn conv_rows(c: &Conv2d) -> (Vec<Vec<f32>>, Vec<f32>) {
     (rows, bias)
 }
 
+/// Rows `[out][in]` and biases of a layer.
+type Rows = (Vec<Vec<f32>>, Vec<f32>);
+
 /// The three gates' `Linear`s of a burn GRU stacked in the order reset,
-/// update, new: (input rows, input bias, hidden rows, hidden bias).
-fn gru_rows(g: &burn::nn::Gru) -> (Vec<Vec<f32>>, Vec<f32>, Vec<Vec<f32>>, Vec<f32>) {
-    let mut out = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+/// update, new: (input rows and biases, hidden rows and biases).
+fn gru_rows(g: &burn::nn::Gru) -> (Rows, Rows) {
+    let (mut input, mut hidden): (Rows, Rows) = Default::default();
     for gate in [&g.reset_gate, &g.update_gate, &g.new_gate] {
         let (r, b) = linear_rows(&gate.input_transform);
-        out.0.extend(r);
-        out.1.extend(b);
+        input.0.extend(r);
+        input.1.extend(b);
         let (r, b) = linear_rows(&gate.hidden_transform);
-        out.2.extend(r);
-        out.3.extend(b);
+        hidden.0.extend(r);
+        hidden.1.extend(b);
     }
-    out
+    (input, hidden)
 }
 
 /// The weight file of `model`, with activations quantized to `ranges`.
@@ -253,7 +256,7 @@ pub fn export(model: &Model, ranges: &Ranges) -> Result<Vec<u8>> {
         }
         Trained::Gru(n) => {
             for (g, in_scale) in [(&n.gru1, embedding_q.scale), (&n.gru2, QParams::UNIT.scale)] {
-                let (ir, ib, hr, hb) = gru_rows(g);
+                let ((ir, ib), (hr, hb)) = gru_rows(g);
                 owned_head.push(quantize_rows(&ir, &ib, in_scale)?);
                 owned_head.push(quantize_rows(&hr, &hb, QParams::UNIT.scale)?);
             }

@@ -25,6 +25,8 @@ pub mod crc;
 pub mod distance;
 pub mod error;
 pub mod features;
+#[cfg(any(test, feature = "std"))]
+pub mod fuzzing;
 pub mod gaf;
 pub mod levels;
 pub mod locator;

@@ -53,7 +53,7 @@ impl QParams {
         let lo = lo.min(0.0);
         let hi = hi.max(0.0);
         let range = hi - lo;
-        if !(range > 1e-12) {
+        if range.is_nan() || range <= 1e-12 {
             return QParams {
                 scale: 1.0,
                 zero: 0,
@@ -411,11 +411,11 @@ pub fn gru_step(layer: &GruLayer<'_>, segments: &[Segment<'_>], h: &mut [f32], s
         }],
         s.gh,
     );
-    for j in 0..hs {
+    for (j, hj) in h.iter_mut().enumerate().take(hs) {
         let r = sigmoid(s.gi[j] + s.gh[j]);
         let z = sigmoid(s.gi[hs + j] + s.gh[hs + j]);
         let n = libm::tanhf(s.gi[2 * hs + j] + r * s.gh[2 * hs + j]);
-        h[j] = (1.0 - z) * n + z * h[j];
+        *hj = (1.0 - z) * n + z * *hj;
     }
 }
 

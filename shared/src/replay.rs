@@ -203,7 +203,6 @@ mod tests {
         imu.init(DataRate::Hz52, AccelRange::G4, GyroRange::Dps1000)
             .unwrap();
         assert_eq!(imu.data_ready().unwrap(), (false, false));
-        drop(imu);
         let r = Reading {
             acc: [0.5, -9.7, 1.25],
             gyro: [0.1, -0.2, 3.0],
@@ -216,7 +215,8 @@ mod tests {
         imu.init(DataRate::Hz52, AccelRange::G4, GyroRange::Dps1000)
             .unwrap();
         assert_eq!(imu.data_ready().unwrap(), (true, true));
-        let (g, a) = imu.read().unwrap();
+        let got = imu.read().unwrap();
+        let (g, a) = (got.gyro, got.acc);
         assert_eq!(imu.data_ready().unwrap(), (false, false));
         let expect = crate::sensors::round_trip(&r, Settings::BOARD);
         assert_eq!((g, a), (expect.gyro, expect.acc));

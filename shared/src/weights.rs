@@ -482,8 +482,11 @@ pub(crate) mod tests {
     /// Buffers of a small model with pseudo-random weights: 3 channels of
     /// 8 x 8, convolutions of 4 and 4 channels, levels, embedding 8, a GRU
     /// of hidden size 6 with cues.
+    /// Inputs, outputs, weights, biases, scales.
+    pub(crate) type OwnedMatrix = (u16, u16, Vec<u8>, Vec<u8>, Vec<u8>);
+
     pub(crate) struct Owned {
-        pub(crate) mats: Vec<(u16, u16, Vec<u8>, Vec<u8>, Vec<u8>)>,
+        pub(crate) mats: Vec<OwnedMatrix>,
     }
 
     pub(crate) fn owned() -> Owned {

@@ -33,9 +33,9 @@ fn lsm6dsl_init_writes_rate_and_range() {
     imu.init(DataRate::Hz52, AccelRange::G4, GyroRange::Dps1000)
         .unwrap();
     assert_eq!(imu.data_ready().unwrap(), (true, true));
-    let (g, a) = imu.read_raw().unwrap();
-    assert_eq!(g, [1, -1, i16::MIN]);
-    assert_eq!(a, [0x2000, 0, i16::MAX]);
+    let raw = imu.read_raw().unwrap();
+    assert_eq!(raw.gyro, [1, -1, i16::MIN]);
+    assert_eq!(raw.acc, [0x2000, 0, i16::MAX]);
     i2c.done();
 }
 
@@ -87,7 +87,8 @@ fn both_drivers_on_the_replayer_match_the_round_trip() {
         assert!(agr.mag_status().unwrap().xyz_new_data());
         let m = agr.magnetic_field().unwrap();
         assert!(!agr.mag_status().unwrap().xyz_new_data());
-        let (g, a) = imu.read().unwrap();
+        let got = imu.read().unwrap();
+        let (g, a) = (got.gyro, got.acc);
         let want = round_trip(&r, Settings::BOARD);
         let (x, y, z) = m.xyz_nt();
         assert_eq!(

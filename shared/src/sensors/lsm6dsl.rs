@@ -228,6 +228,16 @@ impl<E: core::fmt::Debug> core::fmt::Display for Error<E> {
 
 impl<E: core::fmt::Debug> core::error::Error for Error<E> {}
 
+/// One reading of both sensors (counts or units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ImuSample<T> {
+    /// Gyroscope x, y, z.
+    pub gyro: [T; 3],
+    /// Accelerometer x, y, z.
+    pub acc: [T; 3],
+}
+
 /// The driver.
 #[derive(Debug)]
 pub struct Lsm6dsl<I2C> {
@@ -290,21 +300,27 @@ impl<I2C: I2c> Lsm6dsl<I2C> {
     ///
     /// # Errors
     /// [`Error::Bus`].
-    pub fn read_raw(&mut self) -> Result<([i16; 3], [i16; 3]), Error<I2C::Error>> {
+    pub fn read_raw(&mut self) -> Result<ImuSample<i16>, Error<I2C::Error>> {
         let mut b = [0u8; 12];
         self.i2c
             .write_read(self.address, &[reg::OUTX_L_G], &mut b)?;
         let v = |k: usize| i16::from_le_bytes([b[2 * k], b[2 * k + 1]]);
-        Ok(([v(0), v(1), v(2)], [v(3), v(4), v(5)]))
+        Ok(ImuSample {
+            gyro: [v(0), v(1), v(2)],
+            acc: [v(3), v(4), v(5)],
+        })
     }
 
     /// Angular rate in rad/s and specific force in m/s^2.
     ///
     /// # Errors
     /// [`Error::Bus`].
-    pub fn read(&mut self) -> Result<([f32; 3], [f32; 3]), Error<I2C::Error>> {
-        let (g, a) = self.read_raw()?;
-        Ok((self.gyro.to_rads(g), self.acc.to_ms2(a)))
+    pub fn read(&mut self) -> Result<ImuSample<f32>, Error<I2C::Error>> {
+        let raw = self.read_raw()?;
+        Ok(ImuSample {
+            gyro: self.gyro.to_rads(raw.gyro),
+            acc: self.acc.to_ms2(raw.acc),
+        })
     }
 
     fn read_register(&mut self, r: u8) -> Result<u8, Error<I2C::Error>> {

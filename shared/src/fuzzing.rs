@@ -1,0 +1,68 @@
+//! The bodies of the fuzz targets (`shared/fuzz`, cargo-fuzz), here so that
+//! the host tests run them too, on mutations of real files, without nightly.
+
+use crate::locator::{BoardLocator, Reading};
+use crate::trace::TraceReader;
+use crate::trace_stream::TraceStream;
+use crate::weights::Weights;
+
+/// Decodes `data` as a weight file, and again with its last four bytes
+/// replaced by the right CRC (so that a fuzzer, which cannot forge CRCs,
+/// reaches the decoder's shape and value checks); whatever decodes is built
+/// into the board's pipeline and fed a few readings. Panics only on a bug.
+pub fn weights(data: &[u8]) {
+    run_weights(data);
+    if data.len() >= 12 {
+        let mut fixed = data.to_vec();
+        let n = fixed.len();
+        let c = crate::crc::crc32(&fixed[..n - 4]);
+        fixed[n - 4..].copy_from_slice(&c.to_le_bytes());
+        run_weights(&fixed);
+    }
+}
+
+fn run_weights(data: &[u8]) {
+    let Ok(w) = Weights::from_bytes(data) else {
+        return;
+    };
+    let Ok(mut loc) = BoardLocator::new(w.clone()) else {
+        return;
+    };
+    let n = w.features.window_len + 2 * w.features.step;
+    for k in 0..n.min(2000) {
+        let a = k as f32 * 0.1;
+        let r = Reading {
+            acc: [0.0, libm::sinf(a), 9.8],
+            gyro: [0.01, 0.0, libm::cosf(a)],
+            mag: [20.0 + libm::sinf(a), -5.0, -40.0],
+        };
+        let _ = loc.push(r);
+    }
+}
+
+/// Reads `data` as a trace with both readers; they must agree.
+pub fn trace(data: &[u8]) {
+    let whole: Option<std::vec::Vec<_>> = TraceReader::new(data)
+        .ok()
+        .and_then(|r| r.collect::<Result<std::vec::Vec<_>, _>>().ok());
+    let mut s: TraceStream<256> = TraceStream::new();
+    let mut at = 0;
+    let mut read = |buf: &mut [u8]| -> Result<usize, ()> {
+        let n = buf.len().min(data.len() - at).min(97);
+        buf[..n].copy_from_slice(&data[at..at + n]);
+        at += n;
+        Ok(n)
+    };
+    let mut streamed = std::vec::Vec::new();
+    let ok = loop {
+        match s.next_sample(&mut read) {
+            Ok(Some(x)) => streamed.push(x),
+            Ok(None) => break true,
+            Err(_) => break false,
+        }
+    };
+    if let Some(w) = whole {
+        assert!(ok, "the stream refused a trace the reader accepts");
+        assert_eq!(w, streamed);
+    }
+}
