@@ -220,7 +220,9 @@ pub fn conv3x3_relu(conv: &Conv<'_>, in_q: QParams, side: usize, input: &[i8], o
         let m = f32_at(conv.kernel.scales, o) * in_q.scale / conv.out.scale;
         let w = &conv.kernel.weights[o * cin * 9..(o + 1) * cin * 9];
         let wsum: i32 = w.iter().map(|&v| v as i8 as i32).sum();
-        let base = i32_at(conv.kernel.bias, o) - zin * wsum;
+        // A file's bias can be any i32: saturate, never wrap (the products
+        // of one channel are bounded by 9 * 127 * 128).
+        let base = i32_at(conv.kernel.bias, o).saturating_sub(zin * wsum);
         let plane_out = &mut out[o * s * s..(o + 1) * s * s];
         for y in 0..s {
             for x in 0..s {
@@ -231,9 +233,16 @@ pub fn conv3x3_relu(conv: &Conv<'_>, in_q: QParams, side: usize, input: &[i8], o
                     let r1 = &plane[i0 + p..i0 + p + 3];
                     let r2 = &plane[i0 + 2 * p..i0 + 2 * p + 3];
                     let t = |kk: u8, v: i8| (kk as i8 as i32) * (v as i32);
-                    acc += t(k[0], r0[0]) + t(k[1], r0[1]) + t(k[2], r0[2]);
-                    acc += t(k[3], r1[0]) + t(k[4], r1[1]) + t(k[5], r1[2]);
-                    acc += t(k[6], r2[0]) + t(k[7], r2[1]) + t(k[8], r2[2]);
+                    let c = t(k[0], r0[0])
+                        + t(k[1], r0[1])
+                        + t(k[2], r0[2])
+                        + t(k[3], r1[0])
+                        + t(k[4], r1[1])
+                        + t(k[5], r1[2])
+                        + t(k[6], r2[0])
+                        + t(k[7], r2[1])
+                        + t(k[8], r2[2]);
+                    acc = acc.saturating_add(c);
                 }
                 let v = round(acc as f32 * m) + conv.out.zero as f32;
                 plane_out[y * s + x] = v.clamp(floor, 127.0) as i8;
@@ -304,8 +313,10 @@ pub fn dense(m: &Matrix<'_>, segments: &[Segment<'_>], out: &mut [f32]) {
             let first = k == 0 && done == 0;
             for (o, y) in out.iter_mut().enumerate().take(n_out) {
                 let row = &m.weights[o * n_in + col + done..o * n_in + col + done + n];
-                let mut acc: i32 = if first { i32_at(m.bias, o) } else { 0 };
-                acc += dot(row, &centred[..n]);
+                let bias = if first { i32_at(m.bias, o) } else { 0 };
+                // The dot product of a chunk is bounded (127 * 255 * 512); a
+                // bias read from a file is not: saturate rather than wrap.
+                let acc = bias.saturating_add(dot(row, &centred[..n]));
                 let part = seg.q.scale * acc as f32;
                 *y = if first { part } else { *y + part };
             }

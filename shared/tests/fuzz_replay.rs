@@ -89,6 +89,29 @@ fn a_shape_lie_behind_a_good_crc_is_refused_by_name() {
     );
 }
 
+/// Found by the fuzzer: a bias near `i32::MAX` overflowed the accumulator
+/// (a panic with overflow checks, garbage without). Accumulators saturate.
+#[test]
+fn extreme_biases_saturate_instead_of_overflowing() {
+    let bytes = fixture();
+    let w = Weights::from_bytes(&bytes).unwrap();
+    for extreme in [i32::MAX, i32::MIN] {
+        let mut lie = w.clone();
+        let big: Vec<u8> = (0..lie.embedding.outputs)
+            .flat_map(|_| extreme.to_le_bytes())
+            .collect();
+        lie.embedding.bias = &big;
+        let conv_big: Vec<u8>;
+        if let Some(im) = &mut lie.images {
+            conv_big = (0..im.conv[0].kernel.outputs)
+                .flat_map(|_| extreme.to_le_bytes())
+                .collect();
+            im.conv[0].kernel.bias = &conv_big;
+        }
+        fuzzing::weights(&lie.to_bytes().unwrap());
+    }
+}
+
 #[test]
 fn mutated_traces_never_panic_and_both_readers_agree() {
     use magloc_shared::trace::{encode, Frame, MagUnit, Sample, TraceHeader, VERSION};
