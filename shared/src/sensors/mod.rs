@@ -49,7 +49,7 @@ pub struct Settings {
 
 impl Settings {
     /// The board's: +-4 g and +-1000 dps, which a walking phone or a robot
-    /// stays inside (IPIN's peaks: 2.6 g, 430 dps).
+    /// stays inside (IPIN's repetition-3 walks peak at 2.3 g, 760 dps).
     pub const BOARD: Settings = Settings {
         acc: lsm6dsl::AccelRange::G4,
         gyro: lsm6dsl::GyroRange::Dps1000,
