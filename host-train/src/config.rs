@@ -68,6 +68,12 @@ pub struct Data {
     /// Simulator seed (`format = "sim"`).
     #[serde(default)]
     pub seed: Option<u64>,
+    /// Simulator protocol (`format = "sim"`): `walkers` (passes 1-2 of the
+    /// walker's route train, pass 3 tests) or `robots` (the robots share one
+    /// route; robot 0's passes 1-2 train, robot 1's pass 3 tests: a map made
+    /// by one robot, used by another).
+    #[serde(default)]
+    pub sim: Option<String>,
 }
 
 fn default_rate() -> f64 {

@@ -316,15 +316,18 @@ impl QuantModel {
             }
             let mut refused = 0usize;
             for s in &t.samples[offset..] {
-                // What the board's drivers read for this sample.
-                let r = round_trip(
-                    &Reading {
-                        acc: s.acc,
-                        gyro: s.gyro,
-                        mag: s.mag,
-                    },
-                    Settings::BOARD,
-                );
+                // What the board's drivers read for this sample (a trace in
+                // another sensor's own unit, Aalto's Trivisio, is taken as it is).
+                let raw = Reading {
+                    acc: s.acc,
+                    gyro: s.gyro,
+                    mag: s.mag,
+                };
+                let r = if t.mag_unit == magloc_shared::trace::MagUnit::MicroTesla {
+                    round_trip(&raw, Settings::BOARD)
+                } else {
+                    raw
+                };
                 match loc.push(r) {
                     Ok(Some(fix)) => {
                         let end = offset + fix.index as usize;

@@ -4,6 +4,7 @@
 //! firmware runs; this crate reads files, writes files and reports errors
 //! that name the file, the line and the field.
 
+pub mod align;
 pub mod atomic;
 pub mod attitude;
 pub mod board;

@@ -138,6 +138,9 @@ enum Command {
         /// Robots.
         #[arg(long, default_value_t = 2)]
         robots: usize,
+        /// All robots drive the first robot's route.
+        #[arg(long)]
+        shared_route: bool,
         /// Passes over each route.
         #[arg(long, default_value_t = 3)]
         repeats: usize,
@@ -308,6 +311,52 @@ enum Command {
         /// A firmware ELF to run (default: build firmware/ in release).
         #[arg(long)]
         elf: Option<PathBuf>,
+    },
+    /// Fit an alignment of a target sensor's field onto the reference
+    /// sensor's (pairs matched by position), and store it in a weight file.
+    Align {
+        /// Traces of the reference sensor (the map's), or raw recordings with --format.
+        #[arg(long, num_args = 1.., required = true)]
+        reference: Vec<PathBuf>,
+        /// Traces of the target sensor.
+        #[arg(long, num_args = 1.., required = true)]
+        target: Vec<PathBuf>,
+        /// Raw recording format (ipin, ilc, aalto).
+        #[arg(long)]
+        format: Option<Format>,
+        /// linear (rotation, with offset and scale where the data ask) or deep.
+        #[arg(long, default_value = "linear")]
+        method: String,
+        /// Common segment: target readings from this second of each trace...
+        #[arg(long, default_value_t = 0.0)]
+        from: f32,
+        /// ... to this one (the rest is held out for testing).
+        #[arg(long, default_value_t = 60.0)]
+        to: f32,
+        /// Common segment as a region X0,Y0,X1,Y1 (metres) instead of a time range.
+        #[arg(long)]
+        region: Option<String>,
+        /// Largest distance between matched positions, metres.
+        #[arg(long, default_value_t = 0.5)]
+        epsilon: f32,
+        /// Nearest reference readings considered per target reading.
+        #[arg(long, default_value_t = 5)]
+        k: usize,
+        /// Deep: epochs (the paper: 5000).
+        #[arg(long, default_value_t = 300)]
+        epochs: usize,
+        /// Deep: hidden width.
+        #[arg(long, default_value_t = 32)]
+        hidden: usize,
+        /// Deep: peak of the cyclic learning rate (the cycle runs from a tenth of it).
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// Weight file to add the alignment to.
+        #[arg(long)]
+        weights: PathBuf,
+        /// Weight file to write (with the alignment); a report goes beside it (.json).
+        #[arg(long)]
+        output: PathBuf,
     },
     /// Print a trace's header and a summary of its samples.
     Info {
@@ -1014,6 +1063,109 @@ fn run_demo(
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
+fn run_align(
+    reference: &[PathBuf],
+    target: &[PathBuf],
+    format: Option<Format>,
+    method: &str,
+    from: f32,
+    to: f32,
+    region: Option<&str>,
+    epsilon: f32,
+    k: usize,
+    epochs: usize,
+    hidden: usize,
+    lr: f64,
+    weights: &std::path::Path,
+    output: &std::path::Path,
+) -> anyhow::Result<()> {
+    use magloc_shared::alignment::Alignment;
+    use magloc_train::align::{self, Segment};
+    use magloc_train::inference::{read_inputs, QuantModel};
+    let q = QuantModel::load(weights)?;
+    let w = q.weights();
+    let rate = w.sample_rate_hz as f64;
+    let refs = read_inputs(reference, format, rate, w.origin)?;
+    let tgts = read_inputs(target, format, rate, w.origin)?;
+    let segment = match region {
+        Some(r) => {
+            let v: Vec<f32> = r
+                .split(',')
+                .map(|x| x.trim().parse::<f32>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| anyhow::anyhow!("--region {r:?}: expected X0,Y0,X1,Y1"))?;
+            anyhow::ensure!(v.len() == 4, "--region {r:?}: expected X0,Y0,X1,Y1");
+            Segment::Region([v[0], v[1], v[2], v[3]])
+        }
+        None => Segment::Time(from, to),
+    };
+    let (common, rest) = align::pairs(&refs, &tgts, segment, k, epsilon);
+    eprintln!(
+        "{} pairs within {epsilon} m in the common segment, {} held out",
+        common.len(),
+        rest.len()
+    );
+    anyhow::ensure!(
+        common.len() >= 10,
+        "only {} pairs in the common segment: widen it, or raise --epsilon",
+        common.len()
+    );
+    let before = (
+        align::residual(&common, |m| m),
+        align::residual(&rest, |m| m),
+    );
+    let deep_owned;
+    let (alignment, what) = match method {
+        "linear" => {
+            let (v, m, scores) = align::choose_linear(&common);
+            eprintln!("validation residuals (uT): {scores:?}; chosen {v:?}");
+            (Alignment::Linear(m), format!("linear ({v:?})"))
+        }
+        "deep" => {
+            deep_owned = align::fit_deep(&common, hidden, epochs, lr, 1)?;
+            (
+                Alignment::Deep(deep_owned.view()),
+                format!("deep (3 layers, hidden {hidden}, {epochs} epochs)"),
+            )
+        }
+        m => anyhow::bail!("--method {m:?}: expected linear or deep"),
+    };
+    let after = (
+        align::residual(&common, |m| alignment.apply(m)),
+        align::residual(&rest, |m| alignment.apply(m)),
+    );
+    println!(
+        "{what}: field residual at matched positions (RMS): common segment {:.2} -> {:.2}, held out {:.2} -> {:.2} ({} / {} pairs)",
+        before.0, after.0, before.1, after.1, common.len(), rest.len()
+    );
+    let mut out = w.clone();
+    out.alignment = Some(alignment);
+    let bytes = out.to_bytes()?;
+    magloc_shared::weights::Weights::from_bytes(&bytes)
+        .map_err(|e| anyhow::anyhow!("the aligned weights do not decode: {e}"))?;
+    if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    magloc_train::atomic::write_atomically(output, |f| Ok(f.write_all(&bytes)?))?;
+    let report = serde_json::json!({
+        "method": what, "pairs_common": common.len(), "pairs_held_out": rest.len(),
+        "epsilon_m": epsilon, "k": k,
+        "residual_common": {"before": before.0, "after": after.0},
+        "residual_held_out": {"before": before.1, "after": after.1},
+    });
+    let rp = output.with_extension("json");
+    magloc_train::atomic::write_atomically(&rp, |f| {
+        Ok(f.write_all(serde_json::to_string_pretty(&report)?.as_bytes())?)
+    })?;
+    eprintln!(
+        "aligned weights -> {}, report -> {}",
+        output.display(),
+        rp.display()
+    );
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -1081,6 +1233,7 @@ fn main() -> ExitCode {
             output,
             walkers,
             robots,
+            shared_route,
             repeats,
             legs,
             intensity,
@@ -1092,6 +1245,7 @@ fn main() -> ExitCode {
                 seed,
                 walkers,
                 robots,
+                shared_route,
                 repeats,
                 legs,
                 earth: [intensity, inclination, declination],
@@ -1170,6 +1324,37 @@ fn main() -> ExitCode {
             epochs,
             elf,
         } => run_demo(data.as_deref(), &output, epochs, elf.as_deref()),
+        Command::Align {
+            reference,
+            target,
+            format,
+            method,
+            from,
+            to,
+            region,
+            epsilon,
+            k,
+            epochs,
+            hidden,
+            lr,
+            weights,
+            output,
+        } => run_align(
+            &reference,
+            &target,
+            format,
+            &method,
+            from,
+            to,
+            region.as_deref(),
+            epsilon,
+            k,
+            epochs,
+            hidden,
+            lr,
+            &weights,
+            &output,
+        ),
         Command::Info { traces } => traces.iter().try_for_each(|t| {
             let tr = OwnedTrace::read(t)?;
             println!("{}", magloc_train::report::trace_summary(&tr));

@@ -299,6 +299,7 @@ pub fn export(model: &Model, ranges: &Ranges) -> Result<Vec<u8>> {
         sample_rate_hz: s.rate as f32,
         features: s.features.clone(),
         attitude: match s.attitude {
+            _ if s.world_frame => Attitude::World,
             AttitudeSource::Mahony => {
                 Attitude::Mahony(magloc_shared::attitude::MahonyConfig::default())
             }

@@ -11,6 +11,22 @@ use crate::import::{self, Format, OwnedTrace};
 /// # Errors
 /// The split's or the importer's.
 pub fn load_split(cfg: &Config) -> Result<(Vec<OwnedTrace>, Vec<OwnedTrace>)> {
+    if cfg.data.format == "sim" && cfg.data.sim.as_deref() == Some("robots") {
+        let sim = crate::sim::simulate(&crate::sim::Config {
+            seed: cfg.data.seed.unwrap_or(1),
+            shared_route: true,
+            ..Default::default()
+        });
+        let (mut train, mut test) = (Vec::new(), Vec::new());
+        for t in sim.traces {
+            match t.recording.as_str() {
+                "robot00-rep01" | "robot00-rep02" => train.push(t),
+                "robot01-rep03" => test.push(t),
+                _ => {}
+            }
+        }
+        return Ok((train, test));
+    }
     if cfg.data.format == "sim" {
         let sim = crate::sim::simulate(&crate::sim::Config {
             seed: cfg.data.seed.unwrap_or(1),

@@ -19,6 +19,7 @@
 //! `tests/` check this against vectors produced by those libraries).
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 
+pub mod alignment;
 pub mod attitude;
 pub mod calibration;
 pub mod crc;

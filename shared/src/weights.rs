@@ -10,6 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::alignment::Alignment;
 use crate::attitude::MahonyConfig;
 use crate::calibration::Calibration;
 use crate::levels::LevelNorm;
@@ -111,31 +112,6 @@ pub struct Output {
     pub scale: f32,
 }
 
-/// A map of one sensor's world-frame readings onto another's:
-/// `m' = scale * R m + offset` (filled in by the alignment step).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[cfg_attr(feature = "defmt", derive(defmt::Format))]
-pub struct Alignment {
-    /// Rotation `R`, row-major.
-    pub rotation: [[f32; 3]; 3],
-    /// Scale.
-    pub scale: f32,
-    /// Offset, in the field's unit.
-    pub offset: [f32; 3],
-}
-
-impl Alignment {
-    /// `scale * R m + offset`.
-    pub fn apply(&self, m: [f32; 3]) -> [f32; 3] {
-        let r = &self.rotation;
-        let mut out = [0.0f32; 3];
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = self.scale * (r[i][0] * m[0] + r[i][1] * m[1] + r[i][2] * m[2]) + self.offset[i];
-        }
-        out
-    }
-}
-
 /// A decoded weight file; every slice borrows from the file's bytes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Weights<'a> {
@@ -154,7 +130,8 @@ pub struct Weights<'a> {
     /// Magnetometer calibration applied before the attitude.
     pub calibration: Option<Calibration>,
     /// Map onto the training sensor, applied in the world frame.
-    pub alignment: Option<Alignment>,
+    #[serde(borrow)]
+    pub alignment: Option<Alignment<'a>>,
     /// The images' encoder (None: the model uses levels only).
     #[serde(borrow)]
     pub images: Option<Images<'a>>,
@@ -307,6 +284,11 @@ impl<'a> Weights<'a> {
         self.features.validate().map_err(WeightError::Features)?;
         if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
             return Err(WeightError::BadValue("sample_rate_hz"));
+        }
+        if let Some(a) = &self.alignment {
+            if !a.is_valid() {
+                return Err(WeightError::Shape("alignment"));
+            }
         }
         let s = self.features.image_size;
         let matrix = |m: &Matrix<'_>, name: &'static str| {

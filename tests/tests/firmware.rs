@@ -87,6 +87,68 @@ fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
     }
 }
 
+/// The fixture with an alignment added (as `magloc align` adds one), as a
+/// weight file on disk.
+fn aligned(m: &QuantModel, deep: bool, dir: &Path) -> QuantModel {
+    use magloc_shared::alignment::{Alignment, Linear};
+    use magloc_train::align::DeepOwned;
+    let mut w = m.weights();
+    let (c, s) = (0.1f32.cos(), 0.1f32.sin());
+    let owned = DeepOwned {
+        norm: [
+            [20.0, -5.0, -40.0],
+            [10.0; 3],
+            [20.0, -5.0, -40.0],
+            [10.0; 3],
+        ],
+        hidden: 8,
+        bytes: [24, 8, 64, 8, 24, 3].map(|n: usize| {
+            (0..n)
+                .flat_map(|k| ((k as f32 * 0.37).sin() * 0.3).to_le_bytes())
+                .collect()
+        }),
+    };
+    w.alignment = Some(if deep {
+        Alignment::Deep(owned.view())
+    } else {
+        Alignment::Linear(Linear {
+            rotation: [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]],
+            scale: 1.02,
+            offset: [1.0, -2.0, 0.5],
+        })
+    });
+    let p = dir.join(if deep { "deep.mlw" } else { "linear.mlw" });
+    std::fs::write(&p, w.to_bytes().unwrap()).unwrap();
+    QuantModel::load(&p).unwrap()
+}
+
+#[test]
+fn alignments_are_applied_alike_on_the_host_and_the_board() {
+    let m = model();
+    let traces = [walk(5, 30.0, &m)];
+    let (_, plain) = m
+        .predict(&traces, None, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    for deep in [false, true] {
+        let a = aligned(&m, deep, dir.path());
+        let (_, host) = a
+            .predict(&traces, None, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+            .unwrap();
+        let (_, board, runs) =
+            magloc_train::board::predict(&a, elf(), &traces, None, Duration::from_secs(300))
+                .unwrap();
+        assert_eq!(runs[0].exit_code, Some(0), "{:?}", runs[0]);
+        let bits = |v: &[[f32; 2]]| -> Vec<[u32; 2]> {
+            v.iter().map(|p| [p[0].to_bits(), p[1].to_bits()]).collect()
+        };
+        assert!(!host.is_empty());
+        assert_eq!(bits(&board), bits(&host), "deep = {deep}");
+        // The alignment was applied: the positions moved.
+        assert_ne!(bits(&host), bits(&plain), "deep = {deep}");
+    }
+}
+
 /// Runs the board with `slot` in its weight slot for a few seconds.
 fn run_with_slot(slot: &[u8], trace: &OwnedTrace) -> magloc_qemu::Outcome {
     let dir = tempfile::tempdir().unwrap();
@@ -150,23 +212,27 @@ fn bad_weights_are_refused_and_the_board_waits_for_good_ones() {
     }
 }
 
-/// Sizes of the firmware's sections, pinned as rtic pins its examples'
-/// (`ci/expected/*.size`): a change that grows them fails until the file is
-/// updated on purpose.
+/// Sizes of the firmware's sections (code and vector table, data, bss),
+/// pinned as rtic pins its examples' (`ci/expected/*.size`): a change that
+/// grows them fails until the file is updated on purpose.
 #[test]
 fn the_firmware_stays_within_its_pinned_sizes() {
     use object::{Object, ObjectSection, SectionKind};
     let bytes = std::fs::read(elf()).unwrap();
     let file = object::File::parse(&*bytes).unwrap();
-    let (mut text, mut data, mut bss) = (0u64, 0u64, 0u64);
+    // `.rodata` holds source paths (panic locations of the path dependency
+    // magloc-shared), whose length depends on where the checkout is: it is
+    // counted against the flash budget but not pinned.
+    let (mut text, mut rodata, mut data, mut bss) = (0u64, 0u64, 0u64, 0u64);
     for s in file.sections() {
         let name = s.name().unwrap_or("");
+        if s.address() == 0 || name.starts_with(".defmt") {
+            continue;
+        }
         match s.kind() {
-            SectionKind::Text | SectionKind::ReadOnlyData | SectionKind::ReadOnlyString
-                if s.address() != 0 && !name.starts_with(".defmt") =>
-            {
-                text += s.size()
-            }
+            SectionKind::Text => text += s.size(),
+            _ if name == ".vector_table" => text += s.size(),
+            SectionKind::ReadOnlyData | SectionKind::ReadOnlyString => rodata += s.size(),
             SectionKind::Data => data += s.size(),
             SectionKind::UninitializedData => bss += s.size(),
             _ => {}
@@ -189,6 +255,6 @@ fn the_firmware_stays_within_its_pinned_sizes() {
             path.display()
         );
     }
-    // The budgets: code within 128 KiB of flash.
-    assert!(text <= 128 * 1024, "{now}");
+    // The budget: code and constants within 128 KiB of flash.
+    assert!(text + rodata <= 128 * 1024, "{now}rodata {rodata}");
 }

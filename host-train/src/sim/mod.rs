@@ -32,6 +32,9 @@ pub struct Config {
     pub walkers: usize,
     /// Robots (each drives its own route `repeats` times).
     pub robots: usize,
+    /// All robots drive the first robot's route (each with its own
+    /// footprint and speeds): a map made by one robot, used by another.
+    pub shared_route: bool,
     /// Passes over each route.
     pub repeats: usize,
     /// Corridor segments per route.
@@ -50,6 +53,7 @@ impl Default for Config {
             earth: [48.0, 64.0, 3.0],
             walkers: 1,
             robots: 2,
+            shared_route: false,
             repeats: 3,
             legs: 8,
             rate: 50.0,
@@ -115,11 +119,19 @@ pub fn simulate(cfg: &Config) -> Simulation {
             traces.push(make(format!("walk{w:02}-rep{:02}", k + 1), "sim-phone", s));
         }
     }
+    let mut first_route = None;
     for b in 0..cfg.robots {
         let mut r = rng.fork(200 + b as u64);
         let fp = Footprint::random(&mut r);
         footprints.push(fp);
-        let path = motion::route(&building, &mut r, cfg.legs);
+        let own = motion::route(&building, &mut r, cfg.legs);
+        let path = match (&first_route, cfg.shared_route) {
+            (Some(p), true) => Clone::clone(p),
+            _ => own,
+        };
+        if first_route.is_none() {
+            first_route = Some(path.clone());
+        }
         for k in 0..cfg.repeats {
             let mut rr = r.fork(k as u64);
             let speed = rr.range(0.4, 0.6);
