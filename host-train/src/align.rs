@@ -45,19 +45,27 @@ impl Segment {
     }
 }
 
-/// The world-frame field of every sample (the shared Mahony filter, as the
-/// pipeline runs it; identity for a world-frame trace), with its position.
-pub fn located_fields(t: &OwnedTrace) -> Vec<(f32, [f32; 2], [f32; 3])> {
-    let world = crate::attitude::world_field(t, magloc_shared::attitude::MahonyConfig::default());
+/// Each sample with a position: its time, position, world-frame field (the
+/// shared Mahony filter, as the pipeline runs it; identity for a
+/// world-frame trace) and device-to-world attitude.
+pub fn located_fields(t: &OwnedTrace) -> Vec<(f32, [f32; 2], [f32; 3], [f32; 4])> {
+    let qs =
+        crate::attitude::orientations(t, magloc_shared::attitude::MahonyConfig::default(), true);
     t.samples
         .iter()
-        .zip(world)
-        .filter_map(|(s, m)| s.position.map(|p| (s.t, p, m)))
+        .zip(qs)
+        .filter_map(|(s, q)| {
+            let w = magloc_shared::attitude::rotate(magloc_shared::attitude::quat(q), s.mag);
+            s.position.map(|p| (s.t, p, w, q))
+        })
         .collect()
 }
 
 /// Pairs by position: each target reading with the nearest still unused of
 /// its `k` nearest reference readings within `epsilon` metres (knnUnique).
+/// In the `Device` frame a pair is the target's own reading and the
+/// reference's world-frame field turned into the target's device frame (by
+/// the target's attitude); in the `World` frame, both world-frame fields.
 /// Returns the pairs of the common segment and those of the rest.
 pub fn pairs(
     reference: &[OwnedTrace],
@@ -65,11 +73,13 @@ pub fn pairs(
     segment: Segment,
     k: usize,
     epsilon: f32,
+    frame: magloc_shared::alignment::Frame,
 ) -> (Vec<Pair>, Vec<Pair>) {
+    use magloc_shared::attitude::{quat, rotate};
     let refs: Vec<([f32; 2], [f32; 3])> = reference
         .iter()
         .flat_map(located_fields)
-        .map(|(_, p, m)| (p, m))
+        .map(|(_, p, m, _)| (p, m))
         .collect();
     let cell = epsilon.max(1e-3);
     let key = |p: [f32; 2]| ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
@@ -80,7 +90,7 @@ pub fn pairs(
     let mut used = vec![false; refs.len()];
     let (mut common, mut rest) = (Vec::new(), Vec::new());
     for t in target {
-        for (time, p, m) in located_fields(t) {
+        for (time, p, m, q) in located_fields(t) {
             let (cx, cy) = key(p);
             let mut near: Vec<(f32, usize)> = Vec::new();
             for dx in -1..=1 {
@@ -99,9 +109,18 @@ pub fn pairs(
                 continue;
             };
             used[i] = true;
-            let pair = Pair {
-                target: m,
-                reference: refs[i].1,
+            let pair = match frame {
+                magloc_shared::alignment::Frame::World => Pair {
+                    target: m,
+                    reference: refs[i].1,
+                },
+                magloc_shared::alignment::Frame::Device => {
+                    let to_device = quat(q).inverse();
+                    Pair {
+                        target: rotate(to_device, m),
+                        reference: rotate(to_device, refs[i].1),
+                    }
+                }
             };
             if segment.contains(time, p) {
                 common.push(pair);

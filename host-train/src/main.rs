@@ -1100,7 +1100,18 @@ fn run_align(
         }
         None => Segment::Time(from, to),
     };
-    let (common, rest) = align::pairs(&refs, &tgts, segment, k, epsilon);
+    // A robot's footprint (offset, misalignment) turns with it: align in
+    // the device frame, unless the readings already are in a fixed frame.
+    let frame = if tgts
+        .iter()
+        .all(|t| t.frame == magloc_shared::trace::Frame::World)
+    {
+        magloc_shared::alignment::Frame::World
+    } else {
+        magloc_shared::alignment::Frame::Device
+    };
+    eprintln!("aligning in the {frame:?} frame");
+    let (common, rest) = align::pairs(&refs, &tgts, segment, k, epsilon, frame);
     eprintln!(
         "{} pairs within {epsilon} m in the common segment, {} held out",
         common.len(),
@@ -1140,16 +1151,18 @@ fn run_align(
         before.0, after.0, before.1, after.1, common.len(), rest.len()
     );
     let mut out = w.clone();
-    out.alignment = Some(alignment);
-    let bytes = out.to_bytes()?;
-    magloc_shared::weights::Weights::from_bytes(&bytes)
-        .map_err(|e| anyhow::anyhow!("the aligned weights do not decode: {e}"))?;
+    out.alignment = Some(magloc_shared::alignment::Aligned {
+        frame,
+        map: alignment,
+    });
+    // The self-test is recomputed: the alignment changes the positions.
+    let bytes = magloc_train::quantize::with_self_test(out)?;
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
     magloc_train::atomic::write_atomically(output, |f| Ok(f.write_all(&bytes)?))?;
     let report = serde_json::json!({
-        "method": what, "pairs_common": common.len(), "pairs_held_out": rest.len(),
+        "method": what, "frame": format!("{frame:?}"), "pairs_common": common.len(), "pairs_held_out": rest.len(),
         "epsilon_m": epsilon, "k": k,
         "residual_common": {"before": before.0, "after": after.0},
         "residual_held_out": {"before": before.1, "after": after.1},

@@ -333,8 +333,30 @@ pub fn export(model: &Model, ranges: &Ranges) -> Result<Vec<u8>> {
         },
         origin: s.origin,
         start: None,
+        self_test: None,
     };
     let bytes = w.to_bytes().context("encoding the weight file")?;
+    let decoded = Weights::from_bytes(&bytes).context("the exported file does not decode")?;
+    with_self_test(decoded)
+}
+
+/// The weights with their self-test (see `magloc_shared::selftest`)
+/// computed by the shared pipeline, re-encoded.
+///
+/// # Errors
+/// Weights the host's pipeline refuses, or that give no position.
+pub fn with_self_test(w: Weights<'_>) -> Result<Vec<u8>> {
+    use magloc_shared::selftest;
+    let readings = selftest::readings_for(&w);
+    let mut loc = Box::new(
+        magloc_shared::locator::HostLocator::new(w.clone())
+            .map_err(|e| anyhow::anyhow!("the pipeline refuses the weights: {e}"))?,
+    );
+    let expect = selftest::run(&mut loc, readings)
+        .ok_or_else(|| anyhow::anyhow!("the self-test readings gave no position"))?;
+    let mut out = w;
+    out.self_test = Some(selftest::SelfTest { readings, expect });
+    let bytes = out.to_bytes().context("encoding the weight file")?;
     Weights::from_bytes(&bytes).context("the exported file does not decode")?;
     Ok(bytes)
 }

@@ -128,6 +128,29 @@ impl Deep<'_> {
     }
 }
 
+/// Where an alignment applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Frame {
+    /// To the sensor's own readings (after calibration, before the
+    /// attitude): what a robot's own footprint needs, since its hard-iron
+    /// offset and its misalignment turn with it.
+    Device,
+    /// To the world-frame field (after the attitude): for readings already
+    /// in a fixed frame.
+    World,
+}
+
+/// An alignment and where it applies.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Aligned<'a> {
+    /// Where.
+    pub frame: Frame,
+    /// The map.
+    #[serde(borrow)]
+    pub map: Alignment<'a>,
+}
+
 /// Either alignment.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Alignment<'a> {

@@ -235,6 +235,28 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         self.history.clear();
     }
 
+    /// Back to the state of [`Locator::new`]: attitude, window, cues and
+    /// positions forgotten, index 0, the start position kept.
+    pub fn reset(&mut self) {
+        if let Some(f) = &mut self.ahrs {
+            f.reset();
+        }
+        self.window.clear();
+        self.cues.clear();
+        self.filled = 0;
+        self.index = 0;
+        self.last = None;
+        self.history.clear();
+    }
+
+    /// Starts the window again (after a gap in the readings), keeping the
+    /// attitude and the positions: the GRU goes on from its last estimate.
+    pub fn restart_window(&mut self) {
+        self.window.clear();
+        self.cues.clear();
+        self.filled = 0;
+    }
+
     /// Adds one reading; returns a fix when it ends a window.
     ///
     /// # Errors
@@ -256,10 +278,15 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         let step = self.w.features.step as u32;
         let k = self.filled;
         self.filled += 1;
-        let mag = match &self.w.calibration {
+        let mut mag = match &self.w.calibration {
             Some(c) => c.apply(r.mag),
             None => r.mag,
         };
+        if let Some(a) = &self.w.alignment {
+            if a.frame == crate::alignment::Frame::Device {
+                mag = a.map.apply(mag);
+            }
+        }
         let dt = 1.0 / self.w.sample_rate_hz;
         let q = match &mut self.ahrs {
             Some(f) => {
@@ -271,7 +298,9 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         };
         let mut world = rotate(crate::attitude::quat(q), mag);
         if let Some(a) = &self.w.alignment {
-            world = a.apply(world);
+            if a.frame == crate::alignment::Frame::World {
+                world = a.map.apply(world);
+            }
         }
         // The cues cover the `step` readings that end at a window's end.
         if (k + step - wl % step) % step == 0 {

@@ -10,7 +10,7 @@
 
 use serde::{Deserialize, Serialize};
 
-pub use crate::alignment::Alignment;
+pub use crate::alignment::{Aligned, Alignment};
 use crate::attitude::MahonyConfig;
 use crate::calibration::Calibration;
 use crate::levels::LevelNorm;
@@ -129,9 +129,9 @@ pub struct Weights<'a> {
     pub attitude: Attitude,
     /// Magnetometer calibration applied before the attitude.
     pub calibration: Option<Calibration>,
-    /// Map onto the training sensor, applied in the world frame.
+    /// Map onto the training sensor.
     #[serde(borrow)]
-    pub alignment: Option<Alignment<'a>>,
+    pub alignment: Option<Aligned<'a>>,
     /// The images' encoder (None: the model uses levels only).
     #[serde(borrow)]
     pub images: Option<Images<'a>>,
@@ -152,6 +152,8 @@ pub struct Weights<'a> {
     pub origin: Option<Geodetic>,
     /// Default start position for the GRU, metres.
     pub start: Option<[f32; 2]>,
+    /// The self-test the board runs before it uses these weights.
+    pub self_test: Option<crate::selftest::SelfTest>,
 }
 
 /// Why a weight file was refused.
@@ -286,7 +288,7 @@ impl<'a> Weights<'a> {
             return Err(WeightError::BadValue("sample_rate_hz"));
         }
         if let Some(a) = &self.alignment {
-            if !a.is_valid() {
+            if !a.map.is_valid() {
                 return Err(WeightError::Shape("alignment"));
             }
         }
@@ -573,6 +575,7 @@ pub(crate) mod tests {
             },
             origin: None,
             start: Some([1.0, 2.0]),
+            self_test: None,
         }
     }
 

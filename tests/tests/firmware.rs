@@ -90,7 +90,7 @@ fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
 /// The fixture with an alignment added (as `magloc align` adds one), as a
 /// weight file on disk.
 fn aligned(m: &QuantModel, deep: bool, dir: &Path) -> QuantModel {
-    use magloc_shared::alignment::{Alignment, Linear};
+    use magloc_shared::alignment::{Aligned, Alignment, Frame, Linear};
     use magloc_train::align::DeepOwned;
     let mut w = m.weights();
     let (c, s) = (0.1f32.cos(), 0.1f32.sin());
@@ -108,17 +108,25 @@ fn aligned(m: &QuantModel, deep: bool, dir: &Path) -> QuantModel {
                 .collect()
         }),
     };
+    // The linear one in the device frame, the deep one in the world frame:
+    // both places of the pipeline are exercised.
     w.alignment = Some(if deep {
-        Alignment::Deep(owned.view())
+        Aligned {
+            frame: Frame::World,
+            map: Alignment::Deep(owned.view()),
+        }
     } else {
-        Alignment::Linear(Linear {
-            rotation: [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]],
-            scale: 1.02,
-            offset: [1.0, -2.0, 0.5],
-        })
+        Aligned {
+            frame: Frame::Device,
+            map: Alignment::Linear(Linear {
+                rotation: [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]],
+                scale: 1.02,
+                offset: [1.0, -2.0, 0.5],
+            }),
+        }
     });
     let p = dir.join(if deep { "deep.mlw" } else { "linear.mlw" });
-    std::fs::write(&p, w.to_bytes().unwrap()).unwrap();
+    std::fs::write(&p, magloc_train::quantize::with_self_test(w).unwrap()).unwrap();
     QuantModel::load(&p).unwrap()
 }
 
