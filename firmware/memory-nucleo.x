@@ -1,11 +1,13 @@
-/* STM32F401RE (NUCLEO-F401RE): 512 KiB flash, 96 KiB SRAM. The last flash
-   sector (7, 128 KiB) is the weights' slot. */
+/* STM32F401RE (NUCLEO-F401RE): 512 KiB flash, 96 KiB SRAM. The last two
+   flash sectors (6 and 7, 128 KiB each) are the weight slots A and B. */
 MEMORY
 {
-  FLASH   : ORIGIN = 0x08000000, LENGTH = 384K
-  WEIGHTS : ORIGIN = 0x08060000, LENGTH = 128K
-  RAM     : ORIGIN = 0x20000000, LENGTH = 96K
+  FLASH  : ORIGIN = 0x08000000, LENGTH = 256K
+  SLOT_A : ORIGIN = 0x08040000, LENGTH = 128K
+  SLOT_B : ORIGIN = 0x08060000, LENGTH = 128K
+  RAM    : ORIGIN = 0x20000000, LENGTH = 96K
 }
 
-_weights_start = ORIGIN(WEIGHTS);
-_weights_len = LENGTH(WEIGHTS);
+_slot_a_start = ORIGIN(SLOT_A);
+_slot_b_start = ORIGIN(SLOT_B);
+_slot_len = LENGTH(SLOT_A);

@@ -2,8 +2,9 @@
 //! real drivers and the real pipeline on a recorded trace. The I2C bus is
 //! `magloc_shared::replay::Replayer`, which answers the drivers' register
 //! reads with the trace's samples as sensor counts; the trace is read over
-//! semihosting, a chunk at a time. Weights come from the flash slot
-//! (`memory.x`), put there by `qemu -device loader`.
+//! semihosting, a chunk at a time. Weights come from the newest usable of
+//! two flash slots (`memory.x`, `magloc_shared::slots`), put there by `qemu
+//! -device loader`.
 //!
 //! Arguments (semihosting command line): `TRACE [skip=N] [start=XBITS:YBITS]`
 //! — the trace file, readings to skip before the first, and the start
@@ -13,7 +14,7 @@
 //! Logs every position (`fix ...`, with its bits), a summary with the
 //! instructions per update, and exits through semihosting: 0 when the
 //! whole trace was read and its CRC matched, 1 otherwise. Bad weights are
-//! reported and the firmware waits for good ones, re-reading the slot.
+//! reported and the firmware waits for good ones, re-reading the slots.
 #![no_std]
 #![no_main]
 
@@ -95,29 +96,17 @@ fn main() -> ! {
         defmt::error!("usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS]");
         finish(2)
     };
-    // The weights: refused ones are reported, and the slot is read again
-    // until it holds good ones (a host tool re-flashes it).
-    let weights = loop {
-        match slot::decode(slot::flash()) {
-            Ok(w) => break w,
-            Err(e) => {
-                defmt::error!("weights refused: {}; waiting for new weights", e);
-                pause(50_000_000);
-            }
+    // The weights: the newest usable slot; refused ones are reported, and
+    // the slots are read again until one is usable (a host tool writes them).
+    let slots = slot::flash();
+    let (_, mut loc) = loop {
+        if let Some(b) = slot::boot(slots) {
+            break b;
         }
+        defmt::error!("no usable weights in either slot; waiting for new weights");
+        pause(50_000_000);
     };
-    let mut loc = loop {
-        match BoardLocator::new(weights.clone()) {
-            Ok(l) => break l,
-            Err(e) => {
-                defmt::error!(
-                    "weights do not fit this build: {}; waiting for new weights",
-                    e
-                );
-                pause(50_000_000);
-            }
-        }
-    };
+    let weights = loc.weights().clone();
     loc.set_clock(cortex_m::peripheral::SYST::get_current);
     if let Some(p) = args.start {
         loc.set_start(p);

@@ -1,51 +1,97 @@
-//! The weights' flash slot: a `u32` little-endian length, then the weight
-//! file (`docs/weight-format.md`). The linker script (`memory.x`) places the
-//! slot; the decoder borrows the weights from flash, never copying them.
+//! The two weight slots (A/B, `magloc_shared::slots`) as the linker placed
+//! them, and the choice at boot: the newest slot whose header, file,
+//! capacity and self-test all pass; every slot passed over is reported with
+//! its reason. The decoder borrows the weights from flash, never copying
+//! them.
 
-use magloc_shared::weights::{WeightError, Weights};
+use magloc_shared::locator::BoardLocator;
+use magloc_shared::slots::{self, Header, SlotError};
+use magloc_shared::weights::Weights;
 
-/// Why a slot holds no usable weights.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, defmt::Format)]
-pub enum SlotError {
-    /// The length is 0 or all ones (erased flash): nothing flashed.
-    Empty,
-    /// The length is longer than the slot.
-    TooLong(u32),
-    /// The file is there and was refused.
-    Refused(WeightError),
-}
+/// Slot names, for the log.
+pub const NAMES: [&str; 2] = ["A", "B"];
 
-/// Decodes the weights in `slot` (the whole flash region).
-///
-/// # Errors
-/// [`SlotError`].
-pub fn decode(slot: &[u8]) -> Result<Weights<'_>, SlotError> {
-    let Some((len, rest)) = slot.split_first_chunk::<4>() else {
-        return Err(SlotError::Empty);
-    };
-    let n = u32::from_le_bytes(*len);
-    if n == 0 || n == u32::MAX {
-        return Err(SlotError::Empty);
-    }
-    let file = rest.get(..n as usize).ok_or(SlotError::TooLong(n))?;
-    Weights::from_bytes(file).map_err(SlotError::Refused)
-}
-
-/// The slot as the linker placed it: `_weights_start`, `_weights_len` in
+/// The slots, from `_slot_a_start`, `_slot_b_start` and `_slot_len` in
 /// `memory.x`.
 #[cfg(target_os = "none")]
-pub fn flash() -> &'static [u8] {
+pub fn flash() -> [&'static [u8]; 2] {
     extern "C" {
-        static _weights_start: u8;
-        static _weights_len: u8;
+        static _slot_a_start: u8;
+        static _slot_b_start: u8;
+        static _slot_len: u8;
     }
-    // SAFETY: memory.x defines the two symbols as the start and the length
-    // of a flash region that nothing writes while the firmware runs; flash
+    let a = core::ptr::addr_of!(_slot_a_start);
+    let b = core::ptr::addr_of!(_slot_b_start);
+    let len = core::ptr::addr_of!(_slot_len) as usize;
+    // SAFETY: memory.x defines the symbols as the starts and the length of
+    // two flash regions that nothing writes while the firmware runs; flash
     // is readable as bytes at any alignment.
     #[allow(unsafe_code)]
     unsafe {
-        let start = core::ptr::addr_of!(_weights_start);
-        let len = core::ptr::addr_of!(_weights_len) as usize;
-        core::slice::from_raw_parts(start, len)
+        [
+            core::slice::from_raw_parts(a, len),
+            core::slice::from_raw_parts(b, len),
+        ]
     }
+}
+
+/// A decoded slot.
+pub struct Candidate<'a> {
+    /// 0 = A, 1 = B.
+    pub slot: usize,
+    /// Its header.
+    pub header: Header,
+    /// Its weights.
+    pub weights: Weights<'a>,
+}
+
+/// The slots that decode, newest first; the others are logged.
+pub fn candidates<'a>(slots: [&'a [u8]; 2]) -> [Option<Candidate<'a>>; 2] {
+    let mut out: [Option<Candidate<'a>>; 2] = [None, None];
+    for (i, s) in slots.into_iter().enumerate() {
+        match slots::open(s) {
+            Ok((header, weights)) => {
+                out[i] = Some(Candidate {
+                    slot: i,
+                    header,
+                    weights,
+                })
+            }
+            Err(SlotError::Empty) => defmt::info!("slot {=str}: empty", NAMES[i]),
+            Err(e) => defmt::warn!("slot {=str} passed over: {}", NAMES[i], e),
+        }
+    }
+    let newer = |c: &Option<Candidate<'_>>| c.as_ref().map_or(0, |c| c.header.sequence as u64 + 1);
+    if newer(&out[1]) > newer(&out[0]) {
+        out.swap(0, 1);
+    }
+    out
+}
+
+/// The pipeline on the newest usable slot: built, then self-tested. None
+/// when neither slot is usable (each reason logged).
+pub fn boot<'a>(slots: [&'a [u8]; 2]) -> Option<(usize, BoardLocator<'a>)> {
+    for c in candidates(slots).into_iter().flatten() {
+        let name = NAMES[c.slot];
+        let mut loc = match BoardLocator::new(c.weights) {
+            Ok(l) => l,
+            Err(e) => {
+                defmt::warn!("slot {=str} passed over: {}", name, SlotError::Refused(e));
+                continue;
+            }
+        };
+        match magloc_shared::selftest::check(&mut loc) {
+            Ok(()) => {
+                defmt::println!(
+                    "using slot {=str} (sequence {=u32}): {=str}, self-test passed",
+                    name,
+                    c.header.sequence,
+                    loc.weights().name
+                );
+                return Some((c.slot, loc));
+            }
+            Err(e) => defmt::warn!("slot {=str} passed over: {}", name, SlotError::SelfTest(e)),
+        }
+    }
+    None
 }

@@ -14,10 +14,8 @@ use crate::dataset::{Dataset, TraceWindows, Window};
 use crate::import::OwnedTrace;
 use crate::inference::{QuantModel, StartPlan};
 
-/// Where `memory.x` puts the weights' slot on the QEMU board.
-pub const WEIGHT_SLOT: u32 = 0x080E_0000;
-/// The slot's size.
-pub const WEIGHT_SLOT_LEN: usize = 128 * 1024;
+/// Where `memory.x` puts the weight slots on the QEMU board.
+pub use crate::flash::QEMU_BOARD;
 
 /// One trace's run on the board.
 #[derive(Debug, Clone)]
@@ -35,21 +33,15 @@ pub struct BoardRun {
     pub offset: usize,
 }
 
-/// The slot image: a u32 LE length, then the weight file.
+/// The QEMU board's flash image of both slots: `weights` in slot A
+/// (sequence 1), slot B erased. Loaded at [`QEMU_BOARD`]'s first slot.
 ///
 /// # Errors
-/// A weight file larger than the slot.
+/// A weight file larger than a slot.
 pub fn slot_image(weights: &[u8]) -> Result<Vec<u8>> {
-    if weights.len() + 4 > WEIGHT_SLOT_LEN {
-        bail!(
-            "the weight file ({} bytes) does not fit the board's {} KiB slot",
-            weights.len(),
-            WEIGHT_SLOT_LEN / 1024
-        );
-    }
-    let mut out = (weights.len() as u32).to_le_bytes().to_vec();
-    out.extend_from_slice(weights);
-    Ok(out)
+    let mut image = QEMU_BOARD.erased();
+    QEMU_BOARD.apply_all(&mut image, &QEMU_BOARD.plan(&image, weights)?.steps);
+    Ok(image)
 }
 
 /// The firmware ELF: `elf` when given, else built from this checkout's
@@ -112,7 +104,7 @@ pub fn run(
             "-semihosting-config".into(),
             args,
             "-device".into(),
-            format!("loader,file={},addr={WEIGHT_SLOT:#x}", spath.display()),
+            QEMU_BOARD.loader_arg(&spath),
             "-icount".into(),
             "shift=0".into(),
         ],

@@ -12,6 +12,7 @@ pub mod calibrate;
 pub mod config;
 pub mod dataset;
 pub mod eval;
+pub mod flash;
 pub mod geo;
 pub mod images;
 pub mod import;

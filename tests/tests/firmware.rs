@@ -12,6 +12,7 @@ use std::time::Duration;
 
 use magloc_tests::repo_root;
 use magloc_train::import::{self, Format, OwnedTrace};
+use magloc_train::flash::QEMU_BOARD;
 use magloc_train::inference::{QuantModel, DEFAULT_SEED, DEFAULT_START_NOISE_M};
 
 const IPIN: &str = "ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)";
@@ -157,66 +158,134 @@ fn alignments_are_applied_alike_on_the_host_and_the_board() {
     }
 }
 
-/// Runs the board with `slot` in its weight slot for a few seconds.
-fn run_with_slot(slot: &[u8], trace: &OwnedTrace) -> magloc_qemu::Outcome {
+/// Boots the board on `image` (both slots) and `trace`, for `secs` at most.
+fn run_with_image(image: &[u8], trace: &OwnedTrace, secs: u64) -> magloc_qemu::Outcome {
     let dir = tempfile::tempdir().unwrap();
-    let s = dir.path().join("slot.bin");
-    std::fs::write(&s, slot).unwrap();
+    let s = dir.path().join("slots.bin");
+    std::fs::write(&s, image).unwrap();
     let t = dir.path().join("trace.mlt");
     trace.write(&t).unwrap();
     let qemu = magloc_qemu::Qemu {
-        timeout: Duration::from_secs(4),
+        timeout: Duration::from_secs(secs),
         extra_args: vec![
             "-semihosting-config".into(),
             format!("arg=fw,arg={}", t.display()),
             "-device".into(),
-            format!(
-                "loader,file={},addr={:#x}",
-                s.display(),
-                magloc_train::board::WEIGHT_SLOT
-            ),
+            QEMU_BOARD.loader_arg(&s),
         ],
         ..Default::default()
     };
     qemu.run(elf()).unwrap()
 }
 
+fn log(out: &magloc_qemu::Outcome) -> Vec<String> {
+    out.lines.iter().map(|l| l.to_string()).collect()
+}
+
+/// Slot A holds `good` (sequence 1); slot B is written with `file`
+/// (sequence 2), its flash then damaged by `damage`.
+fn image_with_b(good: &[u8], file: &[u8], damage: impl Fn(&mut [u8])) -> Vec<u8> {
+    let mut image = QEMU_BOARD.erased();
+    QEMU_BOARD.apply_all(&mut image, &QEMU_BOARD.plan(&image, good).unwrap().steps);
+    let plan = QEMU_BOARD.plan(&image, file).unwrap();
+    assert_eq!(plan.slot, 1);
+    QEMU_BOARD.apply_all(&mut image, &plan.steps);
+    let at = (QEMU_BOARD.slots[1] - QEMU_BOARD.slots[0]) as usize;
+    damage(&mut image[at..at + QEMU_BOARD.slot_len]);
+    image
+}
+
 #[test]
-fn bad_weights_are_refused_and_the_board_waits_for_good_ones() {
+fn a_bad_slot_b_leaves_the_board_on_slot_a_and_says_why() {
+    let m = model();
+    let trace = walk(2, 12.0, &m);
+    let good = m.bytes.clone();
+    let mut flipped = good.clone();
+    flipped[good.len() / 2] ^= 0x04;
+    let mut version = good.clone();
+    version[8] = 9; // the version varint right after the magic
+    let cut = good[..good.len() / 3].to_vec();
+    // Shapes beyond the board's buffers: a window of 1000 readings.
+    let big = {
+        let mut w = m.weights();
+        w.features.window_len = 1000;
+        w.to_bytes().unwrap()
+    };
+    let none = |_: &mut [u8]| {};
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("a bit flipped in flash", image_with_b(&good, &good, |s| s[4000] ^= 0x10), "BadBody"),
+        ("a cut write (no header)", image_with_b(&good, &good, |s| s[..32].fill(0xFF)), "slot B: empty"),
+        ("a torn header", image_with_b(&good, &good, |s| s[10] ^= 0x01), "BadHeader"),
+        ("a flipped bit in the file", image_with_b(&good, &flipped, none), "Refused(BadCrc"),
+        ("a truncated file", image_with_b(&good, &cut, none), "Refused(BadCrc"),
+        ("a future version", image_with_b(&good, &version, none), "Refused(UnsupportedVersion(9))"),
+        ("a model too large for the build", image_with_b(&good, &big, none), "TooLarge"),
+    ];
+    for (what, image, expect) in cases {
+        let out = run_with_image(&image, &trace, 60);
+        let l = log(&out);
+        assert!(out.success(), "{what}: {l:#?}");
+        assert!(l.iter().any(|x| x.contains(expect)), "{what}: nothing says {expect}: {l:#?}");
+        assert!(
+            l.iter().any(|x| x.starts_with("using slot A (sequence 1)")),
+            "{what}: not on slot A: {l:#?}"
+        );
+        assert!(l.iter().filter(|x| x.starts_with("fix ")).count() >= 4, "{what}: {l:#?}");
+    }
+}
+
+#[test]
+fn with_no_usable_slot_the_board_waits_for_weights() {
     let m = model();
     let trace = walk(2, 10.0, &m);
-    let good = magloc_train::board::slot_image(&m.bytes).unwrap();
-    let mut flipped = good.clone();
-    flipped[4 + m.bytes.len() / 2] ^= 0x04;
-    let mut truncated = good[..4 + m.bytes.len() / 3].to_vec();
-    truncated[..4].copy_from_slice(&(m.bytes.len() as u32 / 3).to_le_bytes());
-    let mut version = good.clone();
-    version[4 + 8] = 9; // the version varint right after the magic
-    let mut too_long = good.clone();
-    too_long[..4].copy_from_slice(&(200_000u32).to_le_bytes());
-    let cases: [(&str, Vec<u8>, &str); 5] = [
-        ("flipped bit", flipped, "Refused(BadCrc"),
-        // A cut file ends in the wrong four bytes for a CRC.
-        ("truncated", truncated, "Refused(BadCrc"),
-        ("longer than the slot", too_long, "TooLong(200000)"),
-        ("future version", version, "Refused(UnsupportedVersion(9))"),
-        ("empty slot", vec![0u8; 16], "Empty"),
-    ];
-    for (what, slot, expect) in cases {
-        let out = run_with_slot(&slot, &trace);
-        let log: Vec<String> = out.lines.iter().map(|l| l.to_string()).collect();
-        assert!(
-            log.iter()
-                .any(|l| l.starts_with("ERROR weights refused: ") && l.contains(expect)),
-            "{what}: no refusal naming {expect} in {log:#?}"
-        );
-        // It neither panicked nor ran: it is still waiting when QEMU is stopped.
-        assert!(out.timed_out, "{what}: the firmware exited: {log:#?}");
-        assert!(
-            !log.iter()
-                .any(|l| l.starts_with("fix ") || l.contains("panic")),
-            "{what}: {log:#?}"
-        );
+    let mut image = QEMU_BOARD.erased();
+    let out = run_with_image(&image, &trace, 4);
+    let l = log(&out);
+    assert!(out.timed_out, "{l:#?}");
+    assert!(l.iter().any(|x| x.contains("no usable weights in either slot")), "{l:#?}");
+    assert!(!l.iter().any(|x| x.starts_with("fix ") || x.contains("panic")), "{l:#?}");
+    // A file whose self-test does not hold on the board is not used either.
+    let mut w = m.weights();
+    let mut t = w.self_test.unwrap();
+    t.expect[0] ^= 1;
+    w.self_test = Some(t);
+    let lie = w.to_bytes().unwrap();
+    QEMU_BOARD.apply_all(&mut image, &QEMU_BOARD.plan(&image, &lie).unwrap().steps);
+    let out = run_with_image(&image, &trace, 4);
+    let l = log(&out);
+    assert!(out.timed_out, "{l:#?}");
+    assert!(l.iter().any(|x| x.contains("SelfTest(Mismatch")), "{l:#?}");
+}
+
+/// Every state an update passes through (cut after the erase, after each
+/// page, before and after the header) boots a valid model: the old one
+/// until the header is written, the new one after.
+#[test]
+fn an_update_cut_at_any_step_leaves_a_valid_model() {
+    let m = model();
+    let trace = walk(5, 10.0, &m);
+    let old = m.bytes.clone();
+    let new = {
+        let mut w = m.weights();
+        w.start = Some([1.0, 1.0]);
+        magloc_train::quantize::with_self_test(w).unwrap()
+    };
+    let mut image = QEMU_BOARD.erased();
+    QEMU_BOARD.apply_all(&mut image, &QEMU_BOARD.plan(&image, &old).unwrap().steps);
+    let plan = QEMU_BOARD.plan(&image, &new).unwrap();
+    assert!(plan.steps.len() >= 5, "{} steps", plan.steps.len());
+    for done in 0..=plan.steps.len() {
+        let mut state = image.clone();
+        QEMU_BOARD.apply_all(&mut state, &plan.steps[..done]);
+        let out = run_with_image(&state, &trace, 60);
+        let l = log(&out);
+        assert!(out.success(), "after {done} steps: {l:#?}");
+        let expect = if done == plan.steps.len() {
+            "using slot B (sequence 2)"
+        } else {
+            "using slot A (sequence 1)"
+        };
+        assert!(l.iter().any(|x| x.starts_with(expect)), "after {done} steps: {l:#?}");
     }
 }
 

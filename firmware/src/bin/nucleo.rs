@@ -15,7 +15,6 @@ use cortex_m_rt::entry;
 use defmt_rtt as _;
 use magloc_firmware::sensors::Sensors;
 use magloc_firmware::{report_fix, slot};
-use magloc_shared::locator::BoardLocator;
 use stm32f4xx_hal::i2c::{I2c, Mode};
 use stm32f4xx_hal::pac;
 use stm32f4xx_hal::prelude::*;
@@ -38,27 +37,15 @@ fn main() -> ! {
         env!("CARGO_PKG_VERSION")
     );
 
-    let weights = loop {
-        match slot::decode(slot::flash()) {
-            Ok(w) => break w,
-            Err(e) => {
-                defmt::error!("weights refused: {}; waiting for new weights", e);
-                delay.delay_ms(1000);
-            }
+    let slots = slot::flash();
+    let (_, mut loc) = loop {
+        if let Some(b) = slot::boot(slots) {
+            break b;
         }
+        defmt::error!("no usable weights in either slot; waiting for new weights");
+        delay.delay_ms(1000);
     };
-    let mut loc = loop {
-        match BoardLocator::new(weights.clone()) {
-            Ok(l) => break l,
-            Err(e) => {
-                defmt::error!(
-                    "weights do not fit this build: {}; waiting for new weights",
-                    e
-                );
-                delay.delay_ms(1000);
-            }
-        }
-    };
+    let weights = loc.weights().clone();
     if let Some(p) = weights.start {
         loc.set_start(p);
     }
