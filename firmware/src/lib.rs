@@ -14,14 +14,28 @@ pub mod slot;
 pub mod stack;
 
 /// Position updates are logged with their raw IEEE-754 bits, so that the
-/// host compares them exactly (`magloc qemu` parses this line).
-pub fn report_fix(fix: &magloc_shared::locator::Fix) {
-    defmt::println!(
-        "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}",
-        fix.index,
-        fix.position[0],
-        fix.position[1],
-        fix.position[0].to_bits(),
-        fix.position[1].to_bits()
-    );
+/// host compares them exactly (`magloc qemu` parses this line); a position
+/// from a window that restarted after a gap in the readings is marked
+/// `degraded`. `reading` counts every reading the sensors were asked for
+/// (the pipeline's own index skips those it was not given).
+pub fn report_fix(reading: u32, fix: &magloc_shared::locator::Fix, degraded: bool) {
+    if degraded {
+        defmt::println!(
+            "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x} degraded",
+            reading,
+            fix.position[0],
+            fix.position[1],
+            fix.position[0].to_bits(),
+            fix.position[1].to_bits()
+        );
+    } else {
+        defmt::println!(
+            "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}",
+            reading,
+            fix.position[0],
+            fix.position[1],
+            fix.position[0].to_bits(),
+            fix.position[1].to_bits()
+        );
+    }
 }

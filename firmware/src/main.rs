@@ -27,7 +27,7 @@ use magloc_firmware::cycles::Stopwatch;
 use magloc_firmware::sensors::Sensors;
 use magloc_firmware::{report_fix, slot};
 use magloc_shared::locator::{BoardLocator, Reading};
-use magloc_shared::replay::Replayer;
+use magloc_shared::replay::{Fault, Replayer};
 use magloc_shared::trace_stream::{StreamError, TraceStream};
 use semihosting::fs::File;
 use semihosting::io::Read as _;
@@ -36,6 +36,23 @@ struct Args {
     trace: heapless::String<120>,
     skip: u32,
     start: Option<[f32; 2]>,
+    faults: heapless::Vec<(Fault, u32, u32), 8>,
+}
+
+/// `KIND@FIRST+COUNT` (readings counted after the skipped ones), KIND one of
+/// bus, notready, stuck, saturate, zero.
+fn parse_fault(s: &str) -> Option<(Fault, u32, u32)> {
+    let (kind, range) = s.split_once('@')?;
+    let (first, count) = range.split_once('+')?;
+    let f = match kind {
+        "bus" => Fault::Bus,
+        "notready" => Fault::NotReady,
+        "stuck" => Fault::Stuck,
+        "saturate" => Fault::Saturate,
+        "zero" => Fault::Zero,
+        _ => return None,
+    };
+    Some((f, first.parse().ok()?, count.parse().ok()?))
 }
 
 fn parse_hex(s: &str) -> Option<u32> {
@@ -50,10 +67,15 @@ fn args() -> Option<Args> {
         trace: heapless::String::new(),
         skip: 0,
         start: None,
+        faults: heapless::Vec::new(),
     };
     for a in it {
         if let Some(v) = a.strip_prefix("skip=") {
             out.skip = v.parse().ok()?;
+        } else if let Some(v) = a.strip_prefix("faults=") {
+            for f in v.split(';') {
+                out.faults.push(parse_fault(f)?).ok()?;
+            }
         } else if let Some(v) = a.strip_prefix("start=") {
             let (x, y) = v.split_once(':')?;
             out.start = Some([f32::from_bits(parse_hex(x)?), f32::from_bits(parse_hex(y)?)]);
@@ -99,13 +121,54 @@ fn main() -> ! {
     // The weights: the newest usable slot; refused ones are reported, and
     // the slots are read again until one is usable (a host tool writes them).
     let slots = slot::flash();
-    let (_, mut loc) = loop {
-        if let Some(b) = slot::boot(slots) {
-            break b;
+    let mut rejected = [false; 2];
+    // One pipeline, built once here (it is most of the RAM) from the newest
+    // slot that decodes and fits; a slot whose self-test fails is replaced
+    // in place by the next one.
+    let next = |rejected: &mut [bool; 2]| loop {
+        if let Some(c) = slot::next(slots, rejected) {
+            break c;
         }
         defmt::error!("no usable weights in either slot; waiting for new weights");
         pause(50_000_000);
+        *rejected = [false; 2];
     };
+    let mut current = next(&mut rejected);
+    let mut loc = loop {
+        match BoardLocator::new(current.weights.clone()) {
+            Ok(l) => break l,
+            Err(_) => {
+                rejected[current.slot] = true;
+                current = next(&mut rejected);
+            }
+        }
+    };
+    loop {
+        let name = slot::NAMES[current.slot];
+        match magloc_shared::selftest::check(&mut loc) {
+            Ok(()) => {
+                defmt::println!(
+                    "using slot {=str} (sequence {=u32}): {=str}, self-test passed",
+                    name,
+                    current.header.sequence,
+                    loc.weights().name
+                );
+                break;
+            }
+            Err(e) => {
+                defmt::warn!(
+                    "slot {=str} passed over: {}",
+                    name,
+                    magloc_shared::slots::SlotError::SelfTest(e)
+                );
+                rejected[current.slot] = true;
+            }
+        }
+        current = next(&mut rejected);
+        if loc.load(current.weights.clone()).is_err() {
+            rejected[current.slot] = true;
+        }
+    }
     let weights = loc.weights().clone();
     loc.set_clock(cortex_m::peripheral::SYST::get_current);
     if let Some(p) = args.start {
@@ -173,6 +236,7 @@ fn main() -> ! {
     let (mut total, mut worst) = (0u64, 0u64);
     let (mut t_tr, mut t_cnn, mut t_head) = (0u64, 0u64, 0u64);
     let mut index = 0u32;
+    let mut health = magloc_shared::health::Health::new(weights.features.window_len);
     // Painted again: what the loop (drivers, pipeline, kernels) adds below
     // main's frame is then measured on its own.
     let base = magloc_firmware::stack::paint();
@@ -193,19 +257,34 @@ fn main() -> ! {
         if index <= args.skip {
             continue;
         }
-        bus.borrow_mut().load(&Reading {
-            acc: sample.acc,
-            gyro: sample.gyro,
-            mag: sample.mag,
-        });
+        let k = index - args.skip - 1;
+        let fault = args
+            .faults
+            .iter()
+            .find(|(_, first, n)| (*first..first + n).contains(&k))
+            .map_or(Fault::None, |f| f.0);
+        bus.borrow_mut().load_with(
+            &Reading {
+                acc: sample.acc,
+                gyro: sample.gyro,
+                mag: sample.mag,
+            },
+            fault,
+        );
         let reading = match sensors.read() {
             Ok(r) => r,
             Err(e) => {
                 errors += 1;
-                defmt::warn!("reading {=u32}: sensors: {}", readings, e);
+                if errors <= 3 {
+                    defmt::warn!("reading {=u32}: sensors: {}", k, e);
+                }
+                health.missed(&mut loc);
                 continue;
             }
         };
+        if !health.admit(&reading, &mut loc) {
+            continue;
+        }
         readings += 1;
         let t = clock.now();
         match loc.push(reading) {
@@ -218,7 +297,8 @@ fn main() -> ! {
                 t_cnn += clock.instructions(p.cnn);
                 t_head += clock.instructions(p.head);
                 fixes += 1;
-                report_fix(&fix);
+                let degraded = health.fix(fix.position);
+                report_fix(k, &fix, degraded);
             }
             Ok(None) => {}
             Err(e) => {
@@ -236,6 +316,7 @@ fn main() -> ! {
         base,
         stack.saturating_sub(base)
     );
+    defmt::println!("health: {}", health.counters);
     defmt::println!(
         "done: {=u32} readings, {=u32} fixes, {=u32} errors; instructions per update: mean {=u64}, max {=u64} (transforms {=u64}, CNN {=u64}, head {=u64})",
         readings,

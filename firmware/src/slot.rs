@@ -68,29 +68,24 @@ pub fn candidates<'a>(slots: [&'a [u8]; 2]) -> [Option<Candidate<'a>>; 2] {
     out
 }
 
-/// The pipeline on the newest usable slot: built, then self-tested. None
-/// when neither slot is usable (each reason logged).
-pub fn boot<'a>(slots: [&'a [u8]; 2]) -> Option<(usize, BoardLocator<'a>)> {
+/// The newest slot not yet `rejected` whose weights decode and fit the
+/// board's buffers; the others are logged (and marked rejected when they
+/// do not fit). The caller builds the pipeline and runs the self-test.
+pub fn next<'a>(slots: [&'a [u8]; 2], rejected: &mut [bool; 2]) -> Option<Candidate<'a>> {
     for c in candidates(slots).into_iter().flatten() {
-        let name = NAMES[c.slot];
-        let mut loc = match BoardLocator::new(c.weights) {
-            Ok(l) => l,
+        if rejected[c.slot] {
+            continue;
+        }
+        match BoardLocator::fits(&c.weights) {
+            Ok(()) => return Some(c),
             Err(e) => {
-                defmt::warn!("slot {=str} passed over: {}", name, SlotError::Refused(e));
-                continue;
-            }
-        };
-        match magloc_shared::selftest::check(&mut loc) {
-            Ok(()) => {
-                defmt::println!(
-                    "using slot {=str} (sequence {=u32}): {=str}, self-test passed",
-                    name,
-                    c.header.sequence,
-                    loc.weights().name
+                defmt::warn!(
+                    "slot {=str} passed over: {}",
+                    NAMES[c.slot],
+                    SlotError::Refused(e)
                 );
-                return Some((c.slot, loc));
+                rejected[c.slot] = true;
             }
-            Err(e) => defmt::warn!("slot {=str} passed over: {}", name, SlotError::SelfTest(e)),
         }
     }
     None

@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 
 use crate::dataset::{Dataset, TraceWindows, Window};
 use crate::import::OwnedTrace;
@@ -40,7 +40,8 @@ pub struct BoardRun {
 /// A weight file larger than a slot.
 pub fn slot_image(weights: &[u8]) -> Result<Vec<u8>> {
     let mut image = QEMU_BOARD.erased();
-    QEMU_BOARD.apply_all(&mut image, &QEMU_BOARD.plan(&image, weights)?.steps);
+    let plan = QEMU_BOARD.plan(&image, weights)?;
+    QEMU_BOARD.apply_all(&mut image, &plan.steps);
     Ok(image)
 }
 
@@ -58,11 +59,11 @@ pub fn firmware_elf(elf: Option<&Path>) -> Result<PathBuf> {
     Ok(magloc_qemu::build_firmware(&root, "magloc-firmware", true)?)
 }
 
-/// Parses `fix INDEX X Y bits XXXXXXXX YYYYYYYY`.
+/// Parses `fix READING X Y bits XXXXXXXX YYYYYYYY [degraded]`.
 fn parse_fix(line: &str) -> Option<(u32, [f32; 2])> {
     let rest = line.strip_prefix("fix ")?;
     let f: Vec<&str> = rest.split_whitespace().collect();
-    if f.len() != 6 || f[3] != "bits" {
+    if !(f.len() == 6 || f.len() == 7 && f[6] == "degraded") || f[3] != "bits" {
         return None;
     }
     let bits = |s: &str| u32::from_str_radix(s, 16).ok().map(f32::from_bits);

@@ -179,7 +179,10 @@ impl Layout {
             self.slots[plan.slot],
             plan.sequence,
             match plan.current {
-                Some((i, q)) => format!(" (slot {} with sequence {} stays in service until the header is written)", names[i], q),
+                Some((i, q)) => format!(
+                    " (slot {} with sequence {} stays in service until the header is written)",
+                    names[i], q
+                ),
                 None => " (neither slot holds weights now)".into(),
             }
         );
@@ -208,7 +211,8 @@ fn attach(chip: &str) -> Result<probe_rs::Session> {
     use anyhow::Context as _;
     use probe_rs::probe::list::Lister;
     use probe_rs::Permissions;
-    let target = probe_rs::config::registry::Registry::from_builtin_families()
+    let registry = probe_rs::config::Registry::from_builtin_families();
+    let target = registry
         .get_target_by_name(chip)
         .map_err(|e| anyhow::anyhow!("--chip {chip:?}: unknown chip ({e})"))?;
     let lister = Lister::new();
@@ -218,7 +222,7 @@ fn attach(chip: &str) -> Result<probe_rs::Session> {
     };
     let probe = info.open().context("opening the debug probe")?;
     probe
-        .attach(target, Permissions::default())
+        .attach_with_registry(target, Permissions::default(), &registry)
         .with_context(|| format!("attaching to {chip}"))
 }
 
@@ -298,11 +302,16 @@ mod tests {
         let mut image = l.erased();
         let first = l.plan(&image, &[1u8; 1000]).unwrap();
         assert_eq!((first.slot, first.sequence, first.current), (0, 1, None));
-        assert!(matches!(first.steps.last(), Some(Step::Program { addr, .. }) if *addr == l.slots[0]));
+        assert!(
+            matches!(first.steps.last(), Some(Step::Program { addr, .. }) if *addr == l.slots[0])
+        );
         l.apply_all(&mut image, &first.steps);
         assert_eq!(l.headers(&image)[0].map(|h| h.sequence), Some(1));
         let second = l.plan(&image, &[2u8; 40_000]).unwrap();
-        assert_eq!((second.slot, second.sequence, second.current), (1, 2, Some((0, 1))));
+        assert_eq!(
+            (second.slot, second.sequence, second.current),
+            (1, 2, Some((0, 1)))
+        );
         // 40 000 bytes in 16 KiB pages: erase, 3 pages, header.
         assert_eq!(second.steps.len(), 5);
         assert!(l.plan(&image, &vec![0u8; 200_000]).is_err());

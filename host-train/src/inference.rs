@@ -315,7 +315,9 @@ impl QuantModel {
                 loc.set_start(p);
             }
             let mut refused = 0usize;
-            for s in &t.samples[offset..] {
+            // The board's checks: readings it would drop are dropped here too.
+            let mut health = magloc_shared::health::Health::new(w.features.window_len);
+            for (k, s) in t.samples[offset..].iter().enumerate() {
                 // What the board's drivers read for this sample (a trace in
                 // another sensor's own unit, Aalto's Trivisio, is taken as it is).
                 let raw = Reading {
@@ -328,9 +330,13 @@ impl QuantModel {
                 } else {
                     raw
                 };
+                if !health.admit(&r, &mut loc) {
+                    continue;
+                }
                 match loc.push(r) {
                     Ok(Some(fix)) => {
-                        let end = offset + fix.index as usize;
+                        let _degraded = health.fix(fix.position);
+                        let end = offset + k;
                         tw.windows.push(ds.windows.len());
                         ds.windows.push(crate::dataset::Window {
                             trace: ti,
@@ -351,6 +357,13 @@ impl QuantModel {
                 eprintln!(
                     "warning: {}: {refused} readings refused (NaN or infinite); each restarted the window",
                     t.recording
+                );
+            }
+            let c = health.counters;
+            if c.stuck + c.implausible > 0 {
+                eprintln!(
+                    "warning: {}: {} readings dropped as stuck, {} as implausible ({} window restarts)",
+                    t.recording, c.stuck, c.implausible, c.restarts
                 );
             }
             ds.traces.push(tw);

@@ -1251,7 +1251,9 @@ fn run_flash(
         }
         (None, Some(chip)) => flash_probe(&NUCLEO_F401RE, chip, &q.bytes, dry_run),
         (Some(_), Some(_)) => anyhow::bail!("give --chip or --qemu-image, not both"),
-        (None, None) => anyhow::bail!("give --chip CHIP (a board behind a debug probe) or --qemu-image OUT"),
+        (None, None) => {
+            anyhow::bail!("give --chip CHIP (a board behind a debug probe) or --qemu-image OUT")
+        }
     }
 }
 
@@ -1277,12 +1279,7 @@ fn flash_probe(
 }
 
 #[cfg(not(feature = "probe"))]
-fn flash_probe(
-    _: &magloc_train::flash::Layout,
-    _: &str,
-    _: &[u8],
-    _: bool,
-) -> anyhow::Result<()> {
+fn flash_probe(_: &magloc_train::flash::Layout, _: &str, _: &[u8], _: bool) -> anyhow::Result<()> {
     anyhow::bail!("this magloc was built without the `probe` feature (probe-rs): use --qemu-image, or rebuild with default features")
 }
 
@@ -1481,7 +1478,13 @@ fn main() -> ExitCode {
             qemu_image,
             from,
             dry_run,
-        } => run_flash(&weights, chip.as_deref(), qemu_image.as_deref(), from.as_deref(), dry_run),
+        } => run_flash(
+            &weights,
+            chip.as_deref(),
+            qemu_image.as_deref(),
+            from.as_deref(),
+            dry_run,
+        ),
         Command::Info { traces } => traces.iter().try_for_each(|t| {
             let tr = OwnedTrace::read(t)?;
             println!("{}", magloc_train::report::trace_summary(&tr));

@@ -29,6 +29,7 @@ pub mod features;
 #[cfg(any(test, feature = "std"))]
 pub mod fuzzing;
 pub mod gaf;
+pub mod health;
 pub mod levels;
 pub mod locator;
 pub mod motion;

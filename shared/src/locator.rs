@@ -135,14 +135,12 @@ fn too_large(what: &'static str, needed: usize, capacity: usize) -> Result<(), W
 impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usize>
     Locator<'w, WIN, PLANES, IMG, ACT>
 {
-    /// A pipeline for `weights` (decoded and checked by
-    /// [`Weights::from_bytes`]), starting at the weights' start position, or
-    /// the training positions' mean without one.
+    /// Whether `weights` pass [`Weights::check`] and fit this build's
+    /// buffers, without building the pipeline.
     ///
     /// # Errors
-    /// [`WeightError::TooLarge`] when the weights need more than this build's
-    /// buffers (naming the buffer); [`Weights::check`]'s errors.
-    pub fn new(weights: Weights<'w>) -> Result<Self, WeightError> {
+    /// As [`Locator::new`].
+    pub fn fits(weights: &Weights<'_>) -> Result<(), WeightError> {
         weights.check()?;
         let f = &weights.features;
         let s = f.image_size;
@@ -177,6 +175,18 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
                 }
             }
         }
+        Ok(())
+    }
+
+    /// A pipeline for `weights` (decoded and checked by
+    /// [`Weights::from_bytes`]), starting at the weights' start position, or
+    /// the training positions' mean without one.
+    ///
+    /// # Errors
+    /// [`WeightError::TooLarge`] when the weights need more than this build's
+    /// buffers (naming the buffer); [`Weights::check`]'s errors.
+    pub fn new(weights: Weights<'w>) -> Result<Self, WeightError> {
+        Self::fits(&weights)?;
         let start = weights.start.unwrap_or(weights.output.mean);
         Ok(Locator {
             ahrs: match weights.attitude {
@@ -233,6 +243,23 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         self.start = start;
         self.last = None;
         self.history.clear();
+    }
+
+    /// Replaces the weights in place (no second pipeline is built: on the
+    /// board this struct is most of the RAM) and resets the state.
+    ///
+    /// # Errors
+    /// As [`Locator::new`]; the old weights stay on an error.
+    pub fn load(&mut self, weights: Weights<'w>) -> Result<(), WeightError> {
+        Self::fits(&weights)?;
+        self.ahrs = match weights.attitude {
+            Attitude::World => None,
+            Attitude::Mahony(c) => Some(Mahony::new(c)),
+        };
+        self.start = weights.start.unwrap_or(weights.output.mean);
+        self.w = weights;
+        self.reset();
+        Ok(())
     }
 
     /// Back to the state of [`Locator::new`]: attitude, window, cues and

@@ -47,6 +47,25 @@ impl embedded_hal::i2c::Error for ReplayError {
     }
 }
 
+/// A sensor fault to inject with one sample ([`Replayer::load_with`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Fault {
+    /// None: the sample as recorded.
+    None,
+    /// Every transfer fails until the next sample (a bus fault).
+    Bus,
+    /// The sample never becomes ready (a sensor that stops; a dropped sample).
+    NotReady,
+    /// The output registers keep the previous sample's values (stuck).
+    Stuck,
+    /// The magnetometer saturates (all axes at full scale).
+    Saturate,
+    /// Accelerometer and magnetometer read all zeros (what makes a
+    /// normalisation divide by zero).
+    Zero,
+}
+
 /// The emulated bus with its two chips.
 #[derive(Debug, Clone)]
 pub struct Replayer {
@@ -95,7 +114,32 @@ impl Replayer {
     /// Puts one reading (SI units) into the output registers as counts in
     /// the configured ranges, and raises the data-ready flags.
     pub fn load(&mut self, r: &crate::locator::Reading) {
-        let c = Counts::of(r, self.settings());
+        self.load_with(r, Fault::None);
+    }
+
+    /// [`Replayer::load`] with a fault.
+    pub fn load_with(&mut self, r: &crate::locator::Reading, fault: Fault) {
+        self.fail = if fault == Fault::Bus { u32::MAX } else { 0 };
+        match fault {
+            Fault::NotReady => {
+                self.loaded += 1;
+                return;
+            }
+            Fault::Stuck => {
+                self.raise();
+                return;
+            }
+            _ => {}
+        }
+        let mut c = Counts::of(r, self.settings());
+        match fault {
+            Fault::Saturate => c.mag = [i16::MAX; 3],
+            Fault::Zero => {
+                c.mag = [0; 3];
+                c.acc = [0; 3];
+            }
+            _ => {}
+        }
         let put = |regs: &mut [u8; 128], at: u8, v: [i16; 3]| {
             for (k, x) in v.iter().enumerate() {
                 let b = x.to_le_bytes();
@@ -106,6 +150,10 @@ impl Replayer {
         put(&mut self.imu, reg::OUTX_L_G, c.gyro);
         put(&mut self.imu, reg::OUTX_L_XL, c.acc);
         put(&mut self.mag, mag_reg::OUTX_L, c.mag);
+        self.raise();
+    }
+
+    fn raise(&mut self) {
         self.imu[reg::STATUS_REG as usize] |= lsm6dsl::STATUS_XLDA | lsm6dsl::STATUS_GDA;
         self.mag[mag_reg::STATUS as usize] |= mag_reg::ZYXDA;
         self.loaded += 1;

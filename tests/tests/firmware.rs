@@ -11,8 +11,8 @@ use std::sync::OnceLock;
 use std::time::Duration;
 
 use magloc_tests::repo_root;
-use magloc_train::import::{self, Format, OwnedTrace};
 use magloc_train::flash::QEMU_BOARD;
+use magloc_train::import::{self, Format, OwnedTrace};
 use magloc_train::inference::{QuantModel, DEFAULT_SEED, DEFAULT_START_NOISE_M};
 
 const IPIN: &str = "ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)";
@@ -160,6 +160,11 @@ fn alignments_are_applied_alike_on_the_host_and_the_board() {
 
 /// Boots the board on `image` (both slots) and `trace`, for `secs` at most.
 fn run_with_image(image: &[u8], trace: &OwnedTrace, secs: u64) -> magloc_qemu::Outcome {
+    run_board(image, trace, secs, "")
+}
+
+/// [`run_with_image`] with more semihosting arguments (`,arg=...`).
+fn run_board(image: &[u8], trace: &OwnedTrace, secs: u64, more: &str) -> magloc_qemu::Outcome {
     let dir = tempfile::tempdir().unwrap();
     let s = dir.path().join("slots.bin");
     std::fs::write(&s, image).unwrap();
@@ -169,7 +174,7 @@ fn run_with_image(image: &[u8], trace: &OwnedTrace, secs: u64) -> magloc_qemu::O
         timeout: Duration::from_secs(secs),
         extra_args: vec![
             "-semihosting-config".into(),
-            format!("arg=fw,arg={}", t.display()),
+            format!("arg=fw,arg={}{more}", t.display()),
             "-device".into(),
             QEMU_BOARD.loader_arg(&s),
         ],
@@ -186,7 +191,8 @@ fn log(out: &magloc_qemu::Outcome) -> Vec<String> {
 /// (sequence 2), its flash then damaged by `damage`.
 fn image_with_b(good: &[u8], file: &[u8], damage: impl Fn(&mut [u8])) -> Vec<u8> {
     let mut image = QEMU_BOARD.erased();
-    QEMU_BOARD.apply_all(&mut image, &QEMU_BOARD.plan(&image, good).unwrap().steps);
+    let first = QEMU_BOARD.plan(&image, good).unwrap();
+    QEMU_BOARD.apply_all(&mut image, &first.steps);
     let plan = QEMU_BOARD.plan(&image, file).unwrap();
     assert_eq!(plan.slot, 1);
     QEMU_BOARD.apply_all(&mut image, &plan.steps);
@@ -213,24 +219,58 @@ fn a_bad_slot_b_leaves_the_board_on_slot_a_and_says_why() {
     };
     let none = |_: &mut [u8]| {};
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![
-        ("a bit flipped in flash", image_with_b(&good, &good, |s| s[4000] ^= 0x10), "BadBody"),
-        ("a cut write (no header)", image_with_b(&good, &good, |s| s[..32].fill(0xFF)), "slot B: empty"),
-        ("a torn header", image_with_b(&good, &good, |s| s[10] ^= 0x01), "BadHeader"),
-        ("a flipped bit in the file", image_with_b(&good, &flipped, none), "Refused(BadCrc"),
-        ("a truncated file", image_with_b(&good, &cut, none), "Refused(BadCrc"),
-        ("a future version", image_with_b(&good, &version, none), "Refused(UnsupportedVersion(9))"),
-        ("a model too large for the build", image_with_b(&good, &big, none), "TooLarge"),
+        (
+            "a bit flipped in flash",
+            image_with_b(&good, &good, |s| s[4000] ^= 0x10),
+            "BadBody",
+        ),
+        (
+            "a cut write (no header)",
+            image_with_b(&good, &good, |s| s[..32].fill(0xFF)),
+            "slot B: empty",
+        ),
+        (
+            "a torn header",
+            image_with_b(&good, &good, |s| s[10] ^= 0x01),
+            "BadHeader",
+        ),
+        (
+            "a flipped bit in the file",
+            image_with_b(&good, &flipped, none),
+            "Refused(BadCrc",
+        ),
+        (
+            "a truncated file",
+            image_with_b(&good, &cut, none),
+            "Refused(BadCrc",
+        ),
+        (
+            "a future version",
+            image_with_b(&good, &version, none),
+            "Refused(UnsupportedVersion(9))",
+        ),
+        (
+            "a model too large for the build",
+            image_with_b(&good, &big, none),
+            "TooLarge",
+        ),
     ];
     for (what, image, expect) in cases {
         let out = run_with_image(&image, &trace, 60);
         let l = log(&out);
         assert!(out.success(), "{what}: {l:#?}");
-        assert!(l.iter().any(|x| x.contains(expect)), "{what}: nothing says {expect}: {l:#?}");
+        assert!(
+            l.iter().any(|x| x.contains(expect)),
+            "{what}: nothing says {expect}: {l:#?}"
+        );
         assert!(
             l.iter().any(|x| x.starts_with("using slot A (sequence 1)")),
             "{what}: not on slot A: {l:#?}"
         );
-        assert!(l.iter().filter(|x| x.starts_with("fix ")).count() >= 4, "{what}: {l:#?}");
+        assert!(
+            l.iter().filter(|x| x.starts_with("fix ")).count() >= 4,
+            "{what}: {l:#?}"
+        );
     }
 }
 
@@ -242,15 +282,24 @@ fn with_no_usable_slot_the_board_waits_for_weights() {
     let out = run_with_image(&image, &trace, 4);
     let l = log(&out);
     assert!(out.timed_out, "{l:#?}");
-    assert!(l.iter().any(|x| x.contains("no usable weights in either slot")), "{l:#?}");
-    assert!(!l.iter().any(|x| x.starts_with("fix ") || x.contains("panic")), "{l:#?}");
+    assert!(
+        l.iter()
+            .any(|x| x.contains("no usable weights in either slot")),
+        "{l:#?}"
+    );
+    assert!(
+        !l.iter()
+            .any(|x| x.starts_with("fix ") || x.contains("panic")),
+        "{l:#?}"
+    );
     // A file whose self-test does not hold on the board is not used either.
     let mut w = m.weights();
     let mut t = w.self_test.unwrap();
     t.expect[0] ^= 1;
     w.self_test = Some(t);
     let lie = w.to_bytes().unwrap();
-    QEMU_BOARD.apply_all(&mut image, &QEMU_BOARD.plan(&image, &lie).unwrap().steps);
+    let plan = QEMU_BOARD.plan(&image, &lie).unwrap();
+    QEMU_BOARD.apply_all(&mut image, &plan.steps);
     let out = run_with_image(&image, &trace, 4);
     let l = log(&out);
     assert!(out.timed_out, "{l:#?}");
@@ -271,7 +320,8 @@ fn an_update_cut_at_any_step_leaves_a_valid_model() {
         magloc_train::quantize::with_self_test(w).unwrap()
     };
     let mut image = QEMU_BOARD.erased();
-    QEMU_BOARD.apply_all(&mut image, &QEMU_BOARD.plan(&image, &old).unwrap().steps);
+    let first = QEMU_BOARD.plan(&image, &old).unwrap();
+    QEMU_BOARD.apply_all(&mut image, &first.steps);
     let plan = QEMU_BOARD.plan(&image, &new).unwrap();
     assert!(plan.steps.len() >= 5, "{} steps", plan.steps.len());
     for done in 0..=plan.steps.len() {
@@ -285,7 +335,79 @@ fn an_update_cut_at_any_step_leaves_a_valid_model() {
         } else {
             "using slot A (sequence 1)"
         };
-        assert!(l.iter().any(|x| x.starts_with(expect)), "after {done} steps: {l:#?}");
+        assert!(
+            l.iter().any(|x| x.starts_with(expect)),
+            "after {done} steps: {l:#?}"
+        );
+    }
+}
+
+/// Sensor faults injected by the replayer, one after another on a real
+/// walk: a bus fault shorter than a gap, a sensor that stops (a gap that
+/// restarts the window), a stuck sensor, saturation, all-zero readings, and
+/// a six-second outage (which re-bootstraps the GRU). The board must read
+/// the whole trace without a panic or a hang, flag the positions whose
+/// windows have holes, and give positions again after every fault.
+#[test]
+fn the_board_survives_sensor_faults_and_recovers() {
+    let m = model();
+    let trace = walk(2, 95.0, &m);
+    let image = magloc_train::board::slot_image(&m.bytes).unwrap();
+    let clean = run_board(&image, &trace, 120, "");
+    let faults =
+        "bus@500+20;notready@1000+40;stuck@1500+60;saturate@2050+30;zero@2550+30;notready@3050+300";
+    let out = run_board(&image, &trace, 120, &format!(",arg=faults={faults}"));
+    let l = log(&out);
+    assert!(out.success(), "{l:#?}");
+    assert!(!l.iter().any(|x| x.contains("panic")), "{l:#?}");
+    let health = l
+        .iter()
+        .find(|x| x.starts_with("health: "))
+        .expect("a health line");
+    let count = |key: &str| -> u32 {
+        let i = health
+            .find(key)
+            .unwrap_or_else(|| panic!("{key} in {health}"))
+            + key.len();
+        health[i..]
+            .trim_start_matches(": ")
+            .split(|c: char| !c.is_ascii_digit())
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    assert!(count("failed") >= 20 + 40 + 300, "{health}");
+    assert!(count("stuck") >= 50, "{health}");
+    assert!(count("implausible") >= 60, "{health}");
+    assert!(count("restarts") >= 3, "{health}");
+    assert!(count("rebootstraps") >= 1, "{health}");
+    let fixes = |l: &[String]| -> Vec<(u32, String, bool)> {
+        l.iter()
+            .filter_map(|x| {
+                let f: Vec<&str> = x.strip_prefix("fix ")?.split_whitespace().collect();
+                Some((
+                    f[0].parse().ok()?,
+                    format!("{} {}", f[4], f[5]),
+                    f.len() == 7,
+                ))
+            })
+            .collect()
+    };
+    let (with, without) = (fixes(&l), fixes(&log(&clean)));
+    // Before the first fault, exactly the fault-free positions.
+    let early = |v: &[(u32, String, bool)]| -> Vec<(u32, String, bool)> {
+        v.iter().filter(|f| f.0 < 500).cloned().collect()
+    };
+    assert!(!early(&with).is_empty());
+    assert_eq!(early(&with), early(&without));
+    // Degraded positions are flagged, and positions come after every fault.
+    assert!(with.iter().any(|f| f.2), "no degraded position flagged");
+    for end in [520, 1040, 1560, 2080, 2580, 3350] {
+        assert!(
+            with.iter().any(|f| f.0 > end && f.0 < end + 600),
+            "no position within 12 s after the fault ending at reading {end}: {with:?}"
+        );
     }
 }
 

@@ -15,6 +15,7 @@ use cortex_m_rt::entry;
 use defmt_rtt as _;
 use magloc_firmware::sensors::Sensors;
 use magloc_firmware::{report_fix, slot};
+use magloc_shared::locator::BoardLocator;
 use stm32f4xx_hal::i2c::{I2c, Mode};
 use stm32f4xx_hal::pac;
 use stm32f4xx_hal::prelude::*;
@@ -38,13 +39,54 @@ fn main() -> ! {
     );
 
     let slots = slot::flash();
-    let (_, mut loc) = loop {
-        if let Some(b) = slot::boot(slots) {
-            break b;
+    let mut rejected = [false; 2];
+    // One pipeline, built once here (it is most of the RAM) from the newest
+    // slot that decodes and fits; a slot whose self-test fails is replaced
+    // in place by the next one.
+    let next = |rejected: &mut [bool; 2]| loop {
+        if let Some(c) = slot::next(slots, rejected) {
+            break c;
         }
         defmt::error!("no usable weights in either slot; waiting for new weights");
         delay.delay_ms(1000);
+        *rejected = [false; 2];
     };
+    let mut current = next(&mut rejected);
+    let mut loc = loop {
+        match BoardLocator::new(current.weights.clone()) {
+            Ok(l) => break l,
+            Err(_) => {
+                rejected[current.slot] = true;
+                current = next(&mut rejected);
+            }
+        }
+    };
+    loop {
+        let name = slot::NAMES[current.slot];
+        match magloc_shared::selftest::check(&mut loc) {
+            Ok(()) => {
+                defmt::println!(
+                    "using slot {=str} (sequence {=u32}): {=str}, self-test passed",
+                    name,
+                    current.header.sequence,
+                    loc.weights().name
+                );
+                break;
+            }
+            Err(e) => {
+                defmt::warn!(
+                    "slot {=str} passed over: {}",
+                    name,
+                    magloc_shared::slots::SlotError::SelfTest(e)
+                );
+                rejected[current.slot] = true;
+            }
+        }
+        current = next(&mut rejected);
+        if loc.load(current.weights.clone()).is_err() {
+            rejected[current.slot] = true;
+        }
+    }
     let weights = loc.weights().clone();
     if let Some(p) = weights.start {
         loc.set_start(p);
@@ -66,15 +108,23 @@ fn main() -> ! {
         defmt::error!("TIM2 cannot tick at {=u32} Hz", rate);
     }
     let mut n = 0u32;
+    let mut health = magloc_shared::health::Health::new(weights.features.window_len);
     loop {
         let _ = nb::block!(timer.wait());
         match sensors.read() {
-            Ok(r) => match loc.push(r) {
-                Ok(Some(fix)) => report_fix(&fix),
+            Ok(r) if health.admit(&r, &mut loc) => match loc.push(r) {
+                Ok(Some(fix)) => {
+                    let degraded = health.fix(fix.position);
+                    report_fix(n, &fix, degraded);
+                }
                 Ok(None) => {}
                 Err(e) => defmt::warn!("reading {=u32} refused: {}", n, e),
             },
-            Err(e) => defmt::warn!("reading {=u32}: sensors: {}", n, defmt::Debug2Format(&e)),
+            Ok(_) => {}
+            Err(e) => {
+                defmt::warn!("reading {=u32}: sensors: {}", n, defmt::Debug2Format(&e));
+                health.missed(&mut loc);
+            }
         }
         n = n.wrapping_add(1);
     }
