@@ -45,10 +45,13 @@ impl Segment {
     }
 }
 
-/// Each sample with a position: its time, position, world-frame field (the
-/// shared Mahony filter, as the pipeline runs it; identity for a
-/// world-frame trace) and device-to-world attitude.
-pub fn located_fields(t: &OwnedTrace) -> Vec<(f32, [f32; 2], [f32; 3], [f32; 4])> {
+/// A sample with a position: its time, position, world-frame field and
+/// device-to-world attitude `[w, x, y, z]`.
+pub type Located = (f32, [f32; 2], [f32; 3], [f32; 4]);
+
+/// Each sample with a position (the shared Mahony filter, as the pipeline
+/// runs it; identity for a world-frame trace).
+pub fn located_fields(t: &OwnedTrace) -> Vec<Located> {
     let qs =
         crate::attitude::orientations(t, magloc_shared::attitude::MahonyConfig::default(), true);
     t.samples

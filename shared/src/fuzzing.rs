@@ -66,3 +66,20 @@ pub fn trace(data: &[u8]) {
         assert_eq!(w, streamed);
     }
 }
+
+/// Opens `data` as a weight slot, and again with the header's CRCs made
+/// right (so that the fuzzer reaches the length and body checks).
+pub fn slot(data: &[u8]) {
+    use crate::slots::{open, Header, HEADER_LEN};
+    let _ = open(data);
+    if data.len() >= HEADER_LEN {
+        let mut fixed = data.to_vec();
+        fixed[..8].copy_from_slice(&crate::slots::MAGIC);
+        let c = crate::crc::crc32(&fixed[..28]);
+        fixed[28..32].copy_from_slice(&c.to_le_bytes());
+        if let Ok(h) = Header::parse(&fixed) {
+            let _ = open(&fixed);
+            let _ = h;
+        }
+    }
+}
