@@ -43,7 +43,7 @@ fn main() -> ! {
     // One pipeline, built once here (it is most of the RAM) from the newest
     // slot that decodes and fits; a slot whose self-test fails is replaced
     // in place by the next one.
-    let next = |rejected: &mut [bool; 2]| loop {
+    let mut next = |rejected: &mut [bool; 2]| loop {
         if let Some(c) = slot::next(slots, rejected) {
             break c;
         }
