@@ -25,4 +25,4 @@ step "firmware release builds: the QEMU board, and the real board (NUCLEO-F401RE
 (cd firmware && cargo build --release --locked --bin nucleo --features nucleo)
 
 step "host tests, golden vectors, CLI, and the firmware under QEMU"
-cargo test --workspace --locked
+cargo test --workspace --locked --no-fail-fast

@@ -237,8 +237,10 @@ fn main() -> ! {
     let (mut t_tr, mut t_cnn, mut t_head) = (0u64, 0u64, 0u64);
     let mut index = 0u32;
     let mut health = magloc_shared::health::Health::new(weights.features.window_len);
+    let mut inference_stack: Option<usize> = None;
     // Painted again: what the loop (drivers, pipeline, kernels) adds below
     // main's frame is then measured on its own.
+    let mut deepest = magloc_firmware::stack::peak().0; // boot, self-test
     let base = magloc_firmware::stack::paint();
     let status = loop {
         let sample = match stream.next_sample(&mut read) {
@@ -286,8 +288,26 @@ fn main() -> ! {
             continue;
         }
         readings += 1;
+        // Once, on the reading that ends the first window: paint the stack,
+        // so that what one position update (transforms, CNN, GRU) uses
+        // below this frame is measured on its own.
+        let first_window =
+            readings == weights.features.window_len as u32 && inference_stack.is_none();
+        let before = if first_window {
+            deepest = deepest.max(magloc_firmware::stack::peak().0);
+            Some(magloc_firmware::stack::paint())
+        } else {
+            None
+        };
         let t = clock.now();
-        match loc.push(reading) {
+        let pushed = loc.push(reading);
+        if let Some(b) = before {
+            let p = magloc_firmware::stack::peak().0;
+            deepest = deepest.max(p);
+            inference_stack = Some(p.saturating_sub(b));
+            magloc_firmware::stack::paint();
+        }
+        match pushed {
             Ok(Some(fix)) => {
                 let n = clock.instructions(clock.ticks_since(t));
                 total += n;
@@ -309,12 +329,13 @@ fn main() -> ! {
     };
     let per = |v: u64| if fixes > 0 { v / fixes as u64 } else { 0 };
     let (stack, free) = magloc_firmware::stack::peak();
+    let stack = stack.max(deepest);
     defmt::println!(
-        "memory: peak stack {=usize} bytes of the {=usize} the statics leave; main's frame {=usize} bytes (the pipeline state inside it), the loop's calls {=usize} bytes below it",
+        "memory: peak stack {=usize} bytes of the {=usize} the statics leave; main's frame {=usize} bytes (the pipeline state inside it); one position update {=usize} bytes below its caller",
         stack,
         free,
         base,
-        stack.saturating_sub(base)
+        inference_stack.unwrap_or(0)
     );
     defmt::println!("health: {}", health.counters);
     defmt::println!(

@@ -27,6 +27,8 @@ pub struct BoardRun {
     pub summary: String,
     /// Warnings and errors the firmware logged.
     pub problems: Vec<String>,
+    /// Its memory, health and slot lines.
+    pub notes: Vec<String>,
     /// The firmware's exit status (None: killed by the timeout).
     pub exit_code: Option<i32>,
     /// Readings skipped before the first fed.
@@ -116,6 +118,7 @@ pub fn run(
         fixes: Vec::new(),
         summary: String::new(),
         problems: Vec::new(),
+        notes: Vec::new(),
         exit_code: out.exit_code,
         offset: plan.offset,
     };
@@ -124,6 +127,11 @@ pub fn run(
             run.fixes.push(f);
         } else if line.message.starts_with("done:") {
             run.summary = line.message.clone();
+        } else if ["memory:", "health:", "using slot", "pipeline state"]
+            .iter()
+            .any(|p| line.message.starts_with(p))
+        {
+            run.notes.push(line.message.clone());
         } else if matches!(line.level.as_deref(), Some("warn" | "error")) {
             run.problems.push(line.to_string());
         }
@@ -156,7 +164,7 @@ pub fn predict(
         let plan = StartPlan::of(t, &w, start, &mut rng, DEFAULT_START_NOISE_M)?;
         eprintln!("{}: running on the board ...", t.recording);
         let r = run(model, elf, t, plan, timeout)?;
-        for p in &r.problems {
+        for p in r.notes.iter().chain(&r.problems) {
             eprintln!("  board: {p}");
         }
         eprintln!(

@@ -217,7 +217,7 @@ impl FeatureSpec {
         // Projection-major: each projection is formed, checked and reduced
         // once, and feeds every transform; channels stay transform-major.
         for pi in 0..n_proj {
-            self.projection_into(pi, mag, scratch, out, pi * s2, n_proj * s2)?;
+            self.projection_into(pi, mag, scratch, out, pi * s2, n_proj * s2, None)?;
         }
         Ok(())
     }
@@ -251,7 +251,38 @@ impl FeatureSpec {
                 got: out.len(),
             });
         }
-        self.projection_into(pi, mag, scratch, out, 0, s2)
+        self.projection_into(pi, mag, scratch, out, 0, s2, None)
+    }
+
+    /// One channel: transform `ti` of projection `pi` into `out[..S * S]`
+    /// (channel `ti * projections.len() + pi` of [`FeatureSpec::compute`]).
+    /// The board makes its images a channel at a time, so that it holds one
+    /// plane of floats, not a projection's or the whole stack's.
+    ///
+    /// # Errors
+    /// As [`FeatureSpec::compute_projection`], and [`Error::BadChannelSet`]
+    /// for a `ti` out of range.
+    pub fn compute_channel<F: Real>(
+        &self,
+        pi: usize,
+        ti: usize,
+        mag: &[[F; 3]],
+        scratch: &mut [F],
+        out: &mut [F],
+    ) -> Result<(), Error> {
+        self.validate()?;
+        if pi >= self.projections.len() || ti >= self.transforms.len() {
+            return Err(Error::BadChannelSet);
+        }
+        self.check_buffers(mag, scratch)?;
+        let s2 = self.image_size * self.image_size;
+        if out.len() < s2 {
+            return Err(Error::BufferTooSmall {
+                needed: s2,
+                got: out.len(),
+            });
+        }
+        self.projection_into(pi, mag, scratch, out, 0, 0, Some(ti))
     }
 
     fn check_buffers<F: Real>(&self, mag: &[[F; 3]], scratch: &[F]) -> Result<(), Error> {
@@ -271,7 +302,9 @@ impl FeatureSpec {
         Ok(())
     }
 
-    /// Projection `pi`'s channels, transform `t` at `out[base + t * stride..]`.
+    /// Projection `pi`'s channels, transform `t` at `out[base + t * stride..]`;
+    /// with `only`, that transform alone, at `out[base..]`.
+    #[allow(clippy::too_many_arguments)]
     fn projection_into<F: Real>(
         &self,
         pi: usize,
@@ -280,6 +313,7 @@ impl FeatureSpec {
         out: &mut [F],
         base: usize,
         stride: usize,
+        only: Option<usize>,
     ) -> Result<(), Error> {
         let n = self.window_len;
         let s = self.image_size;
@@ -304,7 +338,14 @@ impl FeatureSpec {
             gaf::polar_of_reduced(&reduced[..s], &mut cos, &mut sin);
         }
         for (ti, &t) in self.transforms.iter().enumerate() {
-            let at = base + ti * stride;
+            if only.is_some_and(|o| o != ti) {
+                continue;
+            }
+            let at = if only.is_some() {
+                base
+            } else {
+                base + ti * stride
+            };
             let img = &mut out[at..at + s2];
             match t {
                 Transform::Rp if self.rp_points() == s => {

@@ -11,8 +11,8 @@
 //! training).
 //!
 //! Every buffer is inside the struct, sized by const generics: `WIN`
-//! readings of window, `PLANES` floats of one projection's channels
-//! (`T x S x S`, the images are made one projection at a time), `IMG` int8
+//! readings of window, `PLANES` floats of one image plane (`S x S`: the
+//! images are made a channel at a time), `IMG` int8
 //! image codes (`C x (S+2) x (S+2)`: padded), `ACT` int8 activations (twice: the largest
 //! convolution output). [`Locator::new`] refuses
 //! weights that need more. Nothing allocates and nothing panics on bad
@@ -39,7 +39,7 @@ pub const MAX_CLASSES: usize = 256;
 /// The pipeline as the firmware builds it: windows up to 512 readings (10 s
 /// at 50 Hz), images up to 9 channels of 32 x 32 (or 12 of 16 x 16),
 /// convolutions up to 8 channels of 32 x 32. Weights for it fit the board.
-pub type BoardLocator<'w> = Locator<'w, 512, { 3 * 32 * 32 }, { 9 * 34 * 34 }, { 8 * 32 * 32 }>;
+pub type BoardLocator<'w> = Locator<'w, 512, { 32 * 32 }, { 9 * 34 * 34 }, { 8 * 32 * 32 }>;
 
 /// The pipeline as the host builds it: windows up to 2048 readings, up to 12
 /// channels of 32 x 32, convolutions up to 32 channels of 32 x 32 (larger
@@ -147,7 +147,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         too_large("window", f.window_len, WIN)?;
         if let Some(im) = &weights.images {
             too_large("images", quant::padded_len(f.channels(), s), IMG)?;
-            too_large("image planes", f.transforms.len() * s * s, PLANES)?;
+            too_large("image plane", s * s, PLANES)?;
             let [c1, c2] = [im.conv[0].out_channels(), im.conv[1].out_channels()];
             too_large("conv[0] output", c1 * s * s, ACT)?;
             too_large("conv[1] input", quant::padded_len(c1, s / 2), ACT)?;
@@ -363,14 +363,14 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
             let n_proj = f.projections.len();
             let scratch = self.scratch.as_flattened_mut();
             for pi in 0..n_proj {
-                let planes = &mut self.planes[..f.transforms.len() * s2];
-                f.compute_projection(pi, window, scratch, planes)?;
-                for (ti, plane) in planes.chunks_exact(s2).enumerate() {
+                for ti in 0..f.transforms.len() {
+                    let plane = &mut self.planes[..s2];
+                    f.compute_channel(pi, ti, window, scratch, plane)?;
                     // Padded planes: the first convolution's input.
                     let at = (ti * n_proj + pi) * (s + 2) * (s + 2);
                     for (y, row) in plane.chunks_exact(s).enumerate() {
                         let r = at + (y + 1) * (s + 2) + 1;
-                        for (c, v) in self.codes[r..r + s].iter_mut().zip(row) {
+                        for (c, v) in self.codes[r..r + s].iter_mut().zip(row.iter()) {
                             *c = im.input.quantize(*v);
                         }
                     }

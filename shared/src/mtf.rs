@@ -53,6 +53,9 @@ fn quantile_edges<F: Real>(sorted: &[F], q: usize, edges: &mut [F; MAX_BINS]) {
 /// # Errors
 /// Size errors of [`paa::paa`], [`Error::BadBins`], [`Error::NonFinite`], and
 /// [`Error::BufferTooSmall`] for `out` or `scratch`.
+// Not inlined: its tables (about 5 KiB) live only while it runs, not in
+// every caller's frame.
+#[inline(never)]
 pub fn markov_transition_field<F: Real>(
     series: &[F],
     size: usize,
