@@ -120,55 +120,24 @@ fn main() -> ! {
     };
     // The weights: the newest usable slot; refused ones are reported, and
     // the slots are read again until one is usable (a host tool writes them).
-    let slots = slot::flash();
-    let mut rejected = [false; 2];
     // One pipeline, built once here (it is most of the RAM) from the newest
     // slot that decodes and fits; a slot whose self-test fails is replaced
     // in place by the next one.
-    let next = |rejected: &mut [bool; 2]| loop {
-        if let Some(c) = slot::next(slots, rejected) {
-            break c;
-        }
-        defmt::error!("no usable weights in either slot; waiting for new weights");
-        pause(50_000_000);
-        *rejected = [false; 2];
-    };
-    let mut current = next(&mut rejected);
+    let slots = slot::flash();
+    let mut rejected = [false; 2];
+    let mut current = slot::next_or_wait(slots, &mut rejected, || pause(50_000_000));
     let mut loc = loop {
         match BoardLocator::new(current.weights.clone()) {
             Ok(l) => break l,
             Err(_) => {
                 rejected[current.slot] = true;
-                current = next(&mut rejected);
+                current = slot::next_or_wait(slots, &mut rejected, || pause(50_000_000));
             }
         }
     };
-    loop {
-        let name = slot::NAMES[current.slot];
-        match magloc_shared::selftest::check(&mut loc) {
-            Ok(()) => {
-                defmt::println!(
-                    "using slot {=str} (sequence {=u32}): {=str}, self-test passed",
-                    name,
-                    current.header.sequence,
-                    loc.weights().name
-                );
-                break;
-            }
-            Err(e) => {
-                defmt::warn!(
-                    "slot {=str} passed over: {}",
-                    name,
-                    magloc_shared::slots::SlotError::SelfTest(e)
-                );
-                rejected[current.slot] = true;
-            }
-        }
-        current = next(&mut rejected);
-        if loc.load(current.weights.clone()).is_err() {
-            rejected[current.slot] = true;
-        }
-    }
+    slot::confirm(&mut loc, current, slots, &mut rejected, || {
+        pause(50_000_000)
+    });
     let weights = loc.weights().clone();
     loc.set_clock(cortex_m::peripheral::SYST::get_current);
     if let Some(p) = args.start {

@@ -90,3 +90,53 @@ pub fn next<'a>(slots: [&'a [u8]; 2], rejected: &mut [bool; 2]) -> Option<Candid
     }
     None
 }
+
+/// [`next`], waiting (`wait`, then every slot again) while there is none.
+pub fn next_or_wait<'a>(
+    slots: [&'a [u8]; 2],
+    rejected: &mut [bool; 2],
+    mut wait: impl FnMut(),
+) -> Candidate<'a> {
+    loop {
+        if let Some(c) = next(slots, rejected) {
+            return c;
+        }
+        defmt::error!("no usable weights in either slot; waiting for new weights");
+        wait();
+        *rejected = [false; 2];
+    }
+}
+
+/// Runs the self-test of `current`'s weights on `loc` (built from them);
+/// on failure loads the next usable slot into `loc`, in place, and tries
+/// again. Returns the slot in service.
+pub fn confirm<'a>(
+    loc: &mut BoardLocator<'a>,
+    mut current: Candidate<'a>,
+    slots: [&'a [u8]; 2],
+    rejected: &mut [bool; 2],
+    mut wait: impl FnMut(),
+) -> usize {
+    loop {
+        let name = NAMES[current.slot];
+        match magloc_shared::selftest::check(loc) {
+            Ok(()) => {
+                defmt::println!(
+                    "using slot {=str} (sequence {=u32}): {=str}, self-test passed",
+                    name,
+                    current.header.sequence,
+                    loc.weights().name
+                );
+                return current.slot;
+            }
+            Err(e) => {
+                defmt::warn!("slot {=str} passed over: {}", name, SlotError::SelfTest(e));
+                rejected[current.slot] = true;
+            }
+        }
+        current = next_or_wait(slots, rejected, &mut wait);
+        if loc.load(current.weights.clone()).is_err() {
+            rejected[current.slot] = true;
+        }
+    }
+}

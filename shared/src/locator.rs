@@ -120,6 +120,11 @@ pub struct Profile {
     pub head: u32,
 }
 
+/// The FC heads' last layer on the hidden codes.
+fn fc_scores(out: &quant::Matrix<'_>, hidden: &[i8], q: QParams, values: &mut [f32]) {
+    quant::dense(out, &[Segment { codes: hidden, q }], values);
+}
+
 fn too_large(what: &'static str, needed: usize, capacity: usize) -> Result<(), WeightError> {
     if needed > capacity {
         Err(WeightError::TooLarge {
@@ -443,11 +448,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
                     &mut self.values,
                     &mut self.hidden_q[..h],
                 );
-                let seg = Segment {
-                    codes: &self.hidden_q[..h],
-                    q: *hidden_q,
-                };
-                quant::dense(o, &[seg], &mut self.values[..2]);
+                fc_scores(o, &self.hidden_q[..h], *hidden_q, &mut self.values[..2]);
                 denorm([self.values[0], self.values[1]])
             }
             Head::Landmarks {
@@ -464,12 +465,8 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
                     &mut self.values,
                     &mut self.hidden_q[..h],
                 );
-                let seg = Segment {
-                    codes: &self.hidden_q[..h],
-                    q: *hidden_q,
-                };
                 let l = o.outputs as usize;
-                quant::dense(o, &[seg], &mut self.values[..l]);
+                fc_scores(o, &self.hidden_q[..h], *hidden_q, &mut self.values[..l]);
                 let mut best = 0;
                 for (i, v) in self.values[..l].iter().enumerate() {
                     if *v > self.values[best] {

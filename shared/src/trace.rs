@@ -89,6 +89,23 @@ pub struct TraceHeader<'a> {
     pub n_samples: u32,
 }
 
+impl TraceHeader<'_> {
+    /// The header's own ranges: a positive, finite sample rate and a finite
+    /// `t0`.
+    ///
+    /// # Errors
+    /// [`TraceError::BadField`] naming the field.
+    pub fn check_fields(&self) -> Result<(), TraceError> {
+        if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
+            return Err(TraceError::BadField("sample_rate_hz"));
+        }
+        if !self.t0.is_finite() {
+            return Err(TraceError::BadField("t0"));
+        }
+        Ok(())
+    }
+}
+
 /// One synchronized sample.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -207,12 +224,7 @@ impl<'a> TraceReader<'a> {
         }
         let (header, rest) = postcard::take_from_bytes::<TraceHeader<'a>>(after_magic)
             .map_err(|_| TraceError::BadHeader)?;
-        if !(header.sample_rate_hz.is_finite() && header.sample_rate_hz > 0.0) {
-            return Err(TraceError::BadField("sample_rate_hz"));
-        }
-        if !header.t0.is_finite() {
-            return Err(TraceError::BadField("t0"));
-        }
+        header.check_fields()?;
         Ok(TraceReader {
             header,
             rest,

@@ -126,11 +126,8 @@ impl<const N: usize> TraceStream<N> {
             }
             match postcard::take_from_bytes::<TraceHeader<'_>>(avail) {
                 Ok((h, rest)) => {
-                    if !(h.sample_rate_hz.is_finite() && h.sample_rate_hz > 0.0) {
-                        return bad(TraceError::BadField("sample_rate_hz"));
-                    }
-                    if !h.t0.is_finite() {
-                        return bad(TraceError::BadField("t0"));
+                    if let Err(e) = h.check_fields() {
+                        return bad(e);
                     }
                     let info = StreamHeader {
                         sample_rate_hz: h.sample_rate_hz,
