@@ -650,11 +650,12 @@ fn report(
 ) {
     let val = validate();
     match bar {
-        Some(b) => {
+        // A bar on a terminal; a line per epoch otherwise (a log, a pipe).
+        Some(b) if !b.is_hidden() => {
             b.set_message(format!("loss {loss:.4} val mean {val:.2} m"));
             b.inc(1);
         }
-        None => eprintln!(
+        _ => eprintln!(
             "epoch {}: loss {loss:.4}, validation mean error {val:.2} m",
             epoch + 1
         ),
