@@ -16,6 +16,9 @@ cargo clippy --workspace --all-targets --locked -- -D warnings
 (cd firmware && cargo clippy --release --locked -- -D warnings)
 (cd firmware && cargo clippy --release --locked --bin nucleo --features nucleo -- -D warnings)
 
+step "rustdoc (broken intra-doc links are errors)"
+cargo doc --workspace --no-deps --locked
+
 step "magloc-shared, no_std, for thumbv7em-none-eabihf"
 cargo build -p magloc-shared --no-default-features --target thumbv7em-none-eabihf --locked
 cargo build -p magloc-shared --no-default-features --features defmt --target thumbv7em-none-eabihf --locked

@@ -219,7 +219,7 @@ enum Command {
         resume: bool,
     },
     /// Positions for traces (.mlt, or raw recordings with --format), in the
-    /// deployable mode: CSV trace,t,x,y[,lat,lon].
+    /// deployable mode: CSV `trace,t,x,y[,lat,lon]`.
     Predict {
         /// Model directory (from magloc train), or a weight file (from magloc export).
         #[arg(long)]

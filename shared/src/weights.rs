@@ -236,7 +236,7 @@ impl<'a> Weights<'a> {
     /// Checks, in order: the magic, the version, the CRC, the contents, then
     /// every layer's shape against its neighbours and every scale's range
     /// ([`Weights::check`]). Capacities of a build are checked by
-    /// [`crate::net::Network::new`].
+    /// [`crate::locator::Locator::new`].
     ///
     /// # Errors
     /// A [`WeightError`] naming what was wrong; never panics.
