@@ -112,6 +112,15 @@ fn extreme_biases_saturate_instead_of_overflowing() {
     }
 }
 
+/// The fuzzer's crashing input itself (from before the self-test field
+/// joined the format, so today it is refused earlier; kept as found).
+#[test]
+fn the_fuzzers_crash_input_runs_clean() {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/fuzz-weights-crash-1e88c5a6.bin");
+    fuzzing::weights(&std::fs::read(p).unwrap());
+}
+
 #[test]
 fn mutated_traces_never_panic_and_both_readers_agree() {
     use magloc_shared::trace::{encode, Frame, MagUnit, Sample, TraceHeader, VERSION};
