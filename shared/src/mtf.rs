@@ -106,10 +106,13 @@ pub fn markov_transition_field<F: Real>(
         *b = paa::segment(n, size, j.min(size - 1), Segmentation::Disjoint).0;
     }
     bounds[size] = n;
+    // Each segment's bin counts become its shares (below) as soon as the
+    // segment is done: no table of counts is kept (4 KiB less stack).
     let mut transitions = [[0u32; MAX_BINS]; MAX_BINS];
-    let mut counts = [[0u32; MAX_BINS]; MAX_IMAGE_SIZE];
+    let mut shares = [[F::ZERO; MAX_IMAGE_SIZE]; MAX_BINS];
     let mut prev_bin: Option<usize> = None;
-    for (j, seg_counts) in counts.iter_mut().enumerate().take(size) {
+    for j in 0..size {
+        let mut seg_counts = [0u32; MAX_BINS];
         for &v in &series[bounds[j]..bounds[j + 1]] {
             let bin = bin_of(v);
             seg_counts[bin] += 1;
@@ -118,6 +121,13 @@ pub fn markov_transition_field<F: Real>(
             }
             prev_bin = Some(bin);
         }
+        // Counts as floats, divided by the segment length: shares[b][k] is
+        // the fraction of segment k's samples that fall in bin b (bin-major,
+        // so the loop below runs along k with no dependency between pixels).
+        let len = F::from_usize(bounds[j + 1] - bounds[j]);
+        for b in 0..bins {
+            shares[b][j] = F::from_usize(seg_counts[b] as usize) / len;
+        }
     }
     let mut w = [[F::ZERO; MAX_BINS]; MAX_BINS];
     for (row, counts) in w.iter_mut().zip(transitions.iter()).take(bins) {
@@ -125,16 +135,6 @@ pub fn markov_transition_field<F: Real>(
         let total = F::from_usize(total.max(1) as usize);
         for (x, &c) in row.iter_mut().zip(counts.iter()).take(bins) {
             *x = F::from_usize(c as usize) / total;
-        }
-    }
-    // Counts as floats, divided by the segment length: shares[b][k] is the
-    // fraction of segment k's samples that fall in bin b (bin-major, so the
-    // loop below runs along k with no dependency between pixels).
-    let mut shares = [[F::ZERO; MAX_IMAGE_SIZE]; MAX_BINS];
-    for k in 0..size {
-        let len = F::from_usize(bounds[k + 1] - bounds[k]);
-        for b in 0..bins {
-            shares[b][k] = F::from_usize(counts[k][b] as usize) / len;
         }
     }
 
