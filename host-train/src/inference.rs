@@ -249,12 +249,12 @@ impl QuantModel {
     /// I/O errors and the decoder's, naming the file.
     pub fn load(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-        magloc_shared::weights::Weights::from_bytes(&bytes)
+        // Decoded once, and checked against the host's buffers without
+        // building a pipeline.
+        let w = magloc_shared::weights::Weights::from_bytes(&bytes)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        magloc_shared::locator::HostLocator::new(
-            magloc_shared::weights::Weights::from_bytes(&bytes).expect("decoded above"),
-        )
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        magloc_shared::locator::HostLocator::fits(&w)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         Ok(QuantModel {
             path: path.to_path_buf(),
             bytes,

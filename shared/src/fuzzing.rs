@@ -77,9 +77,8 @@ pub fn slot(data: &[u8]) {
         fixed[..8].copy_from_slice(&crate::slots::MAGIC);
         let c = crate::crc::crc32(&fixed[..28]);
         fixed[28..32].copy_from_slice(&c.to_le_bytes());
-        if let Ok(h) = Header::parse(&fixed) {
+        if Header::parse(&fixed).is_ok() {
             let _ = open(&fixed);
-            let _ = h;
         }
     }
 }

@@ -381,7 +381,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
                     }
                 }
             }
-            let tc = self.clock.map_or(0, |c| c());
+            let tc = self.tick();
             let (c1, c2) = (&im.conv[0], &im.conv[1]);
             let (n1, n2) = (c1.out_channels(), c2.out_channels());
             quant::pad_border(&mut self.codes, f.channels(), s, im.input.zero);
@@ -391,7 +391,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
             quant::conv3x3_relu(c2, c1.out, s / 2, &self.act_b, &mut self.act_a);
             quant::maxpool2(n2, s / 2, &self.act_a, &mut self.act_b, false);
             flat_len = n2 * (s / 4) * (s / 4);
-            t_cnn = tc.wrapping_sub(self.clock.map_or(0, |c| c())) & 0x00FF_FFFF;
+            t_cnn = tc.wrapping_sub(self.tick()) & 0x00FF_FFFF;
         }
         let mut segments: heapless::Vec<Segment<'_>, 2> = heapless::Vec::new();
         if let Some(im) = &self.w.images {
@@ -413,7 +413,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
                 q: l.q,
             });
         }
-        let t1 = self.clock.map_or(0, |c| c());
+        let t1 = self.tick();
         let e = self.w.embedding.outputs as usize;
         quant::dense_relu_q(
             &self.w.embedding,
@@ -422,7 +422,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
             &mut self.values,
             &mut self.embedding[..e],
         );
-        let t2 = self.clock.map_or(0, |c| c());
+        let t2 = self.tick();
         let emb = Segment {
             codes: &self.embedding[..e],
             q: self.w.embedding_q,
@@ -556,7 +556,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
                 denorm([self.values[0], self.values[1]])
             }
         };
-        let t3 = self.clock.map_or(0, |c| c());
+        let t3 = self.tick();
         let d = |a: u32, b: u32| a.wrapping_sub(b) & 0x00FF_FFFF;
         self.profile = Profile {
             transforms: d(t0, t1).wrapping_sub(t_cnn),
