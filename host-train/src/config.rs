@@ -29,6 +29,9 @@ pub struct Config {
     /// The training.
     #[serde(default)]
     pub train: crate::training::TrainConfig,
+    /// The path filter (`magloc pathfilter`, and the GRU fused with it).
+    #[serde(default)]
+    pub filter: crate::pathfilter::FilterConfig,
 }
 
 fn default_model() -> crate::model::ModelConfig {
@@ -141,6 +144,7 @@ impl Config {
     /// # Errors
     /// The first inconsistency, naming the field.
     pub fn check(&self) -> Result<()> {
+        self.filter.validate()?;
         let f = &self.features;
         if !(f.window_s > 0.0 && f.step_s > 0.0) {
             bail!("features.window_s and features.step_s must be positive");

@@ -20,6 +20,7 @@ pub mod inference;
 pub mod knn;
 pub mod landmarks;
 pub mod model;
+pub mod pathfilter;
 pub mod plot;
 pub mod quantize;
 pub mod report;

@@ -190,6 +190,19 @@ enum Command {
         #[arg(long, default_value_t = 32)]
         points: usize,
     },
+    /// Locate a config's validation walks with the path filter (a hidden
+    /// Markov model over the training walks' places), in the deployable mode.
+    Pathfilter {
+        /// A training config (its data split, window ends and `[filter]`).
+        #[arg(long)]
+        config: PathBuf,
+        /// Override a `[filter]` field, `NAME=VALUE` (TOML syntax), repeatable.
+        #[arg(long = "set")]
+        set: Vec<String>,
+        /// Also write predictions.csv, report.json/.md and plots here.
+        #[arg(long)]
+        output: Option<PathBuf>,
+    },
     /// Train a model from a config (configs/*.toml) and evaluate it on the
     /// config's validation recordings in the deployable mode.
     Train {
@@ -658,6 +671,68 @@ fn run_baseline(config: &std::path::Path, attitude: &str, points: usize) -> anyh
             "| {name} | {:.1} m | {:.1} m | {:.1} m | {:.1} m |",
             e.mean, e.median, e.p75, e.p90
         );
+    }
+    Ok(())
+}
+
+fn run_pathfilter(
+    config: &std::path::Path,
+    set: &[String],
+    output: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    use magloc_train::dataset::{Dataset, WindowSpec};
+    use magloc_train::eval::Errors;
+    let mut cfg = magloc_train::config::Config::read(config)?;
+    cfg.filter = magloc_train::pathfilter::with_overrides(&cfg.filter, set)?;
+    // Only the window ends are needed: no images.
+    cfg.features.channels = 0;
+    cfg.features.levels = true;
+    let spec = WindowSpec {
+        features: cfg.feature_spec()?,
+        attitude: cfg.features.attitude,
+    };
+    let (train, test) = magloc_train::training::load_split(&cfg)?;
+    let started = std::time::Instant::now();
+    let map = magloc_train::pathfilter::PathMap::build(&train, cfg.features.attitude, cfg.filter)?;
+    let built = started.elapsed().as_secs_f64();
+    let ds = Dataset::build(&test, &spec)?;
+    let pred = magloc_train::pathfilter::predict(
+        &map,
+        &test,
+        &ds,
+        cfg.train.start_noise_m,
+        cfg.train.seed,
+    )?;
+    let truth: Vec<[f32; 2]> = ds.windows.iter().map(|w| w.target).collect();
+    let e = Errors::of(&pred, &truth);
+    println!(
+        "{} path filter ({} nodes, built in {built:.1} s, run in {:.1} s): deployable mean {:.2} m, median {:.2} m, p75 {:.2} m, p90 {:.2} m ({} windows)",
+        cfg.name,
+        map.len(),
+        started.elapsed().as_secs_f64() - built,
+        e.mean,
+        e.median,
+        e.p75,
+        e.p90,
+        e.n
+    );
+    if let Some(dir) = output {
+        use magloc_train::inference::{write_predictions, Report};
+        std::fs::create_dir_all(dir)?;
+        write_predictions(&dir.join("predictions.csv"), &test, &ds, &pred)?;
+        let mut report = Report::of(&format!("{} path filter", cfg.name), &ds, &pred);
+        report.mode = "deployable".into();
+        let json = serde_json::to_string_pretty(&report)?;
+        magloc_train::atomic::write_atomically(&dir.join("report.json"), |w| {
+            Ok(w.write_all(json.as_bytes())?)
+        })?;
+        let md = report.markdown();
+        magloc_train::atomic::write_atomically(&dir.join("report.md"), |w| {
+            Ok(w.write_all(md.as_bytes())?)
+        })?;
+        magloc_train::plot::error_cdf(&ds, &pred, &dir.join("cdf.png"))?;
+        magloc_train::plot::predicted_paths(&ds, &pred, &dir.join("paths.png"))?;
+        print!("{md}");
     }
     Ok(())
 }
@@ -1387,6 +1462,11 @@ fn main() -> ExitCode {
             attitude,
             points,
         } => run_baseline(&config, &attitude, points),
+        Command::Pathfilter {
+            config,
+            set,
+            output,
+        } => run_pathfilter(&config, &set, output.as_deref()),
         Command::Train {
             config,
             output,
