@@ -114,6 +114,36 @@ impl Model {
         traces: &[OwnedTrace],
         start: Option<[f32; 2]>,
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
+        self.predict_on(traces, start, None)
+    }
+
+    /// As [`Model::predict`], a CNN+GRU fused with the path filter on `map`
+    /// ([`crate::pathfilter::predict_fused`]).
+    ///
+    /// # Errors
+    /// As [`Model::predict`]; a model that is not a CNN+GRU.
+    pub fn predict_fused(
+        &self,
+        traces: &[OwnedTrace],
+        start: Option<[f32; 2]>,
+        map: &crate::pathfilter::PathMap,
+    ) -> Result<(Dataset, Vec<[f32; 2]>)> {
+        if !matches!(self.net, Trained::Gru(_)) {
+            bail!(
+                "{}: a {} model; the path filter fuses with a CNN+GRU",
+                self.saved.name,
+                self.saved.meta.model.kind
+            );
+        }
+        self.predict_on(traces, start, Some(map))
+    }
+
+    fn predict_on(
+        &self,
+        traces: &[OwnedTrace],
+        start: Option<[f32; 2]>,
+        map: Option<&crate::pathfilter::PathMap>,
+    ) -> Result<(Dataset, Vec<[f32; 2]>)> {
         let s = &self.saved;
         // A levels-only model (`images = false`) ignores the images: its
         // input shape has no channels.
@@ -147,15 +177,27 @@ impl Model {
                 }
             }
         }
-        let p = predict(
-            &self.net,
-            &s.meta,
-            &ds,
-            noise,
-            s.seed,
-            false,
-            &Device::default(),
-        );
+        let p = match (map, &self.net) {
+            (Some(map), Trained::Gru(net)) => crate::pathfilter::predict_fused(
+                map,
+                traces,
+                net,
+                &s.meta,
+                &ds,
+                noise,
+                s.seed,
+                &Device::default(),
+            )?,
+            _ => predict(
+                &self.net,
+                &s.meta,
+                &ds,
+                noise,
+                s.seed,
+                false,
+                &Device::default(),
+            ),
+        };
         for (w, t) in ds.windows.iter_mut().zip(truth_targets) {
             w.target = t;
         }

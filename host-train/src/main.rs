@@ -202,6 +202,15 @@ enum Command {
         /// Also write predictions.csv, report.json/.md and plots here.
         #[arg(long)]
         output: Option<PathBuf>,
+        /// A trained CNN+GRU (`magloc train --output DIR`) to fuse with the
+        /// filter: its prediction weighs the belief, the belief's estimate
+        /// is fed back to it.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Standard deviation of the noise added to the true start, metres
+        /// (default: the config's train.start_noise_m).
+        #[arg(long)]
+        start_noise_m: Option<f64>,
     },
     /// Train a model from a config (configs/*.toml) and evaluate it on the
     /// config's validation recordings in the deployable mode.
@@ -249,6 +258,10 @@ enum Command {
         /// CSV to write.
         #[arg(long)]
         output: PathBuf,
+        /// Fuse a CNN+GRU with the path filter, its map built from this
+        /// config's training recordings (the model's own config, as a rule).
+        #[arg(long)]
+        map: Option<PathBuf>,
     },
     /// Evaluate a model on traces with ground truth: report.json, report.md,
     /// predictions.csv, cdf.png, paths.png.
@@ -265,6 +278,10 @@ enum Command {
         /// Output directory.
         #[arg(long)]
         output: PathBuf,
+        /// Fuse a CNN+GRU with the path filter, its map built from this
+        /// config's training recordings (the model's own config, as a rule).
+        #[arg(long)]
+        map: Option<PathBuf>,
     },
     /// Quantize a trained model to int8 (calibrated on its training windows)
     /// and write the weight file the board and `magloc predict` run.
@@ -679,34 +696,78 @@ fn run_pathfilter(
     config: &std::path::Path,
     set: &[String],
     output: Option<&std::path::Path>,
+    model: Option<&std::path::Path>,
+    start_noise_m: Option<f64>,
 ) -> anyhow::Result<()> {
     use magloc_train::dataset::{Dataset, WindowSpec};
     use magloc_train::eval::Errors;
     let mut cfg = magloc_train::config::Config::read(config)?;
     cfg.filter = magloc_train::pathfilter::with_overrides(&cfg.filter, set)?;
-    // Only the window ends are needed: no images.
-    cfg.features.channels = 0;
-    cfg.features.levels = true;
-    let spec = WindowSpec {
-        features: cfg.feature_spec()?,
-        attitude: cfg.features.attitude,
-    };
+    if let Some(n) = start_noise_m {
+        anyhow::ensure!(
+            n.is_finite() && n >= 0.0,
+            "--start-noise-m {n}: must be 0 or positive"
+        );
+        cfg.train.start_noise_m = n;
+    }
     let (train, test) = magloc_train::training::load_split(&cfg)?;
     let started = std::time::Instant::now();
     let map = magloc_train::pathfilter::PathMap::build(&train, cfg.features.attitude, cfg.filter)?;
     let built = started.elapsed().as_secs_f64();
-    let ds = Dataset::build(&test, &spec)?;
-    let pred = magloc_train::pathfilter::predict(
-        &map,
-        &test,
-        &ds,
-        cfg.train.start_noise_m,
-        cfg.train.seed,
-    )?;
+    let (ds, pred, what) = match model {
+        None => {
+            // Only the window ends are needed: no images.
+            cfg.features.channels = 0;
+            cfg.features.levels = true;
+            let spec = WindowSpec {
+                features: cfg.feature_spec()?,
+                attitude: cfg.features.attitude,
+            };
+            let ds = Dataset::build(&test, &spec)?;
+            let pred = magloc_train::pathfilter::predict(
+                &map,
+                &test,
+                &ds,
+                cfg.train.start_noise_m,
+                cfg.train.seed,
+            )?;
+            (ds, pred, "path filter".to_string())
+        }
+        Some(dir) => {
+            let m = magloc_train::inference::Model::load(dir)?;
+            let magloc_train::training::Trained::Gru(net) = &m.net else {
+                anyhow::bail!(
+                    "{}: a {} model; the path filter fuses with a CNN+GRU",
+                    dir.display(),
+                    m.saved.meta.model.kind
+                );
+            };
+            let spec = WindowSpec {
+                features: m.saved.features.clone(),
+                attitude: m.saved.attitude,
+            };
+            let ds = Dataset::build(&test, &spec)?;
+            let pred = magloc_train::pathfilter::predict_fused(
+                &map,
+                &test,
+                net,
+                &m.saved.meta,
+                &ds,
+                start_noise_m.unwrap_or(m.saved.start_noise_m),
+                m.saved.seed,
+                &burn::tensor::Device::default(),
+            )?;
+            (
+                ds,
+                pred,
+                format!("CNN+GRU ({}) + path filter", dir.display()),
+            )
+        }
+    };
     let truth: Vec<[f32; 2]> = ds.windows.iter().map(|w| w.target).collect();
     let e = Errors::of(&pred, &truth);
     println!(
-        "{} path filter ({} nodes, built in {built:.1} s, run in {:.1} s): deployable mean {:.2} m, median {:.2} m, p75 {:.2} m, p90 {:.2} m ({} windows)",
+        "{} {what} ({} nodes, built in {built:.1} s, run in {:.1} s): deployable mean {:.2} m, median {:.2} m, p75 {:.2} m, p90 {:.2} m ({} windows)",
         cfg.name,
         map.len(),
         started.elapsed().as_secs_f64() - built,
@@ -720,7 +781,7 @@ fn run_pathfilter(
         use magloc_train::inference::{write_predictions, Report};
         std::fs::create_dir_all(dir)?;
         write_predictions(&dir.join("predictions.csv"), &test, &ds, &pred)?;
-        let mut report = Report::of(&format!("{} path filter", cfg.name), &ds, &pred);
+        let mut report = Report::of(&format!("{} {what}", cfg.name), &ds, &pred);
         report.mode = "deployable".into();
         let json = serde_json::to_string_pretty(&report)?;
         magloc_train::atomic::write_atomically(&dir.join("report.json"), |w| {
@@ -899,12 +960,13 @@ fn run_predict(
     format: Option<Format>,
     start: Option<[f32; 2]>,
     output: &std::path::Path,
+    map: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     use magloc_train::inference::{read_inputs, write_predictions, AnyModel};
     let m = AnyModel::load(model)?;
     let (rate, origin) = m.rate_and_origin();
     let traces = read_inputs(input, format, rate, origin)?;
-    let (ds, pred) = m.predict(&traces, start)?;
+    let (ds, pred, _) = predict_maybe_fused(&m, &traces, start, map)?;
     write_predictions(output, &traces, &ds, &pred)?;
     eprintln!("{} positions -> {}", pred.len(), output.display());
     Ok(())
@@ -915,6 +977,7 @@ fn run_eval(
     input: &[PathBuf],
     format: Option<Format>,
     output: &std::path::Path,
+    map: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     use magloc_train::inference::{read_inputs, write_predictions, AnyModel, Report};
     let m = AnyModel::load(model)?;
@@ -924,11 +987,11 @@ fn run_eval(
         traces.iter().all(|t| t.has_position),
         "eval needs traces with ground truth"
     );
-    let (ds, pred) = m.predict(&traces, None)?;
+    let (ds, pred, mode) = predict_maybe_fused(&m, &traces, None, map)?;
     std::fs::create_dir_all(output)?;
     write_predictions(&output.join("predictions.csv"), &traces, &ds, &pred)?;
     let mut report = Report::of(&m.name(), &ds, &pred);
-    report.mode = m.mode().into();
+    report.mode = mode;
     let json = serde_json::to_string_pretty(&report)?;
     magloc_train::atomic::write_atomically(&output.join("report.json"), |w| {
         Ok(w.write_all(json.as_bytes())?)
@@ -941,6 +1004,38 @@ fn run_eval(
     magloc_train::plot::predicted_paths(&ds, &pred, &output.join("paths.png"))?;
     print!("{md}");
     Ok(())
+}
+
+/// The model's predictions, fused with the path filter when `map` names a
+/// config (its training recordings make the map); and the report's mode.
+fn predict_maybe_fused(
+    m: &magloc_train::inference::AnyModel,
+    traces: &[magloc_train::import::OwnedTrace],
+    start: Option<[f32; 2]>,
+    map: Option<&std::path::Path>,
+) -> anyhow::Result<(magloc_train::dataset::Dataset, Vec<[f32; 2]>, String)> {
+    use magloc_train::inference::AnyModel;
+    let Some(config) = map else {
+        let (ds, pred) = m.predict(traces, start)?;
+        return Ok((ds, pred, m.mode().into()));
+    };
+    let AnyModel::Float(f) = m else {
+        anyhow::bail!(
+            "--map: the path filter runs on the host with a model directory (from magloc train), not a weight file"
+        );
+    };
+    let cfg = magloc_train::config::Config::read(config)?;
+    let (train, _) = magloc_train::training::load_split(&cfg)?;
+    let pm = magloc_train::pathfilter::PathMap::build(&train, cfg.features.attitude, cfg.filter)?;
+    let (ds, pred) = f.predict_fused(traces, start, &pm)?;
+    Ok((
+        ds,
+        pred,
+        format!(
+            "deployable, float CNN+GRU fused with the path filter (map: {}'s training recordings; start position with noise, then the fused estimates)",
+            cfg.name
+        ),
+    ))
 }
 
 fn run_export(
@@ -1466,7 +1561,15 @@ fn main() -> ExitCode {
             config,
             set,
             output,
-        } => run_pathfilter(&config, &set, output.as_deref()),
+            model,
+            start_noise_m,
+        } => run_pathfilter(
+            &config,
+            &set,
+            output.as_deref(),
+            model.as_deref(),
+            start_noise_m,
+        ),
         Command::Train {
             config,
             output,
@@ -1485,13 +1588,15 @@ fn main() -> ExitCode {
             format,
             start,
             output,
-        } => run_predict(&model, &input, format, start, &output),
+            map,
+        } => run_predict(&model, &input, format, start, &output, map.as_deref()),
         Command::Eval {
             model,
             input,
             format,
             output,
-        } => run_eval(&model, &input, format, &output),
+            map,
+        } => run_eval(&model, &input, format, &output, map.as_deref()),
         Command::Export {
             model,
             config,

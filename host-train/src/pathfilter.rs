@@ -54,6 +54,8 @@ pub struct FilterConfig {
     pub bias_tau_s: f32,
     /// Largest offset followed, uT per projection.
     pub bias_max: f32,
+    /// Jumps keep to passes going the same way (off: any pass nearby).
+    pub same_way: bool,
 }
 
 impl Default for FilterConfig {
@@ -69,6 +71,7 @@ impl Default for FilterConfig {
             mode_radius_m: 4.0,
             bias_tau_s: 30.0,
             bias_max: 8.0,
+            same_way: true,
         }
     }
 }
@@ -250,7 +253,7 @@ impl PathMap {
             })
             .collect();
         let same_way = |i: usize, j: usize| match (dir[i], dir[j]) {
-            (Some(a), Some(b)) => a[0] * b[0] + a[1] * b[1] > 0.5,
+            (Some(a), Some(b)) if cfg.same_way => a[0] * b[0] + a[1] * b[1] > 0.5,
             _ => true,
         };
         // The nearest node of every other run within the radius, found on
@@ -427,32 +430,62 @@ impl PathMap {
         }
     }
 
-    /// Runs the filter over `t` from sample `from` (the start position is
-    /// the one there), calling `at` after every block with the block's last
-    /// sample; `at` may weigh the belief with [`PathMap::fix`].
+    /// A tracker for `t` from sample `from`, where the start position is
+    /// `start` (known with the noise `start_sigma_m`).
     ///
     /// # Errors
     /// An attitude the trace cannot give.
-    pub fn run(
-        &self,
-        t: &OwnedTrace,
-        from: usize,
-        start: [f32; 2],
-        mut at: impl FnMut(&Self, &mut Belief, usize),
-    ) -> Result<()> {
-        let mut b = self.start(start);
-        let mut prev_t: Option<f32> = None;
-        for (end, f) in blocks(t, self.attitude, self.cfg.block)? {
-            if end < from {
-                continue;
+    pub fn track(&self, t: &OwnedTrace, from: usize, start: [f32; 2]) -> Result<Tracker<'_>> {
+        let blocks: Vec<(usize, f32, [f32; 2])> = blocks(t, self.attitude, self.cfg.block)?
+            .into_iter()
+            .filter(|b| b.0 >= from)
+            .map(|(end, f)| (end, t.samples[end].t, f))
+            .collect();
+        Ok(Tracker {
+            map: self,
+            blocks,
+            next: 0,
+            belief: self.start(start),
+            prev_t: None,
+        })
+    }
+}
+
+/// The filter running along one walk.
+#[derive(Debug, Clone)]
+pub struct Tracker<'m> {
+    map: &'m PathMap,
+    /// (last sample, its time, field) of every block still to come.
+    blocks: Vec<(usize, f32, [f32; 2])>,
+    next: usize,
+    belief: Belief,
+    prev_t: Option<f32>,
+}
+
+impl Tracker<'_> {
+    /// Takes in every block that ends at or before `sample`.
+    pub fn advance_to(&mut self, sample: usize) {
+        while let Some(&(end, now, f)) = self.blocks.get(self.next) {
+            if end > sample {
+                break;
             }
-            let now = t.samples[end].t;
-            let dt = prev_t.map_or(self.cfg.block as f32 / 50.0, |p| now - p);
-            prev_t = Some(now);
-            self.step(&mut b, f, dt);
-            at(self, &mut b, end);
+            let dt = self
+                .prev_t
+                .map_or(self.map.cfg.block as f32 / 50.0, |p| now - p);
+            self.prev_t = Some(now);
+            self.map.step(&mut self.belief, f, dt);
+            self.next += 1;
         }
-        Ok(())
+    }
+
+    /// Weighs the belief by an external position estimate.
+    pub fn fix(&mut self, at: [f32; 2]) {
+        self.map.fix(&mut self.belief, at);
+    }
+
+    /// The current estimate ([`PathMap::estimate`]).
+    pub fn estimate(&self) -> [f32; 2] {
+        self.map.estimate(&self.belief)
     }
 }
 
@@ -489,25 +522,60 @@ pub fn locate(
     start: [f32; 2],
     at: &[usize],
 ) -> Result<Vec<[f32; 2]>> {
-    let mut out = Vec::with_capacity(at.len());
-    let mut k = 0;
-    let mut last = start;
-    map.run(t, from, start, |m, b, end| {
-        // A sample before this block's end has the last block's estimate.
-        while k < at.len() && at[k] < end {
-            out.push(last);
-            k += 1;
-        }
-        last = m.estimate(b);
-        while k < at.len() && at[k] == end {
-            out.push(last);
-            k += 1;
-        }
-    })?;
-    while out.len() < at.len() {
-        out.push(last);
+    let mut tracker = map.track(t, from, start)?;
+    Ok(at
+        .iter()
+        .map(|&q| {
+            tracker.advance_to(q);
+            tracker.estimate()
+        })
+        .collect())
+}
+
+/// The CNN+GRU fused with the filter, in the deployable mode: at every
+/// window the filter takes in the blocks up to the window's end, is weighed
+/// by the network's prediction (`fix_sigma_m`), and its estimate is both
+/// the answer and the previous position the network is fed next. Starts as
+/// [`crate::training::predict`] does (same noise, same draws).
+///
+/// # Errors
+/// An attitude a trace cannot give.
+#[allow(clippy::too_many_arguments)]
+pub fn predict_fused(
+    map: &PathMap,
+    traces: &[OwnedTrace],
+    net: &crate::model::GruNet,
+    meta: &crate::training::ModelMeta,
+    ds: &crate::dataset::Dataset,
+    start_noise_m: f64,
+    seed: u64,
+    device: &burn::tensor::Device,
+) -> Result<Vec<[f32; 2]>> {
+    // Every tracker is made up front (its errors surface here); the start
+    // it is given is replaced by the GRU loop's own draw at step 0.
+    let mut trackers = Vec::with_capacity(ds.traces.len());
+    for (tw, t) in ds.traces.iter().zip(traces) {
+        let from = tw.windows.first().map_or(0, |&i| ds.windows[i].end + 1);
+        trackers.push(map.track(t, from, [0.0; 2])?);
     }
-    Ok(out)
+    Ok(crate::training::predict_gru_with(
+        net,
+        meta,
+        ds,
+        start_noise_m,
+        seed,
+        false,
+        device,
+        |ti, step, start, p| {
+            let tr = &mut trackers[ti];
+            if step == 0 {
+                tr.belief = map.start(start);
+            }
+            tr.advance_to(ds.windows[ds.traces[ti].windows[step]].end);
+            tr.fix(p);
+            tr.estimate()
+        },
+    ))
 }
 
 /// `cfg` with `NAME=VALUE` overrides (TOML values) of its fields.

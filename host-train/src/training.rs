@@ -272,48 +272,77 @@ pub fn predict(
             }
         }
         Trained::Gru(n) => {
-            let mut rng = Rng::new(seed ^ 0x5eed);
-            for tw in &ds.traces {
-                let idx = &tw.windows;
-                if idx.is_empty() {
-                    continue;
-                }
-                let (im, lv) = inputs(ds, idx, meta, device);
-                let emb = n.encoder.forward(im, lv); // [T, E]
-                let e = meta.model.embedding;
-                let t0 = ds.windows[idx[0]].target;
-                let start = [
-                    t0[0] + (rng.normal() * start_noise_m) as f32,
-                    t0[1] + (rng.normal() * start_noise_m) as f32,
-                ];
-                let mut preds: Vec<[f32; 2]> = Vec::with_capacity(idx.len());
-                for t in 0..idx.len() {
-                    let k = (t + 1).min(meta.model.max_steps);
-                    let first = t + 1 - k;
-                    let mut prev = Vec::with_capacity(k * 2);
-                    for j in first..=t {
-                        let p = if j == 0 {
-                            start
-                        } else if restart_from_truth {
-                            ds.windows[idx[j - 1]].target
-                        } else {
-                            preds[j - 1]
-                        };
-                        prev.extend(meta.norm(p));
-                        prev.extend_from_slice(&ds.windows[idx[j]].cues[..meta.shape.cues]);
-                    }
-                    let seq = emb.clone().narrow(0, first, k).reshape([1, k, e]);
-                    let prev = Tensor::<3>::from_data(
-                        TensorData::new(prev, [1, k, 2 + meta.shape.cues]),
-                        device,
-                    );
-                    let p = meta.denorm(to_vec2(n.forward_embedded(seq, prev))[0]);
-                    preds.push(p);
-                }
-                for (i, p) in idx.iter().zip(preds) {
-                    out[*i] = p;
-                }
+            return predict_gru_with(
+                n,
+                meta,
+                ds,
+                start_noise_m,
+                seed,
+                restart_from_truth,
+                device,
+                |_, _, _, p| p,
+            );
+        }
+    }
+    out
+}
+
+/// The GRU's deployable loop, with `feedback(trace, step, start, p)`
+/// turning the network's prediction `p` at a trace's window `step` into the
+/// position reported and fed back at the next step (the plain model returns
+/// `p`; the path filter fuses it with its belief). `trace` indexes
+/// `ds.traces`; `start` is that trace's noisy start, drawn as [`predict`]
+/// draws it.
+#[allow(clippy::too_many_arguments)]
+pub fn predict_gru_with(
+    n: &GruNet,
+    meta: &ModelMeta,
+    ds: &Dataset,
+    start_noise_m: f64,
+    seed: u64,
+    restart_from_truth: bool,
+    device: &Device,
+    mut feedback: impl FnMut(usize, usize, [f32; 2], [f32; 2]) -> [f32; 2],
+) -> Vec<[f32; 2]> {
+    let mut out = vec![[0.0f32; 2]; ds.windows.len()];
+    let mut rng = Rng::new(seed ^ 0x5eed);
+    for (ti, tw) in ds.traces.iter().enumerate() {
+        let idx = &tw.windows;
+        if idx.is_empty() {
+            continue;
+        }
+        let (im, lv) = inputs(ds, idx, meta, device);
+        let emb = n.encoder.forward(im, lv); // [T, E]
+        let e = meta.model.embedding;
+        let t0 = ds.windows[idx[0]].target;
+        let start = [
+            t0[0] + (rng.normal() * start_noise_m) as f32,
+            t0[1] + (rng.normal() * start_noise_m) as f32,
+        ];
+        let mut preds: Vec<[f32; 2]> = Vec::with_capacity(idx.len());
+        for t in 0..idx.len() {
+            let k = (t + 1).min(meta.model.max_steps);
+            let first = t + 1 - k;
+            let mut prev = Vec::with_capacity(k * 2);
+            for j in first..=t {
+                let p = if j == 0 {
+                    start
+                } else if restart_from_truth {
+                    ds.windows[idx[j - 1]].target
+                } else {
+                    preds[j - 1]
+                };
+                prev.extend(meta.norm(p));
+                prev.extend_from_slice(&ds.windows[idx[j]].cues[..meta.shape.cues]);
             }
+            let seq = emb.clone().narrow(0, first, k).reshape([1, k, e]);
+            let prev =
+                Tensor::<3>::from_data(TensorData::new(prev, [1, k, 2 + meta.shape.cues]), device);
+            let p = meta.denorm(to_vec2(n.forward_embedded(seq, prev))[0]);
+            preds.push(feedback(ti, t, start, p));
+        }
+        for (i, p) in idx.iter().zip(preds) {
+            out[*i] = p;
         }
     }
     out
