@@ -1,17 +1,7 @@
-//! A path filter: a hidden Markov model whose states are the places the
-//! training walks went through, in their order.
-//!
-//! Where the same paths are walked again (IPIN's repetitions, a robot's
-//! rounds), the position along a known path is what is to be found. A single
-//! window cannot tell two stretches with similar fields apart, and a network
-//! that feeds back its own single estimate drifts along a corridor once it is
-//! off. The filter keeps every hypothesis instead: each training trace is cut
-//! into nodes of `block` samples (0.2 s at 50 Hz), each node holds the mean
-//! heading-free field (`|m_h|`, `m_z`, world frame) and its position; every
-//! block of the walk being located moves the probability mass along the
-//! traces (0 to 3 nodes: standing to twice the mapped speed), lets a little
-//! of it jump to the nearest node of another trace close by (where the paths
-//! meet or repeat), and weighs it by how well the node's field matches.
+//! The path filter on the host: builds the map from training walks (the
+//! nodes, their passes, the jumps between passes) and runs it with
+//! `magloc_shared::pathfilter`, the code the board runs, on the same
+//! stored map. See that module for the method.
 //!
 //! Causal: the estimate at a sample uses the readings up to it and the start
 //! position (with its noise), as the deployable mode requires. An optional
@@ -20,6 +10,7 @@
 
 use anyhow::{bail, Result};
 use magloc_shared::attitude::{quat, rotate};
+use magloc_shared::pathfilter::{self as shared, BlockMean, Params, FIELD_SCALE, POS_SCALE};
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::{attitudes, AttitudeSource};
@@ -121,27 +112,23 @@ impl FilterConfig {
     }
 }
 
-/// The block means of the heading-free world-frame field of a trace:
-/// `(last sample of the block, [|m_h|, m_z])`.
+/// The block means of the heading-free world-frame field of a trace (the
+/// shared [`BlockMean`]): `(last sample of the block, [|m_h|, m_z])`.
 fn blocks(
     t: &OwnedTrace,
     attitude: AttitudeSource,
     block: usize,
 ) -> Result<Vec<(usize, [f32; 2])>> {
     let att = attitudes(t, attitude)?;
-    let mut out = Vec::with_capacity(t.samples.len() / block);
-    let mut acc = [0.0f64; 2];
-    for (i, (s, q)) in t.samples.iter().zip(&att).enumerate() {
-        let w = rotate(quat(*q), s.mag);
-        acc[0] += f64::from((w[0] * w[0] + w[1] * w[1]).sqrt());
-        acc[1] += f64::from(w[2]);
-        if (i + 1) % block == 0 {
-            let n = block as f64;
-            out.push((i, [(acc[0] / n) as f32, (acc[1] / n) as f32]));
-            acc = [0.0; 2];
-        }
-    }
-    Ok(out)
+    let block = u16::try_from(block)
+        .map_err(|_| anyhow::anyhow!("filter.block = {block}: at most {}", u16::MAX))?;
+    let mut acc = BlockMean::new();
+    Ok(t.samples
+        .iter()
+        .zip(&att)
+        .enumerate()
+        .filter_map(|(i, (s, q))| acc.push(rotate(quat(*q), s.mag), block).map(|f| (i, f)))
+        .collect())
 }
 
 /// The first node of `i`'s run.
@@ -161,16 +148,13 @@ const SAME_RUN_GAP: usize = 150;
 pub struct PathMap {
     cfg: FilterConfig,
     attitude: AttitudeSource,
-    /// Standardisation of the two field values.
-    mean: [f32; 2],
-    std: [f32; 2],
-    pos: Vec<[f32; 2]>,
-    field: Vec<[f32; 2]>,
-    /// Index of the last node of each node's run (a stretch of one trace
-    /// with ground truth throughout).
-    run_end: Vec<u32>,
-    /// Per node, the nearest node of each other run within the jump radius.
-    jumps: Vec<Vec<u32>>,
+    params: Params,
+    // The stored map (see magloc_shared::pathfilter::PathMap).
+    pos: Vec<u8>,
+    field: Vec<u8>,
+    last: Vec<u8>,
+    jump_count: Vec<u8>,
+    jumps: Vec<u8>,
 }
 
 impl PathMap {
@@ -297,26 +281,83 @@ impl PathMap {
             }
             jumps[i] = best.values().map(|b| b.1).collect();
         }
-        Ok(PathMap {
+        // Stored as the board reads it.
+        if n > usize::from(u16::MAX) {
+            bail!(
+                "path filter: {n} nodes, at most {} (raise filter.block)",
+                u16::MAX
+            );
+        }
+        let mut map = PathMap {
             cfg,
             attitude,
-            mean,
-            std,
-            pos,
-            field,
-            run_end,
-            jumps,
-        })
+            params: Params {
+                block: u16::try_from(cfg.block).expect("checked by blocks()"),
+                sigma: cfg.sigma,
+                moves: cfg.moves,
+                p_jump: cfg.p_jump,
+                start_sigma_m: cfg.start_sigma_m,
+                fix_sigma_m: cfg.fix_sigma_m,
+                mode_radius_m: cfg.mode_radius_m,
+                bias_tau_s: cfg.bias_tau_s,
+                bias_max: cfg.bias_max,
+                mean,
+                std,
+            },
+            pos: Vec::with_capacity(4 * n),
+            field: Vec::with_capacity(4 * n),
+            last: vec![0u8; n.div_ceil(8)],
+            jump_count: Vec::with_capacity(n),
+            jumps: Vec::new(),
+        };
+        let q16 = |v: f32, scale: f32, what: &str| -> Result<[u8; 2]> {
+            let x = (v * scale).round();
+            if !(f32::from(i16::MIN)..=f32::from(i16::MAX)).contains(&x) {
+                bail!("path filter: {what} {v} does not fit the stored range");
+            }
+            Ok((x as i16).to_le_bytes())
+        };
+        for i in 0..n {
+            for c in 0..2 {
+                map.pos.extend(q16(pos[i][c], POS_SCALE, "position (m)")?);
+                let f = field[i][c].clamp(-30.0, 30.0);
+                map.field.extend(q16(f, FIELD_SCALE, "field")?);
+            }
+            if run_end[i] as usize == i {
+                map.last[i / 8] |= 1 << (i % 8);
+            }
+            let js = &jumps[i][..jumps[i].len().min(usize::from(u8::MAX))];
+            map.jump_count.push(js.len() as u8);
+            for &j in js {
+                map.jumps.extend((j as u16).to_le_bytes());
+            }
+        }
+        map.view()
+            .check()
+            .map_err(|e| anyhow::anyhow!("path filter: the map does not check: {e}"))?;
+        Ok(map)
+    }
+
+    /// The map as stored in a weight file and run by the board.
+    pub fn view(&self) -> shared::PathMap<'_> {
+        shared::PathMap {
+            params: self.params,
+            pos: &self.pos,
+            field: &self.field,
+            last: &self.last,
+            jump_count: &self.jump_count,
+            jumps: &self.jumps,
+        }
     }
 
     /// Number of nodes.
     pub fn len(&self) -> usize {
-        self.pos.len()
+        self.jump_count.len()
     }
 
     /// Whether the map has no node (never, once built).
     pub fn is_empty(&self) -> bool {
-        self.pos.is_empty()
+        self.jump_count.is_empty()
     }
 
     /// The filter's parameters.
@@ -326,108 +367,29 @@ impl PathMap {
 
     /// A fresh filter state, the start position known with its noise.
     pub fn start(&self, start: [f32; 2]) -> Belief {
-        let s2 = 2.0 * self.cfg.start_sigma_m.powi(2);
-        let mut p: Vec<f32> = self
-            .pos
-            .iter()
-            .map(|q| (-((q[0] - start[0]).powi(2) + (q[1] - start[1]).powi(2)) / s2).exp())
-            .collect();
-        normalise(&mut p);
-        Belief {
-            p,
-            next: vec![0.0; self.pos.len()],
+        let mut b = Belief {
+            p: vec![0.0; self.len()],
+            next: vec![0.0; self.len()],
             bias: [0.0; 2],
-        }
+        };
+        self.view().start(&mut b.p, &mut b.bias, start);
+        b
     }
 
-    /// One block: move the mass, weigh it by the block's field.
+    /// One block of `dt` seconds with the mean field `field`.
     fn step(&self, b: &mut Belief, field: [f32; 2], dt: f32) {
-        let moves = self.cfg.moves;
-        let total: f32 = moves.iter().sum();
-        b.next.iter_mut().for_each(|v| *v = 0.0);
-        for i in 0..b.p.len() {
-            let m = b.p[i];
-            if m < 1e-12 {
-                continue;
-            }
-            let jumps = &self.jumps[i];
-            let stay = if jumps.is_empty() {
-                1.0
-            } else {
-                1.0 - self.cfg.p_jump
-            };
-            let end = self.run_end[i] as usize;
-            for (d, pm) in moves.iter().enumerate() {
-                b.next[(i + d).min(end)] += m * stay * pm / total;
-            }
-            if !jumps.is_empty() {
-                let share = m * self.cfg.p_jump / jumps.len() as f32;
-                for &j in jumps {
-                    b.next[j as usize] += share;
-                }
-            }
-        }
-        let raw = [
-            (field[0] - self.mean[0]) / self.std[0],
-            (field[1] - self.mean[1]) / self.std[1],
-        ];
-        let o = [raw[0] - b.bias[0], raw[1] - b.bias[1]];
-        let k = 0.5 / (self.cfg.sigma * self.cfg.sigma);
-        for (v, f) in b.next.iter_mut().zip(&self.field) {
-            let d2 = (o[0] - f[0]).powi(2) + (o[1] - f[1]).powi(2);
-            // A floor keeps an outlying reading from wiping out the truth.
-            *v *= (-k * d2).exp() + 1e-3;
-        }
-        std::mem::swap(&mut b.p, &mut b.next);
-        normalise(&mut b.p);
-        if self.cfg.bias_tau_s > 0.0 {
-            // The offset follows the readings minus the field expected.
-            let mut expected = [0.0f64; 2];
-            for (v, f) in b.p.iter().zip(&self.field) {
-                expected[0] += f64::from(*v) * f64::from(f[0]);
-                expected[1] += f64::from(*v) * f64::from(f[1]);
-            }
-            let a = (dt / self.cfg.bias_tau_s).min(1.0);
-            for c in 0..2 {
-                let lim = self.cfg.bias_max / self.std[c];
-                let r = raw[c] - expected[c] as f32;
-                b.bias[c] = ((1.0 - a) * b.bias[c] + a * r).clamp(-lim, lim);
-            }
-        }
+        self.view()
+            .step(&mut b.p, &mut b.next, &mut b.bias, field, dt);
     }
 
     /// Weighs the belief by an external position estimate.
     pub fn fix(&self, b: &mut Belief, at: [f32; 2]) {
-        let k = 0.5 / self.cfg.fix_sigma_m.powi(2);
-        for (v, q) in b.p.iter_mut().zip(&self.pos) {
-            let d2 = (q[0] - at[0]).powi(2) + (q[1] - at[1]).powi(2);
-            *v *= (-k * d2).exp() + 1e-6;
-        }
-        normalise(&mut b.p);
+        self.view().fix(&mut b.p, at);
     }
 
     /// The estimate: posterior mean of the nodes near the most probable one.
     pub fn estimate(&self, b: &Belief) -> [f32; 2] {
-        let best =
-            b.p.iter()
-                .enumerate()
-                .max_by(|a, c| a.1.total_cmp(c.1))
-                .map_or(0, |(i, _)| i);
-        let c = self.pos[best];
-        let r2 = self.cfg.mode_radius_m.powi(2);
-        let (mut sx, mut sy, mut sw) = (0.0f64, 0.0f64, 0.0f64);
-        for (v, q) in b.p.iter().zip(&self.pos) {
-            if (q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2) <= r2 {
-                sx += f64::from(*v) * f64::from(q[0]);
-                sy += f64::from(*v) * f64::from(q[1]);
-                sw += f64::from(*v);
-            }
-        }
-        if sw > 0.0 {
-            [(sx / sw) as f32, (sy / sw) as f32]
-        } else {
-            c
-        }
+        self.view().estimate(&b.p)
     }
 
     /// A tracker for `t` from sample `from`, where the start position is
@@ -436,17 +398,16 @@ impl PathMap {
     /// # Errors
     /// An attitude the trace cannot give.
     pub fn track(&self, t: &OwnedTrace, from: usize, start: [f32; 2]) -> Result<Tracker<'_>> {
-        let blocks: Vec<(usize, f32, [f32; 2])> = blocks(t, self.attitude, self.cfg.block)?
+        let blocks: Vec<(usize, [f32; 2])> = blocks(t, self.attitude, self.cfg.block)?
             .into_iter()
             .filter(|b| b.0 >= from)
-            .map(|(end, f)| (end, t.samples[end].t, f))
             .collect();
         Ok(Tracker {
             map: self,
             blocks,
             next: 0,
             belief: self.start(start),
-            prev_t: None,
+            dt: self.cfg.block as f32 / t.sample_rate_hz,
         })
     }
 }
@@ -455,25 +416,21 @@ impl PathMap {
 #[derive(Debug, Clone)]
 pub struct Tracker<'m> {
     map: &'m PathMap,
-    /// (last sample, its time, field) of every block still to come.
-    blocks: Vec<(usize, f32, [f32; 2])>,
+    /// (last sample, field) of every block.
+    blocks: Vec<(usize, [f32; 2])>,
     next: usize,
     belief: Belief,
-    prev_t: Option<f32>,
+    dt: f32,
 }
 
 impl Tracker<'_> {
     /// Takes in every block that ends at or before `sample`.
     pub fn advance_to(&mut self, sample: usize) {
-        while let Some(&(end, now, f)) = self.blocks.get(self.next) {
+        while let Some(&(end, f)) = self.blocks.get(self.next) {
             if end > sample {
                 break;
             }
-            let dt = self
-                .prev_t
-                .map_or(self.map.cfg.block as f32 / 50.0, |p| now - p);
-            self.prev_t = Some(now);
-            self.map.step(&mut self.belief, f, dt);
+            self.map.step(&mut self.belief, f, self.dt);
             self.next += 1;
         }
     }
@@ -498,23 +455,12 @@ pub struct Belief {
     bias: [f32; 2],
 }
 
-fn normalise(p: &mut [f32]) {
-    let s: f64 = p.iter().map(|v| f64::from(*v)).sum();
-    if s > 0.0 && s.is_finite() {
-        let k = (1.0 / s) as f32;
-        p.iter_mut().for_each(|v| *v *= k);
-    } else {
-        let u = 1.0 / p.len().max(1) as f32;
-        p.iter_mut().for_each(|v| *v = u);
-    }
-}
-
 /// The filter's estimates at given samples of `t` (sorted), from the start
 /// position at sample `from`; each has the estimate of the last block ending
 /// at or before it (a sample before the first takes the start).
 ///
 /// # Errors
-/// As [`PathMap::run`].
+/// As [`PathMap::track`].
 pub fn locate(
     map: &PathMap,
     t: &OwnedTrace,
@@ -605,7 +551,7 @@ pub fn with_overrides(cfg: &FilterConfig, set: &[String]) -> Result<FilterConfig
 /// Gaussian noise drawn as the GRU's evaluation draws it.
 ///
 /// # Errors
-/// As [`PathMap::run`].
+/// As [`PathMap::track`].
 pub fn predict(
     map: &PathMap,
     traces: &[OwnedTrace],

@@ -35,6 +35,7 @@ pub mod locator;
 pub mod motion;
 pub mod mtf;
 pub mod paa;
+pub mod pathfilter;
 pub mod projection;
 pub mod quant;
 pub mod real;
