@@ -203,7 +203,10 @@ fn main() -> ! {
 
     let (mut readings, mut fixes, mut errors) = (0u32, 0u32, 0u32);
     let (mut total, mut worst) = (0u64, 0u64);
-    let (mut t_tr, mut t_cnn, mut t_head) = (0u64, 0u64, 0u64);
+    let (mut t_tr, mut t_cnn, mut t_head, mut t_filter) = (0u64, 0u64, 0u64, 0u64);
+    // Instructions of the readings that end no window (attitude, window
+    // ring, the path filter's blocks), to add to an update's cost.
+    let mut between = 0u64;
     let mut index = 0u32;
     let mut health = magloc_shared::health::Health::new(weights.features.window_len);
     let mut inference_stack: Option<usize> = None;
@@ -285,11 +288,12 @@ fn main() -> ! {
                 t_tr += clock.instructions(p.transforms);
                 t_cnn += clock.instructions(p.cnn);
                 t_head += clock.instructions(p.head);
+                t_filter += clock.instructions(p.filter);
                 fixes += 1;
                 let degraded = health.fix(fix.position);
                 report_fix(k, &fix, degraded);
             }
-            Ok(None) => {}
+            Ok(None) => between += clock.instructions(clock.ticks_since(t)),
             Err(e) => {
                 errors += 1;
                 defmt::warn!("reading {=u32} refused: {}", readings, e);
@@ -308,7 +312,7 @@ fn main() -> ! {
     );
     defmt::println!("health: {}", health.counters);
     defmt::println!(
-        "done: {=u32} readings, {=u32} fixes, {=u32} errors; instructions per update: mean {=u64}, max {=u64} (transforms {=u64}, CNN {=u64}, head {=u64})",
+        "done: {=u32} readings, {=u32} fixes, {=u32} errors; instructions per update: mean {=u64}, max {=u64} (transforms {=u64}, CNN {=u64}, head {=u64}, path filter {=u64}); the readings between two updates {=u64}",
         readings,
         fixes,
         errors,
@@ -316,7 +320,9 @@ fn main() -> ! {
         worst,
         per(t_tr),
         per(t_cnn),
-        per(t_head)
+        per(t_head),
+        per(t_filter),
+        per(between)
     );
     finish(status)
 }

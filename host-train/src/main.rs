@@ -298,6 +298,11 @@ enum Command {
         /// Weight file to write (.mlw).
         #[arg(long)]
         output: PathBuf,
+        /// Add the path filter's map, built from the config's training
+        /// recordings with its `[filter]` parameters: the board then fuses
+        /// the network with it.
+        #[arg(long)]
+        path_filter: bool,
     },
     /// Run the firmware under QEMU (netduinoplus2) with a weight file on
     /// traces: the board's own positions, in predict's CSV layout.
@@ -1043,6 +1048,7 @@ fn run_export(
     config: Option<&std::path::Path>,
     windows: usize,
     output: &std::path::Path,
+    path_filter: bool,
 ) -> anyhow::Result<()> {
     use anyhow::Context as _;
     use magloc_train::dataset::{Dataset, WindowSpec};
@@ -1069,7 +1075,18 @@ fn run_export(
         windows.min(ds.windows.len()),
         ds.windows.len()
     );
-    let bytes = magloc_train::quantize::export(&m, &ranges)?;
+    let map = if path_filter {
+        let pm = magloc_train::pathfilter::PathMap::build(&tr, m.saved.attitude, cfg.filter)?;
+        eprintln!(
+            "path filter: {} nodes from {} training recordings",
+            pm.len(),
+            tr.len()
+        );
+        Some(pm)
+    } else {
+        None
+    };
+    let bytes = magloc_train::quantize::export(&m, &ranges, map.as_ref().map(|p| p.view()))?;
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -1190,10 +1207,16 @@ fn run_demo(
     step(2, "training the CNN+GRU (burn, f32)");
     let model_dir = output.join("model");
     run_train(&cfg_path, &model_dir, epochs, None, None, None, None, false)?;
-    step(3, "exporting to int8 (post-training quantization)");
+    step(
+        3,
+        "exporting to int8 (post-training quantization), with the path filter's map",
+    );
     let weights = output.join("model.mlw");
-    run_export(&model_dir, Some(&cfg_path), 2000, &weights)?;
-    step(4, "int8 on the host (magloc-shared, as the board runs it)");
+    run_export(&model_dir, Some(&cfg_path), 2000, &weights, true)?;
+    step(
+        4,
+        "int8 CNN+GRU + path filter on the host (magloc-shared, as the board runs it)",
+    );
     let q = QuantModel::load(&weights)?;
     let (hds, hpred) = q.predict(
         &test,
@@ -1602,7 +1625,8 @@ fn main() -> ExitCode {
             config,
             windows,
             output,
-        } => run_export(&model, config.as_deref(), windows, &output),
+            path_filter,
+        } => run_export(&model, config.as_deref(), windows, &output, path_filter),
         Command::Qemu {
             weights,
             trace,

@@ -201,12 +201,18 @@ fn gru_rows(g: &burn::nn::Gru) -> (Rows, Rows) {
     (input, hidden)
 }
 
-/// The weight file of `model`, with activations quantized to `ranges`.
+/// The weight file of `model`, with activations quantized to `ranges`, and
+/// the path filter's map when one is given (the board then fuses the
+/// network's output with it at every window).
 ///
 /// # Errors
 /// A model the format cannot hold (a layer wider than 65535), or one that
 /// fails the shared decoder's checks.
-pub fn export(model: &Model, ranges: &Ranges) -> Result<Vec<u8>> {
+pub fn export(
+    model: &Model,
+    ranges: &Ranges,
+    path_map: Option<magloc_shared::pathfilter::PathMap<'_>>,
+) -> Result<Vec<u8>> {
     let s = &model.saved;
     let meta = &s.meta;
     let encoder = match &model.net {
@@ -333,6 +339,7 @@ pub fn export(model: &Model, ranges: &Ranges) -> Result<Vec<u8>> {
         },
         origin: s.origin,
         start: None,
+        path_map,
         self_test: None,
     };
     let bytes = w.to_bytes().context("encoding the weight file")?;

@@ -75,17 +75,23 @@ impl Health {
     }
 
     /// A reading could not be read.
-    pub fn missed<const A: usize, const B: usize, const C: usize, const D: usize>(
+    pub fn missed<
+        const A: usize,
+        const B: usize,
+        const C: usize,
+        const D: usize,
+        const E: usize,
+    >(
         &mut self,
-        loc: &mut Locator<'_, A, B, C, D>,
+        loc: &mut Locator<'_, A, B, C, D, E>,
     ) {
         self.counters.failed += 1;
         self.gap(loc);
     }
 
-    fn gap<const A: usize, const B: usize, const C: usize, const D: usize>(
+    fn gap<const A: usize, const B: usize, const C: usize, const D: usize, const E: usize>(
         &mut self,
-        loc: &mut Locator<'_, A, B, C, D>,
+        loc: &mut Locator<'_, A, B, C, D, E>,
     ) {
         self.missed += 1;
         self.since_drop = 0;
@@ -103,10 +109,10 @@ impl Health {
     }
 
     /// A reading arrived: true when it may go to the pipeline.
-    pub fn admit<const A: usize, const B: usize, const C: usize, const D: usize>(
+    pub fn admit<const A: usize, const B: usize, const C: usize, const D: usize, const E: usize>(
         &mut self,
         r: &Reading,
-        loc: &mut Locator<'_, A, B, C, D>,
+        loc: &mut Locator<'_, A, B, C, D, E>,
     ) -> bool {
         if !plausible(r) {
             self.counters.implausible += 1;

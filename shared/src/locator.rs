@@ -23,6 +23,7 @@ use heapless::HistoryBuf;
 use crate::attitude::{rotate, Mahony};
 use crate::levels::{self, COUNT as LEVEL_COUNT};
 use crate::motion::{CueAccumulator, CUES};
+use crate::pathfilter::BlockMean;
 use crate::quant::{self, f32_at, GruScratch, QParams, Segment};
 use crate::weights::{Attitude, Head, WeightError, Weights};
 use crate::{Error, SlidingWindow, MAX_IMAGE_SIZE};
@@ -39,13 +40,16 @@ pub const MAX_CLASSES: usize = 256;
 /// The pipeline as the firmware builds it: windows up to 512 readings (10 s
 /// at 50 Hz), images up to 9 channels of 32 x 32 (or 12 of 16 x 16),
 /// convolutions up to 8 channels of 32 x 32. Weights for it fit the board.
-pub type BoardLocator<'w> = Locator<'w, 512, { 32 * 32 }, { 9 * 34 * 34 }, { 8 * 32 * 32 }>;
+/// A path filter's map of up to 3,072 nodes (24 KiB of belief).
+pub type BoardLocator<'w> = Locator<'w, 512, { 32 * 32 }, { 9 * 34 * 34 }, { 8 * 32 * 32 }, 3072>;
 
 /// The pipeline as the host builds it: windows up to 2048 readings, up to 12
 /// channels of 32 x 32, convolutions up to 32 channels of 32 x 32 (larger
 /// models are refused by name, [`WeightError::TooLarge`]). About 200 KB:
-/// keep it in a `Box` or on a main thread's stack.
-pub type HostLocator<'w> = Locator<'w, 2048, { 4 * 32 * 32 }, { 12 * 34 * 34 }, { 32 * 32 * 32 }>;
+/// keep it in a `Box` or on a main thread's stack. Path filter maps up to
+/// 16,384 nodes.
+pub type HostLocator<'w> =
+    Locator<'w, 2048, { 4 * 32 * 32 }, { 12 * 34 * 34 }, { 32 * 32 * 32 }, 16384>;
 
 /// One reading of the sensors, in SI units in the device's frame:
 /// specific force in m/s^2, angular rate in rad/s, field in uT (or the
@@ -79,8 +83,16 @@ struct Step {
     prev: [f32; 2 + CUES],
 }
 
-/// The pipeline with its buffers.
-pub struct Locator<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usize> {
+/// The pipeline with its buffers; `NODES`: the largest path filter map
+/// (0: none).
+pub struct Locator<
+    'w,
+    const WIN: usize,
+    const PLANES: usize,
+    const IMG: usize,
+    const ACT: usize,
+    const NODES: usize = 0,
+> {
     w: Weights<'w>,
     ahrs: Option<Mahony>,
     window: SlidingWindow<[f32; 3], WIN>,
@@ -105,6 +117,17 @@ pub struct Locator<'w, const WIN: usize, const PLANES: usize, const IMG: usize, 
     hidden_q: [i8; MAX_EMBEDDING],
     clock: Option<fn() -> u32>,
     profile: Profile,
+    /// The path filter: belief and scratch, one value per node.
+    belief: [f32; NODES],
+    belief_next: [f32; NODES],
+    /// The walk's field offset.
+    bias: [f32; 2],
+    /// The block of readings being averaged.
+    block: BlockMean,
+    /// Whether the belief has started (at the first window's end).
+    filtering: bool,
+    /// Ticks in the filter since the last window.
+    filter_ticks: u32,
 }
 
 /// Where the last window's time went, in the ticks of the clock given to
@@ -118,6 +141,8 @@ pub struct Profile {
     pub cnn: u32,
     /// The head (the GRU over its steps, or the FC layers).
     pub head: u32,
+    /// The path filter: the blocks since the last window and the fusion.
+    pub filter: u32,
 }
 
 /// The FC heads' last layer on the hidden codes.
@@ -137,8 +162,14 @@ fn too_large(what: &'static str, needed: usize, capacity: usize) -> Result<(), W
     }
 }
 
-impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usize>
-    Locator<'w, WIN, PLANES, IMG, ACT>
+impl<
+        'w,
+        const WIN: usize,
+        const PLANES: usize,
+        const IMG: usize,
+        const ACT: usize,
+        const NODES: usize,
+    > Locator<'w, WIN, PLANES, IMG, ACT, NODES>
 {
     /// Whether `weights` pass [`Weights::check`] and fit this build's
     /// buffers, without building the pipeline.
@@ -163,6 +194,9 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
             weights.embedding.outputs as usize,
             MAX_EMBEDDING,
         )?;
+        if let Some(m) = &weights.path_map {
+            too_large("path_map nodes", m.len(), NODES)?;
+        }
         match &weights.head {
             Head::Fc { hidden, .. } => {
                 too_large("head.hidden", hidden.outputs as usize, MAX_EMBEDDING)?
@@ -219,6 +253,12 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
             hidden_q: [0; MAX_EMBEDDING],
             clock: None,
             profile: Profile::default(),
+            belief: [0.0; NODES],
+            belief_next: [0.0; NODES],
+            bias: [0.0; 2],
+            block: BlockMean::new(),
+            filtering: false,
+            filter_ticks: 0,
         })
     }
 
@@ -248,6 +288,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         self.start = start;
         self.last = None;
         self.history.clear();
+        self.filtering = false;
     }
 
     /// Replaces the weights in place (no second pipeline is built: on the
@@ -279,6 +320,8 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         self.index = 0;
         self.last = None;
         self.history.clear();
+        self.filtering = false;
+        self.block.clear();
     }
 
     /// Starts the window again (after a gap in the readings), keeping the
@@ -287,6 +330,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         self.window.clear();
         self.cues.clear();
         self.filled = 0;
+        self.block.clear();
     }
 
     /// Adds one reading; returns a fix when it ends a window.
@@ -301,9 +345,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         self.index = self.index.wrapping_add(1);
         let all = [r.acc, r.gyro, r.mag];
         if let Some(k) = all.iter().flatten().position(|v| !v.is_finite()) {
-            self.window.clear();
-            self.cues.clear();
-            self.filled = 0;
+            self.restart_window();
             return Err(Error::NonFinite(k));
         }
         let wl = self.w.features.window_len as u32;
@@ -340,11 +382,44 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
         }
         self.cues.push(q, r.acc);
         self.window.push(world);
+        if let (true, Some(m)) = (self.filtering, self.w.path_map) {
+            if let Some(f) = self.block.push(world, m.params.block) {
+                let t0 = self.tick();
+                let dt = f32::from(m.params.block) * dt;
+                m.step(
+                    &mut self.belief,
+                    &mut self.belief_next,
+                    &mut self.bias,
+                    f,
+                    dt,
+                );
+                let t = t0.wrapping_sub(self.tick()) & 0x00FF_FFFF;
+                self.filter_ticks = self.filter_ticks.wrapping_add(t);
+            }
+        }
         if k + 1 < wl || (k + 1 - wl) % step != 0 {
             return Ok(None);
         }
         let cues = self.cues.finish();
-        let position = self.window_done(cues)?;
+        let mut position = self.window_done(cues)?;
+        self.profile.filter = core::mem::take(&mut self.filter_ticks);
+        if let Some(m) = self.w.path_map {
+            // The head's output weighs the belief; the belief's estimate is
+            // the answer, and the previous position of the next window.
+            let t0 = self.tick();
+            if !self.filtering {
+                let at = self.last.unwrap_or(self.start);
+                m.start(&mut self.belief, &mut self.bias, at);
+                self.block.clear();
+                self.filtering = true;
+            }
+            m.fix(&mut self.belief, position);
+            position = m.estimate(&self.belief);
+            self.profile.filter = self
+                .profile
+                .filter
+                .wrapping_add(t0.wrapping_sub(self.tick()) & 0x00FF_FFFF);
+        }
         self.last = Some(position);
         Ok(Some(Fix { index, position }))
     }
@@ -562,6 +637,7 @@ impl<'w, const WIN: usize, const PLANES: usize, const IMG: usize, const ACT: usi
             transforms: d(t0, t1).wrapping_sub(t_cnn),
             cnn: t_cnn + d(t1, t2),
             head: d(t2, t3),
+            filter: 0,
         };
         Ok(position)
     }

@@ -259,7 +259,11 @@ impl PathMap<'_> {
             for c in 0..2 {
                 let lim = par.bias_max / par.std[c];
                 let r = z[c] - expected[c];
-                bias[c] = ((1.0 - a) * bias[c] + a * r).clamp(-lim, lim);
+                // max/min, not clamp: clamp's assertion on bounds not known
+                // at compile time formats floats (10 KB of code on the board).
+                #[allow(clippy::manual_clamp)]
+                let b = ((1.0 - a) * bias[c] + a * r).max(-lim).min(lim);
+                bias[c] = b;
             }
         }
     }

@@ -64,8 +64,8 @@ pub fn readings_for(w: &Weights<'_>) -> u32 {
 
 /// Runs the readings through `loc` (reset before and after) from the
 /// weights' output mean; returns the last position's bits.
-pub fn run<const A: usize, const B: usize, const C: usize, const D: usize>(
-    loc: &mut Locator<'_, A, B, C, D>,
+pub fn run<const A: usize, const B: usize, const C: usize, const D: usize, const E: usize>(
+    loc: &mut Locator<'_, A, B, C, D, E>,
     readings: u32,
 ) -> Option<[u32; 2]> {
     loc.reset();
@@ -85,8 +85,8 @@ pub fn run<const A: usize, const B: usize, const C: usize, const D: usize>(
 ///
 /// # Errors
 /// [`SelfTestError`].
-pub fn check<const A: usize, const B: usize, const C: usize, const D: usize>(
-    loc: &mut Locator<'_, A, B, C, D>,
+pub fn check<const A: usize, const B: usize, const C: usize, const D: usize, const E: usize>(
+    loc: &mut Locator<'_, A, B, C, D, E>,
 ) -> Result<(), SelfTestError> {
     let t = loc.weights().self_test.ok_or(SelfTestError::Missing)?;
     let got = run(loc, t.readings).ok_or(SelfTestError::NoFix)?;

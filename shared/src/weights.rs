@@ -21,7 +21,7 @@ use crate::FeatureSpec;
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// The layout version this code reads and writes.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 
 /// How the device's readings are brought into the world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -152,6 +152,10 @@ pub struct Weights<'a> {
     pub origin: Option<Geodetic>,
     /// Default start position for the GRU, metres.
     pub start: Option<[f32; 2]>,
+    /// The path filter's map (the training walks' places), fused with the
+    /// head's output at every window (version 2).
+    #[serde(borrow)]
+    pub path_map: Option<crate::pathfilter::PathMap<'a>>,
     /// The self-test the board runs before it uses these weights.
     pub self_test: Option<crate::selftest::SelfTest>,
 }
@@ -290,6 +294,14 @@ impl<'a> Weights<'a> {
         if let Some(a) = &self.alignment {
             if !a.map.is_valid() {
                 return Err(WeightError::Shape("alignment"));
+            }
+        }
+        if let Some(m) = &self.path_map {
+            m.check()?;
+            // Window ends fall on block ends, also after a window restart.
+            let b = usize::from(m.params.block);
+            if self.features.step % b != 0 || self.features.window_len % b != 0 {
+                return Err(WeightError::BadValue("path_map.block"));
             }
         }
         let s = self.features.image_size;
@@ -575,6 +587,7 @@ pub(crate) mod tests {
             },
             origin: None,
             start: Some([1.0, 2.0]),
+            path_map: None,
             self_test: None,
         }
     }
