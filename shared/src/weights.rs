@@ -663,4 +663,61 @@ pub(crate) mod tests {
         w.features.window_len = 4;
         assert!(matches!(w.check(), Err(WeightError::Features(_))));
     }
+
+    #[test]
+    fn a_path_map_round_trips_and_its_faults_are_named() {
+        use crate::pathfilter::{Params, PathMap};
+        let o = owned();
+        let n = 16usize;
+        let pos: Vec<u8> = (0..2 * n).flat_map(|i| (i as i16).to_le_bytes()).collect();
+        let field = std::vec![0u8; 4 * n];
+        let last = std::vec![0u8, 0x80];
+        let mut counts = std::vec![0u8; n];
+        counts[3] = 1;
+        let jumps = 9u16.to_le_bytes();
+        let map = PathMap {
+            params: Params {
+                block: 10,
+                sigma: 0.7,
+                moves: [0.25, 0.5, 0.15, 0.1],
+                p_jump: 0.02,
+                start_sigma_m: 3.0,
+                fix_sigma_m: 6.0,
+                mode_radius_m: 4.0,
+                bias_tau_s: 30.0,
+                bias_max: 8.0,
+                mean: [20.0, -30.0],
+                std: [3.0, 3.0],
+            },
+            pos: &pos,
+            field: &field,
+            last: &last,
+            jump_count: &counts,
+            jumps: &jumps,
+        };
+        let mut w = weights(&o);
+        w.path_map = Some(map);
+        let bytes = w.to_bytes().unwrap();
+        let back = Weights::from_bytes(&bytes).unwrap();
+        assert_eq!(back, w);
+        assert!(bytes
+            .as_ptr_range()
+            .contains(&back.path_map.unwrap().pos.as_ptr()));
+        // Blocks that do not divide the window's step.
+        let mut bad = map;
+        bad.params.block = 3;
+        w.path_map = Some(bad);
+        assert_eq!(w.check(), Err(WeightError::BadValue("path_map.block")));
+        // A jump to a node that is not there, in a file with a right CRC.
+        let out_of_range = 16u16.to_le_bytes();
+        w.path_map = Some(PathMap {
+            jumps: &out_of_range,
+            ..map
+        });
+        let bytes = w.to_bytes().unwrap();
+        assert_eq!(
+            Weights::from_bytes(&bytes),
+            Err(WeightError::Shape("path_map"))
+        );
+    }
 }

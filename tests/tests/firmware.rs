@@ -86,6 +86,41 @@ fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
         );
         assert_eq!(bds.windows[k].end, hds.windows[k].end);
     }
+    // The fixture carries floor 0's path filter map; fused with it the
+    // board follows the walks (truth: the recordings' POSI points).
+    assert!(m.weights().path_map.is_some());
+    let truth: Vec<[f32; 2]> = bds.windows.iter().map(|w| w.target).collect();
+    let e = magloc_train::eval::Errors::of(&board, &truth);
+    assert!(e.mean < 3.0, "board mean error {:.2} m", e.mean);
+
+    // The same network without the map: the head's own positions, again
+    // the same bits on both.
+    let plain = {
+        let mut w = m.weights();
+        w.path_map = None;
+        magloc_train::quantize::with_self_test(w).unwrap()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("plain.mlw");
+    std::fs::write(&file, &plain).unwrap();
+    let q = QuantModel::load(&file).unwrap();
+    let one = [traces[0].clone()];
+    let (_, host) = q
+        .predict(&one, None, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    let (_, board_plain, _) =
+        magloc_train::board::predict(&q, elf(), &one, None, Duration::from_secs(300)).unwrap();
+    let bits = |v: &[[f32; 2]]| {
+        v.iter()
+            .map(|p| [p[0].to_bits(), p[1].to_bits()])
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(bits(&board_plain), bits(&host));
+    assert_ne!(
+        bits(&board_plain),
+        bits(&board[..board_plain.len()]),
+        "the map changed nothing"
+    );
 }
 
 /// The fixture with an alignment added (as `magloc align` adds one), as a
