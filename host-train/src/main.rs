@@ -783,23 +783,38 @@ fn run_pathfilter(
         e.n
     );
     if let Some(dir) = output {
-        use magloc_train::inference::{write_predictions, Report};
-        std::fs::create_dir_all(dir)?;
-        write_predictions(&dir.join("predictions.csv"), &test, &ds, &pred)?;
-        let mut report = Report::of(&format!("{} {what}", cfg.name), &ds, &pred);
-        report.mode = "deployable".into();
-        let json = serde_json::to_string_pretty(&report)?;
-        magloc_train::atomic::write_atomically(&dir.join("report.json"), |w| {
-            Ok(w.write_all(json.as_bytes())?)
-        })?;
-        let md = report.markdown();
-        magloc_train::atomic::write_atomically(&dir.join("report.md"), |w| {
-            Ok(w.write_all(md.as_bytes())?)
-        })?;
-        magloc_train::plot::error_cdf(&ds, &pred, &dir.join("cdf.png"))?;
-        magloc_train::plot::predicted_paths(&ds, &pred, &dir.join("paths.png"))?;
-        print!("{md}");
+        let name = format!("{} {what}", cfg.name);
+        write_evaluation(dir, &test, &ds, &pred, &name, "deployable".into())?;
     }
+    Ok(())
+}
+
+/// What `eval` writes into `dir`: predictions.csv, report.json, report.md,
+/// cdf.png and paths.png; prints the Markdown table.
+fn write_evaluation(
+    dir: &std::path::Path,
+    traces: &[magloc_train::import::OwnedTrace],
+    ds: &magloc_train::dataset::Dataset,
+    pred: &[[f32; 2]],
+    name: &str,
+    mode: String,
+) -> anyhow::Result<()> {
+    use magloc_train::inference::{write_predictions, Report};
+    std::fs::create_dir_all(dir)?;
+    write_predictions(&dir.join("predictions.csv"), traces, ds, pred)?;
+    let mut report = Report::of(name, ds, pred);
+    report.mode = mode;
+    let json = serde_json::to_string_pretty(&report)?;
+    magloc_train::atomic::write_atomically(&dir.join("report.json"), |w| {
+        Ok(w.write_all(json.as_bytes())?)
+    })?;
+    let md = report.markdown();
+    magloc_train::atomic::write_atomically(&dir.join("report.md"), |w| {
+        Ok(w.write_all(md.as_bytes())?)
+    })?;
+    magloc_train::plot::error_cdf(ds, pred, &dir.join("cdf.png"))?;
+    magloc_train::plot::predicted_paths(ds, pred, &dir.join("paths.png"))?;
+    print!("{md}");
     Ok(())
 }
 
@@ -984,7 +999,7 @@ fn run_eval(
     output: &std::path::Path,
     map: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
-    use magloc_train::inference::{read_inputs, write_predictions, AnyModel, Report};
+    use magloc_train::inference::{read_inputs, AnyModel};
     let m = AnyModel::load(model)?;
     let (rate, origin) = m.rate_and_origin();
     let traces = read_inputs(input, format, rate, origin)?;
@@ -993,22 +1008,7 @@ fn run_eval(
         "eval needs traces with ground truth"
     );
     let (ds, pred, mode) = predict_maybe_fused(&m, &traces, None, map)?;
-    std::fs::create_dir_all(output)?;
-    write_predictions(&output.join("predictions.csv"), &traces, &ds, &pred)?;
-    let mut report = Report::of(&m.name(), &ds, &pred);
-    report.mode = mode;
-    let json = serde_json::to_string_pretty(&report)?;
-    magloc_train::atomic::write_atomically(&output.join("report.json"), |w| {
-        Ok(w.write_all(json.as_bytes())?)
-    })?;
-    let md = report.markdown();
-    magloc_train::atomic::write_atomically(&output.join("report.md"), |w| {
-        Ok(w.write_all(md.as_bytes())?)
-    })?;
-    magloc_train::plot::error_cdf(&ds, &pred, &output.join("cdf.png"))?;
-    magloc_train::plot::predicted_paths(&ds, &pred, &output.join("paths.png"))?;
-    print!("{md}");
-    Ok(())
+    write_evaluation(output, &traces, &ds, &pred, &m.name(), mode)
 }
 
 /// The model's predictions, fused with the path filter when `map` names a

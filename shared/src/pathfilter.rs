@@ -364,7 +364,7 @@ mod tests {
 
     /// A straight corridor walked once, 0.1 m a node, with a field ramp in
     /// `m_z`; nodes 0..n.
-    fn corridor(n: usize) -> (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>) {
+    fn corridor(n: usize) -> Bytes {
         let mut pos = Vec::new();
         let mut field = Vec::new();
         for i in 0..n {
@@ -397,17 +397,24 @@ mod tests {
         }
     }
 
+    type Bytes = (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>);
+
+    /// The map of a corridor's bytes, without jumps.
+    fn map(b: &Bytes) -> PathMap<'_> {
+        PathMap {
+            params: params(),
+            pos: &b.0,
+            field: &b.1,
+            last: &b.2,
+            jump_count: &b.3,
+            jumps: &[],
+        }
+    }
+
     #[test]
     fn follows_a_walk_along_a_ramp() {
-        let (pos, field, last, counts) = corridor(200);
-        let map = PathMap {
-            params: params(),
-            pos: &pos,
-            field: &field,
-            last: &last,
-            jump_count: &counts,
-            jumps: &[],
-        };
+        let bytes = corridor(200);
+        let map = map(&bytes);
         map.check().unwrap();
         let (mut p, mut next, mut bias) = (std::vec![0.0; 200], std::vec![0.0; 200], [0.0; 2]);
         map.start(&mut p, &mut bias, [2.0, 0.0]);
@@ -423,15 +430,9 @@ mod tests {
 
     #[test]
     fn inconsistent_maps_are_refused() {
-        let (pos, field, last, counts) = corridor(16);
-        let good = PathMap {
-            params: params(),
-            pos: &pos,
-            field: &field,
-            last: &last,
-            jump_count: &counts,
-            jumps: &[],
-        };
+        let bytes = corridor(16);
+        let good = map(&bytes);
+        let pos = &bytes.0;
         good.check().unwrap();
         let one = [1u8; 16];
         let target_out = 16u16.to_le_bytes().repeat(16);
