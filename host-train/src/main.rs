@@ -211,6 +211,10 @@ enum Command {
         /// (default: the config's train.start_noise_m).
         #[arg(long)]
         start_noise_m: Option<f64>,
+        /// Seed of the start noise's draws (default: the config's
+        /// train.seed, or the model's).
+        #[arg(long)]
+        seed: Option<u64>,
     },
     /// Train a model from a config (configs/*.toml) and evaluate it on the
     /// config's validation recordings in the deployable mode.
@@ -703,6 +707,7 @@ fn run_pathfilter(
     output: Option<&std::path::Path>,
     model: Option<&std::path::Path>,
     start_noise_m: Option<f64>,
+    seed: Option<u64>,
 ) -> anyhow::Result<()> {
     use magloc_train::dataset::{Dataset, WindowSpec};
     use magloc_train::eval::Errors;
@@ -714,6 +719,9 @@ fn run_pathfilter(
             "--start-noise-m {n}: must be 0 or positive"
         );
         cfg.train.start_noise_m = n;
+    }
+    if let Some(s) = seed {
+        cfg.train.seed = s;
     }
     let (train, test) = magloc_train::training::load_split(&cfg)?;
     let started = std::time::Instant::now();
@@ -759,7 +767,7 @@ fn run_pathfilter(
                 &m.saved.meta,
                 &ds,
                 start_noise_m.unwrap_or(m.saved.start_noise_m),
-                m.saved.seed,
+                seed.unwrap_or(m.saved.seed),
                 &burn::tensor::Device::default(),
             )?;
             (
@@ -934,6 +942,34 @@ fn run_train(
         let d = Errors::of(&diag, &truth);
         println!("  diagnostic only (previous positions restarted from the truth): mean {:.2} m, median {:.2} m", d.mean, d.median);
     }
+    // Beyond the paper: the same network fused with the path filter, its
+    // map from the training recordings (deployable, the same start draws).
+    let fused = match &out.net {
+        magloc_train::training::Trained::Gru(net) => {
+            let map =
+                magloc_train::pathfilter::PathMap::build(&tr, cfg.features.attitude, cfg.filter)?;
+            let f = magloc_train::pathfilter::predict_fused(
+                &map,
+                &te,
+                net,
+                &out.meta,
+                &test_ds,
+                cfg.train.start_noise_m,
+                cfg.train.seed,
+                &device,
+            )?;
+            let e = Errors::of(&f, &truth);
+            println!(
+                "  fused with the path filter ({} nodes from the training recordings): deployable mean {:.2} m, median {:.2} m, p90 {:.2} m",
+                map.len(),
+                e.mean,
+                e.median,
+                e.p90
+            );
+            Some(magloc_train::inference::Report::of(&cfg.name, &test_ds, &f))
+        }
+        _ => None,
+    };
     let saved = magloc_train::inference::SavedModel {
         name: cfg.name.clone(),
         meta: out.meta.clone(),
@@ -954,6 +990,7 @@ fn run_train(
     let json = serde_json::to_string_pretty(&serde_json::json!({
         "config": cfg.name, "kind": cfg.model.kind, "channels": cfg.features.channels, "levels": cfg.features.levels, "motion": cfg.features.motion,
         "train_seconds": out.seconds, "parameters": params, "validation": report,
+        "validation_fused_with_path_filter": fused,
     }))?;
     magloc_train::atomic::write_atomically(&output.join("report.json"), |w| {
         Ok(w.write_all(json.as_bytes())?)
@@ -1586,12 +1623,14 @@ fn main() -> ExitCode {
             output,
             model,
             start_noise_m,
+            seed,
         } => run_pathfilter(
             &config,
             &set,
             output.as_deref(),
             model.as_deref(),
             start_noise_m,
+            seed,
         ),
         Command::Train {
             config,

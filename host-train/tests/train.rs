@@ -46,6 +46,14 @@ fn trains_saves_loads_and_predicts_the_same() {
     // The same seed gives the same validation error (the weight files carry
     // random parameter ids, so the predictions are compared below instead).
     assert_eq!(report_mean(&a), report_mean(&b));
+    // The report also has the network fused with the path filter (beyond
+    // the paper), which on the simulator's repeated route does better.
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("report.json")).unwrap()).unwrap();
+    let fused = v["validation_fused_with_path_filter"]["overall"]["mean"]
+        .as_f64()
+        .unwrap();
+    assert!(fused < report_mean(&a), "fused {fused:.2} m");
 
     // A loaded model predicts what the trained one scored: eval on the same
     // validation trace reproduces the training report.
