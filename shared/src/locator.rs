@@ -40,16 +40,90 @@ pub const MAX_CLASSES: usize = 256;
 /// The pipeline as the firmware builds it: windows up to 512 readings (10 s
 /// at 50 Hz), images up to 9 channels of 32 x 32 (or 12 of 16 x 16),
 /// convolutions up to 8 channels of 32 x 32. Weights for it fit the board.
-/// A path filter's map of up to 3,072 nodes (24 KiB of belief).
-pub type BoardLocator<'w> = Locator<'w, 512, { 32 * 32 }, { 9 * 34 * 34 }, { 8 * 32 * 32 }, 3072>;
+/// The work area is what the largest of those needs; a smaller model (16 x
+/// 16) leaves room in it for a path filter's map (2,555 nodes for IPIN
+/// floor 0's 9-channel model; [`Locator::fits`] says what fits).
+pub type BoardLocator<'w> = Locator<
+    'w,
+    512,
+    { 32 * 32 },
+    { 9 * 34 * 34 },
+    { 8 * 32 * 32 },
+    { work_words(512, 32 * 32, 9 * 34 * 34, 8 * 32 * 32) },
+>;
 
 /// The pipeline as the host builds it: windows up to 2048 readings, up to 12
 /// channels of 32 x 32, convolutions up to 32 channels of 32 x 32 (larger
 /// models are refused by name, [`WeightError::TooLarge`]). About 200 KB:
-/// keep it in a `Box` or on a main thread's stack. Path filter maps up to
-/// 16,384 nodes.
-pub type HostLocator<'w> =
-    Locator<'w, 2048, { 4 * 32 * 32 }, { 12 * 34 * 34 }, { 32 * 32 * 32 }, 16384>;
+/// keep it in a `Box` or on a main thread's stack. A 16 x 16 model leaves
+/// room in the work area for a path filter map of about 15,000 nodes.
+pub type HostLocator<'w> = Locator<
+    'w,
+    2048,
+    { 4 * 32 * 32 },
+    { 12 * 34 * 34 },
+    { 32 * 32 * 32 },
+    { work_words(2048, 4 * 32 * 32, 12 * 34 * 34, 32 * 32 * 32) },
+>;
+
+/// `f32` words of a work area that holds a window's scratch for the
+/// largest model of the given capacities (`WIN`, `PLANES`, `IMG`, `ACT`):
+/// the window (3 per reading), the transforms' scratch (2 per reading), an
+/// image plane, the image codes and two activation buffers (4 codes a word).
+pub const fn work_words(win: usize, planes: usize, img: usize, act: usize) -> usize {
+    5 * win + planes + img.div_ceil(4) + 2 * act.div_ceil(4)
+}
+
+/// Where a model's buffers lie in the work area, in `f32` words: the path
+/// filter's belief first (it lasts from window to window), then, from
+/// `base`, either the filter's scratch (while a block is taken in) or the
+/// window's buffers (while a window is computed): never both at once.
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    nodes: usize,
+    base: usize,
+    linear: usize,
+    scratch: usize,
+    planes: usize,
+    codes: usize,
+    act_a: usize,
+    act_b: usize,
+}
+
+impl Layout {
+    fn of(w: &Weights<'_>) -> Self {
+        let f = &w.features;
+        let s = f.image_size;
+        let nodes = w.path_map.map_or(0, |m| m.len());
+        let (mut planes, mut codes, mut act_a, mut act_b) = (0, 0, 0, 0);
+        if let Some(im) = &w.images {
+            let [c1, c2] = [im.conv[0].out_channels(), im.conv[1].out_channels()];
+            planes = s * s;
+            codes = quant::padded_len(f.channels(), s).div_ceil(4);
+            act_a = (c1 * s * s).max(c2 * (s / 2) * (s / 2)).div_ceil(4);
+            act_b = quant::padded_len(c1, s / 2)
+                .max(c2 * (s / 4) * (s / 4))
+                .div_ceil(4);
+        }
+        Layout {
+            nodes,
+            base: nodes,
+            linear: 3 * f.window_len,
+            scratch: f.scratch_len(),
+            planes,
+            codes,
+            act_a,
+            act_b,
+        }
+    }
+
+    /// Words the whole area must have.
+    fn total(&self) -> usize {
+        let window =
+            self.linear + self.scratch + self.planes + self.codes + self.act_a + self.act_b;
+        self.base + window.max(self.nodes)
+    }
+}
 
 /// One reading of the sensors, in SI units in the device's frame:
 /// specific force in m/s^2, angular rate in rad/s, field in uT (or the
@@ -83,15 +157,17 @@ struct Step {
     prev: [f32; 2 + CUES],
 }
 
-/// The pipeline with its buffers; `NODES`: the largest path filter map
-/// (0: none).
+/// The pipeline with its buffers: capacities `WIN` readings of window,
+/// `PLANES`, `IMG` and `ACT` values of an image plane, image codes and
+/// activations, and a work area of `WORK` `f32` words where a model's
+/// buffers (and a path filter's belief) are laid out when it is loaded.
 pub struct Locator<
     'w,
     const WIN: usize,
     const PLANES: usize,
     const IMG: usize,
     const ACT: usize,
-    const NODES: usize = 0,
+    const WORK: usize,
 > {
     w: Weights<'w>,
     ahrs: Option<Mahony>,
@@ -104,12 +180,10 @@ pub struct Locator<
     start: [f32; 2],
     last: Option<[f32; 2]>,
     history: HistoryBuf<Step, MAX_STEPS>,
-    linear: [[f32; 3]; WIN],
-    scratch: [[f32; 2]; WIN],
-    planes: [f32; PLANES],
-    codes: [i8; IMG],
-    act_a: [i8; ACT],
-    act_b: [i8; ACT],
+    /// The work area ([`Layout`]): the belief, then the window's buffers or
+    /// the filter's scratch.
+    work: [f32; WORK],
+    layout: Layout,
     levels: [f32; LEVEL_COUNT * MAX_IMAGE_SIZE],
     levels_q: [i8; LEVEL_COUNT * MAX_IMAGE_SIZE],
     values: [f32; MAX_CLASSES],
@@ -117,9 +191,6 @@ pub struct Locator<
     hidden_q: [i8; MAX_EMBEDDING],
     clock: Option<fn() -> u32>,
     profile: Profile,
-    /// The path filter: belief and scratch, one value per node.
-    belief: [f32; NODES],
-    belief_next: [f32; NODES],
     /// The walk's field offset.
     bias: [f32; 2],
     /// The block of readings being averaged.
@@ -168,8 +239,8 @@ impl<
         const PLANES: usize,
         const IMG: usize,
         const ACT: usize,
-        const NODES: usize,
-    > Locator<'w, WIN, PLANES, IMG, ACT, NODES>
+        const WORK: usize,
+    > Locator<'w, WIN, PLANES, IMG, ACT, WORK>
 {
     /// Whether `weights` pass [`Weights::check`] and fit this build's
     /// buffers, without building the pipeline.
@@ -194,9 +265,7 @@ impl<
             weights.embedding.outputs as usize,
             MAX_EMBEDDING,
         )?;
-        if let Some(m) = &weights.path_map {
-            too_large("path_map nodes", m.len(), NODES)?;
-        }
+        too_large("work area (f32 words)", Layout::of(weights).total(), WORK)?;
         match &weights.head {
             Head::Fc { hidden, .. } => {
                 too_large("head.hidden", hidden.outputs as usize, MAX_EMBEDDING)?
@@ -227,6 +296,7 @@ impl<
     pub fn new(weights: Weights<'w>) -> Result<Self, WeightError> {
         Self::fits(&weights)?;
         let start = weights.start.unwrap_or(weights.output.mean);
+        let layout = Layout::of(&weights);
         Ok(Locator {
             ahrs: match weights.attitude {
                 Attitude::World => None,
@@ -240,12 +310,8 @@ impl<
             start,
             last: None,
             history: HistoryBuf::new(),
-            linear: [[0.0; 3]; WIN],
-            scratch: [[0.0; 2]; WIN],
-            planes: [0.0; PLANES],
-            codes: [0; IMG],
-            act_a: [0; ACT],
-            act_b: [0; ACT],
+            work: [0.0; WORK],
+            layout,
             levels: [0.0; LEVEL_COUNT * MAX_IMAGE_SIZE],
             levels_q: [0; LEVEL_COUNT * MAX_IMAGE_SIZE],
             values: [0.0; MAX_CLASSES],
@@ -253,8 +319,6 @@ impl<
             hidden_q: [0; MAX_EMBEDDING],
             clock: None,
             profile: Profile::default(),
-            belief: [0.0; NODES],
-            belief_next: [0.0; NODES],
             bias: [0.0; 2],
             block: BlockMean::new(),
             filtering: false,
@@ -303,6 +367,7 @@ impl<
             Attitude::Mahony(c) => Some(Mahony::new(c)),
         };
         self.start = weights.start.unwrap_or(weights.output.mean);
+        self.layout = Layout::of(&weights);
         self.w = weights;
         self.reset();
         Ok(())
@@ -386,13 +451,8 @@ impl<
             if let Some(f) = self.block.push(world, m.params.block) {
                 let t0 = self.tick();
                 let dt = f32::from(m.params.block) * dt;
-                m.step(
-                    &mut self.belief,
-                    &mut self.belief_next,
-                    &mut self.bias,
-                    f,
-                    dt,
-                );
+                let (belief, rest) = self.work.split_at_mut(self.layout.base);
+                m.step(belief, rest, &mut self.bias, f, dt);
                 let t = t0.wrapping_sub(self.tick()) & 0x00FF_FFFF;
                 self.filter_ticks = self.filter_ticks.wrapping_add(t);
             }
@@ -409,12 +469,13 @@ impl<
             let t0 = self.tick();
             if !self.filtering {
                 let at = self.last.unwrap_or(self.start);
-                m.start(&mut self.belief, &mut self.bias, at);
+                m.start(&mut self.work[..self.layout.nodes], &mut self.bias, at);
                 self.block.clear();
                 self.filtering = true;
             }
-            m.fix(&mut self.belief, position);
-            position = m.estimate(&self.belief);
+            let belief = &mut self.work[..self.layout.nodes];
+            m.fix(belief, position);
+            position = m.estimate(belief);
             self.profile.filter = self
                 .profile
                 .filter
@@ -430,54 +491,68 @@ impl<
         let f = &self.w.features;
         let wl = f.window_len;
         let s = f.image_size;
+        let clock = self.clock;
+        let tick = || clock.map_or(0, |c| c());
+        // The window's buffers, from the work area past the belief.
+        let lay = self.layout;
+        let rest = &mut self.work[lay.base..];
+        let (linear, rest) = rest.split_at_mut(lay.linear);
+        let (scratch, rest) = rest.split_at_mut(lay.scratch);
+        let (planes, rest) = rest.split_at_mut(lay.planes);
+        let (codes, rest) = rest.split_at_mut(lay.codes);
+        let (act_a, rest) = rest.split_at_mut(lay.act_a);
+        let act_b = &mut rest[..lay.act_b];
+        let linear: &mut [[f32; 3]] = bytemuck::cast_slice_mut(linear);
+        let codes: &mut [i8] = bytemuck::cast_slice_mut(codes);
+        let act_a: &mut [i8] = bytemuck::cast_slice_mut(act_a);
+        let act_b: &mut [i8] = bytemuck::cast_slice_mut(act_b);
         let skip = self.window.len() - wl;
-        for (d, m) in self.linear.iter_mut().zip(self.window.iter().skip(skip)) {
+        for (d, m) in linear.iter_mut().zip(self.window.iter().skip(skip)) {
             *d = *m;
         }
-        let t0 = self.tick();
+        let t0 = tick();
         let mut t_cnn = 0u32; // ticks inside the convolutions
-        let window = &self.linear[..wl];
+        let window = &linear[..wl];
         let mut flat_len = 0;
         if let Some(im) = &self.w.images {
             let s2 = s * s;
             let n_proj = f.projections.len();
-            let scratch = self.scratch.as_flattened_mut();
             for pi in 0..n_proj {
                 for ti in 0..f.transforms.len() {
-                    let plane = &mut self.planes[..s2];
+                    let plane = &mut planes[..s2];
                     f.compute_channel(pi, ti, window, scratch, plane)?;
                     // Padded planes: the first convolution's input.
                     let at = (ti * n_proj + pi) * (s + 2) * (s + 2);
                     for (y, row) in plane.chunks_exact(s).enumerate() {
                         let r = at + (y + 1) * (s + 2) + 1;
-                        for (c, v) in self.codes[r..r + s].iter_mut().zip(row.iter()) {
+                        for (c, v) in codes[r..r + s].iter_mut().zip(row.iter()) {
                             *c = im.input.quantize(*v);
                         }
                     }
                 }
             }
-            let tc = self.tick();
+            let tc = tick();
             let (c1, c2) = (&im.conv[0], &im.conv[1]);
             let (n1, n2) = (c1.out_channels(), c2.out_channels());
-            quant::pad_border(&mut self.codes, f.channels(), s, im.input.zero);
-            quant::conv3x3_relu(c1, im.input, s, &self.codes, &mut self.act_a);
-            quant::maxpool2(n1, s, &self.act_a, &mut self.act_b, true);
-            quant::pad_border(&mut self.act_b, n1, s / 2, c1.out.zero);
-            quant::conv3x3_relu(c2, c1.out, s / 2, &self.act_b, &mut self.act_a);
-            quant::maxpool2(n2, s / 2, &self.act_a, &mut self.act_b, false);
+            quant::pad_border(codes, f.channels(), s, im.input.zero);
+            quant::conv3x3_relu(c1, im.input, s, codes, act_a);
+            quant::maxpool2(n1, s, act_a, act_b, true);
+            quant::pad_border(act_b, n1, s / 2, c1.out.zero);
+            quant::conv3x3_relu(c2, c1.out, s / 2, act_b, act_a);
+            quant::maxpool2(n2, s / 2, act_a, act_b, false);
             flat_len = n2 * (s / 4) * (s / 4);
-            t_cnn = tc.wrapping_sub(self.tick()) & 0x00FF_FFFF;
+            t_cnn = tc.wrapping_sub(tick()) & 0x00FF_FFFF;
         }
         let mut segments: heapless::Vec<Segment<'_>, 2> = heapless::Vec::new();
         if let Some(im) = &self.w.images {
             let _ = segments.push(Segment {
-                codes: &self.act_b[..flat_len],
+                codes: &act_b[..flat_len],
                 q: im.conv[1].out,
             });
         }
         if let Some(l) = &self.w.levels {
             let n = LEVEL_COUNT * s;
-            let series = &mut self.scratch.as_flattened_mut()[..wl];
+            let series = &mut scratch[..wl];
             levels::levels(window, s, series, &mut self.levels[..n])?;
             l.norm.apply(&mut self.levels[..n], s);
             for (c, v) in self.levels_q[..n].iter_mut().zip(&self.levels[..n]) {
@@ -488,7 +563,7 @@ impl<
                 q: l.q,
             });
         }
-        let t1 = self.tick();
+        let t1 = tick();
         let e = self.w.embedding.outputs as usize;
         quant::dense_relu_q(
             &self.w.embedding,
@@ -497,7 +572,7 @@ impl<
             &mut self.values,
             &mut self.embedding[..e],
         );
-        let t2 = self.tick();
+        let t2 = tick();
         let emb = Segment {
             codes: &self.embedding[..e],
             q: self.w.embedding_q,
@@ -631,7 +706,7 @@ impl<
                 denorm([self.values[0], self.values[1]])
             }
         };
-        let t3 = self.tick();
+        let t3 = tick();
         let d = |a: u32, b: u32| a.wrapping_sub(b) & 0x00FF_FFFF;
         self.profile = Profile {
             transforms: d(t0, t1).wrapping_sub(t_cnn),
@@ -664,7 +739,8 @@ mod tests {
     #[test]
     fn a_fix_per_step_once_the_window_is_full() {
         let o = owned();
-        let mut loc: Locator<'_, 64, 256, 320, 512> = Locator::new(weights(&o)).unwrap();
+        let mut loc: Locator<'_, 64, 256, 320, 512, { work_words(64, 256, 320, 512) }> =
+            Locator::new(weights(&o)).unwrap();
         let mut fixes = std::vec::Vec::new();
         for k in 0..100 {
             if let Some(f) = loc.push(reading(k)).unwrap() {
@@ -676,14 +752,16 @@ mod tests {
         assert_eq!(fixes, [39, 49, 59, 69, 79, 89, 99]);
         // The same readings give the same positions (no hidden state left
         // behind by set_start).
-        let mut again: Locator<'_, 64, 256, 320, 512> = Locator::new(weights(&o)).unwrap();
+        let mut again: Locator<'_, 64, 256, 320, 512, { work_words(64, 256, 320, 512) }> =
+            Locator::new(weights(&o)).unwrap();
         let mut first = None;
         for k in 0..40 {
             if let Some(f) = again.push(reading(k)).unwrap() {
                 first = Some(f.position);
             }
         }
-        let mut loc2: Locator<'_, 64, 256, 320, 512> = Locator::new(weights(&o)).unwrap();
+        let mut loc2: Locator<'_, 64, 256, 320, 512, { work_words(64, 256, 320, 512) }> =
+            Locator::new(weights(&o)).unwrap();
         let mut p = None;
         for k in 0..40 {
             p = loc2.push(reading(k)).unwrap().map(|f| f.position).or(p);
@@ -694,7 +772,8 @@ mod tests {
     #[test]
     fn a_bad_reading_restarts_the_window() {
         let o = owned();
-        let mut loc: Locator<'_, 64, 256, 320, 512> = Locator::new(weights(&o)).unwrap();
+        let mut loc: Locator<'_, 64, 256, 320, 512, { work_words(64, 256, 320, 512) }> =
+            Locator::new(weights(&o)).unwrap();
         for k in 0..30 {
             assert_eq!(loc.push(reading(k)), Ok(None));
         }
@@ -714,7 +793,8 @@ mod tests {
     #[test]
     fn weights_larger_than_the_build_are_refused() {
         let o = owned();
-        let r = Locator::<'_, 32, 256, 320, 512>::new(weights(&o));
+        let r =
+            Locator::<'_, 32, 256, 320, 512, { work_words(32, 256, 320, 512) }>::new(weights(&o));
         assert!(matches!(
             r.err(),
             Some(WeightError::TooLarge {
@@ -723,7 +803,8 @@ mod tests {
                 capacity: 32
             })
         ));
-        let r = Locator::<'_, 64, 256, 320, 100>::new(weights(&o));
+        let r =
+            Locator::<'_, 64, 256, 320, 100, { work_words(64, 256, 320, 100) }>::new(weights(&o));
         assert!(matches!(
             r.err(),
             Some(WeightError::TooLarge {
