@@ -8,15 +8,19 @@
 //! and the level channels, quantized; the int8 CNN embedding; then the head
 //! (for the GRU: the last `max_steps` windows from a zero state, each with
 //! the position predicted before it, so the input grows at start-up as in
-//! training).
+//! training). With a path filter map in the weights, its blocks are taken
+//! in as the readings come, and the head's output is fused with it at every
+//! window ([`crate::pathfilter`]).
 //!
-//! Every buffer is inside the struct, sized by const generics: `WIN`
-//! readings of window, `PLANES` floats of one image plane (`S x S`: the
-//! images are made a channel at a time), `IMG` int8
-//! image codes (`C x (S+2) x (S+2)`: padded), `ACT` int8 activations (twice: the largest
-//! convolution output). [`Locator::new`] refuses
-//! weights that need more. Nothing allocates and nothing panics on bad
-//! readings: a non-finite reading is refused and restarts the window.
+//! Every buffer is inside the struct, sized by const generics: the window
+//! ring holds `WIN` readings; a work area of `WORK` `f32` words holds, laid
+//! out per model when it is loaded, the path filter's belief and then either
+//! the filter's scratch or the window's buffers (the window, the transforms'
+//! scratch, one image plane, the padded image codes, two activation
+//! buffers). `PLANES`, `IMG` and `ACT` cap an image plane, the codes and an
+//! activation buffer. [`Locator::new`] refuses weights that need more,
+//! naming the buffer. Nothing allocates and nothing panics on bad readings:
+//! a non-finite reading is refused and restarts the window.
 
 use heapless::HistoryBuf;
 
