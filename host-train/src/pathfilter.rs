@@ -226,7 +226,8 @@ impl PathMap {
         // Each node's direction of travel over +-1 s (none when standing):
         // a jump keeps to passes going the same way, so that a corridor
         // walked both ways does not swap one direction for the other.
-        let span = (50 / cfg.block).max(1);
+        let rate = traces.first().map_or(50.0, |t| t.sample_rate_hz);
+        let span = ((rate / cfg.block as f32).round() as usize).max(1);
         let dir: Vec<Option<[f32; 2]>> = (0..n)
             .map(|i| {
                 let a = i.saturating_sub(span).max(run_start(&run_of, i));
