@@ -456,7 +456,9 @@ fn the_firmware_stays_within_its_pinned_sizes() {
     let file = object::File::parse(&*bytes).unwrap();
     // `.rodata` holds source paths (panic locations of the path dependency
     // magloc-shared), whose length depends on where the checkout is: it is
-    // counted against the flash budget but not pinned.
+    // counted against the flash budget but not pinned. `.text` varies by a
+    // few bytes of alignment padding with the checkout's path too (see the
+    // expected file), hence bounds rather than exact sizes.
     let (mut text, mut rodata, mut data, mut bss) = (0u64, 0u64, 0u64, 0u64);
     for s in file.sections() {
         let name = s.name().unwrap_or("");
