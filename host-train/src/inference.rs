@@ -274,6 +274,7 @@ impl AnyModel {
     pub fn mode(&self) -> &'static str {
         match self {
             AnyModel::Float(_) => "deployable, float (start position with noise, then the model's own predictions)",
+            AnyModel::Int8(q) if q.weights().path_map.is_some() => "deployable, int8 via magloc-shared as on the board, fused with the weight file's path filter map (start position with noise, then the fused estimates)",
             AnyModel::Int8(_) => "deployable, int8 via magloc-shared as on the board (start position with noise, then the model's own predictions)",
         }
     }
