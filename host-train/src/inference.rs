@@ -128,14 +128,23 @@ impl Model {
         start: Option<[f32; 2]>,
         map: &crate::pathfilter::PathMap,
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
-        if !matches!(self.net, Trained::Gru(_)) {
-            bail!(
+        self.gru()?;
+        self.predict_on(traces, start, Some(map))
+    }
+
+    /// The CNN+GRU, which the path filter fuses with.
+    ///
+    /// # Errors
+    /// Another kind of model, named.
+    pub fn gru(&self) -> Result<&crate::model::GruNet> {
+        match &self.net {
+            Trained::Gru(n) => Ok(n),
+            _ => bail!(
                 "{}: a {} model; the path filter fuses with a CNN+GRU",
                 self.saved.name,
                 self.saved.meta.model.kind
-            );
+            ),
         }
-        self.predict_on(traces, start, Some(map))
     }
 
     fn predict_on(

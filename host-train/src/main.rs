@@ -747,14 +747,9 @@ fn run_pathfilter(
             (ds, pred, "path filter".to_string())
         }
         Some(dir) => {
+            use anyhow::Context as _;
             let m = magloc_train::inference::Model::load(dir)?;
-            let magloc_train::training::Trained::Gru(net) = &m.net else {
-                anyhow::bail!(
-                    "{}: a {} model; the path filter fuses with a CNN+GRU",
-                    dir.display(),
-                    m.saved.meta.model.kind
-                );
-            };
+            let net = m.gru().with_context(|| dir.display().to_string())?;
             let spec = WindowSpec {
                 features: m.saved.features.clone(),
                 attitude: m.saved.attitude,

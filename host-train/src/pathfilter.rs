@@ -482,8 +482,8 @@ pub fn locate(
 /// The CNN+GRU fused with the filter, in the deployable mode: at every
 /// window the filter takes in the blocks up to the window's end, is weighed
 /// by the network's prediction (`fix_sigma_m`), and its estimate is both
-/// the answer and the previous position the network is fed next. Starts as
-/// [`crate::training::predict`] does (same noise, same draws).
+/// the answer and the previous position the network is fed next. Both start
+/// at [`crate::training::noisy_starts`].
 ///
 /// # Errors
 /// An attitude a trace cannot give.
@@ -498,12 +498,13 @@ pub fn predict_fused(
     seed: u64,
     device: &burn::tensor::Device,
 ) -> Result<Vec<[f32; 2]>> {
-    // Every tracker is made up front (its errors surface here); the start
-    // it is given is replaced by the GRU loop's own draw at step 0.
+    // Every tracker is made up front (its errors surface here), at the
+    // starts the GRU loop draws.
+    let starts = crate::training::noisy_starts(ds, start_noise_m, seed);
     let mut trackers = Vec::with_capacity(ds.traces.len());
-    for (tw, t) in ds.traces.iter().zip(traces) {
+    for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
         let from = tw.windows.first().map_or(0, |&i| ds.windows[i].end + 1);
-        trackers.push(map.track(t, from, [0.0; 2])?);
+        trackers.push(map.track(t, from, start.unwrap_or_default())?);
     }
     Ok(crate::training::predict_gru_with(
         net,
@@ -513,11 +514,8 @@ pub fn predict_fused(
         seed,
         false,
         device,
-        |ti, step, start, p| {
+        |ti, step, p| {
             let tr = &mut trackers[ti];
-            if step == 0 {
-                tr.belief = map.start(start);
-            }
             tr.advance_to(ds.windows[ds.traces[ti].windows[step]].end);
             tr.fix(p);
             tr.estimate()
@@ -548,8 +546,8 @@ pub fn with_overrides(cfg: &FilterConfig, set: &[String]) -> Result<FilterConfig
 }
 
 /// The filter's deployable predictions at every window of `ds` (built from
-/// `traces`): each trace starts at its first window's true position plus
-/// Gaussian noise drawn as the GRU's evaluation draws it.
+/// `traces`): each trace starts at its
+/// [`crate::training::noisy_starts`] position, as the GRU's do.
 ///
 /// # Errors
 /// As [`PathMap::track`].
@@ -560,17 +558,12 @@ pub fn predict(
     start_noise_m: f64,
     seed: u64,
 ) -> Result<Vec<[f32; 2]>> {
-    let mut rng = crate::sim::rng::Rng::new(seed ^ 0x5eed);
+    let starts = crate::training::noisy_starts(ds, start_noise_m, seed);
     let mut out = vec![[0.0f32; 2]; ds.windows.len()];
-    for (tw, t) in ds.traces.iter().zip(traces) {
-        let Some(&first) = tw.windows.first() else {
+    for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
+        let (Some(&first), Some(start)) = (tw.windows.first(), start) else {
             continue;
         };
-        let t0 = ds.windows[first].target;
-        let start = [
-            t0[0] + (rng.normal() * start_noise_m) as f32,
-            t0[1] + (rng.normal() * start_noise_m) as f32,
-        ];
         let ends: Vec<usize> = tw.windows.iter().map(|&i| ds.windows[i].end).collect();
         let from = ds.windows[first].end + 1;
         let p = locate(map, t, from, start, &ends)?;

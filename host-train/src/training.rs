@@ -280,19 +280,36 @@ pub fn predict(
                 seed,
                 restart_from_truth,
                 device,
-                |_, _, _, p| p,
+                |_, _, p| p,
             );
         }
     }
     out
 }
 
-/// The GRU's deployable loop, with `feedback(trace, step, start, p)`
-/// turning the network's prediction `p` at a trace's window `step` into the
-/// position reported and fed back at the next step (the plain model returns
-/// `p`; the path filter fuses it with its belief). `trace` indexes
-/// `ds.traces`; `start` is that trace's noisy start, drawn as [`predict`]
-/// draws it.
+/// Each trace's start in the deployable mode: its first window's true
+/// position plus Gaussian noise, two draws per trace with windows, in
+/// order, from `seed` (`None` for a trace without windows). The GRU and the
+/// path filter start from these, so both see the same starts.
+pub fn noisy_starts(ds: &Dataset, start_noise_m: f64, seed: u64) -> Vec<Option<[f32; 2]>> {
+    let mut rng = Rng::new(seed ^ 0x5eed);
+    ds.traces
+        .iter()
+        .map(|tw| {
+            let t0 = ds.windows[*tw.windows.first()?].target;
+            Some([
+                t0[0] + (rng.normal() * start_noise_m) as f32,
+                t0[1] + (rng.normal() * start_noise_m) as f32,
+            ])
+        })
+        .collect()
+}
+
+/// The GRU's deployable loop, with `feedback(trace, step, p)` turning the
+/// network's prediction `p` at a trace's window `step` into the position
+/// reported and fed back at the next step (the plain model returns `p`; the
+/// path filter fuses it with its belief). `trace` indexes `ds.traces`; each
+/// trace starts at its [`noisy_starts`] position.
 #[allow(clippy::too_many_arguments)]
 pub fn predict_gru_with(
     n: &GruNet,
@@ -302,23 +319,18 @@ pub fn predict_gru_with(
     seed: u64,
     restart_from_truth: bool,
     device: &Device,
-    mut feedback: impl FnMut(usize, usize, [f32; 2], [f32; 2]) -> [f32; 2],
+    mut feedback: impl FnMut(usize, usize, [f32; 2]) -> [f32; 2],
 ) -> Vec<[f32; 2]> {
     let mut out = vec![[0.0f32; 2]; ds.windows.len()];
-    let mut rng = Rng::new(seed ^ 0x5eed);
-    for (ti, tw) in ds.traces.iter().enumerate() {
+    let starts = noisy_starts(ds, start_noise_m, seed);
+    for ((ti, tw), start) in ds.traces.iter().enumerate().zip(starts) {
         let idx = &tw.windows;
-        if idx.is_empty() {
+        let Some(start) = start else {
             continue;
-        }
+        };
         let (im, lv) = inputs(ds, idx, meta, device);
         let emb = n.encoder.forward(im, lv); // [T, E]
         let e = meta.model.embedding;
-        let t0 = ds.windows[idx[0]].target;
-        let start = [
-            t0[0] + (rng.normal() * start_noise_m) as f32,
-            t0[1] + (rng.normal() * start_noise_m) as f32,
-        ];
         let mut preds: Vec<[f32; 2]> = Vec::with_capacity(idx.len());
         for t in 0..idx.len() {
             let k = (t + 1).min(meta.model.max_steps);
@@ -339,7 +351,7 @@ pub fn predict_gru_with(
             let prev =
                 Tensor::<3>::from_data(TensorData::new(prev, [1, k, 2 + meta.shape.cues]), device);
             let p = meta.denorm(to_vec2(n.forward_embedded(seq, prev))[0]);
-            preds.push(feedback(ti, t, start, p));
+            preds.push(feedback(ti, t, p));
         }
         for (i, p) in idx.iter().zip(preds) {
             out[*i] = p;
