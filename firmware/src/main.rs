@@ -208,7 +208,17 @@ fn main() -> ! {
     // ring, the path filter's blocks), to add to an update's cost.
     let mut between = 0u64;
     let mut index = 0u32;
-    let mut health = magloc_shared::health::Health::new(weights.features.window_len);
+    // What the trace says of its sensors. A field in another sensor's own
+    // unit (Aalto's Trivisio, |m| ~ 0.8) cannot pass through the LSM303AGR's
+    // registers (0.15 uT a count would leave it 5 counts): the board takes
+    // such samples as they are, as `magloc predict` does.
+    let kind = magloc_shared::health::Sensors::of_trace(
+        header.has_imu,
+        header.mag_unit,
+        weights.alignment.is_some(),
+    );
+    let through_drivers = header.mag_unit == magloc_shared::trace::MagUnit::MicroTesla;
+    let mut health = magloc_shared::health::Health::new(weights.features.window_len, kind);
     let mut inference_stack: Option<usize> = None;
     // Painted again: what the loop (drivers, pipeline, kernels) adds below
     // main's frame is then measured on its own.
@@ -237,16 +247,15 @@ fn main() -> ! {
             .iter()
             .find(|(_, first, n)| (*first..first + n).contains(&k))
             .map_or(Fault::None, |f| f.0);
-        bus.borrow_mut().load_with(
-            &Reading {
-                acc: sample.acc,
-                gyro: sample.gyro,
-                mag: sample.mag,
-            },
-            fault,
-        );
+        let recorded = Reading {
+            acc: sample.acc,
+            gyro: sample.gyro,
+            mag: sample.mag,
+        };
+        bus.borrow_mut().load_with(&recorded, fault);
         let reading = match sensors.read() {
-            Ok(r) => r,
+            Ok(r) if through_drivers => r,
+            Ok(_) => recorded,
             Err(e) => {
                 errors += 1;
                 if errors <= 3 {

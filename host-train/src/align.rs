@@ -397,6 +397,119 @@ pub fn fit_deep(
     })
 }
 
+/// How [`align_weights`] maps the target's field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    /// A rotation, with an offset and a scale where the held-back pairs ask
+    /// for them ([`choose_linear`]).
+    Linear,
+    /// The 3-layer network ([`fit_deep`]).
+    Deep {
+        /// Hidden width.
+        hidden: usize,
+        /// Epochs.
+        epochs: usize,
+        /// Peak of the cyclic learning rate.
+        lr: f64,
+    },
+}
+
+/// A weight file with an alignment in it, and what the fit measured.
+#[derive(Debug, Clone)]
+pub struct AlignedWeights {
+    /// The new weight file (its self-test recomputed).
+    pub bytes: Vec<u8>,
+    /// The map's name: `linear (Similarity)`, `deep (3 layers, ...)`.
+    pub what: String,
+    /// The frame it applies in.
+    pub frame: magloc_shared::alignment::Frame,
+    /// Pairs in the common segment (fitted) and held out.
+    pub common: usize,
+    /// Pairs held out.
+    pub held_out: usize,
+    /// RMS field residual (common, held out) before the map.
+    pub before: (f64, f64),
+    /// ... and after it.
+    pub after: (f64, f64),
+}
+
+/// Fits `method` on the pairs of `targets` against `references` (the map's
+/// sensor) in `segment`, and returns `weights` with the map in it (what
+/// `magloc align` writes). A robot's footprint (offset, misalignment) turns
+/// with it: the map applies in the device frame, unless the targets'
+/// readings already are in a fixed frame.
+///
+/// # Errors
+/// Fewer than 10 pairs in the common segment; the deep fit's and the
+/// self-test's errors.
+pub fn align_weights(
+    weights: &magloc_shared::weights::Weights<'_>,
+    references: &[OwnedTrace],
+    targets: &[OwnedTrace],
+    segment: Segment,
+    k: usize,
+    epsilon: f32,
+    method: Method,
+) -> Result<AlignedWeights> {
+    use magloc_shared::alignment::{Aligned, Alignment, Frame};
+    let frame = if targets
+        .iter()
+        .all(|t| t.frame == magloc_shared::trace::Frame::World)
+    {
+        Frame::World
+    } else {
+        Frame::Device
+    };
+    eprintln!("aligning in the {frame:?} frame");
+    let (common, rest) = pairs(references, targets, segment, k, epsilon, frame);
+    eprintln!(
+        "{} pairs within {epsilon} m in the common segment, {} held out",
+        common.len(),
+        rest.len()
+    );
+    anyhow::ensure!(
+        common.len() >= 10,
+        "only {} pairs in the common segment: widen it, or raise --epsilon",
+        common.len()
+    );
+    let before = (residual(&common, |m| m), residual(&rest, |m| m));
+    let deep_owned;
+    let (alignment, what) = match method {
+        Method::Linear => {
+            let (v, m, scores) = choose_linear(&common);
+            eprintln!("validation residuals (uT): {scores:?}; chosen {v:?}");
+            (Alignment::Linear(m), format!("linear ({v:?})"))
+        }
+        Method::Deep { hidden, epochs, lr } => {
+            deep_owned = fit_deep(&common, hidden, epochs, lr, 1)?;
+            (
+                Alignment::Deep(deep_owned.view()),
+                format!("deep (3 layers, hidden {hidden}, {epochs} epochs)"),
+            )
+        }
+    };
+    let after = (
+        residual(&common, |m| alignment.apply(m)),
+        residual(&rest, |m| alignment.apply(m)),
+    );
+    let mut out = weights.clone();
+    out.alignment = Some(Aligned {
+        frame,
+        map: alignment,
+    });
+    // The self-test is recomputed: the alignment changes the positions.
+    let bytes = crate::quantize::with_self_test(out)?;
+    Ok(AlignedWeights {
+        bytes,
+        what,
+        frame,
+        common: common.len(),
+        held_out: rest.len(),
+        before,
+        after,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

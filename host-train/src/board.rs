@@ -148,7 +148,8 @@ pub fn run(
 /// summaries; returns the positions as [`as_dataset`] does and each run.
 ///
 /// # Errors
-/// A trace with no start to plan, or QEMU failing to run.
+/// A trace with no start to plan, QEMU failing to run, or a trace that ran
+/// to its end with no position (the board's counters of what it dropped).
 pub fn predict(
     model: &QuantModel,
     elf: &Path,
@@ -172,6 +173,15 @@ pub fn predict(
             r.summary,
             r.exit_code.map_or("none, killed".into(), |c| c.to_string())
         );
+        if r.fixes.is_empty() && r.exit_code == Some(0) {
+            let health = r.notes.iter().find(|n| n.starts_with("health:"));
+            anyhow::bail!(
+                "{}: no position from the board: {}; {}",
+                t.recording,
+                r.summary,
+                health.map_or("no health line", |h| h.as_str())
+            );
+        }
         runs.push(r);
     }
     let (ds, pred) = as_dataset(traces, &runs);

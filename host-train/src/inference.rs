@@ -161,6 +161,15 @@ impl Model {
             attitude: s.attitude,
         };
         let mut ds = Dataset::build_with(traces, &spec, false)?;
+        if let Some(tw) = ds.traces.iter().find(|tw| tw.windows.is_empty()) {
+            let t = traces.iter().find(|t| t.recording == tw.name);
+            bail!(
+                "{}: no position: {} readings, shorter than one window ({} readings)",
+                tw.name,
+                t.map_or(0, |t| t.samples.len()),
+                s.features.window_len
+            );
+        }
         if start.is_none() && matches!(self.net, Trained::Gru(_)) {
             // The GRU starts at a trace's first ground-truth position: the
             // windows before it (the walker not yet at the first reference
@@ -325,8 +334,9 @@ impl QuantModel {
     /// model's evaluation draws it, so both start from the same point).
     ///
     /// # Errors
-    /// A trace at another sample rate than the weights', or a GRU trace with
-    /// no ground truth to start from and no `start`.
+    /// A trace at another sample rate than the weights', a GRU trace with
+    /// no ground truth to start from and no `start`, or a trace that gives
+    /// no position (what was dropped, counted).
     pub fn predict(
         &self,
         traces: &[OwnedTrace],
@@ -368,7 +378,12 @@ impl QuantModel {
             }
             let mut refused = 0usize;
             // The board's checks: readings it would drop are dropped here too.
-            let mut health = magloc_shared::health::Health::new(w.features.window_len);
+            let sensors = magloc_shared::health::Sensors::of_trace(
+                t.has_imu,
+                t.mag_unit,
+                w.alignment.is_some(),
+            );
+            let mut health = magloc_shared::health::Health::new(w.features.window_len, sensors);
             for (k, s) in t.samples[offset..].iter().enumerate() {
                 // What the board's drivers read for this sample (a trace in
                 // another sensor's own unit, Aalto's Trivisio, is taken as it is).
@@ -412,6 +427,17 @@ impl QuantModel {
                 );
             }
             let c = health.counters;
+            if tw.windows.is_empty() {
+                bail!(
+                    "{}: no position: of {} readings, {} dropped as implausible, {} as stuck, {refused} refused (NaN or infinite); a window needs {} readings in a row ({} window restarts)",
+                    t.recording,
+                    t.samples.len() - offset,
+                    c.implausible,
+                    c.stuck,
+                    w.features.window_len,
+                    c.restarts
+                );
+            }
             if c.stuck + c.implausible > 0 {
                 eprintln!(
                     "warning: {}: {} readings dropped as stuck, {} as implausible ({} window restarts)",

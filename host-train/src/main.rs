@@ -1326,7 +1326,6 @@ fn run_align(
     weights: &std::path::Path,
     output: &std::path::Path,
 ) -> anyhow::Result<()> {
-    use magloc_shared::alignment::Alignment;
     use magloc_train::align::{self, Segment};
     use magloc_train::inference::{read_inputs, QuantModel};
     let q = QuantModel::load(weights)?;
@@ -1346,69 +1345,25 @@ fn run_align(
         }
         None => Segment::Time(from, to),
     };
-    // A robot's footprint (offset, misalignment) turns with it: align in
-    // the device frame, unless the readings already are in a fixed frame.
-    let frame = if tgts
-        .iter()
-        .all(|t| t.frame == magloc_shared::trace::Frame::World)
-    {
-        magloc_shared::alignment::Frame::World
-    } else {
-        magloc_shared::alignment::Frame::Device
-    };
-    eprintln!("aligning in the {frame:?} frame");
-    let (common, rest) = align::pairs(&refs, &tgts, segment, k, epsilon, frame);
-    eprintln!(
-        "{} pairs within {epsilon} m in the common segment, {} held out",
-        common.len(),
-        rest.len()
-    );
-    anyhow::ensure!(
-        common.len() >= 10,
-        "only {} pairs in the common segment: widen it, or raise --epsilon",
-        common.len()
-    );
-    let before = (
-        align::residual(&common, |m| m),
-        align::residual(&rest, |m| m),
-    );
-    let deep_owned;
-    let (alignment, what) = match method {
-        "linear" => {
-            let (v, m, scores) = align::choose_linear(&common);
-            eprintln!("validation residuals (uT): {scores:?}; chosen {v:?}");
-            (Alignment::Linear(m), format!("linear ({v:?})"))
-        }
-        "deep" => {
-            deep_owned = align::fit_deep(&common, hidden, epochs, lr, 1)?;
-            (
-                Alignment::Deep(deep_owned.view()),
-                format!("deep (3 layers, hidden {hidden}, {epochs} epochs)"),
-            )
-        }
+    let method = match method {
+        "linear" => align::Method::Linear,
+        "deep" => align::Method::Deep { hidden, epochs, lr },
         m => anyhow::bail!("--method {m:?}: expected linear or deep"),
     };
-    let after = (
-        align::residual(&common, |m| alignment.apply(m)),
-        align::residual(&rest, |m| alignment.apply(m)),
-    );
+    let a = align::align_weights(&w, &refs, &tgts, segment, k, epsilon, method)?;
+    let (what, frame, bytes) = (&a.what, a.frame, &a.bytes);
+    let (before, after) = (a.before, a.after);
+    let (common, rest) = (a.common, a.held_out);
     println!(
         "{what}: field residual at matched positions (RMS): common segment {:.2} -> {:.2}, held out {:.2} -> {:.2} ({} / {} pairs)",
-        before.0, after.0, before.1, after.1, common.len(), rest.len()
+        before.0, after.0, before.1, after.1, common, rest
     );
-    let mut out = w.clone();
-    out.alignment = Some(magloc_shared::alignment::Aligned {
-        frame,
-        map: alignment,
-    });
-    // The self-test is recomputed: the alignment changes the positions.
-    let bytes = magloc_train::quantize::with_self_test(out)?;
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
-    magloc_train::atomic::write_atomically(output, |f| Ok(f.write_all(&bytes)?))?;
+    magloc_train::atomic::write_atomically(output, |f| Ok(f.write_all(bytes)?))?;
     let report = serde_json::json!({
-        "method": what, "frame": format!("{frame:?}"), "pairs_common": common.len(), "pairs_held_out": rest.len(),
+        "method": what, "frame": format!("{frame:?}"), "pairs_common": common, "pairs_held_out": rest,
         "epsilon_m": epsilon, "k": k,
         "residual_common": {"before": before.0, "after": after.0},
         "residual_held_out": {"before": before.1, "after": after.1},

@@ -35,6 +35,7 @@ pub struct Counters {
 /// The state.
 #[derive(Debug)]
 pub struct Health {
+    sensors: Sensors,
     window: u32,
     missed: u32,
     same: u32,
@@ -46,23 +47,71 @@ pub struct Health {
     pub counters: Counters,
 }
 
-/// Whether a reading is physically possible for a device on Earth: the
-/// specific force between 0.2 g and 3.9 g (below the +-4 g range), the
-/// field between 5 and 500 uT and not at the sensor's full scale.
-pub fn plausible(r: &Reading) -> bool {
+/// What is behind the readings, so that a check judges only what is there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Sensors {
+    /// An accelerometer and a gyroscope are read. False for a recording
+    /// without an IMU (Aalto's robot), whose `acc` and `gyro` are zeros:
+    /// the specific force is then not judged.
+    pub imu: bool,
+    /// The field the pipeline works with ([`Locator::field_norm`]: after
+    /// calibration and alignment) is in uT, so its magnitude can be judged
+    /// against the Earth's. False for a sensor in its own unit with no
+    /// alignment to bring it into the map's.
+    pub field_in_ut: bool,
+    /// The field was read through the board's magnetometer (its counts),
+    /// which pins an axis at its full scale when it saturates.
+    pub mag_counts: bool,
+}
+
+impl Sensors {
+    /// The real board: LSM6DSL and LSM303AGR, the field in uT.
+    pub const BOARD: Sensors = Sensors {
+        imu: true,
+        field_in_ut: true,
+        mag_counts: true,
+    };
+
+    /// A recorded trace's: what its header says (`has_imu`, `mag_unit`),
+    /// run with weights that carry an alignment (`aligned`: the alignment
+    /// maps a sensor's own unit onto the map's, which is uT) or not. A
+    /// trace in uT is read through the board's magnetometer counts; one in
+    /// another unit is taken as it is.
+    pub fn of_trace(has_imu: bool, unit: crate::trace::MagUnit, aligned: bool) -> Sensors {
+        let ut = unit == crate::trace::MagUnit::MicroTesla;
+        Sensors {
+            imu: has_imu,
+            field_in_ut: ut || aligned,
+            mag_counts: ut,
+        }
+    }
+}
+
+/// Whether a reading is physically possible for a device on Earth, judged
+/// on what `sensors` has: the specific force between 0.2 g and 3.9 g (below
+/// the +-4 g range) when there is an IMU; the field as the pipeline works
+/// with it (`field_norm`, [`Locator::field_norm`]) between 5 and 500 uT
+/// when that is in uT, and never zero; no axis of the raw field at the
+/// magnetometer's full scale when it was read in its counts.
+pub fn plausible(r: &Reading, field_norm: f32, sensors: Sensors) -> bool {
     let n = |v: [f32; 3]| libm::sqrtf(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-    let g = n(r.acc) / crate::attitude::G;
-    let m = n(r.mag);
     let full = crate::sensors::MAG_NT_PER_COUNT as f32 * i16::MAX as f32 / 1000.0;
-    (0.2..3.9).contains(&g)
-        && (5.0..500.0).contains(&m)
-        && r.mag.iter().all(|v| v.abs() < full * 0.99)
+    let force = !sensors.imu || (0.2..3.9).contains(&(n(r.acc) / crate::attitude::G));
+    let field = if sensors.field_in_ut {
+        (5.0..500.0).contains(&field_norm)
+    } else {
+        field_norm > 0.0
+    };
+    let scale = !sensors.mag_counts || r.mag.iter().all(|v| v.abs() < full * 0.99);
+    force && field && scale
 }
 
 impl Health {
-    /// For windows of `window_len` readings.
-    pub fn new(window_len: usize) -> Self {
+    /// For windows of `window_len` readings from `sensors`.
+    pub fn new(window_len: usize, sensors: Sensors) -> Self {
         Health {
+            sensors,
             window: window_len as u32,
             missed: 0,
             same: 0,
@@ -114,7 +163,7 @@ impl Health {
         r: &Reading,
         loc: &mut Locator<'_, A, B, C, D, E>,
     ) -> bool {
-        if !plausible(r) {
+        if !plausible(r, loc.field_norm(r.mag), self.sensors) {
             self.counters.implausible += 1;
             self.gap(loc);
             return false;
@@ -143,5 +192,65 @@ impl Health {
         let d = self.since_drop < self.window || self.restarted;
         self.restarted = false;
         d
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reading(acc: [f32; 3], mag: [f32; 3]) -> Reading {
+        Reading {
+            acc,
+            gyro: [0.0; 3],
+            mag,
+        }
+    }
+
+    fn norm(v: [f32; 3]) -> f32 {
+        libm::sqrtf(v.iter().map(|x| x * x).sum())
+    }
+
+    #[test]
+    fn the_force_is_judged_only_where_there_is_an_imu() {
+        let still = reading([0.0, 0.0, 9.81], [20.0, 0.0, -40.0]);
+        let no_imu = reading([0.0; 3], [20.0, 0.0, -40.0]);
+        let m = norm(still.mag);
+        assert!(plausible(&still, m, Sensors::BOARD));
+        assert!(!plausible(&no_imu, m, Sensors::BOARD));
+        let robot = Sensors::of_trace(false, crate::trace::MagUnit::MicroTesla, false);
+        assert!(plausible(&no_imu, m, robot));
+        // Free fall is still refused where there is an accelerometer.
+        let fall = reading([0.0, 0.0, 0.5], still.mag);
+        assert!(!plausible(&fall, m, Sensors::BOARD));
+    }
+
+    #[test]
+    fn the_field_is_judged_in_the_pipelines_unit() {
+        use crate::trace::MagUnit;
+        // Aalto's Trivisio: |m| ~ 0.82 in its own unit.
+        let own = reading([0.0; 3], [-0.06, 0.0, -0.82]);
+        let raw = Sensors::of_trace(false, MagUnit::Arbitrary, false);
+        assert!(!raw.field_in_ut && !raw.mag_counts);
+        assert!(plausible(&own, norm(own.mag), raw));
+        // Aligned onto the map's sensor, the field is in uT: judged there.
+        let aligned = Sensors::of_trace(false, MagUnit::Arbitrary, true);
+        assert!(plausible(&own, 40.3, aligned));
+        assert!(!plausible(&own, norm(own.mag), aligned));
+        assert!(!plausible(&own, 900.0, aligned));
+        // A zero field is refused whatever its unit.
+        let zero = reading([0.0; 3], [0.0; 3]);
+        assert!(!plausible(&zero, 0.0, raw));
+    }
+
+    #[test]
+    fn full_scale_is_judged_on_the_magnetometers_counts() {
+        let full = crate::sensors::MAG_NT_PER_COUNT as f32 * i16::MAX as f32 / 1000.0;
+        let pinned = reading([0.0, 0.0, 9.81], [full, 0.0, -40.0]);
+        // An alignment could bring it back into range; the counts still say
+        // the sensor saturated.
+        assert!(!plausible(&pinned, 45.0, Sensors::BOARD));
+        let other = Sensors::of_trace(true, crate::trace::MagUnit::Arbitrary, true);
+        assert!(plausible(&pinned, 45.0, other));
     }
 }

@@ -402,6 +402,44 @@ impl<
         self.block.clear();
     }
 
+    /// The field calibrated and, for a device-frame alignment, aligned: what
+    /// the attitude filter and the rotation to the world frame take.
+    fn device_field(&self, mag: [f32; 3]) -> [f32; 3] {
+        let mut mag = match &self.w.calibration {
+            Some(c) => c.apply(mag),
+            None => mag,
+        };
+        if let Some(a) = &self.w.alignment {
+            if a.frame == crate::alignment::Frame::Device {
+                mag = a.map.apply(mag);
+            }
+        }
+        mag
+    }
+
+    /// The magnitude of the field `mag` as the pipeline works with it:
+    /// calibrated and aligned, so in the unit of the map's sensor. A
+    /// world-frame alignment is applied with the attitude so far (this
+    /// reading has not updated it). What [`crate::health`] judges a
+    /// reading's field by: a sensor in its own unit (Aalto's Trivisio) is
+    /// in the map's unit only once aligned.
+    pub fn field_norm(&self, mag: [f32; 3]) -> f32 {
+        let mut m = self.device_field(mag);
+        if let Some(a) = &self.w.alignment {
+            if a.frame == crate::alignment::Frame::World {
+                let q = match &self.ahrs {
+                    Some(f) => {
+                        let q = f.orientation();
+                        [q.w, q.i, q.j, q.k]
+                    }
+                    None => [1.0, 0.0, 0.0, 0.0],
+                };
+                m = a.map.apply(rotate(crate::attitude::quat(q), m));
+            }
+        }
+        libm::sqrtf(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
+    }
+
     /// Adds one reading; returns a fix when it ends a window.
     ///
     /// # Errors
@@ -421,15 +459,7 @@ impl<
         let step = self.w.features.step as u32;
         let k = self.filled;
         self.filled += 1;
-        let mut mag = match &self.w.calibration {
-            Some(c) => c.apply(r.mag),
-            None => r.mag,
-        };
-        if let Some(a) = &self.w.alignment {
-            if a.frame == crate::alignment::Frame::Device {
-                mag = a.map.apply(mag);
-            }
-        }
+        let mag = self.device_field(r.mag);
         let dt = 1.0 / self.w.sample_rate_hz;
         let q = match &mut self.ahrs {
             Some(f) => {

@@ -19,6 +19,8 @@ pub struct StreamHeader {
     pub frame: Frame,
     /// Unit of the field.
     pub mag_unit: MagUnit,
+    /// Whether `acc` and `gyro` hold readings (otherwise zeros).
+    pub has_imu: bool,
     /// Whether samples carry positions.
     pub has_position: bool,
 }
@@ -134,6 +136,7 @@ impl<const N: usize> TraceStream<N> {
                         n_samples: h.n_samples,
                         frame: h.frame,
                         mag_unit: h.mag_unit,
+                        has_imu: h.has_imu,
                         has_position: h.has_position,
                     };
                     let used = avail.len() - rest.len();

@@ -77,7 +77,10 @@ fn main() -> ! {
         defmt::error!("TIM2 cannot tick at {=u32} Hz", rate);
     }
     let mut n = 0u32;
-    let mut health = magloc_shared::health::Health::new(weights.features.window_len);
+    let mut health = magloc_shared::health::Health::new(
+        weights.features.window_len,
+        magloc_shared::health::Sensors::BOARD,
+    );
     loop {
         let _ = nb::block!(timer.wait());
         match sensors.read() {
