@@ -55,56 +55,82 @@ pub struct Sensors {
     /// without an IMU (Aalto's robot), whose `acc` and `gyro` are zeros:
     /// the specific force is then not judged.
     pub imu: bool,
-    /// The field the pipeline works with ([`Locator::field_norm`]: after
-    /// calibration and alignment) is in uT, so its magnitude can be judged
-    /// against the Earth's. False for a sensor in its own unit with no
-    /// alignment to bring it into the map's.
-    pub field_in_ut: bool,
-    /// The field was read through the board's magnetometer (its counts),
-    /// which pins an axis at its full scale when it saturates.
-    pub mag_counts: bool,
+    /// The field's unit, which says where its magnitude can be judged.
+    pub field: Field,
+}
+
+/// The magnetometer's unit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Field {
+    /// uT, read through the board's magnetometer (its counts): the reading
+    /// is judged as read, against the Earth's field and the sensor's full
+    /// scale.
+    MicroTesla,
+    /// The sensor's own unit (Aalto's Trivisio), brought into the map's uT
+    /// by the weight file's alignment: judged after it
+    /// ([`Locator::field_norm`]).
+    Aligned,
+    /// The sensor's own unit and nothing to bring it into uT: only a zero
+    /// field is refused.
+    Own,
 }
 
 impl Sensors {
     /// The real board: LSM6DSL and LSM303AGR, the field in uT.
     pub const BOARD: Sensors = Sensors {
         imu: true,
-        field_in_ut: true,
-        mag_counts: true,
+        field: Field::MicroTesla,
     };
 
     /// A recorded trace's: what its header says (`has_imu`, `mag_unit`),
-    /// run with weights that carry an alignment (`aligned`: the alignment
-    /// maps a sensor's own unit onto the map's, which is uT) or not. A
-    /// trace in uT is read through the board's magnetometer counts; one in
+    /// run with weights that carry an alignment (`aligned`) or not. A trace
+    /// in uT is read through the board's magnetometer counts; one in
     /// another unit is taken as it is.
     pub fn of_trace(has_imu: bool, unit: crate::trace::MagUnit, aligned: bool) -> Sensors {
-        let ut = unit == crate::trace::MagUnit::MicroTesla;
+        let field = match (unit, aligned) {
+            (crate::trace::MagUnit::MicroTesla, _) => Field::MicroTesla,
+            (crate::trace::MagUnit::Arbitrary, true) => Field::Aligned,
+            (crate::trace::MagUnit::Arbitrary, false) => Field::Own,
+        };
         Sensors {
             imu: has_imu,
-            field_in_ut: ut || aligned,
-            mag_counts: ut,
+            field,
         }
     }
 }
 
 /// Whether a reading is physically possible for a device on Earth, judged
 /// on what `sensors` has: the specific force between 0.2 g and 3.9 g (below
-/// the +-4 g range) when there is an IMU; the field as the pipeline works
-/// with it (`field_norm`, [`Locator::field_norm`]) between 5 and 500 uT
-/// when that is in uT, and never zero; no axis of the raw field at the
-/// magnetometer's full scale when it was read in its counts.
+/// the +-4 g range) where there is an IMU; the field's magnitude
+/// `field_norm` (the reading's own in uT, or after the alignment, see
+/// [`Field`]) between 5 and 500 uT where it is in uT, and never zero; no
+/// axis at the magnetometer's full scale where it was read in its counts.
 pub fn plausible(r: &Reading, field_norm: f32, sensors: Sensors) -> bool {
     let n = |v: [f32; 3]| libm::sqrtf(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
     let full = crate::sensors::MAG_NT_PER_COUNT as f32 * i16::MAX as f32 / 1000.0;
     let force = !sensors.imu || (0.2..3.9).contains(&(n(r.acc) / crate::attitude::G));
-    let field = if sensors.field_in_ut {
-        (5.0..500.0).contains(&field_norm)
-    } else {
-        field_norm > 0.0
+    let field = match sensors.field {
+        Field::MicroTesla | Field::Aligned => (5.0..500.0).contains(&field_norm),
+        Field::Own => field_norm > 0.0,
     };
-    let scale = !sensors.mag_counts || r.mag.iter().all(|v| v.abs() < full * 0.99);
+    let scale = sensors.field != Field::MicroTesla || r.mag.iter().all(|v| v.abs() < full * 0.99);
     force && field && scale
+}
+
+/// The magnitude [`plausible`] judges: the reading's own, or for a field
+/// brought into uT by an alignment, the aligned one.
+fn judged_norm<const A: usize, const B: usize, const C: usize, const D: usize, const E: usize>(
+    r: &Reading,
+    sensors: Sensors,
+    loc: &Locator<'_, A, B, C, D, E>,
+) -> f32 {
+    match sensors.field {
+        Field::Aligned => loc.field_norm(r.mag),
+        Field::MicroTesla | Field::Own => {
+            libm::sqrtf(r.mag[0] * r.mag[0] + r.mag[1] * r.mag[1] + r.mag[2] * r.mag[2])
+        }
+    }
 }
 
 impl Health {
@@ -163,7 +189,7 @@ impl Health {
         r: &Reading,
         loc: &mut Locator<'_, A, B, C, D, E>,
     ) -> bool {
-        if !plausible(r, loc.field_norm(r.mag), self.sensors) {
+        if !plausible(r, judged_norm(r, self.sensors, loc), self.sensors) {
             self.counters.implausible += 1;
             self.gap(loc);
             return false;
@@ -231,7 +257,7 @@ mod tests {
         // Aalto's Trivisio: |m| ~ 0.82 in its own unit.
         let own = reading([0.0; 3], [-0.06, 0.0, -0.82]);
         let raw = Sensors::of_trace(false, MagUnit::Arbitrary, false);
-        assert!(!raw.field_in_ut && !raw.mag_counts);
+        assert_eq!(raw.field, Field::Own);
         assert!(plausible(&own, norm(own.mag), raw));
         // Aligned onto the map's sensor, the field is in uT: judged there.
         let aligned = Sensors::of_trace(false, MagUnit::Arbitrary, true);
@@ -247,9 +273,9 @@ mod tests {
     fn full_scale_is_judged_on_the_magnetometers_counts() {
         let full = crate::sensors::MAG_NT_PER_COUNT as f32 * i16::MAX as f32 / 1000.0;
         let pinned = reading([0.0, 0.0, 9.81], [full, 0.0, -40.0]);
-        // An alignment could bring it back into range; the counts still say
-        // the sensor saturated.
+        // The counts of a uT magnetometer say it saturated.
         assert!(!plausible(&pinned, 45.0, Sensors::BOARD));
+        // A sensor in its own unit was not read in those counts.
         let other = Sensors::of_trace(true, crate::trace::MagUnit::Arbitrary, true);
         assert!(plausible(&pinned, 45.0, other));
     }

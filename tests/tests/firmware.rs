@@ -193,6 +193,147 @@ fn alignments_are_applied_alike_on_the_host_and_the_board() {
     }
 }
 
+const AALTO: &str = "aalto-solin2018-robot-magnetic/data";
+
+/// The CNN+GRU trained on Aalto's InvenSense sequences 1-4
+/// (`configs/aalto-invensense.toml`, `magloc export`; `tools/figures.sh
+/// aalto` trains it again and says whether it is this file byte for byte).
+fn aalto_model() -> QuantModel {
+    QuantModel::load(&repo_root().join("tests/fixtures/aalto-invensense.mlw")).unwrap()
+}
+
+/// Aalto `sensor`'s sequence `seq` (world frame, no IMU), its first
+/// `seconds` when given.
+fn aalto(sensor: &str, seq: u32, seconds: Option<f32>, m: &QuantModel) -> OwnedTrace {
+    let w = m.weights();
+    let p = data()
+        .join(AALTO)
+        .join(sensor)
+        .join(format!("{seq}-mag.csv"));
+    let opts = import::Options {
+        rate: w.sample_rate_hz as f64,
+        ..Default::default()
+    };
+    let mut t = import::parse(Format::Aalto, &p, &opts)
+        .unwrap()
+        .to_trace(w.sample_rate_hz as f64, w.origin)
+        .unwrap();
+    if let Some(s) = seconds {
+        t.samples.retain(|x| x.t < s);
+    }
+    t
+}
+
+/// Host and board on `traces` with `m`: the same bits, every run clean;
+/// the positions and their truth.
+fn host_and_board_agree(m: &QuantModel, traces: &[OwnedTrace]) -> (Vec<[f32; 2]>, Vec<[f32; 2]>) {
+    let (_, host) = m
+        .predict(traces, None, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    let (bds, board, runs) =
+        magloc_train::board::predict(m, elf(), traces, None, Duration::from_secs(300)).unwrap();
+    for r in &runs {
+        assert_eq!(r.exit_code, Some(0), "{r:?}");
+        assert!(r.problems.is_empty(), "{:?}", r.problems);
+        let health = r.notes.iter().find(|n| n.starts_with("health:")).unwrap();
+        assert!(health.contains("implausible: 0"), "{health}");
+    }
+    let bits = |v: &[[f32; 2]]| -> Vec<[u32; 2]> {
+        v.iter().map(|p| [p[0].to_bits(), p[1].to_bits()]).collect()
+    };
+    assert_eq!(bits(&board), bits(&host));
+    (board, bds.windows.iter().map(|w| w.target).collect())
+}
+
+#[test]
+fn a_recording_without_an_imu_runs_alike_on_the_host_and_the_board() {
+    // Aalto's robot has no accelerometer: its readings used to be judged
+    // implausible (specific force 0 g) and every one was dropped.
+    let m = aalto_model();
+    assert_eq!(
+        m.weights().attitude,
+        magloc_shared::weights::Attitude::World
+    );
+    let t = aalto("invensense", 5, Some(60.0), &m);
+    assert!(!t.has_imu);
+    let (board, truth) = host_and_board_agree(&m, &[t]);
+    // A 7 s window every second.
+    assert!(board.len() >= 50, "{} positions", board.len());
+    let e = magloc_train::eval::Errors::of(&board, &truth);
+    // The whole of sequence 5 gives 0.88 m (README); predicting the
+    // training mean gives 1.1 m on this square.
+    assert!(e.mean < 1.5, "mean error {:.2} m", e.mean);
+}
+
+#[test]
+fn a_sensor_in_its_own_unit_is_aligned_alike_on_the_host_and_the_board() {
+    use magloc_train::align::{align_weights, Method, Segment};
+    let m = aalto_model();
+    let refs: Vec<OwnedTrace> = (1..=4).map(|k| aalto("invensense", k, None, &m)).collect();
+    let target = aalto("trivisio", 1, None, &m);
+    assert_eq!(target.mag_unit, magloc_shared::trace::MagUnit::Arbitrary);
+    let a = align_weights(
+        &m.weights(),
+        &refs,
+        &[target],
+        Segment::Time(0.0, 60.0),
+        5,
+        0.5,
+        Method::Linear,
+    )
+    .unwrap();
+    // The README's residual: 56.14 -> 8.12 held out.
+    assert!(
+        a.before.1 > 40.0 && a.after.1 < 10.0,
+        "{:?} -> {:?}",
+        a.before,
+        a.after
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("trivisio-linear.mlw");
+    std::fs::write(&file, &a.bytes).unwrap();
+    let q = QuantModel::load(&file).unwrap();
+    let t = aalto("trivisio", 5, Some(60.0), &m);
+    let (aligned, truth) = host_and_board_agree(&q, std::slice::from_ref(&t));
+    assert!(aligned.len() >= 50, "{} positions", aligned.len());
+    let e = magloc_train::eval::Errors::of(&aligned, &truth);
+    assert!(e.mean < 1.5, "aligned: mean error {:.2} m", e.mean);
+    // Without the alignment the field is in the wrong unit for the map:
+    // positions still come, on both, and they are worse.
+    let (raw, truth) = host_and_board_agree(&m, &[t]);
+    let r = magloc_train::eval::Errors::of(&raw, &truth);
+    assert!(
+        r.mean > e.mean,
+        "unaligned {:.2} m, aligned {:.2} m",
+        r.mean,
+        e.mean
+    );
+}
+
+#[test]
+fn a_trace_that_gives_no_position_is_an_error_with_its_counts() {
+    let m = aalto_model();
+    // Shorter than one 7 s window.
+    let t = aalto("invensense", 5, Some(5.0), &m);
+    let e = m
+        .predict(
+            std::slice::from_ref(&t),
+            Some([0.0, 0.0]),
+            DEFAULT_START_NOISE_M,
+            DEFAULT_SEED,
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("invensense-5: no position"), "{e}");
+    assert!(e.contains("a window needs 350 readings"), "{e}");
+    let e =
+        magloc_train::board::predict(&m, elf(), &[t], Some([0.0, 0.0]), Duration::from_secs(60))
+            .unwrap_err()
+            .to_string();
+    assert!(e.contains("no position from the board"), "{e}");
+    assert!(e.contains("health:"), "{e}");
+}
+
 /// Boots the board on `image` (both slots) and `trace`, for `secs` at most.
 fn run_with_image(image: &[u8], trace: &OwnedTrace, secs: u64) -> magloc_qemu::Outcome {
     run_board(image, trace, secs, "")
