@@ -19,13 +19,20 @@ pub mod stack;
 /// `degraded`. `reading` counts every reading the sensors were asked for
 /// (the pipeline's own index skips those it was not given).
 pub fn report_fix(reading: u32, fix: &magloc_shared::locator::Fix, degraded: bool) {
+    // The line `magloc_shared::contract::FixLine::parse` reads on the host.
+    let line = magloc_shared::contract::FixLine {
+        reading,
+        position: fix.position,
+        degraded,
+    };
+    let [x, y] = line.bits();
     defmt::println!(
         "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}{=str}",
-        reading,
-        fix.position[0],
-        fix.position[1],
-        fix.position[0].to_bits(),
-        fix.position[1].to_bits(),
-        if degraded { " degraded" } else { "" }
+        line.reading,
+        line.position[0],
+        line.position[1],
+        x,
+        y,
+        line.suffix()
     );
 }

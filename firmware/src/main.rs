@@ -6,10 +6,11 @@
 //! two flash slots (`memory.x`, `magloc_shared::slots`), put there by `qemu
 //! -device loader`.
 //!
-//! Arguments (semihosting command line): `TRACE [skip=N] [start=XBITS:YBITS]`
-//! — the trace file, readings to skip before the first, and the start
-//! position as hexadecimal IEEE-754 bits (what `magloc qemu` passes so that
-//! the board starts exactly where `magloc predict` does).
+//! Arguments (semihosting command line, `magloc_shared::contract`):
+//! `TRACE [skip=N] [start=XBITS:YBITS] [faults=KIND@FIRST+COUNT;...]` — the
+//! trace file, readings to skip before the first, the start position as
+//! hexadecimal IEEE-754 bits (what `magloc qemu` passes so that the board
+//! starts exactly where `magloc predict` does), and sensor faults to inject.
 //!
 //! Logs every position (`fix ...`, with its bits), a summary with the
 //! instructions per update, and exits through semihosting: 0 when the
@@ -26,6 +27,7 @@ use defmt_semihosting as _;
 use magloc_firmware::cycles::Stopwatch;
 use magloc_firmware::sensors::Sensors;
 use magloc_firmware::{report_fix, slot};
+use magloc_shared::contract::{BoardArg, FaultSpan};
 use magloc_shared::locator::{BoardLocator, Reading};
 use magloc_shared::replay::{Fault, Replayer};
 use magloc_shared::trace_stream::{StreamError, TraceStream};
@@ -36,29 +38,10 @@ struct Args {
     trace: heapless::String<120>,
     skip: u32,
     start: Option<[f32; 2]>,
-    faults: heapless::Vec<(Fault, u32, u32), 8>,
+    faults: heapless::Vec<FaultSpan, 8>,
 }
 
-/// `KIND@FIRST+COUNT` (readings counted after the skipped ones), KIND one of
-/// bus, notready, stuck, saturate, zero.
-fn parse_fault(s: &str) -> Option<(Fault, u32, u32)> {
-    let (kind, range) = s.split_once('@')?;
-    let (first, count) = range.split_once('+')?;
-    let f = match kind {
-        "bus" => Fault::Bus,
-        "notready" => Fault::NotReady,
-        "stuck" => Fault::Stuck,
-        "saturate" => Fault::Saturate,
-        "zero" => Fault::Zero,
-        _ => return None,
-    };
-    Some((f, first.parse().ok()?, count.parse().ok()?))
-}
-
-fn parse_hex(s: &str) -> Option<u32> {
-    u32::from_str_radix(s.trim_start_matches("0x"), 16).ok()
-}
-
+/// The command line, as `magloc_shared::contract::board_argv` writes it.
 fn args() -> Option<Args> {
     let args = semihosting::experimental::env::args::<256>().ok()?;
     let mut it = (&args).filter_map(|a| a.ok());
@@ -70,17 +53,15 @@ fn args() -> Option<Args> {
         faults: heapless::Vec::new(),
     };
     for a in it {
-        if let Some(v) = a.strip_prefix("skip=") {
-            out.skip = v.parse().ok()?;
-        } else if let Some(v) = a.strip_prefix("faults=") {
-            for f in v.split(';') {
-                out.faults.push(parse_fault(f)?).ok()?;
+        match BoardArg::parse(a)? {
+            BoardArg::Skip(n) => out.skip = n,
+            BoardArg::Start(p) => out.start = Some(p),
+            BoardArg::Faults(list) => {
+                for f in BoardArg::faults(list) {
+                    out.faults.push(f?).ok()?;
+                }
             }
-        } else if let Some(v) = a.strip_prefix("start=") {
-            let (x, y) = v.split_once(':')?;
-            out.start = Some([f32::from_bits(parse_hex(x)?), f32::from_bits(parse_hex(y)?)]);
-        } else {
-            out.trace.push_str(a).ok()?;
+            BoardArg::Trace(t) => out.trace.push_str(t).ok()?,
         }
     }
     (!out.trace.is_empty()).then_some(out)
@@ -245,8 +226,8 @@ fn main() -> ! {
         let fault = args
             .faults
             .iter()
-            .find(|(_, first, n)| (*first..first + n).contains(&k))
-            .map_or(Fault::None, |f| f.0);
+            .find(|f| f.covers(k))
+            .map_or(Fault::None, |f| f.fault);
         let recorded = Reading {
             acc: sample.acc,
             gyro: sample.gyro,

@@ -26,6 +26,18 @@ pub enum SensorError<E> {
     NotReady,
 }
 
+impl<E: core::fmt::Debug> core::fmt::Display for SensorError<E> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            SensorError::Imu(e) => write!(f, "{e}"),
+            SensorError::Mag => write!(f, "LSM303AGR: the magnetometer failed"),
+            SensorError::NotReady => write!(f, "no new data within {MAX_POLLS} polls"),
+        }
+    }
+}
+
+impl<E: core::fmt::Debug> core::error::Error for SensorError<E> {}
+
 /// Both sensors.
 pub struct Sensors<'a, B: I2c> {
     imu: Lsm6dsl<RefCellDevice<'a, B>>,

@@ -13,6 +13,7 @@ use anyhow::{Context, Result};
 use crate::dataset::{Dataset, TraceWindows, Window};
 use crate::import::OwnedTrace;
 use crate::inference::{QuantModel, StartPlan};
+use magloc_shared::contract::FixLine;
 
 /// Where `memory.x` puts the weight slots on the QEMU board.
 pub use crate::flash::QEMU_BOARD;
@@ -58,18 +59,49 @@ pub fn firmware_elf(elf: Option<&Path>) -> Result<PathBuf> {
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     eprintln!("building the firmware (firmware/, release) ...");
-    Ok(magloc_qemu::build_firmware(&root, "magloc-firmware", true)?)
+    build_firmware(&root, "magloc-firmware", true)
 }
 
-/// Parses `fix READING X Y bits XXXXXXXX YYYYYYYY [degraded]`.
-fn parse_fix(line: &str) -> Option<(u32, [f32; 2])> {
-    let rest = line.strip_prefix("fix ")?;
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    if !(f.len() == 6 || f.len() == 7 && f[6] == "degraded") || f[3] != "bits" {
-        return None;
+/// Builds a firmware binary (`cargo build --bin BIN` in `firmware/`, release
+/// when `release`) and returns the ELF's path, as cargo reports it.
+///
+/// # Errors
+/// cargo's output when the build fails.
+pub fn build_firmware(repo_root: &Path, bin: &str, release: bool) -> Result<PathBuf> {
+    let mut cmd =
+        std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    cmd.current_dir(repo_root.join("firmware")).args([
+        "build",
+        "--bin",
+        bin,
+        "--message-format=json-render-diagnostics",
+    ]);
+    if release {
+        cmd.arg("--release");
     }
-    let bits = |s: &str| u32::from_str_radix(s, 16).ok().map(f32::from_bits);
-    Some((f[0].parse().ok()?, [bits(f[4])?, bits(f[5])?]))
+    // The outer cargo's target selection must not leak into the firmware build.
+    for var in ["CARGO_BUILD_TARGET", "RUSTFLAGS", "CARGO_ENCODED_RUSTFLAGS"] {
+        cmd.env_remove(var);
+    }
+    let out = cmd.output().context("running cargo for the firmware")?;
+    if !out.status.success() {
+        anyhow::bail!(
+            "building the firmware failed:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let needle = "\"executable\":\"";
+    stdout
+        .lines()
+        .filter(|l| l.contains("\"reason\":\"compiler-artifact\""))
+        .filter_map(|l| {
+            let i = l.find(needle)? + needle.len();
+            let j = l[i..].find('"')?;
+            Some(PathBuf::from(&l[i..i + j]))
+        })
+        .find(|p| p.file_name().is_some_and(|f| f == bin))
+        .with_context(|| format!("cargo reported no executable named {bin}"))
 }
 
 /// Runs `trace` on the board with `model`'s weights.
@@ -90,22 +122,13 @@ pub fn run(
     let spath = dir.path().join("slot.bin");
     std::fs::write(&spath, slot_image(&model.bytes)?)
         .with_context(|| format!("writing {}", spath.display()))?;
-    let mut args = format!("arg=magloc-firmware,arg={}", tpath.display());
-    if plan.offset > 0 {
-        args.push_str(&format!(",arg=skip={}", plan.offset));
-    }
-    if let Some(p) = plan.start {
-        args.push_str(&format!(
-            ",arg=start={:08x}:{:08x}",
-            p[0].to_bits(),
-            p[1].to_bits()
-        ));
-    }
+    let trace_arg = tpath
+        .to_str()
+        .with_context(|| format!("{}: not UTF-8", tpath.display()))?;
     let qemu = magloc_qemu::Qemu {
         timeout,
+        argv: magloc_shared::contract::board_argv(trace_arg, plan.offset, plan.start, &[]),
         extra_args: vec![
-            "-semihosting-config".into(),
-            args,
             "-device".into(),
             QEMU_BOARD.loader_arg(&spath),
             "-icount".into(),
@@ -123,8 +146,8 @@ pub fn run(
         offset: plan.offset,
     };
     for line in &out.lines {
-        if let Some(f) = parse_fix(&line.message) {
-            run.fixes.push(f);
+        if let Some(f) = FixLine::parse(&line.message) {
+            run.fixes.push((f.reading, f.position));
         } else if line.message.starts_with("done:") {
             run.summary = line.message.clone();
         } else if ["memory:", "health:", "using slot", "pipeline state"]
@@ -223,19 +246,4 @@ pub fn as_dataset(traces: &[OwnedTrace], runs: &[BoardRun]) -> (Dataset, Vec<[f3
         ds.traces.push(tw);
     }
     (ds, pred)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn fix_lines_parse_to_their_bits() {
-        let p = parse_fix("fix 349 55.834053 9.173626 bits 425f5612 4112c72c").unwrap();
-        assert_eq!(p.0, 349);
-        assert_eq!(p.1[0].to_bits(), 0x425f5612);
-        assert_eq!(p.1[1].to_bits(), 0x4112c72c);
-        assert!(parse_fix("fix 1 2 3").is_none());
-        assert!(parse_fix("done: 3 readings").is_none());
-    }
 }

@@ -133,8 +133,7 @@ impl Config {
     pub fn read(path: &Path) -> Result<Self> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let cfg: Config =
-            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let cfg: Config = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
         cfg.check().with_context(|| format!("{}", path.display()))?;
         Ok(cfg)
     }
@@ -220,14 +219,13 @@ impl Config {
         } else {
             FeatureSpec::paper(f.channels, w, s, f.image_size)
         }
-        .map_err(|e| anyhow::anyhow!("features: {e}"))?;
+        .context("features")?;
         spec.rp = RpParams {
             metric: Metric::from_name(&f.metric).expect("checked"),
             ..spec.rp
         };
         spec.bins = f.bins;
-        spec.validate()
-            .map_err(|e| anyhow::anyhow!("features: {e}"))?;
+        spec.validate().context("features")?;
         if f.channels == 0 {
             spec.transforms.clear();
             spec.transforms.push(Transform::Rp).ok();

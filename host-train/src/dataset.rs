@@ -9,7 +9,7 @@
 //! to `S` points, standardised with the training set's mean and deviation
 //! (one pair per projection, stored with the model), never per window.
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use magloc_shared::attitude::{quat, rotate, MahonyConfig};
 use magloc_shared::{FeatureSpec, Projection};
 use serde::{Deserialize, Serialize};
@@ -122,8 +122,7 @@ pub fn attitudes(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32; 4
 pub fn levels(window: &[[f32; 3]], size: usize) -> Result<Vec<f32>> {
     let mut out = vec![0.0f32; LEVELS.len() * size];
     let mut series = vec![0.0f32; window.len()];
-    magloc_shared::levels::levels(window, size, &mut series, &mut out)
-        .map_err(|e| anyhow::anyhow!("levels: {e}"))?;
+    magloc_shared::levels::levels(window, size, &mut series, &mut out).context("levels")?;
     Ok(out)
 }
 
@@ -200,8 +199,7 @@ impl Dataset {
         require_truth: bool,
     ) -> Result<Self> {
         let f = &spec.features;
-        f.validate()
-            .map_err(|e| anyhow::anyhow!("feature spec: {e}"))?;
+        f.validate().context("feature spec")?;
         let mut ds = Dataset {
             windows: Vec::new(),
             traces: Vec::new(),
@@ -248,7 +246,7 @@ impl Dataset {
                     let w = &world[end + 1 - f.window_len..=end];
                     let mut images = vec![0.0f32; f.image_len()];
                     f.compute(w, &mut scratch, &mut images)
-                        .map_err(|e| anyhow::anyhow!("{} at sample {end}: {e}", t.recording))?;
+                        .with_context(|| format!("{} at sample {end}", t.recording))?;
                     tw.windows.push(ds.windows.len());
                     ds.windows.push(Window {
                         trace: ti,

@@ -26,23 +26,22 @@ pub struct Layout {
     pub page: usize,
 }
 
-/// The QEMU board (`firmware/memory.x`).
-pub const QEMU_BOARD: Layout = Layout {
-    name: "netduinoplus2 (QEMU)",
-    chip: "STM32F405RGTx",
-    slots: [0x080C_0000, 0x080E_0000],
-    slot_len: 128 * 1024,
-    page: 16 * 1024,
-};
+/// The QEMU board (`firmware/memory.x`), its slots [`slots::QEMU_BOARD`].
+pub const QEMU_BOARD: Layout = Layout::of(
+    "netduinoplus2 (QEMU)",
+    "STM32F405RGTx",
+    slots::QEMU_BOARD,
+    16 * 1024,
+);
 
-/// The NUCLEO-F401RE (`firmware/memory-nucleo.x`).
-pub const NUCLEO_F401RE: Layout = Layout {
-    name: "NUCLEO-F401RE",
-    chip: "STM32F401RETx",
-    slots: [0x0804_0000, 0x0806_0000],
-    slot_len: 128 * 1024,
-    page: 16 * 1024,
-};
+/// The NUCLEO-F401RE (`firmware/memory-nucleo.x`), its slots
+/// [`slots::NUCLEO_F401RE`].
+pub const NUCLEO_F401RE: Layout = Layout::of(
+    "NUCLEO-F401RE",
+    "STM32F401RETx",
+    slots::NUCLEO_F401RE,
+    16 * 1024,
+);
 
 /// One flash operation.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -75,6 +74,23 @@ pub struct Plan {
 }
 
 impl Layout {
+    /// A board named `name` (`chip` for probe-rs) with the slots of `map`,
+    /// programmed `page` bytes at a time.
+    pub const fn of(
+        name: &'static str,
+        chip: &'static str,
+        map: slots::SlotMap,
+        page: usize,
+    ) -> Self {
+        Layout {
+            name,
+            chip,
+            slots: [map.starts[0] as u64, map.starts[1] as u64],
+            slot_len: map.len as usize,
+            page,
+        }
+    }
+
     /// Both slots erased, as one image from slot A's start.
     pub fn erased(&self) -> Vec<u8> {
         vec![0xFF; (self.slots[1] - self.slots[0]) as usize + self.slot_len]

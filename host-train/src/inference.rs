@@ -313,9 +313,9 @@ impl QuantModel {
         // Decoded once, and checked against the host's buffers without
         // building a pipeline.
         let w = magloc_shared::weights::Weights::from_bytes(&bytes)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            .with_context(|| format!("{}", path.display()))?;
         magloc_shared::locator::HostLocator::fits(&w)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+            .with_context(|| format!("{}", path.display()))?;
         Ok(QuantModel {
             path: path.to_path_buf(),
             bytes,
@@ -371,8 +371,7 @@ impl QuantModel {
             };
             let plan = StartPlan::of(t, &w, start, &mut rng, start_noise_m)?;
             let offset = plan.offset;
-            let mut loc =
-                Box::new(HostLocator::new(w.clone()).map_err(|e| anyhow::anyhow!("{e}"))?);
+            let mut loc = Box::new(HostLocator::new(w.clone())?);
             if let Some(p) = plan.start {
                 loc.set_start(p);
             }

@@ -1393,7 +1393,7 @@ fn run_flash(
     let q = magloc_train::inference::QuantModel::load(weights)?;
     let w = q.weights();
     magloc_shared::locator::BoardLocator::new(w.clone())
-        .map_err(|e| anyhow::anyhow!("{}: does not fit the board: {e}", weights.display()))?;
+        .with_context(|| format!("{}: does not fit the board", weights.display()))?;
     anyhow::ensure!(
         w.self_test.is_some(),
         "{}: carries no self-test (export it with this magloc)",

@@ -8,7 +8,7 @@
 //! second source of evidence is a position estimate (the CNN+GRU's), weighed
 //! with a Gaussian of `fix_sigma_m`.
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use magloc_shared::attitude::{quat, rotate};
 use magloc_shared::pathfilter::{self as shared, BlockMean, Params, FIELD_SCALE, POS_SCALE};
 use serde::{Deserialize, Serialize};
@@ -335,7 +335,7 @@ impl PathMap {
         }
         map.view()
             .check()
-            .map_err(|e| anyhow::anyhow!("path filter: the map does not check: {e}"))?;
+            .context("path filter: the map does not check")?;
         Ok(map)
     }
 
@@ -535,12 +535,10 @@ pub fn with_overrides(cfg: &FilterConfig, set: &[String]) -> Result<FilterConfig
             bail!("--set {s:?}: expected NAME=VALUE");
         };
         let v: toml::Table =
-            toml::from_str(&format!("v = {v}")).map_err(|e| anyhow::anyhow!("--set {s:?}: {e}"))?;
+            toml::from_str(&format!("v = {v}")).with_context(|| format!("--set {s:?}"))?;
         table.insert(k.trim().to_string(), v["v"].clone());
     }
-    let out: FilterConfig = table
-        .try_into()
-        .map_err(|e| anyhow::anyhow!("--set: {e}"))?;
+    let out: FilterConfig = table.try_into().context("--set")?;
     out.validate()?;
     Ok(out)
 }

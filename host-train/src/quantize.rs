@@ -357,7 +357,7 @@ pub fn with_self_test(w: Weights<'_>) -> Result<Vec<u8>> {
     let readings = selftest::readings_for(&w);
     let mut loc = Box::new(
         magloc_shared::locator::HostLocator::new(w.clone())
-            .map_err(|e| anyhow::anyhow!("the pipeline refuses the weights: {e}"))?,
+            .context("the pipeline refuses the weights")?,
     );
     let expect = selftest::run(&mut loc, readings)
         .ok_or_else(|| anyhow::anyhow!("the self-test readings gave no position"))?;

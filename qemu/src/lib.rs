@@ -62,9 +62,6 @@ pub enum Error {
         /// Bytes that could not be decoded.
         remaining: usize,
     },
-    /// Building the firmware failed.
-    #[error("building the firmware: {0}")]
-    Build(String),
 }
 
 /// One decoded defmt frame.
@@ -119,6 +116,9 @@ pub struct Qemu {
     pub cpu: String,
     /// Kill QEMU after this long.
     pub timeout: Duration,
+    /// The firmware's command line (semihosting argv: its program name
+    /// first), none when empty.
+    pub argv: Vec<String>,
     /// More arguments (for example `-device loader,file=..,addr=..`).
     pub extra_args: Vec<String>,
 }
@@ -130,12 +130,27 @@ impl Default for Qemu {
             machine: "netduinoplus2".into(),
             cpu: "cortex-m4".into(),
             timeout: Duration::from_secs(120),
+            argv: Vec::new(),
             extra_args: Vec::new(),
         }
     }
 }
 
 impl Qemu {
+    /// `-semihosting-config arg=A,arg=B,...` for [`Qemu::argv`] (a comma
+    /// inside an argument doubled, as QEMU's option syntax wants).
+    fn argv_option(&self) -> Vec<String> {
+        if self.argv.is_empty() {
+            return Vec::new();
+        }
+        let args: Vec<String> = self
+            .argv
+            .iter()
+            .map(|a| format!("arg={}", a.replace(',', ",,")))
+            .collect();
+        vec!["-semihosting-config".into(), args.join(",")]
+    }
+
     /// Boots `elf`, waits for it to exit (or the timeout), and decodes its
     /// defmt output.
     ///
@@ -154,6 +169,7 @@ impl Qemu {
             .args(["-machine", &self.machine, "-cpu", &self.cpu])
             .args(["-display", "none", "-monitor", "none", "-serial", "null"])
             .args(["-semihosting-config", "enable=on,target=native"])
+            .args(self.argv_option())
             .args(&self.extra_args)
             .arg("-kernel")
             .arg(elf)
@@ -262,44 +278,4 @@ fn decode_stream(table: &Table, stream: &[u8]) -> Result<Vec<Line>, Error> {
         }
     }
     Ok(lines)
-}
-
-/// Builds a firmware binary (`cargo build --bin BIN` in `firmware/`, release
-/// when `release`) and returns the ELF's path, as cargo reports it.
-///
-/// # Errors
-/// [`Error::Build`] with cargo's output when the build fails.
-pub fn build_firmware(repo_root: &Path, bin: &str, release: bool) -> Result<PathBuf, Error> {
-    let mut cmd = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-    cmd.current_dir(repo_root.join("firmware")).args([
-        "build",
-        "--bin",
-        bin,
-        "--message-format=json-render-diagnostics",
-    ]);
-    if release {
-        cmd.arg("--release");
-    }
-    // The outer cargo's target selection must not leak into the firmware build.
-    for var in ["CARGO_BUILD_TARGET", "RUSTFLAGS", "CARGO_ENCODED_RUSTFLAGS"] {
-        cmd.env_remove(var);
-    }
-    let out = cmd.output().map_err(|e| Error::Build(e.to_string()))?;
-    if !out.status.success() {
-        return Err(Error::Build(
-            String::from_utf8_lossy(&out.stderr).into_owned(),
-        ));
-    }
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let needle = "\"executable\":\"";
-    stdout
-        .lines()
-        .filter(|l| l.contains("\"reason\":\"compiler-artifact\""))
-        .filter_map(|l| {
-            let i = l.find(needle)? + needle.len();
-            let j = l[i..].find('"')?;
-            Some(PathBuf::from(&l[i..i + j]))
-        })
-        .find(|p| p.file_name().is_some_and(|f| f == bin))
-        .ok_or_else(|| Error::Build(format!("cargo reported no executable named {bin}")))
 }

@@ -22,6 +22,7 @@
 pub mod alignment;
 pub mod attitude;
 pub mod calibration;
+pub mod contract;
 pub mod crc;
 pub mod distance;
 pub mod error;

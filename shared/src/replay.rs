@@ -37,6 +37,18 @@ pub enum ReplayError {
     Injected,
 }
 
+impl core::fmt::Display for ReplayError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ReplayError::NoDevice(a) => write!(f, "replayer: no device at I2C address {a:#04x}"),
+            ReplayError::Unsupported => write!(f, "replayer: a read with no register address"),
+            ReplayError::Injected => write!(f, "replayer: injected bus fault"),
+        }
+    }
+}
+
+impl core::error::Error for ReplayError {}
+
 impl embedded_hal::i2c::Error for ReplayError {
     fn kind(&self) -> ErrorKind {
         match self {

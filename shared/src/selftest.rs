@@ -38,6 +38,22 @@ pub enum SelfTestError {
     },
 }
 
+impl core::fmt::Display for SelfTestError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            SelfTestError::Missing => write!(f, "self-test: the weights carry none"),
+            SelfTestError::NoFix => write!(f, "self-test: no position came out"),
+            SelfTestError::Mismatch { expect, got } => write!(
+                f,
+                "self-test: position bits {:08x} {:08x}, the file expects {:08x} {:08x}",
+                got[0], got[1], expect[0], expect[1]
+            ),
+        }
+    }
+}
+
+impl core::error::Error for SelfTestError {}
+
 /// The `k`-th synthetic reading: a device turning slowly while walking
 /// through a field that varies, so that every part of the pipeline works.
 pub fn reading(k: u32) -> Reading {

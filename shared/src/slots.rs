@@ -20,6 +20,30 @@ pub const HEADER_LEN: usize = 32;
 /// header stays in its own flash page on chips with small pages).
 pub const BODY_OFFSET: usize = 256;
 
+/// Where a board keeps its two slots: declared once, here. The
+/// firmware's linker scripts (`firmware/memory.x`, `memory-nucleo.x`) must
+/// say the same (a test in `tests/tests/firmware.rs` reads them), and the
+/// host's flash plans (`magloc_train::flash`) are built from these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SlotMap {
+    /// Start addresses of slots A and B (each one erase sector).
+    pub starts: [u32; 2],
+    /// Bytes per slot.
+    pub len: u32,
+}
+
+/// The QEMU board (netduinoplus2, STM32F405): flash sectors 10 and 11.
+pub const QEMU_BOARD: SlotMap = SlotMap {
+    starts: [0x080C_0000, 0x080E_0000],
+    len: 128 * 1024,
+};
+
+/// The NUCLEO-F401RE (STM32F401RE, 512 KiB): flash sectors 6 and 7.
+pub const NUCLEO_F401RE: SlotMap = SlotMap {
+    starts: [0x0804_0000, 0x0806_0000],
+    len: 128 * 1024,
+};
+
 /// A slot's header.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -96,6 +120,8 @@ impl core::fmt::Display for SlotError {
         }
     }
 }
+
+impl core::error::Error for SlotError {}
 
 /// The header and the weight file of `slot`, checked up to decoding.
 ///

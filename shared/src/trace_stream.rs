@@ -35,6 +35,17 @@ pub enum StreamError<E> {
     Trace(TraceError),
 }
 
+impl<E: core::fmt::Debug> core::fmt::Display for StreamError<E> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            StreamError::Read(e) => write!(f, "reading the trace: {e:?}"),
+            StreamError::Trace(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl<E: core::fmt::Debug> core::error::Error for StreamError<E> {}
+
 /// The stream, with a buffer of `N` bytes (at least the header's and one
 /// sample's size; 512 is plenty).
 #[derive(Debug)]

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::time::Duration;
 
+use magloc_shared::contract::{board_argv, FaultSpan, FixLine};
 use magloc_tests::repo_root;
 use magloc_train::flash::QEMU_BOARD;
 use magloc_train::import::{self, Format, OwnedTrace};
@@ -26,7 +27,8 @@ fn data() -> PathBuf {
 fn elf() -> &'static Path {
     static ELF: OnceLock<PathBuf> = OnceLock::new();
     ELF.get_or_init(|| {
-        magloc_qemu::build_firmware(&repo_root(), "magloc-firmware", true).expect("firmware builds")
+        magloc_train::board::build_firmware(&repo_root(), "magloc-firmware", true)
+            .expect("firmware builds")
     })
 }
 
@@ -34,21 +36,26 @@ fn model() -> QuantModel {
     QuantModel::load(&repo_root().join("tests/fixtures/ipin-floor0.mlw")).unwrap()
 }
 
-/// A validation walk (repetition 3) up to `seconds` after its first
-/// ground-truth point, in the model's frame.
-fn walk(trial: u32, seconds: f32, m: &QuantModel) -> OwnedTrace {
+/// The recording at `path` imported at `m`'s rate, in its frame.
+fn recording(format: Format, path: &Path, m: &QuantModel) -> OwnedTrace {
     let w = m.weights();
-    let p = data().join(IPIN).join(format!(
-        "IPIN2023_T3_TrainingTrial{trial:02}_repetition03.txt"
-    ));
     let opts = import::Options {
         rate: w.sample_rate_hz as f64,
         ..Default::default()
     };
-    let mut t = import::parse(Format::Ipin, &p, &opts)
+    import::parse(format, path, &opts)
         .unwrap()
         .to_trace(w.sample_rate_hz as f64, w.origin)
-        .unwrap();
+        .unwrap()
+}
+
+/// A validation walk (repetition 3) up to `seconds` after its first
+/// ground-truth point, in the model's frame.
+fn walk(trial: u32, seconds: f32, m: &QuantModel) -> OwnedTrace {
+    let p = data().join(IPIN).join(format!(
+        "IPIN2023_T3_TrainingTrial{trial:02}_repetition03.txt"
+    ));
+    let mut t = recording(Format::Ipin, &p, m);
     let first = t
         .samples
         .iter()
@@ -205,19 +212,11 @@ fn aalto_model() -> QuantModel {
 /// Aalto `sensor`'s sequence `seq` (world frame, no IMU), its first
 /// `seconds` when given.
 fn aalto(sensor: &str, seq: u32, seconds: Option<f32>, m: &QuantModel) -> OwnedTrace {
-    let w = m.weights();
     let p = data()
         .join(AALTO)
         .join(sensor)
         .join(format!("{seq}-mag.csv"));
-    let opts = import::Options {
-        rate: w.sample_rate_hz as f64,
-        ..Default::default()
-    };
-    let mut t = import::parse(Format::Aalto, &p, &opts)
-        .unwrap()
-        .to_trace(w.sample_rate_hz as f64, w.origin)
-        .unwrap();
+    let mut t = recording(Format::Aalto, &p, m);
     if let Some(s) = seconds {
         t.samples.retain(|x| x.t < s);
     }
@@ -336,11 +335,16 @@ fn a_trace_that_gives_no_position_is_an_error_with_its_counts() {
 
 /// Boots the board on `image` (both slots) and `trace`, for `secs` at most.
 fn run_with_image(image: &[u8], trace: &OwnedTrace, secs: u64) -> magloc_qemu::Outcome {
-    run_board(image, trace, secs, "")
+    run_board(image, trace, secs, &[])
 }
 
 /// [`run_with_image`] with more semihosting arguments (`,arg=...`).
-fn run_board(image: &[u8], trace: &OwnedTrace, secs: u64, more: &str) -> magloc_qemu::Outcome {
+fn run_board(
+    image: &[u8],
+    trace: &OwnedTrace,
+    secs: u64,
+    faults: &[FaultSpan],
+) -> magloc_qemu::Outcome {
     let dir = tempfile::tempdir().unwrap();
     let s = dir.path().join("slots.bin");
     std::fs::write(&s, image).unwrap();
@@ -348,12 +352,8 @@ fn run_board(image: &[u8], trace: &OwnedTrace, secs: u64, more: &str) -> magloc_
     trace.write(&t).unwrap();
     let qemu = magloc_qemu::Qemu {
         timeout: Duration::from_secs(secs),
-        extra_args: vec![
-            "-semihosting-config".into(),
-            format!("arg=fw,arg={}{more}", t.display()),
-            "-device".into(),
-            QEMU_BOARD.loader_arg(&s),
-        ],
+        argv: board_argv(t.to_str().unwrap(), 0, None, faults),
+        extra_args: vec!["-device".into(), QEMU_BOARD.loader_arg(&s)],
         ..Default::default()
     };
     qemu.run(elf()).unwrap()
@@ -444,7 +444,7 @@ fn a_bad_slot_b_leaves_the_board_on_slot_a_and_says_why() {
             "{what}: not on slot A: {l:#?}"
         );
         assert!(
-            l.iter().filter(|x| x.starts_with("fix ")).count() >= 4,
+            l.iter().filter_map(|x| FixLine::parse(x)).count() >= 4,
             "{what}: {l:#?}"
         );
     }
@@ -465,7 +465,7 @@ fn with_no_usable_slot_the_board_waits_for_weights() {
     );
     assert!(
         !l.iter()
-            .any(|x| x.starts_with("fix ") || x.contains("panic")),
+            .any(|x| x.starts_with(FixLine::PREFIX) || x.contains("panic")),
         "{l:#?}"
     );
     // A file whose self-test does not hold on the board is not used either.
@@ -529,10 +529,13 @@ fn the_board_survives_sensor_faults_and_recovers() {
     let m = model();
     let trace = walk(2, 95.0, &m);
     let image = magloc_train::board::slot_image(&m.bytes).unwrap();
-    let clean = run_board(&image, &trace, 120, "");
-    let faults =
-        "bus@500+20;notready@1000+40;stuck@1500+60;saturate@2050+30;zero@2550+30;notready@3050+300";
-    let out = run_board(&image, &trace, 120, &format!(",arg=faults={faults}"));
+    let clean = run_board(&image, &trace, 120, &[]);
+    let faults: Vec<FaultSpan> =
+        "bus@500+20;notready@1000+40;stuck@1500+60;saturate@2050+30;zero@2550+30;notready@3050+300"
+            .split(';')
+            .map(|f| FaultSpan::parse(f).unwrap())
+            .collect();
+    let out = run_board(&image, &trace, 120, &faults);
     let l = log(&out);
     assert!(out.success(), "{l:#?}");
     assert!(!l.iter().any(|x| x.contains("panic")), "{l:#?}");
@@ -558,21 +561,15 @@ fn the_board_survives_sensor_faults_and_recovers() {
     assert!(count("implausible") >= 60, "{health}");
     assert!(count("restarts") >= 3, "{health}");
     assert!(count("rebootstraps") >= 1, "{health}");
-    let fixes = |l: &[String]| -> Vec<(u32, String, bool)> {
+    let fixes = |l: &[String]| -> Vec<(u32, [u32; 2], bool)> {
         l.iter()
-            .filter_map(|x| {
-                let f: Vec<&str> = x.strip_prefix("fix ")?.split_whitespace().collect();
-                Some((
-                    f[0].parse().ok()?,
-                    format!("{} {}", f[4], f[5]),
-                    f.len() == 7,
-                ))
-            })
+            .filter_map(|x| FixLine::parse(x))
+            .map(|f| (f.reading, f.bits(), f.degraded))
             .collect()
     };
     let (with, without) = (fixes(&l), fixes(&log(&clean)));
     // Before the first fault, exactly the fault-free positions.
-    let early = |v: &[(u32, String, bool)]| -> Vec<(u32, String, bool)> {
+    let early = |v: &[(u32, [u32; 2], bool)]| -> Vec<(u32, [u32; 2], bool)> {
         v.iter().filter(|f| f.0 < 500).cloned().collect()
     };
     assert!(!early(&with).is_empty());
@@ -585,6 +582,63 @@ fn the_board_survives_sensor_faults_and_recovers() {
             "no position within 12 s after the fault ending at reading {end}: {with:?}"
         );
     }
+}
+
+/// The slots the linker scripts give each board are the ones declared in
+/// `magloc_shared::slots` (from which the host's flash plans are built),
+/// and the QEMU firmware was linked with them.
+#[test]
+fn the_linker_scripts_place_the_slots_where_shared_declares_them() {
+    use magloc_shared::slots::{SlotMap, NUCLEO_F401RE, QEMU_BOARD as QEMU_SLOTS};
+    use object::{Object, ObjectSymbol};
+    fn region(script: &str, name: &str) -> (u32, u32) {
+        let line = script
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("{name} ")))
+            .unwrap_or_else(|| panic!("no {name} region"));
+        let field = |key: &str| {
+            let v = line
+                .split(key)
+                .nth(1)
+                .unwrap()
+                .trim_start_matches([' ', '=']);
+            v.split([',', ' ']).next().unwrap().to_string()
+        };
+        let origin = u32::from_str_radix(field("ORIGIN").trim_start_matches("0x"), 16).unwrap();
+        let len = field("LENGTH");
+        let len = match len.strip_suffix('K') {
+            Some(k) => k.parse::<u32>().unwrap() * 1024,
+            None => len.parse().unwrap(),
+        };
+        (origin, len)
+    }
+    for (file, map) in [("memory.x", QEMU_SLOTS), ("memory-nucleo.x", NUCLEO_F401RE)] {
+        let script = std::fs::read_to_string(repo_root().join("firmware").join(file)).unwrap();
+        let (a, la) = region(&script, "SLOT_A");
+        let (b, lb) = region(&script, "SLOT_B");
+        assert_eq!(
+            SlotMap {
+                starts: [a, b],
+                len: la
+            },
+            map,
+            "{file}"
+        );
+        assert_eq!(la, lb, "{file}");
+    }
+    let bytes = std::fs::read(elf()).unwrap();
+    let file = object::File::parse(&*bytes).unwrap();
+    let sym = |n: &str| {
+        file.symbols()
+            .find(|s| s.name() == Ok(n))
+            .unwrap_or_else(|| panic!("{n} in the ELF"))
+            .address() as u32
+    };
+    assert_eq!(
+        [sym("_slot_a_start"), sym("_slot_b_start"), sym("_slot_len")],
+        [QEMU_SLOTS.starts[0], QEMU_SLOTS.starts[1], QEMU_SLOTS.len]
+    );
+    assert_eq!(QEMU_BOARD.slots.map(|s| s as u32), QEMU_SLOTS.starts);
 }
 
 /// Sizes of the firmware's sections (code and vector table, data, bss),

@@ -22,7 +22,7 @@ fn parse_bits(list: &str) -> Vec<u64> {
 
 #[test]
 fn firmware_images_match_the_host_bit_for_bit_and_pyts_to_1e5() {
-    let elf = magloc_qemu::build_firmware(&repo_root(), "transforms", true).unwrap();
+    let elf = magloc_train::board::build_firmware(&repo_root(), "transforms", true).unwrap();
     let qemu = magloc_qemu::Qemu {
         timeout: Duration::from_secs(120),
         ..Default::default()
@@ -93,7 +93,7 @@ fn firmware_images_match_the_host_bit_for_bit_and_pyts_to_1e5() {
 
 #[test]
 fn runner_reports_timeouts_and_missing_qemu() {
-    let elf = magloc_qemu::build_firmware(&repo_root(), "transforms", true).unwrap();
+    let elf = magloc_train::board::build_firmware(&repo_root(), "transforms", true).unwrap();
     let run = magloc_qemu::Qemu {
         timeout: Duration::ZERO,
         ..Default::default()
