@@ -8,7 +8,8 @@
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::SYST;
 
-const RELOAD: u32 = 0x00FF_FFFF;
+/// SysTick reloads at its 24-bit maximum (the pipeline takes differences modulo it).
+const RELOAD: u32 = magloc_shared::locator::TICK_MASK;
 
 /// A free-running SysTick.
 pub struct Stopwatch {

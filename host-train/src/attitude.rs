@@ -78,15 +78,3 @@ impl Comparison {
         self.heading.extend(other.heading);
     }
 }
-
-/// The `p`-th percentile (0-100, linear interpolation) of `v`.
-pub fn percentile(v: &[f64], p: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let x = p / 100.0 * (s.len() - 1) as f64;
-    let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
-    s[lo] + (s[hi] - s[lo]) * (x - lo as f64)
-}

@@ -31,7 +31,6 @@ impl Errors {
 
     /// Statistics of error distances.
     pub fn of_distances(d: &[f64]) -> Self {
-        use crate::attitude::percentile;
         Errors {
             n: d.len(),
             mean: d.iter().sum::<f64>() / d.len().max(1) as f64,
@@ -40,4 +39,16 @@ impl Errors {
             p90: percentile(d, 90.0),
         }
     }
+}
+
+/// The `p`-th percentile (0-100, linear interpolation) of `v`.
+pub fn percentile(v: &[f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let x = p / 100.0 * (s.len() - 1) as f64;
+    let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
+    s[lo] + (s[hi] - s[lo]) * (x - lo as f64)
 }

@@ -520,7 +520,8 @@ fn run_attitude(
     kp_mag: f32,
     per_trace: bool,
 ) -> anyhow::Result<()> {
-    use magloc_train::attitude::{percentile, Comparison};
+    use magloc_train::attitude::Comparison;
+    use magloc_train::eval::percentile;
     let config = magloc_shared::attitude::MahonyConfig {
         kp,
         ki,

@@ -7,7 +7,8 @@ mod common;
 use common::{data, ipin_slice};
 
 use magloc_shared::attitude::MahonyConfig;
-use magloc_train::attitude::{percentile, world_field, Comparison};
+use magloc_train::attitude::{world_field, Comparison};
+use magloc_train::eval::percentile;
 use magloc_train::import::{self, Format, Options, OwnedTrace};
 
 fn ipin_trace(name: &str, until: f64) -> OwnedTrace {

@@ -1,7 +1,8 @@
 //! The simulator: deterministic, physically consistent readings, and plots.
 
 use magloc_shared::attitude::{quat, rotate, tilt_and_heading_difference, MahonyConfig};
-use magloc_train::attitude::{orientations, percentile};
+use magloc_train::attitude::orientations;
+use magloc_train::eval::percentile;
 use magloc_train::sim::{self, Config};
 
 fn small() -> Config {

@@ -143,6 +143,11 @@ pub struct Reading {
     pub mag: [f32; 3],
 }
 
+/// The bits of a [`Locator::set_clock`] reading: SysTick's current value
+/// is a 24-bit down-counter, so the difference of two readings is taken
+/// modulo 2^24.
+pub const TICK_MASK: u32 = 0x00FF_FFFF;
+
 /// A position estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -487,7 +492,7 @@ impl<
                 let dt = f32::from(m.params.block) * dt;
                 let (belief, rest) = self.work.split_at_mut(self.layout.base);
                 m.step(belief, rest, &mut self.bias, f, dt);
-                let t = t0.wrapping_sub(self.tick()) & 0x00FF_FFFF;
+                let t = t0.wrapping_sub(self.tick()) & TICK_MASK;
                 self.filter_ticks = self.filter_ticks.wrapping_add(t);
             }
         }
@@ -513,7 +518,7 @@ impl<
             self.profile.filter = self
                 .profile
                 .filter
-                .wrapping_add(t0.wrapping_sub(self.tick()) & 0x00FF_FFFF);
+                .wrapping_add(t0.wrapping_sub(self.tick()) & TICK_MASK);
         }
         self.last = Some(position);
         Ok(Some(Fix { index, position }))
@@ -575,7 +580,7 @@ impl<
             quant::conv3x3_relu(c2, c1.out, s / 2, act_b, act_a);
             quant::maxpool2(n2, s / 2, act_a, act_b, false);
             flat_len = n2 * (s / 4) * (s / 4);
-            t_cnn = tc.wrapping_sub(tick()) & 0x00FF_FFFF;
+            t_cnn = tc.wrapping_sub(tick()) & TICK_MASK;
         }
         let mut segments: heapless::Vec<Segment<'_>, 2> = heapless::Vec::new();
         if let Some(im) = &self.w.images {
@@ -741,7 +746,7 @@ impl<
             }
         };
         let t3 = tick();
-        let d = |a: u32, b: u32| a.wrapping_sub(b) & 0x00FF_FFFF;
+        let d = |a: u32, b: u32| a.wrapping_sub(b) & TICK_MASK;
         self.profile = Profile {
             transforms: d(t0, t1).wrapping_sub(t_cnn),
             cnn: t_cnn + d(t1, t2),
