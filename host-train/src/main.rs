@@ -804,6 +804,12 @@ fn write_evaluation(
     mode: String,
 ) -> anyhow::Result<()> {
     use magloc_train::inference::{write_predictions, Report};
+    // Nothing to evaluate is an error, not a report of 0 m.
+    anyhow::ensure!(
+        ds.windows.iter().any(|w| !w.target[0].is_nan()),
+        "no position to evaluate: {} positions, none at a ground-truth position",
+        pred.len()
+    );
     std::fs::create_dir_all(dir)?;
     write_predictions(&dir.join("predictions.csv"), traces, ds, pred)?;
     let mut report = Report::of(name, ds, pred);
