@@ -25,8 +25,8 @@ use cortex_m as _;
 use cortex_m_rt::entry;
 use defmt_semihosting as _;
 use magloc_firmware::cycles::Stopwatch;
+use magloc_firmware::report_fix;
 use magloc_firmware::sensors::Sensors;
-use magloc_firmware::{report_fix, slot};
 use magloc_shared::contract::{BoardArg, FaultSpan};
 use magloc_shared::locator::{BoardLocator, Reading};
 use magloc_shared::replay::{Fault, Replayer};
@@ -99,26 +99,9 @@ fn main() -> ! {
         defmt::error!("usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS]");
         finish(2)
     };
-    // The weights: the newest usable slot; refused ones are reported, and
-    // the slots are read again until one is usable (a host tool writes them).
-    // One pipeline, built once here (it is most of the RAM) from the newest
-    // slot that decodes and fits; a slot whose self-test fails is replaced
-    // in place by the next one.
-    let slots = slot::flash();
-    let mut rejected = [false; 2];
-    let mut current = slot::next_or_wait(slots, &mut rejected, || pause(50_000_000));
-    let mut loc = loop {
-        match BoardLocator::new(current.weights.clone()) {
-            Ok(l) => break l,
-            Err(_) => {
-                rejected[current.slot] = true;
-                current = slot::next_or_wait(slots, &mut rejected, || pause(50_000_000));
-            }
-        }
-    };
-    slot::confirm(&mut loc, current, slots, &mut rejected, || {
-        pause(50_000_000)
-    });
+    // The weights: the newest usable slot (refused ones are reported), the
+    // slots read again until one is usable.
+    magloc_firmware::boot!(loc, || pause(50_000_000));
     let weights = loc.weights().clone();
     loc.set_clock(cortex_m::peripheral::SYST::get_current);
     if let Some(p) = args.start {

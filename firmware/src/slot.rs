@@ -140,3 +140,34 @@ pub fn confirm<'a>(
         }
     }
 }
+
+/// The boot both boards share: `boot!(loc, wait)` binds `loc`, one
+/// pipeline, built once and in place (it is most of the RAM), from the
+/// newest slot that decodes and fits, then confirmed by its self-test
+/// ([`confirm`]; a slot that fails it is replaced in place by the next).
+/// `wait`, a closure expression (it is written out at each use), is the
+/// board's pause while no slot is usable (a host tool writes them).
+///
+/// A macro that binds, not a function or a block that returns: the
+/// pipeline (53 KB) must be built in the binding's own stack slot. Returned
+/// from a function, or as a block's value, it was copied once more, and
+/// main's frame grew from 57,552 to 110,808 bytes (measured under QEMU),
+/// past the NUCLEO-F401RE's RAM.
+#[macro_export]
+macro_rules! boot {
+    ($loc:ident, $wait:expr) => {
+        let slots = $crate::slot::flash();
+        let mut rejected = [false; 2];
+        let mut current = $crate::slot::next_or_wait(slots, &mut rejected, $wait);
+        let mut $loc = loop {
+            match magloc_shared::locator::BoardLocator::new(current.weights.clone()) {
+                Ok(l) => break l,
+                Err(_) => {
+                    rejected[current.slot] = true;
+                    current = $crate::slot::next_or_wait(slots, &mut rejected, $wait);
+                }
+            }
+        };
+        $crate::slot::confirm(&mut $loc, current, slots, &mut rejected, $wait);
+    };
+}

@@ -36,7 +36,7 @@ pub struct Config {
 
 fn default_model() -> crate::model::ModelConfig {
     crate::model::ModelConfig {
-        kind: "gru".into(),
+        kind: crate::model::ModelKind::Gru,
         conv: [8, 16],
         embedding: 64,
         hidden: 64,
@@ -167,12 +167,6 @@ impl Config {
             }
         }
         self.feature_spec()?;
-        if !["gru", "fc", "landmarks"].contains(&self.model.kind.as_str()) {
-            bail!(
-                "model.kind = {:?}: expected gru, fc or landmarks",
-                self.model.kind
-            );
-        }
         if self.features.channels > 0 && self.features.image_size % 4 != 0 {
             bail!(
                 "features.image_size = {}: the CNN pools twice by 2, so it must be a multiple of 4",

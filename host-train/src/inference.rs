@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::dataset::{AttitudeSource, Dataset, WindowSpec};
 use crate::eval::Errors;
 use crate::import::OwnedTrace;
-use crate::model::{FcNet, GruNet};
+use crate::model::{FcNet, GruNet, ModelKind};
 use crate::training::{predict, ModelMeta, Trained};
 
 /// What `model.json` holds.
@@ -91,13 +91,16 @@ impl Model {
             .map_err(|e| anyhow::anyhow!("reading {}: {e:?}", bp.display()))?;
         let device = Device::default();
         let m = &saved.meta;
-        let net = match m.model.kind.as_str() {
-            "fc" => Trained::Fc(FcNet::new(&m.model, m.shape, 2, &device).load_record(record)),
-            "gru" => Trained::Gru(GruNet::new(&m.model, m.shape, &device).load_record(record)),
-            "landmarks" => Trained::Landmarks(
+        let net = match m.model.kind {
+            ModelKind::Fc => {
+                Trained::Fc(FcNet::new(&m.model, m.shape, 2, &device).load_record(record))
+            }
+            ModelKind::Gru => {
+                Trained::Gru(GruNet::new(&m.model, m.shape, &device).load_record(record))
+            }
+            ModelKind::Landmarks => Trained::Landmarks(
                 FcNet::new(&m.model, m.shape, m.landmarks.len(), &device).load_record(record),
             ),
-            k => bail!("{}: unknown model kind {k:?}", jp.display()),
         };
         Ok(Model { saved, net })
     }

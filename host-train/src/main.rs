@@ -234,9 +234,9 @@ enum Command {
         /// Override: use level channels or not.
         #[arg(long)]
         levels: Option<bool>,
-        /// Override the model kind (gru, fc).
+        /// Override the model kind (gru, fc, landmarks).
         #[arg(long)]
-        kind: Option<String>,
+        kind: Option<magloc_train::model::ModelKind>,
         /// Override: feed the GRU the IMU's motion cues or not.
         #[arg(long)]
         motion: Option<bool>,
@@ -835,7 +835,7 @@ fn run_train(
     epochs: Option<usize>,
     channels: Option<usize>,
     levels: Option<bool>,
-    kind: Option<String>,
+    kind: Option<magloc_train::model::ModelKind>,
     motion: Option<bool>,
     resume: bool,
 ) -> anyhow::Result<()> {
@@ -877,7 +877,7 @@ fn run_train(
         Dataset::build(&tr, &build_spec)?
     };
     let test_ds = Dataset::build(&te, &build_spec)?;
-    let landmarks = if cfg.model.kind == "landmarks" {
+    let landmarks = if cfg.model.kind == magloc_train::model::ModelKind::Landmarks {
         let l = magloc_train::landmarks::find(&tr, magloc_train::landmarks::Params::default());
         eprintln!("{} landmarks in the training traces", l.len());
         l
@@ -931,7 +931,7 @@ fn run_train(
         "  {params} parameters: {:.1} KiB as int8 weights (budget 128 KiB)",
         params as f64 / 1024.0
     );
-    if cfg.model.kind == "gru" {
+    if cfg.model.kind == magloc_train::model::ModelKind::Gru {
         let diag = predict(
             &out.net,
             &out.meta,

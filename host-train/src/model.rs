@@ -13,13 +13,65 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
+/// What follows the CNN: written `gru`, `fc` or `landmarks` in configs,
+/// saved models and on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum ModelKind {
+    /// CNN+GRU regression.
+    Gru,
+    /// CNN+FC regression.
+    Fc,
+    /// CNN+FC classification of the nearest landmark (the AMID baseline).
+    Landmarks,
+}
+
+impl ModelKind {
+    /// The name configs use.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::Gru => "gru",
+            ModelKind::Fc => "fc",
+            ModelKind::Landmarks => "landmarks",
+        }
+    }
+}
+
+impl std::fmt::Display for ModelKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for ModelKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        [ModelKind::Gru, ModelKind::Fc, ModelKind::Landmarks]
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| format!("model.kind = {s:?}: expected gru, fc or landmarks"))
+    }
+}
+
+impl TryFrom<String> for ModelKind {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<ModelKind> for String {
+    fn from(k: ModelKind) -> String {
+        k.name().into()
+    }
+}
+
 /// Architecture.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
-    /// `gru` (CNN+GRU regression), `fc` (CNN+FC regression) or `landmarks`
-    /// (CNN+FC classification of the nearest landmark, the AMID baseline).
-    pub kind: String,
+    /// The head.
+    pub kind: ModelKind,
     /// Output channels of the two 3 x 3 convolutions.
     #[serde(default = "default_conv")]
     pub conv: [usize; 2],

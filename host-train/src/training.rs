@@ -75,7 +75,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::dataset::{Dataset, LevelNorm, WindowSpec};
 use crate::eval::Errors;
-use crate::model::{FcNet, GruNet, InputShape, ModelConfig};
+use crate::model::{FcNet, GruNet, InputShape, ModelConfig, ModelKind};
 use crate::sim::rng::Rng;
 
 /// How to train.
@@ -402,7 +402,7 @@ pub fn train(
         } else {
             0
         },
-        cues: if motion && model.kind == "gru" {
+        cues: if motion && model.kind == ModelKind::Gru {
             magloc_shared::motion::CUES
         } else {
             0
@@ -426,7 +426,7 @@ pub fn train(
         pos_scale: var.sqrt().max(1e-3),
         landmarks: landmarks.to_vec(),
     };
-    let classify = model.kind == "landmarks";
+    let classify = model.kind == ModelKind::Landmarks;
     anyhow::ensure!(
         !classify || landmarks.len() >= 2,
         "fewer than 2 landmarks found in the training traces"
@@ -450,11 +450,11 @@ pub fn train(
             )
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
-        b.set_prefix(model.kind.clone());
+        b.set_prefix(model.kind.name());
         b
     });
-    let net = match model.kind.as_str() {
-        "fc" | "landmarks" => {
+    let net = match model.kind {
+        ModelKind::Fc | ModelKind::Landmarks => {
             let outputs = if classify { landmarks.len() } else { 2 };
             let mut net = FcNet::new(model, shape, outputs, &device);
             let mut order: Vec<usize> = (0..train.windows.len()).collect();
@@ -523,7 +523,7 @@ pub fn train(
             }
             wrap(net.valid())
         }
-        "gru" => {
+        ModelKind::Gru => {
             let mut net = GruNet::new(model, shape, &device);
             // Last epoch's prediction for every training window: fed back as the
             // previous position when teacher forcing is not drawn.
@@ -654,7 +654,6 @@ pub fn train(
             }
             Trained::Gru(net.valid())
         }
-        other => anyhow::bail!("model.kind = {other:?}: expected gru, fc or landmarks"),
     };
     if let Some(b) = bar {
         b.finish();

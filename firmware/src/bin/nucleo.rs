@@ -13,9 +13,8 @@ use core::cell::RefCell;
 
 use cortex_m_rt::entry;
 use defmt_rtt as _;
+use magloc_firmware::report_fix;
 use magloc_firmware::sensors::Sensors;
-use magloc_firmware::{report_fix, slot};
-use magloc_shared::locator::BoardLocator;
 use stm32f4xx_hal::i2c::{I2c, Mode};
 use stm32f4xx_hal::pac;
 use stm32f4xx_hal::prelude::*;
@@ -38,24 +37,7 @@ fn main() -> ! {
         env!("CARGO_PKG_VERSION")
     );
 
-    // One pipeline, built once here (it is most of the RAM) from the newest
-    // slot that decodes and fits; a slot whose self-test fails is replaced
-    // in place by the next one.
-    let slots = slot::flash();
-    let mut rejected = [false; 2];
-    let mut current = slot::next_or_wait(slots, &mut rejected, || delay.delay_ms(1000));
-    let mut loc = loop {
-        match BoardLocator::new(current.weights.clone()) {
-            Ok(l) => break l,
-            Err(_) => {
-                rejected[current.slot] = true;
-                current = slot::next_or_wait(slots, &mut rejected, || delay.delay_ms(1000));
-            }
-        }
-    };
-    slot::confirm(&mut loc, current, slots, &mut rejected, || {
-        delay.delay_ms(1000)
-    });
+    magloc_firmware::boot!(loc, || delay.delay_ms(1000));
     let weights = loc.weights().clone();
     if let Some(p) = weights.start {
         loc.set_start(p);
