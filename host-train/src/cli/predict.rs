@@ -1,0 +1,65 @@
+//! `magloc predict`: Positions for traces (.mlt, or raw recordings with --format), in the
+
+use std::path::PathBuf;
+
+use magloc_train::import::Format;
+
+use super::{parse_xy, predict_maybe_fused};
+
+/// The arguments of `magloc predict` (its help is the variant's in [`super::Command`]).
+#[derive(clap::Args)]
+pub struct Args {
+    /// Model directory (from magloc train), or a weight file (from magloc export).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Traces, or raw recordings with --format.
+    #[arg(long, num_args = 1.., required = true)]
+    pub input: Vec<PathBuf>,
+    /// Raw recording format (ipin, ilc, aalto).
+    #[arg(long)]
+    pub format: Option<Format>,
+    /// Start position X,Y (metres) instead of the first ground truth plus noise.
+    #[arg(long, value_parser = parse_xy)]
+    pub start: Option<[f32; 2]>,
+    /// CSV to write.
+    #[arg(long)]
+    pub output: PathBuf,
+    /// Fuse a CNN+GRU with the path filter, its map built from this
+    /// config's training recordings (the model's own config, as a rule).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+}
+
+/// Runs the command.
+///
+/// # Errors
+/// The command's.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let Args {
+        model,
+        input,
+        format,
+        start,
+        output,
+        map,
+    } = args;
+    run_predict(&model, &input, format, start, &output, map.as_deref())
+}
+
+fn run_predict(
+    model: &std::path::Path,
+    input: &[PathBuf],
+    format: Option<Format>,
+    start: Option<[f32; 2]>,
+    output: &std::path::Path,
+    map: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
+    use magloc_train::inference::{read_inputs, write_predictions, AnyModel};
+    let m = AnyModel::load(model)?;
+    let (rate, origin) = m.rate_and_origin();
+    let traces = read_inputs(input, format, rate, origin)?;
+    let (ds, pred, _) = predict_maybe_fused(&m, &traces, start, map)?;
+    write_predictions(output, &traces, &ds, &pred)?;
+    eprintln!("{} positions -> {}", pred.len(), output.display());
+    Ok(())
+}

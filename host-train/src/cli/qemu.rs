@@ -1,0 +1,96 @@
+//! `magloc qemu`: Run the firmware under QEMU (netduinoplus2) with a weight file on
+
+use std::path::PathBuf;
+
+use magloc_train::import::Format;
+
+use super::parse_xy;
+
+/// The arguments of `magloc qemu` (its help is the variant's in [`super::Command`]).
+#[derive(clap::Args)]
+pub struct Args {
+    /// Weight file (from magloc export).
+    #[arg(long)]
+    pub weights: PathBuf,
+    /// Traces, or raw recordings with --format.
+    #[arg(long, num_args = 1.., required = true)]
+    pub trace: Vec<PathBuf>,
+    /// Raw recording format (ipin, ilc, aalto).
+    #[arg(long)]
+    pub format: Option<Format>,
+    /// Start position X,Y (metres) instead of the first ground truth plus noise.
+    #[arg(long, value_parser = parse_xy)]
+    pub start: Option<[f32; 2]>,
+    /// CSV to write.
+    #[arg(long)]
+    pub output: PathBuf,
+    /// A firmware ELF to run (default: build firmware/ in release).
+    #[arg(long)]
+    pub elf: Option<PathBuf>,
+    /// Seconds before a run is killed.
+    #[arg(long, default_value_t = 600)]
+    pub timeout: u64,
+}
+
+/// Runs the command.
+///
+/// # Errors
+/// The command's.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let Args {
+        weights,
+        trace,
+        format,
+        start,
+        output,
+        elf,
+        timeout,
+    } = args;
+    run_qemu(
+        &weights,
+        &trace,
+        format,
+        start,
+        &output,
+        elf.as_deref(),
+        timeout,
+    )
+}
+
+fn run_qemu(
+    weights: &std::path::Path,
+    input: &[PathBuf],
+    format: Option<Format>,
+    start: Option<[f32; 2]>,
+    output: &std::path::Path,
+    elf: Option<&std::path::Path>,
+    timeout: u64,
+) -> anyhow::Result<()> {
+    use magloc_train::inference::{read_inputs, write_predictions, QuantModel, Report};
+    let m = QuantModel::load(weights)?;
+    let w = m.weights();
+    let traces = read_inputs(input, format, w.sample_rate_hz as f64, w.origin)?;
+    let elf = magloc_train::board::firmware_elf(elf)?;
+    let (ds, pred, runs) = magloc_train::board::predict(
+        &m,
+        &elf,
+        &traces,
+        start,
+        std::time::Duration::from_secs(timeout),
+    )?;
+    let failed = runs.iter().any(|r| r.exit_code != Some(0));
+
+    write_predictions(output, &traces, &ds, &pred)?;
+    eprintln!("{} positions -> {}", pred.len(), output.display());
+    if ds.windows.iter().any(|w| !w.target[0].is_nan()) {
+        let r = Report::of(m.weights().name, &ds, &pred);
+        println!(
+            "board (QEMU): mean error {:.2} m, median {:.2} m over {} positions",
+            r.overall.mean, r.overall.median, r.overall.n
+        );
+    }
+    if failed {
+        anyhow::bail!("the firmware did not finish every trace cleanly (see above)");
+    }
+    Ok(())
+}

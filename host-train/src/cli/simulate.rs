@@ -1,0 +1,108 @@
+//! `magloc simulate`: Simulate a building and walks/drives through it, written as traces.
+
+use std::path::PathBuf;
+
+/// The arguments of `magloc simulate` (its help is the variant's in [`super::Command`]).
+#[derive(clap::Args)]
+pub struct Args {
+    /// Seed: the same seed gives the same building and the same traces.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output directory.
+    #[arg(long, default_value = "out/sim")]
+    pub output: PathBuf,
+    /// Pedestrian routes.
+    #[arg(long, default_value_t = 1)]
+    pub walkers: usize,
+    /// Robots.
+    #[arg(long, default_value_t = 2)]
+    pub robots: usize,
+    /// All robots drive the first robot's route.
+    #[arg(long)]
+    pub shared_route: bool,
+    /// Passes over each route.
+    #[arg(long, default_value_t = 3)]
+    pub repeats: usize,
+    /// Corridor segments per route.
+    #[arg(long, default_value_t = 8)]
+    pub legs: usize,
+    /// Earth's field intensity, uT.
+    #[arg(long, default_value_t = 48.0)]
+    pub intensity: f64,
+    /// Inclination, degrees (positive down).
+    #[arg(long, default_value_t = 64.0)]
+    pub inclination: f64,
+    /// Declination, degrees.
+    #[arg(long, default_value_t = 3.0)]
+    pub declination: f64,
+    /// Also draw the field map and each trace (PNG).
+    #[arg(long)]
+    pub plot: bool,
+}
+
+/// Runs the command.
+///
+/// # Errors
+/// The command's.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let Args {
+        seed,
+        output,
+        walkers,
+        robots,
+        shared_route,
+        repeats,
+        legs,
+        intensity,
+        inclination,
+        declination,
+        plot,
+    } = args;
+    let cfg = magloc_train::sim::Config {
+        seed,
+        walkers,
+        robots,
+        shared_route,
+        repeats,
+        legs,
+        earth: [intensity, inclination, declination],
+        ..Default::default()
+    };
+    run_simulate(&cfg, &output, plot)
+}
+
+pub(crate) fn run_simulate(
+    cfg: &magloc_train::sim::Config,
+    output: &std::path::Path,
+    plot: bool,
+) -> anyhow::Result<()> {
+    let start = std::time::Instant::now();
+    let sim = magloc_train::sim::simulate(cfg);
+    let paths = magloc_train::sim::write(&sim, output)?;
+    let n: usize = sim.traces.iter().map(|t| t.samples.len()).sum();
+    eprintln!(
+        "building: {:.0} x {:.0} m, {} dipoles, {} corridor segments; {} traces, {} samples ({:.1} s of recording) in {:.2} s",
+        sim.building.size[0],
+        sim.building.size[1],
+        sim.building.dipoles.len(),
+        sim.building.edges.len(),
+        sim.traces.len(),
+        n,
+        n as f64 / cfg.rate,
+        start.elapsed().as_secs_f64()
+    );
+    for p in &paths {
+        eprintln!("  {}", p.display());
+    }
+    if plot {
+        let map = output.join("field-map.png");
+        magloc_train::plot::field_map(&sim.building, &sim.traces, &map)?;
+        eprintln!("  {}", map.display());
+        for (t, p) in sim.traces.iter().zip(&paths) {
+            let png = p.with_extension("png");
+            magloc_train::plot::trace_path(t, &png)?;
+            eprintln!("  {}", png.display());
+        }
+    }
+    Ok(())
+}
