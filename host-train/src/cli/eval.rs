@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use magloc_train::import::Format;
 
-use super::{predict_maybe_fused, write_evaluation};
+use super::{predict_maybe_fused, write_evaluation, Fusion, Recordings};
 
 /// The arguments of `magloc eval` (its help is the variant's in [`super::Command`]).
 #[derive(clap::Args)]
@@ -12,19 +12,13 @@ pub struct Args {
     /// Model directory, or a weight file.
     #[arg(long)]
     pub model: PathBuf,
-    /// Traces, or raw recordings with --format.
-    #[arg(long, num_args = 1.., required = true)]
-    pub input: Vec<PathBuf>,
-    /// Raw recording format.
-    #[arg(long)]
-    pub format: Option<Format>,
+    #[command(flatten)]
+    pub recordings: Recordings,
     /// Output directory.
     #[arg(long)]
     pub output: PathBuf,
-    /// Fuse a CNN+GRU with the path filter, its map built from this
-    /// config's training recordings (the model's own config, as a rule).
-    #[arg(long)]
-    pub map: Option<PathBuf>,
+    #[command(flatten)]
+    pub fusion: Fusion,
 }
 
 /// Runs the command.
@@ -34,10 +28,9 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let Args {
         model,
-        input,
-        format,
+        recordings: Recordings { input, format },
         output,
-        map,
+        fusion: Fusion { map },
     } = args;
     run_eval(&model, &input, format, &output, map.as_deref())
 }

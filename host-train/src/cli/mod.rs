@@ -1,9 +1,12 @@
 //! The `magloc` command line: one module per command, each owning its
 //! arguments (`Args`) and its `run`; what several commands share is here.
 
+use std::path::PathBuf;
+
 use clap::{Parser, Subcommand};
 use magloc_shared::trace::Geodetic;
 use magloc_shared::Metric;
+use magloc_train::import::Format;
 
 pub mod align;
 pub mod attitude;
@@ -23,6 +26,26 @@ pub mod predict;
 pub mod qemu;
 pub mod simulate;
 pub mod train;
+
+/// The recordings a model runs on (`predict`, `eval`).
+#[derive(clap::Args)]
+pub struct Recordings {
+    /// Traces, or raw recordings with --format.
+    #[arg(long, num_args = 1.., required = true)]
+    pub input: Vec<PathBuf>,
+    /// Raw recording format (ipin, ilc, aalto).
+    #[arg(long)]
+    pub format: Option<Format>,
+}
+
+/// The path filter a float CNN+GRU is fused with (`predict`, `eval`).
+#[derive(clap::Args)]
+pub struct Fusion {
+    /// Fuse a CNN+GRU with the path filter, its map built from this
+    /// config's training recordings (the model's own config, as a rule).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+}
 
 /// The command line.
 #[derive(Parser)]

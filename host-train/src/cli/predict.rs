@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use magloc_train::import::Format;
 
-use super::{parse_xy, predict_maybe_fused};
+use super::{parse_xy, predict_maybe_fused, Fusion, Recordings};
 
 /// The arguments of `magloc predict` (its help is the variant's in [`super::Command`]).
 #[derive(clap::Args)]
@@ -12,22 +12,16 @@ pub struct Args {
     /// Model directory (from magloc train), or a weight file (from magloc export).
     #[arg(long)]
     pub model: PathBuf,
-    /// Traces, or raw recordings with --format.
-    #[arg(long, num_args = 1.., required = true)]
-    pub input: Vec<PathBuf>,
-    /// Raw recording format (ipin, ilc, aalto).
-    #[arg(long)]
-    pub format: Option<Format>,
+    #[command(flatten)]
+    pub recordings: Recordings,
     /// Start position X,Y (metres) instead of the first ground truth plus noise.
     #[arg(long, value_parser = parse_xy)]
     pub start: Option<[f32; 2]>,
     /// CSV to write.
     #[arg(long)]
     pub output: PathBuf,
-    /// Fuse a CNN+GRU with the path filter, its map built from this
-    /// config's training recordings (the model's own config, as a rule).
-    #[arg(long)]
-    pub map: Option<PathBuf>,
+    #[command(flatten)]
+    pub fusion: Fusion,
 }
 
 /// Runs the command.
@@ -37,11 +31,10 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let Args {
         model,
-        input,
-        format,
+        recordings: Recordings { input, format },
         start,
         output,
-        map,
+        fusion: Fusion { map },
     } = args;
     run_predict(&model, &input, format, start, &output, map.as_deref())
 }
