@@ -182,6 +182,37 @@ impl Config {
         if self.train.epochs == 0 || self.train.batch == 0 {
             bail!("train.epochs and train.batch must be at least 1");
         }
+        // Every number finite and inside its range, named by its key.
+        let positive = [
+            ("data.rate", self.data.rate, 1e4),
+            ("features.window_s", self.features.window_s, 600.0),
+            ("features.step_s", self.features.step_s, 600.0),
+            ("train.lr", self.train.lr, 1.0),
+        ];
+        for (key, v, max) in positive {
+            if !(v.is_finite() && v > 0.0 && v <= max) {
+                bail!("{key} = {v}: must be > 0 and at most {max}");
+            }
+        }
+        for (key, v) in [
+            ("train.start_noise_m", self.train.start_noise_m),
+            ("train.prev_noise_m", self.train.prev_noise_m),
+        ] {
+            if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
+                bail!("{key} = {v}: must be between 0 and 1000 m");
+            }
+        }
+        for (key, v) in [
+            ("model.embedding", self.model.embedding),
+            ("model.hidden", self.model.hidden),
+            ("model.max_steps", self.model.max_steps),
+            ("model.conv[0]", self.model.conv[0]),
+            ("model.conv[1]", self.model.conv[1]),
+        ] {
+            if !(1..=4096).contains(&v) {
+                bail!("{key} = {v}: must be between 1 and 4096");
+            }
+        }
         if !(0.0..=1.0).contains(&self.train.p_teach) {
             bail!(
                 "train.p_teach = {} is not a probability",

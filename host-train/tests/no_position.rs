@@ -45,3 +45,31 @@ fn predict_and_eval_refuse_a_recording_with_no_position() {
         assert!(!out.exists(), "{cmd} wrote {}", out.display());
     }
 }
+
+#[test]
+fn a_start_or_a_timeout_that_cannot_be_is_refused_by_name() {
+    let weights =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/aalto-invensense.mlw");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("p.csv");
+    for (args, expect) in [
+        (vec!["predict", "--start", "NaN,NaN"], "not a finite number"),
+        (vec!["predict", "--start", "1,inf"], "not a finite number"),
+        (vec!["qemu", "--timeout", "0"], "--timeout"),
+    ] {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_magloc"));
+        cmd.args(&args);
+        if args[0] == "predict" {
+            cmd.arg("--model").arg(&weights).args(["--input", "x.mlt"]);
+        } else {
+            cmd.arg("--weights")
+                .arg(&weights)
+                .args(["--trace", "x.mlt"]);
+        }
+        let o = cmd.arg("--output").arg(&out).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}: {err}");
+        assert!(err.contains(expect), "{args:?}: {err}");
+        assert!(!out.exists());
+    }
+}

@@ -194,6 +194,24 @@ fn inconsistent_configs_name_the_field() {
             "features.metric",
         ),
         ("epochs = 2", "epochs = 2\nbogus = 1", "bogus"),
+        ("lr = 0.003", "lr = -1", "train.lr = -1: must be > 0"),
+        ("lr = 0.003", "lr = nan", "train.lr = NaN"),
+        ("hidden = 16", "hidden = 0", "model.hidden = 0"),
+        (
+            "window_s = 4.0",
+            "window_s = inf",
+            "features.window_s = inf",
+        ),
+        (
+            "window_s = 4.0",
+            "window_s = 1e12",
+            "features.window_s = 1000000000000",
+        ),
+        (
+            "start_noise_m = 3.0",
+            "start_noise_m = -3.0",
+            "train.start_noise_m = -3",
+        ),
     ] {
         let p = dir.path().join("c.toml");
         std::fs::write(&p, base.replace(from, to)).unwrap();

@@ -171,14 +171,18 @@ pub(crate) fn parse_metric(s: &str) -> Result<Metric, String> {
 
 pub(crate) fn parse_xy(s: &str) -> Result<[f32; 2], String> {
     let (x, y) = s.split_once(',').ok_or("expected X,Y")?;
-    Ok([
-        x.trim()
+    let coordinate = |v: &str| -> Result<f32, String> {
+        let c: f32 = v
+            .trim()
             .parse()
-            .map_err(|_| format!("{x:?} is not a number"))?,
-        y.trim()
-            .parse()
-            .map_err(|_| format!("{y:?} is not a number"))?,
-    ])
+            .map_err(|_| format!("{v:?} is not a number"))?;
+        if c.is_finite() {
+            Ok(c)
+        } else {
+            Err(format!("{v:?} is not a finite number of metres"))
+        }
+    };
+    Ok([coordinate(x)?, coordinate(y)?])
 }
 
 /// What `eval` writes into `dir`: predictions.csv, report.json, report.md,

@@ -28,7 +28,7 @@ pub struct Args {
     #[arg(long)]
     pub elf: Option<PathBuf>,
     /// Seconds before a run is killed.
-    #[arg(long, default_value_t = 600)]
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..=86_400))]
     pub timeout: u64,
 }
 
