@@ -96,7 +96,9 @@ fn main() -> ! {
         clock.instr_per_1024_ticks
     );
     let Some(args) = args() else {
-        defmt::error!("usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS]");
+        defmt::error!(
+            "usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS] [faults=KIND@FIRST+COUNT;...]"
+        );
         finish(2)
     };
     // The weights: the newest usable slot (refused ones are reported), the
@@ -181,7 +183,6 @@ fn main() -> ! {
         header.mag_unit,
         weights.alignment.is_some(),
     );
-    let through_drivers = header.mag_unit == magloc_shared::trace::MagUnit::MicroTesla;
     let mut health = magloc_shared::health::Health::new(weights.features.window_len, kind);
     let mut inference_stack: Option<usize> = None;
     // Painted again: what the loop (drivers, pipeline, kernels) adds below
@@ -218,7 +219,7 @@ fn main() -> ! {
         };
         bus.borrow_mut().load_with(&recorded, fault);
         let reading = match sensors.read() {
-            Ok(r) if through_drivers => r,
+            Ok(r) if kind.through_counts() => r,
             Ok(_) => recorded,
             Err(e) => {
                 errors += 1;

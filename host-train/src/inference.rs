@@ -394,7 +394,7 @@ impl QuantModel {
                     gyro: s.gyro,
                     mag: s.mag,
                 };
-                let r = if t.mag_unit == magloc_shared::trace::MagUnit::MicroTesla {
+                let r = if sensors.through_counts() {
                     round_trip(&raw, Settings::BOARD)
                 } else {
                     raw

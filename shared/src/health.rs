@@ -7,6 +7,7 @@
 //! the same checks, so that they drop the same readings.
 
 use crate::locator::{Locator, Reading};
+use crate::Projection;
 
 /// Missed readings that restart the window.
 pub const GAP: u32 = 25;
@@ -83,6 +84,13 @@ impl Sensors {
         field: Field::MicroTesla,
     };
 
+    /// Whether the field is read through the board's magnetometer, in its
+    /// counts (a field in another sensor's unit is taken as recorded: the
+    /// LSM303AGR's 0.15 uT a count would leave Aalto's Trivisio 5 counts).
+    pub fn through_counts(self) -> bool {
+        self.field == Field::MicroTesla
+    }
+
     /// A recorded trace's: what its header says (`has_imu`, `mag_unit`),
     /// run with weights that carry an alignment (`aligned`) or not. A trace
     /// in uT is read through the board's magnetometer counts; one in
@@ -107,14 +115,14 @@ impl Sensors {
 /// [`Field`]) between 5 and 500 uT where it is in uT, and never zero; no
 /// axis at the magnetometer's full scale where it was read in its counts.
 pub fn plausible(r: &Reading, field_norm: f32, sensors: Sensors) -> bool {
-    let n = |v: [f32; 3]| libm::sqrtf(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
     let full = crate::sensors::MAG_NT_PER_COUNT as f32 * i16::MAX as f32 / 1000.0;
-    let force = !sensors.imu || (0.2..3.9).contains(&(n(r.acc) / crate::attitude::G));
+    let g = Projection::Xyz.apply(r.acc) / crate::attitude::G;
+    let force = !sensors.imu || (0.2..3.9).contains(&g);
     let field = match sensors.field {
         Field::MicroTesla | Field::Aligned => (5.0..500.0).contains(&field_norm),
         Field::Own => field_norm > 0.0,
     };
-    let scale = sensors.field != Field::MicroTesla || r.mag.iter().all(|v| v.abs() < full * 0.99);
+    let scale = !sensors.through_counts() || r.mag.iter().all(|v| v.abs() < full * 0.99);
     force && field && scale
 }
 
@@ -127,9 +135,7 @@ fn judged_norm<const A: usize, const B: usize, const C: usize, const D: usize, c
 ) -> f32 {
     match sensors.field {
         Field::Aligned => loc.field_norm(r.mag),
-        Field::MicroTesla | Field::Own => {
-            libm::sqrtf(r.mag[0] * r.mag[0] + r.mag[1] * r.mag[1] + r.mag[2] * r.mag[2])
-        }
+        Field::MicroTesla | Field::Own => Projection::Xyz.apply(r.mag),
     }
 }
 
@@ -234,7 +240,7 @@ mod tests {
     }
 
     fn norm(v: [f32; 3]) -> f32 {
-        libm::sqrtf(v.iter().map(|x| x * x).sum())
+        Projection::Xyz.apply(v)
     }
 
     #[test]

@@ -429,20 +429,37 @@ impl<
     /// reading's field by: a sensor in its own unit (Aalto's Trivisio) is
     /// in the map's unit only once aligned.
     pub fn field_norm(&self, mag: [f32; 3]) -> f32 {
-        let mut m = self.device_field(mag);
-        if let Some(a) = &self.w.alignment {
-            if a.frame == crate::alignment::Frame::World {
-                let q = match &self.ahrs {
-                    Some(f) => {
-                        let q = f.orientation();
-                        [q.w, q.i, q.j, q.k]
-                    }
-                    None => [1.0, 0.0, 0.0, 0.0],
-                };
-                m = a.map.apply(rotate(crate::attitude::quat(q), m));
+        let device = self.device_field(mag);
+        let world_aligned = matches!(&self.w.alignment,
+            Some(a) if a.frame == crate::alignment::Frame::World);
+        let m = if world_aligned {
+            self.world_field(self.attitude(), device)
+        } else {
+            device
+        };
+        crate::Projection::Xyz.apply(m)
+    }
+
+    /// The attitude so far, `[w, x, y, z]` (the identity for readings
+    /// already in the world frame).
+    fn attitude(&self) -> [f32; 4] {
+        match &self.ahrs {
+            Some(f) => {
+                let q = f.orientation();
+                [q.w, q.i, q.j, q.k]
             }
+            None => [1.0, 0.0, 0.0, 0.0],
         }
-        libm::sqrtf(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
+    }
+
+    /// The device-frame field `device` turned into the world frame by `q`,
+    /// and a world-frame alignment applied.
+    fn world_field(&self, q: [f32; 4], device: [f32; 3]) -> [f32; 3] {
+        let world = rotate(crate::attitude::quat(q), device);
+        match &self.w.alignment {
+            Some(a) if a.frame == crate::alignment::Frame::World => a.map.apply(world),
+            _ => world,
+        }
     }
 
     /// Adds one reading; returns a fix when it ends a window.
@@ -466,20 +483,11 @@ impl<
         self.filled += 1;
         let mag = self.device_field(r.mag);
         let dt = 1.0 / self.w.sample_rate_hz;
-        let q = match &mut self.ahrs {
-            Some(f) => {
-                f.update(r.gyro, r.acc, Some(mag), dt);
-                let q = f.orientation();
-                [q.w, q.i, q.j, q.k]
-            }
-            None => [1.0, 0.0, 0.0, 0.0],
-        };
-        let mut world = rotate(crate::attitude::quat(q), mag);
-        if let Some(a) = &self.w.alignment {
-            if a.frame == crate::alignment::Frame::World {
-                world = a.map.apply(world);
-            }
+        if let Some(f) = &mut self.ahrs {
+            f.update(r.gyro, r.acc, Some(mag), dt);
         }
+        let q = self.attitude();
+        let world = self.world_field(q, mag);
         // The cues cover the `step` readings that end at a window's end.
         if (k + step - wl % step) % step == 0 {
             self.cues.clear();

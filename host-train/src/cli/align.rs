@@ -1,4 +1,6 @@
-//! `magloc align`: Fit an alignment of a target sensor's field onto the reference
+//! `magloc align`: Fit an alignment of a target sensor's field onto the
+//! reference sensor's (pairs matched by position), and store it in a weight
+//! file.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,6 @@
-//! `magloc attitude`: Compare the attitude filter with the phones' own orientation (median and
+//! `magloc attitude`: Compare the attitude filter with the phones' own
+//! orientation (median and 95th percentile tilt and heading differences),
+//! 6-axis and 9-axis.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,6 @@
-//! `magloc baseline`: The yardsticks of ../shared/data/README.md on a config's split, measured
+//! `magloc baseline`: The yardsticks of ../shared/data/README.md on a config's
+//! split, measured by our code: kNN (k = 1) on |m| and on world-frame levels,
+//! and the mean.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,5 @@
-//! `magloc calibrate`: Fit a hard/soft-iron calibration to a trace's magnetometer readings and
+//! `magloc calibrate`: Fit a hard/soft-iron calibration to a trace's
+//! magnetometer readings and report the spread of |m| before and after.
 
 use std::path::PathBuf;
 

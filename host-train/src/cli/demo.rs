@@ -1,4 +1,7 @@
-//! `magloc demo`: The whole chain end to end: simulate a building and walks (or, with
+//! `magloc demo`: The whole chain end to end: simulate a building and walks
+//! (or, with --data, IPIN floor 0), train a CNN+GRU, export it to int8, run the
+//! firmware under QEMU on walks it never trained on, and report the board's
+//! error with a plot of its paths against the truth.
 
 use std::path::PathBuf;
 

@@ -1,8 +1,7 @@
-//! `magloc eval`: Evaluate a model on traces with ground truth: report.json, report.md,
+//! `magloc eval`: Evaluate a model on traces with ground truth: report.json,
+//! report.md, predictions.csv, cdf.png, paths.png.
 
 use std::path::PathBuf;
-
-use magloc_train::import::Format;
 
 use super::{predict_maybe_fused, write_evaluation, Fusion, Recordings};
 
@@ -26,30 +25,11 @@ pub struct Args {
 /// # Errors
 /// The command's.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let Args {
-        model,
-        recordings: Recordings { input, format },
-        output,
-        fusion: Fusion { map },
-    } = args;
-    run_eval(&model, &input, format, &output, map.as_deref())
-}
-
-fn run_eval(
-    model: &std::path::Path,
-    input: &[PathBuf],
-    format: Option<Format>,
-    output: &std::path::Path,
-    map: Option<&std::path::Path>,
-) -> anyhow::Result<()> {
-    use magloc_train::inference::{read_inputs, AnyModel};
-    let m = AnyModel::load(model)?;
-    let (rate, origin) = m.rate_and_origin();
-    let traces = read_inputs(input, format, rate, origin)?;
+    let (m, traces) = args.recordings.read_for(&args.model)?;
     anyhow::ensure!(
         traces.iter().all(|t| t.has_position),
         "eval needs traces with ground truth"
     );
-    let (ds, pred, mode) = predict_maybe_fused(&m, &traces, None, map)?;
-    write_evaluation(output, &traces, &ds, &pred, &m.name(), mode)
+    let (ds, pred, mode) = predict_maybe_fused(&m, &traces, None, args.fusion.map.as_deref())?;
+    write_evaluation(&args.output, &traces, &ds, &pred, &m.name(), mode)
 }

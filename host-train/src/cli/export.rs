@@ -1,4 +1,6 @@
-//! `magloc export`: Quantize a trained model to int8 (calibrated on its training windows)
+//! `magloc export`: Quantize a trained model to int8 (calibrated on its
+//! training windows) and write the weight file the board and `magloc predict`
+//! run.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,6 @@
-//! `magloc flash`: Write a weight file into a board's inactive slot (A/B): erase,
+//! `magloc flash`: Write a weight file into a board's inactive slot (A/B):
+//! erase, program page by page, verify, and activate by writing its header
+//! last. Through a debug probe (probe-rs), or into a QEMU flash image.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,5 @@
-//! `magloc images`: Turn series (one per CSV line) into images (one per output line, row-major).
+//! `magloc images`: Turn series (one per CSV line) into images (one per output
+//! line, row-major).
 
 use std::path::PathBuf;
 
@@ -47,27 +48,16 @@ pub struct Args {
 /// # Errors
 /// The command's.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let Args {
-        method,
-        size,
-        metric,
-        dimension,
-        time_delay,
-        bins,
-        overlapping,
-        precision,
-        input,
-        output,
-    } = args;
     let opts = images::Options {
-        method,
-        size,
-        metric,
-        dimension,
-        time_delay,
-        bins,
-        overlapping,
-        precision,
+        method: args.method,
+        size: args.size,
+        metric: args.metric,
+        dimension: args.dimension,
+        time_delay: args.time_delay,
+        bins: args.bins,
+        overlapping: args.overlapping,
+        precision: args.precision,
     };
-    images::run(&opts, &input, &output).map(|n| eprintln!("{n} images -> {}", output.display()))
+    images::run(&opts, &args.input, &args.output)
+        .map(|n| eprintln!("{n} images -> {}", args.output.display()))
 }

@@ -1,4 +1,5 @@
-//! `magloc import`: Import real recordings into traces (one .mlt file per recording).
+//! `magloc import`: Import real recordings into traces (one .mlt file per
+//! recording).
 
 use std::path::PathBuf;
 

@@ -38,6 +38,26 @@ pub struct Recordings {
     pub format: Option<Format>,
 }
 
+impl Recordings {
+    /// The model at `model` (a model directory or a weight file) and these
+    /// recordings, read at its sample rate in its frame.
+    ///
+    /// # Errors
+    /// The model's and the recordings' read errors.
+    pub fn read_for(
+        &self,
+        model: &std::path::Path,
+    ) -> anyhow::Result<(
+        magloc_train::inference::AnyModel,
+        Vec<magloc_train::import::OwnedTrace>,
+    )> {
+        let m = magloc_train::inference::AnyModel::load(model)?;
+        let (rate, origin) = m.rate_and_origin();
+        let traces = magloc_train::inference::read_inputs(&self.input, self.format, rate, origin)?;
+        Ok((m, traces))
+    }
+}
+
 /// The path filter a float CNN+GRU is fused with (`predict`, `eval`).
 #[derive(clap::Args)]
 pub struct Fusion {

@@ -1,4 +1,6 @@
-//! `magloc pathfilter`: Locate a config's validation walks with the path filter (a hidden
+//! `magloc pathfilter`: Locate a config's validation walks with the path filter
+//! (a hidden Markov model over the training walks' places), in the deployable
+//! mode.
 
 use std::path::PathBuf;
 

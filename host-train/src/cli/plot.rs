@@ -1,4 +1,5 @@
-//! `magloc plot`: Draw a trace's ground-truth path coloured by |m|, or a simulated
+//! `magloc plot`: Draw a trace's ground-truth path coloured by |m|, or a
+//! simulated building's field map (PNG).
 
 use std::path::PathBuf;
 

@@ -1,8 +1,7 @@
-//! `magloc predict`: Positions for traces (.mlt, or raw recordings with --format), in the
+//! `magloc predict`: Positions for traces (.mlt, or raw recordings with
+//! --format), in the deployable mode: CSV `trace,t,x,y[,lat,lon]`.
 
 use std::path::PathBuf;
-
-use magloc_train::import::Format;
 
 use super::{parse_xy, predict_maybe_fused, Fusion, Recordings};
 
@@ -29,30 +28,9 @@ pub struct Args {
 /// # Errors
 /// The command's.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let Args {
-        model,
-        recordings: Recordings { input, format },
-        start,
-        output,
-        fusion: Fusion { map },
-    } = args;
-    run_predict(&model, &input, format, start, &output, map.as_deref())
-}
-
-fn run_predict(
-    model: &std::path::Path,
-    input: &[PathBuf],
-    format: Option<Format>,
-    start: Option<[f32; 2]>,
-    output: &std::path::Path,
-    map: Option<&std::path::Path>,
-) -> anyhow::Result<()> {
-    use magloc_train::inference::{read_inputs, write_predictions, AnyModel};
-    let m = AnyModel::load(model)?;
-    let (rate, origin) = m.rate_and_origin();
-    let traces = read_inputs(input, format, rate, origin)?;
-    let (ds, pred, _) = predict_maybe_fused(&m, &traces, start, map)?;
-    write_predictions(output, &traces, &ds, &pred)?;
-    eprintln!("{} positions -> {}", pred.len(), output.display());
+    let (m, traces) = args.recordings.read_for(&args.model)?;
+    let (ds, pred, _) = predict_maybe_fused(&m, &traces, args.start, args.fusion.map.as_deref())?;
+    magloc_train::inference::write_predictions(&args.output, &traces, &ds, &pred)?;
+    eprintln!("{} positions -> {}", pred.len(), args.output.display());
     Ok(())
 }

@@ -1,4 +1,5 @@
-//! `magloc qemu`: Run the firmware under QEMU (netduinoplus2) with a weight file on
+//! `magloc qemu`: Run the firmware under QEMU (netduinoplus2) with a weight
+//! file on traces: the board's own positions, in predict's CSV layout.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,5 @@
-//! `magloc simulate`: Simulate a building and walks/drives through it, written as traces.
+//! `magloc simulate`: Simulate a building and walks/drives through it, written
+//! as traces.
 
 use std::path::PathBuf;
 

@@ -1,4 +1,5 @@
-//! `magloc train`: Train a model from a config (configs/*.toml) and evaluate it on the
+//! `magloc train`: Train a model from a config (configs/*.toml) and evaluate it
+//! on the config's validation recordings in the deployable mode.
 
 use std::path::PathBuf;
 
