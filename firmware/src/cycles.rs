@@ -9,7 +9,7 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::SYST;
 
 /// SysTick reloads at its 24-bit maximum (the pipeline takes differences modulo it).
-const RELOAD: u32 = magloc_shared::locator::TICK_MASK;
+const RELOAD: u32 = magloc_shared::pipeline::locator::TICK_MASK;
 
 /// A free-running SysTick.
 pub struct Stopwatch {

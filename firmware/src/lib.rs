@@ -1,6 +1,6 @@
 //! The magloc application, the same on every board: the sensors over an
 //! `embedded_hal::i2c::I2c` bus, the weights from their flash slot, and the
-//! shared pipeline (`magloc_shared::locator`) from readings to positions.
+//! shared pipeline (`magloc_shared::pipeline::locator`) from readings to positions.
 //! A board's binary supplies the bus and the loop: `src/main.rs` the QEMU
 //! board (sensors replayed from a recorded trace), `src/bin/nucleo.rs` the
 //! NUCLEO-F401RE with an X-NUCLEO-IKS01A2.
@@ -18,9 +18,9 @@ pub mod stack;
 /// from a window that restarted after a gap in the readings is marked
 /// `degraded`. `reading` counts every reading the sensors were asked for
 /// (the pipeline's own index skips those it was not given).
-pub fn report_fix(reading: u32, fix: &magloc_shared::locator::Fix, degraded: bool) {
-    // The line `magloc_shared::contract::FixLine::parse` reads on the host.
-    let line = magloc_shared::contract::FixLine {
+pub fn report_fix(reading: u32, fix: &magloc_shared::pipeline::locator::Fix, degraded: bool) {
+    // The line `magloc_shared::board::contract::FixLine::parse` reads on the host.
+    let line = magloc_shared::board::contract::FixLine {
         reading,
         position: fix.position,
         degraded,

@@ -1,12 +1,12 @@
 //! magloc on the QEMU board `netduinoplus2` (STM32F405, Cortex-M4F): the
 //! real drivers and the real pipeline on a recorded trace. The I2C bus is
-//! `magloc_shared::replay::Replayer`, which answers the drivers' register
+//! `magloc_shared::board::replay::Replayer`, which answers the drivers' register
 //! reads with the trace's samples as sensor counts; the trace is read over
 //! semihosting, a chunk at a time. Weights come from the newest usable of
-//! two flash slots (`memory.x`, `magloc_shared::slots`), put there by `qemu
+//! two flash slots (`memory.x`, `magloc_shared::format::slots`), put there by `qemu
 //! -device loader`.
 //!
-//! Arguments (semihosting command line, `magloc_shared::contract`):
+//! Arguments (semihosting command line, `magloc_shared::board::contract`):
 //! `TRACE [skip=N] [start=XBITS:YBITS] [faults=KIND@FIRST+COUNT;...]` — the
 //! trace file, readings to skip before the first, the start position as
 //! hexadecimal IEEE-754 bits (what `magloc qemu` passes so that the board
@@ -27,10 +27,10 @@ use defmt_semihosting as _;
 use magloc_firmware::cycles::Stopwatch;
 use magloc_firmware::report_fix;
 use magloc_firmware::sensors::Sensors;
-use magloc_shared::contract::{BoardArg, FaultSpan};
-use magloc_shared::locator::{BoardLocator, Reading};
-use magloc_shared::replay::{Fault, Replayer};
-use magloc_shared::trace_stream::{StreamError, TraceStream};
+use magloc_shared::board::contract::{BoardArg, FaultSpan};
+use magloc_shared::board::replay::{Fault, Replayer};
+use magloc_shared::format::trace_stream::{StreamError, TraceStream};
+use magloc_shared::pipeline::locator::{BoardLocator, Reading};
 use semihosting::fs::File;
 use semihosting::io::Read as _;
 
@@ -41,7 +41,7 @@ struct Args {
     faults: heapless::Vec<FaultSpan, 8>,
 }
 
-/// The command line, as `magloc_shared::contract::board_argv` writes it.
+/// The command line, as `magloc_shared::board::contract::board_argv` writes it.
 fn args() -> Option<Args> {
     let args = semihosting::experimental::env::args::<256>().ok()?;
     let mut it = (&args).filter_map(|a| a.ok());
@@ -178,12 +178,13 @@ fn main() -> ! {
     // unit (Aalto's Trivisio, |m| ~ 0.8) cannot pass through the LSM303AGR's
     // registers (0.15 uT a count would leave it 5 counts): the board takes
     // such samples as they are, as `magloc predict` does.
-    let kind = magloc_shared::health::Sensors::of_trace(
+    let kind = magloc_shared::pipeline::health::Sensors::of_trace(
         header.has_imu,
         header.mag_unit,
         weights.alignment.is_some(),
     );
-    let mut health = magloc_shared::health::Health::new(weights.features.window_len, kind);
+    let mut health =
+        magloc_shared::pipeline::health::Health::new(weights.features.window_len, kind);
     let mut inference_stack: Option<usize> = None;
     // Painted again: what the loop (drivers, pipeline, kernels) adds below
     // main's frame is then measured on its own.

@@ -8,9 +8,9 @@ use core::cell::RefCell;
 use embedded_hal::i2c::I2c;
 use embedded_hal_bus::i2c::RefCellDevice;
 use lsm303agr::{mode, Lsm303agr, MagMode, MagOutputDataRate};
-use magloc_shared::locator::Reading;
-use magloc_shared::sensors::lsm6dsl::{self, DataRate, Lsm6dsl};
-use magloc_shared::sensors::{mag_ut_from_nt, Settings};
+use magloc_shared::board::sensors::lsm6dsl::{self, DataRate, Lsm6dsl};
+use magloc_shared::board::sensors::{mag_ut_from_nt, Settings};
+use magloc_shared::pipeline::locator::Reading;
 
 type Agr<'a, B> =
     Lsm303agr<lsm303agr::interface::I2cInterface<RefCellDevice<'a, B>>, mode::MagContinuous>;

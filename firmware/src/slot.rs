@@ -1,12 +1,12 @@
-//! The two weight slots (A/B, `magloc_shared::slots`) as the linker placed
+//! The two weight slots (A/B, `magloc_shared::format::slots`) as the linker placed
 //! them, and the choice at boot: the newest slot whose header, file,
 //! capacity and self-test all pass; every slot passed over is reported with
 //! its reason. The decoder borrows the weights from flash, never copying
 //! them.
 
-use magloc_shared::locator::BoardLocator;
-use magloc_shared::slots::{self, Header, SlotError};
-use magloc_shared::weights::Weights;
+use magloc_shared::format::slots::{self, Header, SlotError};
+use magloc_shared::format::weights::Weights;
+use magloc_shared::pipeline::locator::BoardLocator;
 
 /// Slot names, for the log.
 pub const NAMES: [&str; 2] = ["A", "B"];
@@ -119,7 +119,7 @@ pub fn confirm<'a>(
 ) -> usize {
     loop {
         let name = NAMES[current.slot];
-        match magloc_shared::selftest::check(loc) {
+        match magloc_shared::pipeline::selftest::check(loc) {
             Ok(()) => {
                 defmt::println!(
                     "using slot {=str} (sequence {=u32}): {=str}, self-test passed",
@@ -160,7 +160,7 @@ macro_rules! boot {
         let mut rejected = [false; 2];
         let mut current = $crate::slot::next_or_wait(slots, &mut rejected, $wait);
         let mut $loc = loop {
-            match magloc_shared::locator::BoardLocator::new(current.weights.clone()) {
+            match magloc_shared::pipeline::locator::BoardLocator::new(current.weights.clone()) {
                 Ok(l) => break l,
                 Err(_) => {
                     rejected[current.slot] = true;

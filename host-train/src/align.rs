@@ -3,7 +3,7 @@
 //! best rotation (Kabsch / orthogonal Procrustes on nalgebra's SVD, det +1)
 //! with an offset and a scale where the data ask for them, or a 3-layer
 //! fully connected network in burn (SGD, cyclic learning rate). The result
-//! goes into a weight file (`magloc_shared::alignment`), which the pipeline
+//! goes into a weight file (`magloc_shared::pipeline::alignment`), which the pipeline
 //! applies to every reading, on the host and on the board.
 
 use anyhow::{bail, Result};
@@ -13,7 +13,7 @@ use burn::optim::momentum::MomentumConfig;
 use burn::optim::{GradientsParams, SgdConfig};
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
-use magloc_shared::alignment::{Deep, Linear as LinearMap};
+use magloc_shared::pipeline::alignment::{Deep, Linear as LinearMap};
 use nalgebra::{Matrix3, Vector3};
 
 use crate::import::OwnedTrace;
@@ -52,13 +52,19 @@ pub type Located = (f32, [f32; 2], [f32; 3], [f32; 4]);
 /// Each sample with a position (the shared Mahony filter, as the pipeline
 /// runs it; identity for a world-frame trace).
 pub fn located_fields(t: &OwnedTrace) -> Vec<Located> {
-    let qs =
-        crate::attitude::orientations(t, magloc_shared::attitude::MahonyConfig::default(), true);
+    let qs = crate::attitude::orientations(
+        t,
+        magloc_shared::pipeline::attitude::MahonyConfig::default(),
+        true,
+    );
     t.samples
         .iter()
         .zip(qs)
         .filter_map(|(s, q)| {
-            let w = magloc_shared::attitude::rotate(magloc_shared::attitude::quat(q), s.mag);
+            let w = magloc_shared::pipeline::attitude::rotate(
+                magloc_shared::pipeline::attitude::quat(q),
+                s.mag,
+            );
             s.position.map(|p| (s.t, p, w, q))
         })
         .collect()
@@ -76,9 +82,9 @@ pub fn pairs(
     segment: Segment,
     k: usize,
     epsilon: f32,
-    frame: magloc_shared::alignment::Frame,
+    frame: magloc_shared::pipeline::alignment::Frame,
 ) -> (Vec<Pair>, Vec<Pair>) {
-    use magloc_shared::attitude::{quat, rotate};
+    use magloc_shared::pipeline::attitude::{quat, rotate};
     let refs: Vec<([f32; 2], [f32; 3])> = reference
         .iter()
         .flat_map(located_fields)
@@ -113,11 +119,11 @@ pub fn pairs(
             };
             used[i] = true;
             let pair = match frame {
-                magloc_shared::alignment::Frame::World => Pair {
+                magloc_shared::pipeline::alignment::Frame::World => Pair {
                     target: m,
                     reference: refs[i].1,
                 },
-                magloc_shared::alignment::Frame::Device => {
+                magloc_shared::pipeline::alignment::Frame::Device => {
                     let to_device = quat(q).inverse();
                     Pair {
                         target: rotate(to_device, m),
@@ -422,7 +428,7 @@ pub struct AlignedWeights {
     /// The map's name: `linear (Similarity)`, `deep (3 layers, ...)`.
     pub what: String,
     /// The frame it applies in.
-    pub frame: magloc_shared::alignment::Frame,
+    pub frame: magloc_shared::pipeline::alignment::Frame,
     /// Pairs in the common segment (fitted) and held out.
     pub common: usize,
     /// Pairs held out.
@@ -443,7 +449,7 @@ pub struct AlignedWeights {
 /// Fewer than 10 pairs in the common segment; the deep fit's and the
 /// self-test's errors.
 pub fn align_weights(
-    weights: &magloc_shared::weights::Weights<'_>,
+    weights: &magloc_shared::format::weights::Weights<'_>,
     references: &[OwnedTrace],
     targets: &[OwnedTrace],
     segment: Segment,
@@ -451,10 +457,10 @@ pub fn align_weights(
     epsilon: f32,
     method: Method,
 ) -> Result<AlignedWeights> {
-    use magloc_shared::alignment::{Aligned, Alignment, Frame};
+    use magloc_shared::pipeline::alignment::{Aligned, Alignment, Frame};
     let frame = if targets
         .iter()
-        .all(|t| t.frame == magloc_shared::trace::Frame::World)
+        .all(|t| t.frame == magloc_shared::format::trace::Frame::World)
     {
         Frame::World
     } else {

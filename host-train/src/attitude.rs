@@ -2,8 +2,8 @@
 //! field rotated into the world frame, and the comparison with the phone's
 //! own orientation (`magloc attitude`).
 
-use magloc_shared::attitude::{quat, tilt_and_heading_difference, Mahony, MahonyConfig};
-use magloc_shared::trace::Frame;
+use magloc_shared::format::trace::Frame;
+use magloc_shared::pipeline::attitude::{quat, tilt_and_heading_difference, Mahony, MahonyConfig};
 
 use crate::import::OwnedTrace;
 
@@ -41,7 +41,7 @@ pub fn world_field(trace: &OwnedTrace, config: MahonyConfig) -> Vec<[f32; 3]> {
         .samples
         .iter()
         .zip(qs)
-        .map(|(s, q)| magloc_shared::attitude::rotate(quat(q), s.mag))
+        .map(|(s, q)| magloc_shared::pipeline::attitude::rotate(quat(q), s.mag))
         .collect()
 }
 

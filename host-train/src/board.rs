@@ -13,7 +13,7 @@ use anyhow::{Context, Result};
 use crate::dataset::{Dataset, TraceWindows, Window};
 use crate::import::OwnedTrace;
 use crate::inference::{QuantModel, StartPlan};
-use magloc_shared::contract::FixLine;
+use magloc_shared::board::contract::FixLine;
 
 /// Where `memory.x` puts the weight slots on the QEMU board.
 pub use crate::flash::QEMU_BOARD;
@@ -127,7 +127,7 @@ pub fn run(
         .with_context(|| format!("{}: not UTF-8", tpath.display()))?;
     let qemu = magloc_qemu::Qemu {
         timeout,
-        argv: magloc_shared::contract::board_argv(trace_arg, plan.offset, plan.start, &[]),
+        argv: magloc_shared::board::contract::board_argv(trace_arg, plan.offset, plan.start, &[]),
         extra_args: vec![
             "-device".into(),
             QEMU_BOARD.loader_arg(&spath),
@@ -239,7 +239,7 @@ pub fn as_dataset(traces: &[OwnedTrace], runs: &[BoardRun]) -> (Dataset, Vec<[f3
                 target: s.position.unwrap_or([f32::NAN; 2]),
                 images: Vec::new(),
                 levels: Vec::new(),
-                cues: [0.0; magloc_shared::motion::CUES],
+                cues: [0.0; magloc_shared::pipeline::motion::CUES],
             });
             pred.push(p);
         }

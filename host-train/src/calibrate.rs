@@ -14,7 +14,7 @@
 //!   then only the offset can be trusted.
 
 use anyhow::{bail, Result};
-use magloc_shared::calibration::Calibration;
+use magloc_shared::pipeline::calibration::Calibration;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 /// Which model to fit.

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use magloc_shared::rp::RpParams;
+use magloc_shared::transforms::rp::RpParams;
 use magloc_shared::{FeatureSpec, Metric, Projection, Transform};
 use serde::{Deserialize, Serialize};
 
@@ -28,10 +28,10 @@ pub struct Config {
     pub model: crate::model::ModelConfig,
     /// The training.
     #[serde(default)]
-    pub train: crate::training::TrainConfig,
+    pub train: crate::config::TrainConfig,
     /// The path filter (`magloc pathfilter`, and the GRU fused with it).
     #[serde(default)]
-    pub filter: crate::pathfilter::FilterConfig,
+    pub filter: crate::config::FilterConfig,
 }
 
 fn default_model() -> crate::model::ModelConfig {
@@ -335,6 +335,152 @@ pub fn glob_match(pattern: &str, name: &str) -> bool {
     let p: Vec<char> = pattern.chars().collect();
     let n: Vec<char> = name.chars().collect();
     rec(&p, &n)
+}
+
+/// The filter's parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FilterConfig {
+    /// Samples per node and per update.
+    pub block: usize,
+    /// Standard deviation of a node's standardised field, per projection.
+    pub sigma: f32,
+    /// Probabilities of moving 0, 1, 2 or 3 nodes along a trace per block.
+    pub moves: [f32; 4],
+    /// Probability per block of jumping to another trace's nearest node.
+    pub p_jump: f32,
+    /// How near another trace's node must be to be jumped to, metres.
+    pub jump_radius_m: f32,
+    /// Standard deviation of the start position, metres.
+    pub start_sigma_m: f32,
+    /// Standard deviation of an external position fix, metres.
+    pub fix_sigma_m: f32,
+    /// The estimate is the posterior mean of the nodes this near the most
+    /// probable one, metres.
+    pub mode_radius_m: f32,
+    /// Time constant of the walk's field offset, seconds (0: no offset).
+    /// A phone's calibration moves between walks (IPIN floor 0's third
+    /// repetitions read `m_z` about 3 uT higher than the first two); the
+    /// offset is followed as a slow average of the readings minus the
+    /// field the belief expects.
+    pub bias_tau_s: f32,
+    /// Largest offset followed, uT per projection.
+    pub bias_max: f32,
+    /// Jumps keep to passes going the same way (off: any pass nearby).
+    pub same_way: bool,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        FilterConfig {
+            block: 10,
+            sigma: 0.7,
+            moves: [0.25, 0.5, 0.15, 0.1],
+            p_jump: 0.02,
+            jump_radius_m: 1.5,
+            start_sigma_m: 3.0,
+            fix_sigma_m: 6.0,
+            mode_radius_m: 4.0,
+            bias_tau_s: 30.0,
+            bias_max: 8.0,
+            same_way: true,
+        }
+    }
+}
+
+impl FilterConfig {
+    /// Refuses parameters the filter cannot run with, naming the field.
+    ///
+    /// # Errors
+    /// A zero block, a non-positive deviation or radius, or probabilities
+    /// that are negative or do not sum to a positive number.
+    pub fn validate(&self) -> Result<()> {
+        if self.block == 0 {
+            bail!("filter.block: must be at least 1 sample");
+        }
+        for (name, v) in [
+            ("filter.sigma", self.sigma),
+            ("filter.start_sigma_m", self.start_sigma_m),
+            ("filter.fix_sigma_m", self.fix_sigma_m),
+            ("filter.jump_radius_m", self.jump_radius_m),
+            ("filter.mode_radius_m", self.mode_radius_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{name}: must be positive, is {v}");
+            }
+        }
+        if self.moves.iter().any(|m| !(m.is_finite() && *m >= 0.0))
+            || self.moves.iter().sum::<f32>() <= 0.0
+        {
+            bail!("filter.moves: four non-negative probabilities, not all zero");
+        }
+        if !(self.bias_tau_s.is_finite() && self.bias_tau_s >= 0.0) {
+            bail!(
+                "filter.bias_tau_s: must be 0 (off) or positive, is {}",
+                self.bias_tau_s
+            );
+        }
+        if !(self.bias_max.is_finite() && self.bias_max >= 0.0) {
+            bail!(
+                "filter.bias_max: must be non-negative, is {}",
+                self.bias_max
+            );
+        }
+        if !(0.0..1.0).contains(&self.p_jump) {
+            bail!("filter.p_jump: must be in [0, 1), is {}", self.p_jump);
+        }
+        Ok(())
+    }
+}
+
+/// How to train.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Passes over the training windows.
+    pub epochs: usize,
+    /// Windows (FC) or sequences (GRU) per step.
+    pub batch: usize,
+    /// Adam's learning rate.
+    pub lr: f64,
+    /// `mse`, `mae` or `huber`.
+    pub loss: String,
+    /// Seed of initialisation, shuffling and noise.
+    pub seed: u64,
+    /// Probability of feeding the true previous position while training (GRU).
+    pub p_teach: f64,
+    /// Standard deviation of the start position's noise, metres (GRU; the
+    /// paper's stand-in for a Wi-Fi fix).
+    pub start_noise_m: f64,
+    /// Standard deviation of an offset added to all previous positions of a
+    /// training sequence, metres (GRU): it stands for the drift the model
+    /// meets when it runs on its own predictions, and teaches it to correct
+    /// towards what the field says. One sequence in five gets four times as much.
+    #[serde(default = "default_prev_noise")]
+    pub prev_noise_m: f64,
+    /// Add every training trace walked backwards (data augmentation).
+    #[serde(default)]
+    pub reverse: bool,
+}
+
+fn default_prev_noise() -> f64 {
+    2.0
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            epochs: 30,
+            batch: 32,
+            lr: 1e-3,
+            loss: "mse".into(),
+            seed: 1,
+            p_teach: 0.5,
+            start_noise_m: 3.0,
+            prev_noise_m: default_prev_noise(),
+            reverse: false,
+        }
+    }
 }
 
 #[cfg(test)]

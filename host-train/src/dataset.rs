@@ -10,11 +10,12 @@
 //! (one pair per projection, stored with the model), never per window.
 
 use anyhow::{bail, Context, Result};
-use magloc_shared::attitude::{quat, rotate, MahonyConfig};
+use magloc_shared::pipeline::attitude::{quat, rotate, MahonyConfig};
 use magloc_shared::{FeatureSpec, Projection};
 use serde::{Deserialize, Serialize};
 
 use crate::import::OwnedTrace;
+use crate::sim::rng::Rng;
 
 /// Which attitude brings the field into the world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -28,7 +29,7 @@ pub enum AttitudeSource {
 }
 
 /// The projections the level channels use.
-pub const LEVELS: [Projection; 3] = magloc_shared::levels::PROJECTIONS;
+pub const LEVELS: [Projection; 3] = magloc_shared::transforms::levels::PROJECTIONS;
 
 /// One window.
 #[derive(Debug, Clone)]
@@ -45,8 +46,8 @@ pub struct Window {
     pub images: Vec<f32>,
     /// `3 x S` level values (`|m_h|`, `m_z`, `|m|`), not standardised.
     pub levels: Vec<f32>,
-    /// Motion cues of the last step ([`magloc_shared::motion::cues`]).
-    pub cues: [f32; magloc_shared::motion::CUES],
+    /// Motion cues of the last step ([`magloc_shared::pipeline::motion::cues`]).
+    pub cues: [f32; magloc_shared::pipeline::motion::CUES],
 }
 
 /// A trace's windows, in time order.
@@ -57,7 +58,7 @@ pub struct TraceWindows {
     /// The trace's `t0`.
     pub t0: f64,
     /// The trace's geodetic origin.
-    pub origin: Option<magloc_shared::trace::Geodetic>,
+    pub origin: Option<magloc_shared::format::trace::Geodetic>,
     /// Indices into [`Dataset::windows`].
     pub windows: Vec<usize>,
 }
@@ -82,7 +83,7 @@ pub struct WindowSpec {
 
 /// The device-to-world attitude of every sample (identity for a world-frame trace).
 pub fn attitudes(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32; 4]>> {
-    if t.frame == magloc_shared::trace::Frame::World {
+    if t.frame == magloc_shared::format::trace::Frame::World {
         return Ok(vec![[1.0, 0.0, 0.0, 0.0]; t.samples.len()]);
     }
     match attitude {
@@ -115,14 +116,15 @@ pub fn attitudes(t: &OwnedTrace, attitude: AttitudeSource) -> Result<Vec<[f32; 4
 }
 
 /// The `3 x S` level values of a window of world-frame readings
-/// ([`magloc_shared::levels::levels`]).
+/// ([`magloc_shared::transforms::levels::levels`]).
 ///
 /// # Errors
 /// The shared function's (a size of 0 or longer than the window).
 pub fn levels(window: &[[f32; 3]], size: usize) -> Result<Vec<f32>> {
     let mut out = vec![0.0f32; LEVELS.len() * size];
     let mut series = vec![0.0f32; window.len()];
-    magloc_shared::levels::levels(window, size, &mut series, &mut out).context("levels")?;
+    magloc_shared::transforms::levels::levels(window, size, &mut series, &mut out)
+        .context("levels")?;
     Ok(out)
 }
 
@@ -255,7 +257,7 @@ impl Dataset {
                         target: p,
                         images,
                         levels: levels(w, f.image_size)?,
-                        cues: magloc_shared::motion::cues(
+                        cues: magloc_shared::pipeline::motion::cues(
                             &att[end + 1 - f.step.min(end + 1)..=end],
                             &acc[end + 1 - f.step.min(end + 1)..=end],
                         ),
@@ -308,7 +310,7 @@ impl Dataset {
 
 /// Mean and standard deviation of each level projection over the training
 /// set (the type is shared with the board).
-pub use magloc_shared::levels::LevelNorm;
+pub use magloc_shared::transforms::levels::LevelNorm;
 
 /// Fits the level standardisation on the training windows.
 pub fn fit_level_norm(ds: &Dataset, size: usize) -> LevelNorm {
@@ -342,4 +344,22 @@ pub fn standardised(norm: &LevelNorm, levels: &[f32], size: usize) -> Vec<f32> {
     let mut v = levels.to_vec();
     norm.apply(&mut v, size);
     v
+}
+
+/// Each trace's start in the deployable mode: its first window's true
+/// position plus Gaussian noise, two draws per trace with windows, in
+/// order, from `seed` (`None` for a trace without windows). The GRU and the
+/// path filter start from these, so both see the same starts.
+pub fn noisy_starts(ds: &Dataset, start_noise_m: f64, seed: u64) -> Vec<Option<[f32; 2]>> {
+    let mut rng = Rng::new(seed ^ 0x5eed);
+    ds.traces
+        .iter()
+        .map(|tw| {
+            let t0 = ds.windows[*tw.windows.first()?].target;
+            Some([
+                t0[0] + (rng.normal() * start_noise_m) as f32,
+                t0[1] + (rng.normal() * start_noise_m) as f32,
+            ])
+        })
+        .collect()
 }

@@ -8,7 +8,7 @@
 use std::path::Path;
 
 use anyhow::{bail, Result};
-use magloc_shared::slots::{self, Header, BODY_OFFSET};
+use magloc_shared::format::slots::{self, Header, BODY_OFFSET};
 
 /// A board's slots.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -110,7 +110,7 @@ impl Layout {
             let s = self.slot(image, i);
             let h = Header::parse(s).ok()?;
             let body = s.get(BODY_OFFSET..BODY_OFFSET + h.length as usize)?;
-            (magloc_shared::crc::crc32(body) == h.crc).then_some(h)
+            (magloc_shared::format::crc::crc32(body) == h.crc).then_some(h)
         })
     }
 

@@ -5,7 +5,7 @@
 //! Over a building (a few hundred metres) its error is far below a
 //! centimetre, well under the ground truth's own.
 
-use magloc_shared::trace::Geodetic;
+use magloc_shared::format::trace::Geodetic;
 
 const A: f64 = 6_378_137.0; // WGS-84 semi-major axis, m
 const E2: f64 = 6.694_379_990_14e-3; // first eccentricity squared

@@ -10,10 +10,10 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{anyhow, bail, Context, Result};
-use magloc_shared::gaf::{self, GafKind};
-use magloc_shared::paa::{self, Segmentation};
-use magloc_shared::rp::{self, RpParams};
-use magloc_shared::{mtf, Metric, Real};
+use magloc_shared::transforms::gaf::{self, GafKind};
+use magloc_shared::transforms::paa::{self, Segmentation};
+use magloc_shared::transforms::rp::{self, RpParams};
+use magloc_shared::{transforms::mtf, Metric, Real};
 
 /// The transform to apply.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

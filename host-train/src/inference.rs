@@ -4,14 +4,16 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use burn::module::Module;
-use burn::tensor::Device;
+use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
+use crate::dataset::noisy_starts;
 use crate::dataset::{AttitudeSource, Dataset, WindowSpec};
 use crate::eval::Errors;
 use crate::import::OwnedTrace;
+use crate::model::{inputs, to_vec2, ModelMeta, Trained};
 use crate::model::{FcNet, GruNet, ModelKind};
-use crate::training::{predict, ModelMeta, Trained};
+use crate::pathfilter::PathMap;
 
 /// What `model.json` holds.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -31,7 +33,7 @@ pub struct SavedModel {
     /// Seed.
     pub seed: u64,
     /// The geodetic origin of the training traces' local frame.
-    pub origin: Option<magloc_shared::trace::Geodetic>,
+    pub origin: Option<magloc_shared::format::trace::Geodetic>,
     /// Sample rate of the traces it was trained on, Hz.
     pub rate: f64,
     /// Whether the training traces were in the world frame already (a robot's
@@ -121,7 +123,7 @@ impl Model {
     }
 
     /// As [`Model::predict`], a CNN+GRU fused with the path filter on `map`
-    /// ([`crate::pathfilter::predict_fused`]).
+    /// ([`crate::inference::predict_fused`]).
     ///
     /// # Errors
     /// As [`Model::predict`]; a model that is not a CNN+GRU.
@@ -199,7 +201,7 @@ impl Model {
             }
         }
         let p = match (map, &self.net) {
-            (Some(map), Trained::Gru(net)) => crate::pathfilter::predict_fused(
+            (Some(map), Trained::Gru(net)) => crate::inference::predict_fused(
                 map,
                 traces,
                 net,
@@ -265,7 +267,7 @@ impl AnyModel {
     }
 
     /// The sample rate raw recordings are imported at, and the frame's origin.
-    pub fn rate_and_origin(&self) -> (f64, Option<magloc_shared::trace::Geodetic>) {
+    pub fn rate_and_origin(&self) -> (f64, Option<magloc_shared::format::trace::Geodetic>) {
         match self {
             AnyModel::Float(m) => (m.saved.rate, m.saved.origin),
             AnyModel::Int8(q) => {
@@ -315,9 +317,9 @@ impl QuantModel {
         let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
         // Decoded once, and checked against the host's buffers without
         // building a pipeline.
-        let w = magloc_shared::weights::Weights::from_bytes(&bytes)
+        let w = magloc_shared::format::weights::Weights::from_bytes(&bytes)
             .with_context(|| format!("{}", path.display()))?;
-        magloc_shared::locator::HostLocator::fits(&w)
+        magloc_shared::pipeline::locator::HostLocator::fits(&w)
             .with_context(|| format!("{}", path.display()))?;
         Ok(QuantModel {
             path: path.to_path_buf(),
@@ -326,11 +328,11 @@ impl QuantModel {
     }
 
     /// The decoded weights.
-    pub fn weights(&self) -> magloc_shared::weights::Weights<'_> {
-        magloc_shared::weights::Weights::from_bytes(&self.bytes).expect("checked by load")
+    pub fn weights(&self) -> magloc_shared::format::weights::Weights<'_> {
+        magloc_shared::format::weights::Weights::from_bytes(&self.bytes).expect("checked by load")
     }
 
-    /// Runs every trace through a fresh [`magloc_shared::locator::Locator`]
+    /// Runs every trace through a fresh [`magloc_shared::pipeline::locator::Locator`]
     /// from its first reading, or, for a GRU without `start`, from the
     /// first window that ends at a ground-truth position, which starts the
     /// GRU with `start_noise_m` of Gaussian noise (drawn as the float
@@ -347,8 +349,8 @@ impl QuantModel {
         start_noise_m: f64,
         seed: u64,
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
-        use magloc_shared::locator::{HostLocator, Reading};
-        use magloc_shared::sensors::{round_trip, Settings};
+        use magloc_shared::board::sensors::{round_trip, Settings};
+        use magloc_shared::pipeline::locator::{HostLocator, Reading};
         let w = self.weights();
         let mut rng = crate::sim::rng::Rng::new(seed ^ 0x5eed);
         let mut ds = Dataset {
@@ -380,12 +382,13 @@ impl QuantModel {
             }
             let mut refused = 0usize;
             // The board's checks: readings it would drop are dropped here too.
-            let sensors = magloc_shared::health::Sensors::of_trace(
+            let sensors = magloc_shared::pipeline::health::Sensors::of_trace(
                 t.has_imu,
                 t.mag_unit,
                 w.alignment.is_some(),
             );
-            let mut health = magloc_shared::health::Health::new(w.features.window_len, sensors);
+            let mut health =
+                magloc_shared::pipeline::health::Health::new(w.features.window_len, sensors);
             for (k, s) in t.samples[offset..].iter().enumerate() {
                 // What the board's drivers read for this sample (a trace in
                 // another sensor's own unit, Aalto's Trivisio, is taken as it is).
@@ -414,7 +417,7 @@ impl QuantModel {
                             target: t.samples[end].position.unwrap_or([f32::NAN; 2]),
                             images: Vec::new(),
                             levels: Vec::new(),
-                            cues: [0.0; magloc_shared::motion::CUES],
+                            cues: [0.0; magloc_shared::pipeline::motion::CUES],
                         });
                         pred.push(fix.position);
                     }
@@ -472,12 +475,12 @@ impl StartPlan {
     /// A GRU trace with no ground truth at any window's end and no `start`.
     pub fn of(
         t: &OwnedTrace,
-        w: &magloc_shared::weights::Weights<'_>,
+        w: &magloc_shared::format::weights::Weights<'_>,
         start: Option<[f32; 2]>,
         rng: &mut crate::sim::rng::Rng,
         start_noise_m: f64,
     ) -> Result<Self> {
-        let gru = matches!(w.head, magloc_shared::weights::Head::Gru { .. });
+        let gru = matches!(w.head, magloc_shared::format::weights::Head::Gru { .. });
         let (wl, step) = (w.features.window_len, w.features.step);
         let n = t.samples.len();
         if !gru || start.is_some() || n < wl {
@@ -512,7 +515,7 @@ pub fn read_inputs(
     inputs: &[PathBuf],
     format: Option<crate::import::Format>,
     rate: f64,
-    origin: Option<magloc_shared::trace::Geodetic>,
+    origin: Option<magloc_shared::format::trace::Geodetic>,
 ) -> Result<Vec<OwnedTrace>> {
     inputs
         .iter()
@@ -625,4 +628,157 @@ impl Report {
         }
         s
     }
+}
+
+/// Predictions in the deployable mode: only each trace's start is known
+/// (with noise); every later step runs on the model's own predictions. With
+/// `restart_from_truth` the previous positions are the true ones instead: a
+/// diagnostic only, never a result.
+pub fn predict(
+    net: &Trained,
+    meta: &ModelMeta,
+    ds: &Dataset,
+    start_noise_m: f64,
+    seed: u64,
+    restart_from_truth: bool,
+    device: &Device,
+) -> Vec<[f32; 2]> {
+    let mut out = vec![[0.0f32; 2]; ds.windows.len()];
+    match net {
+        Trained::Fc(n) => {
+            let all: Vec<usize> = (0..ds.windows.len()).collect();
+            for chunk in all.chunks(256) {
+                let (im, lv) = inputs(ds, chunk, meta, device);
+                for (i, p) in chunk.iter().zip(to_vec2(n.forward(im, lv))) {
+                    out[*i] = meta.denorm(p);
+                }
+            }
+        }
+        Trained::Landmarks(n) => {
+            let all: Vec<usize> = (0..ds.windows.len()).collect();
+            for chunk in all.chunks(256) {
+                let (im, lv) = inputs(ds, chunk, meta, device);
+                let classes = n.forward(im, lv).argmax(1).into_data();
+                let classes: Vec<i64> = classes
+                    .convert::<i64>()
+                    .try_to_vec::<i64>()
+                    .expect("int tensor");
+                for (i, c) in chunk.iter().zip(classes) {
+                    out[*i] = meta.landmarks[c as usize];
+                }
+            }
+        }
+        Trained::Gru(n) => {
+            return predict_gru_with(
+                n,
+                meta,
+                ds,
+                start_noise_m,
+                seed,
+                restart_from_truth,
+                device,
+                |_, _, p| p,
+            );
+        }
+    }
+    out
+}
+
+/// The GRU's deployable loop, with `feedback(trace, step, p)` turning the
+/// network's prediction `p` at a trace's window `step` into the position
+/// reported and fed back at the next step (the plain model returns `p`; the
+/// path filter fuses it with its belief). `trace` indexes `ds.traces`; each
+/// trace starts at its [`noisy_starts`] position.
+#[allow(clippy::too_many_arguments)]
+pub fn predict_gru_with(
+    n: &GruNet,
+    meta: &ModelMeta,
+    ds: &Dataset,
+    start_noise_m: f64,
+    seed: u64,
+    restart_from_truth: bool,
+    device: &Device,
+    mut feedback: impl FnMut(usize, usize, [f32; 2]) -> [f32; 2],
+) -> Vec<[f32; 2]> {
+    let mut out = vec![[0.0f32; 2]; ds.windows.len()];
+    let starts = noisy_starts(ds, start_noise_m, seed);
+    for ((ti, tw), start) in ds.traces.iter().enumerate().zip(starts) {
+        let idx = &tw.windows;
+        let Some(start) = start else {
+            continue;
+        };
+        let (im, lv) = inputs(ds, idx, meta, device);
+        let emb = n.encoder.forward(im, lv); // [T, E]
+        let e = meta.model.embedding;
+        let mut preds: Vec<[f32; 2]> = Vec::with_capacity(idx.len());
+        for t in 0..idx.len() {
+            let k = (t + 1).min(meta.model.max_steps);
+            let first = t + 1 - k;
+            let mut prev = Vec::with_capacity(k * 2);
+            for j in first..=t {
+                let p = if j == 0 {
+                    start
+                } else if restart_from_truth {
+                    ds.windows[idx[j - 1]].target
+                } else {
+                    preds[j - 1]
+                };
+                prev.extend(meta.norm(p));
+                prev.extend_from_slice(&ds.windows[idx[j]].cues[..meta.shape.cues]);
+            }
+            let seq = emb.clone().narrow(0, first, k).reshape([1, k, e]);
+            let prev =
+                Tensor::<3>::from_data(TensorData::new(prev, [1, k, 2 + meta.shape.cues]), device);
+            let p = meta.denorm(to_vec2(n.forward_embedded(seq, prev))[0]);
+            preds.push(feedback(ti, t, p));
+        }
+        for (i, p) in idx.iter().zip(preds) {
+            out[*i] = p;
+        }
+    }
+    out
+}
+
+/// The CNN+GRU fused with the filter, in the deployable mode: at every
+/// window the filter takes in the blocks up to the window's end, is weighed
+/// by the network's prediction (`fix_sigma_m`), and its estimate is both
+/// the answer and the previous position the network is fed next. Both start
+/// at [`crate::dataset::noisy_starts`].
+///
+/// # Errors
+/// An attitude a trace cannot give.
+#[allow(clippy::too_many_arguments)]
+pub fn predict_fused(
+    map: &PathMap,
+    traces: &[OwnedTrace],
+    net: &crate::model::GruNet,
+    meta: &crate::model::ModelMeta,
+    ds: &crate::dataset::Dataset,
+    start_noise_m: f64,
+    seed: u64,
+    device: &burn::tensor::Device,
+) -> Result<Vec<[f32; 2]>> {
+    // Every tracker is made up front (its errors surface here), at the
+    // starts the GRU loop draws.
+    let starts = crate::dataset::noisy_starts(ds, start_noise_m, seed);
+    let mut trackers = Vec::with_capacity(ds.traces.len());
+    for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
+        let from = tw.windows.first().map_or(0, |&i| ds.windows[i].end + 1);
+        trackers.push(map.track(t, from, start.unwrap_or_default())?);
+    }
+    Ok(crate::inference::predict_gru_with(
+        net,
+        meta,
+        ds,
+        start_noise_m,
+        seed,
+        false,
+        device,
+        |ti, step, p| {
+            let tr = &mut trackers[ti];
+            tr.advance_to(ds.windows[ds.traces[ti].windows[step]].end);
+            tr.fix(p);
+            tr.estimate()
+        },
+    ))
 }

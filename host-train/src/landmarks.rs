@@ -121,7 +121,7 @@ pub fn nearest(landmarks: &[[f32; 2]], p: [f32; 2]) -> usize {
 mod tests {
     use super::*;
     use crate::import::resample::Stream;
-    use magloc_shared::trace::{Frame, MagUnit, Sample};
+    use magloc_shared::format::trace::{Frame, MagUnit, Sample};
 
     /// A walk along x at 1 m/s, 50 Hz, whose |m| peaks at x = 10 and dips
     /// at x = 30 (gaussian bumps of 10 uT over 45 uT), with a small ripple.

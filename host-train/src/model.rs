@@ -10,8 +10,10 @@ use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{Gru, GruConfig, Linear, LinearConfig, PaddingConfig2d};
 use burn::tensor::activation::relu;
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
+
+use crate::dataset::{Dataset, LevelNorm};
 
 /// What follows the CNN: written `gru`, `fc` or `landmarks` in configs,
 /// saved models and on the command line.
@@ -233,4 +235,85 @@ impl GruNet {
         let last = h.narrow(1, k - 1, 1).squeeze_dim::<2>(1);
         self.out.forward(last)
     }
+}
+
+/// Everything a trained model needs besides its weights.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ModelMeta {
+    /// Architecture.
+    pub model: ModelConfig,
+    /// Input shapes.
+    pub shape: InputShape,
+    /// Level standardisation (when levels are used).
+    pub level_norm: Option<LevelNorm>,
+    /// Mean of the training positions, metres.
+    pub pos_mean: [f32; 2],
+    /// Scale of the positions, metres.
+    pub pos_scale: f32,
+    /// Landmark positions, metres (the landmark classifier's classes).
+    #[serde(default)]
+    pub landmarks: Vec<[f32; 2]>,
+}
+
+impl ModelMeta {
+    pub(crate) fn norm(&self, p: [f32; 2]) -> [f32; 2] {
+        [
+            (p[0] - self.pos_mean[0]) / self.pos_scale,
+            (p[1] - self.pos_mean[1]) / self.pos_scale,
+        ]
+    }
+    pub(crate) fn denorm(&self, p: [f32; 2]) -> [f32; 2] {
+        [
+            p[0] * self.pos_scale + self.pos_mean[0],
+            p[1] * self.pos_scale + self.pos_mean[1],
+        ]
+    }
+}
+
+/// The tensors of a set of windows.
+pub(crate) fn inputs(
+    ds: &Dataset,
+    idx: &[usize],
+    meta: &ModelMeta,
+    device: &Device,
+) -> (Option<Tensor<4>>, Option<Tensor<2>>) {
+    let s = meta.shape;
+    let images = (s.channels > 0).then(|| {
+        let mut v = Vec::with_capacity(idx.len() * s.channels * s.size * s.size);
+        for &i in idx {
+            v.extend_from_slice(&ds.windows[i].images);
+        }
+        Tensor::<4>::from_data(
+            TensorData::new(v, [idx.len(), s.channels, s.size, s.size]),
+            device,
+        )
+    });
+    let levels = meta.level_norm.as_ref().map(|n| {
+        let mut v = Vec::with_capacity(idx.len() * s.levels);
+        for &i in idx {
+            v.extend(crate::dataset::standardised(
+                n,
+                &ds.windows[i].levels,
+                s.size,
+            ));
+        }
+        Tensor::<2>::from_data(TensorData::new(v, [idx.len(), s.levels]), device)
+    });
+    (images, levels)
+}
+
+pub(crate) fn to_vec2(t: Tensor<2>) -> Vec<[f32; 2]> {
+    let v = t.into_data().try_to_vec::<f32>().expect("f32 tensor");
+    v.chunks(2).map(|c| [c[0], c[1]]).collect()
+}
+
+/// A trained network.
+#[allow(clippy::large_enum_variant)] // one per model, never in a collection
+pub enum Trained {
+    /// CNN+FC regression.
+    Fc(FcNet),
+    /// CNN+GRU regression.
+    Gru(GruNet),
+    /// CNN+FC classification of the nearest landmark (AMID).
+    Landmarks(FcNet),
 }

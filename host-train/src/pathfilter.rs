@@ -1,6 +1,6 @@
 //! The path filter on the host: builds the map from training walks (the
 //! nodes, their passes, the jumps between passes) and runs it with
-//! `magloc_shared::pathfilter`, the code the board runs, on the same
+//! `magloc_shared::pipeline::pathfilter`, the code the board runs, on the same
 //! stored map. See that module for the method.
 //!
 //! Causal: the estimate at a sample uses the readings up to it and the start
@@ -9,108 +9,14 @@
 //! with a Gaussian of `fix_sigma_m`.
 
 use anyhow::{bail, Context, Result};
-use magloc_shared::attitude::{quat, rotate};
-use magloc_shared::pathfilter::{self as shared, BlockMean, Params, FIELD_SCALE, POS_SCALE};
-use serde::{Deserialize, Serialize};
+use magloc_shared::pipeline::attitude::{quat, rotate};
+use magloc_shared::pipeline::pathfilter::{
+    self as shared, BlockMean, Params, FIELD_SCALE, POS_SCALE,
+};
 
+use crate::config::FilterConfig;
 use crate::dataset::{attitudes, AttitudeSource};
 use crate::import::OwnedTrace;
-
-/// The filter's parameters.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct FilterConfig {
-    /// Samples per node and per update.
-    pub block: usize,
-    /// Standard deviation of a node's standardised field, per projection.
-    pub sigma: f32,
-    /// Probabilities of moving 0, 1, 2 or 3 nodes along a trace per block.
-    pub moves: [f32; 4],
-    /// Probability per block of jumping to another trace's nearest node.
-    pub p_jump: f32,
-    /// How near another trace's node must be to be jumped to, metres.
-    pub jump_radius_m: f32,
-    /// Standard deviation of the start position, metres.
-    pub start_sigma_m: f32,
-    /// Standard deviation of an external position fix, metres.
-    pub fix_sigma_m: f32,
-    /// The estimate is the posterior mean of the nodes this near the most
-    /// probable one, metres.
-    pub mode_radius_m: f32,
-    /// Time constant of the walk's field offset, seconds (0: no offset).
-    /// A phone's calibration moves between walks (IPIN floor 0's third
-    /// repetitions read `m_z` about 3 uT higher than the first two); the
-    /// offset is followed as a slow average of the readings minus the
-    /// field the belief expects.
-    pub bias_tau_s: f32,
-    /// Largest offset followed, uT per projection.
-    pub bias_max: f32,
-    /// Jumps keep to passes going the same way (off: any pass nearby).
-    pub same_way: bool,
-}
-
-impl Default for FilterConfig {
-    fn default() -> Self {
-        FilterConfig {
-            block: 10,
-            sigma: 0.7,
-            moves: [0.25, 0.5, 0.15, 0.1],
-            p_jump: 0.02,
-            jump_radius_m: 1.5,
-            start_sigma_m: 3.0,
-            fix_sigma_m: 6.0,
-            mode_radius_m: 4.0,
-            bias_tau_s: 30.0,
-            bias_max: 8.0,
-            same_way: true,
-        }
-    }
-}
-
-impl FilterConfig {
-    /// Refuses parameters the filter cannot run with, naming the field.
-    ///
-    /// # Errors
-    /// A zero block, a non-positive deviation or radius, or probabilities
-    /// that are negative or do not sum to a positive number.
-    pub fn validate(&self) -> Result<()> {
-        if self.block == 0 {
-            bail!("filter.block: must be at least 1 sample");
-        }
-        for (name, v) in [
-            ("filter.sigma", self.sigma),
-            ("filter.start_sigma_m", self.start_sigma_m),
-            ("filter.fix_sigma_m", self.fix_sigma_m),
-            ("filter.jump_radius_m", self.jump_radius_m),
-            ("filter.mode_radius_m", self.mode_radius_m),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                bail!("{name}: must be positive, is {v}");
-            }
-        }
-        if self.moves.iter().any(|m| !(m.is_finite() && *m >= 0.0))
-            || self.moves.iter().sum::<f32>() <= 0.0
-        {
-            bail!("filter.moves: four non-negative probabilities, not all zero");
-        }
-        if !(self.bias_tau_s.is_finite() && self.bias_tau_s >= 0.0) {
-            bail!(
-                "filter.bias_tau_s: must be 0 (off) or positive, is {}",
-                self.bias_tau_s
-            );
-        }
-        if !(self.bias_max.is_finite() && self.bias_max >= 0.0) {
-            bail!(
-                "filter.bias_max: must be non-negative, is {}",
-                self.bias_max
-            );
-        }
-        if !(0.0..1.0).contains(&self.p_jump) {
-            bail!("filter.p_jump: must be in [0, 1), is {}", self.p_jump);
-        }
-        Ok(())
-    }
-}
 
 /// The block means of the heading-free world-frame field of a trace (the
 /// shared [`BlockMean`]): `(last sample of the block, [|m_h|, m_z])`.
@@ -149,7 +55,7 @@ pub struct PathMap {
     cfg: FilterConfig,
     attitude: AttitudeSource,
     params: Params,
-    // The stored map (see magloc_shared::pathfilter::PathMap).
+    // The stored map (see magloc_shared::pipeline::pathfilter::PathMap).
     pos: Vec<u8>,
     field: Vec<u8>,
     last: Vec<u8>,
@@ -479,50 +385,6 @@ pub fn locate(
         .collect())
 }
 
-/// The CNN+GRU fused with the filter, in the deployable mode: at every
-/// window the filter takes in the blocks up to the window's end, is weighed
-/// by the network's prediction (`fix_sigma_m`), and its estimate is both
-/// the answer and the previous position the network is fed next. Both start
-/// at [`crate::training::noisy_starts`].
-///
-/// # Errors
-/// An attitude a trace cannot give.
-#[allow(clippy::too_many_arguments)]
-pub fn predict_fused(
-    map: &PathMap,
-    traces: &[OwnedTrace],
-    net: &crate::model::GruNet,
-    meta: &crate::training::ModelMeta,
-    ds: &crate::dataset::Dataset,
-    start_noise_m: f64,
-    seed: u64,
-    device: &burn::tensor::Device,
-) -> Result<Vec<[f32; 2]>> {
-    // Every tracker is made up front (its errors surface here), at the
-    // starts the GRU loop draws.
-    let starts = crate::training::noisy_starts(ds, start_noise_m, seed);
-    let mut trackers = Vec::with_capacity(ds.traces.len());
-    for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
-        let from = tw.windows.first().map_or(0, |&i| ds.windows[i].end + 1);
-        trackers.push(map.track(t, from, start.unwrap_or_default())?);
-    }
-    Ok(crate::training::predict_gru_with(
-        net,
-        meta,
-        ds,
-        start_noise_m,
-        seed,
-        false,
-        device,
-        |ti, step, p| {
-            let tr = &mut trackers[ti];
-            tr.advance_to(ds.windows[ds.traces[ti].windows[step]].end);
-            tr.fix(p);
-            tr.estimate()
-        },
-    ))
-}
-
 /// `cfg` with `NAME=VALUE` overrides (TOML values) of its fields.
 ///
 /// # Errors
@@ -545,7 +407,7 @@ pub fn with_overrides(cfg: &FilterConfig, set: &[String]) -> Result<FilterConfig
 
 /// The filter's deployable predictions at every window of `ds` (built from
 /// `traces`): each trace starts at its
-/// [`crate::training::noisy_starts`] position, as the GRU's do.
+/// [`crate::dataset::noisy_starts`] position, as the GRU's do.
 ///
 /// # Errors
 /// As [`PathMap::track`].
@@ -556,7 +418,7 @@ pub fn predict(
     start_noise_m: f64,
     seed: u64,
 ) -> Result<Vec<[f32; 2]>> {
-    let starts = crate::training::noisy_starts(ds, start_noise_m, seed);
+    let starts = crate::dataset::noisy_starts(ds, start_noise_m, seed);
     let mut out = vec![[0.0f32; 2]; ds.windows.len()];
     for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
         let (Some(&first), Some(start)) = (tw.windows.first(), start) else {

@@ -1,19 +1,19 @@
 //! Post-training quantization (`magloc export`): activation ranges
 //! calibrated on training windows with the float network, weights quantized
 //! per output channel, all written as the shared weight file
-//! (`magloc_shared::weights`).
+//! (`magloc_shared::format::weights`).
 
 use anyhow::{bail, Context, Result};
 use burn::nn::conv::Conv2d;
 use burn::nn::Linear;
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
-use magloc_shared::quant::{Conv, GruLayer, Matrix, QParams};
-use magloc_shared::weights::{self, Attitude, Head, Images, Levels, Output, Weights};
+use magloc_shared::format::weights::{self, Attitude, Head, Images, Levels, Output, Weights};
+use magloc_shared::nn::quant::{Conv, GruLayer, Matrix, QParams};
 
 use crate::dataset::{AttitudeSource, Dataset};
 use crate::inference::Model;
-use crate::training::Trained;
+use crate::model::Trained;
 
 /// Activation ranges seen on the calibration windows.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,7 +63,7 @@ pub fn calibrate(model: &Model, ds: &Dataset, max_windows: usize) -> Ranges {
         Trained::Gru(n) => &n.encoder,
     };
     for chunk in idx.chunks(256) {
-        let (im, lv) = crate::training::inputs(ds, chunk, meta, &device);
+        let (im, lv) = crate::model::inputs(ds, chunk, meta, &device);
         if let Some(x) = &im {
             let flat = x.clone().flatten::<2>(0, 3);
             r.images = [
@@ -149,7 +149,7 @@ fn quantize_rows(rows: &[Vec<f32>], bias: &[f32], in_scale: f32) -> Result<Owned
         let scale = if peak > 0.0 { peak / 127.0 } else { 1.0 };
         for v in row {
             out.weights
-                .push(magloc_shared::quant::round(v / scale).clamp(-127.0, 127.0) as i8 as u8);
+                .push(magloc_shared::nn::quant::round(v / scale).clamp(-127.0, 127.0) as i8 as u8);
         }
         let q = (*b as f64 / (scale as f64 * in_scale as f64)).round();
         let q = q.clamp(i32::MIN as f64, i32::MAX as f64) as i32;
@@ -211,7 +211,7 @@ fn gru_rows(g: &burn::nn::Gru) -> (Rows, Rows) {
 pub fn export(
     model: &Model,
     ranges: &Ranges,
-    path_map: Option<magloc_shared::pathfilter::PathMap<'_>>,
+    path_map: Option<magloc_shared::pipeline::pathfilter::PathMap<'_>>,
 ) -> Result<Vec<u8>> {
     let s = &model.saved;
     let meta = &s.meta;
@@ -307,7 +307,7 @@ pub fn export(
         attitude: match s.attitude {
             _ if s.world_frame => Attitude::World,
             AttitudeSource::Mahony => {
-                Attitude::Mahony(magloc_shared::attitude::MahonyConfig::default())
+                Attitude::Mahony(magloc_shared::pipeline::attitude::MahonyConfig::default())
             }
             AttitudeSource::Phone => bail!(
                 "the model was trained with attitude = \"phone\" (the recording phone's own \
@@ -347,16 +347,16 @@ pub fn export(
     with_self_test(decoded)
 }
 
-/// The weights with their self-test (see `magloc_shared::selftest`)
+/// The weights with their self-test (see `magloc_shared::pipeline::selftest`)
 /// computed by the shared pipeline, re-encoded.
 ///
 /// # Errors
 /// Weights the host's pipeline refuses, or that give no position.
 pub fn with_self_test(w: Weights<'_>) -> Result<Vec<u8>> {
-    use magloc_shared::selftest;
+    use magloc_shared::pipeline::selftest;
     let readings = selftest::readings_for(&w);
     let mut loc = Box::new(
-        magloc_shared::locator::HostLocator::new(w.clone())
+        magloc_shared::pipeline::locator::HostLocator::new(w.clone())
             .context("the pipeline refuses the weights")?,
     );
     let expect = selftest::run(&mut loc, readings)

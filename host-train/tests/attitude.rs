@@ -6,7 +6,7 @@
 mod common;
 use common::{data, ipin_slice};
 
-use magloc_shared::attitude::MahonyConfig;
+use magloc_shared::pipeline::attitude::MahonyConfig;
 use magloc_train::attitude::{world_field, Comparison};
 use magloc_train::eval::percentile;
 use magloc_train::import::{self, Format, Options, OwnedTrace};
@@ -59,8 +59,8 @@ fn world_field_matches_the_phones_rotation_of_it() {
     let mut dz = Vec::new();
     let mut dh = Vec::new();
     for (s, w) in t.samples.iter().zip(&world).skip(250) {
-        let q = magloc_shared::attitude::quat(s.orientation.unwrap());
-        let p = magloc_shared::attitude::rotate(q, s.mag);
+        let q = magloc_shared::pipeline::attitude::quat(s.orientation.unwrap());
+        let p = magloc_shared::pipeline::attitude::rotate(q, s.mag);
         dz.push((w[2] - p[2]).abs() as f64);
         dh.push((w[0].hypot(w[1]) - p[0].hypot(p[1])).abs() as f64);
     }

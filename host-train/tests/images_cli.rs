@@ -208,10 +208,10 @@ fn f32_precision_is_what_the_board_computes() {
     let got: Vec<f32> = text.trim().split(',').map(|v| v.parse().unwrap()).collect();
     let x = [40.5f32, 41.25, 39.75, 40.0, 42.5, 41.0];
     let mut want = [0.0f32; 9];
-    magloc_shared::gaf::gramian_angular_field(
+    magloc_shared::transforms::gaf::gramian_angular_field(
         &x,
         3,
-        magloc_shared::gaf::GafKind::Summation,
+        magloc_shared::transforms::gaf::GafKind::Summation,
         &mut want,
     )
     .unwrap();

@@ -8,7 +8,7 @@ mod common;
 use common::{data, ipin_slice, IPIN};
 use std::process::Command;
 
-use magloc_shared::trace::Geodetic;
+use magloc_shared::format::trace::Geodetic;
 use magloc_train::geo;
 use magloc_train::import::{self, Format, Options, OwnedTrace};
 
@@ -198,7 +198,10 @@ fn aalto_slice_keeps_dense_positions_and_units() {
     .unwrap();
     let tr = &done[0].trace;
     assert_eq!(tr.recording, "trivisio-1");
-    assert_eq!(tr.mag_unit, magloc_shared::trace::MagUnit::Arbitrary);
+    assert_eq!(
+        tr.mag_unit,
+        magloc_shared::format::trace::MagUnit::Arbitrary
+    );
     assert!(!tr.has_imu && tr.samples.iter().all(|s| s.position.is_some()));
     // Resampled at 100 Hz (Trivisio's own rate) over the slice's time span.
     let times: Vec<f64> = std::fs::read_to_string(sensor.join("1-time.csv"))

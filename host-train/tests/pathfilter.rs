@@ -6,10 +6,11 @@
 use std::path::Path;
 
 use magloc_train::config::Config;
+use magloc_train::config::FilterConfig;
 use magloc_train::dataset::{Dataset, WindowSpec};
 use magloc_train::eval::Errors;
 use magloc_train::import::OwnedTrace;
-use magloc_train::pathfilter::{self, FilterConfig, PathMap};
+use magloc_train::pathfilter::{self, PathMap};
 
 fn config(name: &str) -> Config {
     let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
@@ -44,7 +45,7 @@ fn truth(ds: &Dataset) -> Vec<[f32; 2]> {
 /// Mean error of the filter with `filter` on `cfg`'s split, and of the kNN
 /// on world-frame levels (the data README's yardstick) on the same windows.
 fn filter_and_knn(cfg: &Config, filter: FilterConfig) -> (Errors, Errors) {
-    let (train, test) = magloc_train::training::load_split(cfg).unwrap();
+    let (train, test) = magloc_train::split::load_split(cfg).unwrap();
     let map = PathMap::build(&train, cfg.features.attitude, filter).unwrap();
     let ds = windows(cfg, &test);
     let pred = pathfilter::predict(&map, &test, &ds, 3.0, cfg.train.seed).unwrap();
@@ -108,7 +109,7 @@ fn meets_the_target_on_ipin_floor_0() {
 #[test]
 fn an_estimate_never_depends_on_later_readings() {
     let cfg = config("sim.toml");
-    let (train, test) = magloc_train::training::load_split(&cfg).unwrap();
+    let (train, test) = magloc_train::split::load_split(&cfg).unwrap();
     let map = PathMap::build(&train, cfg.features.attitude, cfg.filter).unwrap();
     let t = &test[0];
     let at: Vec<usize> = (400..t.samples.len()).step_by(50).collect();
@@ -145,21 +146,31 @@ fn fused_with_a_cnn_gru_it_beats_the_network_alone() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m = magloc_train::inference::Model::load(dir.path()).unwrap();
-    let magloc_train::training::Trained::Gru(net) = &m.net else {
+    let magloc_train::model::Trained::Gru(net) = &m.net else {
         panic!("sim-tiny is a GRU config")
     };
     let cfg = config("sim-tiny.toml");
-    let (train, test) = magloc_train::training::load_split(&cfg).unwrap();
+    let (train, test) = magloc_train::split::load_split(&cfg).unwrap();
     let spec = WindowSpec {
         features: m.saved.features.clone(),
         attitude: m.saved.attitude,
     };
     let ds = Dataset::build(&test, &spec).unwrap();
     let device = burn::tensor::Device::default();
-    let alone = magloc_train::training::predict(&m.net, &m.saved.meta, &ds, 3.0, 1, false, &device);
+    let alone =
+        magloc_train::inference::predict(&m.net, &m.saved.meta, &ds, 3.0, 1, false, &device);
     let map = PathMap::build(&train, cfg.features.attitude, cfg.filter).unwrap();
-    let fused =
-        pathfilter::predict_fused(&map, &test, net, &m.saved.meta, &ds, 3.0, 1, &device).unwrap();
+    let fused = magloc_train::inference::predict_fused(
+        &map,
+        &test,
+        net,
+        &m.saved.meta,
+        &ds,
+        3.0,
+        1,
+        &device,
+    )
+    .unwrap();
     let (a, f) = (
         Errors::of(&alone, &truth(&ds)),
         Errors::of(&fused, &truth(&ds)),

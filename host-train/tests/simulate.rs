@@ -1,6 +1,6 @@
 //! The simulator: deterministic, physically consistent readings, and plots.
 
-use magloc_shared::attitude::{quat, rotate, tilt_and_heading_difference, MahonyConfig};
+use magloc_shared::pipeline::attitude::{quat, rotate, tilt_and_heading_difference, MahonyConfig};
 use magloc_train::attitude::orientations;
 use magloc_train::eval::percentile;
 use magloc_train::sim::{self, Config};

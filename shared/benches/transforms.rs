@@ -12,9 +12,9 @@ use std::hint::black_box;
 use std::path::PathBuf;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use magloc_shared::gaf::{self, GafKind};
-use magloc_shared::rp::{self, RpParams};
-use magloc_shared::{mtf, FeatureSpec, Real};
+use magloc_shared::transforms::gaf::{self, GafKind};
+use magloc_shared::transforms::rp::{self, RpParams};
+use magloc_shared::{transforms::mtf, FeatureSpec, Real};
 
 const WINDOW: usize = 350;
 const STEP: usize = 50;

@@ -1,10 +1,11 @@
 //! The bodies of the fuzz targets (`shared/fuzz`, cargo-fuzz), here so that
 //! the host tests run them too, on mutations of real files, without nightly.
 
-use crate::locator::{BoardLocator, Reading};
-use crate::trace::TraceReader;
-use crate::trace_stream::TraceStream;
-use crate::weights::Weights;
+use crate::format::trace::TraceReader;
+use crate::format::trace_stream::TraceStream;
+use crate::format::weights::Weights;
+use crate::pipeline::locator::BoardLocator;
+use crate::pipeline::reading::Reading;
 
 /// Decodes `data` as a weight file, and again with its last four bytes
 /// replaced by the right CRC (so that a fuzzer, which cannot forge CRCs,
@@ -15,7 +16,7 @@ pub fn weights(data: &[u8]) {
     if data.len() >= 12 {
         let mut fixed = data.to_vec();
         let n = fixed.len();
-        let c = crate::crc::crc32(&fixed[..n - 4]);
+        let c = crate::format::crc::crc32(&fixed[..n - 4]);
         fixed[n - 4..].copy_from_slice(&c.to_le_bytes());
         run_weights(&fixed);
     }
@@ -70,12 +71,12 @@ pub fn trace(data: &[u8]) {
 /// Opens `data` as a weight slot, and again with the header's CRCs made
 /// right (so that the fuzzer reaches the length and body checks).
 pub fn slot(data: &[u8]) {
-    use crate::slots::{open, Header, HEADER_LEN};
+    use crate::format::slots::{open, Header, HEADER_LEN};
     let _ = open(data);
     if data.len() >= HEADER_LEN {
         let mut fixed = data.to_vec();
-        fixed[..8].copy_from_slice(&crate::slots::MAGIC);
-        let c = crate::crc::crc32(&fixed[..28]);
+        fixed[..8].copy_from_slice(&crate::format::slots::MAGIC);
+        let c = crate::format::crc::crc32(&fixed[..28]);
         fixed[28..32].copy_from_slice(&c.to_le_bytes());
         if Header::parse(&fixed).is_ok() {
             let _ = open(&fixed);

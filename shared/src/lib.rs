@@ -1,12 +1,31 @@
 //! `magloc-shared`: the one place where the magloc trainer and the magloc
-//! firmware agree.
+//! firmware agree: the same code computes the images and runs the int8
+//! network on both, so the host predicts exactly what the board will say.
 //!
-//! Everything that both sides compute lives here, once: the sliding window of
-//! samples, the projections of the magnetic field (x, y, z, |xy|, |xyz|),
-//! piecewise aggregate approximation (PAA), and the 1D-to-2D image transforms
-//! of Antsfeld & Chidlovskii (2021): Recurrence Plots with a choice of
-//! distance, Gramian Angular Summation/Difference Fields and Markov Transition
-//! Fields, stacked by a [`FeatureSpec`] into one `C x S x S` image.
+//! # The rooms, in the order a reading goes through them
+//!
+//! | module | what it holds | builds on |
+//! |---|---|---|
+//! | [`transforms`] | the window, projections, PAA, distances, RP/GASF/GADF/MTF, the [`FeatureSpec`] that stacks them, the level channels | [`Error`], [`Real`] |
+//! | [`nn`] | the int8 kernels (dense, conv, GRU) and their quantization | nothing |
+//! | [`pipeline`] | reading, health, calibration, attitude, alignment, motion, the [`pipeline::locator::Locator`] (images, CNN, heads, fusion), the path filter, the self-test | transforms, nn, format |
+//! | [`format`](mod@format) | CRC, traces (whole and streamed), the weight file, the flash slots, their errors | transforms, nn, the stages' parameter types |
+//! | `board` (feature `board`) | sensor conversions and the LSM6DSL's registers, the trace replayer, the board/host contract (the fix line, the replayer's arguments) | pipeline, format |
+//! | `fuzzing` (feature `fuzzing`) | the fuzz targets' bodies | format, pipeline |
+//!
+//! No module imports one that imports it back (`tests/tests/architecture.rs`
+//! checks every `use` and path in the sources).
+//!
+//! # Where a firmware author starts
+//!
+//! [`format::slots::open`] (or [`format::weights::Weights::from_bytes`]) to
+//! read a weight file, [`pipeline::locator::Locator::new`] to size the
+//! pipeline for it, [`pipeline::selftest::check`] before trusting it, then
+//! [`pipeline::locator::Locator::push`] with each
+//! [`pipeline::reading::Reading`]; [`pipeline::health`] wraps the push for
+//! sensors that fail. The firmware crate's `boot!` does exactly this.
+//!
+//! # Guarantees
 //!
 //! The crate is `no_std` and allocates nothing: every function writes into a
 //! slice the caller owns, and every size is checked, returning an [`Error`]
@@ -19,43 +38,29 @@
 //! `tests/` check this against vectors produced by those libraries).
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 
-pub mod alignment;
-pub mod attitude;
-pub mod calibration;
-pub mod contract;
-pub mod crc;
-pub mod distance;
 pub mod error;
-pub mod features;
-#[cfg(any(test, feature = "std"))]
-pub mod fuzzing;
-pub mod gaf;
-pub mod health;
-pub mod levels;
-pub mod locator;
-pub mod motion;
-pub mod mtf;
-pub mod paa;
-pub mod pathfilter;
-pub mod projection;
-pub mod quant;
 pub mod real;
-pub mod replay;
-pub mod rp;
-pub mod selftest;
-pub mod sensors;
-pub mod slots;
-pub mod trace;
-pub mod trace_stream;
-pub mod weights;
-pub mod window;
 
-pub use distance::Metric;
+pub mod transforms;
+
+pub mod nn;
+
+pub mod format;
+
+pub mod pipeline;
+
+#[cfg(feature = "board")]
+pub mod board;
+
+#[cfg(feature = "fuzzing")]
+pub mod fuzzing;
+
 pub use error::Error;
-pub use features::{FeatureSpec, Transform};
-pub use projection::Projection;
 pub use real::Real;
-pub use window::SlidingWindow;
+pub use transforms::distance::Metric;
+pub use transforms::features::{FeatureSpec, Transform};
+pub use transforms::projection::Projection;
+pub use transforms::window::SlidingWindow;
 
 /// The largest image side the transforms support (stack buffers are sized by it).
 pub const MAX_IMAGE_SIZE: usize = 64;

@@ -5,8 +5,8 @@
 //! that the decoder's shape and value checks are reached; and traces the
 //! same way. Nothing may panic.
 
+use magloc_shared::format::weights::{WeightError, Weights};
 use magloc_shared::fuzzing;
-use magloc_shared::weights::{WeightError, Weights};
 
 struct Rng(u64);
 impl Rng {
@@ -29,7 +29,7 @@ fn fixture() -> Vec<u8> {
 
 fn recrc(b: &mut [u8]) {
     let n = b.len();
-    let c = magloc_shared::crc::crc32(&b[..n - 4]);
+    let c = magloc_shared::format::crc::crc32(&b[..n - 4]);
     b[n - 4..].copy_from_slice(&c.to_le_bytes());
 }
 
@@ -123,7 +123,7 @@ fn the_fuzzers_crash_input_runs_clean() {
 
 #[test]
 fn mutated_traces_never_panic_and_both_readers_agree() {
-    use magloc_shared::trace::{encode, Frame, MagUnit, Sample, TraceHeader, VERSION};
+    use magloc_shared::format::trace::{encode, Frame, MagUnit, Sample, TraceHeader, VERSION};
     let h = TraceHeader {
         version: VERSION,
         source: "fuzz",

@@ -5,10 +5,10 @@ use core::cell::RefCell;
 
 use embedded_hal_bus::i2c::RefCellDevice;
 use embedded_hal_mock::eh1::i2c::{Mock, Transaction};
-use magloc_shared::locator::Reading;
-use magloc_shared::replay::Replayer;
-use magloc_shared::sensors::lsm6dsl::{self, AccelRange, DataRate, GyroRange, Lsm6dsl};
-use magloc_shared::sensors::{round_trip, Settings};
+use magloc_shared::board::replay::Replayer;
+use magloc_shared::board::sensors::lsm6dsl::{self, AccelRange, DataRate, GyroRange, Lsm6dsl};
+use magloc_shared::board::sensors::{round_trip, Settings};
+use magloc_shared::pipeline::locator::Reading;
 
 const A: u8 = lsm6dsl::ADDRESS_SA0_HIGH;
 
@@ -92,7 +92,7 @@ fn both_drivers_on_the_replayer_match_the_round_trip() {
         let want = round_trip(&r, Settings::BOARD);
         let (x, y, z) = m.xyz_nt();
         assert_eq!(
-            magloc_shared::sensors::mag_ut_from_nt([x, y, z]),
+            magloc_shared::board::sensors::mag_ut_from_nt([x, y, z]),
             want.mag,
             "{k}"
         );

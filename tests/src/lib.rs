@@ -6,10 +6,10 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use magloc_shared::gaf::{self, GafKind};
-use magloc_shared::paa::{self, Segmentation};
-use magloc_shared::rp::{self, RpParams};
-use magloc_shared::{mtf, Metric, Real};
+use magloc_shared::transforms::gaf::{self, GafKind};
+use magloc_shared::transforms::paa::{self, Segmentation};
+use magloc_shared::transforms::rp::{self, RpParams};
+use magloc_shared::{transforms::mtf, Metric, Real};
 use serde::Deserialize;
 
 /// One golden case: a transform of one named series, and what pyts/scipy gave.

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use magloc_shared::contract::{board_argv, FaultSpan, FixLine};
+use magloc_shared::board::contract::{board_argv, FaultSpan, FixLine};
 use magloc_tests::repo_root;
 use magloc_train::flash::QEMU_BOARD;
 use magloc_train::import::{self, Format, OwnedTrace};
@@ -133,7 +133,7 @@ fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
 /// The fixture with an alignment added (as `magloc align` adds one), as a
 /// weight file on disk.
 fn aligned(m: &QuantModel, deep: bool, dir: &Path) -> QuantModel {
-    use magloc_shared::alignment::{Aligned, Alignment, Frame, Linear};
+    use magloc_shared::pipeline::alignment::{Aligned, Alignment, Frame, Linear};
     use magloc_train::align::DeepOwned;
     let mut w = m.weights();
     let (c, s) = (0.1f32.cos(), 0.1f32.sin());
@@ -251,7 +251,7 @@ fn a_recording_without_an_imu_runs_alike_on_the_host_and_the_board() {
     let m = aalto_model();
     assert_eq!(
         m.weights().attitude,
-        magloc_shared::weights::Attitude::World
+        magloc_shared::format::weights::Attitude::World
     );
     let t = aalto("invensense", 5, Some(60.0), &m);
     assert!(!t.has_imu);
@@ -270,7 +270,10 @@ fn a_sensor_in_its_own_unit_is_aligned_alike_on_the_host_and_the_board() {
     let m = aalto_model();
     let refs: Vec<OwnedTrace> = (1..=4).map(|k| aalto("invensense", k, None, &m)).collect();
     let target = aalto("trivisio", 1, None, &m);
-    assert_eq!(target.mag_unit, magloc_shared::trace::MagUnit::Arbitrary);
+    assert_eq!(
+        target.mag_unit,
+        magloc_shared::format::trace::MagUnit::Arbitrary
+    );
     let a = align_weights(
         &m.weights(),
         &refs,
@@ -585,11 +588,11 @@ fn the_board_survives_sensor_faults_and_recovers() {
 }
 
 /// The slots the linker scripts give each board are the ones declared in
-/// `magloc_shared::slots` (from which the host's flash plans are built),
+/// `magloc_shared::format::slots` (from which the host's flash plans are built),
 /// and the QEMU firmware was linked with them.
 #[test]
 fn the_linker_scripts_place_the_slots_where_shared_declares_them() {
-    use magloc_shared::slots::{SlotMap, NUCLEO_F401RE, QEMU_BOARD as QEMU_SLOTS};
+    use magloc_shared::format::slots::{SlotMap, NUCLEO_F401RE, QEMU_BOARD as QEMU_SLOTS};
     use object::{Object, ObjectSymbol};
     fn region(script: &str, name: &str) -> (u32, u32) {
         let line = script

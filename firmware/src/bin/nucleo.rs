@@ -59,9 +59,9 @@ fn main() -> ! {
         defmt::error!("TIM2 cannot tick at {=u32} Hz", rate);
     }
     let mut n = 0u32;
-    let mut health = magloc_shared::health::Health::new(
+    let mut health = magloc_shared::pipeline::health::Health::new(
         weights.features.window_len,
-        magloc_shared::health::Sensors::BOARD,
+        magloc_shared::pipeline::health::Sensors::BOARD,
     );
     loop {
         let _ = nb::block!(timer.wait());

@@ -11,10 +11,10 @@
 use cortex_m as _; // its critical-section implementation (single core)
 use cortex_m_rt::entry;
 use defmt_semihosting as _;
-use magloc_shared::gaf::{self, GafKind};
-use magloc_shared::paa::{self, Segmentation};
-use magloc_shared::rp::{self, RpParams};
-use magloc_shared::{mtf, Error, Metric, Real};
+use magloc_shared::transforms::gaf::{self, GafKind};
+use magloc_shared::transforms::paa::{self, Segmentation};
+use magloc_shared::transforms::rp::{self, RpParams};
+use magloc_shared::{transforms::mtf, Error, Metric, Real};
 
 /// A transform, as the golden fixture names it.
 #[derive(Clone, Copy, defmt::Format)]

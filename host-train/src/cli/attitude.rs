@@ -55,7 +55,7 @@ fn run_attitude(
 ) -> anyhow::Result<()> {
     use magloc_train::attitude::Comparison;
     use magloc_train::eval::percentile;
-    let config = magloc_shared::attitude::MahonyConfig {
+    let config = magloc_shared::pipeline::attitude::MahonyConfig {
         kp,
         ki,
         kp_mag,

@@ -47,7 +47,7 @@ fn run_baseline(config: &std::path::Path, attitude: &str, points: usize) -> anyh
         features: cfg.feature_spec()?,
         attitude: cfg.features.attitude,
     };
-    let (train, test) = magloc_train::training::load_split(&cfg)?;
+    let (train, test) = magloc_train::split::load_split(&cfg)?;
     let train = Dataset::build(&train, &spec)?;
     let test = Dataset::build(&test, &spec)?;
     let truth: Vec<[f32; 2]> = test.windows.iter().map(|w| w.target).collect();

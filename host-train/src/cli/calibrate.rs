@@ -59,7 +59,8 @@ fn run_calibrate(
     // The Earth's field is 22-67 uT at the surface: a fit far outside that did
     // not see enough directions (a phone held flat turns about one axis only,
     // and the offset along it is then unobservable).
-    if t.mag_unit == magloc_shared::trace::MagUnit::MicroTesla && !(20.0..=70.0).contains(&f.radius)
+    if t.mag_unit == magloc_shared::format::trace::MagUnit::MicroTesla
+        && !(20.0..=70.0).contains(&f.radius)
     {
         anyhow::bail!(
             "{}: the fitted field magnitude is {:.1} uT, outside the Earth's 20-70 uT: the readings do not \

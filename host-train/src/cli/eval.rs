@@ -3,7 +3,9 @@
 
 use std::path::PathBuf;
 
-use super::{predict_maybe_fused, write_evaluation, Fusion, Recordings};
+use magloc_train::workflow::evaluate::{predict_maybe_fused, write_evaluation};
+
+use super::args::{Fusion, Recordings};
 
 /// The arguments of `magloc eval` (its help is the variant's in [`super::Command`]).
 #[derive(clap::Args)]
@@ -31,5 +33,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "eval needs traces with ground truth"
     );
     let (ds, pred, mode) = predict_maybe_fused(&m, &traces, None, args.fusion.map.as_deref())?;
-    write_evaluation(&args.output, &traces, &ds, &pred, &m.name(), mode)
+    write_evaluation(
+        &mut std::io::stdout().lock(),
+        &args.output,
+        &traces,
+        &ds,
+        &pred,
+        &m.name(),
+        mode,
+    )
 }

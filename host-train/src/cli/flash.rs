@@ -58,7 +58,7 @@ fn run_flash(
     // Refuse what the board would refuse, before touching any flash.
     let q = magloc_train::inference::QuantModel::load(weights)?;
     let w = q.weights();
-    magloc_shared::locator::BoardLocator::new(w.clone())
+    magloc_shared::pipeline::locator::BoardLocator::new(w.clone())
         .with_context(|| format!("{}: does not fit the board", weights.display()))?;
     anyhow::ensure!(
         w.self_test.is_some(),

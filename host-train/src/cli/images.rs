@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use magloc_shared::Metric;
 use magloc_train::images::{self, Method, Precision};
 
-use super::parse_metric;
+use super::args::parse_metric;
 
 /// The arguments of `magloc images` (its help is the variant's in [`super::Command`]).
 #[derive(clap::Args)]

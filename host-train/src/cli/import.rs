@@ -3,10 +3,10 @@
 
 use std::path::PathBuf;
 
-use magloc_shared::trace::Geodetic;
+use magloc_shared::format::trace::Geodetic;
 use magloc_train::import::{self, Format};
 
-use super::parse_origin;
+use super::args::parse_origin;
 
 /// The arguments of `magloc import` (its help is the variant's in [`super::Command`]).
 #[derive(clap::Args)]

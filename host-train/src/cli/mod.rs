@@ -1,14 +1,13 @@
 //! The `magloc` command line: one module per command, each owning its
-//! arguments (`Args`) and its `run`; what several commands share is here.
-
-use std::path::PathBuf;
+//! arguments (`Args`) and its `run`, calling the library (the orchestration
+//! of train, export, simulate, demo, predict and eval is in
+//! `magloc_train::workflow`); the argument groups several commands share are
+//! in [`args`].
 
 use clap::{Parser, Subcommand};
-use magloc_shared::trace::Geodetic;
-use magloc_shared::Metric;
-use magloc_train::import::Format;
 
 pub mod align;
+pub mod args;
 pub mod attitude;
 pub mod baseline;
 pub mod calibrate;
@@ -26,46 +25,6 @@ pub mod predict;
 pub mod qemu;
 pub mod simulate;
 pub mod train;
-
-/// The recordings a model runs on (`predict`, `eval`).
-#[derive(clap::Args)]
-pub struct Recordings {
-    /// Traces, or raw recordings with --format.
-    #[arg(long, num_args = 1.., required = true)]
-    pub input: Vec<PathBuf>,
-    /// Raw recording format (ipin, ilc, aalto).
-    #[arg(long)]
-    pub format: Option<Format>,
-}
-
-impl Recordings {
-    /// The model at `model` (a model directory or a weight file) and these
-    /// recordings, read at its sample rate in its frame.
-    ///
-    /// # Errors
-    /// The model's and the recordings' read errors.
-    pub fn read_for(
-        &self,
-        model: &std::path::Path,
-    ) -> anyhow::Result<(
-        magloc_train::inference::AnyModel,
-        Vec<magloc_train::import::OwnedTrace>,
-    )> {
-        let m = magloc_train::inference::AnyModel::load(model)?;
-        let (rate, origin) = m.rate_and_origin();
-        let traces = magloc_train::inference::read_inputs(&self.input, self.format, rate, origin)?;
-        Ok((m, traces))
-    }
-}
-
-/// The path filter a float CNN+GRU is fused with (`predict`, `eval`).
-#[derive(clap::Args)]
-pub struct Fusion {
-    /// Fuse a CNN+GRU with the path filter, its map built from this
-    /// config's training recordings (the model's own config, as a rule).
-    #[arg(long)]
-    pub map: Option<PathBuf>,
-}
 
 /// The command line.
 #[derive(Parser)]
@@ -161,113 +120,4 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Info(a) => info::run(a),
         Command::Csv(a) => csv::run(a),
     }
-}
-
-pub(crate) fn parse_origin(s: &str) -> Result<Geodetic, String> {
-    let (lat, lon) = s.split_once(',').ok_or("expected LAT,LON")?;
-    let lat: f64 = lat
-        .trim()
-        .parse()
-        .map_err(|_| format!("latitude {lat:?} is not a number"))?;
-    let lon: f64 = lon
-        .trim()
-        .parse()
-        .map_err(|_| format!("longitude {lon:?} is not a number"))?;
-    if !(-90.0..=90.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
-        return Err(format!("{lat},{lon} is not a latitude,longitude"));
-    }
-    Ok(Geodetic { lat, lon })
-}
-
-pub(crate) fn parse_metric(s: &str) -> Result<Metric, String> {
-    Metric::from_name(s).map_err(|_| {
-        let names: Vec<&str> = Metric::ALL.iter().map(|m| m.name()).collect();
-        format!(
-            "unknown metric {s:?} (expected one of {})",
-            names.join(", ")
-        )
-    })
-}
-
-pub(crate) fn parse_xy(s: &str) -> Result<[f32; 2], String> {
-    let (x, y) = s.split_once(',').ok_or("expected X,Y")?;
-    let coordinate = |v: &str| -> Result<f32, String> {
-        let c: f32 = v
-            .trim()
-            .parse()
-            .map_err(|_| format!("{v:?} is not a number"))?;
-        if c.is_finite() {
-            Ok(c)
-        } else {
-            Err(format!("{v:?} is not a finite number of metres"))
-        }
-    };
-    Ok([coordinate(x)?, coordinate(y)?])
-}
-
-/// What `eval` writes into `dir`: predictions.csv, report.json, report.md,
-/// cdf.png and paths.png; prints the Markdown table.
-pub(crate) fn write_evaluation(
-    dir: &std::path::Path,
-    traces: &[magloc_train::import::OwnedTrace],
-    ds: &magloc_train::dataset::Dataset,
-    pred: &[[f32; 2]],
-    name: &str,
-    mode: String,
-) -> anyhow::Result<()> {
-    use magloc_train::inference::{write_predictions, Report};
-    // Nothing to evaluate is an error, not a report of 0 m.
-    anyhow::ensure!(
-        ds.windows.iter().any(|w| !w.target[0].is_nan()),
-        "no position to evaluate: {} positions, none at a ground-truth position",
-        pred.len()
-    );
-    std::fs::create_dir_all(dir)?;
-    write_predictions(&dir.join("predictions.csv"), traces, ds, pred)?;
-    let mut report = Report::of(name, ds, pred);
-    report.mode = mode;
-    let json = serde_json::to_string_pretty(&report)?;
-    magloc_train::atomic::write_atomically(&dir.join("report.json"), |w| {
-        Ok(w.write_all(json.as_bytes())?)
-    })?;
-    let md = report.markdown();
-    magloc_train::atomic::write_atomically(&dir.join("report.md"), |w| {
-        Ok(w.write_all(md.as_bytes())?)
-    })?;
-    magloc_train::plot::error_cdf(ds, pred, &dir.join("cdf.png"))?;
-    magloc_train::plot::predicted_paths(ds, pred, &dir.join("paths.png"))?;
-    print!("{md}");
-    Ok(())
-}
-
-/// The model's predictions, fused with the path filter when `map` names a
-/// config (its training recordings make the map); and the report's mode.
-pub(crate) fn predict_maybe_fused(
-    m: &magloc_train::inference::AnyModel,
-    traces: &[magloc_train::import::OwnedTrace],
-    start: Option<[f32; 2]>,
-    map: Option<&std::path::Path>,
-) -> anyhow::Result<(magloc_train::dataset::Dataset, Vec<[f32; 2]>, String)> {
-    use magloc_train::inference::AnyModel;
-    let Some(config) = map else {
-        let (ds, pred) = m.predict(traces, start)?;
-        return Ok((ds, pred, m.mode().into()));
-    };
-    let AnyModel::Float(f) = m else {
-        anyhow::bail!(
-            "--map: the path filter runs on the host with a model directory (from magloc train), not a weight file"
-        );
-    };
-    let cfg = magloc_train::config::Config::read(config)?;
-    let (train, _) = magloc_train::training::load_split(&cfg)?;
-    let pm = magloc_train::pathfilter::PathMap::build(&train, cfg.features.attitude, cfg.filter)?;
-    let (ds, pred) = f.predict_fused(traces, start, &pm)?;
-    Ok((
-        ds,
-        pred,
-        format!(
-            "deployable, float CNN+GRU fused with the path filter (map: {}'s training recordings; start position with noise, then the fused estimates)",
-            cfg.name
-        ),
-    ))
 }

@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use super::write_evaluation;
+use magloc_train::workflow::evaluate::write_evaluation;
 
 /// The arguments of `magloc pathfilter` (its help is the variant's in [`super::Command`]).
 #[derive(clap::Args)]
@@ -78,7 +78,7 @@ fn run_pathfilter(
     if let Some(s) = seed {
         cfg.train.seed = s;
     }
-    let (train, test) = magloc_train::training::load_split(&cfg)?;
+    let (train, test) = magloc_train::split::load_split(&cfg)?;
     let started = std::time::Instant::now();
     let map = magloc_train::pathfilter::PathMap::build(&train, cfg.features.attitude, cfg.filter)?;
     let built = started.elapsed().as_secs_f64();
@@ -110,7 +110,7 @@ fn run_pathfilter(
                 attitude: m.saved.attitude,
             };
             let ds = Dataset::build(&test, &spec)?;
-            let pred = magloc_train::pathfilter::predict_fused(
+            let pred = magloc_train::inference::predict_fused(
                 &map,
                 &test,
                 net,
@@ -142,7 +142,15 @@ fn run_pathfilter(
     );
     if let Some(dir) = output {
         let name = format!("{} {what}", cfg.name);
-        write_evaluation(dir, &test, &ds, &pred, &name, "deployable".into())?;
+        write_evaluation(
+            &mut std::io::stdout().lock(),
+            dir,
+            &test,
+            &ds,
+            &pred,
+            &name,
+            "deployable".into(),
+        )?;
     }
     Ok(())
 }

@@ -3,7 +3,9 @@
 
 use std::path::PathBuf;
 
-use super::{parse_xy, predict_maybe_fused, Fusion, Recordings};
+use magloc_train::workflow::evaluate::predict_maybe_fused;
+
+use super::args::{parse_xy, Fusion, Recordings};
 
 /// The arguments of `magloc predict` (its help is the variant's in [`super::Command`]).
 #[derive(clap::Args)]

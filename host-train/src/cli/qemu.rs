@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use magloc_train::import::Format;
 
-use super::parse_xy;
+use super::args::parse_xy;
 
 /// The arguments of `magloc qemu` (its help is the variant's in [`super::Command`]).
 #[derive(clap::Args)]

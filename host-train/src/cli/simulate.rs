@@ -69,41 +69,5 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         earth: [intensity, inclination, declination],
         ..Default::default()
     };
-    run_simulate(&cfg, &output, plot)
-}
-
-pub(crate) fn run_simulate(
-    cfg: &magloc_train::sim::Config,
-    output: &std::path::Path,
-    plot: bool,
-) -> anyhow::Result<()> {
-    let start = std::time::Instant::now();
-    let sim = magloc_train::sim::simulate(cfg);
-    let paths = magloc_train::sim::write(&sim, output)?;
-    let n: usize = sim.traces.iter().map(|t| t.samples.len()).sum();
-    eprintln!(
-        "building: {:.0} x {:.0} m, {} dipoles, {} corridor segments; {} traces, {} samples ({:.1} s of recording) in {:.2} s",
-        sim.building.size[0],
-        sim.building.size[1],
-        sim.building.dipoles.len(),
-        sim.building.edges.len(),
-        sim.traces.len(),
-        n,
-        n as f64 / cfg.rate,
-        start.elapsed().as_secs_f64()
-    );
-    for p in &paths {
-        eprintln!("  {}", p.display());
-    }
-    if plot {
-        let map = output.join("field-map.png");
-        magloc_train::plot::field_map(&sim.building, &sim.traces, &map)?;
-        eprintln!("  {}", map.display());
-        for (t, p) in sim.traces.iter().zip(&paths) {
-            let png = p.with_extension("png");
-            magloc_train::plot::trace_path(t, &png)?;
-            eprintln!("  {}", png.display());
-        }
-    }
-    Ok(())
+    magloc_train::workflow::simulate::simulate(&cfg, &output, plot)
 }

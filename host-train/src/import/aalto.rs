@@ -8,9 +8,9 @@
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
-use magloc_shared::trace::{Frame, MagUnit};
+use magloc_shared::format::trace::{Frame, MagUnit};
 
-use super::{numbers, Options, Recording};
+use super::recording::{numbers, Options, Recording};
 
 fn rows<const N: usize>(
     path: &Path,

@@ -10,16 +10,16 @@
 use std::path::Path;
 
 use anyhow::Result;
-use magloc_shared::trace::Frame;
+use magloc_shared::format::trace::Frame;
 
-use super::{numbers, Options, Recording};
+use super::recording::{numbers, read_text, Options, Recording};
 
 /// Parses one trace.
 ///
 /// # Errors
 /// Unreadable file, no magnetometer record, or (strict) a malformed line.
 pub fn parse(path: &Path, opts: &Options) -> Result<Recording> {
-    let (text, name) = super::read_text(path)?;
+    let (text, name) = read_text(path)?;
     let mut rec = Recording::new("ilc2020", &name, Frame::Device);
     let mag_kind = if opts.uncalibrated_mag {
         "TYPE_MAGNETIC_FIELD_UNCALIBRATED"

@@ -10,16 +10,16 @@
 use std::path::Path;
 
 use anyhow::Result;
-use magloc_shared::trace::Frame;
+use magloc_shared::format::trace::Frame;
 
-use super::{numbers, Options, Recording};
+use super::recording::{numbers, read_text, Options, Recording};
 
 /// Parses one logfile.
 ///
 /// # Errors
 /// Unreadable file, no `MAGN` record, or (strict) a malformed line.
 pub fn parse(path: &Path, opts: &Options) -> Result<Recording> {
-    let (text, name) = super::read_text(path)?;
+    let (text, name) = read_text(path)?;
     let mut rec = Recording::new("ipin2023-track3", &name, Frame::Device);
     let (mut maker, mut model) = (String::new(), String::new());
     for (i, line) in text.lines().enumerate() {

@@ -12,7 +12,7 @@ pub mod rng;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use magloc_shared::trace::{Frame, MagUnit};
+use magloc_shared::format::trace::{Frame, MagUnit};
 
 use crate::import::{resample::Stream, OwnedTrace};
 use building::{earth_field, Building};

@@ -11,8 +11,8 @@ use nalgebra::{Rotation3, Vector3};
 
 use super::building::Building;
 use super::rng::Rng;
-use magloc_shared::attitude::G;
-use magloc_shared::trace::Sample;
+use magloc_shared::format::trace::Sample;
+use magloc_shared::pipeline::attitude::G;
 
 /// A robot's own magnetic footprint: what its motors, wiring and frame do to
 /// the reading. `m_read = scale * R_fp m + offset + motor * speed`.

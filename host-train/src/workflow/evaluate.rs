@@ -1,0 +1,76 @@
+//! `magloc predict` and `magloc eval`: a model (fused with the path filter
+//! when asked) on recordings, and what an evaluation writes.
+
+use std::io::Write;
+
+/// The model's predictions, fused with the path filter when `map` names a
+/// config (its training recordings make the map); and the report's mode.
+///
+/// # Errors
+/// The model's, the config's and the map's; a weight file with `map`.
+pub fn predict_maybe_fused(
+    m: &crate::inference::AnyModel,
+    traces: &[crate::import::OwnedTrace],
+    start: Option<[f32; 2]>,
+    map: Option<&std::path::Path>,
+) -> anyhow::Result<(crate::dataset::Dataset, Vec<[f32; 2]>, String)> {
+    use crate::inference::AnyModel;
+    let Some(config) = map else {
+        let (ds, pred) = m.predict(traces, start)?;
+        return Ok((ds, pred, m.mode().into()));
+    };
+    let AnyModel::Float(f) = m else {
+        anyhow::bail!(
+            "--map: the path filter runs on the host with a model directory (from magloc train), not a weight file"
+        );
+    };
+    let cfg = crate::config::Config::read(config)?;
+    let (train, _) = crate::split::load_split(&cfg)?;
+    let pm = crate::pathfilter::PathMap::build(&train, cfg.features.attitude, cfg.filter)?;
+    let (ds, pred) = f.predict_fused(traces, start, &pm)?;
+    Ok((
+        ds,
+        pred,
+        format!(
+            "deployable, float CNN+GRU fused with the path filter (map: {}'s training recordings; start position with noise, then the fused estimates)",
+            cfg.name
+        ),
+    ))
+}
+
+/// What `eval` writes into `dir`: predictions.csv, report.json, report.md,
+/// cdf.png and paths.png; writes the Markdown table to `out`.
+///
+/// # Errors
+/// No position at a ground-truth position, and the writes'.
+pub fn write_evaluation(
+    summary: &mut dyn Write,
+    dir: &std::path::Path,
+    traces: &[crate::import::OwnedTrace],
+    ds: &crate::dataset::Dataset,
+    pred: &[[f32; 2]],
+    name: &str,
+    mode: String,
+) -> anyhow::Result<()> {
+    use crate::inference::{write_predictions, Report};
+    // Nothing to evaluate is an error, not a report of 0 m.
+    anyhow::ensure!(
+        ds.windows.iter().any(|w| !w.target[0].is_nan()),
+        "no position to evaluate: {} positions, none at a ground-truth position",
+        pred.len()
+    );
+    std::fs::create_dir_all(dir)?;
+    write_predictions(&dir.join("predictions.csv"), traces, ds, pred)?;
+    let mut report = Report::of(name, ds, pred);
+    report.mode = mode;
+    let json = serde_json::to_string_pretty(&report)?;
+    crate::atomic::write_atomically(&dir.join("report.json"), |w| {
+        Ok(w.write_all(json.as_bytes())?)
+    })?;
+    let md = report.markdown();
+    crate::atomic::write_atomically(&dir.join("report.md"), |w| Ok(w.write_all(md.as_bytes())?))?;
+    crate::plot::error_cdf(ds, pred, &dir.join("cdf.png"))?;
+    crate::plot::predicted_paths(ds, pred, &dir.join("paths.png"))?;
+    write!(summary, "{md}")?;
+    Ok(())
+}

@@ -1,0 +1,247 @@
+//! The board/host contract, defined once: the line the board logs for each
+//! position (the firmware writes it with [`FixLine`]'s parts, `magloc qemu`
+//! and the tests read it with [`FixLine::parse`]), and the arguments the
+//! QEMU board takes on its semihosting command line (the host writes them
+//! with [`board_argv`], the firmware reads them with [`BoardArg::parse`]).
+//! The flash slots' layout is [`crate::format::slots`]'s.
+
+use crate::board::replay::Fault;
+
+/// The program name the QEMU board's command line starts with.
+pub const PROGRAM: &str = "magloc-firmware";
+
+/// One position as the board logs it:
+/// `fix READING X Y bits XXXXXXXX YYYYYYYY[ degraded]`, READING the index of
+/// the reading that ended the window (counted from the first reading fed),
+/// X Y the position in metres for people, and the two hexadecimal words its
+/// exact bits (what the host compares). The firmware's defmt format string
+/// is `"fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}{=str}"` with
+/// [`FixLine::bits`] and [`FixLine::suffix`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixLine {
+    /// Index of the reading that ended the window.
+    pub reading: u32,
+    /// The position, metres.
+    pub position: [f32; 2],
+    /// Its window has a hole where readings were dropped
+    /// ([`crate::pipeline::health::Health::fix`]).
+    pub degraded: bool,
+}
+
+impl FixLine {
+    /// Every fix line starts with it.
+    pub const PREFIX: &'static str = "fix ";
+    /// What ends a degraded fix's line.
+    pub const DEGRADED: &'static str = " degraded";
+
+    /// The position's bits, x then y.
+    pub fn bits(&self) -> [u32; 2] {
+        [self.position[0].to_bits(), self.position[1].to_bits()]
+    }
+
+    /// [`FixLine::DEGRADED`] or nothing.
+    pub fn suffix(&self) -> &'static str {
+        if self.degraded {
+            Self::DEGRADED
+        } else {
+            ""
+        }
+    }
+
+    /// The fix a board's log line holds, or `None` for any other line (or a
+    /// malformed fix line). The position comes from its bits.
+    pub fn parse(line: &str) -> Option<FixLine> {
+        let rest = line.strip_prefix(Self::PREFIX)?;
+        let mut f = rest.split_whitespace();
+        let reading = f.next()?.parse().ok()?;
+        let (_x, _y) = (f.next()?, f.next()?);
+        if f.next()? != "bits" {
+            return None;
+        }
+        let mut bits = || u32::from_str_radix(f.next()?, 16).ok().map(f32::from_bits);
+        let position = [bits()?, bits()?];
+        let degraded = match f.next() {
+            None => false,
+            Some("degraded") => true,
+            Some(_) => return None,
+        };
+        if f.next().is_some() {
+            return None;
+        }
+        Some(FixLine {
+            reading,
+            position,
+            degraded,
+        })
+    }
+}
+
+/// The faults the replayer injects, by the names the command line gives them.
+pub const FAULTS: [(Fault, &str); 5] = [
+    (Fault::Bus, "bus"),
+    (Fault::NotReady, "notready"),
+    (Fault::Stuck, "stuck"),
+    (Fault::Saturate, "saturate"),
+    (Fault::Zero, "zero"),
+];
+
+/// A fault injected from reading `first` (counted after the skipped ones)
+/// for `count` readings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FaultSpan {
+    /// What goes wrong.
+    pub fault: Fault,
+    /// The first reading it hits.
+    pub first: u32,
+    /// How many readings.
+    pub count: u32,
+}
+
+impl FaultSpan {
+    /// `KIND@FIRST+COUNT`, KIND a name of [`FAULTS`].
+    pub fn parse(s: &str) -> Option<FaultSpan> {
+        let (kind, range) = s.split_once('@')?;
+        let (first, count) = range.split_once('+')?;
+        let fault = FAULTS.iter().find(|(_, n)| *n == kind)?.0;
+        Some(FaultSpan {
+            fault,
+            first: first.parse().ok()?,
+            count: count.parse().ok()?,
+        })
+    }
+
+    /// Whether reading `k` is hit.
+    pub fn covers(&self, k: u32) -> bool {
+        (self.first..self.first.saturating_add(self.count)).contains(&k)
+    }
+}
+
+/// One argument of the QEMU board's command line (after [`PROGRAM`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BoardArg<'a> {
+    /// `skip=N`: readings of the trace not fed (before the planned start).
+    Skip(u32),
+    /// `start=XXXXXXXX:YYYYYYYY`: the start position's bits.
+    Start([f32; 2]),
+    /// `faults=SPAN;SPAN;...`: faults to inject ([`FaultSpan::parse`] each,
+    /// through [`BoardArg::faults`]).
+    Faults(&'a str),
+    /// Anything else: the trace's path.
+    Trace(&'a str),
+}
+
+impl<'a> BoardArg<'a> {
+    /// The argument `a`, or `None` for a malformed `skip=` or `start=`.
+    pub fn parse(a: &'a str) -> Option<BoardArg<'a>> {
+        let hex = |s: &str| u32::from_str_radix(s.trim_start_matches("0x"), 16).ok();
+        Some(if let Some(v) = a.strip_prefix("skip=") {
+            BoardArg::Skip(v.parse().ok()?)
+        } else if let Some(v) = a.strip_prefix("faults=") {
+            BoardArg::Faults(v)
+        } else if let Some(v) = a.strip_prefix("start=") {
+            let (x, y) = v.split_once(':')?;
+            BoardArg::Start([f32::from_bits(hex(x)?), f32::from_bits(hex(y)?)])
+        } else {
+            BoardArg::Trace(a)
+        })
+    }
+
+    /// The spans of a `faults=` list (`None` for a malformed one).
+    pub fn faults(list: &str) -> impl Iterator<Item = Option<FaultSpan>> + '_ {
+        list.split(';').map(FaultSpan::parse)
+    }
+}
+
+/// The QEMU board's command line: [`PROGRAM`], the trace, and `skip`,
+/// `start` and `faults` where given, as [`BoardArg::parse`] reads them.
+#[cfg(any(test, feature = "std"))]
+pub fn board_argv(
+    trace: &str,
+    skip: usize,
+    start: Option<[f32; 2]>,
+    faults: &[FaultSpan],
+) -> std::vec::Vec<std::string::String> {
+    use std::string::ToString;
+    let mut argv = std::vec![PROGRAM.to_string(), trace.to_string()];
+    if skip > 0 {
+        argv.push(std::format!("skip={skip}"));
+    }
+    if let Some(p) = start {
+        argv.push(std::format!(
+            "start={:08x}:{:08x}",
+            p[0].to_bits(),
+            p[1].to_bits()
+        ));
+    }
+    if !faults.is_empty() {
+        let name = |f: Fault| FAULTS.iter().find(|(g, _)| *g == f).map_or("?", |x| x.1);
+        let spans: std::vec::Vec<_> = faults
+            .iter()
+            .map(|s| std::format!("{}@{}+{}", name(s.fault), s.first, s.count))
+            .collect();
+        argv.push(std::format!("faults={}", spans.join(";")));
+    }
+    argv
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fix_lines_parse_to_their_bits() {
+        let p = FixLine::parse("fix 349 55.834053 9.173626 bits 425f5612 4112c72c").unwrap();
+        assert_eq!(p.reading, 349);
+        assert_eq!(p.bits(), [0x425f5612, 0x4112c72c]);
+        assert!(!p.degraded);
+        let d = FixLine::parse("fix 3 1 2 bits 3f800000 40000000 degraded").unwrap();
+        assert!(d.degraded);
+        assert_eq!(d.position, [1.0, 2.0]);
+        assert_eq!(d.suffix(), FixLine::DEGRADED);
+        for bad in [
+            "fix 1 2 3",
+            "done: 3 readings",
+            "fix 1 2 3 bits 3f800000",
+            "fix 1 2 3 bitz 3f800000 40000000",
+            "fix 1 2 3 bits 3f800000 40000000 late",
+            "fix x 2 3 bits 3f800000 40000000",
+        ] {
+            assert!(FixLine::parse(bad).is_none(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn the_hosts_command_line_is_what_the_board_reads() {
+        let spans = [
+            FaultSpan {
+                fault: Fault::Bus,
+                first: 20,
+                count: 20,
+            },
+            FaultSpan {
+                fault: Fault::Zero,
+                first: 900,
+                count: 30,
+            },
+        ];
+        let start = [12.5f32, -3.25];
+        let argv = board_argv("/tmp/t.mlt", 7, Some(start), &spans);
+        assert_eq!(argv[0], PROGRAM);
+        let args: std::vec::Vec<_> = argv[1..]
+            .iter()
+            .map(|a| BoardArg::parse(a).unwrap())
+            .collect();
+        assert_eq!(args[0], BoardArg::Trace("/tmp/t.mlt"));
+        assert_eq!(args[1], BoardArg::Skip(7));
+        assert_eq!(args[2], BoardArg::Start(start));
+        let BoardArg::Faults(list) = args[3] else {
+            panic!("{:?}", args[3])
+        };
+        let back: std::vec::Vec<_> = BoardArg::faults(list).map(Option::unwrap).collect();
+        assert_eq!(back, spans);
+        assert!(back[1].covers(929) && !back[1].covers(930));
+        assert!(BoardArg::parse("skip=x").is_none());
+        assert!(BoardArg::parse("start=1").is_none());
+        assert!(BoardArg::faults("bus@1+2;melt@3+4").any(|s| s.is_none()));
+    }
+}

@@ -1,0 +1,94 @@
+//! The sensors of the reference board (ST's X-NUCLEO-IKS01A2 on a Nucleo):
+//! the LSM6DSL accelerometer + gyroscope ([`lsm6dsl`], our driver) and the
+//! LSM303AGR magnetometer (eldruin's `lsm303agr` crate on the board).
+//!
+//! Counts to units, and units to counts for the trace replayer, are here
+//! once: the board's drivers turn counts into units with these functions,
+//! and `magloc predict` runs a trace through [`round_trip`] so that the host
+//! sees exactly the readings the board sees.
+
+pub mod lsm6dsl;
+
+use crate::pipeline::reading::Reading;
+
+/// LSM303AGR magnetometer sensitivity: 1.5 mgauss = 150 nT per count (the
+/// `lsm303agr` crate's `MagneticField::x_nt` multiplies by the same); declared
+/// with the reading, where the health checks take it from.
+pub use crate::pipeline::reading::MAG_NT_PER_COUNT;
+
+/// A magnetometer reading in nT (as the `lsm303agr` crate gives it) to uT.
+pub fn mag_ut_from_nt(nt: [i32; 3]) -> [f32; 3] {
+    nt.map(|v| v as f32 * 0.001)
+}
+
+/// uT to LSM303AGR counts, rounded and saturated.
+pub fn mag_counts_from_ut(ut: [f32; 3]) -> [i16; 3] {
+    ut.map(|v| saturate(v * 1000.0 / MAG_NT_PER_COUNT as f32))
+}
+
+/// Rounds half away from zero and saturates to `i16` (NaN gives 0).
+pub fn saturate(v: f32) -> i16 {
+    let r = libm::roundf(v);
+    if r.is_nan() {
+        0
+    } else {
+        r.clamp(i16::MIN as f32, i16::MAX as f32) as i16
+    }
+}
+
+/// The sensors' settings: what the drivers configure and the replayer and
+/// the host assume.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Settings {
+    /// Accelerometer range.
+    pub acc: lsm6dsl::AccelRange,
+    /// Gyroscope range.
+    pub gyro: lsm6dsl::GyroRange,
+}
+
+impl Settings {
+    /// The board's: +-4 g and +-1000 dps, which a walking phone or a robot
+    /// stays inside (IPIN's repetition-3 walks peak at 2.3 g, 760 dps).
+    pub const BOARD: Settings = Settings {
+        acc: lsm6dsl::AccelRange::G4,
+        gyro: lsm6dsl::GyroRange::Dps1000,
+    };
+}
+
+/// Raw counts of one reading, as the registers hold them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Counts {
+    /// Accelerometer.
+    pub acc: [i16; 3],
+    /// Gyroscope.
+    pub gyro: [i16; 3],
+    /// Magnetometer.
+    pub mag: [i16; 3],
+}
+
+impl Counts {
+    /// A reading in SI units (m/s^2, rad/s, uT) to counts.
+    pub fn of(r: &Reading, s: Settings) -> Counts {
+        Counts {
+            acc: r.acc.map(|v| saturate(v / s.acc.ms2_per_count())),
+            gyro: r.gyro.map(|v| saturate(v / s.gyro.rads_per_count())),
+            mag: mag_counts_from_ut(r.mag),
+        }
+    }
+
+    /// Counts to SI units, as the board's drivers convert them.
+    pub fn reading(&self, s: Settings) -> Reading {
+        Reading {
+            acc: s.acc.to_ms2(self.acc),
+            gyro: s.gyro.to_rads(self.gyro),
+            mag: mag_ut_from_nt(self.mag.map(|c| c as i32 * MAG_NT_PER_COUNT)),
+        }
+    }
+}
+
+/// What the board reads for `r`: counts and back.
+pub fn round_trip(r: &Reading, s: Settings) -> Reading {
+    Counts::of(r, s).reading(s)
+}

@@ -1,0 +1,744 @@
+//! The weight file: a quantized network and everything the board needs to
+//! run it (feature spec, attitude, normalisation, output frame). The byte
+//! layout is specified in `docs/weight-format.md`.
+//!
+//! A weight file is `MAGIC | postcard(Weights) | CRC-32`, with the CRC over
+//! every byte before it. Decoding borrows: every weight, bias and scale is a
+//! slice of the input buffer (the flash image on the board), so nothing is
+//! copied into RAM; multi-byte values are little-endian bytes read in place
+//! ([`crate::nn::quant::f32_at`]), so the slices need no alignment.
+
+use serde::{Deserialize, Serialize};
+
+use crate::format::trace::Geodetic;
+use crate::nn::quant::{Conv, GruLayer, Matrix, QParams};
+pub use crate::pipeline::alignment::{Aligned, Alignment};
+use crate::pipeline::attitude::MahonyConfig;
+use crate::pipeline::calibration::Calibration;
+use crate::transforms::levels::LevelNorm;
+use crate::FeatureSpec;
+
+/// The first 8 bytes of every weight file.
+pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
+/// The layout version this code reads and writes.
+pub const VERSION: u16 = 2;
+
+/// How the device's readings are brought into the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Attitude {
+    /// The readings already are in the world frame (a robot's fixed mount).
+    World,
+    /// The shared Mahony filter on the accelerometer, gyroscope and field.
+    Mahony(MahonyConfig),
+}
+
+/// The images' part of the encoder.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Images<'a> {
+    /// Quantization of the feature spec's images.
+    pub input: QParams,
+    /// Two 3 x 3 convolutions, each followed by ReLU and 2 x 2 max pooling.
+    #[serde(borrow)]
+    pub conv: [Conv<'a>; 2],
+}
+
+/// The level channels' standardisation and quantization.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Levels {
+    /// Training-set mean and deviation of each projection.
+    pub norm: LevelNorm,
+    /// Quantization of the standardised values.
+    pub q: QParams,
+}
+
+/// What follows the window's embedding.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Head<'a> {
+    /// CNN+FC regression: dense + ReLU, then dense to the standardised
+    /// position.
+    Fc {
+        /// `[E][E]`.
+        #[serde(borrow)]
+        hidden: Matrix<'a>,
+        /// Quantization of the hidden layer's output.
+        hidden_q: QParams,
+        /// `[2][E]`.
+        #[serde(borrow)]
+        out: Matrix<'a>,
+    },
+    /// CNN+FC classification of the nearest landmark (the AMID baseline).
+    Landmarks {
+        /// `[E][E]`.
+        #[serde(borrow)]
+        hidden: Matrix<'a>,
+        /// Quantization of the hidden layer's output.
+        hidden_q: QParams,
+        /// `[L][E]`: one score per landmark.
+        #[serde(borrow)]
+        out: Matrix<'a>,
+        /// `L` positions `[x, y]` in metres, little-endian `f32` pairs.
+        #[serde(borrow)]
+        positions: &'a [u8],
+    },
+    /// CNN+GRU regression: each step's input is the window's embedding, the
+    /// previous position (standardised) and the motion cues; two GRU layers
+    /// run over the last `max_steps` steps from a zero state; a dense layer
+    /// maps the last hidden state to the standardised position.
+    Gru {
+        /// The longest input sequence.
+        max_steps: u16,
+        /// Motion cues per step (0 or [`crate::pipeline::motion::CUES`]).
+        cues: u8,
+        /// Quantization of the previous position and the cues.
+        prev_q: QParams,
+        /// The two layers; the first's inputs are `E + 2 + cues`.
+        #[serde(borrow)]
+        layers: [GruLayer<'a>; 2],
+        /// `[2][H]`.
+        #[serde(borrow)]
+        out: Matrix<'a>,
+    },
+}
+
+/// The model's output frame: `position = mean + scale * output`, metres in
+/// the training traces' local east-north frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Output {
+    /// Mean of the training positions.
+    pub mean: [f32; 2],
+    /// Scale of the positions.
+    pub scale: f32,
+}
+
+/// A decoded weight file; every slice borrows from the file's bytes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Weights<'a> {
+    /// Layout version ([`VERSION`]); first, so that a reader can name an
+    /// unknown one.
+    pub version: u16,
+    /// The model's name (its training config's).
+    #[serde(borrow)]
+    pub name: &'a str,
+    /// Samples per second the model expects.
+    pub sample_rate_hz: f32,
+    /// Windows and images.
+    pub features: FeatureSpec,
+    /// How readings reach the world frame.
+    pub attitude: Attitude,
+    /// Magnetometer calibration applied before the attitude.
+    pub calibration: Option<Calibration>,
+    /// Map onto the training sensor.
+    #[serde(borrow)]
+    pub alignment: Option<Aligned<'a>>,
+    /// The images' encoder (None: the model uses levels only).
+    #[serde(borrow)]
+    pub images: Option<Images<'a>>,
+    /// The level channels (None: images only).
+    pub levels: Option<Levels>,
+    /// The embedding: dense + ReLU over the flattened image features, then
+    /// the levels.
+    #[serde(borrow)]
+    pub embedding: Matrix<'a>,
+    /// Quantization of the embedding.
+    pub embedding_q: QParams,
+    /// The head.
+    #[serde(borrow)]
+    pub head: Head<'a>,
+    /// Output frame.
+    pub output: Output,
+    /// Geodetic origin of the local frame.
+    pub origin: Option<Geodetic>,
+    /// Default start position for the GRU, metres.
+    pub start: Option<[f32; 2]>,
+    /// The path filter's map (the training walks' places), fused with the
+    /// head's output at every window (version 2).
+    #[serde(borrow)]
+    pub path_map: Option<crate::pipeline::pathfilter::PathMap<'a>>,
+    /// The self-test the board runs before it uses these weights.
+    pub self_test: Option<SelfTest>,
+}
+
+/// The self-test's record: what the host stored when it exported, and the
+/// board checks before it uses the weights ([`crate::pipeline::selftest`]
+/// runs it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SelfTest {
+    /// Readings pushed ([`crate::pipeline::selftest::reading`] 0, 1, ...).
+    pub readings: u32,
+    /// The bits of the last position they give.
+    pub expect: [u32; 2],
+}
+
+/// Why a weight file was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum WeightError {
+    /// The file does not start with [`MAGIC`].
+    BadMagic,
+    /// A layout version this code does not read.
+    UnsupportedVersion(u16),
+    /// The file ends before its CRC (or before its version).
+    Truncated,
+    /// The CRC does not match the contents.
+    BadCrc {
+        /// CRC stored in the file.
+        stored: u32,
+        /// CRC of the contents.
+        computed: u32,
+    },
+    /// The contents could not be decoded.
+    Malformed,
+    /// Bytes remain between the contents and the CRC.
+    TrailingBytes,
+    /// A layer's slices do not match its shape, or a layer's inputs do not
+    /// match what feeds it. Names the layer.
+    Shape(&'static str),
+    /// A value is out of range (a non-finite scale, say). Names the field.
+    BadValue(&'static str),
+    /// The model needs more than the firmware was built for. Names the
+    /// buffer.
+    TooLarge {
+        /// The buffer.
+        what: &'static str,
+        /// Values the model needs.
+        needed: u32,
+        /// Values compiled in.
+        capacity: u32,
+    },
+    /// The feature spec is invalid.
+    Features(crate::Error),
+}
+
+impl core::fmt::Display for WeightError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            WeightError::BadMagic => write!(f, "not a magloc weight file (bad magic)"),
+            WeightError::UnsupportedVersion(v) => {
+                write!(
+                    f,
+                    "weight format version {v} is not supported (this build reads {VERSION})"
+                )
+            }
+            WeightError::Truncated => write!(f, "weight file is truncated"),
+            WeightError::BadCrc { stored, computed } => write!(
+                f,
+                "weight file CRC mismatch: stored {stored:#010x}, computed {computed:#010x}"
+            ),
+            WeightError::Malformed => write!(f, "weight file contents could not be decoded"),
+            WeightError::TrailingBytes => write!(f, "bytes left between the contents and the CRC"),
+            WeightError::Shape(l) => write!(f, "layer `{l}`: shape mismatch"),
+            WeightError::BadValue(v) => write!(f, "field `{v}` out of range"),
+            WeightError::TooLarge {
+                what,
+                needed,
+                capacity,
+            } => write!(
+                f,
+                "`{what}` needs {needed} values, this build holds {capacity}"
+            ),
+            WeightError::Features(e) => write!(f, "feature spec: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for WeightError {}
+
+impl From<crate::pipeline::pathfilter::MapError> for WeightError {
+    fn from(e: crate::pipeline::pathfilter::MapError) -> Self {
+        match e {
+            crate::pipeline::pathfilter::MapError::Shape(l) => WeightError::Shape(l),
+            crate::pipeline::pathfilter::MapError::BadValue(v) => WeightError::BadValue(v),
+        }
+    }
+}
+
+impl<'a> Weights<'a> {
+    /// Decodes and checks a weight file, borrowing every slice from `bytes`.
+    ///
+    /// Checks, in order: the magic, the version, the CRC, the contents, then
+    /// every layer's shape against its neighbours and every scale's range
+    /// ([`Weights::check`]). Capacities of a build are checked by
+    /// [`crate::pipeline::locator::Locator::new`].
+    ///
+    /// # Errors
+    /// A [`WeightError`] naming what was wrong; never panics.
+    pub fn from_bytes(bytes: &'a [u8]) -> Result<Self, WeightError> {
+        if bytes.len() < MAGIC.len() {
+            return Err(if MAGIC.starts_with(bytes) {
+                WeightError::Truncated
+            } else {
+                WeightError::BadMagic
+            });
+        }
+        if bytes[..MAGIC.len()] != MAGIC {
+            return Err(WeightError::BadMagic);
+        }
+        let rest = &bytes[MAGIC.len()..];
+        // The version comes first: name it even when the rest is unreadable.
+        let (version, _) =
+            postcard::take_from_bytes::<u16>(rest).map_err(|_| WeightError::Truncated)?;
+        if version != VERSION {
+            return Err(WeightError::UnsupportedVersion(version));
+        }
+        if rest.len() < 4 {
+            return Err(WeightError::Truncated);
+        }
+        let (body, crc) = bytes.split_at(bytes.len() - 4);
+        let stored = u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]);
+        let computed = crate::format::crc::crc32(body);
+        if stored != computed {
+            return Err(WeightError::BadCrc { stored, computed });
+        }
+        let (w, left) = postcard::take_from_bytes::<Weights<'a>>(&body[MAGIC.len()..])
+            .map_err(|_| WeightError::Malformed)?;
+        if !left.is_empty() {
+            return Err(WeightError::TrailingBytes);
+        }
+        w.check()?;
+        Ok(w)
+    }
+
+    /// Checks shapes and values (what [`Weights::from_bytes`] does after
+    /// decoding).
+    ///
+    /// # Errors
+    /// [`WeightError::Shape`], [`WeightError::BadValue`],
+    /// [`WeightError::Features`].
+    pub fn check(&self) -> Result<(), WeightError> {
+        self.features.validate().map_err(WeightError::Features)?;
+        if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
+            return Err(WeightError::BadValue("sample_rate_hz"));
+        }
+        if let Some(a) = &self.alignment {
+            if !a.map.is_valid() {
+                return Err(WeightError::Shape("alignment"));
+            }
+        }
+        if let Some(m) = &self.path_map {
+            m.check()?;
+            // Window ends fall on block ends, also after a window restart.
+            let b = usize::from(m.params.block);
+            if self.features.step % b != 0 || self.features.window_len % b != 0 {
+                return Err(WeightError::BadValue("path_map.block"));
+            }
+        }
+        let s = self.features.image_size;
+        let matrix = |m: &Matrix<'_>, name: &'static str| {
+            if !m.is_consistent() {
+                return Err(WeightError::Shape(name));
+            }
+            if !m.scales_valid() {
+                return Err(WeightError::BadValue(name));
+            }
+            Ok(())
+        };
+        let qp = |q: &QParams, name: &'static str| {
+            if q.is_valid() {
+                Ok(())
+            } else {
+                Err(WeightError::BadValue(name))
+            }
+        };
+        let mut flat = 0usize;
+        if let Some(im) = &self.images {
+            qp(&im.input, "images.input")?;
+            let names = ["images.conv[0]", "images.conv[1]"];
+            let mut cin = self.features.channels();
+            for (c, name) in im.conv.iter().zip(names) {
+                matrix(&c.kernel, name)?;
+                qp(&c.out, name)?;
+                if c.kernel.inputs as usize != 9 * cin || c.kernel.inputs % 9 != 0 {
+                    return Err(WeightError::Shape(name));
+                }
+                cin = c.out_channels();
+            }
+            if s < 4 {
+                return Err(WeightError::Shape("images.conv[1]"));
+            }
+            flat = cin * (s / 4) * (s / 4);
+        }
+        let mut levels = 0usize;
+        if let Some(l) = &self.levels {
+            if !l.norm.is_valid() {
+                return Err(WeightError::BadValue("levels.norm"));
+            }
+            qp(&l.q, "levels.q")?;
+            levels = crate::transforms::levels::COUNT * s;
+        }
+        if flat + levels == 0 {
+            return Err(WeightError::Shape("embedding"));
+        }
+        matrix(&self.embedding, "embedding")?;
+        qp(&self.embedding_q, "embedding_q")?;
+        if self.embedding.inputs as usize != flat + levels {
+            return Err(WeightError::Shape("embedding"));
+        }
+        let e = self.embedding.outputs as usize;
+        match &self.head {
+            Head::Fc {
+                hidden,
+                hidden_q,
+                out,
+            }
+            | Head::Landmarks {
+                hidden,
+                hidden_q,
+                out,
+                ..
+            } => {
+                matrix(hidden, "head.hidden")?;
+                qp(hidden_q, "head.hidden_q")?;
+                matrix(out, "head.out")?;
+                if hidden.inputs as usize != e || out.inputs != hidden.outputs {
+                    return Err(WeightError::Shape("head"));
+                }
+                if let Head::Landmarks { positions, .. } = &self.head {
+                    if out.outputs == 0 || positions.len() != 8 * out.outputs as usize {
+                        return Err(WeightError::Shape("head.positions"));
+                    }
+                } else if out.outputs != 2 {
+                    return Err(WeightError::Shape("head.out"));
+                }
+            }
+            Head::Gru {
+                max_steps,
+                cues,
+                prev_q,
+                layers,
+                out,
+            } => {
+                if *max_steps == 0 {
+                    return Err(WeightError::BadValue("head.max_steps"));
+                }
+                if !(*cues == 0 || *cues as usize == crate::pipeline::motion::CUES) {
+                    return Err(WeightError::BadValue("head.cues"));
+                }
+                qp(prev_q, "head.prev_q")?;
+                let mut inputs = e + 2 + *cues as usize;
+                let names = [
+                    ("head.layers[0].input", "head.layers[0].hidden"),
+                    ("head.layers[1].input", "head.layers[1].hidden"),
+                ];
+                for (l, (ni, nh)) in layers.iter().zip(names) {
+                    matrix(&l.input, ni)?;
+                    matrix(&l.hidden, nh)?;
+                    let h = l.hidden_size();
+                    if h == 0
+                        || l.input.inputs as usize != inputs
+                        || l.input.outputs as usize != 3 * h
+                        || l.hidden.outputs as usize != 3 * h
+                    {
+                        return Err(WeightError::Shape(ni));
+                    }
+                    inputs = h;
+                }
+                matrix(out, "head.out")?;
+                if out.inputs as usize != inputs || out.outputs != 2 {
+                    return Err(WeightError::Shape("head.out"));
+                }
+            }
+        }
+        if !(self.output.scale.is_finite()
+            && self.output.scale > 0.0
+            && self.output.mean.iter().all(|m| m.is_finite()))
+        {
+            return Err(WeightError::BadValue("output"));
+        }
+        Ok(())
+    }
+
+    /// Bytes of weights, biases and scales (what the budget counts).
+    pub fn parameter_bytes(&self) -> usize {
+        let m = |m: &Matrix<'_>| m.weights.len() + m.bias.len() + m.scales.len();
+        let mut n = m(&self.embedding);
+        if let Some(im) = &self.images {
+            n += m(&im.conv[0].kernel) + m(&im.conv[1].kernel);
+        }
+        n += match &self.head {
+            Head::Fc { hidden, out, .. } => m(hidden) + m(out),
+            Head::Landmarks {
+                hidden,
+                out,
+                positions,
+                ..
+            } => m(hidden) + m(out) + positions.len(),
+            Head::Gru { layers, out, .. } => {
+                layers
+                    .iter()
+                    .map(|l| m(&l.input) + m(&l.hidden))
+                    .sum::<usize>()
+                    + m(out)
+            }
+        };
+        n
+    }
+
+    /// Encodes the file: magic, contents, CRC.
+    ///
+    /// # Errors
+    /// postcard's, which for these types means out of memory only.
+    #[cfg(feature = "std")]
+    pub fn to_bytes(&self) -> Result<std::vec::Vec<u8>, postcard::Error> {
+        let mut out = MAGIC.to_vec();
+        out.extend(postcard::to_stdvec(self)?);
+        let crc = crate::format::crc::crc32(&out);
+        out.extend_from_slice(&crc.to_le_bytes());
+        Ok(out)
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::nn::quant::{Conv, GruLayer, Matrix, QParams};
+    use std::vec::Vec;
+
+    /// Buffers of a small model with pseudo-random weights: 3 channels of
+    /// 8 x 8, convolutions of 4 and 4 channels, levels, embedding 8, a GRU
+    /// of hidden size 6 with cues.
+    /// Inputs, outputs, weights, biases, scales.
+    pub(crate) type OwnedMatrix = (u16, u16, Vec<u8>, Vec<u8>, Vec<u8>);
+
+    pub(crate) struct Owned {
+        pub(crate) mats: Vec<OwnedMatrix>,
+    }
+
+    pub(crate) fn owned() -> Owned {
+        let mut seed = 0x1234_5678u32;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed
+        };
+        let shapes = [
+            (27u16, 4u16), // conv 0: 3 channels x 9
+            (36, 4),       // conv 1
+            (4 * 2 * 2 + 24, 8),
+            (8 + 2 + 4, 18),
+            (6, 18),
+            (6, 18),
+            (6, 18),
+            (6, 2),
+        ];
+        let mats = shapes
+            .iter()
+            .map(|&(i, o)| {
+                let w: Vec<u8> = (0..i as usize * o as usize).map(|_| next() as u8).collect();
+                let b: Vec<u8> = (0..o)
+                    .flat_map(|_| ((next() % 2001) as i32 - 1000).to_le_bytes())
+                    .collect();
+                let s: Vec<u8> = (0..o).flat_map(|_| (0.004f32).to_le_bytes()).collect();
+                (i, o, w, b, s)
+            })
+            .collect();
+        Owned { mats }
+    }
+
+    pub(crate) fn weights(o: &Owned) -> Weights<'_> {
+        let m = |k: usize| {
+            let (i, out, w, b, s) = &o.mats[k];
+            Matrix {
+                inputs: *i,
+                outputs: *out,
+                weights: w,
+                bias: b,
+                scales: s,
+            }
+        };
+        let relu = QParams {
+            scale: 0.02,
+            zero: -128,
+        };
+        Weights {
+            version: VERSION,
+            name: "test",
+            sample_rate_hz: 50.0,
+            features: FeatureSpec::paper(3, 40, 10, 8).unwrap(),
+            attitude: Attitude::Mahony(MahonyConfig::default()),
+            calibration: None,
+            alignment: None,
+            images: Some(Images {
+                input: QParams {
+                    scale: 1.0 / 127.0,
+                    zero: 0,
+                },
+                conv: [
+                    Conv {
+                        kernel: m(0),
+                        out: relu,
+                    },
+                    Conv {
+                        kernel: m(1),
+                        out: relu,
+                    },
+                ],
+            }),
+            levels: Some(Levels {
+                norm: LevelNorm {
+                    mean: [30.0, -20.0, 45.0],
+                    std: [5.0, 5.0, 5.0],
+                },
+                q: QParams::covering(-4.0, 4.0),
+            }),
+            embedding: m(2),
+            embedding_q: relu,
+            head: Head::Gru {
+                max_steps: 5,
+                cues: 4,
+                prev_q: QParams::covering(-4.0, 4.0),
+                layers: [
+                    GruLayer {
+                        input: m(3),
+                        hidden: m(4),
+                    },
+                    GruLayer {
+                        input: m(5),
+                        hidden: m(6),
+                    },
+                ],
+                out: m(7),
+            },
+            output: Output {
+                mean: [10.0, 20.0],
+                scale: 5.0,
+            },
+            origin: None,
+            start: Some([1.0, 2.0]),
+            path_map: None,
+            self_test: None,
+        }
+    }
+
+    #[test]
+    fn round_trips_and_borrows() {
+        let o = owned();
+        let w = weights(&o);
+        w.check().unwrap();
+        let bytes = w.to_bytes().unwrap();
+        let back = Weights::from_bytes(&bytes).unwrap();
+        assert_eq!(back, w);
+        // Zero-copy: the decoded weights point into the file's bytes.
+        let range = bytes.as_ptr_range();
+        assert!(range.contains(&back.embedding.weights.as_ptr()));
+    }
+
+    #[test]
+    fn every_truncation_and_flip_is_refused() {
+        let o = owned();
+        let bytes = weights(&o).to_bytes().unwrap();
+        for n in 0..bytes.len() {
+            assert!(
+                Weights::from_bytes(&bytes[..n]).is_err(),
+                "truncated to {n}"
+            );
+        }
+        for i in 0..bytes.len() {
+            for bit in [0x01u8, 0x80] {
+                let mut b = bytes.clone();
+                b[i] ^= bit;
+                let e = Weights::from_bytes(&b).unwrap_err();
+                if i < 8 {
+                    assert_eq!(e, WeightError::BadMagic);
+                } else if i >= 9 {
+                    assert!(matches!(e, WeightError::BadCrc { .. }), "byte {i}: {e:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn unknown_version_and_bad_shapes_are_named() {
+        let o = owned();
+        let mut w = weights(&o);
+        w.version = 7;
+        let bytes = w.to_bytes().unwrap();
+        assert_eq!(
+            Weights::from_bytes(&bytes),
+            Err(WeightError::UnsupportedVersion(7))
+        );
+        // A consistent file (CRC right) whose embedding does not match its inputs.
+        let mut w = weights(&o);
+        w.embedding.inputs -= 1;
+        let (i, out, wt, b, s) = &o.mats[2];
+        let short = &wt[..(*i as usize - 1) * *out as usize];
+        w.embedding = Matrix {
+            inputs: i - 1,
+            outputs: *out,
+            weights: short,
+            bias: b,
+            scales: s,
+        };
+        let bytes = w.to_bytes().unwrap();
+        assert_eq!(
+            Weights::from_bytes(&bytes),
+            Err(WeightError::Shape("embedding"))
+        );
+        let mut w = weights(&o);
+        w.embedding_q.scale = f32::NAN;
+        assert_eq!(w.check(), Err(WeightError::BadValue("embedding_q")));
+        let mut w = weights(&o);
+        w.features.window_len = 4;
+        assert!(matches!(w.check(), Err(WeightError::Features(_))));
+    }
+
+    #[test]
+    fn a_path_map_round_trips_and_its_faults_are_named() {
+        use crate::pipeline::pathfilter::{Params, PathMap};
+        let o = owned();
+        let n = 16usize;
+        let pos: Vec<u8> = (0..2 * n).flat_map(|i| (i as i16).to_le_bytes()).collect();
+        let field = std::vec![0u8; 4 * n];
+        let last = std::vec![0u8, 0x80];
+        let mut counts = std::vec![0u8; n];
+        counts[3] = 1;
+        let jumps = 9u16.to_le_bytes();
+        let map = PathMap {
+            params: Params {
+                block: 10,
+                sigma: 0.7,
+                moves: [0.25, 0.5, 0.15, 0.1],
+                p_jump: 0.02,
+                start_sigma_m: 3.0,
+                fix_sigma_m: 6.0,
+                mode_radius_m: 4.0,
+                bias_tau_s: 30.0,
+                bias_max: 8.0,
+                mean: [20.0, -30.0],
+                std: [3.0, 3.0],
+            },
+            pos: &pos,
+            field: &field,
+            last: &last,
+            jump_count: &counts,
+            jumps: &jumps,
+        };
+        let mut w = weights(&o);
+        w.path_map = Some(map);
+        let bytes = w.to_bytes().unwrap();
+        let back = Weights::from_bytes(&bytes).unwrap();
+        assert_eq!(back, w);
+        assert!(bytes
+            .as_ptr_range()
+            .contains(&back.path_map.unwrap().pos.as_ptr()));
+        // Blocks that do not divide the window's step.
+        let mut bad = map;
+        bad.params.block = 3;
+        w.path_map = Some(bad);
+        assert_eq!(w.check(), Err(WeightError::BadValue("path_map.block")));
+        // A jump to a node that is not there, in a file with a right CRC.
+        let out_of_range = 16u16.to_le_bytes();
+        w.path_map = Some(PathMap {
+            jumps: &out_of_range,
+            ..map
+        });
+        let bytes = w.to_bytes().unwrap();
+        assert_eq!(
+            Weights::from_bytes(&bytes),
+            Err(WeightError::Shape("path_map"))
+        );
+    }
+}

@@ -1,0 +1,851 @@
+//! The streaming pipeline, the same on the board and on the host: readings
+//! in, positions out.
+//!
+//! Per reading: calibration, the Mahony attitude, the field in the world
+//! frame (and the alignment, when the weights carry one), the window ring
+//! buffer and the step's motion cues. At the end of every window (each
+//! `step` readings once `window_len` have come): the feature spec's images
+//! and the level channels, quantized; the int8 CNN embedding; then the head
+//! (for the GRU: the last `max_steps` windows from a zero state, each with
+//! the position predicted before it, so the input grows at start-up as in
+//! training). With a path filter map in the weights, its blocks are taken
+//! in as the readings come, and the head's output is fused with it at every
+//! window ([`crate::pipeline::pathfilter`]).
+//!
+//! Every buffer is inside the struct, sized by const generics: the window
+//! ring holds `WIN` readings; a work area of `WORK` `f32` words holds, laid
+//! out per model when it is loaded, the path filter's belief and then either
+//! the filter's scratch or the window's buffers (the window, the transforms'
+//! scratch, one image plane, the padded image codes, two activation
+//! buffers). `PLANES`, `IMG` and `ACT` cap an image plane, the codes and an
+//! activation buffer. [`Locator::new`] refuses weights that need more,
+//! naming the buffer. Nothing allocates and nothing panics on bad readings:
+//! a non-finite reading is refused and restarts the window.
+
+use heapless::HistoryBuf;
+
+pub use crate::pipeline::reading::Reading;
+
+use crate::format::weights::{Attitude, Head, WeightError, Weights};
+use crate::nn::quant::{self, f32_at, GruScratch, QParams, Segment};
+use crate::pipeline::attitude::{rotate, Mahony};
+use crate::pipeline::motion::{CueAccumulator, CUES};
+use crate::pipeline::pathfilter::BlockMean;
+use crate::transforms::levels::{self, COUNT as LEVEL_COUNT};
+use crate::{Error, SlidingWindow, MAX_IMAGE_SIZE};
+
+/// The widest embedding (and FC hidden layer) a build runs.
+pub const MAX_EMBEDDING: usize = 128;
+/// The largest GRU hidden size.
+pub const MAX_HIDDEN: usize = 64;
+/// The longest GRU input sequence.
+pub const MAX_STEPS: usize = 20;
+/// The most landmarks a classifier may score.
+pub const MAX_CLASSES: usize = 256;
+
+/// The pipeline as the firmware builds it: windows up to 512 readings (10 s
+/// at 50 Hz), images up to 9 channels of 32 x 32 (or 12 of 16 x 16),
+/// convolutions up to 8 channels of 32 x 32. Weights for it fit the board.
+/// The work area is what the largest of those needs; a smaller model (16 x
+/// 16) leaves room in it for a path filter's map (2,555 nodes for IPIN
+/// floor 0's 9-channel model; [`Locator::fits`] says what fits).
+pub type BoardLocator<'w> = Locator<
+    'w,
+    512,
+    { 32 * 32 },
+    { 9 * 34 * 34 },
+    { 8 * 32 * 32 },
+    { work_words(512, 32 * 32, 9 * 34 * 34, 8 * 32 * 32) },
+>;
+
+/// The pipeline as the host builds it: windows up to 2048 readings, up to 12
+/// channels of 32 x 32, convolutions up to 32 channels of 32 x 32 (larger
+/// models are refused by name, [`WeightError::TooLarge`]). About 200 KB:
+/// keep it in a `Box` or on a main thread's stack. A 16 x 16 model leaves
+/// room in the work area for a path filter map of about 15,000 nodes.
+pub type HostLocator<'w> = Locator<
+    'w,
+    2048,
+    { 4 * 32 * 32 },
+    { 12 * 34 * 34 },
+    { 32 * 32 * 32 },
+    { work_words(2048, 4 * 32 * 32, 12 * 34 * 34, 32 * 32 * 32) },
+>;
+
+/// `f32` words of a work area that holds a window's scratch for the
+/// largest model of the given capacities (`WIN`, `PLANES`, `IMG`, `ACT`):
+/// the window (3 per reading), the transforms' scratch (2 per reading), an
+/// image plane, the image codes and two activation buffers (4 codes a word).
+pub const fn work_words(win: usize, planes: usize, img: usize, act: usize) -> usize {
+    5 * win + planes + img.div_ceil(4) + 2 * act.div_ceil(4)
+}
+
+/// Where a model's buffers lie in the work area, in `f32` words: the path
+/// filter's belief first (it lasts from window to window), then, from
+/// `base`, either the filter's scratch (while a block is taken in) or the
+/// window's buffers (while a window is computed): never both at once.
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    nodes: usize,
+    base: usize,
+    linear: usize,
+    scratch: usize,
+    planes: usize,
+    codes: usize,
+    act_a: usize,
+    act_b: usize,
+}
+
+impl Layout {
+    fn of(w: &Weights<'_>) -> Self {
+        let f = &w.features;
+        let s = f.image_size;
+        let nodes = w.path_map.map_or(0, |m| m.len());
+        let (mut planes, mut codes, mut act_a, mut act_b) = (0, 0, 0, 0);
+        if let Some(im) = &w.images {
+            let [c1, c2] = [im.conv[0].out_channels(), im.conv[1].out_channels()];
+            planes = s * s;
+            codes = quant::padded_len(f.channels(), s).div_ceil(4);
+            act_a = (c1 * s * s).max(c2 * (s / 2) * (s / 2)).div_ceil(4);
+            act_b = quant::padded_len(c1, s / 2)
+                .max(c2 * (s / 4) * (s / 4))
+                .div_ceil(4);
+        }
+        Layout {
+            nodes,
+            base: nodes,
+            linear: 3 * f.window_len,
+            scratch: f.scratch_len(),
+            planes,
+            codes,
+            act_a,
+            act_b,
+        }
+    }
+
+    /// Words the whole area must have.
+    fn total(&self) -> usize {
+        let window =
+            self.linear + self.scratch + self.planes + self.codes + self.act_a + self.act_b;
+        self.base + window.max(self.nodes)
+    }
+}
+
+/// The bits of a [`Locator::set_clock`] reading: SysTick's current value
+/// is a 24-bit down-counter, so the difference of two readings is taken
+/// modulo 2^24.
+pub const TICK_MASK: u32 = 0x00FF_FFFF;
+
+/// A position estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Fix {
+    /// Index of the reading that ended the window (0 = the first reading
+    /// pushed since [`Locator::new`]).
+    pub index: u32,
+    /// Metres in the model's local east-north frame.
+    pub position: [f32; 2],
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    embedding: [i8; MAX_EMBEDDING],
+    /// Standardised previous position, then the cues.
+    prev: [f32; 2 + CUES],
+}
+
+/// The pipeline with its buffers: capacities `WIN` readings of window,
+/// `PLANES`, `IMG` and `ACT` values of an image plane, image codes and
+/// activations, and a work area of `WORK` `f32` words where a model's
+/// buffers (and a path filter's belief) are laid out when it is loaded.
+pub struct Locator<
+    'w,
+    const WIN: usize,
+    const PLANES: usize,
+    const IMG: usize,
+    const ACT: usize,
+    const WORK: usize,
+> {
+    w: Weights<'w>,
+    ahrs: Option<Mahony>,
+    window: SlidingWindow<[f32; 3], WIN>,
+    cues: CueAccumulator,
+    /// Readings since the window last restarted.
+    filled: u32,
+    /// Readings pushed in all.
+    index: u32,
+    start: [f32; 2],
+    last: Option<[f32; 2]>,
+    history: HistoryBuf<Step, MAX_STEPS>,
+    /// The work area ([`Layout`]): the belief, then the window's buffers or
+    /// the filter's scratch.
+    work: [f32; WORK],
+    layout: Layout,
+    levels: [f32; LEVEL_COUNT * MAX_IMAGE_SIZE],
+    levels_q: [i8; LEVEL_COUNT * MAX_IMAGE_SIZE],
+    values: [f32; MAX_CLASSES],
+    embedding: [i8; MAX_EMBEDDING],
+    hidden_q: [i8; MAX_EMBEDDING],
+    clock: Option<fn() -> u32>,
+    profile: Profile,
+    /// The walk's field offset.
+    bias: [f32; 2],
+    /// The block of readings being averaged.
+    block: BlockMean,
+    /// Whether the belief has started (at the first window's end).
+    filtering: bool,
+    /// Ticks in the filter since the last window.
+    filter_ticks: u32,
+}
+
+/// Where the last window's time went, in the ticks of the clock given to
+/// [`Locator::set_clock`] (a down-counter such as SysTick); zeros without one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Profile {
+    /// Images and levels, quantized.
+    pub transforms: u32,
+    /// Convolutions and the embedding.
+    pub cnn: u32,
+    /// The head (the GRU over its steps, or the FC layers).
+    pub head: u32,
+    /// The path filter: the blocks since the last window and the fusion.
+    pub filter: u32,
+}
+
+/// The FC heads' last layer on the hidden codes.
+fn fc_scores(out: &quant::Matrix<'_>, hidden: &[i8], q: QParams, values: &mut [f32]) {
+    quant::dense(out, &[Segment { codes: hidden, q }], values);
+}
+
+fn too_large(what: &'static str, needed: usize, capacity: usize) -> Result<(), WeightError> {
+    if needed > capacity {
+        Err(WeightError::TooLarge {
+            what,
+            needed: needed as u32,
+            capacity: capacity as u32,
+        })
+    } else {
+        Ok(())
+    }
+}
+
+impl<
+        'w,
+        const WIN: usize,
+        const PLANES: usize,
+        const IMG: usize,
+        const ACT: usize,
+        const WORK: usize,
+    > Locator<'w, WIN, PLANES, IMG, ACT, WORK>
+{
+    /// Whether `weights` pass [`Weights::check`] and fit this build's
+    /// buffers, without building the pipeline.
+    ///
+    /// # Errors
+    /// As [`Locator::new`].
+    pub fn fits(weights: &Weights<'_>) -> Result<(), WeightError> {
+        weights.check()?;
+        let f = &weights.features;
+        let s = f.image_size;
+        too_large("window", f.window_len, WIN)?;
+        if let Some(im) = &weights.images {
+            too_large("images", quant::padded_len(f.channels(), s), IMG)?;
+            too_large("image plane", s * s, PLANES)?;
+            let [c1, c2] = [im.conv[0].out_channels(), im.conv[1].out_channels()];
+            too_large("conv[0] output", c1 * s * s, ACT)?;
+            too_large("conv[1] input", quant::padded_len(c1, s / 2), ACT)?;
+            too_large("conv[1] output", c2 * (s / 2) * (s / 2), ACT)?;
+        }
+        too_large(
+            "embedding",
+            weights.embedding.outputs as usize,
+            MAX_EMBEDDING,
+        )?;
+        too_large("work area (f32 words)", Layout::of(weights).total(), WORK)?;
+        match &weights.head {
+            Head::Fc { hidden, .. } => {
+                too_large("head.hidden", hidden.outputs as usize, MAX_EMBEDDING)?
+            }
+            Head::Landmarks { hidden, out, .. } => {
+                too_large("head.hidden", hidden.outputs as usize, MAX_EMBEDDING)?;
+                too_large("landmarks", out.outputs as usize, MAX_CLASSES)?;
+            }
+            Head::Gru {
+                max_steps, layers, ..
+            } => {
+                too_large("max_steps", *max_steps as usize, MAX_STEPS)?;
+                for l in layers {
+                    too_large("gru hidden", l.hidden_size(), MAX_HIDDEN)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A pipeline for `weights` (decoded and checked by
+    /// [`Weights::from_bytes`]), starting at the weights' start position, or
+    /// the training positions' mean without one.
+    ///
+    /// # Errors
+    /// [`WeightError::TooLarge`] when the weights need more than this build's
+    /// buffers (naming the buffer); [`Weights::check`]'s errors.
+    pub fn new(weights: Weights<'w>) -> Result<Self, WeightError> {
+        Self::fits(&weights)?;
+        let start = weights.start.unwrap_or(weights.output.mean);
+        let layout = Layout::of(&weights);
+        Ok(Locator {
+            ahrs: match weights.attitude {
+                Attitude::World => None,
+                Attitude::Mahony(c) => Some(Mahony::new(c)),
+            },
+            w: weights,
+            window: SlidingWindow::new(),
+            cues: CueAccumulator::new(),
+            filled: 0,
+            index: 0,
+            start,
+            last: None,
+            history: HistoryBuf::new(),
+            work: [0.0; WORK],
+            layout,
+            levels: [0.0; LEVEL_COUNT * MAX_IMAGE_SIZE],
+            levels_q: [0; LEVEL_COUNT * MAX_IMAGE_SIZE],
+            values: [0.0; MAX_CLASSES],
+            embedding: [0; MAX_EMBEDDING],
+            hidden_q: [0; MAX_EMBEDDING],
+            clock: None,
+            profile: Profile::default(),
+            bias: [0.0; 2],
+            block: BlockMean::new(),
+            filtering: false,
+            filter_ticks: 0,
+        })
+    }
+
+    /// Times the phases of every window with `clock`, a down-counter of
+    /// 24 bits (SysTick's current value); see [`Locator::profile`].
+    pub fn set_clock(&mut self, clock: fn() -> u32) {
+        self.clock = Some(clock);
+    }
+
+    /// The phases of the last window.
+    pub fn profile(&self) -> Profile {
+        self.profile
+    }
+
+    fn tick(&self) -> u32 {
+        self.clock.map_or(0, |c| c())
+    }
+
+    /// The weights it runs.
+    pub fn weights(&self) -> &Weights<'w> {
+        &self.w
+    }
+
+    /// Sets the start position (metres) and forgets the positions so far,
+    /// so that the next window starts a new trial.
+    pub fn set_start(&mut self, start: [f32; 2]) {
+        self.start = start;
+        self.last = None;
+        self.history.clear();
+        self.filtering = false;
+    }
+
+    /// Replaces the weights in place (no second pipeline is built: on the
+    /// board this struct is most of the RAM) and resets the state.
+    ///
+    /// # Errors
+    /// As [`Locator::new`]; the old weights stay on an error.
+    pub fn load(&mut self, weights: Weights<'w>) -> Result<(), WeightError> {
+        Self::fits(&weights)?;
+        self.ahrs = match weights.attitude {
+            Attitude::World => None,
+            Attitude::Mahony(c) => Some(Mahony::new(c)),
+        };
+        self.start = weights.start.unwrap_or(weights.output.mean);
+        self.layout = Layout::of(&weights);
+        self.w = weights;
+        self.reset();
+        Ok(())
+    }
+
+    /// Back to the state of [`Locator::new`]: attitude, window, cues and
+    /// positions forgotten, index 0, the start position kept.
+    pub fn reset(&mut self) {
+        if let Some(f) = &mut self.ahrs {
+            f.reset();
+        }
+        self.window.clear();
+        self.cues.clear();
+        self.filled = 0;
+        self.index = 0;
+        self.last = None;
+        self.history.clear();
+        self.filtering = false;
+        self.block.clear();
+    }
+
+    /// Starts the window again (after a gap in the readings), keeping the
+    /// attitude and the positions: the GRU goes on from its last estimate.
+    pub fn restart_window(&mut self) {
+        self.window.clear();
+        self.cues.clear();
+        self.filled = 0;
+        self.block.clear();
+    }
+
+    /// The field calibrated and, for a device-frame alignment, aligned: what
+    /// the attitude filter and the rotation to the world frame take.
+    fn device_field(&self, mag: [f32; 3]) -> [f32; 3] {
+        let mut mag = match &self.w.calibration {
+            Some(c) => c.apply(mag),
+            None => mag,
+        };
+        if let Some(a) = &self.w.alignment {
+            if a.frame == crate::pipeline::alignment::Frame::Device {
+                mag = a.map.apply(mag);
+            }
+        }
+        mag
+    }
+
+    /// The magnitude of the field `mag` as the pipeline works with it:
+    /// calibrated and aligned, so in the unit of the map's sensor. A
+    /// world-frame alignment is applied with the attitude so far (this
+    /// reading has not updated it). What [`crate::pipeline::health`] judges a
+    /// reading's field by: a sensor in its own unit (Aalto's Trivisio) is
+    /// in the map's unit only once aligned.
+    pub fn field_norm(&self, mag: [f32; 3]) -> f32 {
+        let device = self.device_field(mag);
+        let world_aligned = matches!(&self.w.alignment,
+            Some(a) if a.frame == crate::pipeline::alignment::Frame::World);
+        let m = if world_aligned {
+            self.world_field(self.attitude(), device)
+        } else {
+            device
+        };
+        crate::Projection::Xyz.apply(m)
+    }
+
+    /// The attitude so far, `[w, x, y, z]` (the identity for readings
+    /// already in the world frame).
+    fn attitude(&self) -> [f32; 4] {
+        match &self.ahrs {
+            Some(f) => {
+                let q = f.orientation();
+                [q.w, q.i, q.j, q.k]
+            }
+            None => [1.0, 0.0, 0.0, 0.0],
+        }
+    }
+
+    /// The device-frame field `device` turned into the world frame by `q`,
+    /// and a world-frame alignment applied.
+    fn world_field(&self, q: [f32; 4], device: [f32; 3]) -> [f32; 3] {
+        let world = rotate(crate::pipeline::attitude::quat(q), device);
+        match &self.w.alignment {
+            Some(a) if a.frame == crate::pipeline::alignment::Frame::World => a.map.apply(world),
+            _ => world,
+        }
+    }
+
+    /// Adds one reading; returns a fix when it ends a window.
+    ///
+    /// # Errors
+    /// [`Error::NonFinite`] (the axis, 0-8 over acc, gyro, mag) for a NaN or
+    /// infinite reading, which is dropped and restarts the window (the
+    /// positions so far are kept). A transform's error (none is expected
+    /// with checked weights) drops that window.
+    pub fn push(&mut self, r: Reading) -> Result<Option<Fix>, Error> {
+        let index = self.index;
+        self.index = self.index.wrapping_add(1);
+        let all = [r.acc, r.gyro, r.mag];
+        if let Some(k) = all.iter().flatten().position(|v| !v.is_finite()) {
+            self.restart_window();
+            return Err(Error::NonFinite(k));
+        }
+        let wl = self.w.features.window_len as u32;
+        let step = self.w.features.step as u32;
+        let k = self.filled;
+        self.filled += 1;
+        let mag = self.device_field(r.mag);
+        let dt = 1.0 / self.w.sample_rate_hz;
+        if let Some(f) = &mut self.ahrs {
+            f.update(r.gyro, r.acc, Some(mag), dt);
+        }
+        let q = self.attitude();
+        let world = self.world_field(q, mag);
+        // The cues cover the `step` readings that end at a window's end.
+        if (k + step - wl % step) % step == 0 {
+            self.cues.clear();
+        }
+        self.cues.push(q, r.acc);
+        self.window.push(world);
+        if let (true, Some(m)) = (self.filtering, self.w.path_map) {
+            if let Some(f) = self.block.push(world, m.params.block) {
+                let t0 = self.tick();
+                let dt = f32::from(m.params.block) * dt;
+                let (belief, rest) = self.work.split_at_mut(self.layout.base);
+                m.step(belief, rest, &mut self.bias, f, dt);
+                let t = t0.wrapping_sub(self.tick()) & TICK_MASK;
+                self.filter_ticks = self.filter_ticks.wrapping_add(t);
+            }
+        }
+        if k + 1 < wl || (k + 1 - wl) % step != 0 {
+            return Ok(None);
+        }
+        let cues = self.cues.finish();
+        let mut position = self.window_done(cues)?;
+        self.profile.filter = core::mem::take(&mut self.filter_ticks);
+        if let Some(m) = self.w.path_map {
+            // The head's output weighs the belief; the belief's estimate is
+            // the answer, and the previous position of the next window.
+            let t0 = self.tick();
+            if !self.filtering {
+                let at = self.last.unwrap_or(self.start);
+                m.start(&mut self.work[..self.layout.nodes], &mut self.bias, at);
+                self.block.clear();
+                self.filtering = true;
+            }
+            let belief = &mut self.work[..self.layout.nodes];
+            m.fix(belief, position);
+            position = m.estimate(belief);
+            self.profile.filter = self
+                .profile
+                .filter
+                .wrapping_add(t0.wrapping_sub(self.tick()) & TICK_MASK);
+        }
+        self.last = Some(position);
+        Ok(Some(Fix { index, position }))
+    }
+
+    /// Quantized images and levels of the window just completed, the
+    /// embedding, the head.
+    fn window_done(&mut self, cues: [f32; CUES]) -> Result<[f32; 2], Error> {
+        let f = &self.w.features;
+        let wl = f.window_len;
+        let s = f.image_size;
+        let clock = self.clock;
+        let tick = || clock.map_or(0, |c| c());
+        // The window's buffers, from the work area past the belief.
+        let lay = self.layout;
+        let rest = &mut self.work[lay.base..];
+        let (linear, rest) = rest.split_at_mut(lay.linear);
+        let (scratch, rest) = rest.split_at_mut(lay.scratch);
+        let (planes, rest) = rest.split_at_mut(lay.planes);
+        let (codes, rest) = rest.split_at_mut(lay.codes);
+        let (act_a, rest) = rest.split_at_mut(lay.act_a);
+        let act_b = &mut rest[..lay.act_b];
+        let linear: &mut [[f32; 3]] = bytemuck::cast_slice_mut(linear);
+        let codes: &mut [i8] = bytemuck::cast_slice_mut(codes);
+        let act_a: &mut [i8] = bytemuck::cast_slice_mut(act_a);
+        let act_b: &mut [i8] = bytemuck::cast_slice_mut(act_b);
+        let skip = self.window.len() - wl;
+        for (d, m) in linear.iter_mut().zip(self.window.iter().skip(skip)) {
+            *d = *m;
+        }
+        let t0 = tick();
+        let mut t_cnn = 0u32; // ticks inside the convolutions
+        let window = &linear[..wl];
+        let mut flat_len = 0;
+        if let Some(im) = &self.w.images {
+            let s2 = s * s;
+            let n_proj = f.projections.len();
+            for pi in 0..n_proj {
+                for ti in 0..f.transforms.len() {
+                    let plane = &mut planes[..s2];
+                    f.compute_channel(pi, ti, window, scratch, plane)?;
+                    // Padded planes: the first convolution's input.
+                    let at = (ti * n_proj + pi) * (s + 2) * (s + 2);
+                    for (y, row) in plane.chunks_exact(s).enumerate() {
+                        let r = at + (y + 1) * (s + 2) + 1;
+                        for (c, v) in codes[r..r + s].iter_mut().zip(row.iter()) {
+                            *c = im.input.quantize(*v);
+                        }
+                    }
+                }
+            }
+            let tc = tick();
+            let (c1, c2) = (&im.conv[0], &im.conv[1]);
+            let (n1, n2) = (c1.out_channels(), c2.out_channels());
+            quant::pad_border(codes, f.channels(), s, im.input.zero);
+            quant::conv3x3_relu(c1, im.input, s, codes, act_a);
+            quant::maxpool2(n1, s, act_a, act_b, true);
+            quant::pad_border(act_b, n1, s / 2, c1.out.zero);
+            quant::conv3x3_relu(c2, c1.out, s / 2, act_b, act_a);
+            quant::maxpool2(n2, s / 2, act_a, act_b, false);
+            flat_len = n2 * (s / 4) * (s / 4);
+            t_cnn = tc.wrapping_sub(tick()) & TICK_MASK;
+        }
+        let mut segments: heapless::Vec<Segment<'_>, 2> = heapless::Vec::new();
+        if let Some(im) = &self.w.images {
+            let _ = segments.push(Segment {
+                codes: &act_b[..flat_len],
+                q: im.conv[1].out,
+            });
+        }
+        if let Some(l) = &self.w.levels {
+            let n = LEVEL_COUNT * s;
+            let series = &mut scratch[..wl];
+            levels::levels(window, s, series, &mut self.levels[..n])?;
+            l.norm.apply(&mut self.levels[..n], s);
+            for (c, v) in self.levels_q[..n].iter_mut().zip(&self.levels[..n]) {
+                *c = l.q.quantize(*v);
+            }
+            let _ = segments.push(Segment {
+                codes: &self.levels_q[..n],
+                q: l.q,
+            });
+        }
+        let t1 = tick();
+        let e = self.w.embedding.outputs as usize;
+        quant::dense_relu_q(
+            &self.w.embedding,
+            &segments,
+            self.w.embedding_q,
+            &mut self.values,
+            &mut self.embedding[..e],
+        );
+        let t2 = tick();
+        let emb = Segment {
+            codes: &self.embedding[..e],
+            q: self.w.embedding_q,
+        };
+        let out = &self.w.output;
+        let denorm = |p: [f32; 2]| {
+            [
+                p[0] * out.scale + out.mean[0],
+                p[1] * out.scale + out.mean[1],
+            ]
+        };
+        let position = match &self.w.head {
+            Head::Fc {
+                hidden,
+                hidden_q,
+                out: o,
+            } => {
+                let h = hidden.outputs as usize;
+                quant::dense_relu_q(
+                    hidden,
+                    &[emb],
+                    *hidden_q,
+                    &mut self.values,
+                    &mut self.hidden_q[..h],
+                );
+                fc_scores(o, &self.hidden_q[..h], *hidden_q, &mut self.values[..2]);
+                denorm([self.values[0], self.values[1]])
+            }
+            Head::Landmarks {
+                hidden,
+                hidden_q,
+                out: o,
+                positions,
+            } => {
+                let h = hidden.outputs as usize;
+                quant::dense_relu_q(
+                    hidden,
+                    &[emb],
+                    *hidden_q,
+                    &mut self.values,
+                    &mut self.hidden_q[..h],
+                );
+                let l = o.outputs as usize;
+                fc_scores(o, &self.hidden_q[..h], *hidden_q, &mut self.values[..l]);
+                let mut best = 0;
+                for (i, v) in self.values[..l].iter().enumerate() {
+                    if *v > self.values[best] {
+                        best = i;
+                    }
+                }
+                [f32_at(positions, 2 * best), f32_at(positions, 2 * best + 1)]
+            }
+            Head::Gru {
+                max_steps,
+                cues: n_cues,
+                prev_q,
+                layers,
+                out: o,
+            } => {
+                let p = self.last.unwrap_or(self.start);
+                let mut step = Step {
+                    embedding: [0; MAX_EMBEDDING],
+                    prev: [0.0; 2 + CUES],
+                };
+                step.embedding[..e].copy_from_slice(&self.embedding[..e]);
+                step.prev[0] = (p[0] - out.mean[0]) / out.scale;
+                step.prev[1] = (p[1] - out.mean[1]) / out.scale;
+                step.prev[2..].copy_from_slice(&cues);
+                self.history.write(step);
+                let k = self.history.len().min(*max_steps as usize);
+                let skip = self.history.len() - k;
+                let nc = *n_cues as usize;
+                let (h1n, h2n) = (layers[0].hidden_size(), layers[1].hidden_size());
+                let mut h1 = [0.0f32; MAX_HIDDEN];
+                let mut h2 = [0.0f32; MAX_HIDDEN];
+                let mut gi = [0.0f32; 3 * MAX_HIDDEN];
+                let mut gh = [0.0f32; 3 * MAX_HIDDEN];
+                let mut hq = [0i8; MAX_HIDDEN];
+                let mut h1q = [0i8; MAX_HIDDEN];
+                for st in self.history.oldest_ordered().skip(skip) {
+                    let mut pq = [0i8; 2 + CUES];
+                    for (c, v) in pq.iter_mut().zip(&st.prev[..2 + nc]) {
+                        *c = prev_q.quantize(*v);
+                    }
+                    let input = [
+                        Segment {
+                            codes: &st.embedding[..e],
+                            q: self.w.embedding_q,
+                        },
+                        Segment {
+                            codes: &pq[..2 + nc],
+                            q: *prev_q,
+                        },
+                    ];
+                    quant::gru_step(
+                        &layers[0],
+                        &input,
+                        &mut h1[..h1n],
+                        GruScratch {
+                            gi: &mut gi[..3 * h1n],
+                            gh: &mut gh[..3 * h1n],
+                            hq: &mut hq[..h1n],
+                        },
+                    );
+                    for (c, v) in h1q[..h1n].iter_mut().zip(&h1[..h1n]) {
+                        *c = QParams::UNIT.quantize(*v);
+                    }
+                    let input = [Segment {
+                        codes: &h1q[..h1n],
+                        q: QParams::UNIT,
+                    }];
+                    quant::gru_step(
+                        &layers[1],
+                        &input,
+                        &mut h2[..h2n],
+                        GruScratch {
+                            gi: &mut gi[..3 * h2n],
+                            gh: &mut gh[..3 * h2n],
+                            hq: &mut hq[..h2n],
+                        },
+                    );
+                }
+                for (c, v) in hq[..h2n].iter_mut().zip(&h2[..h2n]) {
+                    *c = QParams::UNIT.quantize(*v);
+                }
+                let seg = Segment {
+                    codes: &hq[..h2n],
+                    q: QParams::UNIT,
+                };
+                quant::dense(o, &[seg], &mut self.values[..2]);
+                denorm([self.values[0], self.values[1]])
+            }
+        };
+        let t3 = tick();
+        let d = |a: u32, b: u32| a.wrapping_sub(b) & TICK_MASK;
+        self.profile = Profile {
+            transforms: d(t0, t1).wrapping_sub(t_cnn),
+            cnn: t_cnn + d(t1, t2),
+            head: d(t2, t3),
+            filter: 0,
+        };
+        Ok(position)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::format::weights::tests::{owned, weights};
+
+    fn reading(k: usize) -> Reading {
+        let a = k as f32 * 0.05;
+        Reading {
+            acc: [0.1 * libm::sinf(a), 0.0, 9.8],
+            gyro: [0.0, 0.0, 0.05],
+            mag: [
+                20.0 + 5.0 * libm::sinf(a),
+                -3.0 * libm::cosf(0.7 * a),
+                -40.0,
+            ],
+        }
+    }
+
+    #[test]
+    fn a_fix_per_step_once_the_window_is_full() {
+        let o = owned();
+        let mut loc: Locator<'_, 64, 256, 320, 512, { work_words(64, 256, 320, 512) }> =
+            Locator::new(weights(&o)).unwrap();
+        let mut fixes = std::vec::Vec::new();
+        for k in 0..100 {
+            if let Some(f) = loc.push(reading(k)).unwrap() {
+                assert!(f.position.iter().all(|v| v.is_finite()));
+                fixes.push(f.index);
+            }
+        }
+        // window 40, step 10: readings 39, 49, ..., 99 end windows.
+        assert_eq!(fixes, [39, 49, 59, 69, 79, 89, 99]);
+        // The same readings give the same positions (no hidden state left
+        // behind by set_start).
+        let mut again: Locator<'_, 64, 256, 320, 512, { work_words(64, 256, 320, 512) }> =
+            Locator::new(weights(&o)).unwrap();
+        let mut first = None;
+        for k in 0..40 {
+            if let Some(f) = again.push(reading(k)).unwrap() {
+                first = Some(f.position);
+            }
+        }
+        let mut loc2: Locator<'_, 64, 256, 320, 512, { work_words(64, 256, 320, 512) }> =
+            Locator::new(weights(&o)).unwrap();
+        let mut p = None;
+        for k in 0..40 {
+            p = loc2.push(reading(k)).unwrap().map(|f| f.position).or(p);
+        }
+        assert_eq!(first, p);
+    }
+
+    #[test]
+    fn a_bad_reading_restarts_the_window() {
+        let o = owned();
+        let mut loc: Locator<'_, 64, 256, 320, 512, { work_words(64, 256, 320, 512) }> =
+            Locator::new(weights(&o)).unwrap();
+        for k in 0..30 {
+            assert_eq!(loc.push(reading(k)), Ok(None));
+        }
+        let mut bad = reading(30);
+        bad.mag[1] = f32::NAN;
+        assert_eq!(loc.push(bad), Err(Error::NonFinite(7)));
+        let mut ends = std::vec::Vec::new();
+        for k in 31..120 {
+            if let Some(f) = loc.push(reading(k)).unwrap() {
+                ends.push(f.index);
+            }
+        }
+        // 40 good readings after the bad one (index 30) end the first window.
+        assert_eq!(ends[0], 70);
+    }
+
+    #[test]
+    fn weights_larger_than_the_build_are_refused() {
+        let o = owned();
+        let r =
+            Locator::<'_, 32, 256, 320, 512, { work_words(32, 256, 320, 512) }>::new(weights(&o));
+        assert!(matches!(
+            r.err(),
+            Some(WeightError::TooLarge {
+                what: "window",
+                needed: 40,
+                capacity: 32
+            })
+        ));
+        let r =
+            Locator::<'_, 64, 256, 320, 100, { work_words(64, 256, 320, 100) }>::new(weights(&o));
+        assert!(matches!(
+            r.err(),
+            Some(WeightError::TooLarge {
+                what: "conv[0] output",
+                ..
+            })
+        ));
+    }
+}

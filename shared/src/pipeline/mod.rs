@@ -1,0 +1,19 @@
+//! From a reading to a position, in the order a reading goes through it:
+//! [`reading`] (what comes in), [`health`] (what is dropped), [`calibration`],
+//! [`attitude`] (the field in the world frame), [`alignment`] (onto the map's
+//! sensor), [`motion`] (the IMU's cues), then [`locator`], which holds the
+//! window, computes the images and runs the int8 network and the heads at
+//! every step, and fuses them with the [`pathfilter`]. [`selftest`] runs a
+//! weight file's stored check through the same pipeline.
+//!
+//! [`locator::Locator`] is where a firmware author starts.
+
+pub mod alignment;
+pub mod attitude;
+pub mod calibration;
+pub mod health;
+pub mod locator;
+pub mod motion;
+pub mod pathfilter;
+pub mod reading;
+pub mod selftest;

@@ -1,0 +1,519 @@
+//! The path filter: a hidden Markov model whose states are the places the
+//! training walks went through, in their order; the same code on the board
+//! and on the host.
+//!
+//! Where the same paths are walked again (IPIN's repetitions, a robot's
+//! rounds) the position along a known path is what is to be found. A single
+//! window cannot tell two stretches with similar fields apart, and a network
+//! that feeds back its own single estimate drifts along a corridor once it
+//! is off. The filter keeps every hypothesis instead. Each training walk is
+//! cut into *nodes* of `block` readings; a node holds its position and the
+//! block's mean heading-free field (`|m_h|`, `m_z`, world frame,
+//! standardised). Every block of the walk being located moves the
+//! probability mass along the walks (0 to 3 nodes: standing to twice the
+//! mapped speed), lets a little of it jump to the nearest node of another
+//! pass close by going the same way (where paths meet or repeat), and weighs
+//! it by how well the node's field matches, after taking off the walk's own
+//! field offset (a phone's calibration moves between walks), followed as a
+//! slow average of the readings minus the field the belief expects.
+//!
+//! The map is borrowed from a weight file (little-endian integers, checked
+//! by [`PathMap::check`]); the belief is two `f32` slices of one value per
+//! node that the caller owns. Nothing allocates, nothing panics: an empty or
+//! inconsistent map is refused when the weights are decoded.
+
+use serde::{Deserialize, Serialize};
+
+/// Why a path map was refused. A weight file reports it as the
+/// [`crate::format::weights::WeightError`] variant of the same name, with
+/// the same text.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum MapError {
+    /// A slice's length does not match the node count, or a jump target is
+    /// out of range.
+    Shape(&'static str),
+    /// A parameter is out of range. Names it.
+    BadValue(&'static str),
+}
+
+impl core::fmt::Display for MapError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match *self {
+            MapError::Shape(l) => write!(f, "layer `{l}`: shape mismatch"),
+            MapError::BadValue(v) => write!(f, "field `{v}` out of range"),
+        }
+    }
+}
+
+impl core::error::Error for MapError {}
+
+/// Positions are stored in decimetres.
+pub const POS_SCALE: f32 = 10.0;
+/// Standardised field values are stored in 1/1024ths.
+pub const FIELD_SCALE: f32 = 1024.0;
+
+/// The filter's parameters, as the trainer chose them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Params {
+    /// Readings per node and per update.
+    pub block: u16,
+    /// Standard deviation of a node's standardised field.
+    pub sigma: f32,
+    /// Probabilities of moving 0, 1, 2 or 3 nodes per block.
+    pub moves: [f32; 4],
+    /// Probability per block of jumping to another pass's nearest node.
+    pub p_jump: f32,
+    /// Standard deviation of the start position, metres.
+    pub start_sigma_m: f32,
+    /// Standard deviation of the network's position, metres.
+    pub fix_sigma_m: f32,
+    /// The estimate averages the nodes this near the most probable one, metres.
+    pub mode_radius_m: f32,
+    /// Time constant of the walk's field offset, seconds (0: off).
+    pub bias_tau_s: f32,
+    /// Largest offset followed, in the field's own unit.
+    pub bias_max: f32,
+    /// Mean of `|m_h|` and `m_z` over the map (the standardisation).
+    pub mean: [f32; 2],
+    /// Their standard deviations.
+    pub std: [f32; 2],
+}
+
+/// A map of nodes, borrowed from a weight file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PathMap<'a> {
+    /// The parameters.
+    pub params: Params,
+    /// `x, y` per node, `i16` decimetres.
+    #[serde(borrow)]
+    pub pos: &'a [u8],
+    /// `|m_h|, m_z` per node, standardised, `i16` in 1/1024ths.
+    #[serde(borrow)]
+    pub field: &'a [u8],
+    /// One bit per node (LSB first): the node ends its pass.
+    #[serde(borrow)]
+    pub last: &'a [u8],
+    /// Jump targets per node.
+    #[serde(borrow)]
+    pub jump_count: &'a [u8],
+    /// The targets, `u16` node indices, node after node.
+    #[serde(borrow)]
+    pub jumps: &'a [u8],
+}
+
+fn i16_at(b: &[u8], i: usize) -> i16 {
+    i16::from_le_bytes([b[2 * i], b[2 * i + 1]])
+}
+
+fn u16_at(b: &[u8], i: usize) -> u16 {
+    u16::from_le_bytes([b[2 * i], b[2 * i + 1]])
+}
+
+fn positive(v: f32) -> bool {
+    v.is_finite() && v > 0.0
+}
+
+impl PathMap<'_> {
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.jump_count.len()
+    }
+
+    /// Whether the map has no node (refused by [`PathMap::check`]).
+    pub fn is_empty(&self) -> bool {
+        self.jump_count.is_empty()
+    }
+
+    /// Node `i`'s position, metres.
+    pub fn pos(&self, i: usize) -> [f32; 2] {
+        [
+            f32::from(i16_at(self.pos, 2 * i)) / POS_SCALE,
+            f32::from(i16_at(self.pos, 2 * i + 1)) / POS_SCALE,
+        ]
+    }
+
+    fn field(&self, i: usize) -> [f32; 2] {
+        [
+            f32::from(i16_at(self.field, 2 * i)) / FIELD_SCALE,
+            f32::from(i16_at(self.field, 2 * i + 1)) / FIELD_SCALE,
+        ]
+    }
+
+    fn is_last(&self, i: usize) -> bool {
+        self.last[i / 8] & (1 << (i % 8)) != 0
+    }
+
+    /// Checks every length against the node count, every jump target, and
+    /// every parameter.
+    ///
+    /// # Errors
+    /// [`MapError::Shape`] (`"path_map"`) or [`MapError::BadValue`]
+    /// naming the parameter.
+    pub fn check(&self) -> Result<(), MapError> {
+        let n = self.len();
+        let shape = Err(MapError::Shape("path_map"));
+        if n == 0
+            || n > usize::from(u16::MAX)
+            || self.pos.len() != 4 * n
+            || self.field.len() != 4 * n
+            || self.last.len() != n.div_ceil(8)
+        {
+            return shape;
+        }
+        let total: usize = self.jump_count.iter().map(|c| usize::from(*c)).sum();
+        if self.jumps.len() != 2 * total {
+            return shape;
+        }
+        if (0..total).any(|k| usize::from(u16_at(self.jumps, k)) >= n) {
+            return shape;
+        }
+        let p = &self.params;
+        if p.block == 0 {
+            return Err(MapError::BadValue("path_map.block"));
+        }
+        for (name, v) in [
+            ("path_map.sigma", p.sigma),
+            ("path_map.start_sigma_m", p.start_sigma_m),
+            ("path_map.fix_sigma_m", p.fix_sigma_m),
+            ("path_map.mode_radius_m", p.mode_radius_m),
+            ("path_map.std", p.std[0]),
+            ("path_map.std", p.std[1]),
+        ] {
+            if !positive(v) {
+                return Err(MapError::BadValue(name));
+            }
+        }
+        if !(p.mean[0].is_finite() && p.mean[1].is_finite()) {
+            return Err(MapError::BadValue("path_map.mean"));
+        }
+        if p.moves.iter().any(|m| !(m.is_finite() && *m >= 0.0)) || !positive(p.moves.iter().sum())
+        {
+            return Err(MapError::BadValue("path_map.moves"));
+        }
+        if !(p.p_jump.is_finite() && (0.0..1.0).contains(&p.p_jump)) {
+            return Err(MapError::BadValue("path_map.p_jump"));
+        }
+        if !(p.bias_tau_s.is_finite() && p.bias_tau_s >= 0.0) {
+            return Err(MapError::BadValue("path_map.bias_tau_s"));
+        }
+        if !(p.bias_max.is_finite() && p.bias_max >= 0.0) {
+            return Err(MapError::BadValue("path_map.bias_max"));
+        }
+        Ok(())
+    }
+
+    /// The belief at the start: a Gaussian of `start_sigma_m` about
+    /// `start`, in `p` (one value per node); the walk's offset zeroed.
+    pub fn start(&self, p: &mut [f32], bias: &mut [f32; 2], start: [f32; 2]) {
+        let s2 = 2.0 * self.params.start_sigma_m * self.params.start_sigma_m;
+        for (i, v) in p.iter_mut().enumerate().take(self.len()) {
+            let q = self.pos(i);
+            let d2 = (q[0] - start[0]) * (q[0] - start[0]) + (q[1] - start[1]) * (q[1] - start[1]);
+            *v = libm::expf(-d2 / s2);
+        }
+        normalise(&mut p[..self.len()]);
+        *bias = [0.0; 2];
+    }
+
+    /// One block: moves the mass of `p` (using `next` as scratch), weighs it
+    /// by the block's mean field `raw` (`|m_h|`, `m_z`, not standardised)
+    /// after the walk's offset `bias`, and follows the offset over the
+    /// block's `dt` seconds. `p` and `next` hold at least [`PathMap::len`]
+    /// values.
+    pub fn step(
+        &self,
+        p: &mut [f32],
+        next: &mut [f32],
+        bias: &mut [f32; 2],
+        raw: [f32; 2],
+        dt: f32,
+    ) {
+        let n = self.len();
+        let (p, next) = (&mut p[..n], &mut next[..n]);
+        let par = &self.params;
+        let total: f32 = par.moves.iter().sum();
+        next.iter_mut().for_each(|v| *v = 0.0);
+        let mut k = 0usize; // the first jump target of node i
+        for (i, &m) in p.iter().enumerate() {
+            let count = usize::from(self.jump_count[i]);
+            if m >= 1e-12 {
+                let stay = if count == 0 { 1.0 } else { 1.0 - par.p_jump };
+                // Moves stop at the pass's last node.
+                let mut to = i;
+                for (d, pm) in par.moves.iter().enumerate() {
+                    if d > 0 && !self.is_last(to) && to + 1 < n {
+                        to += 1;
+                    }
+                    next[to] += m * stay * pm / total;
+                }
+                if count > 0 {
+                    let share = m * par.p_jump / count as f32;
+                    for j in 0..count {
+                        next[usize::from(u16_at(self.jumps, k + j))] += share;
+                    }
+                }
+            }
+            k += count;
+        }
+        let z = [
+            (raw[0] - par.mean[0]) / par.std[0],
+            (raw[1] - par.mean[1]) / par.std[1],
+        ];
+        let o = [z[0] - bias[0], z[1] - bias[1]];
+        let w = 0.5 / (par.sigma * par.sigma);
+        for (i, (v, q)) in p.iter_mut().zip(next.iter()).enumerate() {
+            let f = self.field(i);
+            let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
+            // A floor keeps one outlying reading from wiping out the truth.
+            *v = *q * (libm::expf(-w * d2) + 1e-3);
+        }
+        normalise(p);
+        if par.bias_tau_s > 0.0 {
+            let mut expected = [0.0f32; 2];
+            for (i, v) in p.iter().enumerate() {
+                let f = self.field(i);
+                expected[0] += v * f[0];
+                expected[1] += v * f[1];
+            }
+            let a = (dt / par.bias_tau_s).clamp(0.0, 1.0);
+            for c in 0..2 {
+                let lim = par.bias_max / par.std[c];
+                let r = z[c] - expected[c];
+                // max/min, not clamp: clamp's assertion on bounds not known
+                // at compile time formats floats (10 KB of code on the board).
+                #[allow(clippy::manual_clamp)]
+                let b = ((1.0 - a) * bias[c] + a * r).max(-lim).min(lim);
+                bias[c] = b;
+            }
+        }
+    }
+
+    /// Weighs `p` by a position estimate (the network's).
+    pub fn fix(&self, p: &mut [f32], at: [f32; 2]) {
+        let w = 0.5 / (self.params.fix_sigma_m * self.params.fix_sigma_m);
+        let p = &mut p[..self.len()];
+        for (i, v) in p.iter_mut().enumerate() {
+            let q = self.pos(i);
+            let d2 = (q[0] - at[0]) * (q[0] - at[0]) + (q[1] - at[1]) * (q[1] - at[1]);
+            *v *= libm::expf(-w * d2) + 1e-6;
+        }
+        normalise(p);
+    }
+
+    /// The estimate: the posterior mean of the nodes within `mode_radius_m`
+    /// of the most probable one.
+    pub fn estimate(&self, p: &[f32]) -> [f32; 2] {
+        let p = &p[..self.len()];
+        let mut best = 0;
+        for (i, v) in p.iter().enumerate() {
+            if *v > p[best] {
+                best = i;
+            }
+        }
+        let c = self.pos(best);
+        let r2 = self.params.mode_radius_m * self.params.mode_radius_m;
+        let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
+        for (i, v) in p.iter().enumerate() {
+            let q = self.pos(i);
+            if (q[0] - c[0]) * (q[0] - c[0]) + (q[1] - c[1]) * (q[1] - c[1]) <= r2 {
+                sx += v * q[0];
+                sy += v * q[1];
+                sw += v;
+            }
+        }
+        if sw > 0.0 {
+            [sx / sw, sy / sw]
+        } else {
+            c
+        }
+    }
+}
+
+fn normalise(p: &mut [f32]) {
+    let s: f32 = p.iter().sum();
+    if s > 0.0 && s.is_finite() {
+        let k = 1.0 / s;
+        p.iter_mut().for_each(|v| *v *= k);
+    } else {
+        let u = 1.0 / p.len().max(1) as f32;
+        p.iter_mut().for_each(|v| *v = u);
+    }
+}
+
+/// The mean heading-free field of a block of world-frame readings.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct BlockMean {
+    sum: [f32; 2],
+    n: u16,
+}
+
+impl BlockMean {
+    /// An empty block.
+    pub const fn new() -> Self {
+        BlockMean {
+            sum: [0.0; 2],
+            n: 0,
+        }
+    }
+
+    /// Adds a world-frame reading; returns the block's mean `|m_h|, m_z`
+    /// when it is the block's `block`-th, and starts the next block.
+    pub fn push(&mut self, world: [f32; 3], block: u16) -> Option<[f32; 2]> {
+        self.sum[0] += libm::sqrtf(world[0] * world[0] + world[1] * world[1]);
+        self.sum[1] += world[2];
+        self.n += 1;
+        if self.n < block {
+            return None;
+        }
+        let k = f32::from(self.n);
+        let mean = [self.sum[0] / k, self.sum[1] / k];
+        *self = BlockMean::new();
+        Some(mean)
+    }
+
+    /// Drops a partial block.
+    pub fn clear(&mut self) {
+        *self = BlockMean::new();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::vec::Vec;
+
+    /// A straight corridor walked once, 0.1 m a node, with a field ramp in
+    /// `m_z`; nodes 0..n.
+    fn corridor(n: usize) -> Bytes {
+        let mut pos = Vec::new();
+        let mut field = Vec::new();
+        for i in 0..n {
+            for v in [i as i16, 0i16] {
+                pos.extend(v.to_le_bytes());
+            }
+            let z = ((i as f32 / n as f32) * 4.0 - 2.0) * FIELD_SCALE;
+            for v in [0i16, z as i16] {
+                field.extend(v.to_le_bytes());
+            }
+        }
+        let mut last = std::vec![0u8; n.div_ceil(8)];
+        last[(n - 1) / 8] |= 1 << ((n - 1) % 8);
+        (pos, field, last, std::vec![0u8; n])
+    }
+
+    fn params() -> Params {
+        Params {
+            block: 10,
+            sigma: 0.3,
+            moves: [0.25, 0.5, 0.15, 0.1],
+            p_jump: 0.02,
+            start_sigma_m: 3.0,
+            fix_sigma_m: 6.0,
+            mode_radius_m: 1.0,
+            bias_tau_s: 0.0,
+            bias_max: 8.0,
+            mean: [0.0; 2],
+            std: [1.0; 2],
+        }
+    }
+
+    type Bytes = (Vec<u8>, Vec<u8>, Vec<u8>, Vec<u8>);
+
+    /// The map of a corridor's bytes, without jumps.
+    fn map(b: &Bytes) -> PathMap<'_> {
+        PathMap {
+            params: params(),
+            pos: &b.0,
+            field: &b.1,
+            last: &b.2,
+            jump_count: &b.3,
+            jumps: &[],
+        }
+    }
+
+    #[test]
+    fn follows_a_walk_along_a_ramp() {
+        let bytes = corridor(200);
+        let map = map(&bytes);
+        map.check().unwrap();
+        let (mut p, mut next, mut bias) = (std::vec![0.0; 200], std::vec![0.0; 200], [0.0; 2]);
+        map.start(&mut p, &mut bias, [2.0, 0.0]);
+        // The walker moves one node a block; the field it reads is node i's.
+        for i in 0..150 {
+            let z = (i as f32 / 200.0) * 4.0 - 2.0;
+            map.step(&mut p, &mut next, &mut bias, [0.0, z], 0.2);
+        }
+        let e = map.estimate(&p);
+        assert!((e[0] - 14.9).abs() < 1.0 && e[1] == 0.0, "{e:?}");
+        assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn inconsistent_maps_are_refused() {
+        let bytes = corridor(16);
+        let good = map(&bytes);
+        let pos = &bytes.0;
+        good.check().unwrap();
+        let one = [1u8; 16];
+        let target_out = 16u16.to_le_bytes().repeat(16);
+        for (bad, want) in [
+            (
+                PathMap {
+                    pos: &pos[..8],
+                    ..good
+                },
+                MapError::Shape("path_map"),
+            ),
+            (PathMap { last: &[], ..good }, MapError::Shape("path_map")),
+            (
+                PathMap {
+                    jump_count: &one,
+                    ..good
+                },
+                MapError::Shape("path_map"),
+            ),
+            (
+                PathMap {
+                    jump_count: &one,
+                    jumps: &target_out,
+                    ..good
+                },
+                MapError::Shape("path_map"),
+            ),
+            (
+                PathMap {
+                    params: Params {
+                        sigma: f32::NAN,
+                        ..params()
+                    },
+                    ..good
+                },
+                MapError::BadValue("path_map.sigma"),
+            ),
+            (
+                PathMap {
+                    params: Params {
+                        moves: [0.0; 4],
+                        ..params()
+                    },
+                    ..good
+                },
+                MapError::BadValue("path_map.moves"),
+            ),
+            (
+                PathMap {
+                    params: Params {
+                        block: 0,
+                        ..params()
+                    },
+                    ..good
+                },
+                MapError::BadValue("path_map.block"),
+            ),
+        ] {
+            assert_eq!(bad.check(), Err(want));
+        }
+    }
+}
