@@ -22,6 +22,7 @@ cargo doc --workspace --no-deps --locked
 step "magloc-shared, no_std, for thumbv7em-none-eabihf"
 cargo build -p magloc-shared --no-default-features --target thumbv7em-none-eabihf --locked
 cargo build -p magloc-shared --no-default-features --features defmt --target thumbv7em-none-eabihf --locked
+cargo build -p magloc-shared --no-default-features --features defmt,board --target thumbv7em-none-eabihf --locked
 
 step "firmware release builds: the QEMU board, and the real board (NUCLEO-F401RE + X-NUCLEO-IKS01A2)"
 (cd firmware && cargo build --release --locked)

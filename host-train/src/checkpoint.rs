@@ -23,6 +23,30 @@ pub(crate) struct CheckpointState {
     pub(crate) cache: Vec<[f32; 2]>,
 }
 
+impl CheckpointState {
+    /// An FC or landmark run's state after `epoch` epochs.
+    pub(crate) fn fc(epoch: usize, rng: u64, order: &[usize]) -> Self {
+        CheckpointState {
+            epoch,
+            rng,
+            order: order.to_vec(),
+            ends: Vec::new(),
+            cache: Vec::new(),
+        }
+    }
+
+    /// A GRU run's state after `epoch` epochs.
+    pub(crate) fn gru(epoch: usize, rng: u64, ends: &[(usize, usize)], cache: &[[f32; 2]]) -> Self {
+        CheckpointState {
+            epoch,
+            rng,
+            order: Vec::new(),
+            ends: ends.to_vec(),
+            cache: cache.to_vec(),
+        }
+    }
+}
+
 /// A checkpoint directory: `model.bpk`, `optim.bin`, `state.json`, written
 /// into `checkpoint.new` and swapped in whole, so an interruption leaves the
 /// previous checkpoint intact.

@@ -215,9 +215,11 @@ impl Model {
                 &self.net,
                 &s.meta,
                 &ds,
-                noise,
-                s.seed,
-                false,
+                Deploy {
+                    start_noise_m: noise,
+                    seed: s.seed,
+                    restart_from_truth: false,
+                },
                 &Device::default(),
             ),
         };
@@ -630,17 +632,26 @@ impl Report {
     }
 }
 
+/// Where the deployable loop starts each trace, and what it feeds back.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Deploy {
+    /// Metres of noise on each trace's first true position ([`noisy_starts`]).
+    pub start_noise_m: f64,
+    /// The noise's seed.
+    pub seed: u64,
+    /// Feed back the true previous positions instead of the model's own: a
+    /// diagnostic only, never a result.
+    pub restart_from_truth: bool,
+}
+
 /// Predictions in the deployable mode: only each trace's start is known
-/// (with noise); every later step runs on the model's own predictions. With
-/// `restart_from_truth` the previous positions are the true ones instead: a
-/// diagnostic only, never a result.
+/// (with noise); every later step runs on the model's own predictions
+/// (unless `deploy.restart_from_truth`).
 pub fn predict(
     net: &Trained,
     meta: &ModelMeta,
     ds: &Dataset,
-    start_noise_m: f64,
-    seed: u64,
-    restart_from_truth: bool,
+    deploy: Deploy,
     device: &Device,
 ) -> Vec<[f32; 2]> {
     let mut out = vec![[0.0f32; 2]; ds.windows.len()];
@@ -669,16 +680,7 @@ pub fn predict(
             }
         }
         Trained::Gru(n) => {
-            return predict_gru_with(
-                n,
-                meta,
-                ds,
-                start_noise_m,
-                seed,
-                restart_from_truth,
-                device,
-                |_, _, p| p,
-            );
+            return predict_gru_with(n, meta, ds, deploy, device, |_, _, p| p);
         }
     }
     out
@@ -694,12 +696,15 @@ pub fn predict_gru_with(
     n: &GruNet,
     meta: &ModelMeta,
     ds: &Dataset,
-    start_noise_m: f64,
-    seed: u64,
-    restart_from_truth: bool,
+    deploy: Deploy,
     device: &Device,
     mut feedback: impl FnMut(usize, usize, [f32; 2]) -> [f32; 2],
 ) -> Vec<[f32; 2]> {
+    let Deploy {
+        start_noise_m,
+        seed,
+        restart_from_truth,
+    } = deploy;
     let mut out = vec![[0.0f32; 2]; ds.windows.len()];
     let starts = noisy_starts(ds, start_noise_m, seed);
     for ((ti, tw), start) in ds.traces.iter().enumerate().zip(starts) {
@@ -770,9 +775,11 @@ pub fn predict_fused(
         net,
         meta,
         ds,
-        start_noise_m,
-        seed,
-        false,
+        Deploy {
+            start_noise_m,
+            seed,
+            restart_from_truth: false,
+        },
         device,
         |ti, step, p| {
             let tr = &mut trackers[ti];

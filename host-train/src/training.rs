@@ -11,7 +11,7 @@ use crate::checkpoint::{Checkpoint, CheckpointState};
 use crate::config::TrainConfig;
 use crate::dataset::{Dataset, WindowSpec};
 use crate::eval::Errors;
-use crate::inference::predict;
+use crate::inference::{predict, Deploy};
 use crate::model::{
     inputs, to_vec2, FcNet, GruNet, InputShape, ModelConfig, ModelKind, ModelMeta, Trained,
 };
@@ -121,6 +121,12 @@ pub fn train(
     };
     let device = Device::default().autodiff();
     device.seed(tc.seed);
+    let validation = Validation {
+        meta: &meta,
+        test,
+        seed: tc.seed,
+        device: device.clone().inner(),
+    };
     let mut rng = Rng::new(tc.seed);
     let mut opt = AdamConfig::new().init();
     let bar = progress.then(|| {
@@ -182,23 +188,10 @@ pub fn train(
                     net = opt.step(tc.lr, net, grads);
                 }
                 report(&bar, epoch, total / order.len() as f64, || {
-                    validation_mean(
-                        &wrap(net.valid()),
-                        &meta,
-                        test,
-                        0.0,
-                        tc.seed,
-                        &device.clone().inner(),
-                    )
+                    validation.mean(&wrap(net.valid()), 0.0)
                 });
                 if let Some(dir) = checkpoint {
-                    let state = CheckpointState {
-                        epoch: epoch + 1,
-                        rng: rng.state(),
-                        order: order.clone(),
-                        ends: Vec::new(),
-                        cache: Vec::new(),
-                    };
+                    let state = CheckpointState::fc(epoch + 1, rng.state(), &order);
                     Checkpoint::save(dir, net.clone().into_record(), &opt, &state)?;
                 }
             }
@@ -313,23 +306,10 @@ pub fn train(
                     net = opt.step(tc.lr, net, grads);
                 }
                 report(&bar, epoch, total / ends.len() as f64, || {
-                    validation_mean(
-                        &Trained::Gru(net.valid()),
-                        &meta,
-                        test,
-                        tc.start_noise_m,
-                        tc.seed,
-                        &device.clone().inner(),
-                    )
+                    validation.mean(&Trained::Gru(net.valid()), tc.start_noise_m)
                 });
                 if let Some(dir) = checkpoint {
-                    let state = CheckpointState {
-                        epoch: epoch + 1,
-                        rng: rng.state(),
-                        order: Vec::new(),
-                        ends: ends.clone(),
-                        cache: cache.clone(),
-                    };
+                    let state = CheckpointState::gru(epoch + 1, rng.state(), &ends, &cache);
                     Checkpoint::save(dir, net.clone().into_record(), &opt, &state)?;
                 }
             }
@@ -346,21 +326,40 @@ pub fn train(
     })
 }
 
-/// The deployable mean error on `test`, for the per-epoch progress line.
-fn validation_mean(
-    net: &Trained,
-    meta: &ModelMeta,
-    test: &Dataset,
-    start_noise_m: f64,
+/// The validation set of the per-epoch progress line.
+struct Validation<'a> {
+    meta: &'a ModelMeta,
+    test: &'a Dataset,
     seed: u64,
-    device: &Device,
-) -> f64 {
-    let p = predict(net, meta, test, start_noise_m, seed, false, device);
-    Errors::of(
-        &p,
-        &test.windows.iter().map(|w| w.target).collect::<Vec<_>>(),
-    )
-    .mean
+    device: Device,
+}
+
+impl Validation<'_> {
+    /// The deployable mean error of `net` on the validation set, from
+    /// starts with `start_noise_m` of noise.
+    fn mean(&self, net: &Trained, start_noise_m: f64) -> f64 {
+        let p = predict(
+            net,
+            self.meta,
+            self.test,
+            Deploy {
+                start_noise_m: start_noise_m,
+                seed: self.seed,
+                restart_from_truth: false,
+            },
+            &self.device,
+        );
+        Errors::of(
+            &p,
+            &self
+                .test
+                .windows
+                .iter()
+                .map(|w| w.target)
+                .collect::<Vec<_>>(),
+        )
+        .mean
+    }
 }
 
 fn report(

@@ -157,8 +157,17 @@ fn fused_with_a_cnn_gru_it_beats_the_network_alone() {
     };
     let ds = Dataset::build(&test, &spec).unwrap();
     let device = burn::tensor::Device::default();
-    let alone =
-        magloc_train::inference::predict(&m.net, &m.saved.meta, &ds, 3.0, 1, false, &device);
+    let alone = magloc_train::inference::predict(
+        &m.net,
+        &m.saved.meta,
+        &ds,
+        magloc_train::inference::Deploy {
+            start_noise_m: 3.0,
+            seed: 1,
+            restart_from_truth: false,
+        },
+        &device,
+    );
     let map = PathMap::build(&train, cfg.features.attitude, cfg.filter).unwrap();
     let fused = magloc_train::inference::predict_fused(
         &map,

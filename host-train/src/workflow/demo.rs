@@ -4,16 +4,20 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-/// What the demo runs on.
-#[derive(Debug, Clone)]
+/// What the demo runs on (`magloc demo`'s arguments).
+#[derive(Debug, Clone, clap::Args)]
 pub struct DemoOptions {
-    /// Dataset root: IPIN floor 0 instead of the simulator.
+    /// Dataset root (for example ../shared/data): IPIN floor 0 instead of the simulator.
+    #[arg(long)]
     pub data: Option<PathBuf>,
     /// Output directory.
+    #[arg(long, default_value = "out/demo")]
     pub output: PathBuf,
     /// Training epochs (default: the config's).
+    #[arg(long)]
     pub epochs: Option<usize>,
     /// A firmware ELF to run (default: build firmware/ in release).
+    #[arg(long)]
     pub elf: Option<PathBuf>,
 }
 

@@ -3,19 +3,25 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-/// What to export.
-#[derive(Debug, Clone)]
+/// What to export (`magloc export`'s arguments).
+#[derive(Debug, Clone, clap::Args)]
 pub struct ExportOptions {
     /// Model directory (from magloc train).
+    #[arg(long)]
     pub model: PathBuf,
-    /// The config whose training recordings calibrate the quantization
-    /// (default: the one the model was trained with).
+    /// Training config to calibrate on (default: the one stored with the model).
+    #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Training windows used to calibrate the activation ranges.
+    /// Training windows to calibrate on (evenly spread).
+    #[arg(long, default_value_t = 2000)]
     pub windows: usize,
-    /// The weight file to write.
+    /// Weight file to write (.mlw).
+    #[arg(long)]
     pub output: PathBuf,
-    /// Carry the path filter's map (built from the training recordings).
+    /// Add the path filter's map, built from the config's training
+    /// recordings with its `[filter]` parameters: the board then fuses
+    /// the network with it.
+    #[arg(long)]
     pub path_filter: bool,
 }
 

@@ -5,24 +5,33 @@ use std::path::PathBuf;
 
 use burn::module::Module as _;
 
-/// What to train, and the config's values to override.
-#[derive(Debug, Clone)]
+/// What to train, and the config's values to override (`magloc train`'s
+/// arguments).
+#[derive(Debug, Clone, clap::Args)]
 pub struct TrainOptions {
     /// The config.
+    #[arg(long)]
     pub config: PathBuf,
     /// Output directory (model, metadata, report).
+    #[arg(long)]
     pub output: PathBuf,
     /// Override the config's number of epochs.
+    #[arg(long)]
     pub epochs: Option<usize>,
     /// Override the config's channel set (1, 3, 9, 12; 0: levels only).
+    #[arg(long)]
     pub channels: Option<usize>,
     /// Override: use level channels or not.
+    #[arg(long)]
     pub levels: Option<bool>,
-    /// Override the model kind.
+    /// Override the model kind (gru, fc, landmarks).
+    #[arg(long)]
     pub kind: Option<crate::model::ModelKind>,
     /// Override: feed the GRU the IMU's motion cues or not.
+    #[arg(long)]
     pub motion: Option<bool>,
-    /// Continue from `output/checkpoint`.
+    /// Continue from OUTPUT/checkpoint (written after every epoch).
+    #[arg(long)]
     pub resume: bool,
 }
 
@@ -45,7 +54,7 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
     );
     use crate::dataset::{Dataset, WindowSpec};
     use crate::eval::Errors;
-    use crate::inference::predict;
+    use crate::inference::{predict, Deploy};
     use crate::split::load_split;
     use crate::training::train;
     let mut cfg = crate::config::Config::read(config)?;
@@ -117,9 +126,11 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
         &out.net,
         &out.meta,
         &test_ds,
-        cfg.train.start_noise_m,
-        cfg.train.seed,
-        false,
+        Deploy {
+            start_noise_m: cfg.train.start_noise_m,
+            seed: cfg.train.seed,
+            restart_from_truth: false,
+        },
         &device,
     );
     let e = Errors::of(&deploy, &truth);
@@ -142,9 +153,11 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
             &out.net,
             &out.meta,
             &test_ds,
-            cfg.train.start_noise_m,
-            cfg.train.seed,
-            true,
+            Deploy {
+                start_noise_m: cfg.train.start_noise_m,
+                seed: cfg.train.seed,
+                restart_from_truth: true,
+            },
             &device,
         );
         let d = Errors::of(&diag, &truth);
