@@ -691,7 +691,6 @@ pub fn predict(
 /// reported and fed back at the next step (the plain model returns `p`; the
 /// path filter fuses it with its belief). `trace` indexes `ds.traces`; each
 /// trace starts at its [`noisy_starts`] position.
-#[allow(clippy::too_many_arguments)]
 pub fn predict_gru_with(
     n: &GruNet,
     meta: &ModelMeta,

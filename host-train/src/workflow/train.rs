@@ -122,17 +122,12 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
     )?;
     let device = burn::tensor::Device::default();
     let truth: Vec<[f32; 2]> = test_ds.windows.iter().map(|w| w.target).collect();
-    let deploy = predict(
-        &out.net,
-        &out.meta,
-        &test_ds,
-        Deploy {
-            start_noise_m: cfg.train.start_noise_m,
-            seed: cfg.train.seed,
-            restart_from_truth: false,
-        },
-        &device,
-    );
+    let starts = Deploy {
+        start_noise_m: cfg.train.start_noise_m,
+        seed: cfg.train.seed,
+        restart_from_truth: false,
+    };
+    let deploy = predict(&out.net, &out.meta, &test_ds, starts, &device);
     let e = Errors::of(&deploy, &truth);
     writeln!(
         summary,
@@ -149,17 +144,11 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
         params as f64 / 1024.0
     )?;
     if cfg.model.kind == crate::model::ModelKind::Gru {
-        let diag = predict(
-            &out.net,
-            &out.meta,
-            &test_ds,
-            Deploy {
-                start_noise_m: cfg.train.start_noise_m,
-                seed: cfg.train.seed,
-                restart_from_truth: true,
-            },
-            &device,
-        );
+        let restarted = Deploy {
+            restart_from_truth: true,
+            ..starts
+        };
+        let diag = predict(&out.net, &out.meta, &test_ds, restarted, &device);
         let d = Errors::of(&diag, &truth);
         writeln!(summary, "  diagnostic only (previous positions restarted from the truth): mean {:.2} m, median {:.2} m", d.mean, d.median)?;
     }
