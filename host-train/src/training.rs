@@ -343,7 +343,7 @@ impl Validation<'_> {
             self.meta,
             self.test,
             Deploy {
-                start_noise_m: start_noise_m,
+                start_noise_m,
                 seed: self.seed,
                 restart_from_truth: false,
             },
