@@ -246,21 +246,6 @@ fn root_exports(mods: &BTreeMap<String, Module>) -> BTreeMap<String, String> {
 fn edges(mods: &BTreeMap<String, Module>) -> Edges {
     let exports = root_exports(mods);
     let mut out = Edges::new();
-    let children = |name: &str| {
-        let prefix = if name.is_empty() {
-            String::new()
-        } else {
-            format!("{name}::")
-        };
-        mods.keys()
-            .filter_map(move |k| {
-                k.strip_prefix(prefix.as_str())
-                    .filter(|c| !c.is_empty() && !c.contains("::"))
-                    .map(str::to_string)
-            })
-            .collect::<Vec<_>>()
-            .into_iter()
-    };
     for (name, m) in mods {
         let b = m.code.as_bytes();
         let here: Vec<String> = if name.is_empty() {
@@ -268,6 +253,18 @@ fn edges(mods: &BTreeMap<String, Module>) -> Edges {
         } else {
             name.split("::").map(str::to_string).collect()
         };
+        // The module's children, as a path from it starts: `child::`.
+        let prefix = if name.is_empty() {
+            String::new()
+        } else {
+            format!("{name}::")
+        };
+        let child_paths: Vec<String> = mods
+            .keys()
+            .filter_map(|k| k.strip_prefix(prefix.as_str()))
+            .filter(|c| !c.is_empty() && !c.contains("::"))
+            .map(|c| format!("{c}::"))
+            .collect();
         let mut i = 0;
         while i < b.len() {
             let prev_ok = i == 0
@@ -284,14 +281,14 @@ fn edges(mods: &BTreeMap<String, Module>) -> Edges {
                     k += "super::".len();
                 }
                 (Some(up), k - i)
-            } else if let Some(child) = prev_ok
-                .then(|| children(name).find(|c| b[i..].starts_with(format!("{c}::").as_bytes())))
-                .flatten()
+            } else if let Some(child) = child_paths
+                .iter()
+                .find(|c| prev_ok && b[i..].starts_with(c.as_bytes()))
             {
                 // A path from a child module, as `mod.rs` dispatches.
                 let mut p = here.clone();
-                p.push(child.to_string());
-                (Some(p), child.len() + 2)
+                p.push(child.trim_end_matches("::").to_string());
+                (Some(p), child.len())
             } else {
                 (None, 1)
             };

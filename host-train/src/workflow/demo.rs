@@ -4,6 +4,10 @@
 use std::io::Write;
 use std::path::PathBuf;
 
+use anyhow::Context as _;
+
+use crate::inference::{write_predictions, QuantModel, Report};
+
 /// What the demo runs on (`magloc demo`'s arguments).
 #[derive(Debug, Clone, clap::Args)]
 pub struct DemoOptions {
@@ -36,8 +40,6 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
         opts.epochs,
         opts.elf.as_deref(),
     );
-    use crate::inference::{write_predictions, QuantModel, Report};
-    use anyhow::Context as _;
     let start = std::time::Instant::now();
     let step = |k: usize, what: &str| {
         eprintln!(
@@ -149,7 +151,7 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
         Err(e) => {
             write_predictions(&output.join("host.csv"), &test, &hds, &hpred)?;
             writeln!(
-        summary,
+                summary,
                 "\nmagloc demo on {cfg_name}: host int8 mean error {:.2} m over {} positions; \
                  the board step did not run: {e:#}\n(it needs `rustup target add thumbv7em-none-eabihf` \
                  and `apt-get install qemu-system-arm`)",

@@ -3,18 +3,19 @@
 
 use std::io::Write;
 
+use crate::inference::{write_predictions, AnyModel, Report};
+
 /// The model's predictions, fused with the path filter when `map` names a
 /// config (its training recordings make the map); and the report's mode.
 ///
 /// # Errors
 /// The model's, the config's and the map's; a weight file with `map`.
 pub fn predict_maybe_fused(
-    m: &crate::inference::AnyModel,
+    m: &AnyModel,
     traces: &[crate::import::OwnedTrace],
     start: Option<[f32; 2]>,
     map: Option<&std::path::Path>,
 ) -> anyhow::Result<(crate::dataset::Dataset, Vec<[f32; 2]>, String)> {
-    use crate::inference::AnyModel;
     let Some(config) = map else {
         let (ds, pred) = m.predict(traces, start)?;
         return Ok((ds, pred, m.mode().into()));
@@ -52,7 +53,6 @@ pub fn write_evaluation(
     name: &str,
     mode: String,
 ) -> anyhow::Result<()> {
-    use crate::inference::{write_predictions, Report};
     // Nothing to evaluate is an error, not a report of 0 m.
     anyhow::ensure!(
         ds.windows.iter().any(|w| !w.target[0].is_nan()),

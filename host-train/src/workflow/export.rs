@@ -3,6 +3,11 @@
 use std::io::Write;
 use std::path::PathBuf;
 
+use anyhow::Context as _;
+
+use crate::dataset::{Dataset, WindowSpec};
+use crate::inference::Model;
+
 /// What to export (`magloc export`'s arguments).
 #[derive(Debug, Clone, clap::Args)]
 pub struct ExportOptions {
@@ -39,9 +44,6 @@ pub fn export(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<(
         opts.output.as_path(),
         opts.path_filter,
     );
-    use crate::dataset::{Dataset, WindowSpec};
-    use crate::inference::Model;
-    use anyhow::Context as _;
     let m = Model::load(model)?;
     let cfg = match config {
         Some(p) => crate::config::Config::read(p)?,

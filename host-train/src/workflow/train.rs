@@ -5,6 +5,11 @@ use std::path::PathBuf;
 
 use burn::module::Module as _;
 
+use crate::dataset::{Dataset, WindowSpec};
+use crate::eval::Errors;
+use crate::inference::{predict, Deploy};
+use crate::split::load_split;
+
 /// What to train, and the config's values to override (`magloc train`'s
 /// arguments).
 #[derive(Debug, Clone, clap::Args)]
@@ -43,34 +48,21 @@ pub struct TrainOptions {
 /// # Errors
 /// The config's, the recordings', training's and the writes'.
 pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
-    let (config, output) = (opts.config.as_path(), opts.output.as_path());
-    let (epochs, channels, levels, kind, motion, resume) = (
-        opts.epochs,
-        opts.channels,
-        opts.levels,
-        opts.kind,
-        opts.motion,
-        opts.resume,
-    );
-    use crate::dataset::{Dataset, WindowSpec};
-    use crate::eval::Errors;
-    use crate::inference::{predict, Deploy};
-    use crate::split::load_split;
-    use crate::training::train;
-    let mut cfg = crate::config::Config::read(config)?;
-    if let Some(e) = epochs {
+    let output = opts.output.as_path();
+    let mut cfg = crate::config::Config::read(&opts.config)?;
+    if let Some(e) = opts.epochs {
         cfg.train.epochs = e;
     }
-    if let Some(c) = channels {
+    if let Some(c) = opts.channels {
         cfg.features.channels = c;
     }
-    if let Some(l) = levels {
+    if let Some(l) = opts.levels {
         cfg.features.levels = l;
     }
-    if let Some(k) = kind {
+    if let Some(k) = opts.kind {
         cfg.model.kind = k;
     }
-    if let Some(m) = motion {
+    if let Some(m) = opts.motion {
         cfg.features.motion = m;
     }
     cfg.check()?;
@@ -107,7 +99,7 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
         test_ds.windows.len(),
         te.len()
     );
-    let out = train(
+    let out = crate::training::train(
         &cfg.model,
         &cfg.train,
         &spec,
@@ -117,7 +109,7 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
         &test_ds,
         true,
         Some(&output.join("checkpoint")),
-        resume,
+        opts.resume,
         &landmarks,
     )?;
     let device = burn::tensor::Device::default();
@@ -169,7 +161,7 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
             )?;
             let e = Errors::of(&f, &truth);
             writeln!(
-        summary,
+                summary,
                 "  fused with the path filter ({} nodes from the training recordings): deployable mean {:.2} m, median {:.2} m, p90 {:.2} m",
                 map.len(),
                 e.mean,
