@@ -32,6 +32,9 @@ pub struct Config {
     /// The path filter (`magloc pathfilter`, and the GRU fused with it).
     #[serde(default)]
     pub filter: crate::config::FilterConfig,
+    /// The floor localiser's map and filter (`magloc localise`).
+    #[serde(default)]
+    pub floor: crate::floor::FloorConfig,
 }
 
 fn default_model() -> crate::model::ModelConfig {
@@ -258,6 +261,12 @@ impl Config {
             spec.projections.push(Projection::Xyz).ok();
         }
         Ok(spec)
+    }
+
+    /// Where the dataset keeps the floor plan of the config's floor (ILC's
+    /// `floor_info.json` and `floor_image.png` beside its traces), if it does.
+    pub fn floor_plan_dir(&self) -> Option<PathBuf> {
+        crate::floor::floor_plan_dir(&self.data.format, &self.data_root().join(&self.data.dir))
     }
 
     /// The dataset root: `data.root`, else `$MAGLOC_DATA`, else `../shared/data`.
@@ -493,4 +502,33 @@ mod tests {
         assert!(!glob_match("Trial0?_rep*.txt", "Trial21_rep03.txt"));
         assert!(glob_match("*", ""));
     }
+}
+
+/// The floor localiser's config with `--set NAME=VALUE` overrides
+/// (`filter.NAME` for the particle filter's).
+///
+/// # Errors
+/// A malformed override or an unknown field.
+pub fn floor_with_overrides(
+    cfg: &crate::floor::FloorConfig,
+    set: &[String],
+) -> Result<crate::floor::FloorConfig> {
+    let mut table = toml::Table::try_from(cfg)?;
+    for s in set {
+        let Some((k, v)) = s.split_once('=') else {
+            bail!("--set {s:?}: expected NAME=VALUE");
+        };
+        let v: toml::Table =
+            toml::from_str(&format!("v = {v}")).with_context(|| format!("--set {s:?}"))?;
+        let k = k.trim();
+        let into = match k.strip_prefix("filter.") {
+            Some(f) => match table.get_mut("filter") {
+                Some(toml::Value::Table(ft)) => (ft, f),
+                _ => bail!("--set {s:?}: no filter table"),
+            },
+            None => (&mut table, k),
+        };
+        into.0.insert(into.1.to_string(), v["v"].clone());
+    }
+    table.try_into().with_context(|| format!("--set {set:?}"))
 }

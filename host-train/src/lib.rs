@@ -14,6 +14,7 @@ pub mod config;
 pub mod dataset;
 pub mod eval;
 pub mod flash;
+pub mod floor;
 pub mod geo;
 pub mod images;
 pub mod import;

@@ -19,6 +19,7 @@ pub mod flash;
 pub mod images;
 pub mod import;
 pub mod info;
+pub mod localise;
 pub mod pathfilter;
 pub mod plot;
 pub mod predict;
@@ -62,6 +63,10 @@ enum Command {
     /// Locate a config's validation walks with the path filter (a hidden
     /// Markov model over the training walks' places), in the deployable mode.
     Pathfilter(pathfilter::Args),
+    /// Locate a config's validation walks with the floor localiser (steps,
+    /// walls and a map of the field over the floor, a particle filter), in
+    /// the deployable mode, with dead reckoning alone beside it.
+    Localise(localise::Args),
     /// Train a model from a config (configs/*.toml) and evaluate it on the
     /// config's validation recordings in the deployable mode.
     Train(train::Args),
@@ -109,6 +114,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Plot(a) => plot::run(a),
         Command::Baseline(a) => baseline::run(a),
         Command::Pathfilter(a) => pathfilter::run(a),
+        Command::Localise(a) => localise::run(a),
         Command::Train(a) => train::run(a),
         Command::Predict(a) => predict::run(a),
         Command::Eval(a) => eval::run(a),

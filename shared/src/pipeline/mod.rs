@@ -6,14 +6,22 @@
 //! every step, and fuses them with the [`pathfilter`]. [`selftest`] runs a
 //! weight file's stored check through the same pipeline.
 //!
+//! Beside the windows, for walks off the survey's paths: [`pdr`] (steps and
+//! their heading), [`floormap`] (the field over the floor with its
+//! uncertainty, and where one can walk) and [`particles`] (the filter over
+//! them).
+//!
 //! [`locator::Locator`] is where a firmware author starts.
 
 pub mod alignment;
 pub mod attitude;
 pub mod calibration;
+pub mod floormap;
 pub mod health;
 pub mod locator;
 pub mod motion;
+pub mod particles;
 pub mod pathfilter;
+pub mod pdr;
 pub mod reading;
 pub mod selftest;

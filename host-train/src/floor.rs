@@ -1,0 +1,744 @@
+//! The floor localiser on the host: builds the floor map (the field over
+//! the floor by Gaussian-process regression from the survey, where one can
+//! walk, the step model) and runs the shared particle filter
+//! ([`magloc_shared::pipeline::particles`]) over a trace, the code the board
+//! runs on the same stored map.
+//!
+//! The map, from a config's training (survey) recordings:
+//!
+//! - **Steps** by [`magloc_shared::pipeline::pdr::StepDetector`]; the step
+//!   length is the ground-truth distance walked over the steps counted, the
+//!   heading offset the circular mean of (ground-truth direction of a step
+//!   minus the device's heading): the map frame's rotation to north.
+//! - **Field samples**: the mean world-frame `|m_h|`, `m_z` over every block
+//!   of readings, at the block's ground-truth place. A walk's own offset
+//!   (a phone's calibration moves between walks) is taken off first: each
+//!   walk's median difference to the others' field in the same 2 m cells,
+//!   three rounds.
+//! - **Field grid**: at every cell's centre, the posterior mean and standard
+//!   deviation of a Gaussian process (squared-exponential kernel of length
+//!   `length_m`, the samples' variance as the signal's, the spread within a
+//!   cell as the noise) on the nearest samples within three lengths (Solin
+//!   et al. 2018 build the same posterior with a reduced-rank basis; a local
+//!   one per cell is what a grid needs).
+//! - **Walkable grid**: the cells within `coverage_m` of a survey sample,
+//!   and, where the dataset has a floor plan (ILC's `floor_image.png` with
+//!   `floor_info.json`), its corridors (the plan's white).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use magloc_shared::pipeline::attitude::{quat, rotate};
+use magloc_shared::pipeline::floormap::{FloorMap, FIELD_RANGE};
+use magloc_shared::pipeline::particles::{FilterParams, ParticleFilter};
+use magloc_shared::pipeline::pdr::{wrap, PdrParams, StepDetector};
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::{attitudes, AttitudeSource};
+use crate::import::OwnedTrace;
+
+/// How the floor map is built (a config's `[floor]`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct FloorConfig {
+    /// Side of a field cell, metres (made larger when the grid would not
+    /// fit `max_field_bytes`).
+    pub cell_m: f32,
+    /// Side of a walkable cell, metres.
+    pub walk_cell_m: f32,
+    /// The Gaussian process's length scale, metres.
+    pub length_m: f32,
+    /// A survey sample makes the cells this near walkable, metres.
+    pub coverage_m: f32,
+    /// Readings per field sample.
+    pub block: usize,
+    /// Samples per cell's regression, at most.
+    pub neighbours: usize,
+    /// Largest field grid, bytes.
+    pub max_field_bytes: usize,
+    /// Use the dataset's floor plan when it has one.
+    pub floor_plan: bool,
+    /// The particle filter's parameters.
+    pub filter: FilterParams,
+}
+
+impl Default for FloorConfig {
+    fn default() -> Self {
+        FloorConfig {
+            cell_m: 1.0,
+            walk_cell_m: 0.5,
+            length_m: 1.5,
+            coverage_m: 2.0,
+            block: 25,
+            neighbours: 40,
+            max_field_bytes: 64 * 1024,
+            floor_plan: true,
+            filter: FilterParams::DEFAULT,
+        }
+    }
+}
+
+/// The bytes of a floor map and its scalar fields; [`Floor::map`] borrows it
+/// as the shared [`FloorMap`].
+#[derive(Debug, Clone)]
+pub struct Floor {
+    /// Scalars and parameters (slices empty: see [`Floor::map`]).
+    pub origin: [f32; 2],
+    field_origin: [f32; 2],
+    cell_m: f32,
+    size: [u16; 2],
+    walk_cell_m: f32,
+    walk_size: [u16; 2],
+    prior_mean: [f32; 2],
+    prior_std: [f32; 2],
+    noise: [f32; 2],
+    mean: Vec<u8>,
+    spread: Vec<u8>,
+    walkable: Vec<u8>,
+    /// The fitted step model.
+    pub pdr: PdrParams,
+    /// The filter's parameters.
+    pub filter: FilterParams,
+    /// What the build measured, for the reports.
+    pub summary: String,
+}
+
+/// One field sample of the survey.
+#[derive(Debug, Clone, Copy)]
+struct FieldSample {
+    pos: [f32; 2],
+    field: [f32; 2],
+    walk: usize,
+}
+
+/// The world-frame field and the attitude of every sample of a trace.
+fn world(t: &OwnedTrace, attitude: AttitudeSource) -> Result<(Vec<[f32; 4]>, Vec<[f32; 3]>)> {
+    let att = attitudes(t, attitude)?;
+    let w = t
+        .samples
+        .iter()
+        .zip(&att)
+        .map(|(s, q)| rotate(quat(*q), s.mag))
+        .collect();
+    Ok((att, w))
+}
+
+/// The steps of a trace: `(sample index, event)`.
+fn steps(
+    t: &OwnedTrace,
+    att: &[[f32; 4]],
+    world: &[[f32; 3]],
+    p: &PdrParams,
+) -> Vec<(usize, magloc_shared::pipeline::pdr::StepEvent)> {
+    let dt = 1.0 / t.sample_rate_hz;
+    let mut d = StepDetector::new();
+    t.samples
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| d.push(p, s.acc, att[i], world[i], dt).map(|e| (i, e)))
+        .collect()
+}
+
+/// Fits the step length and the heading offset on the survey.
+fn fit_pdr(traces: &[OwnedTrace], attitude: AttitudeSource) -> Result<(PdrParams, String)> {
+    let base = PdrParams {
+        heading_offset: 0.0,
+        ..PdrParams::DEFAULT
+    };
+    let (mut dist, mut count) = (0.0f64, 0usize);
+    let (mut s, mut c) = (0.0f64, 0.0f64);
+    for t in traces {
+        let (att, w) = world(t, attitude)?;
+        let ev = steps(t, &att, &w, &base);
+        for pair in ev.windows(2) {
+            let (a, b) = (pair[0].0, pair[1].0);
+            let (Some(pa), Some(pb)) = (t.samples[a].position, t.samples[b].position) else {
+                continue;
+            };
+            let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
+            let d = dx.hypot(dy);
+            dist += f64::from(d);
+            count += 1;
+            if d > 0.3 {
+                let r = wrap(dx.atan2(dy) - pair[1].1.heading);
+                s += f64::from(d) * f64::from(r.sin());
+                c += f64::from(d) * f64::from(r.cos());
+            }
+        }
+    }
+    if count < 10 {
+        bail!("floor map: only {count} steps with ground truth in the survey; cannot fit the step model");
+    }
+    let step_m = (dist / count as f64) as f32;
+    let heading_offset = s.atan2(c) as f32;
+    let consistency = s.hypot(c) / dist.max(1e-9);
+    let p = PdrParams {
+        step_m,
+        heading_offset,
+        ..base
+    };
+    if let Some(name) = p.invalid() {
+        bail!("floor map: fitted {name} out of range ({p:?})");
+    }
+    Ok((
+        p,
+        format!(
+            "{count} survey steps, {step_m:.2} m a step, heading offset {:.1} deg (resultant {consistency:.2})",
+            heading_offset.to_degrees()
+        ),
+    ))
+}
+
+/// The field samples of the survey, each walk's offset taken off.
+fn field_samples(
+    traces: &[OwnedTrace],
+    attitude: AttitudeSource,
+    block: usize,
+) -> Result<Vec<FieldSample>> {
+    let mut out = Vec::new();
+    for (wi, t) in traces.iter().enumerate() {
+        let (_, w) = world(t, attitude)?;
+        for (k, chunk) in w.chunks_exact(block.max(1)).enumerate() {
+            let end = (k + 1) * block - 1;
+            let Some(pos) = t.samples[end].position else {
+                continue;
+            };
+            let n = chunk.len() as f32;
+            let h = chunk.iter().map(|v| v[0].hypot(v[1])).sum::<f32>() / n;
+            let z = chunk.iter().map(|v| v[2]).sum::<f32>() / n;
+            out.push(FieldSample {
+                pos,
+                field: [h, z],
+                walk: wi,
+            });
+        }
+    }
+    if out.is_empty() {
+        bail!("floor map: no survey sample with ground truth");
+    }
+    // Each walk's offset: its median difference to the other walks' mean
+    // field in the same 2 m cells.
+    let walks = traces.len();
+    let mut offset = vec![[0.0f32; 2]; walks];
+    let key = |p: [f32; 2]| ((p[0] / 2.0).floor() as i64, (p[1] / 2.0).floor() as i64);
+    for _ in 0..3 {
+        let mut cells: std::collections::HashMap<(i64, i64), Vec<(usize, [f32; 2])>> =
+            std::collections::HashMap::new();
+        for s in &out {
+            let o = offset[s.walk];
+            cells
+                .entry(key(s.pos))
+                .or_default()
+                .push((s.walk, [s.field[0] - o[0], s.field[1] - o[1]]));
+        }
+        let mut diffs: Vec<[Vec<f32>; 2]> = vec![[Vec::new(), Vec::new()]; walks];
+        for s in &out {
+            let others: Vec<&(usize, [f32; 2])> =
+                cells[&key(s.pos)].iter().filter(|(w, _)| *w != s.walk).collect();
+            if others.is_empty() {
+                continue;
+            }
+            for c in 0..2 {
+                let m = others.iter().map(|(_, f)| f[c]).sum::<f32>() / others.len() as f32;
+                diffs[s.walk][c].push(s.field[c] - m);
+            }
+        }
+        for (w, d) in diffs.iter_mut().enumerate() {
+            for c in 0..2 {
+                if d[c].len() >= 5 {
+                    d[c].sort_by(f32::total_cmp);
+                    offset[w][c] = d[c][d[c].len() / 2];
+                }
+            }
+        }
+        for c in 0..2 {
+            let m = offset.iter().map(|o| o[c]).sum::<f32>() / walks as f32;
+            offset.iter_mut().for_each(|o| o[c] -= m);
+        }
+    }
+    for s in &mut out {
+        let o = offset[s.walk];
+        s.field = [s.field[0] - o[0], s.field[1] - o[1]];
+    }
+    Ok(out)
+}
+
+/// The floor plan of an ILC floor: `(walkable, width_m, height_m, pixels
+/// wide, pixels high)`, per pixel 1 walkable (a corridor), 0 not (a shop,
+/// outside), 2 no vote (a label, a line); row 0 at the top (the map's
+/// largest y).
+fn ilc_floor_plan(dir: &Path) -> Result<(Vec<u8>, f32, f32, usize, usize)> {
+    let info_path = dir.join("floor_info.json");
+    let text = std::fs::read_to_string(&info_path)
+        .with_context(|| format!("{}: cannot read", info_path.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not JSON", info_path.display()))?;
+    let dim = |k: &str| -> Result<f32> {
+        let x = v["map_info"][k]
+            .as_f64()
+            .with_context(|| format!("{}: no number at map_info.{k}", info_path.display()))?;
+        if !(x.is_finite() && x > 0.0) {
+            bail!("{}: map_info.{k} = {x}: must be positive", info_path.display());
+        }
+        Ok(x as f32)
+    };
+    let (width, height) = (dim("width")?, dim("height")?);
+    let img_path = dir.join("floor_image.png");
+    let img = image::open(&img_path)
+        .with_context(|| format!("{}: cannot read the floor plan", img_path.display()))?
+        .to_rgba8();
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    // Corridors are transparent, shops coloured, labels and outlines dark;
+    // outside the building is transparent too: what is reached from the
+    // image's border through transparent pixels is outside.
+    let clear: Vec<bool> = img.pixels().map(|p| p[3] < 128).collect();
+    let dark: Vec<bool> = img
+        .pixels()
+        .map(|p| p[3] >= 128 && p[0].max(p[1]).max(p[2]) < 160)
+        .collect();
+    let mut outside = vec![false; w * h];
+    let mut todo: Vec<usize> = Vec::new();
+    for u in 0..w {
+        todo.push(u);
+        todo.push((h - 1) * w + u);
+    }
+    for v in 0..h {
+        todo.push(v * w);
+        todo.push(v * w + w - 1);
+    }
+    while let Some(i) = todo.pop() {
+        if outside[i] || !clear[i] {
+            continue;
+        }
+        outside[i] = true;
+        let (u, v) = (i % w, i / w);
+        if u > 0 {
+            todo.push(i - 1);
+        }
+        if u + 1 < w {
+            todo.push(i + 1);
+        }
+        if v > 0 {
+            todo.push(i - w);
+        }
+        if v + 1 < h {
+            todo.push(i + w);
+        }
+    }
+    // 1: walkable, 0: not, 2: a label or a line (no vote).
+    let walk = (0..w * h)
+        .map(|i| {
+            if clear[i] {
+                u8::from(!outside[i])
+            } else if dark[i] {
+                2
+            } else {
+                0
+            }
+        })
+        .collect();
+    Ok((walk, width, height, w, h))
+}
+
+/// Where the dataset keeps a floor plan for traces under `dir`, if it does.
+pub fn floor_plan_dir(format: &str, dir: &Path) -> Option<PathBuf> {
+    if format != "ilc" {
+        return None;
+    }
+    let up = dir.parent()?;
+    (up.join("floor_info.json").is_file() && up.join("floor_image.png").is_file())
+        .then(|| up.to_path_buf())
+}
+
+impl Floor {
+    /// Builds the map from survey traces.
+    ///
+    /// # Errors
+    /// Too few steps or samples with ground truth, an unreadable floor plan,
+    /// a grid too large.
+    pub fn build(
+        traces: &[OwnedTrace],
+        attitude: AttitudeSource,
+        cfg: &FloorConfig,
+        plan: Option<&Path>,
+    ) -> Result<Self> {
+        if let Some(name) = cfg.filter.invalid() {
+            bail!("[floor] {name} out of range");
+        }
+        for (name, v) in [
+            ("cell_m", cfg.cell_m),
+            ("walk_cell_m", cfg.walk_cell_m),
+            ("length_m", cfg.length_m),
+            ("coverage_m", cfg.coverage_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("[floor] {name} = {v}: must be positive");
+            }
+        }
+        if cfg.block == 0 || cfg.neighbours == 0 {
+            bail!("[floor] block and neighbours must be at least 1");
+        }
+        let (pdr, pdr_summary) = fit_pdr(traces, attitude)?;
+        let samples = field_samples(traces, attitude, cfg.block)?;
+        // The extents: the survey's, and the plan's.
+        let mut lo = [f32::INFINITY; 2];
+        let mut hi = [f32::NEG_INFINITY; 2];
+        for s in &samples {
+            for c in 0..2 {
+                lo[c] = lo[c].min(s.pos[c]);
+                hi[c] = hi[c].max(s.pos[c]);
+            }
+        }
+        let survey_lo = lo;
+        let survey_hi = hi;
+        let plan = match plan {
+            Some(dir) if cfg.floor_plan => Some(ilc_floor_plan(dir)?),
+            _ => None,
+        };
+        let margin = cfg.coverage_m + cfg.walk_cell_m;
+        let (origin, walk_hi) = match &plan {
+            Some((_, w, h, _, _)) => (
+                [lo[0].min(0.0) - margin, lo[1].min(0.0) - margin],
+                [hi[0].max(*w) + margin, hi[1].max(*h) + margin],
+            ),
+            None => ([lo[0] - margin, lo[1] - margin], [hi[0] + margin, hi[1] + margin]),
+        };
+        let wc = cfg.walk_cell_m;
+        let walk_size = [
+            ((walk_hi[0] - origin[0]) / wc).ceil() as usize,
+            ((walk_hi[1] - origin[1]) / wc).ceil() as usize,
+        ];
+        if walk_size[0] > usize::from(u16::MAX) || walk_size[1] > usize::from(u16::MAX) {
+            bail!("floor map: walkable grid {walk_size:?} too large; raise [floor] walk_cell_m");
+        }
+        let (nx, ny) = (walk_size[0], walk_size[1]);
+        let mut walk = vec![false; nx * ny];
+        if let Some((px, width, height, w, h)) = &plan {
+            // A cell is walkable when most of the plan's pixels in it are.
+            let mut votes = vec![(0u32, 0u32); nx * ny];
+            for v in 0..*h {
+                for u in 0..*w {
+                    let x = (u as f32 + 0.5) / *w as f32 * width;
+                    let y = (1.0 - (v as f32 + 0.5) / *h as f32) * height;
+                    let ix = ((x - origin[0]) / wc) as usize;
+                    let iy = ((y - origin[1]) / wc) as usize;
+                    if ix < nx && iy < ny {
+                        let e = &mut votes[iy * nx + ix];
+                        match px[v * w + u] {
+                            1 => e.0 += 1,
+                            0 => e.1 += 1,
+                            _ => {}
+                        }
+                    }
+                }
+            }
+            for (c, (yes, no)) in walk.iter_mut().zip(&votes) {
+                *c = *yes > 0 && yes >= no;
+            }
+            // Labels leave holes: a cell most of whose neighbours are
+            // walkable is.
+            let before = walk.clone();
+            for iy in 1..ny.saturating_sub(1) {
+                for ix in 1..nx.saturating_sub(1) {
+                    let i = iy * nx + ix;
+                    let around = [i - nx - 1, i - nx, i - nx + 1, i - 1, i + 1, i + nx - 1, i + nx, i + nx + 1]
+                        .iter()
+                        .filter(|j| before[**j])
+                        .count();
+                    if !before[i] && around >= 5 {
+                        walk[i] = true;
+                    }
+                }
+            }
+        }
+        let plan_cells = walk.iter().filter(|c| **c).count();
+        let on_plan = samples
+            .iter()
+            .filter(|s| {
+                let ix = ((s.pos[0] - origin[0]) / wc) as usize;
+                let iy = ((s.pos[1] - origin[1]) / wc) as usize;
+                ix < nx && iy < ny && walk[iy * nx + ix]
+            })
+            .count();
+        let r = (cfg.coverage_m / wc).ceil() as i64;
+        let r2 = cfg.coverage_m * cfg.coverage_m;
+        for s in &samples {
+            let cx = ((s.pos[0] - origin[0]) / wc) as i64;
+            let cy = ((s.pos[1] - origin[1]) / wc) as i64;
+            for iy in (cy - r).max(0)..=(cy + r).min(ny as i64 - 1) {
+                for ix in (cx - r).max(0)..=(cx + r).min(nx as i64 - 1) {
+                    let x = origin[0] + (ix as f32 + 0.5) * wc;
+                    let y = origin[1] + (iy as f32 + 0.5) * wc;
+                    if (x - s.pos[0]).powi(2) + (y - s.pos[1]).powi(2) <= r2 {
+                        walk[iy as usize * nx + ix as usize] = true;
+                    }
+                }
+            }
+        }
+        let mut walkable = vec![0u8; (nx * ny).div_ceil(8)];
+        for (i, c) in walk.iter().enumerate() {
+            if *c {
+                walkable[i / 8] |= 1 << (i % 8);
+            }
+        }
+        // The field grid over the survey's extent (three lengths around it).
+        let pad = 3.0 * cfg.length_m;
+        let field_origin = [survey_lo[0] - pad, survey_lo[1] - pad];
+        let span = [survey_hi[0] - survey_lo[0] + 2.0 * pad, survey_hi[1] - survey_lo[1] + 2.0 * pad];
+        let mut cell_m = cfg.cell_m;
+        let bytes_at = |c: f32| 3.0 * (span[0] / c).ceil() * (span[1] / c).ceil();
+        while bytes_at(cell_m) > cfg.max_field_bytes as f32 {
+            cell_m *= 1.1;
+        }
+        let size = [(span[0] / cell_m).ceil() as usize, (span[1] / cell_m).ceil() as usize];
+        let (mean, spread, prior_mean, prior_std, noise) =
+            gp_grid(&samples, field_origin, cell_m, size, cfg)?;
+        let known = spread.iter().filter(|s| **s < 128).count();
+        let summary = format!(
+            "{pdr_summary}; {} field samples, field grid {}x{} of {cell_m:.2} m ({known} cells known to better than half the prior's spread), prior {:.1}/{:.1} +- {:.1}/{:.1}, noise {:.2}/{:.2}; walkable {} of {} cells of {wc} m ({} from the floor plan{})",
+            samples.len(),
+            size[0],
+            size[1],
+            prior_mean[0],
+            prior_mean[1],
+            prior_std[0],
+            prior_std[1],
+            noise[0],
+            noise[1],
+            walk.iter().filter(|c| **c).count(),
+            nx * ny,
+            plan_cells,
+            match &plan {
+                Some(_) => format!(
+                    ", {:.0}% of the survey's samples on the plan's corridors",
+                    100.0 * on_plan as f32 / samples.len() as f32
+                ),
+                None => String::new(),
+            },
+        );
+        let floor = Floor {
+            origin,
+            field_origin,
+            cell_m,
+            size: [size[0] as u16, size[1] as u16],
+            walk_cell_m: wc,
+            walk_size: [nx as u16, ny as u16],
+            prior_mean,
+            prior_std,
+            noise,
+            mean,
+            spread,
+            walkable,
+            pdr,
+            filter: cfg.filter,
+            summary,
+        };
+        floor.map().check().map_err(|e| anyhow::anyhow!("floor map: {e}"))?;
+        Ok(floor)
+    }
+
+    /// The map as the board reads it.
+    pub fn map(&self) -> FloorMap<'_> {
+        FloorMap {
+            origin: self.origin,
+            field_origin: self.field_origin,
+            cell_m: self.cell_m,
+            size: self.size,
+            walk_cell_m: self.walk_cell_m,
+            walk_size: self.walk_size,
+            prior_mean: self.prior_mean,
+            prior_std: self.prior_std,
+            noise: self.noise,
+            mean: &self.mean,
+            spread: &self.spread,
+            walkable: &self.walkable,
+            pdr: self.pdr,
+            filter: self.filter,
+        }
+    }
+
+    /// Bytes of the stored grids.
+    pub fn stored_bytes(&self) -> usize {
+        self.mean.len() + self.spread.len() + self.walkable.len()
+    }
+}
+
+type Grid = (Vec<u8>, Vec<u8>, [f32; 2], [f32; 2], [f32; 2]);
+
+/// The Gaussian-process grid: codes of the posterior means, spreads, and
+/// the prior's mean, standard deviation and the noise.
+fn gp_grid(
+    samples: &[FieldSample],
+    origin: [f32; 2],
+    cell_m: f32,
+    size: [usize; 2],
+    cfg: &FloorConfig,
+) -> Result<Grid> {
+    let n = samples.len() as f64;
+    let mut prior_mean = [0.0f32; 2];
+    let mut prior_std = [0.0f32; 2];
+    for c in 0..2 {
+        let m = samples.iter().map(|s| f64::from(s.field[c])).sum::<f64>() / n;
+        let v = samples.iter().map(|s| (f64::from(s.field[c]) - m).powi(2)).sum::<f64>() / n;
+        prior_mean[c] = m as f32;
+        prior_std[c] = (v.sqrt() as f32).max(0.1);
+    }
+    // The noise: the spread of samples within 0.5 m cells.
+    let mut noise = [0.0f32; 2];
+    {
+        let mut cells: std::collections::HashMap<(i64, i64), Vec<[f32; 2]>> =
+            std::collections::HashMap::new();
+        for s in samples {
+            cells
+                .entry(((s.pos[0] / 0.5).floor() as i64, (s.pos[1] / 0.5).floor() as i64))
+                .or_default()
+                .push(s.field);
+        }
+        for c in 0..2 {
+            let (mut ss, mut dof) = (0.0f64, 0usize);
+            for v in cells.values().filter(|v| v.len() > 1) {
+                let m = v.iter().map(|f| f64::from(f[c])).sum::<f64>() / v.len() as f64;
+                ss += v.iter().map(|f| (f64::from(f[c]) - m).powi(2)).sum::<f64>();
+                dof += v.len() - 1;
+            }
+            let sd = if dof > 0 { (ss / dof as f64).sqrt() as f32 } else { 0.3 * prior_std[c] };
+            noise[c] = sd.clamp(0.05 * prior_std[c], prior_std[c]).max(0.05);
+        }
+    }
+    // A spatial hash of the samples, cells of one length.
+    let l = cfg.length_m;
+    let key = |p: [f32; 2]| ((p[0] / l).floor() as i64, (p[1] / l).floor() as i64);
+    let mut hash: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
+    for (i, s) in samples.iter().enumerate() {
+        hash.entry(key(s.pos)).or_default().push(i);
+    }
+    let cells = size[0] * size[1];
+    let mut mean = vec![0u8; 2 * cells];
+    let mut spread = vec![255u8; cells];
+    let inv2l2 = 1.0 / (2.0 * f64::from(l) * f64::from(l));
+    // The kernel on standardised values: unit signal variance, the noise
+    // as a share of the signal (the larger of the two channels' ratios).
+    let nr = (0..2)
+        .map(|c| f64::from(noise[c] / prior_std[c]).powi(2))
+        .fold(0.0f64, f64::max)
+        .max(1e-3);
+    let reach = 3.0 * l;
+    let mut near: Vec<(f32, usize)> = Vec::new();
+    for iy in 0..size[1] {
+        for ix in 0..size[0] {
+            let p = [
+                origin[0] + (ix as f32 + 0.5) * cell_m,
+                origin[1] + (iy as f32 + 0.5) * cell_m,
+            ];
+            near.clear();
+            let (kx, ky) = key(p);
+            for dy in -3..=3 {
+                for dx in -3..=3 {
+                    if let Some(v) = hash.get(&(kx + dx, ky + dy)) {
+                        for &i in v {
+                            let q = samples[i].pos;
+                            let d = (q[0] - p[0]).hypot(q[1] - p[1]);
+                            if d <= reach {
+                                near.push((d, i));
+                            }
+                        }
+                    }
+                }
+            }
+            if near.is_empty() {
+                continue;
+            }
+            near.sort_by(|a, b| a.0.total_cmp(&b.0));
+            near.truncate(cfg.neighbours);
+            let m = near.len();
+            let pts: Vec<[f32; 2]> = near.iter().map(|(_, i)| samples[*i].pos).collect();
+            let kf = |a: [f32; 2], b: [f32; 2]| {
+                let d2 = f64::from(a[0] - b[0]).powi(2) + f64::from(a[1] - b[1]).powi(2);
+                (-d2 * inv2l2).exp()
+            };
+            let kmat = nalgebra::DMatrix::<f64>::from_fn(m, m, |i, j| {
+                kf(pts[i], pts[j]) + if i == j { nr } else { 0.0 }
+            });
+            let Some(chol) = kmat.cholesky() else {
+                continue;
+            };
+            let kstar = nalgebra::DVector::<f64>::from_fn(m, |i, _| kf(pts[i], p));
+            let v = chol.solve(&kstar);
+            let var = (1.0 - kstar.dot(&v)).clamp(0.0, 1.0);
+            let cell = iy * size[0] + ix;
+            spread[cell] = (var.sqrt() * 255.0).round() as u8;
+            for c in 0..2 {
+                let y = nalgebra::DVector::<f64>::from_fn(m, |i, _| {
+                    f64::from((samples[near[i].1].field[c] - prior_mean[c]) / prior_std[c])
+                });
+                let z = v.dot(&y);
+                let code = (z * 127.0 / f64::from(FIELD_RANGE)).round().clamp(-127.0, 127.0) as i8;
+                mean[2 * cell + c] = code as u8;
+            }
+        }
+    }
+    Ok((mean, spread, prior_mean, prior_std, noise))
+}
+
+/// The filter's positions over a trace, every `every` readings (from the
+/// `every`-th), with the world-frame field from `attitude`: `(sample index,
+/// estimate)`. From `start` (None: no start).
+///
+/// # Errors
+/// The attitude's.
+pub fn locate(
+    floor: &Floor,
+    t: &OwnedTrace,
+    attitude: AttitudeSource,
+    start: Option<[f32; 2]>,
+    seed: u32,
+    every: usize,
+) -> Result<Vec<(usize, [f32; 2])>> {
+    let map = floor.map();
+    let (att, w) = world(t, attitude)?;
+    let mut f = ParticleFilter::new(&map, seed);
+    let n = f.len();
+    let mut state = vec![0.0f32; ParticleFilter::state_words(n)];
+    let mut scratch = vec![0.0f32; ParticleFilter::scratch_words(n)];
+    f.start(&map, &mut state, start);
+    let mut d = StepDetector::new();
+    let dt = 1.0 / t.sample_rate_hz;
+    let mut out = Vec::new();
+    for (i, s) in t.samples.iter().enumerate() {
+        if let Some(e) = d.push(&map.pdr, s.acc, att[i], w[i], dt) {
+            f.step(&map, &mut state, &mut scratch, &e);
+        }
+        if (i + 1) % every.max(1) == 0 {
+            out.push((i, f.estimate(&map, &state)));
+        }
+    }
+    Ok(out)
+}
+
+/// Dead reckoning alone: the same steps from `start`, no field, no walls.
+///
+/// # Errors
+/// The attitude's.
+pub fn dead_reckoning(
+    pdr: &PdrParams,
+    t: &OwnedTrace,
+    attitude: AttitudeSource,
+    start: [f32; 2],
+    every: usize,
+) -> Result<Vec<(usize, [f32; 2])>> {
+    let (att, w) = world(t, attitude)?;
+    let mut d = StepDetector::new();
+    let dt = 1.0 / t.sample_rate_hz;
+    let mut p = start;
+    let mut out = Vec::new();
+    for (i, s) in t.samples.iter().enumerate() {
+        if let Some(e) = d.push(pdr, s.acc, att[i], w[i], dt) {
+            p[0] += e.length * e.heading.sin();
+            p[1] += e.length * e.heading.cos();
+        }
+        if (i + 1) % every.max(1) == 0 {
+            out.push((i, p));
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,346 @@
+//! The floor map: the heading-free field over the whole floor with its
+//! uncertainty, and where one can walk, borrowed from a weight file.
+//!
+//! Two grids, each with its south-west corner in metres in the map's
+//! frame. The *field grid* (over the survey's extent) holds per cell the field's posterior mean
+//! (`|m_h|`, `m_z`, a Gaussian-process estimate from the survey made on the
+//! host) and its posterior standard deviation as a share of the prior's:
+//! 0 where the survey went, 1 far from it, where the map knows nothing and
+//! its mean is the prior's. The *walkable grid* (finer, from the floor plan
+//! where there is one, and from the survey's coverage) has one bit a cell.
+//!
+//! What a step's field says about a place is the likelihood ratio of the
+//! reading under the cell's posterior and under the prior
+//! ([`FloorMap::log_evidence`]): far from the survey the two are the same
+//! and the ratio is 1, so an unknown place neither attracts nor repels.
+//!
+//! Little-endian bytes, checked by [`FloorMap::check`]; nothing allocates
+//! and nothing panics.
+
+use serde::{Deserialize, Serialize};
+
+use crate::pipeline::particles::FilterParams;
+use crate::pipeline::pathfilter::MapError;
+use crate::pipeline::pdr::PdrParams;
+
+/// The field's codes are `i8` steps of `prior_std * FIELD_RANGE / 127`
+/// about the prior mean.
+pub const FIELD_RANGE: f32 = 4.0;
+
+/// A floor map, borrowed from a weight file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FloorMap<'a> {
+    /// The walkable grid's south-west corner, metres.
+    pub origin: [f32; 2],
+    /// The field grid's south-west corner, metres (it covers the survey,
+    /// which may be less than the floor).
+    pub field_origin: [f32; 2],
+    /// Side of a field cell, metres.
+    pub cell_m: f32,
+    /// Field cells along x and y.
+    pub size: [u16; 2],
+    /// Side of a walkable cell, metres.
+    pub walk_cell_m: f32,
+    /// Walkable cells along x and y.
+    pub walk_size: [u16; 2],
+    /// The prior's mean of `|m_h|`, `m_z`.
+    pub prior_mean: [f32; 2],
+    /// The prior's standard deviation (the field's spread over the floor).
+    pub prior_std: [f32; 2],
+    /// A reading's own noise, standard deviation, in the field's unit.
+    pub noise: [f32; 2],
+    /// Per field cell, row after row (x fastest): `|m_h|` then `m_z`, `i8`
+    /// codes ([`FIELD_RANGE`]).
+    #[serde(borrow)]
+    pub mean: &'a [u8],
+    /// Per field cell: the posterior standard deviation over the prior's,
+    /// in 1/255ths.
+    #[serde(borrow)]
+    pub spread: &'a [u8],
+    /// One bit per walkable cell (LSB first, row after row).
+    #[serde(borrow)]
+    pub walkable: &'a [u8],
+    /// The step model.
+    pub pdr: PdrParams,
+    /// The particle filter's parameters.
+    pub filter: FilterParams,
+}
+
+/// A field cell's estimate, in the field's unit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CellField {
+    /// Posterior mean of `|m_h|`, `m_z`.
+    pub mean: [f32; 2],
+    /// Posterior standard deviation over the prior's, 0 to 1.
+    pub spread: f32,
+}
+
+fn cell_of(origin: [f32; 2], side: f32, size: [u16; 2], p: [f32; 2]) -> Option<usize> {
+    let fx = (p[0] - origin[0]) / side;
+    let fy = (p[1] - origin[1]) / side;
+    if !(fx >= 0.0 && fy >= 0.0) {
+        return None;
+    }
+    let (ix, iy) = (fx as usize, fy as usize);
+    let (nx, ny) = (usize::from(size[0]), usize::from(size[1]));
+    if ix >= nx || iy >= ny {
+        return None;
+    }
+    Some(iy * nx + ix)
+}
+
+impl FloorMap<'_> {
+    /// Field cells.
+    pub fn cells(&self) -> usize {
+        usize::from(self.size[0]) * usize::from(self.size[1])
+    }
+
+    /// Walkable-grid cells.
+    pub fn walk_cells(&self) -> usize {
+        usize::from(self.walk_size[0]) * usize::from(self.walk_size[1])
+    }
+
+    /// The walkable grid's extent, metres: `[x0, y0, x1, y1]`.
+    pub fn extent(&self) -> [f32; 4] {
+        [
+            self.origin[0],
+            self.origin[1],
+            self.origin[0] + f32::from(self.walk_size[0]) * self.walk_cell_m,
+            self.origin[1] + f32::from(self.walk_size[1]) * self.walk_cell_m,
+        ]
+    }
+
+    /// Checks every length and every parameter.
+    ///
+    /// # Errors
+    /// [`MapError::Shape`] (`"floor_map"`) or [`MapError::BadValue`] naming
+    /// the field.
+    pub fn check(&self) -> Result<(), MapError> {
+        let pos = |v: f32| v.is_finite() && v > 0.0;
+        if !(self.origin[0].is_finite() && self.origin[1].is_finite()) {
+            return Err(MapError::BadValue("floor_map.origin"));
+        }
+        if !(self.field_origin[0].is_finite() && self.field_origin[1].is_finite()) {
+            return Err(MapError::BadValue("floor_map.field_origin"));
+        }
+        if !pos(self.cell_m) {
+            return Err(MapError::BadValue("floor_map.cell_m"));
+        }
+        if !pos(self.walk_cell_m) {
+            return Err(MapError::BadValue("floor_map.walk_cell_m"));
+        }
+        if self.cells() == 0 || self.walk_cells() == 0 {
+            return Err(MapError::Shape("floor_map"));
+        }
+        if self.mean.len() != 2 * self.cells()
+            || self.spread.len() != self.cells()
+            || self.walkable.len() != self.walk_cells().div_ceil(8)
+        {
+            return Err(MapError::Shape("floor_map"));
+        }
+        for (name, v) in [
+            ("floor_map.prior_mean", self.prior_mean[0]),
+            ("floor_map.prior_mean", self.prior_mean[1]),
+        ] {
+            if !v.is_finite() {
+                return Err(MapError::BadValue(name));
+            }
+        }
+        for (name, v) in [
+            ("floor_map.prior_std", self.prior_std[0]),
+            ("floor_map.prior_std", self.prior_std[1]),
+            ("floor_map.noise", self.noise[0]),
+            ("floor_map.noise", self.noise[1]),
+        ] {
+            if !pos(v) {
+                return Err(MapError::BadValue(name));
+            }
+        }
+        if !self.walkable.iter().any(|b| *b != 0) {
+            return Err(MapError::BadValue("floor_map.walkable"));
+        }
+        if let Some(name) = self.pdr.invalid() {
+            return Err(MapError::BadValue(name));
+        }
+        if let Some(name) = self.filter.invalid() {
+            return Err(MapError::BadValue(name));
+        }
+        Ok(())
+    }
+
+    /// Whether one can stand at `p` (false off the grid).
+    pub fn walkable_at(&self, p: [f32; 2]) -> bool {
+        match cell_of(self.origin, self.walk_cell_m, self.walk_size, p) {
+            Some(i) => self.walkable.get(i / 8).is_some_and(|b| b & (1 << (i % 8)) != 0),
+            None => false,
+        }
+    }
+
+    /// Walkable cell `i`'s centre.
+    pub fn walk_cell_centre(&self, i: usize) -> [f32; 2] {
+        let nx = usize::from(self.walk_size[0]).max(1);
+        [
+            self.origin[0] + ((i % nx) as f32 + 0.5) * self.walk_cell_m,
+            self.origin[1] + ((i / nx) as f32 + 0.5) * self.walk_cell_m,
+        ]
+    }
+
+    /// Whether walkable cell `i` is walkable.
+    pub fn walkable_cell(&self, i: usize) -> bool {
+        self.walkable.get(i / 8).is_some_and(|b| b & (1 << (i % 8)) != 0)
+    }
+
+    /// The field at `p`: the cell's estimate, or the prior off the grid.
+    pub fn field_at(&self, p: [f32; 2]) -> CellField {
+        let Some(i) = cell_of(self.field_origin, self.cell_m, self.size, p) else {
+            return CellField {
+                mean: self.prior_mean,
+                spread: 1.0,
+            };
+        };
+        let code = |k: usize| f32::from(self.mean.get(k).map_or(0, |b| *b as i8));
+        let step = FIELD_RANGE / 127.0;
+        CellField {
+            mean: [
+                self.prior_mean[0] + code(2 * i) * step * self.prior_std[0],
+                self.prior_mean[1] + code(2 * i + 1) * step * self.prior_std[1],
+            ],
+            spread: f32::from(self.spread.get(i).copied().unwrap_or(255)) / 255.0,
+        }
+    }
+
+    /// The log of the likelihood ratio of a step's field `obs` (the walk's
+    /// offset taken off) at `p`: under the cell's posterior against under
+    /// the prior. 0 where the map knows nothing.
+    pub fn log_evidence(&self, p: [f32; 2], obs: [f32; 2]) -> f32 {
+        let c = self.field_at(p);
+        let mut ll = 0.0f32;
+        for k in 0..2 {
+            let (s, n) = (self.prior_std[k], self.noise[k]);
+            let post = c.spread * c.spread * s * s + n * n;
+            let prior = s * s + n * n;
+            let d = obs[k] - c.mean[k];
+            let d0 = obs[k] - self.prior_mean[k];
+            ll += -0.5 * d * d / post + 0.5 * d0 * d0 / prior + 0.5 * libm::logf(prior / post);
+        }
+        ll
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use std::vec::Vec;
+
+    /// A 10 m x 10 m floor, 1 m field cells, 0.5 m walkable cells; the
+    /// field known (spread 0) where x < 5, with `m_z` = x codes; walkable
+    /// everywhere but the column 4.5 <= x < 5 where y < 8 (a wall with a
+    /// door at the top).
+    pub(crate) struct Bytes {
+        pub mean: Vec<u8>,
+        pub spread: Vec<u8>,
+        pub walkable: Vec<u8>,
+    }
+
+    pub(crate) fn bytes() -> Bytes {
+        let mut mean = Vec::new();
+        let mut spread = Vec::new();
+        for _y in 0..10 {
+            for x in 0..10 {
+                mean.push(0u8);
+                // Where the map knows nothing its mean is the prior's.
+                mean.push(if x < 5 { ((x as i8) * 10) as u8 } else { 0 });
+                spread.push(if x < 5 { 0 } else { 255 });
+            }
+        }
+        let mut walkable = std::vec![0u8; (20 * 20usize).div_ceil(8)];
+        for y in 0..20 {
+            for x in 0..20 {
+                if !(x == 9 && y < 16) {
+                    let i = y * 20 + x;
+                    walkable[i / 8] |= 1 << (i % 8);
+                }
+            }
+        }
+        Bytes {
+            mean,
+            spread,
+            walkable,
+        }
+    }
+
+    pub(crate) fn map(b: &Bytes) -> FloorMap<'_> {
+        FloorMap {
+            origin: [0.0, 0.0],
+            field_origin: [0.0, 0.0],
+            cell_m: 1.0,
+            size: [10, 10],
+            walk_cell_m: 0.5,
+            walk_size: [20, 20],
+            prior_mean: [20.0, -40.0],
+            prior_std: [2.0, 2.0],
+            noise: [0.3, 0.3],
+            mean: &b.mean,
+            spread: &b.spread,
+            walkable: &b.walkable,
+            pdr: PdrParams::DEFAULT,
+            filter: FilterParams::DEFAULT,
+        }
+    }
+
+    #[test]
+    fn lookups() {
+        let b = bytes();
+        let m = map(&b);
+        m.check().unwrap();
+        assert!(m.walkable_at([1.0, 1.0]));
+        assert!(!m.walkable_at([4.7, 1.0]));
+        assert!(m.walkable_at([4.7, 8.2]));
+        assert!(!m.walkable_at([-0.1, 1.0]) && !m.walkable_at([1.0, 10.1]));
+        let f = m.field_at([3.5, 2.0]);
+        assert_eq!(f.spread, 0.0);
+        assert!((f.mean[1] - (-40.0 + 30.0 * 4.0 / 127.0 * 2.0)).abs() < 1e-4);
+        assert_eq!(m.field_at([50.0, 2.0]).spread, 1.0);
+    }
+
+    #[test]
+    fn evidence_fades_where_the_map_knows_nothing() {
+        let b = bytes();
+        let m = map(&b);
+        let at = m.field_at([2.5, 5.0]).mean;
+        // A matching reading where the map is known is evidence for it; a
+        // wrong one against it; where the map knows nothing, no evidence.
+        assert!(m.log_evidence([2.5, 5.0], at) > 1.0);
+        assert!(m.log_evidence([2.5, 5.0], [at[0], at[1] + 3.0]) < -1.0);
+        for obs in [at, [0.0, 0.0], [25.0, -35.0]] {
+            assert!(m.log_evidence([7.5, 5.0], obs).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn bad_maps_are_refused_by_name() {
+        let b = bytes();
+        let good = map(&b);
+        let none = std::vec![0u8; b.walkable.len()];
+        for (bad, want) in [
+            (FloorMap { mean: &b.mean[1..], ..good }, MapError::Shape("floor_map")),
+            (FloorMap { size: [0, 10], ..good }, MapError::Shape("floor_map")),
+            (FloorMap { cell_m: f32::NAN, ..good }, MapError::BadValue("floor_map.cell_m")),
+            (FloorMap { noise: [0.3, 0.0], ..good }, MapError::BadValue("floor_map.noise")),
+            (FloorMap { walkable: &none, ..good }, MapError::BadValue("floor_map.walkable")),
+            (
+                FloorMap { pdr: PdrParams { step_m: -1.0, ..PdrParams::DEFAULT }, ..good },
+                MapError::BadValue("pdr.step_m"),
+            ),
+            (
+                FloorMap {
+                    filter: FilterParams { particles: 0, ..FilterParams::DEFAULT },
+                    ..good
+                },
+                MapError::BadValue("filter.particles"),
+            ),
+        ] {
+            assert_eq!(bad.check(), Err(want));
+        }
+    }
+}

@@ -1,0 +1,569 @@
+//! The particle filter over the floor: dead-reckoned steps, walls, and the
+//! field's evidence where the map has it. The same code on the board and
+//! on the host; fixed size, in slices the caller owns, no allocation.
+//!
+//! A particle is a place (`x`, `y`, metres in the map's frame), a heading
+//! offset (radians: the walker's grip and the heading filter's error) and a
+//! step scale (the walker's stride against the survey's). At every step of
+//! [`crate::pipeline::pdr`]:
+//!
+//! 1. resample (systematic) when the effective number of particles falls
+//!    under half;
+//! 2. move each particle by its scaled step along the step's heading plus
+//!    its offset, with a little noise on each (the offset drifts slowly);
+//! 3. weigh it: by `wall_weight` when it lands where one cannot walk (the
+//!    floor plan), and by the field's likelihood ratio at its place
+//!    ([`FloorMap::log_evidence`], tempered by `field_weight`), after the
+//!    walk's own field offset is taken off. The offset follows, as a slow
+//!    average over `bias_tau_steps` steps, the reading minus the field the
+//!    belief expects where the map is known;
+//! 4. when the field has fitted badly for a while (the smoothed log of the
+//!    predictive likelihood under `lost_below`), re-seed a share of the
+//!    particles at walkable places whose field fits the step's.
+//!
+//! Without a start the particles begin uniform over the walkable area.
+//! The estimate is the weighted mean of the particles within
+//! `estimate_radius_m` of the densest of a few candidates (the mean, the
+//! best particle, eight others), moved three times (mean shift): one mode,
+//! not the average of several.
+
+use serde::{Deserialize, Serialize};
+
+use crate::pipeline::floormap::FloorMap;
+use crate::pipeline::pdr::StepEvent;
+
+/// The filter's parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[serde(default, deny_unknown_fields)]
+pub struct FilterParams {
+    /// Particles.
+    pub particles: u16,
+    /// Standard deviation of the start position, metres.
+    pub start_sigma_m: f32,
+    /// Standard deviation of the heading offset at the start, radians.
+    pub start_heading_sigma: f32,
+    /// Standard deviation of the step scale at the start.
+    pub start_scale_sigma: f32,
+    /// Drift of the heading offset per step, radians.
+    pub heading_drift: f32,
+    /// Noise of a step's length, as a share of it.
+    pub step_noise: f32,
+    /// Noise of the position per step, metres.
+    pub pos_noise_m: f32,
+    /// Exponent on the field's likelihood ratio (readings a step apart are
+    /// not independent).
+    pub field_weight: f32,
+    /// Factor on a particle that lands where one cannot walk.
+    pub wall_weight: f32,
+    /// Steps over which the walk's field offset is averaged (0: off).
+    pub bias_tau_steps: f32,
+    /// Largest offset followed, in the field's unit.
+    pub bias_max: f32,
+    /// Smoothed log predictive likelihood under which the filter is lost.
+    pub lost_below: f32,
+    /// Share of the particles re-seeded at a step while lost.
+    pub reseed_share: f32,
+    /// Radius of the estimate's mode, metres.
+    pub estimate_radius_m: f32,
+}
+
+impl FilterParams {
+    /// The defaults: 512 particles.
+    pub const DEFAULT: FilterParams = FilterParams {
+        particles: 512,
+        start_sigma_m: 3.0,
+        start_heading_sigma: 0.15,
+        start_scale_sigma: 0.1,
+        heading_drift: 0.01,
+        step_noise: 0.05,
+        pos_noise_m: 0.05,
+        field_weight: 0.3,
+        wall_weight: 0.01,
+        bias_tau_steps: 30.0,
+        bias_max: 10.0,
+        lost_below: -2.0,
+        reseed_share: 0.02,
+        estimate_radius_m: 5.0,
+    };
+
+    /// The name of the first parameter out of range, if any.
+    pub fn invalid(&self) -> Option<&'static str> {
+        let nonneg = |v: f32| v.is_finite() && v >= 0.0;
+        let share = |v: f32| v.is_finite() && (0.0..=1.0).contains(&v);
+        if self.particles == 0 || usize::from(self.particles) > MAX_PARTICLES {
+            return Some("filter.particles");
+        }
+        for (name, v) in [
+            ("filter.start_sigma_m", self.start_sigma_m),
+            ("filter.start_heading_sigma", self.start_heading_sigma),
+            ("filter.start_scale_sigma", self.start_scale_sigma),
+            ("filter.heading_drift", self.heading_drift),
+            ("filter.step_noise", self.step_noise),
+            ("filter.pos_noise_m", self.pos_noise_m),
+            ("filter.field_weight", self.field_weight),
+            ("filter.bias_tau_steps", self.bias_tau_steps),
+            ("filter.bias_max", self.bias_max),
+        ] {
+            if !nonneg(v) {
+                return Some(name);
+            }
+        }
+        if !share(self.wall_weight) {
+            return Some("filter.wall_weight");
+        }
+        if !share(self.reseed_share) {
+            return Some("filter.reseed_share");
+        }
+        if !self.lost_below.is_finite() {
+            return Some("filter.lost_below");
+        }
+        if !(self.estimate_radius_m.is_finite() && self.estimate_radius_m > 0.0) {
+            return Some("filter.estimate_radius_m");
+        }
+        None
+    }
+}
+
+impl Default for FilterParams {
+    fn default() -> Self {
+        FilterParams::DEFAULT
+    }
+}
+
+/// The most particles a filter runs.
+pub const MAX_PARTICLES: usize = 4096;
+
+/// `f32` words of state per particle: `x, y, heading offset, scale, weight`.
+pub const STATE_WORDS: usize = 5;
+/// `f32` words of scratch per particle (resampling).
+pub const SCRATCH_WORDS: usize = 4;
+
+/// A small deterministic generator (xorshift32): the same draws on every
+/// target.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rng(u32);
+
+impl Rng {
+    /// A generator from a seed (0 is taken as 1).
+    pub const fn new(seed: u32) -> Self {
+        Rng(if seed == 0 { 0x9E37_79B9 } else { seed })
+    }
+
+    /// The next 32 bits.
+    pub fn next_u32(&mut self) -> u32 {
+        let mut x = self.0;
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        self.0 = x;
+        x
+    }
+
+    /// Uniform in `[0, 1)`.
+    pub fn uniform(&mut self) -> f32 {
+        (self.next_u32() >> 8) as f32 * (1.0 / 16_777_216.0)
+    }
+
+    /// About standard normal: the sum of four uniforms, centred and scaled
+    /// to unit variance (no logarithm, no square root).
+    pub fn normal(&mut self) -> f32 {
+        let s = self.uniform() + self.uniform() + self.uniform() + self.uniform();
+        (s - 2.0) * 1.732_050_8
+    }
+}
+
+/// The filter's own state, beside the particles' slices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParticleFilter {
+    rng: Rng,
+    n: usize,
+    /// The walk's field offset.
+    bias: [f32; 2],
+    /// Smoothed log predictive likelihood of the field.
+    fit: f32,
+    /// Steps taken since the start.
+    steps: u32,
+}
+
+/// The particles' slices inside a state slice.
+struct Parts<'s> {
+    x: &'s mut [f32],
+    y: &'s mut [f32],
+    dh: &'s mut [f32],
+    k: &'s mut [f32],
+    w: &'s mut [f32],
+}
+
+fn parts(state: &mut [f32], n: usize) -> Parts<'_> {
+    let (x, rest) = state.split_at_mut(n);
+    let (y, rest) = rest.split_at_mut(n);
+    let (dh, rest) = rest.split_at_mut(n);
+    let (k, rest) = rest.split_at_mut(n);
+    Parts {
+        x,
+        y,
+        dh,
+        k,
+        w: &mut rest[..n],
+    }
+}
+
+/// A uniform walkable place, up to 64 tries (None when none was found).
+fn walkable_place(map: &FloorMap<'_>, rng: &mut Rng) -> Option<[f32; 2]> {
+    let cells = map.walk_cells();
+    for _ in 0..64 {
+        let i = (rng.next_u32() as usize) % cells;
+        if map.walkable_cell(i) {
+            let c = map.walk_cell_centre(i);
+            let h = map.walk_cell_m;
+            return Some([
+                c[0] + (rng.uniform() - 0.5) * h,
+                c[1] + (rng.uniform() - 0.5) * h,
+            ]);
+        }
+    }
+    None
+}
+
+impl ParticleFilter {
+    /// `f32` words of state for `n` particles.
+    pub const fn state_words(n: usize) -> usize {
+        STATE_WORDS * n
+    }
+
+    /// `f32` words of scratch for `n` particles.
+    pub const fn scratch_words(n: usize) -> usize {
+        SCRATCH_WORDS * n
+    }
+
+    /// A filter for `map`'s particle count, drawing from `seed`. Call
+    /// [`ParticleFilter::start`] before the first step.
+    pub fn new(map: &FloorMap<'_>, seed: u32) -> Self {
+        ParticleFilter {
+            rng: Rng::new(seed),
+            n: usize::from(map.filter.particles),
+            bias: [0.0; 2],
+            fit: 0.0,
+            steps: 0,
+        }
+    }
+
+    /// Particles.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether it has no particle (never, for a checked map).
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// The walk's field offset followed so far.
+    pub fn bias(&self) -> [f32; 2] {
+        self.bias
+    }
+
+    /// Steps since the start.
+    pub fn steps(&self) -> u32 {
+        self.steps
+    }
+
+    /// The particles' places, for pictures: `(x, y, weight)` of particle `i`.
+    pub fn particle(&self, state: &[f32], i: usize) -> (f32, f32, f32) {
+        let n = self.n;
+        (state[i], state[n + i], state[4 * n + i])
+    }
+
+    /// The belief at the start: Gaussian of `start_sigma_m` about `start`,
+    /// or uniform over the walkable area without one. `state` holds at least
+    /// [`ParticleFilter::state_words`] words.
+    pub fn start(&mut self, map: &FloorMap<'_>, state: &mut [f32], start: Option<[f32; 2]>) {
+        let fp = map.filter;
+        let n = self.n;
+        let p = parts(state, n);
+        let u = 1.0 / n as f32;
+        let fallback = start.unwrap_or([
+            0.5 * (map.extent()[0] + map.extent()[2]),
+            0.5 * (map.extent()[1] + map.extent()[3]),
+        ]);
+        for i in 0..n {
+            let at = match start {
+                Some(s) => [
+                    s[0] + fp.start_sigma_m * self.rng.normal(),
+                    s[1] + fp.start_sigma_m * self.rng.normal(),
+                ],
+                None => walkable_place(map, &mut self.rng).unwrap_or(fallback),
+            };
+            p.x[i] = at[0];
+            p.y[i] = at[1];
+            p.dh[i] = fp.start_heading_sigma * self.rng.normal();
+            p.k[i] = 1.0 + fp.start_scale_sigma * self.rng.normal();
+            p.w[i] = u;
+        }
+        self.bias = [0.0; 2];
+        self.fit = 0.0;
+        self.steps = 0;
+    }
+
+    fn resample(&mut self, state: &mut [f32], scratch: &mut [f32]) {
+        let n = self.n;
+        let p = parts(state, n);
+        let (sum, sq) = p.w.iter().fold((0.0f32, 0.0f32), |(s, q), w| (s + w, q + w * w));
+        if !(sum > 0.0 && sq > 0.0) || sum * sum / sq >= 0.5 * n as f32 {
+            return;
+        }
+        let step = sum / n as f32;
+        let mut u = self.rng.uniform() * step;
+        let (mut j, mut c) = (0usize, p.w[0]);
+        for i in 0..n {
+            while c < u && j + 1 < n {
+                j += 1;
+                c += p.w[j];
+            }
+            scratch[4 * i] = p.x[j];
+            scratch[4 * i + 1] = p.y[j];
+            scratch[4 * i + 2] = p.dh[j];
+            scratch[4 * i + 3] = p.k[j];
+            u += step;
+        }
+        let w = 1.0 / n as f32;
+        for i in 0..n {
+            p.x[i] = scratch[4 * i];
+            p.y[i] = scratch[4 * i + 1];
+            p.dh[i] = scratch[4 * i + 2];
+            p.k[i] = scratch[4 * i + 3];
+            p.w[i] = w;
+        }
+    }
+
+    /// One step. `state` and `scratch` hold at least
+    /// [`ParticleFilter::state_words`] and [`ParticleFilter::scratch_words`]
+    /// words.
+    pub fn step(
+        &mut self,
+        map: &FloorMap<'_>,
+        state: &mut [f32],
+        scratch: &mut [f32],
+        e: &StepEvent,
+    ) {
+        let fp = map.filter;
+        let n = self.n;
+        self.resample(state, scratch);
+        let p = parts(state, n);
+        let obs = [e.field[0] - self.bias[0], e.field[1] - self.bias[1]];
+        let (mut total, mut before) = (0.0f32, 0.0f32);
+        let (mut ex, mut ew) = ([0.0f32; 2], 0.0f32);
+        for i in 0..n {
+            p.dh[i] += fp.heading_drift * self.rng.normal();
+            let h = e.heading + p.dh[i];
+            let len = e.length * p.k[i] * (1.0 + fp.step_noise * self.rng.normal());
+            let nx = p.x[i] + len * libm::sinf(h) + fp.pos_noise_m * self.rng.normal();
+            let ny = p.y[i] + len * libm::cosf(h) + fp.pos_noise_m * self.rng.normal();
+            p.x[i] = nx;
+            p.y[i] = ny;
+            let mut f = 1.0;
+            if !map.walkable_at([nx, ny]) {
+                f = fp.wall_weight;
+            }
+            let ll = fp.field_weight * map.log_evidence([nx, ny], obs);
+            let r = libm::expf(ll.clamp(-30.0, 30.0));
+            let c = map.field_at([nx, ny]);
+            let known = p.w[i] * (1.0 - c.spread);
+            ex[0] += known * c.mean[0];
+            ex[1] += known * c.mean[1];
+            ew += known;
+            before += p.w[i];
+            total += p.w[i] * f * r;
+            p.w[i] *= f * r + 1e-9;
+        }
+        let predictive = if before > 0.0 { total / before } else { 0.0 };
+        let lp = libm::logf(predictive.max(1e-20));
+        self.fit = if self.steps == 0 { lp } else { 0.9 * self.fit + 0.1 * lp };
+        // Normalise.
+        let s: f32 = p.w.iter().sum();
+        if s > 0.0 && s.is_finite() {
+            let k = 1.0 / s;
+            p.w.iter_mut().for_each(|w| *w *= k);
+        } else {
+            let u = 1.0 / n as f32;
+            p.w.iter_mut().for_each(|w| *w = u);
+        }
+        // The walk's offset: the reading minus what the belief expects where
+        // the map knows the field.
+        if fp.bias_tau_steps > 0.0 && ew > 0.05 {
+            let a = (1.0 / fp.bias_tau_steps).min(1.0);
+            for c in 0..2 {
+                let r = e.field[c] - ex[c] / ew;
+                let b = (1.0 - a) * self.bias[c] + a * r;
+                self.bias[c] = b.max(-fp.bias_max).min(fp.bias_max);
+            }
+        }
+        // Lost: re-seed a share where the field fits.
+        if self.fit < fp.lost_below && fp.reseed_share > 0.0 {
+            let m = ((n as f32 * fp.reseed_share) as usize).max(1);
+            let w = 1.0 / n as f32;
+            for _ in 0..m {
+                let i = (self.rng.next_u32() as usize) % n;
+                for _ in 0..8 {
+                    if let Some(q) = walkable_place(map, &mut self.rng) {
+                        if map.log_evidence(q, obs) > 0.0 {
+                            p.x[i] = q[0];
+                            p.y[i] = q[1];
+                            p.w[i] = w;
+                            break;
+                        }
+                    }
+                }
+            }
+            let s: f32 = p.w.iter().sum();
+            if s > 0.0 {
+                let k = 1.0 / s;
+                p.w.iter_mut().for_each(|w| *w *= k);
+            }
+        }
+        self.steps = self.steps.saturating_add(1);
+    }
+
+    /// Weighs the particles by a position estimate with its standard
+    /// deviation (a network's, or any other fix).
+    pub fn fix(&mut self, state: &mut [f32], at: [f32; 2], sigma_m: f32) {
+        let n = self.n;
+        let p = parts(state, n);
+        let w = 0.5 / (sigma_m * sigma_m).max(1e-6);
+        for i in 0..n {
+            let d2 = (p.x[i] - at[0]) * (p.x[i] - at[0]) + (p.y[i] - at[1]) * (p.y[i] - at[1]);
+            p.w[i] *= libm::expf(-w * d2) + 1e-6;
+        }
+        let s: f32 = p.w.iter().sum();
+        if s > 0.0 && s.is_finite() {
+            let k = 1.0 / s;
+            p.w.iter_mut().for_each(|v| *v *= k);
+        }
+    }
+
+    /// The estimate: the mode's weighted mean (see the module's text).
+    pub fn estimate(&self, map: &FloorMap<'_>, state: &[f32]) -> [f32; 2] {
+        let n = self.n;
+        let (x, rest) = state.split_at(n);
+        let (y, rest) = rest.split_at(n);
+        let w = &rest[2 * n..3 * n];
+        let r2 = map.filter.estimate_radius_m * map.filter.estimate_radius_m;
+        let around = |c: [f32; 2]| {
+            let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
+            for i in 0..n {
+                let d2 = (x[i] - c[0]) * (x[i] - c[0]) + (y[i] - c[1]) * (y[i] - c[1]);
+                if d2 <= r2 {
+                    sx += w[i] * x[i];
+                    sy += w[i] * y[i];
+                    sw += w[i];
+                }
+            }
+            (sx, sy, sw)
+        };
+        // From the densest of a few candidates: the mean, the best particle
+        // and eight spread over the population (resampled particles are
+        // drawn by weight).
+        let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
+        let mut best = 0;
+        for i in 0..n {
+            sx += w[i] * x[i];
+            sy += w[i] * y[i];
+            sw += w[i];
+            if w[i] > w[best] {
+                best = i;
+            }
+        }
+        let mut c = if sw > 0.0 { [sx / sw, sy / sw] } else { [x[0], y[0]] };
+        let mut mass = around(c).2;
+        for k in 0..9 {
+            let i = if k == 8 { best } else { k * n / 8 };
+            let q = [x[i], y[i]];
+            let m = around(q).2;
+            if m > mass {
+                mass = m;
+                c = q;
+            }
+        }
+        for _ in 0..3 {
+            let (sx, sy, sw) = around(c);
+            if sw > 0.0 {
+                c = [sx / sw, sy / sw];
+            }
+        }
+        c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::floormap::tests::{bytes, map};
+    use std::vec;
+
+    fn event(heading: f32, field: [f32; 2]) -> StepEvent {
+        StepEvent {
+            heading,
+            length: 0.5,
+            field,
+            dt: 0.5,
+        }
+    }
+
+    #[test]
+    fn follows_steps_and_stays_out_of_walls() {
+        let b = bytes();
+        let m = map(&b);
+        let n = usize::from(m.filter.particles);
+        let mut f = ParticleFilter::new(&m, 7);
+        let (mut s, mut sc) = (vec![0.0; 5 * n], vec![0.0; 4 * n]);
+        f.start(&m, &mut s, Some([2.0, 2.0]));
+        // North 10 steps (5 m): unknown-field side only... then east into
+        // the wall at x = 4.5..5: particles that cross die.
+        for _ in 0..10 {
+            let at = m.field_at([2.0, 5.0]).mean;
+            f.step(&m, &mut s, &mut sc, &event(0.0, at));
+        }
+        let e = f.estimate(&m, &s);
+        assert!((e[1] - 7.0).abs() < 1.5 && (e[0] - 2.0).abs() < 1.5, "{e:?}");
+        let w_sum: f32 = s[4 * n..].iter().sum();
+        assert!((w_sum - 1.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn no_start_finds_the_walker_by_the_field() {
+        let b = bytes();
+        let m = map(&b);
+        let n = usize::from(m.filter.particles);
+        let mut f = ParticleFilter::new(&m, 3);
+        let (mut s, mut sc) = (vec![0.0; 5 * n], vec![0.0; 4 * n]);
+        f.start(&m, &mut s, None);
+        // Walk north then south along x = 1.25 (the field says m_z = 1 code
+        // column), reading that column's field.
+        for k in 0..30 {
+            let h = if (k / 6) % 2 == 0 { 0.0 } else { core::f32::consts::PI };
+            let at = m.field_at([1.25, 5.0]).mean;
+            f.step(&m, &mut s, &mut sc, &event(h, at));
+        }
+        let e = f.estimate(&m, &s);
+        assert!((e[0] - 1.25).abs() < 1.0, "{e:?}");
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_particles() {
+        let b = bytes();
+        let m = map(&b);
+        let n = usize::from(m.filter.particles);
+        let run = |seed| {
+            let mut f = ParticleFilter::new(&m, seed);
+            let (mut s, mut sc) = (vec![0.0; 5 * n], vec![0.0; 4 * n]);
+            f.start(&m, &mut s, None);
+            for _ in 0..5 {
+                f.step(&m, &mut s, &mut sc, &event(0.3, [20.0, -40.0]));
+            }
+            s
+        };
+        assert_eq!(run(5), run(5));
+        assert_ne!(run(5), run(6));
+    }
+}

@@ -1,0 +1,255 @@
+//! Pedestrian dead reckoning: steps from the accelerometer, their heading
+//! from the attitude filter, in the map's frame.
+//!
+//! A step shows as a peak of the specific force's magnitude (the heel
+//! strike) above gravity. The magnitude is smoothed (a one-pole low-pass of
+//! `smooth_s`); a step is counted when it has risen above `G + rise` and
+//! fallen back below `G`, at most one step per `min_step_s`. Its heading is
+//! the circular mean of the device's forward axis (`y`, the top of a phone
+//! held in front) over the readings since the previous step, turned into
+//! the map's frame by the rotation fitted on the survey
+//! ([`PdrParams::heading_offset`]). Its length is a constant fitted on the
+//! survey (ground-truth distance over steps counted); each particle of
+//! [`crate::pipeline::particles`] scales it and turns its heading by its own
+//! amounts, so that one walker's gait and grip are followed.
+//!
+//! The field of the step (the mean world-frame `|m_h|, m_z` over its
+//! readings) comes with it: it is what the floor map weighs.
+
+use serde::{Deserialize, Serialize};
+
+use crate::pipeline::attitude::{quat, G};
+use nalgebra::Vector3;
+
+/// The step model, as fitted on the survey.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct PdrParams {
+    /// Time constant of the magnitude's low-pass, seconds.
+    pub smooth_s: f32,
+    /// How far above gravity the smoothed magnitude must rise, m/s^2.
+    pub rise: f32,
+    /// The shortest time between two steps, seconds.
+    pub min_step_s: f32,
+    /// Metres a step.
+    pub step_m: f32,
+    /// Radians added to the device's compass heading to give the heading in
+    /// the map's frame (the map's rotation to north, and the grip).
+    pub heading_offset: f32,
+}
+
+impl PdrParams {
+    /// The defaults before fitting: 0.1 s smoothing, 1.0 m/s^2 above
+    /// gravity, 0.3 s between steps, 0.7 m a step, no rotation.
+    pub const DEFAULT: PdrParams = PdrParams {
+        smooth_s: 0.1,
+        rise: 1.0,
+        min_step_s: 0.3,
+        step_m: 0.7,
+        heading_offset: 0.0,
+    };
+
+    /// The name of the first parameter out of range, if any.
+    pub fn invalid(&self) -> Option<&'static str> {
+        let pos = |v: f32| v.is_finite() && v > 0.0;
+        if !(self.smooth_s.is_finite() && self.smooth_s >= 0.0) {
+            Some("pdr.smooth_s")
+        } else if !pos(self.rise) {
+            Some("pdr.rise")
+        } else if !(self.min_step_s.is_finite() && self.min_step_s >= 0.0) {
+            Some("pdr.min_step_s")
+        } else if !(pos(self.step_m) && self.step_m < 5.0) {
+            Some("pdr.step_m")
+        } else if !self.heading_offset.is_finite() {
+            Some("pdr.heading_offset")
+        } else {
+            None
+        }
+    }
+}
+
+/// One step: its heading in the map frame (radians, clockwise from the
+/// map's `y` axis: `dx = L sin h, dy = L cos h`), its length before a
+/// particle's scale, the mean heading-free field over it, and its duration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct StepEvent {
+    /// Heading in the map frame, radians.
+    pub heading: f32,
+    /// Metres.
+    pub length: f32,
+    /// Mean `|m_h|, m_z` of the world-frame field over the step.
+    pub field: [f32; 2],
+    /// Seconds since the previous step (or since the start).
+    pub dt: f32,
+}
+
+/// The step detector's state: a few words, updated per reading.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepDetector {
+    smooth: f32,
+    primed: bool,
+    above: bool,
+    since: f32,
+    sin: f32,
+    cos: f32,
+    field: [f32; 2],
+    n: u32,
+}
+
+/// The compass heading of the device's `y` axis (radians, clockwise from
+/// north) for a device-to-world quaternion `[w, x, y, z]`.
+pub fn device_heading(orientation: [f32; 4]) -> f32 {
+    let y = quat(orientation) * Vector3::y();
+    libm::atan2f(y.x, y.y)
+}
+
+impl StepDetector {
+    /// Nothing seen.
+    pub const fn new() -> Self {
+        StepDetector {
+            smooth: 0.0,
+            primed: false,
+            above: false,
+            since: 0.0,
+            sin: 0.0,
+            cos: 0.0,
+            field: [0.0; 2],
+            n: 0,
+        }
+    }
+
+    /// Forgets everything.
+    pub fn clear(&mut self) {
+        *self = StepDetector::new();
+    }
+
+    /// One reading: the specific force (m/s^2, device frame), the attitude
+    /// (`[w, x, y, z]`, device to world), the world-frame field, the time
+    /// since the previous reading. Returns the step it ends, if any.
+    pub fn push(
+        &mut self,
+        p: &PdrParams,
+        acc: [f32; 3],
+        orientation: [f32; 4],
+        world: [f32; 3],
+        dt: f32,
+    ) -> Option<StepEvent> {
+        let a = libm::sqrtf(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]);
+        if self.primed {
+            let k = dt / (p.smooth_s + dt);
+            self.smooth += k * (a - self.smooth);
+        } else {
+            self.smooth = a;
+            self.primed = true;
+        }
+        self.since += dt;
+        let h = device_heading(orientation);
+        self.sin += libm::sinf(h);
+        self.cos += libm::cosf(h);
+        self.field[0] += libm::sqrtf(world[0] * world[0] + world[1] * world[1]);
+        self.field[1] += world[2];
+        self.n += 1;
+        if self.smooth > G + p.rise {
+            self.above = true;
+            return None;
+        }
+        if !(self.above && self.smooth < G) {
+            return None;
+        }
+        self.above = false;
+        if self.since < p.min_step_s {
+            return None;
+        }
+        let n = self.n as f32;
+        let mut heading = libm::atan2f(self.sin, self.cos) + p.heading_offset;
+        heading = wrap(heading);
+        let e = StepEvent {
+            heading,
+            length: p.step_m,
+            field: [self.field[0] / n, self.field[1] / n],
+            dt: self.since,
+        };
+        self.since = 0.0;
+        self.sin = 0.0;
+        self.cos = 0.0;
+        self.field = [0.0; 2];
+        self.n = 0;
+        Some(e)
+    }
+}
+
+/// An angle wrapped to `(-pi, pi]`.
+pub fn wrap(a: f32) -> f32 {
+    let pi = core::f32::consts::PI;
+    let mut a = a;
+    if !a.is_finite() {
+        return 0.0;
+    }
+    while a > pi {
+        a -= 2.0 * pi;
+    }
+    while a <= -pi {
+        a += 2.0 * pi;
+    }
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::vec::Vec;
+
+    /// A walk at 2 steps a second: a bounce of 3 m/s^2 at 2 Hz, facing east.
+    fn walk(seconds: f32, rate: f32) -> Vec<[f32; 3]> {
+        let n = (seconds * rate) as usize;
+        (0..n)
+            .map(|i| {
+                let t = i as f32 / rate;
+                let b = 3.0 * libm::sinf(2.0 * core::f32::consts::PI * 2.0 * t);
+                [0.0, 0.0, G + b]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn counts_the_steps_of_a_bounce() {
+        let p = PdrParams::DEFAULT;
+        let mut d = StepDetector::new();
+        // East: the device's y axis turned -90 degrees about up.
+        let s = libm::sinf(-core::f32::consts::FRAC_PI_4);
+        let c = libm::cosf(-core::f32::consts::FRAC_PI_4);
+        let q = [c, 0.0, 0.0, s];
+        let steps: Vec<StepEvent> = walk(10.0, 50.0)
+            .into_iter()
+            .filter_map(|a| d.push(&p, a, q, [20.0, 0.0, -40.0], 0.02))
+            .collect();
+        assert!((19..=20).contains(&steps.len()), "{}", steps.len());
+        for e in &steps[1..] {
+            assert!((e.heading - core::f32::consts::FRAC_PI_2).abs() < 1e-3, "{e:?}");
+            assert!((e.dt - 0.5).abs() < 0.05, "{e:?}");
+            assert!((e.field[0] - 20.0).abs() < 1e-3 && (e.field[1] + 40.0).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn standing_still_is_no_step() {
+        let p = PdrParams::DEFAULT;
+        let mut d = StepDetector::new();
+        let n = (0..500)
+            .filter_map(|i| {
+                let jitter = 0.2 * libm::sinf(i as f32);
+                d.push(&p, [0.0, 0.0, G + jitter], [1.0, 0.0, 0.0, 0.0], [0.0; 3], 0.02)
+            })
+            .count();
+        assert_eq!(n, 0);
+    }
+
+    #[test]
+    fn angles_wrap() {
+        let pi = core::f32::consts::PI;
+        assert!((wrap(3.0 * pi) - pi).abs() < 1e-5);
+        assert!((wrap(-1.5 * pi) - 0.5 * pi).abs() < 1e-5);
+        assert_eq!(wrap(f32::NAN), 0.0);
+    }
+}
