@@ -742,3 +742,52 @@ pub fn dead_reckoning(
     }
     Ok(out)
 }
+
+/// How well the map predicts a walk's field at its true places: over the
+/// steps of `traces` whose place the map knows (spread under one half),
+/// the RMS of (step field minus the map's mean) and of (step field minus
+/// the prior's mean), per channel, after each walk's own median offset to
+/// the map; and the number of such steps and of all steps.
+///
+/// # Errors
+/// The attitude's.
+pub fn map_fit(
+    floor: &Floor,
+    traces: &[OwnedTrace],
+    attitude: AttitudeSource,
+) -> Result<([f32; 2], [f32; 2], usize, usize)> {
+    let map = floor.map();
+    let (mut se, mut s0, mut k, mut all) = ([0.0f64; 2], [0.0f64; 2], 0usize, 0usize);
+    for t in traces {
+        let (att, w) = world(t, attitude)?;
+        let mut res: Vec<([f32; 2], [f32; 2])> = Vec::new();
+        for (i, e) in steps(t, &att, &w, &map.pdr) {
+            all += 1;
+            let Some(p) = t.samples[i].position else {
+                continue;
+            };
+            let c = map.field_at(p);
+            if c.spread < 0.5 {
+                res.push((
+                    [e.field[0] - c.mean[0], e.field[1] - c.mean[1]],
+                    [e.field[0] - map.prior_mean[0], e.field[1] - map.prior_mean[1]],
+                ));
+            }
+        }
+        if res.is_empty() {
+            continue;
+        }
+        for c in 0..2 {
+            let mut v: Vec<f32> = res.iter().map(|r| r.0[c]).collect();
+            v.sort_by(f32::total_cmp);
+            let off = v[v.len() / 2];
+            for r in &res {
+                se[c] += f64::from(r.0[c] - off).powi(2);
+                s0[c] += f64::from(r.1[c] - off).powi(2);
+            }
+        }
+        k += res.len();
+    }
+    let rms = |v: [f64; 2]| [(v[0] / k.max(1) as f64).sqrt() as f32, (v[1] / k.max(1) as f64).sqrt() as f32];
+    Ok((rms(se), rms(s0), k, all))
+}

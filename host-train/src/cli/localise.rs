@@ -55,6 +55,11 @@ pub fn run(args: Args) -> Result<()> {
         fl.stored_bytes(),
         fl.summary
     );
+    let (fit, prior, known, steps) = floor::map_fit(&fl, &test, cfg.features.attitude)?;
+    println!(
+        "  the map at the test walks' true places: {known} of {steps} steps where it knows the field; RMS |m_h| {:.2} (prior {:.2}), m_z {:.2} (prior {:.2})",
+        fit[0], prior[0], fit[1], prior[1]
+    );
     let mut all = Vec::new();
     let mut all_dr = Vec::new();
     let mut means = Vec::new();

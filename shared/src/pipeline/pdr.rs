@@ -2,9 +2,11 @@
 //! from the attitude filter, in the map's frame.
 //!
 //! A step shows as a peak of the specific force's magnitude (the heel
-//! strike) above gravity. The magnitude is smoothed (a one-pole low-pass of
-//! `smooth_s`); a step is counted when it has risen above `G + rise` and
-//! fallen back below `G`, at most one step per `min_step_s`. Its heading is
+//! strike). The magnitude is smoothed (a one-pole low-pass of `smooth_s`)
+//! and compared with its slow mean (a low-pass of `mean_s`, about gravity;
+//! it follows an accelerometer's scale error); a step is counted when the
+//! smoothed magnitude has risen `rise` above the mean and fallen back below
+//! it, at most one step per `min_step_s`. Its heading is
 //! the circular mean of the device's forward axis (`y`, the top of a phone
 //! held in front) over the readings since the previous step, turned into
 //! the map's frame by the rotation fitted on the survey
@@ -27,7 +29,9 @@ use nalgebra::Vector3;
 pub struct PdrParams {
     /// Time constant of the magnitude's low-pass, seconds.
     pub smooth_s: f32,
-    /// How far above gravity the smoothed magnitude must rise, m/s^2.
+    /// Time constant of its slow mean, seconds.
+    pub mean_s: f32,
+    /// How far above the mean the smoothed magnitude must rise, m/s^2.
     pub rise: f32,
     /// The shortest time between two steps, seconds.
     pub min_step_s: f32,
@@ -39,11 +43,12 @@ pub struct PdrParams {
 }
 
 impl PdrParams {
-    /// The defaults before fitting: 0.1 s smoothing, 1.0 m/s^2 above
-    /// gravity, 0.3 s between steps, 0.7 m a step, no rotation.
+    /// The defaults before fitting: 0.1 s smoothing, a 1 s mean, 0.4 m/s^2
+    /// above it, 0.3 s between steps, 0.7 m a step, no rotation.
     pub const DEFAULT: PdrParams = PdrParams {
         smooth_s: 0.1,
-        rise: 1.0,
+        mean_s: 1.0,
+        rise: 0.4,
         min_step_s: 0.3,
         step_m: 0.7,
         heading_offset: 0.0,
@@ -54,6 +59,8 @@ impl PdrParams {
         let pos = |v: f32| v.is_finite() && v > 0.0;
         if !(self.smooth_s.is_finite() && self.smooth_s >= 0.0) {
             Some("pdr.smooth_s")
+        } else if !pos(self.mean_s) {
+            Some("pdr.mean_s")
         } else if !pos(self.rise) {
             Some("pdr.rise")
         } else if !(self.min_step_s.is_finite() && self.min_step_s >= 0.0) {
@@ -88,6 +95,7 @@ pub struct StepEvent {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepDetector {
     smooth: f32,
+    mean: f32,
     primed: bool,
     above: bool,
     since: f32,
@@ -109,6 +117,7 @@ impl StepDetector {
     pub const fn new() -> Self {
         StepDetector {
             smooth: 0.0,
+            mean: 0.0,
             primed: false,
             above: false,
             since: 0.0,
@@ -139,8 +148,11 @@ impl StepDetector {
         if self.primed {
             let k = dt / (p.smooth_s + dt);
             self.smooth += k * (a - self.smooth);
+            let k = dt / (p.mean_s + dt);
+            self.mean += k * (a - self.mean);
         } else {
             self.smooth = a;
+            self.mean = G;
             self.primed = true;
         }
         self.since += dt;
@@ -150,11 +162,11 @@ impl StepDetector {
         self.field[0] += libm::sqrtf(world[0] * world[0] + world[1] * world[1]);
         self.field[1] += world[2];
         self.n += 1;
-        if self.smooth > G + p.rise {
+        if self.smooth > self.mean + p.rise {
             self.above = true;
             return None;
         }
-        if !(self.above && self.smooth < G) {
+        if !(self.above && self.smooth < self.mean) {
             return None;
         }
         self.above = false;
