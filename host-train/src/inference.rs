@@ -768,7 +768,7 @@ pub fn predict_fused(
     let mut trackers = Vec::with_capacity(ds.traces.len());
     for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
         let from = tw.windows.first().map_or(0, |&i| ds.windows[i].end + 1);
-        trackers.push(map.track(t, from, start.unwrap_or_default())?);
+        trackers.push(map.track(t, from, Some(start.unwrap_or_default()))?);
     }
     Ok(crate::inference::predict_gru_with(
         net,

@@ -272,8 +272,9 @@ impl PathMap {
         &self.cfg
     }
 
-    /// A fresh filter state, the start position known with its noise.
-    pub fn start(&self, start: [f32; 2]) -> Belief {
+    /// A fresh filter state, the start position known with its noise (or
+    /// not known: uniform over the nodes).
+    pub fn start(&self, start: Option<[f32; 2]>) -> Belief {
         let mut b = Belief {
             p: vec![0.0; self.len()],
             next: vec![0.0; self.len()],
@@ -300,11 +301,16 @@ impl PathMap {
     }
 
     /// A tracker for `t` from sample `from`, where the start position is
-    /// `start` (known with the noise `start_sigma_m`).
+    /// `start` (known with the noise `start_sigma_m`; None: not known).
     ///
     /// # Errors
     /// An attitude the trace cannot give.
-    pub fn track(&self, t: &OwnedTrace, from: usize, start: [f32; 2]) -> Result<Tracker<'_>> {
+    pub fn track(
+        &self,
+        t: &OwnedTrace,
+        from: usize,
+        start: Option<[f32; 2]>,
+    ) -> Result<Tracker<'_>> {
         let blocks: Vec<(usize, [f32; 2])> = blocks(t, self.attitude, self.cfg.block)?
             .into_iter()
             .filter(|b| b.0 >= from)
@@ -372,7 +378,7 @@ pub fn locate(
     map: &PathMap,
     t: &OwnedTrace,
     from: usize,
-    start: [f32; 2],
+    start: Option<[f32; 2]>,
     at: &[usize],
 ) -> Result<Vec<[f32; 2]>> {
     let mut tracker = map.track(t, from, start)?;
@@ -407,7 +413,8 @@ pub fn with_overrides(cfg: &FilterConfig, set: &[String]) -> Result<FilterConfig
 
 /// The filter's deployable predictions at every window of `ds` (built from
 /// `traces`): each trace starts at its
-/// [`crate::dataset::noisy_starts`] position, as the GRU's do.
+/// [`crate::dataset::noisy_starts`] position, as the GRU's do, or, with
+/// `no_start`, from no position at all (uniform over the nodes).
 ///
 /// # Errors
 /// As [`PathMap::track`].
@@ -417,6 +424,7 @@ pub fn predict(
     ds: &crate::dataset::Dataset,
     start_noise_m: f64,
     seed: u64,
+    no_start: bool,
 ) -> Result<Vec<[f32; 2]>> {
     let starts = crate::dataset::noisy_starts(ds, start_noise_m, seed);
     let mut out = vec![[0.0f32; 2]; ds.windows.len()];
@@ -426,7 +434,7 @@ pub fn predict(
         };
         let ends: Vec<usize> = tw.windows.iter().map(|&i| ds.windows[i].end).collect();
         let from = ds.windows[first].end + 1;
-        let p = locate(map, t, from, start, &ends)?;
+        let p = locate(map, t, from, (!no_start).then_some(start), &ends)?;
         for (&i, q) in tw.windows.iter().zip(p) {
             out[i] = q;
         }

@@ -31,6 +31,10 @@ pub struct Args {
     /// train.seed, or the model's).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// No start position: the belief begins uniform over the nodes (the
+    /// filter alone, not with --model).
+    #[arg(long, conflicts_with = "model")]
+    pub no_start: bool,
 }
 
 /// Runs the command.
@@ -45,6 +49,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         model,
         start_noise_m,
         seed,
+        no_start,
     } = args;
     run_pathfilter(
         &config,
@@ -53,6 +58,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         model.as_deref(),
         start_noise_m,
         seed,
+        no_start,
     )
 }
 
@@ -63,6 +69,7 @@ fn run_pathfilter(
     model: Option<&std::path::Path>,
     start_noise_m: Option<f64>,
     seed: Option<u64>,
+    no_start: bool,
 ) -> anyhow::Result<()> {
     use magloc_train::dataset::{Dataset, WindowSpec};
     use magloc_train::eval::Errors;
@@ -98,8 +105,10 @@ fn run_pathfilter(
                 &ds,
                 cfg.train.start_noise_m,
                 cfg.train.seed,
+                no_start,
             )?;
-            (ds, pred, "path filter".to_string())
+            let what = if no_start { "path filter, no start" } else { "path filter" };
+            (ds, pred, what.to_string())
         }
         Some(dir) => {
             use anyhow::Context as _;

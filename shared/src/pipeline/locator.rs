@@ -174,7 +174,9 @@ pub struct Locator<
     filled: u32,
     /// Readings pushed in all.
     index: u32,
-    start: [f32; 2],
+    /// The start position; None: not known (a path filter then starts
+    /// uniform over its nodes, a GRU from the training positions' mean).
+    start: Option<[f32; 2]>,
     last: Option<[f32; 2]>,
     history: HistoryBuf<Step, MAX_STEPS>,
     /// The work area ([`Layout`]): the belief, then the window's buffers or
@@ -292,7 +294,7 @@ impl<
     /// buffers (naming the buffer); [`Weights::check`]'s errors.
     pub fn new(weights: Weights<'w>) -> Result<Self, WeightError> {
         Self::fits(&weights)?;
-        let start = weights.start.unwrap_or(weights.output.mean);
+        let start = Some(weights.start.unwrap_or(weights.output.mean));
         let layout = Layout::of(&weights);
         Ok(Locator {
             ahrs: match weights.attitude {
@@ -346,7 +348,17 @@ impl<
     /// Sets the start position (metres) and forgets the positions so far,
     /// so that the next window starts a new trial.
     pub fn set_start(&mut self, start: [f32; 2]) {
-        self.start = start;
+        self.start = Some(start);
+        self.last = None;
+        self.history.clear();
+        self.filtering = false;
+    }
+
+    /// Forgets the start position and the positions so far: the next window
+    /// starts a new trial from nowhere (a path filter's belief uniform over
+    /// its nodes, a GRU from the training positions' mean).
+    pub fn clear_start(&mut self) {
+        self.start = None;
         self.last = None;
         self.history.clear();
         self.filtering = false;
@@ -363,7 +375,7 @@ impl<
             Attitude::World => None,
             Attitude::Mahony(c) => Some(Mahony::new(c)),
         };
-        self.start = weights.start.unwrap_or(weights.output.mean);
+        self.start = Some(weights.start.unwrap_or(weights.output.mean));
         self.layout = Layout::of(&weights);
         self.w = weights;
         self.reset();
@@ -503,7 +515,7 @@ impl<
             // the answer, and the previous position of the next window.
             let t0 = self.tick();
             if !self.filtering {
-                let at = self.last.unwrap_or(self.start);
+                let at = self.last.or(self.start);
                 m.start(&mut self.work[..self.layout.nodes], &mut self.bias, at);
                 self.block.clear();
                 self.filtering = true;
@@ -667,7 +679,7 @@ impl<
                 layers,
                 out: o,
             } => {
-                let p = self.last.unwrap_or(self.start);
+                let p = self.last.or(self.start).unwrap_or(out.mean);
                 let mut step = Step {
                     embedding: [0; MAX_EMBEDDING],
                     prev: [0.0; 2 + CUES],

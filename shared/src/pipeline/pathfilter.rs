@@ -205,13 +205,20 @@ impl PathMap<'_> {
     }
 
     /// The belief at the start: a Gaussian of `start_sigma_m` about
-    /// `start`, in `p` (one value per node); the walk's offset zeroed.
-    pub fn start(&self, p: &mut [f32], bias: &mut [f32; 2], start: [f32; 2]) {
+    /// `start`, or uniform over the nodes without one, in `p` (one value per
+    /// node); the walk's offset zeroed.
+    pub fn start(&self, p: &mut [f32], bias: &mut [f32; 2], start: Option<[f32; 2]>) {
         let s2 = 2.0 * self.params.start_sigma_m * self.params.start_sigma_m;
         for (i, v) in p.iter_mut().enumerate().take(self.len()) {
-            let q = self.pos(i);
-            let d2 = (q[0] - start[0]) * (q[0] - start[0]) + (q[1] - start[1]) * (q[1] - start[1]);
-            *v = libm::expf(-d2 / s2);
+            *v = match start {
+                Some(start) => {
+                    let q = self.pos(i);
+                    let d2 = (q[0] - start[0]) * (q[0] - start[0])
+                        + (q[1] - start[1]) * (q[1] - start[1]);
+                    libm::expf(-d2 / s2)
+                }
+                None => 1.0,
+            };
         }
         normalise(&mut p[..self.len()]);
         *bias = [0.0; 2];
@@ -439,7 +446,7 @@ mod tests {
         let map = map(&bytes);
         map.check().unwrap();
         let (mut p, mut next, mut bias) = (std::vec![0.0; 200], std::vec![0.0; 200], [0.0; 2]);
-        map.start(&mut p, &mut bias, [2.0, 0.0]);
+        map.start(&mut p, &mut bias, Some([2.0, 0.0]));
         // The walker moves one node a block; the field it reads is node i's.
         for i in 0..150 {
             let z = (i as f32 / 200.0) * 4.0 - 2.0;
