@@ -77,7 +77,9 @@ pub struct Data {
     /// Simulator protocol (`format = "sim"`): `walkers` (passes 1-2 of the
     /// walker's route train, pass 3 tests) or `robots` (the robots share one
     /// route; robot 0's passes 1-2 train, robot 1's pass 3 tests: a map made
-    /// by one robot, used by another).
+    /// by one robot, used by another) or `new-routes` (four walkers survey
+    /// their own routes twice; the test walks take new routes through the
+    /// same corridors, and one survey route backwards).
     #[serde(default)]
     pub sim: Option<String>,
 }

@@ -37,6 +37,11 @@ use serde::{Deserialize, Serialize};
 use crate::dataset::{attitudes, AttitudeSource};
 use crate::import::OwnedTrace;
 
+/// The share of a held-out walk's field variance the map must explain
+/// (1 - its error over the prior's, in one channel at least) for the field
+/// to weigh at all.
+pub const MIN_SKILL: f64 = 0.2;
+
 /// How the floor map is built (a config's `[floor]`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -491,11 +496,36 @@ impl Floor {
             cell_m *= 1.1;
         }
         let size = [(span[0] / cell_m).ceil() as usize, (span[1] / cell_m).ceil() as usize];
-        let (mean, spread, prior_mean, prior_std, noise) =
-            gp_grid(&samples, field_origin, cell_m, size, cfg)?;
+        let gp = Gp::new(&samples, cfg);
+        let cv = cross_validate(&gp, traces.len());
+        let (mean, spread, prior_mean, prior_std) = gp_grid(&gp, field_origin, cell_m, size);
+        // The evidence's noise: what the held-out walks say the map's error
+        // is where it knows the field, less the posterior's own variance.
+        // A map no better than the prior there says nothing: field off.
+        let mut noise = [0.0f32; 2];
+        let mut skill = [0.0f64; 2];
+        for c in 0..2 {
+            let s2 = f64::from(prior_std[c]).powi(2);
+            skill[c] = 1.0 - cv.map_mse[c] / cv.prior_mse[c].max(1e-9);
+            let n2 = (cv.map_mse[c] - cv.var * s2).max(0.0025 * s2);
+            noise[c] = n2.sqrt() as f32;
+        }
+        let mut filter = cfg.filter;
+        let field_on = cv.points >= 20 && skill.iter().any(|k| *k >= MIN_SKILL);
+        if !field_on {
+            filter.field_weight = 0.0;
+        }
         let known = spread.iter().filter(|s| **s < 128).count();
         let summary = format!(
-            "{pdr_summary}; {} field samples, field grid {}x{} of {cell_m:.2} m ({known} cells known to better than half the prior's spread), prior {:.1}/{:.1} +- {:.1}/{:.1}, noise {:.2}/{:.2}; walkable {} of {} cells of {wc} m ({} from the floor plan{})",
+            "{pdr_summary}; held-out survey walks: the map's error {:.2}/{:.2} against the prior's {:.2}/{:.2} at {} points (skill {:.2}/{:.2}: field {}); {} field samples, field grid {}x{} of {cell_m:.2} m ({known} cells known to better than half the prior's spread), prior {:.1}/{:.1} +- {:.1}/{:.1}, noise {:.2}/{:.2}; walkable {} of {} cells of {wc} m ({} from the floor plan{})",
+            cv.map_mse[0].sqrt(),
+            cv.map_mse[1].sqrt(),
+            cv.prior_mse[0].sqrt(),
+            cv.prior_mse[1].sqrt(),
+            cv.points,
+            skill[0],
+            skill[1],
+            if field_on { "on" } else { "off" },
             samples.len(),
             size[0],
             size[1],
@@ -530,7 +560,7 @@ impl Floor {
             spread,
             walkable,
             pdr,
-            filter: cfg.filter,
+            filter,
             summary,
         };
         floor.map().check().map_err(|e| anyhow::anyhow!("floor map: {e}"))?;
@@ -563,29 +593,31 @@ impl Floor {
     }
 }
 
-type Grid = (Vec<u8>, Vec<u8>, [f32; 2], [f32; 2], [f32; 2]);
+/// A local Gaussian process over the survey's field samples, on values
+/// standardised by the prior.
+struct Gp<'s> {
+    samples: &'s [FieldSample],
+    hash: std::collections::HashMap<(i64, i64), Vec<usize>>,
+    length: f32,
+    /// Noise variance over signal variance.
+    nr: f64,
+    prior_mean: [f32; 2],
+    prior_std: [f32; 2],
+    neighbours: usize,
+}
 
-/// The Gaussian-process grid: codes of the posterior means, spreads, and
-/// the prior's mean, standard deviation and the noise.
-fn gp_grid(
-    samples: &[FieldSample],
-    origin: [f32; 2],
-    cell_m: f32,
-    size: [usize; 2],
-    cfg: &FloorConfig,
-) -> Result<Grid> {
-    let n = samples.len() as f64;
-    let mut prior_mean = [0.0f32; 2];
-    let mut prior_std = [0.0f32; 2];
-    for c in 0..2 {
-        let m = samples.iter().map(|s| f64::from(s.field[c])).sum::<f64>() / n;
-        let v = samples.iter().map(|s| (f64::from(s.field[c]) - m).powi(2)).sum::<f64>() / n;
-        prior_mean[c] = m as f32;
-        prior_std[c] = (v.sqrt() as f32).max(0.1);
-    }
-    // The noise: the spread of samples within 0.5 m cells.
-    let mut noise = [0.0f32; 2];
-    {
+impl<'s> Gp<'s> {
+    fn new(samples: &'s [FieldSample], cfg: &FloorConfig) -> Self {
+        let n = samples.len() as f64;
+        let mut prior_mean = [0.0f32; 2];
+        let mut prior_std = [0.0f32; 2];
+        for c in 0..2 {
+            let m = samples.iter().map(|s| f64::from(s.field[c])).sum::<f64>() / n;
+            let v = samples.iter().map(|s| (f64::from(s.field[c]) - m).powi(2)).sum::<f64>() / n;
+            prior_mean[c] = m as f32;
+            prior_std[c] = (v.sqrt() as f32).max(0.1);
+        }
+        // The regression's noise: the spread of samples within 0.5 m cells.
         let mut cells: std::collections::HashMap<(i64, i64), Vec<[f32; 2]>> =
             std::collections::HashMap::new();
         for s in samples {
@@ -594,6 +626,7 @@ fn gp_grid(
                 .or_default()
                 .push(s.field);
         }
+        let mut nr = 1e-3f64;
         for c in 0..2 {
             let (mut ss, mut dof) = (0.0f64, 0usize);
             for v in cells.values().filter(|v| v.len() > 1) {
@@ -601,83 +634,171 @@ fn gp_grid(
                 ss += v.iter().map(|f| (f64::from(f[c]) - m).powi(2)).sum::<f64>();
                 dof += v.len() - 1;
             }
-            let sd = if dof > 0 { (ss / dof as f64).sqrt() as f32 } else { 0.3 * prior_std[c] };
-            noise[c] = sd.clamp(0.05 * prior_std[c], prior_std[c]).max(0.05);
+            let var = if dof > 0 { ss / dof as f64 } else { 0.09 * f64::from(prior_std[c]).powi(2) };
+            nr = nr.max(var / f64::from(prior_std[c]).powi(2));
+        }
+        let l = cfg.length_m;
+        let mut hash: std::collections::HashMap<(i64, i64), Vec<usize>> =
+            std::collections::HashMap::new();
+        for (i, s) in samples.iter().enumerate() {
+            hash.entry(((s.pos[0] / l).floor() as i64, (s.pos[1] / l).floor() as i64))
+                .or_default()
+                .push(i);
+        }
+        Gp {
+            samples,
+            hash,
+            length: l,
+            nr: nr.min(1.0),
+            prior_mean,
+            prior_std,
+            neighbours: cfg.neighbours,
         }
     }
-    // A spatial hash of the samples, cells of one length.
-    let l = cfg.length_m;
-    let key = |p: [f32; 2]| ((p[0] / l).floor() as i64, (p[1] / l).floor() as i64);
-    let mut hash: std::collections::HashMap<(i64, i64), Vec<usize>> = std::collections::HashMap::new();
-    for (i, s) in samples.iter().enumerate() {
-        hash.entry(key(s.pos)).or_default().push(i);
+
+    /// The posterior at `p` from the samples within three lengths (not
+    /// those of walk `skip`): standardised means and the variance over the
+    /// prior's (None: no sample near).
+    fn at(&self, p: [f32; 2], skip: Option<usize>) -> Option<([f64; 2], f64)> {
+        let l = self.length;
+        let (kx, ky) = ((p[0] / l).floor() as i64, (p[1] / l).floor() as i64);
+        let reach = 3.0 * l;
+        let mut near: Vec<(f32, usize)> = Vec::new();
+        for dy in -3..=3 {
+            for dx in -3..=3 {
+                if let Some(v) = self.hash.get(&(kx + dx, ky + dy)) {
+                    for &i in v {
+                        let s = &self.samples[i];
+                        if Some(s.walk) == skip {
+                            continue;
+                        }
+                        let d = (s.pos[0] - p[0]).hypot(s.pos[1] - p[1]);
+                        if d <= reach {
+                            near.push((d, i));
+                        }
+                    }
+                }
+            }
+        }
+        if near.is_empty() {
+            return None;
+        }
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
+        near.truncate(self.neighbours);
+        let m = near.len();
+        let pts: Vec<[f32; 2]> = near.iter().map(|(_, i)| self.samples[*i].pos).collect();
+        let inv2l2 = 1.0 / (2.0 * f64::from(l) * f64::from(l));
+        let kf = |a: [f32; 2], b: [f32; 2]| {
+            let d2 = f64::from(a[0] - b[0]).powi(2) + f64::from(a[1] - b[1]).powi(2);
+            (-d2 * inv2l2).exp()
+        };
+        let kmat = nalgebra::DMatrix::<f64>::from_fn(m, m, |i, j| {
+            kf(pts[i], pts[j]) + if i == j { self.nr } else { 0.0 }
+        });
+        let chol = kmat.cholesky()?;
+        let kstar = nalgebra::DVector::<f64>::from_fn(m, |i, _| kf(pts[i], p));
+        let v = chol.solve(&kstar);
+        let var = (1.0 - kstar.dot(&v)).clamp(0.0, 1.0);
+        let mut z = [0.0f64; 2];
+        for (c, zc) in z.iter_mut().enumerate() {
+            let y = nalgebra::DVector::<f64>::from_fn(m, |i, _| {
+                f64::from(
+                    (self.samples[near[i].1].field[c] - self.prior_mean[c]) / self.prior_std[c],
+                )
+            });
+            *zc = v.dot(&y);
+        }
+        Some((z, var))
     }
+}
+
+/// What leaving each survey walk out of the map says of it, at the held-out
+/// walks' samples where the map knows the field (variance under a quarter
+/// of the prior's), each walk's median offset taken off: per channel the
+/// mean squared error of the map and of the prior, the mean posterior
+/// variance (over the prior's), and the number of points.
+struct CrossValidation {
+    map_mse: [f64; 2],
+    prior_mse: [f64; 2],
+    var: f64,
+    points: usize,
+}
+
+fn cross_validate(gp: &Gp<'_>, walks: usize) -> CrossValidation {
+    let (mut se, mut s0, mut sv, mut k) = ([0.0f64; 2], [0.0f64; 2], 0.0f64, 0usize);
+    for w in 0..walks {
+        let mut res: Vec<([f64; 2], [f64; 2], f64)> = Vec::new();
+        for s in gp.samples.iter().filter(|s| s.walk == w) {
+            let Some((z, var)) = gp.at(s.pos, Some(w)) else {
+                continue;
+            };
+            if var > 0.25 {
+                continue;
+            }
+            let mut r = ([0.0; 2], [0.0; 2], var);
+            for c in 0..2 {
+                let sd = f64::from(gp.prior_std[c]);
+                let y = f64::from(s.field[c] - gp.prior_mean[c]);
+                r.0[c] = y - z[c] * sd;
+                r.1[c] = y;
+            }
+            res.push(r);
+        }
+        if res.len() < 5 {
+            continue;
+        }
+        for c in 0..2 {
+            for which in 0..2 {
+                let mut v: Vec<f64> = res.iter().map(|r| if which == 0 { r.0[c] } else { r.1[c] }).collect();
+                v.sort_by(f64::total_cmp);
+                let off = v[v.len() / 2];
+                let sum: f64 = v.iter().map(|x| (x - off).powi(2)).sum();
+                if which == 0 {
+                    se[c] += sum;
+                } else {
+                    s0[c] += sum;
+                }
+            }
+        }
+        sv += res.iter().map(|r| r.2).sum::<f64>();
+        k += res.len();
+    }
+    let n = k.max(1) as f64;
+    CrossValidation {
+        map_mse: [se[0] / n, se[1] / n],
+        prior_mse: [s0[0] / n, s0[1] / n],
+        var: sv / n,
+        points: k,
+    }
+}
+
+type Grid = (Vec<u8>, Vec<u8>, [f32; 2], [f32; 2]);
+
+/// The Gaussian-process grid: codes of the posterior means, spreads, and
+/// the prior's mean and standard deviation.
+fn gp_grid(gp: &Gp<'_>, origin: [f32; 2], cell_m: f32, size: [usize; 2]) -> Grid {
     let cells = size[0] * size[1];
     let mut mean = vec![0u8; 2 * cells];
     let mut spread = vec![255u8; cells];
-    let inv2l2 = 1.0 / (2.0 * f64::from(l) * f64::from(l));
-    // The kernel on standardised values: unit signal variance, the noise
-    // as a share of the signal (the larger of the two channels' ratios).
-    let nr = (0..2)
-        .map(|c| f64::from(noise[c] / prior_std[c]).powi(2))
-        .fold(0.0f64, f64::max)
-        .max(1e-3);
-    let reach = 3.0 * l;
-    let mut near: Vec<(f32, usize)> = Vec::new();
     for iy in 0..size[1] {
         for ix in 0..size[0] {
             let p = [
                 origin[0] + (ix as f32 + 0.5) * cell_m,
                 origin[1] + (iy as f32 + 0.5) * cell_m,
             ];
-            near.clear();
-            let (kx, ky) = key(p);
-            for dy in -3..=3 {
-                for dx in -3..=3 {
-                    if let Some(v) = hash.get(&(kx + dx, ky + dy)) {
-                        for &i in v {
-                            let q = samples[i].pos;
-                            let d = (q[0] - p[0]).hypot(q[1] - p[1]);
-                            if d <= reach {
-                                near.push((d, i));
-                            }
-                        }
-                    }
-                }
-            }
-            if near.is_empty() {
-                continue;
-            }
-            near.sort_by(|a, b| a.0.total_cmp(&b.0));
-            near.truncate(cfg.neighbours);
-            let m = near.len();
-            let pts: Vec<[f32; 2]> = near.iter().map(|(_, i)| samples[*i].pos).collect();
-            let kf = |a: [f32; 2], b: [f32; 2]| {
-                let d2 = f64::from(a[0] - b[0]).powi(2) + f64::from(a[1] - b[1]).powi(2);
-                (-d2 * inv2l2).exp()
-            };
-            let kmat = nalgebra::DMatrix::<f64>::from_fn(m, m, |i, j| {
-                kf(pts[i], pts[j]) + if i == j { nr } else { 0.0 }
-            });
-            let Some(chol) = kmat.cholesky() else {
+            let Some((z, var)) = gp.at(p, None) else {
                 continue;
             };
-            let kstar = nalgebra::DVector::<f64>::from_fn(m, |i, _| kf(pts[i], p));
-            let v = chol.solve(&kstar);
-            let var = (1.0 - kstar.dot(&v)).clamp(0.0, 1.0);
             let cell = iy * size[0] + ix;
             spread[cell] = (var.sqrt() * 255.0).round() as u8;
             for c in 0..2 {
-                let y = nalgebra::DVector::<f64>::from_fn(m, |i, _| {
-                    f64::from((samples[near[i].1].field[c] - prior_mean[c]) / prior_std[c])
-                });
-                let z = v.dot(&y);
-                let code = (z * 127.0 / f64::from(FIELD_RANGE)).round().clamp(-127.0, 127.0) as i8;
+                let code =
+                    (z[c] * 127.0 / f64::from(FIELD_RANGE)).round().clamp(-127.0, 127.0) as i8;
                 mean[2 * cell + c] = code as u8;
             }
         }
     }
-    Ok((mean, spread, prior_mean, prior_std, noise))
+    (mean, spread, gp.prior_mean, gp.prior_std)
 }
 
 /// The filter's positions over a trace, every `every` readings (from the

@@ -433,6 +433,10 @@ pub fn predict(
             continue;
         };
         let ends: Vec<usize> = tw.windows.iter().map(|&i| ds.windows[i].end).collect();
+        // The belief begins where the first window ends, as the board's
+        // does, with or without a start (from the first reading, before
+        // the attitude has settled, no start gives 19.8 m on IPIN floor 0
+        // against 2.85 m).
         let from = ds.windows[first].end + 1;
         let p = locate(map, t, from, (!no_start).then_some(start), &ends)?;
         for (&i, q) in tw.windows.iter().zip(p) {

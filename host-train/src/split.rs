@@ -28,6 +28,9 @@ pub fn load_split(cfg: &Config) -> Result<(Vec<OwnedTrace>, Vec<OwnedTrace>)> {
         }
         return Ok((train, test));
     }
+    if cfg.data.format == "sim" && cfg.data.sim.as_deref() == Some("new-routes") {
+        return Ok(crate::sim::new_routes(cfg.data.seed.unwrap_or(1)));
+    }
     if cfg.data.format == "sim" {
         let sim = crate::sim::simulate(&crate::sim::Config {
             seed: cfg.data.seed.unwrap_or(1),

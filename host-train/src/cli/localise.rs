@@ -29,6 +29,10 @@ pub struct Args {
     /// syntax, `filter.NAME` for the filter's), repeatable.
     #[arg(long = "set")]
     pub set: Vec<String>,
+    /// Write the first seed's positions here as CSV
+    /// (`trace,t,x,y,dr_x,dr_y,true_x,true_y`).
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
 }
 
 /// Runs the command.
@@ -64,6 +68,7 @@ pub fn run(args: Args) -> Result<()> {
     let mut all_dr = Vec::new();
     let mut means = Vec::new();
     let mut dr_means = Vec::new();
+    let mut rows = String::from("trace,t,x,y,dr_x,dr_y,true_x,true_y\n");
     for seed in 1..=args.seeds {
         let mut rng = magloc_train::sim::rng::Rng::new(u64::from(seed) ^ 0x5eed);
         let (mut d, mut d_dr) = (Vec::new(), Vec::new());
@@ -81,6 +86,12 @@ pub fn run(args: Args) -> Result<()> {
             let dr = floor::dead_reckoning(&fl.pdr, t, cfg.features.attitude, start, rate)?;
             for ((i, p), (_, q)) in est.iter().zip(&dr) {
                 if let Some(g) = t.samples[*i].position {
+                    if seed == 1 {
+                        rows.push_str(&format!(
+                            "{},{:.2},{},{},{},{},{},{}\n",
+                            t.recording, t.samples[*i].t, p[0], p[1], q[0], q[1], g[0], g[1]
+                        ));
+                    }
                     d.push(f64::from((p[0] - g[0]).hypot(p[1] - g[1])));
                     d_dr.push(f64::from((q[0] - g[0]).hypot(q[1] - g[1])));
                 }
@@ -96,6 +107,9 @@ pub fn run(args: Args) -> Result<()> {
         dr_means.push(e_dr.mean);
         all.extend(d);
         all_dr.extend(d_dr);
+    }
+    if let Some(path) = &args.csv {
+        magloc_train::atomic::write_atomically(path, |w| Ok(w.write_all(rows.as_bytes())?))?;
     }
     let e = Errors::of_distances(&all);
     let e_dr = Errors::of_distances(&all_dr);

@@ -12,7 +12,7 @@ pub mod rng;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use magloc_shared::format::trace::{Frame, MagUnit};
+use magloc_shared::format::trace::{Frame, MagUnit, Sample};
 
 use crate::import::{resample::Stream, OwnedTrace};
 use building::{earth_field, Building};
@@ -83,22 +83,7 @@ pub fn simulate(cfg: &Config) -> Simulation {
     );
     let mut traces = Vec::new();
     let mut footprints = Vec::new();
-    let make = |name: String, device: &str, samples| OwnedTrace {
-        source: "magloc-sim".into(),
-        recording: name,
-        device: device.into(),
-        sample_rate_hz: cfg.rate as f32,
-        t0: 0.0,
-        frame: Frame::Device,
-        mag_unit: MagUnit::MicroTesla,
-        has_imu: true,
-        has_orientation: true,
-        has_position: true,
-        origin: None,
-        floor: Some(0),
-        samples,
-        reference_points: Stream::default(),
-    };
+    let make = |name: String, device: &str, samples| sim_trace(name, device, cfg.rate, samples);
     for w in 0..cfg.walkers {
         let mut r = rng.fork(100 + w as u64);
         let path = motion::route(&building, &mut r, cfg.legs);
@@ -153,6 +138,80 @@ pub fn simulate(cfg: &Config) -> Simulation {
         building,
         footprints,
         traces,
+    }
+}
+
+/// The new-routes protocol: a survey of four walkers, each on a route of
+/// its own walked twice, and test walks the survey never made: two walkers
+/// on new routes (the mapped corridors in other orders) and the first
+/// survey route walked backwards. `(survey, test)`.
+pub fn new_routes(seed: u64) -> (Vec<OwnedTrace>, Vec<OwnedTrace>) {
+    let cfg = Config {
+        seed,
+        ..Config::default()
+    };
+    let mut rng = Rng::new(seed ^ 0x6e65_77);
+    let building = Building::generate(
+        cfg.seed,
+        cfg.size,
+        earth_field(cfg.earth[0], cfg.earth[1], cfg.earth[2]),
+    );
+    let walk = |name: String, path: &[[f64; 2]], rng: &mut Rng| {
+        let speed = rng.range(1.0, 1.5);
+        let lateral = rng.range(-0.3, 0.3);
+        let s = motion::traverse(
+            &building,
+            path,
+            Carrier::Pedestrian,
+            speed,
+            lateral,
+            cfg.rate,
+            &cfg.noise,
+            rng,
+        );
+        sim_trace(name, "sim-phone", cfg.rate, s)
+    };
+    let (mut survey, mut test) = (Vec::new(), Vec::new());
+    let mut first = Vec::new();
+    for w in 0..4 {
+        let mut r = rng.fork(100 + w);
+        let path = motion::route(&building, &mut r, cfg.legs);
+        for k in 0..2 {
+            let mut rr = r.fork(k);
+            survey.push(walk(format!("survey{w:02}-rep{:02}", k + 1), &path, &mut rr));
+        }
+        if w == 0 {
+            first = path;
+        }
+    }
+    for w in 0..2 {
+        let mut r = rng.fork(200 + w);
+        let path = motion::route(&building, &mut r, cfg.legs);
+        test.push(walk(format!("new{w:02}"), &path, &mut r));
+    }
+    first.reverse();
+    let mut r = rng.fork(300);
+    test.push(walk("survey00-reversed".into(), &first, &mut r));
+    (survey, test)
+}
+
+/// A simulated trace of `samples`.
+fn sim_trace(name: String, device: &str, rate: f64, samples: Vec<Sample>) -> OwnedTrace {
+    OwnedTrace {
+        source: "magloc-sim".into(),
+        recording: name,
+        device: device.into(),
+        sample_rate_hz: rate as f32,
+        t0: 0.0,
+        frame: Frame::Device,
+        mag_unit: MagUnit::MicroTesla,
+        has_imu: true,
+        has_orientation: true,
+        has_position: true,
+        origin: None,
+        floor: Some(0),
+        samples,
+        reference_points: Stream::default(),
     }
 }
 
