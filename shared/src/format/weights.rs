@@ -20,8 +20,11 @@ use crate::FeatureSpec;
 
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
-/// The layout version this code reads and writes.
-pub const VERSION: u16 = 2;
+/// The layout version this code writes.
+pub const VERSION: u16 = 3;
+/// The oldest layout version this code reads (version 2 has no
+/// `floor_map`; it is read as a file without one).
+pub const OLDEST_VERSION: u16 = 2;
 
 /// How the device's readings are brought into the world frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -99,6 +102,10 @@ pub enum Head<'a> {
         #[serde(borrow)]
         out: Matrix<'a>,
     },
+    /// No network (version 3): the localiser alone (a path filter or a floor
+    /// map) gives the positions; the embedding is empty and there are
+    /// neither images nor levels.
+    None,
 }
 
 /// The model's output frame: `position = mean + scale * output`, metres in
@@ -156,8 +163,68 @@ pub struct Weights<'a> {
     /// head's output at every window (version 2).
     #[serde(borrow)]
     pub path_map: Option<crate::pipeline::pathfilter::PathMap<'a>>,
+    /// The floor localiser's map (version 3): steps, walls and the field
+    /// over the floor, a particle filter. At most one of `path_map` and
+    /// `floor_map`.
+    #[serde(borrow)]
+    pub floor_map: Option<crate::pipeline::floormap::FloorMap<'a>>,
     /// The self-test the board runs before it uses these weights.
     pub self_test: Option<SelfTest>,
+}
+
+/// Version 2's layout: [`Weights`] without `floor_map`.
+#[derive(Deserialize)]
+struct WeightsV2<'a> {
+    version: u16,
+    #[serde(borrow)]
+    name: &'a str,
+    sample_rate_hz: f32,
+    features: FeatureSpec,
+    attitude: Attitude,
+    calibration: Option<Calibration>,
+    #[serde(borrow)]
+    alignment: Option<Aligned<'a>>,
+    #[serde(borrow)]
+    images: Option<Images<'a>>,
+    levels: Option<Levels>,
+    #[serde(borrow)]
+    embedding: Matrix<'a>,
+    embedding_q: QParams,
+    #[serde(borrow)]
+    head: Head<'a>,
+    output: Output,
+    origin: Option<Geodetic>,
+    start: Option<[f32; 2]>,
+    #[serde(borrow)]
+    path_map: Option<crate::pipeline::pathfilter::PathMap<'a>>,
+    self_test: Option<SelfTest>,
+}
+
+impl<'a> From<WeightsV2<'a>> for Weights<'a> {
+    fn from(w: WeightsV2<'a>) -> Self {
+        let _ = w.version;
+        Weights {
+            // Encoded again, it is a version 3 file.
+            version: VERSION,
+            name: w.name,
+            sample_rate_hz: w.sample_rate_hz,
+            features: w.features,
+            attitude: w.attitude,
+            calibration: w.calibration,
+            alignment: w.alignment,
+            images: w.images,
+            levels: w.levels,
+            embedding: w.embedding,
+            embedding_q: w.embedding_q,
+            head: w.head,
+            output: w.output,
+            origin: w.origin,
+            start: w.start,
+            path_map: w.path_map,
+            floor_map: None,
+            self_test: w.self_test,
+        }
+    }
 }
 
 /// The self-test's record: what the host stored when it exported, and the
@@ -219,7 +286,7 @@ impl core::fmt::Display for WeightError {
             WeightError::UnsupportedVersion(v) => {
                 write!(
                     f,
-                    "weight format version {v} is not supported (this build reads {VERSION})"
+                    "weight format version {v} is not supported (this build reads {OLDEST_VERSION} to {VERSION})"
                 )
             }
             WeightError::Truncated => write!(f, "weight file is truncated"),
@@ -280,7 +347,7 @@ impl<'a> Weights<'a> {
         // The version comes first: name it even when the rest is unreadable.
         let (version, _) =
             postcard::take_from_bytes::<u16>(rest).map_err(|_| WeightError::Truncated)?;
-        if version != VERSION {
+        if !(OLDEST_VERSION..=VERSION).contains(&version) {
             return Err(WeightError::UnsupportedVersion(version));
         }
         if rest.len() < 4 {
@@ -292,8 +359,13 @@ impl<'a> Weights<'a> {
         if stored != computed {
             return Err(WeightError::BadCrc { stored, computed });
         }
-        let (w, left) = postcard::take_from_bytes::<Weights<'a>>(&body[MAGIC.len()..])
-            .map_err(|_| WeightError::Malformed)?;
+        let contents = &body[MAGIC.len()..];
+        let (w, left) = if version == VERSION {
+            postcard::take_from_bytes::<Weights<'a>>(contents)
+        } else {
+            postcard::take_from_bytes::<WeightsV2<'a>>(contents).map(|(w, l)| (w.into(), l))
+        }
+        .map_err(|_| WeightError::Malformed)?;
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -316,6 +388,27 @@ impl<'a> Weights<'a> {
             if !a.map.is_valid() {
                 return Err(WeightError::Shape("alignment"));
             }
+        }
+        if let Some(m) = &self.floor_map {
+            m.check()?;
+            if self.path_map.is_some() {
+                return Err(WeightError::BadValue("floor_map"));
+            }
+        }
+        if matches!(self.head, Head::None) {
+            if self.images.is_some()
+                || self.levels.is_some()
+                || self.embedding.inputs != 0
+                || self.embedding.outputs != 0
+            {
+                return Err(WeightError::Shape("embedding"));
+            }
+            if self.path_map.is_none() && self.floor_map.is_none() {
+                return Err(WeightError::BadValue("head"));
+            }
+        } else if self.floor_map.is_some() {
+            // The network as the particle filter's observation is not built.
+            return Err(WeightError::BadValue("floor_map"));
         }
         if let Some(m) = &self.path_map {
             m.check()?;
@@ -368,7 +461,7 @@ impl<'a> Weights<'a> {
             qp(&l.q, "levels.q")?;
             levels = crate::transforms::levels::COUNT * s;
         }
-        if flat + levels == 0 {
+        if flat + levels == 0 && !matches!(self.head, Head::None) {
             return Err(WeightError::Shape("embedding"));
         }
         matrix(&self.embedding, "embedding")?;
@@ -378,6 +471,7 @@ impl<'a> Weights<'a> {
         }
         let e = self.embedding.outputs as usize;
         match &self.head {
+            Head::None => {}
             Head::Fc {
                 hidden,
                 hidden_q,
@@ -472,7 +566,11 @@ impl<'a> Weights<'a> {
                     .sum::<usize>()
                     + m(out)
             }
+            Head::None => 0,
         };
+        if let Some(f) = &self.floor_map {
+            n += f.mean.len() + f.spread.len() + f.walkable.len();
+        }
         n
     }
 
@@ -609,8 +707,38 @@ pub(crate) mod tests {
             origin: None,
             start: Some([1.0, 2.0]),
             path_map: None,
+            floor_map: None,
             self_test: None,
         }
+    }
+
+    #[test]
+    fn version_2_files_are_read_as_files_without_a_floor_map() {
+        let o = owned();
+        let w = weights(&o);
+        let v3 = w.to_bytes().unwrap();
+        // Version 2's layout: no `floor_map` (its `None` is the byte before
+        // the self-test's), version 2.
+        let body = &v3[MAGIC.len()..v3.len() - 4];
+        let v2_body = {
+            let tail = postcard::to_stdvec(&w.self_test).unwrap();
+            let cut = body.len() - tail.len() - 1;
+            assert_eq!(body[cut], 0, "floor_map: None");
+            let mut b = body[..cut].to_vec();
+            b.extend_from_slice(&tail);
+            b[..1].copy_from_slice(&postcard::to_stdvec(&2u16).unwrap());
+            b
+        };
+        let mut v2 = MAGIC.to_vec();
+        v2.extend(v2_body);
+        let crc = crate::format::crc::crc32(&v2);
+        v2.extend(crc.to_le_bytes());
+        let read = Weights::from_bytes(&v2).unwrap();
+        assert_eq!(read, w);
+        assert_eq!(read.to_bytes().unwrap(), v3);
+        let mut v1 = v2.clone();
+        v1[MAGIC.len()] = 1;
+        assert_eq!(Weights::from_bytes(&v1), Err(WeightError::UnsupportedVersion(1)));
     }
 
     #[test]

@@ -30,7 +30,10 @@ use crate::format::weights::{Attitude, Head, WeightError, Weights};
 use crate::nn::quant::{self, f32_at, GruScratch, QParams, Segment};
 use crate::pipeline::attitude::{rotate, Mahony};
 use crate::pipeline::motion::{CueAccumulator, CUES};
+use crate::pipeline::floormap::FloorMap;
+use crate::pipeline::particles::ParticleFilter;
 use crate::pipeline::pathfilter::BlockMean;
+use crate::pipeline::pdr::StepDetector;
 use crate::transforms::levels::{self, COUNT as LEVEL_COUNT};
 use crate::{Error, SlidingWindow, MAX_IMAGE_SIZE};
 
@@ -87,6 +90,8 @@ pub const fn work_words(win: usize, planes: usize, img: usize, act: usize) -> us
 #[derive(Debug, Clone, Copy)]
 struct Layout {
     nodes: usize,
+    /// The floor localiser's scratch (resampling), from `base`.
+    floor_scratch: usize,
     base: usize,
     linear: usize,
     scratch: usize,
@@ -100,7 +105,9 @@ impl Layout {
     fn of(w: &Weights<'_>) -> Self {
         let f = &w.features;
         let s = f.image_size;
-        let nodes = w.path_map.map_or(0, |m| m.len());
+        let particles = w.floor_map.map_or(0, |m| usize::from(m.filter.particles));
+        let nodes = w.path_map.map_or(0, |m| m.len()) + ParticleFilter::state_words(particles);
+        let floor_scratch = ParticleFilter::scratch_words(particles);
         let (mut planes, mut codes, mut act_a, mut act_b) = (0, 0, 0, 0);
         if let Some(im) = &w.images {
             let [c1, c2] = [im.conv[0].out_channels(), im.conv[1].out_channels()];
@@ -113,6 +120,7 @@ impl Layout {
         }
         Layout {
             nodes,
+            floor_scratch,
             base: nodes,
             linear: 3 * f.window_len,
             scratch: f.scratch_len(),
@@ -127,7 +135,7 @@ impl Layout {
     fn total(&self) -> usize {
         let window =
             self.linear + self.scratch + self.planes + self.codes + self.act_a + self.act_b;
-        self.base + window.max(self.nodes)
+        self.base + window.max(self.nodes).max(self.floor_scratch)
     }
 }
 
@@ -198,7 +206,20 @@ pub struct Locator<
     filtering: bool,
     /// Ticks in the filter since the last window.
     filter_ticks: u32,
+    /// The floor localiser's filter (its particles are in the work area),
+    /// from the first reading of a trial.
+    particles: Option<ParticleFilter>,
+    /// The floor localiser's steps.
+    steps: StepDetector,
+    /// Readings since the trial started (the floor localiser's fixes come
+    /// every `step` of them).
+    trial: u32,
+    /// The particle filter's seed.
+    seed: u32,
 }
+
+/// The particle filter's seed unless [`Locator::set_seed`] gives another.
+pub const DEFAULT_SEED: u32 = 0x6d61_676c;
 
 /// Where the last window's time went, in the ticks of the clock given to
 /// [`Locator::set_clock`] (a down-counter such as SysTick); zeros without one.
@@ -281,6 +302,7 @@ impl<
                     too_large("gru hidden", l.hidden_size(), MAX_HIDDEN)?;
                 }
             }
+            Head::None => {}
         }
         Ok(())
     }
@@ -322,7 +344,16 @@ impl<
             block: BlockMean::new(),
             filtering: false,
             filter_ticks: 0,
+            particles: None,
+            steps: StepDetector::new(),
+            trial: 0,
+            seed: DEFAULT_SEED,
         })
+    }
+
+    /// Seeds the floor localiser's particle filter (from the next trial on).
+    pub fn set_seed(&mut self, seed: u32) {
+        self.seed = seed;
     }
 
     /// Times the phases of every window with `clock`, a down-counter of
@@ -352,6 +383,7 @@ impl<
         self.last = None;
         self.history.clear();
         self.filtering = false;
+        self.particles = None;
     }
 
     /// Forgets the start position and the positions so far: the next window
@@ -359,6 +391,7 @@ impl<
     /// its nodes, a GRU from the training positions' mean).
     pub fn clear_start(&mut self) {
         self.start = None;
+        self.particles = None;
         self.last = None;
         self.history.clear();
         self.filtering = false;
@@ -396,6 +429,7 @@ impl<
         self.history.clear();
         self.filtering = false;
         self.block.clear();
+        self.particles = None;
     }
 
     /// Starts the window again (after a gap in the readings), keeping the
@@ -492,6 +526,9 @@ impl<
         if (k + step - wl % step) % step == 0 {
             self.cues.clear();
         }
+        if let Some(fm) = self.w.floor_map {
+            return Ok(self.floor_push(fm, r.acc, q, world, dt, index));
+        }
         self.cues.push(q, r.acc);
         self.window.push(world);
         if let (true, Some(m)) = (self.filtering, self.w.path_map) {
@@ -508,7 +545,12 @@ impl<
             return Ok(None);
         }
         let cues = self.cues.finish();
-        let mut position = self.window_done(cues)?;
+        let network = !matches!(self.w.head, Head::None);
+        let mut position = if network {
+            self.window_done(cues)?
+        } else {
+            self.last.or(self.start).unwrap_or(self.w.output.mean)
+        };
         self.profile.filter = core::mem::take(&mut self.filter_ticks);
         if let Some(m) = self.w.path_map {
             // The head's output weighs the belief; the belief's estimate is
@@ -521,7 +563,9 @@ impl<
                 self.filtering = true;
             }
             let belief = &mut self.work[..self.layout.nodes];
-            m.fix(belief, position);
+            if network {
+                m.fix(belief, position);
+            }
             position = m.estimate(belief);
             self.profile.filter = self
                 .profile
@@ -530,6 +574,51 @@ impl<
         }
         self.last = Some(position);
         Ok(Some(Fix { index, position }))
+    }
+
+    /// One reading through the floor localiser: the particles start at the
+    /// trial's first reading, move at every step, and give a fix every
+    /// `step` readings.
+    fn floor_push(
+        &mut self,
+        fm: FloorMap<'w>,
+        acc: [f32; 3],
+        q: [f32; 4],
+        world: [f32; 3],
+        dt: f32,
+        index: u32,
+    ) -> Option<Fix> {
+        let t0 = self.tick();
+        let (state, rest) = self.work.split_at_mut(self.layout.base);
+        let pf = match &mut self.particles {
+            Some(pf) => pf,
+            None => {
+                let mut pf = ParticleFilter::new(&fm, self.seed);
+                pf.start(&fm, state, self.last.or(self.start));
+                self.steps.clear();
+                self.trial = 0;
+                self.particles.insert(pf)
+            }
+        };
+        if let Some(e) = self.steps.push(&fm.pdr, acc, q, world, dt) {
+            pf.step(&fm, state, &mut rest[..self.layout.floor_scratch], &e);
+        }
+        self.trial = self.trial.wrapping_add(1);
+        let step = (self.w.features.step as u32).max(1);
+        let fix = (self.trial % step == 0).then(|| Fix {
+            index,
+            position: pf.estimate(&fm, state),
+        });
+        let t = t0.wrapping_sub(self.tick()) & TICK_MASK;
+        self.filter_ticks = self.filter_ticks.wrapping_add(t);
+        if let Some(f) = &fix {
+            self.profile = Profile {
+                filter: core::mem::take(&mut self.filter_ticks),
+                ..Profile::default()
+            };
+            self.last = Some(f.position);
+        }
+        fix
     }
 
     /// Quantized images and levels of the window just completed, the
@@ -752,6 +841,8 @@ impl<
                 quant::dense(o, &[seg], &mut self.values[..2]);
                 denorm([self.values[0], self.values[1]])
             }
+            // Not called without a network; the last position stands.
+            Head::None => self.last.or(self.start).unwrap_or(out.mean),
         };
         let t3 = tick();
         let d = |a: u32, b: u32| a.wrapping_sub(b) & TICK_MASK;
@@ -814,6 +905,79 @@ mod tests {
             p = loc2.push(reading(k)).unwrap().map(|f| f.position).or(p);
         }
         assert_eq!(first, p);
+    }
+
+    /// Weights with no network and a floor map (the 10 m x 10 m test floor).
+    fn floor_weights<'a>(
+        o: &'a crate::format::weights::tests::Owned,
+        b: &'a crate::pipeline::floormap::tests::Bytes,
+    ) -> Weights<'a> {
+        let mut w = weights(o);
+        w.images = None;
+        w.levels = None;
+        w.embedding = quant::Matrix {
+            inputs: 0,
+            outputs: 0,
+            weights: &[],
+            bias: &[],
+            scales: &[],
+        };
+        w.head = Head::None;
+        w.floor_map = Some(crate::pipeline::floormap::tests::map(b));
+        w
+    }
+
+    #[test]
+    fn the_floor_localiser_answers_from_the_first_step_with_or_without_a_start() {
+        let o = owned();
+        let b = crate::pipeline::floormap::tests::bytes();
+        let w = floor_weights(&o, &b);
+        w.check().unwrap();
+        let mut loc: std::boxed::Box<HostLocator<'_>> =
+            std::boxed::Box::new(Locator::new(w.clone()).unwrap());
+        loc.set_start([2.0, 2.0]);
+        // A walk north at two steps a second: a bounce of 3 m/s^2.
+        let walk = |k: usize| {
+            let t = k as f32 / 50.0;
+            Reading {
+                acc: [0.0, 0.0, 9.8 + 3.0 * libm::sinf(2.0 * core::f32::consts::PI * 2.0 * t)],
+                gyro: [0.0; 3],
+                mag: [0.0, 20.0, -40.0],
+            }
+        };
+        let fixes: std::vec::Vec<Fix> = (0..400).filter_map(|k| loc.push(walk(k)).unwrap()).collect();
+        // A fix every `step` readings from the first, not after a window.
+        let step = w.features.step;
+        assert_eq!(fixes.len(), 400 / step);
+        assert_eq!(fixes[0].index as usize, step - 1);
+        let last = fixes.last().unwrap().position;
+        assert!(last.iter().all(|v| v.is_finite()), "{last:?}");
+        // Same readings, same fixes (the filter's draws are seeded).
+        loc.set_start([2.0, 2.0]);
+        loc.reset();
+        let again: std::vec::Vec<Fix> = (0..400).filter_map(|k| loc.push(walk(k)).unwrap()).collect();
+        assert_eq!(
+            fixes.iter().map(|f| f.position).collect::<std::vec::Vec<_>>(),
+            again.iter().map(|f| f.position).collect::<std::vec::Vec<_>>()
+        );
+        // Without a start the particles begin everywhere one can walk.
+        loc.clear_start();
+        let nowhere: std::vec::Vec<Fix> =
+            (0..50).filter_map(|k| loc.push(walk(k)).unwrap()).collect();
+        assert_eq!(nowhere.len(), 50 / step);
+        assert_ne!(nowhere[0].position, fixes[0].position);
+    }
+
+    #[test]
+    fn a_network_beside_a_floor_map_is_refused() {
+        let o = owned();
+        let b = crate::pipeline::floormap::tests::bytes();
+        let mut w = weights(&o);
+        w.floor_map = Some(crate::pipeline::floormap::tests::map(&b));
+        assert_eq!(w.check(), Err(WeightError::BadValue("floor_map")));
+        let mut none = floor_weights(&o, &b);
+        none.floor_map = None;
+        assert_eq!(none.check(), Err(WeightError::BadValue("head")));
     }
 
     #[test]

@@ -66,6 +66,9 @@ pub struct FilterParams {
     pub reseed_share: f32,
     /// Radius of the estimate's mode, metres.
     pub estimate_radius_m: f32,
+    /// Steps before the field weighs (the attitude filter settles, and
+    /// with it the world-frame field).
+    pub field_after_steps: u16,
 }
 
 impl FilterParams {
@@ -85,6 +88,7 @@ impl FilterParams {
         lost_below: -2.0,
         reseed_share: 0.02,
         estimate_radius_m: 5.0,
+        field_after_steps: 15,
     };
 
     /// The name of the first parameter out of range, if any.
@@ -366,7 +370,11 @@ impl ParticleFilter {
             if !map.walkable_at([nx, ny]) {
                 f = fp.wall_weight;
             }
-            let ll = fp.field_weight * map.log_evidence([nx, ny], obs);
+            let ll = if self.steps >= u32::from(fp.field_after_steps) {
+                fp.field_weight * map.log_evidence([nx, ny], obs)
+            } else {
+                0.0
+            };
             let r = libm::expf(ll.clamp(-30.0, 30.0));
             let c = map.field_at([nx, ny]);
             let known = p.w[i] * (1.0 - c.spread);
