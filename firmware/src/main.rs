@@ -38,6 +38,7 @@ struct Args {
     trace: heapless::String<120>,
     skip: u32,
     start: Option<[f32; 2]>,
+    no_start: bool,
     faults: heapless::Vec<FaultSpan, 8>,
 }
 
@@ -50,12 +51,14 @@ fn args() -> Option<Args> {
         trace: heapless::String::new(),
         skip: 0,
         start: None,
+        no_start: false,
         faults: heapless::Vec::new(),
     };
     for a in it {
         match BoardArg::parse(a)? {
             BoardArg::Skip(n) => out.skip = n,
             BoardArg::Start(p) => out.start = Some(p),
+            BoardArg::NoStart => out.no_start = true,
             BoardArg::Faults(list) => {
                 for f in BoardArg::faults(list) {
                     out.faults.push(f?).ok()?;
@@ -97,7 +100,7 @@ fn main() -> ! {
     );
     let Some(args) = args() else {
         defmt::error!(
-            "usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS] [faults=KIND@FIRST+COUNT;...]"
+            "usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS|start=none] [faults=KIND@FIRST+COUNT;...]"
         );
         finish(2)
     };
@@ -108,6 +111,9 @@ fn main() -> ! {
     loc.set_clock(cortex_m::peripheral::SYST::get_current);
     if let Some(p) = args.start {
         loc.set_start(p);
+    }
+    if args.no_start {
+        loc.clear_start();
     }
     defmt::println!(
         "pipeline state (BoardLocator: window, images, activations, GRU history): {=usize} bytes",

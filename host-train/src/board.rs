@@ -127,7 +127,16 @@ pub fn run(
         .with_context(|| format!("{}: not UTF-8", tpath.display()))?;
     let qemu = magloc_qemu::Qemu {
         timeout,
-        argv: magloc_shared::board::contract::board_argv(trace_arg, plan.offset, plan.start, &[]),
+        argv: magloc_shared::board::contract::board_argv(
+            trace_arg,
+            plan.offset,
+            if plan.unknown {
+                magloc_shared::board::contract::BoardStart::Unknown
+            } else {
+                plan.start.map_or(magloc_shared::board::contract::BoardStart::Default, magloc_shared::board::contract::BoardStart::At)
+            },
+            &[],
+        ),
         extra_args: vec![
             "-device".into(),
             QEMU_BOARD.loader_arg(&spath),
@@ -177,7 +186,7 @@ pub fn predict(
     model: &QuantModel,
     elf: &Path,
     traces: &[OwnedTrace],
-    start: Option<[f32; 2]>,
+    start: crate::inference::Start,
     timeout: Duration,
 ) -> Result<(Dataset, Vec<[f32; 2]>, Vec<BoardRun>)> {
     use crate::inference::{DEFAULT_SEED, DEFAULT_START_NOISE_M};

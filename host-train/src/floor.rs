@@ -42,10 +42,25 @@ use crate::import::OwnedTrace;
 /// to weigh at all.
 pub const MIN_SKILL: f64 = 0.2;
 
+/// Which localiser `magloc export --config C` makes for a config.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Localiser {
+    /// The floor localiser (steps, walls, the field's map): walks that go
+    /// anywhere on the floor.
+    #[default]
+    Floor,
+    /// The path filter: walks that repeat the survey's paths (a museum's
+    /// tour, a robot's rounds), where it is better.
+    Path,
+}
+
 /// How the floor map is built (a config's `[floor]`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct FloorConfig {
+    /// What `magloc export --config` makes by default.
+    pub localiser: Localiser,
     /// Side of a field cell, metres (made larger when the grid would not
     /// fit `max_field_bytes`).
     pub cell_m: f32,
@@ -70,6 +85,7 @@ pub struct FloorConfig {
 impl Default for FloorConfig {
     fn default() -> Self {
         FloorConfig {
+            localiser: Localiser::Floor,
             cell_m: 1.0,
             walk_cell_m: 0.5,
             length_m: 1.5,

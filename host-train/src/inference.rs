@@ -284,13 +284,18 @@ impl AnyModel {
     ///
     /// # Errors
     /// The predictors'.
-    pub fn predict(
-        &self,
-        traces: &[OwnedTrace],
-        start: Option<[f32; 2]>,
-    ) -> Result<(Dataset, Vec<[f32; 2]>)> {
+    pub fn predict(&self, traces: &[OwnedTrace], start: Start) -> Result<(Dataset, Vec<[f32; 2]>)> {
         match self {
-            AnyModel::Float(m) => m.predict(traces, start),
+            AnyModel::Float(m) => m.predict(
+                traces,
+                match start {
+                    Start::Noisy => None,
+                    Start::At(p) => Some(p),
+                    Start::Unknown => bail!(
+                        "--no-start: a model directory's network needs a start; export a weight file with a path filter or a floor map"
+                    ),
+                },
+            ),
             AnyModel::Int8(q) => q.predict(traces, start, DEFAULT_START_NOISE_M, DEFAULT_SEED),
         }
     }
@@ -299,6 +304,8 @@ impl AnyModel {
     pub fn mode(&self) -> &'static str {
         match self {
             AnyModel::Float(_) => "deployable, float (start position with noise, then the model's own predictions)",
+            AnyModel::Int8(q) if q.weights().floor_map.is_some() => "deployable, the floor localiser via magloc-shared as on the board (steps, walls and the field's map; from the first ground truth with noise)",
+            AnyModel::Int8(q) if q.weights().path_map.is_some() && matches!(q.weights().head, magloc_shared::format::weights::Head::None) => "deployable, the path filter alone via magloc-shared as on the board (start position with noise)",
             AnyModel::Int8(q) if q.weights().path_map.is_some() => "deployable, int8 via magloc-shared as on the board, fused with the weight file's path filter map (start position with noise, then the fused estimates)",
             AnyModel::Int8(_) => "deployable, int8 via magloc-shared as on the board (start position with noise, then the model's own predictions)",
         }
@@ -347,7 +354,7 @@ impl QuantModel {
     pub fn predict(
         &self,
         traces: &[OwnedTrace],
-        start: Option<[f32; 2]>,
+        start: Start,
         start_noise_m: f64,
         seed: u64,
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
@@ -381,6 +388,9 @@ impl QuantModel {
             let mut loc = Box::new(HostLocator::new(w.clone())?);
             if let Some(p) = plan.start {
                 loc.set_start(p);
+            }
+            if plan.unknown {
+                loc.clear_start();
             }
             let mut refused = 0usize;
             // The board's checks: readings it would drop are dropped here too.
@@ -457,16 +467,44 @@ impl QuantModel {
     }
 }
 
-/// Where a trace's run starts and from which position: for a GRU without an
-/// explicit start, at the first window that ends at a ground-truth position,
-/// from that position plus Gaussian noise; otherwise at the first reading,
-/// from `start` (or the weights' default).
+/// Where a run starts from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    /// The recording's ground truth plus the start noise (the deployable
+    /// mode; see [`StartPlan::of`]).
+    Noisy,
+    /// This position, as given (no noise).
+    At([f32; 2]),
+    /// No start at all (`--no-start`): a path filter begins uniform over
+    /// its nodes, the floor localiser over the walkable area.
+    Unknown,
+}
+
+impl Start {
+    /// The start of `--start X,Y` / `--no-start`.
+    pub fn of_args(start: Option<[f32; 2]>, no_start: bool) -> Self {
+        match (start, no_start) {
+            (_, true) => Start::Unknown,
+            (Some(p), false) => Start::At(p),
+            (None, false) => Start::Noisy,
+        }
+    }
+}
+
+/// Where a trace's run starts and from which position: for a GRU (or a path
+/// filter alone) without an explicit start, at the first window that ends
+/// at a ground-truth position, from that position plus Gaussian noise; for
+/// the floor localiser, at the first reading, from the first ground truth
+/// plus noise; otherwise at the first reading, from `start` (or the
+/// weights' default), or from nowhere.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StartPlan {
     /// Readings skipped at the start of the trace.
     pub offset: usize,
     /// The start position, when one is set.
     pub start: Option<[f32; 2]>,
+    /// No start at all: the pipeline's start is cleared.
+    pub unknown: bool,
 }
 
 impl StartPlan {
@@ -478,15 +516,45 @@ impl StartPlan {
     pub fn of(
         t: &OwnedTrace,
         w: &magloc_shared::format::weights::Weights<'_>,
-        start: Option<[f32; 2]>,
+        start: Start,
         rng: &mut crate::sim::rng::Rng,
         start_noise_m: f64,
     ) -> Result<Self> {
-        let gru = matches!(w.head, magloc_shared::format::weights::Head::Gru { .. });
+        use magloc_shared::format::weights::Head;
+        let from = |start| StartPlan {
+            offset: 0,
+            start,
+            unknown: false,
+        };
+        match start {
+            Start::Unknown => {
+                return Ok(StartPlan {
+                    offset: 0,
+                    start: None,
+                    unknown: true,
+                })
+            }
+            Start::At(p) => return Ok(from(Some(p))),
+            Start::Noisy => {}
+        }
+        if w.floor_map.is_some() {
+            let Some(p) = t.samples.iter().find_map(|s| s.position) else {
+                bail!(
+                    "{}: no ground truth to start from; give --start X,Y or --no-start",
+                    t.recording
+                );
+            };
+            return Ok(from(Some([
+                p[0] + (rng.normal() * start_noise_m) as f32,
+                p[1] + (rng.normal() * start_noise_m) as f32,
+            ])));
+        }
+        let windowed = matches!(w.head, Head::Gru { .. })
+            || (matches!(w.head, Head::None) && w.path_map.is_some());
         let (wl, step) = (w.features.window_len, w.features.step);
         let n = t.samples.len();
-        if !gru || start.is_some() || n < wl {
-            return Ok(StartPlan { offset: 0, start });
+        if !windowed || n < wl {
+            return Ok(from(None));
         }
         let Some(e) = (wl - 1..n)
             .step_by(step)
@@ -504,6 +572,7 @@ impl StartPlan {
                 p[0] + (rng.normal() * start_noise_m) as f32,
                 p[1] + (rng.normal() * start_noise_m) as f32,
             ]),
+            unknown: false,
         })
     }
 }

@@ -340,6 +340,56 @@ pub fn export(
         origin: s.origin,
         start: None,
         path_map,
+        floor_map: None,
+        self_test: None,
+    };
+    let bytes = w.to_bytes().context("encoding the weight file")?;
+    let decoded = Weights::from_bytes(&bytes).context("the exported file does not decode")?;
+    with_self_test(decoded)
+}
+
+/// A weight file with no network: the localiser alone (a path filter's map
+/// or a floor map), with the config's windows (their step is the fixes'
+/// cadence), the Mahony attitude, and the survey positions' mean as the
+/// default start.
+///
+/// # Errors
+/// A floor map and a path map both, or weights the decoder refuses.
+#[allow(clippy::too_many_arguments)]
+pub fn export_localiser(
+    name: &str,
+    sample_rate_hz: f32,
+    features: magloc_shared::FeatureSpec,
+    origin: Option<magloc_shared::format::trace::Geodetic>,
+    mean: [f32; 2],
+    path_map: Option<magloc_shared::pipeline::pathfilter::PathMap<'_>>,
+    floor_map: Option<magloc_shared::pipeline::floormap::FloorMap<'_>>,
+) -> Result<Vec<u8>> {
+    let empty = magloc_shared::nn::quant::Matrix {
+        inputs: 0,
+        outputs: 0,
+        weights: &[],
+        bias: &[],
+        scales: &[],
+    };
+    let w = Weights {
+        version: weights::VERSION,
+        name,
+        sample_rate_hz,
+        features,
+        attitude: Attitude::Mahony(magloc_shared::pipeline::attitude::MahonyConfig::default()),
+        calibration: None,
+        alignment: None,
+        images: None,
+        levels: None,
+        embedding: empty,
+        embedding_q: QParams::UNIT,
+        head: Head::None,
+        output: Output { mean, scale: 1.0 },
+        origin,
+        start: None,
+        path_map,
+        floor_map,
         self_test: None,
     };
     let bytes = w.to_bytes().context("encoding the weight file")?;

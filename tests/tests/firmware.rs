@@ -14,7 +14,7 @@ use magloc_shared::board::contract::{board_argv, FaultSpan, FixLine};
 use magloc_tests::repo_root;
 use magloc_train::flash::QEMU_BOARD;
 use magloc_train::import::{self, Format, OwnedTrace};
-use magloc_train::inference::{QuantModel, DEFAULT_SEED, DEFAULT_START_NOISE_M};
+use magloc_train::inference::{QuantModel, Start, DEFAULT_SEED, DEFAULT_START_NOISE_M};
 
 const IPIN: &str = "ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)";
 
@@ -71,10 +71,10 @@ fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
     let m = model();
     let traces = [walk(2, 60.0, &m), walk(5, 60.0, &m)];
     let (hds, host) = m
-        .predict(&traces, None, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
         .unwrap();
     let (bds, board, runs) =
-        magloc_train::board::predict(&m, elf(), &traces, None, Duration::from_secs(300)).unwrap();
+        magloc_train::board::predict(&m, elf(), &traces, Start::Noisy, Duration::from_secs(300)).unwrap();
     for r in &runs {
         assert_eq!(r.exit_code, Some(0), "{r:?}");
         assert!(r.problems.is_empty(), "{:?}", r.problems);
@@ -113,10 +113,10 @@ fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
     let q = QuantModel::load(&file).unwrap();
     let one = [traces[0].clone()];
     let (_, host) = q
-        .predict(&one, None, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .predict(&one, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
         .unwrap();
     let (_, board_plain, _) =
-        magloc_train::board::predict(&q, elf(), &one, None, Duration::from_secs(300)).unwrap();
+        magloc_train::board::predict(&q, elf(), &one, Start::Noisy, Duration::from_secs(300)).unwrap();
     let bits = |v: &[[f32; 2]]| {
         v.iter()
             .map(|p| [p[0].to_bits(), p[1].to_bits()])
@@ -178,16 +178,16 @@ fn alignments_are_applied_alike_on_the_host_and_the_board() {
     let m = model();
     let traces = [walk(5, 30.0, &m)];
     let (_, plain) = m
-        .predict(&traces, None, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
         .unwrap();
     let dir = tempfile::tempdir().unwrap();
     for deep in [false, true] {
         let a = aligned(&m, deep, dir.path());
         let (_, host) = a
-            .predict(&traces, None, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+            .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
             .unwrap();
         let (_, board, runs) =
-            magloc_train::board::predict(&a, elf(), &traces, None, Duration::from_secs(300))
+            magloc_train::board::predict(&a, elf(), &traces, Start::Noisy, Duration::from_secs(300))
                 .unwrap();
         assert_eq!(runs[0].exit_code, Some(0), "{:?}", runs[0]);
         let bits = |v: &[[f32; 2]]| -> Vec<[u32; 2]> {
@@ -227,10 +227,11 @@ fn aalto(sensor: &str, seq: u32, seconds: Option<f32>, m: &QuantModel) -> OwnedT
 /// the positions and their truth.
 fn host_and_board_agree(m: &QuantModel, traces: &[OwnedTrace]) -> (Vec<[f32; 2]>, Vec<[f32; 2]>) {
     let (_, host) = m
-        .predict(traces, None, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .predict(traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
         .unwrap();
     let (bds, board, runs) =
-        magloc_train::board::predict(m, elf(), traces, None, Duration::from_secs(300)).unwrap();
+        magloc_train::board::predict(m, elf(), traces, Start::Noisy, Duration::from_secs(300))
+            .unwrap();
     for r in &runs {
         assert_eq!(r.exit_code, Some(0), "{r:?}");
         assert!(r.problems.is_empty(), "{:?}", r.problems);
@@ -329,7 +330,7 @@ fn a_trace_that_gives_no_position_is_an_error_with_its_counts() {
     assert!(e.contains("invensense-5: no position"), "{e}");
     assert!(e.contains("a window needs 350 readings"), "{e}");
     let e =
-        magloc_train::board::predict(&m, elf(), &[t], Some([0.0, 0.0]), Duration::from_secs(60))
+        magloc_train::board::predict(&m, elf(), &[t], Start::At([0.0, 0.0]), Duration::from_secs(60))
             .unwrap_err()
             .to_string();
     assert!(e.contains("no position from the board"), "{e}");
@@ -355,7 +356,12 @@ fn run_board(
     trace.write(&t).unwrap();
     let qemu = magloc_qemu::Qemu {
         timeout: Duration::from_secs(secs),
-        argv: board_argv(t.to_str().unwrap(), 0, None, faults),
+        argv: board_argv(
+            t.to_str().unwrap(),
+            0,
+            magloc_shared::board::contract::BoardStart::Default,
+            faults,
+        ),
         extra_args: vec!["-device".into(), QEMU_BOARD.loader_arg(&s)],
         ..Default::default()
     };

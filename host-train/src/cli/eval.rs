@@ -20,6 +20,10 @@ pub struct Args {
     pub output: PathBuf,
     #[command(flatten)]
     pub fusion: Fusion,
+    /// No start position at all (a path filter's or a floor map's weight
+    /// file: the belief begins everywhere).
+    #[arg(long)]
+    pub no_start: bool,
 }
 
 /// Runs the command.
@@ -32,7 +36,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         traces.iter().all(|t| t.has_position),
         "eval needs traces with ground truth"
     );
-    let (ds, pred, mode) = predict_maybe_fused(&m, &traces, None, args.fusion.map.as_deref())?;
+    let (ds, pred, mode) = predict_maybe_fused(
+        &m,
+        &traces,
+        magloc_train::inference::Start::of_args(None, args.no_start),
+        args.fusion.map.as_deref(),
+    )?;
     write_evaluation(
         &mut std::io::stdout().lock(),
         &args.output,

@@ -18,6 +18,10 @@ pub struct Args {
     /// Start position X,Y (metres) instead of the first ground truth plus noise.
     #[arg(long, value_parser = parse_xy)]
     pub start: Option<[f32; 2]>,
+    /// No start position at all (a path filter's or a floor map's weight
+    /// file: the belief begins everywhere).
+    #[arg(long, conflicts_with = "start")]
+    pub no_start: bool,
     /// CSV to write.
     #[arg(long)]
     pub output: PathBuf,
@@ -31,7 +35,12 @@ pub struct Args {
 /// The command's.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (m, traces) = args.recordings.read_for(&args.model)?;
-    let (ds, pred, _) = predict_maybe_fused(&m, &traces, args.start, args.fusion.map.as_deref())?;
+    let (ds, pred, _) = predict_maybe_fused(
+        &m,
+        &traces,
+        magloc_train::inference::Start::of_args(args.start, args.no_start),
+        args.fusion.map.as_deref(),
+    )?;
     magloc_train::inference::write_predictions(&args.output, &traces, &ds, &pred)?;
     eprintln!("{} positions -> {}", pred.len(), args.output.display());
     Ok(())

@@ -22,6 +22,10 @@ pub struct Args {
     /// Start position X,Y (metres) instead of the first ground truth plus noise.
     #[arg(long, value_parser = parse_xy)]
     pub start: Option<[f32; 2]>,
+    /// No start position at all (a path filter's or a floor map's weight
+    /// file: the belief begins everywhere).
+    #[arg(long, conflicts_with = "start")]
+    pub no_start: bool,
     /// CSV to write.
     #[arg(long)]
     pub output: PathBuf,
@@ -43,6 +47,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         trace,
         format,
         start,
+        no_start,
         output,
         elf,
         timeout,
@@ -51,7 +56,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &weights,
         &trace,
         format,
-        start,
+        magloc_train::inference::Start::of_args(start, no_start),
         &output,
         elf.as_deref(),
         timeout,
@@ -62,7 +67,7 @@ fn run_qemu(
     weights: &std::path::Path,
     input: &[PathBuf],
     format: Option<Format>,
-    start: Option<[f32; 2]>,
+    start: magloc_train::inference::Start,
     output: &std::path::Path,
     elf: Option<&std::path::Path>,
     timeout: u64,

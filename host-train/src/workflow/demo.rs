@@ -113,7 +113,7 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
     let weights = output.join("model.mlw");
     super::export::export(
         &super::export::ExportOptions {
-            model: model_dir.clone(),
+            model: Some(model_dir.clone()),
             config: Some(cfg_path.clone()),
             windows: 2000,
             output: weights.clone(),
@@ -128,7 +128,7 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
     let q = QuantModel::load(&weights)?;
     let (hds, hpred) = q.predict(
         &test,
-        None,
+        crate::inference::Start::Noisy,
         crate::inference::DEFAULT_START_NOISE_M,
         crate::inference::DEFAULT_SEED,
     )?;
@@ -144,7 +144,7 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
     // The board needs the thumb target and qemu-system-arm; without them
     // the demo says so and stops after the host's int8 result.
     let board_run = crate::board::firmware_elf(elf).and_then(|elf| {
-        crate::board::predict(&q, &elf, &test, None, std::time::Duration::from_secs(600))
+        crate::board::predict(&q, &elf, &test, crate::inference::Start::Noisy, std::time::Duration::from_secs(600))
     });
     let (bds, bpred, runs) = match board_run {
         Ok(r) => r,

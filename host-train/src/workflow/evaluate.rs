@@ -13,7 +13,7 @@ use crate::inference::{write_predictions, AnyModel, Report};
 pub fn predict_maybe_fused(
     m: &AnyModel,
     traces: &[crate::import::OwnedTrace],
-    start: Option<[f32; 2]>,
+    start: crate::inference::Start,
     map: Option<&std::path::Path>,
 ) -> anyhow::Result<(crate::dataset::Dataset, Vec<[f32; 2]>, String)> {
     let Some(config) = map else {
@@ -28,6 +28,11 @@ pub fn predict_maybe_fused(
     let cfg = crate::config::Config::read(config)?;
     let (train, _) = crate::split::load_split(&cfg)?;
     let pm = crate::pathfilter::PathMap::build(&train, cfg.features.attitude, cfg.filter)?;
+    let start = match start {
+        crate::inference::Start::Noisy => None,
+        crate::inference::Start::At(p) => Some(p),
+        crate::inference::Start::Unknown => anyhow::bail!("--no-start with --map: not built"),
+    };
     let (ds, pred) = f.predict_fused(traces, start, &pm)?;
     Ok((
         ds,

@@ -1,4 +1,7 @@
-//! `magloc export`: a trained model -> calibration -> int8 -> a weight file.
+//! `magloc export`: a trained model -> calibration -> int8 -> a weight file;
+//! or, without a model, a config's default localiser (its `[floor]
+//! localiser`: the floor map, or the path filter's map) as a weight file
+//! with no network.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -11,10 +14,12 @@ use crate::inference::Model;
 /// What to export (`magloc export`'s arguments).
 #[derive(Debug, Clone, clap::Args)]
 pub struct ExportOptions {
-    /// Model directory (from magloc train).
-    #[arg(long)]
-    pub model: PathBuf,
-    /// Training config to calibrate on (default: the one stored with the model).
+    /// Model directory (from magloc train). Without one, the config's
+    /// default localiser alone (`[floor] localiser`).
+    #[arg(long, required_unless_present = "config")]
+    pub model: Option<PathBuf>,
+    /// Training config to calibrate on (default: the one stored with the
+    /// model); without --model, the config whose survey makes the map.
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Training windows to calibrate on (evenly spread).
@@ -37,8 +42,15 @@ pub struct ExportOptions {
 /// # Errors
 /// The model's, the config's, the recordings', quantization's and the write's.
 pub fn export(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
-    let (model, config, windows, output, path_filter) = (
-        opts.model.as_path(),
+    let Some(model) = opts.model.as_deref() else {
+        let config = opts
+            .config
+            .as_deref()
+            .ok_or_else(|| anyhow::anyhow!("give --model DIR or --config FILE"))?;
+        let bytes = export_localiser(config, opts.path_filter)?;
+        return write_and_summarise(&bytes, &opts.output, summary);
+    };
+    let (config, windows, output, path_filter) = (
         opts.config.as_deref(),
         opts.windows,
         opts.output.as_path(),
@@ -78,11 +90,58 @@ pub fn export(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<(
         None
     };
     let bytes = crate::quantize::export(&m, &ranges, map.as_ref().map(|p| p.view()))?;
+    write_and_summarise(&bytes, output, summary)
+}
+
+/// The default localiser of the config at `config` as a weight file with no
+/// network: its `[floor] localiser` (`path_filter` forces the path filter).
+///
+/// # Errors
+/// The config's, the recordings', the map's.
+pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::Result<Vec<u8>> {
+    let cfg = crate::config::Config::read(config)?;
+    let (tr, _) = crate::split::load_split(&cfg)?;
+    let features = cfg.feature_spec()?;
+    let rate = tr.first().map_or(cfg.data.rate as f32, |t| t.sample_rate_hz);
+    let origin = tr.iter().find_map(|t| t.origin);
+    let positions: Vec<[f32; 2]> = tr
+        .iter()
+        .flat_map(|t| t.samples.iter().filter_map(|s| s.position))
+        .collect();
+    anyhow::ensure!(
+        !positions.is_empty(),
+        "{}: the survey has no ground truth to build a map from",
+        config.display()
+    );
+    let n = positions.len() as f32;
+    let mean = [
+        positions.iter().map(|p| p[0]).sum::<f32>() / n,
+        positions.iter().map(|p| p[1]).sum::<f32>() / n,
+    ];
+    if path_filter || cfg.floor.localiser == crate::floor::Localiser::Path {
+        let pm = crate::pathfilter::PathMap::build(&tr, cfg.features.attitude, cfg.filter)?;
+        eprintln!("path filter: {} nodes from {} survey recordings", pm.len(), tr.len());
+        crate::quantize::export_localiser(&cfg.name, rate, features, origin, mean, Some(pm.view()), None)
+    } else {
+        let plan = cfg.floor_plan_dir();
+        let fl = crate::floor::Floor::build(&tr, cfg.features.attitude, &cfg.floor, plan.as_deref())?;
+        eprintln!("floor map from {} survey recordings: {}", tr.len(), fl.summary);
+        crate::quantize::export_localiser(&cfg.name, rate, features, origin, mean, None, Some(fl.map()))
+    }
+}
+
+/// Writes `bytes` to `output` (atomically) and its summary.
+fn write_and_summarise(
+    bytes: &[u8],
+    output: &std::path::Path,
+    summary: &mut dyn Write,
+) -> anyhow::Result<()> {
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    crate::atomic::write_atomically(output, |w| Ok(w.write_all(&bytes)?))?;
-    let w = magloc_shared::format::weights::Weights::from_bytes(&bytes).expect("checked by export");
+    crate::atomic::write_atomically(output, |w| Ok(w.write_all(bytes)?))?;
+    let w = magloc_shared::format::weights::Weights::from_bytes(bytes)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", output.display()))?;
     let board = magloc_shared::pipeline::locator::BoardLocator::new(w.clone());
     writeln!(
         summary,

@@ -123,6 +123,8 @@ pub enum BoardArg<'a> {
     Skip(u32),
     /// `start=XXXXXXXX:YYYYYYYY`: the start position's bits.
     Start([f32; 2]),
+    /// `start=none`: no start position at all.
+    NoStart,
     /// `faults=SPAN;SPAN;...`: faults to inject ([`FaultSpan::parse`] each,
     /// through [`BoardArg::faults`]).
     Faults(&'a str),
@@ -138,6 +140,8 @@ impl<'a> BoardArg<'a> {
             BoardArg::Skip(v.parse().ok()?)
         } else if let Some(v) = a.strip_prefix("faults=") {
             BoardArg::Faults(v)
+        } else if a == "start=none" {
+            BoardArg::NoStart
         } else if let Some(v) = a.strip_prefix("start=") {
             let (x, y) = v.split_once(':')?;
             BoardArg::Start([f32::from_bits(hex(x)?), f32::from_bits(hex(y)?)])
@@ -152,13 +156,24 @@ impl<'a> BoardArg<'a> {
     }
 }
 
+/// The start a board run is given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BoardStart {
+    /// The weights' own (no `start=`).
+    Default,
+    /// This position (`start=XBITS:YBITS`).
+    At([f32; 2]),
+    /// None at all (`start=none`).
+    Unknown,
+}
+
 /// The QEMU board's command line: [`PROGRAM`], the trace, and `skip`,
 /// `start` and `faults` where given, as [`BoardArg::parse`] reads them.
 #[cfg(any(test, feature = "std"))]
 pub fn board_argv(
     trace: &str,
     skip: usize,
-    start: Option<[f32; 2]>,
+    start: BoardStart,
     faults: &[FaultSpan],
 ) -> std::vec::Vec<std::string::String> {
     use std::string::ToString;
@@ -166,12 +181,14 @@ pub fn board_argv(
     if skip > 0 {
         argv.push(std::format!("skip={skip}"));
     }
-    if let Some(p) = start {
-        argv.push(std::format!(
+    match start {
+        BoardStart::Default => {}
+        BoardStart::At(p) => argv.push(std::format!(
             "start={:08x}:{:08x}",
             p[0].to_bits(),
             p[1].to_bits()
-        ));
+        )),
+        BoardStart::Unknown => argv.push("start=none".into()),
     }
     if !faults.is_empty() {
         let name = |f: Fault| FAULTS.iter().find(|(g, _)| *g == f).map_or("?", |x| x.1);
@@ -225,7 +242,9 @@ mod tests {
             },
         ];
         let start = [12.5f32, -3.25];
-        let argv = board_argv("/tmp/t.mlt", 7, Some(start), &spans);
+        let argv = board_argv("/tmp/t.mlt", 7, BoardStart::At(start), &spans);
+        let none = board_argv("/tmp/t.mlt", 0, BoardStart::Unknown, &[]);
+        assert_eq!(BoardArg::parse(&none[2]), Some(BoardArg::NoStart));
         assert_eq!(argv[0], PROGRAM);
         let args: std::vec::Vec<_> = argv[1..]
             .iter()
