@@ -55,6 +55,12 @@ pub enum Localiser {
     Path,
 }
 
+/// The share of a held-out walk's places where the map (made without it)
+/// must know the field for the field to weigh at all: below it the walks
+/// mostly go where the survey did not, and the field's few matches there
+/// pull more than they give (ILC site2/F4: 9 %).
+pub const MIN_COVERAGE: f64 = 0.25;
+
 /// How the floor map is built (a config's `[floor]`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -527,18 +533,21 @@ impl Floor {
             noise[c] = n2.sqrt() as f32;
         }
         let mut filter = cfg.filter;
-        let field_on = cv.points >= 20 && skill.iter().any(|k| *k >= MIN_SKILL);
+        let coverage = cv.points as f64 / samples.len() as f64;
+        let field_on =
+            cv.points >= 20 && coverage >= MIN_COVERAGE && skill.iter().any(|k| *k >= MIN_SKILL);
         if !field_on {
             filter.field_weight = 0.0;
         }
         let known = spread.iter().filter(|s| **s < 128).count();
         let summary = format!(
-            "{pdr_summary}; held-out survey walks: the map's error {:.2}/{:.2} against the prior's {:.2}/{:.2} at {} points (skill {:.2}/{:.2}: field {}); {} field samples, field grid {}x{} of {cell_m:.2} m ({known} cells known to better than half the prior's spread), prior {:.1}/{:.1} +- {:.1}/{:.1}, noise {:.2}/{:.2}; walkable {} of {} cells of {wc} m ({} from the floor plan{})",
+            "{pdr_summary}; held-out survey walks: the map's error {:.2}/{:.2} against the prior's {:.2}/{:.2} at {} points, {:.0}% of the survey's (skill {:.2}/{:.2}: field {}); {} field samples, field grid {}x{} of {cell_m:.2} m ({known} cells known to better than half the prior's spread), prior {:.1}/{:.1} +- {:.1}/{:.1}, noise {:.2}/{:.2}; walkable {} of {} cells of {wc} m ({} from the floor plan{})",
             cv.map_mse[0].sqrt(),
             cv.map_mse[1].sqrt(),
             cv.prior_mse[0].sqrt(),
             cv.prior_mse[1].sqrt(),
             cv.points,
+            100.0 * coverage,
             skill[0],
             skill[1],
             if field_on { "on" } else { "off" },

@@ -86,9 +86,9 @@ impl FilterParams {
         bias_tau_steps: 30.0,
         bias_max: 10.0,
         lost_below: -2.0,
-        reseed_share: 0.02,
+        reseed_share: 0.0,
         estimate_radius_m: 5.0,
-        field_after_steps: 15,
+        field_after_steps: 40,
     };
 
     /// The name of the first parameter out of range, if any.
