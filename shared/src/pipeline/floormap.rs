@@ -213,7 +213,12 @@ impl FloorMap<'_> {
     /// offset taken off) at `p`: under the cell's posterior against under
     /// the prior. 0 where the map knows nothing.
     pub fn log_evidence(&self, p: [f32; 2], obs: [f32; 2]) -> f32 {
-        let c = self.field_at(p);
+        self.cell_log_evidence(&self.field_at(p), obs)
+    }
+
+    /// [`FloorMap::log_evidence`] for a cell's estimate `c` (from
+    /// [`FloorMap::field_at`]).
+    pub fn cell_log_evidence(&self, c: &CellField, obs: [f32; 2]) -> f32 {
         let mut ll = 0.0f32;
         for k in 0..2 {
             let (s, n) = (self.prior_std[k], self.noise[k]);
@@ -221,7 +226,9 @@ impl FloorMap<'_> {
             let prior = s * s + n * n;
             let d = obs[k] - c.mean[k];
             let d0 = obs[k] - self.prior_mean[k];
-            ll += -0.5 * d * d / post + 0.5 * d0 * d0 / prior + 0.5 * libm::logf(prior / post);
+            ll += -0.5 * d * d / post
+                + 0.5 * d0 * d0 / prior
+                + 0.5 * crate::pipeline::particles::ln(prior / post);
         }
         ll
     }

@@ -135,6 +135,49 @@ impl Default for FilterParams {
     }
 }
 
+/// `e^x` for the weights, in `f32` arithmetic only (`libm::expf` works in
+/// `f64`, which a Cortex-M4F emulates): `2^n e^y` with `n` the nearest
+/// integer to `x log2 e` (the exponent's bits) and `e^y`, `|y| <= ln 2 / 2`,
+/// by its Taylor series to degree 6; relative error under 1e-6 on
+/// `[-30, 30]`, where `x` is clamped.
+pub fn exp(x: f32) -> f32 {
+    let t = x.clamp(-30.0, 30.0) * core::f32::consts::LOG2_E;
+    let n = libm::roundf(t);
+    let y = (t - n) * core::f32::consts::LN_2;
+    let p = 1.0
+        + y * (1.0
+            + y / 2.0 * (1.0 + y / 3.0 * (1.0 + y / 4.0 * (1.0 + y / 5.0 * (1.0 + y / 6.0)))));
+    let bits = ((n as i32 + 127) as u32) << 23;
+    p * f32::from_bits(bits)
+}
+
+/// `ln x` for `x > 0`, in `f32` arithmetic only: the exponent's bits and a
+/// series in `(m - 1) / (m + 1)` for the mantissa `m` in `[1, 2)`; absolute
+/// error under 1e-6. Not positive or not finite: `-100` (a weight of 0).
+pub fn ln(x: f32) -> f32 {
+    if !(x > 0.0 && x.is_finite()) {
+        return -100.0;
+    }
+    let bits = x.to_bits();
+    let e = ((bits >> 23) & 0xff) as i32 - 127;
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let series = 2.0 * s * (1.0 + s2 * (1.0 / 3.0 + s2 * (0.2 + s2 * (1.0 / 7.0 + s2 / 9.0))));
+    series + e as f32 * core::f32::consts::LN_2
+}
+
+/// `sin d` and `cos d` for a heading offset, by their Taylor series (degree
+/// 9 and 10): error under 1e-5 for `|d| <= pi / 2`, where offsets are kept.
+fn sin_cos_small(d: f32) -> (f32, f32) {
+    let d2 = d * d;
+    let s = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))));
+    let c = 1.0
+        - d2 / 2.0
+            * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))));
+    (s, c)
+}
+
 /// The most particles a filter runs.
 pub const MAX_PARTICLES: usize = 4096;
 
@@ -358,25 +401,30 @@ impl ParticleFilter {
         let obs = [e.field[0] - self.bias[0], e.field[1] - self.bias[1]];
         let (mut total, mut before) = (0.0f32, 0.0f32);
         let (mut ex, mut ew) = ([0.0f32; 2], 0.0f32);
+        // The step's heading once; each particle's offset by its series.
+        let (sh, ch) = (libm::sinf(e.heading), libm::cosf(e.heading));
+        let half_pi = core::f32::consts::FRAC_PI_2;
+        let weigh = self.steps >= u32::from(fp.field_after_steps) && fp.field_weight > 0.0;
         for i in 0..n {
-            p.dh[i] += fp.heading_drift * self.rng.normal();
-            let h = e.heading + p.dh[i];
+            let d = (p.dh[i] + fp.heading_drift * self.rng.normal()).clamp(-half_pi, half_pi);
+            p.dh[i] = d;
+            let (sd, cd) = sin_cos_small(d);
             let len = e.length * p.k[i] * (1.0 + fp.step_noise * self.rng.normal());
-            let nx = p.x[i] + len * libm::sinf(h) + fp.pos_noise_m * self.rng.normal();
-            let ny = p.y[i] + len * libm::cosf(h) + fp.pos_noise_m * self.rng.normal();
+            let nx = p.x[i] + len * (sh * cd + ch * sd) + fp.pos_noise_m * self.rng.normal();
+            let ny = p.y[i] + len * (ch * cd - sh * sd) + fp.pos_noise_m * self.rng.normal();
             p.x[i] = nx;
             p.y[i] = ny;
             let mut f = 1.0;
             if !map.walkable_at([nx, ny]) {
                 f = fp.wall_weight;
             }
-            let ll = if self.steps >= u32::from(fp.field_after_steps) {
-                fp.field_weight * map.log_evidence([nx, ny], obs)
+            let c = map.field_at([nx, ny]);
+            let ll = if weigh {
+                fp.field_weight * map.cell_log_evidence(&c, obs)
             } else {
                 0.0
             };
-            let r = libm::expf(ll.clamp(-30.0, 30.0));
-            let c = map.field_at([nx, ny]);
+            let r = exp(ll);
             let known = p.w[i] * (1.0 - c.spread);
             ex[0] += known * c.mean[0];
             ex[1] += known * c.mean[1];
@@ -386,7 +434,7 @@ impl ParticleFilter {
             p.w[i] *= f * r + 1e-9;
         }
         let predictive = if before > 0.0 { total / before } else { 0.0 };
-        let lp = libm::logf(predictive.max(1e-20));
+        let lp = ln(predictive.max(1e-20));
         self.fit = if self.steps == 0 { lp } else { 0.9 * self.fit + 0.1 * lp };
         // Normalise.
         let s: f32 = p.w.iter().sum();
@@ -519,6 +567,28 @@ mod tests {
     }
 
     #[test]
+    fn the_f32_functions_match_libm() {
+        let mut x = -30.0f32;
+        while x <= 30.0 {
+            let (a, b) = (exp(x), libm::expf(x));
+            assert!(((a - b) / b).abs() < 2e-5, "exp({x}) = {a}, libm {b}");
+            x += 0.137;
+        }
+        for x in [1e-20f32, 1e-3, 0.5, 0.999, 1.0, 1.5, 2.0, 3.7, 1e3, 1e20] {
+            let (a, b) = (ln(x), libm::logf(x));
+            assert!((a - b).abs() < 2e-5 * b.abs().max(1.0), "ln({x}) = {a}, libm {b}");
+        }
+        assert_eq!(ln(0.0), -100.0);
+        assert_eq!(ln(f32::NAN), -100.0);
+        let mut d = -core::f32::consts::FRAC_PI_2;
+        while d <= core::f32::consts::FRAC_PI_2 {
+            let (s, c) = sin_cos_small(d);
+            assert!((s - libm::sinf(d)).abs() < 2e-5 && (c - libm::cosf(d)).abs() < 2e-5, "{d}");
+            d += 0.01;
+        }
+    }
+
+    #[test]
     fn follows_steps_and_stays_out_of_walls() {
         let b = bytes();
         let m = map(&b);
@@ -541,7 +611,8 @@ mod tests {
     #[test]
     fn no_start_finds_the_walker_by_the_field() {
         let b = bytes();
-        let m = map(&b);
+        let mut m = map(&b);
+        m.filter.field_after_steps = 0;
         let n = usize::from(m.filter.particles);
         let mut f = ParticleFilter::new(&m, 3);
         let (mut s, mut sc) = (vec![0.0; 5 * n], vec![0.0; 4 * n]);

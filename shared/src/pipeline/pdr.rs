@@ -156,9 +156,14 @@ impl StepDetector {
             self.primed = true;
         }
         self.since += dt;
-        let h = device_heading(orientation);
-        self.sin += libm::sinf(h);
-        self.cos += libm::cosf(h);
+        // The forward axis's horizontal direction, as a unit vector (its
+        // mean is the circular mean of the headings, without a sine).
+        let y = quat(orientation) * Vector3::y();
+        let norm = libm::sqrtf(y.x * y.x + y.y * y.y);
+        if norm > 1e-6 {
+            self.sin += y.x / norm;
+            self.cos += y.y / norm;
+        }
         self.field[0] += libm::sqrtf(world[0] * world[0] + world[1] * world[1]);
         self.field[1] += world[2];
         self.n += 1;
