@@ -526,18 +526,21 @@ impl StartPlan {
             start,
             unknown: false,
         };
-        match start {
-            Start::Unknown => {
+        // No start runs the same stretch of the walk as a noisy one, from
+        // nowhere: the walk, not what the recording holds before it (IPIN's
+        // logs begin with the phone's calibration).
+        let unknown = start == Start::Unknown;
+        if let Start::At(p) = start {
+            return Ok(from(Some(p)));
+        }
+        if w.floor_map.is_some() {
+            if unknown {
                 return Ok(StartPlan {
                     offset: 0,
                     start: None,
-                    unknown: true,
-                })
+                    unknown,
+                });
             }
-            Start::At(p) => return Ok(from(Some(p))),
-            Start::Noisy => {}
-        }
-        if w.floor_map.is_some() {
             let Some(p) = t.samples.iter().find_map(|s| s.position) else {
                 bail!(
                     "{}: no ground truth to start from; give --start X,Y or --no-start",
@@ -554,17 +557,35 @@ impl StartPlan {
         let (wl, step) = (w.features.window_len, w.features.step);
         let n = t.samples.len();
         if !windowed || n < wl {
-            return Ok(from(None));
+            return Ok(StartPlan {
+                offset: 0,
+                start: None,
+                unknown,
+            });
         }
         let Some(e) = (wl - 1..n)
             .step_by(step)
             .find(|&e| t.samples[e].position.is_some())
         else {
+            if unknown {
+                return Ok(StartPlan {
+                    offset: 0,
+                    start: None,
+                    unknown,
+                });
+            }
             bail!(
                 "{}: no ground truth at any window's end to start from; give --start X,Y",
                 t.recording
             );
         };
+        if unknown {
+            return Ok(StartPlan {
+                offset: e + 1 - wl,
+                start: None,
+                unknown,
+            });
+        }
         let p = t.samples[e].position.expect("found");
         Ok(StartPlan {
             offset: e + 1 - wl,
