@@ -166,8 +166,12 @@ fn steps(
         .collect()
 }
 
-/// Fits the step length and the heading offset on the survey.
-fn fit_pdr(traces: &[OwnedTrace], attitude: AttitudeSource) -> Result<(PdrParams, String)> {
+/// Fits the step length and the heading offset on the survey: the model and
+/// a line saying what was fitted.
+///
+/// # Errors
+/// Fewer than 10 steps with ground truth, or a fit out of range.
+pub fn fit_pdr(traces: &[OwnedTrace], attitude: AttitudeSource) -> Result<(PdrParams, String)> {
     let base = PdrParams {
         heading_offset: 0.0,
         ..PdrParams::DEFAULT

@@ -1,6 +1,7 @@
 //! `magloc baseline`: The yardsticks of ../shared/data/README.md on a config's
 //! split, measured by our code: kNN (k = 1) on |m| and on world-frame levels,
-//! and the mean.
+//! the mean, and dead reckoning alone (the floor localiser's steps from the
+//! same noisy start, no field, no walls).
 
 use std::path::PathBuf;
 
@@ -47,9 +48,9 @@ fn run_baseline(config: &std::path::Path, attitude: &str, points: usize) -> anyh
         features: cfg.feature_spec()?,
         attitude: cfg.features.attitude,
     };
-    let (train, test) = magloc_train::split::load_split(&cfg)?;
-    let train = Dataset::build(&train, &spec)?;
-    let test = Dataset::build(&test, &spec)?;
+    let (train_traces, test_traces) = magloc_train::split::load_split(&cfg)?;
+    let train = Dataset::build(&train_traces, &spec)?;
+    let test = Dataset::build(&test_traces, &spec)?;
     let truth: Vec<[f32; 2]> = test.windows.iter().map(|w| w.target).collect();
     println!(
         "{}: {} training windows, {} test windows ({attitude} attitude)",
@@ -75,6 +76,40 @@ fn run_baseline(config: &std::path::Path, attitude: &str, points: usize) -> anyh
             "| {name} | {:.1} m | {:.1} m | {:.1} m | {:.1} m |",
             e.mean, e.median, e.p75, e.p90
         );
+    }
+    // Dead reckoning: steps fitted on the survey with the attitude the
+    // board has (Mahony), from the first ground truth plus the configs'
+    // start noise, five draws; scored every second where there is truth.
+    let mahony = AttitudeSource::Mahony;
+    match magloc_train::floor::fit_pdr(&train_traces, mahony) {
+        Ok((pdr, _)) => {
+            let mut d = Vec::new();
+            for seed in 1..=5u64 {
+                let mut rng = magloc_train::sim::rng::Rng::new(seed ^ 0x5eed);
+                for t in &test_traces {
+                    let Some(first) = t.samples.iter().find_map(|s| s.position) else {
+                        continue;
+                    };
+                    let noise = cfg.train.start_noise_m;
+                    let start = [
+                        first[0] + (rng.normal() * noise) as f32,
+                        first[1] + (rng.normal() * noise) as f32,
+                    ];
+                    let every = t.sample_rate_hz.round().max(1.0) as usize;
+                    for (i, p) in magloc_train::floor::dead_reckoning(&pdr, t, mahony, start, every)? {
+                        if let Some(g) = t.samples[i].position {
+                            d.push(f64::from((p[0] - g[0]).hypot(p[1] - g[1])));
+                        }
+                    }
+                }
+            }
+            let e = Errors::of_distances(&d);
+            println!(
+                "| dead reckoning alone (steps, Mahony heading, {} m start noise, 5 draws, every second) | {:.1} m | {:.1} m | {:.1} m | {:.1} m |",
+                cfg.train.start_noise_m, e.mean, e.median, e.p75, e.p90
+            );
+        }
+        Err(e) => println!("| dead reckoning alone | - ({e}) | | | |"),
     }
     Ok(())
 }
