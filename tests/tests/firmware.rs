@@ -66,6 +66,86 @@ fn walk(trial: u32, seconds: f32, m: &QuantModel) -> OwnedTrace {
     t
 }
 
+/// The localiser weight file `magloc export --config C` makes for a
+/// config, in a temporary directory.
+fn localiser(config: &str, dir: &Path) -> QuantModel {
+    let cfg = repo_root().join("configs").join(config);
+    let mut text = std::fs::read_to_string(&cfg).unwrap();
+    // The data root this test reads.
+    text = text.replacen("[data]", &format!("[data]\nroot = {:?}", data()), 1);
+    let local = dir.join(config);
+    std::fs::write(&local, text).unwrap();
+    let bytes = magloc_train::workflow::export::export_localiser(&local, false).unwrap();
+    let file = dir.join(config.replace(".toml", ".mlw"));
+    std::fs::write(&file, bytes).unwrap();
+    QuantModel::load(&file).unwrap()
+}
+
+/// Host and board on `traces` from `start`: every run clean, the same bits.
+fn same_bits(m: &QuantModel, traces: &[OwnedTrace], start: Start) -> Vec<[f32; 2]> {
+    let (hds, host) = m.predict(traces, start, DEFAULT_START_NOISE_M, DEFAULT_SEED).unwrap();
+    let (bds, board, runs) =
+        magloc_train::board::predict(m, elf(), traces, start, Duration::from_secs(300)).unwrap();
+    for r in &runs {
+        assert_eq!(r.exit_code, Some(0), "{r:?}");
+        assert!(r.problems.is_empty(), "{:?}", r.problems);
+    }
+    assert_eq!(board.len(), host.len());
+    assert!(!board.is_empty());
+    for (k, (b, h)) in board.iter().zip(&host).enumerate() {
+        assert_eq!(
+            [b[0].to_bits(), b[1].to_bits()],
+            [h[0].to_bits(), h[1].to_bits()],
+            "position {k}: board {b:?}, host {h:?}"
+        );
+        assert_eq!(bds.windows[k].end, hds.windows[k].end);
+    }
+    board
+}
+
+#[test]
+fn the_floor_localiser_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = localiser("ilc-site2-f4.toml", dir.path());
+    let w = m.weights();
+    assert!(w.floor_map.is_some() && w.path_map.is_none());
+    assert!(matches!(w.head, magloc_shared::format::weights::Head::None));
+    // An ILC test walk (every 4th trace by name), in the map's frame.
+    let root = data().join("indoor-location-competition-20-sample/data/site2/F4/path_data_files");
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&root)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "txt"))
+        .collect();
+    names.sort();
+    let t = recording(Format::Ilc, &names[3], &m);
+    let traces = [t];
+    let noisy = same_bits(&m, &traces, Start::Noisy);
+    // A position every second from the first (not after a 7 s window).
+    let step = w.features.step;
+    assert_eq!(noisy.len(), traces[0].samples.len() / step);
+    let nowhere = same_bits(&m, &traces, Start::Unknown);
+    assert_ne!(noisy, nowhere);
+    // From the truth's own start the first position is within a few metres
+    // of it (the ground truth of the dataset).
+    let first = traces[0].samples.iter().find_map(|s| s.position).unwrap();
+    let at = same_bits(&m, &traces, Start::At(first));
+    assert!((at[0][0] - first[0]).hypot(at[0][1] - first[1]) < 3.0, "{:?} {first:?}", at[0]);
+}
+
+#[test]
+fn the_path_filter_alone_runs_bit_for_bit_on_the_board_without_a_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = localiser("ipin-floor0.toml", dir.path());
+    let w = m.weights();
+    assert!(w.path_map.is_some() && matches!(w.head, magloc_shared::format::weights::Head::None));
+    let traces = [walk(2, 60.0, &m)];
+    let noisy = same_bits(&m, &traces, Start::Noisy);
+    let nowhere = same_bits(&m, &traces, Start::Unknown);
+    assert_eq!(noisy.len(), nowhere.len());
+    assert_ne!(noisy, nowhere);
+}
+
 #[test]
 fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
     let m = model();
@@ -321,7 +401,7 @@ fn a_trace_that_gives_no_position_is_an_error_with_its_counts() {
     let e = m
         .predict(
             std::slice::from_ref(&t),
-            Some([0.0, 0.0]),
+            Start::At([0.0, 0.0]),
             DEFAULT_START_NOISE_M,
             DEFAULT_SEED,
         )
