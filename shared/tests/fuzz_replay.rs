@@ -89,6 +89,131 @@ fn a_shape_lie_behind_a_good_crc_is_refused_by_name() {
     );
 }
 
+/// The fixture's frame and windows with no network and a synthetic floor
+/// map (a 12 m x 10 m floor; the field known on its west half), encoded:
+/// the floor map's fields for the mutations to reach.
+fn floor_file() -> Vec<u8> {
+    use magloc_shared::format::weights::Head;
+    use magloc_shared::nn::quant::Matrix;
+    use magloc_shared::pipeline::floormap::FloorMap;
+    use magloc_shared::pipeline::particles::FilterParams;
+    use magloc_shared::pipeline::pdr::PdrParams;
+    let bytes = fixture();
+    let w = Weights::from_bytes(&bytes).unwrap();
+    let (fx, fy, wx, wy) = (12usize, 10usize, 24usize, 20usize);
+    let mean: Vec<u8> = (0..2 * fx * fy).map(|i| (i * 37 % 251) as u8).collect();
+    let spread: Vec<u8> = (0..fx * fy).map(|i| if i % fx < 6 { 20 } else { 255 }).collect();
+    let walkable: Vec<u8> = (0..(wx * wy).div_ceil(8)).map(|i| if i % 3 == 0 { 0 } else { 0xff }).collect();
+    let mut floor = w.clone();
+    floor.images = None;
+    floor.levels = None;
+    floor.embedding = Matrix {
+        inputs: 0,
+        outputs: 0,
+        weights: &[],
+        bias: &[],
+        scales: &[],
+    };
+    floor.head = Head::None;
+    floor.path_map = None;
+    floor.self_test = None;
+    floor.floor_map = Some(FloorMap {
+        origin: [-1.0, -1.0],
+        field_origin: [0.0, 0.0],
+        cell_m: 1.0,
+        size: [fx as u16, fy as u16],
+        walk_cell_m: 0.5,
+        walk_size: [wx as u16, wy as u16],
+        prior_mean: [20.0, -40.0],
+        prior_std: [4.0, 6.0],
+        noise: [1.5, 1.5],
+        mean: &mean,
+        spread: &spread,
+        walkable: &walkable,
+        pdr: PdrParams::DEFAULT,
+        filter: FilterParams {
+            particles: 64,
+            ..FilterParams::DEFAULT
+        },
+    });
+    let b = floor.to_bytes().unwrap();
+    Weights::from_bytes(&b).unwrap();
+    b
+}
+
+#[test]
+fn mutated_floor_map_files_never_panic() {
+    let bytes = floor_file();
+    fuzzing::weights(&bytes);
+    let mut rng = Rng(0x51AB_1E5E_ED00_0001);
+    let mut refused = 0;
+    for round in 0..400 {
+        let mut b = bytes.clone();
+        match round % 4 {
+            0 => b.truncate(rng.below(b.len())),
+            _ => {
+                // Inside the contents, with a correct CRC: mostly the floor
+                // map's bytes, which are most of the file.
+                for _ in 0..1 + rng.below(3) {
+                    let i = 8 + rng.below(b.len() - 12);
+                    b[i] = rng.next() as u8;
+                }
+                recrc(&mut b);
+            }
+        }
+        if Weights::from_bytes(&b).is_err() {
+            refused += 1;
+        }
+        fuzzing::weights(&b);
+    }
+    assert!(refused > 50, "only {refused} of 400 refused");
+}
+
+#[test]
+fn floor_map_lies_are_refused_by_name() {
+    let bytes = floor_file();
+    let w = Weights::from_bytes(&bytes).unwrap();
+    let m = w.floor_map.unwrap();
+    let short = &m.mean[1..];
+    for (lie, want) in [
+        (
+            magloc_shared::pipeline::floormap::FloorMap { mean: short, ..m },
+            WeightError::Shape("floor_map"),
+        ),
+        (
+            magloc_shared::pipeline::floormap::FloorMap {
+                noise: [f32::NAN, 1.0],
+                ..m
+            },
+            WeightError::BadValue("floor_map.noise"),
+        ),
+        (
+            magloc_shared::pipeline::floormap::FloorMap {
+                pdr: magloc_shared::pipeline::pdr::PdrParams {
+                    step_m: 0.0,
+                    ..m.pdr
+                },
+                ..m
+            },
+            WeightError::BadValue("pdr.step_m"),
+        ),
+        (
+            magloc_shared::pipeline::floormap::FloorMap {
+                filter: magloc_shared::pipeline::particles::FilterParams {
+                    particles: 5000,
+                    ..m.filter
+                },
+                ..m
+            },
+            WeightError::BadValue("filter.particles"),
+        ),
+    ] {
+        let mut l = w.clone();
+        l.floor_map = Some(lie);
+        assert_eq!(Weights::from_bytes(&l.to_bytes().unwrap()), Err(want));
+    }
+}
+
 /// Found by the fuzzer: a bias near `i32::MAX` overflowed the accumulator
 /// (a panic with overflow checks, garbage without). Accumulators saturate.
 #[test]
