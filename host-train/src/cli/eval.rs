@@ -50,5 +50,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &pred,
         &m.name(),
         mode,
-    )
+    )?;
+    if args.no_start {
+        // How far each walk went before the estimate found it for good.
+        for tw in &ds.traces {
+            let truth: Vec<[f32; 2]> = tw.windows.iter().map(|&i| ds.windows[i].target).collect();
+            let p: Vec<[f32; 2]> = tw.windows.iter().map(|&i| pred[i]).collect();
+            match magloc_train::eval::metres_to_converge(&truth, &p, 2.0) {
+                Some(m) => println!("{}: within 2 m for good after {m:.1} m walked", tw.name),
+                None => println!("{}: not within 2 m at the walk's end", tw.name),
+            }
+        }
+    }
+    Ok(())
 }
