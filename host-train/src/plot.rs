@@ -305,11 +305,17 @@ pub fn error_cdf(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &Path) -
     Ok(())
 }
 
-/// Predicted (red) against true (black) paths of every trace.
+/// Predicted (red) against true (black) paths of every trace, over the
+/// floor's walkable cells (grey) when a floor map is given.
 ///
 /// # Errors
 /// A drawing/encoding error naming the file.
-pub fn predicted_paths(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &Path) -> Result<()> {
+pub fn predicted_paths(
+    ds: &crate::dataset::Dataset,
+    pred: &[[f32; 2]],
+    floor: Option<&magloc_shared::pipeline::floormap::FloorMap<'_>>,
+    path: &Path,
+) -> Result<()> {
     let pts = ds
         .windows
         .iter()
@@ -330,6 +336,21 @@ pub fn predicted_paths(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &P
         true,
     )
     .map_err(&e)?;
+    if let Some(f) = floor {
+        // The walkable cells inside the plot, from the weight file's map.
+        let h = f64::from(f.walk_cell_m);
+        let cells = (0..f.walk_cells()).filter(|i| f.walkable_cell(*i)).filter_map(|i| {
+            let c = f.walk_cell_centre(i);
+            let (x, y) = (f64::from(c[0]), f64::from(c[1]));
+            (x >= lo[0] && x <= hi[0] && y >= lo[1] && y <= hi[1]).then(|| {
+                Rectangle::new(
+                    [(x - h / 2.0, y - h / 2.0), (x + h / 2.0, y + h / 2.0)],
+                    RGBColor(225, 225, 225).filled(),
+                )
+            })
+        });
+        chart.draw_series(cells).map_err(&e)?;
+    }
     for tw in &ds.traces {
         let truth: Vec<(f64, f64)> = tw
             .windows

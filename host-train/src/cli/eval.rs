@@ -42,6 +42,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         magloc_train::inference::Start::of_args(None, args.no_start),
         args.fusion.map.as_deref(),
     )?;
+    let weights = match &m {
+        magloc_train::inference::AnyModel::Int8(q) => Some(q.weights()),
+        magloc_train::inference::AnyModel::Float(_) => None,
+    };
+    let floor = weights.as_ref().and_then(|w| w.floor_map);
     write_evaluation(
         &mut std::io::stdout().lock(),
         &args.output,
@@ -50,6 +55,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &pred,
         &m.name(),
         mode,
+        floor.as_ref(),
     )?;
     if args.no_start {
         // How far each walk went before the estimate found it for good.

@@ -159,6 +159,7 @@ fn run_pathfilter(
             &pred,
             &name,
             "deployable".into(),
+            None,
         )?;
     }
     Ok(())

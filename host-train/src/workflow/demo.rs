@@ -171,7 +171,7 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
     };
     let same = bits(&bpred) == bits(&hpred);
     let png = output.join("board-paths.png");
-    crate::plot::predicted_paths(&bds, &bpred, &png)?;
+    crate::plot::predicted_paths(&bds, &bpred, None, &png)?;
     write_predictions(&output.join("host.csv"), &test, &hds, &hpred)?;
     writeln!(
         summary,

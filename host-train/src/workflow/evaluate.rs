@@ -45,7 +45,8 @@ pub fn predict_maybe_fused(
 }
 
 /// What `eval` writes into `dir`: predictions.csv, report.json, report.md,
-/// cdf.png and paths.png; writes the Markdown table to `out`.
+/// cdf.png and paths.png (over the floor's walkable cells when `floor` is
+/// given); writes the Markdown table to `out`.
 ///
 /// # Errors
 /// No position at a ground-truth position, and the writes'.
@@ -57,6 +58,7 @@ pub fn write_evaluation(
     pred: &[[f32; 2]],
     name: &str,
     mode: String,
+    floor: Option<&magloc_shared::pipeline::floormap::FloorMap<'_>>,
 ) -> anyhow::Result<()> {
     // Nothing to evaluate is an error, not a report of 0 m.
     anyhow::ensure!(
@@ -75,7 +77,7 @@ pub fn write_evaluation(
     let md = report.markdown();
     crate::atomic::write_atomically(&dir.join("report.md"), |w| Ok(w.write_all(md.as_bytes())?))?;
     crate::plot::error_cdf(ds, pred, &dir.join("cdf.png"))?;
-    crate::plot::predicted_paths(ds, pred, &dir.join("paths.png"))?;
+    crate::plot::predicted_paths(ds, pred, floor, &dir.join("paths.png"))?;
     write!(summary, "{md}")?;
     Ok(())
 }
