@@ -61,12 +61,28 @@ pub enum Localiser {
 /// pull more than they give (ILC site2/F4: 9 %).
 pub const MIN_COVERAGE: f64 = 0.25;
 
+/// Whether the floor localiser weighs the field.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum FieldUse {
+    /// Where the survey says the map is informative.
+    #[default]
+    Auto,
+    /// Always (with `filter.field_weight`).
+    On,
+    /// Never: steps and walls only.
+    Off,
+}
+
 /// How the floor map is built (a config's `[floor]`).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct FloorConfig {
     /// What `magloc export --config` makes by default.
     pub localiser: Localiser,
+    /// Whether the field weighs: `auto` (where held-out survey walks find
+    /// the map informative, [`MIN_SKILL`] and [`MIN_COVERAGE`]), `on`, `off`.
+    pub field: FieldUse,
     /// Side of a field cell, metres (made larger when the grid would not
     /// fit `max_field_bytes`).
     pub cell_m: f32,
@@ -92,6 +108,7 @@ impl Default for FloorConfig {
     fn default() -> Self {
         FloorConfig {
             localiser: Localiser::Floor,
+            field: FieldUse::Auto,
             cell_m: 1.0,
             walk_cell_m: 0.5,
             length_m: 1.5,
@@ -538,8 +555,15 @@ impl Floor {
         }
         let mut filter = cfg.filter;
         let coverage = cv.points as f64 / samples.len() as f64;
-        let field_on =
-            cv.points >= 20 && coverage >= MIN_COVERAGE && skill.iter().any(|k| *k >= MIN_SKILL);
+        let field_on = match cfg.field {
+            FieldUse::Auto => {
+                cv.points >= 20
+                    && coverage >= MIN_COVERAGE
+                    && skill.iter().any(|k| *k >= MIN_SKILL)
+            }
+            FieldUse::On => true,
+            FieldUse::Off => false,
+        };
         if !field_on {
             filter.field_weight = 0.0;
         }

@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The floor localiser's README table (section "Localising any walk"): each
+# protocol with the field as the survey decides (auto), off and on, five
+# start draws each; dead reckoning alone beside it. Prints the lines the
+# table is made of.
+#   tools/floor.sh [MAGLOC]
+set -euo pipefail
+M=${1:-${CARGO_TARGET_DIR:-target}/release/magloc}
+for c in ilc-site2-f4 sim-new-routes sim-new-routes-tune ipin-floor0 ipin-floor-2; do
+    for f in auto off on; do
+        echo "== $c field=$f"
+        "$M" localise --config "configs/$c.toml" --seeds 5 --set "field=\"$f\"" | grep -v "^  seed"
+    done
+done
+for c in ilc-site2-f4 sim-new-routes ipin-floor0; do
+    echo "== $c no start"
+    "$M" localise --config "configs/$c.toml" --seeds 5 --no-start | grep "localiser ("
+done
