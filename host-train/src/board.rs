@@ -133,7 +133,10 @@ pub fn run(
             if plan.unknown {
                 magloc_shared::board::contract::BoardStart::Unknown
             } else {
-                plan.start.map_or(magloc_shared::board::contract::BoardStart::Default, magloc_shared::board::contract::BoardStart::At)
+                plan.start.map_or(
+                    magloc_shared::board::contract::BoardStart::Default,
+                    magloc_shared::board::contract::BoardStart::At,
+                )
             },
             &[],
         ),

@@ -89,7 +89,14 @@ mod convergence_tests {
     fn counts_the_truths_path_until_the_errors_stay_small() {
         let truth: Vec<[f32; 2]> = (0..6).map(|i| [i as f32, 0.0]).collect();
         // Wrong, right, wrong again, then right to the end: from index 3.
-        let pred = [[9.0, 0.0], [1.0, 0.0], [9.0, 0.0], [3.0, 1.0], [4.0, 0.0], [5.5, 0.0]];
+        let pred = [
+            [9.0, 0.0],
+            [1.0, 0.0],
+            [9.0, 0.0],
+            [3.0, 1.0],
+            [4.0, 0.0],
+            [5.5, 0.0],
+        ];
         assert_eq!(metres_to_converge(&truth, &pred, 2.0), Some(3.0));
         assert_eq!(metres_to_converge(&truth, &truth, 2.0), Some(0.0));
         let mut lost = truth.clone();

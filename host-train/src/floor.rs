@@ -281,8 +281,10 @@ fn field_samples(
         }
         let mut diffs: Vec<[Vec<f32>; 2]> = vec![[Vec::new(), Vec::new()]; walks];
         for s in &out {
-            let others: Vec<&(usize, [f32; 2])> =
-                cells[&key(s.pos)].iter().filter(|(w, _)| *w != s.walk).collect();
+            let others: Vec<&(usize, [f32; 2])> = cells[&key(s.pos)]
+                .iter()
+                .filter(|(w, _)| *w != s.walk)
+                .collect();
             if others.is_empty() {
                 continue;
             }
@@ -326,7 +328,10 @@ fn ilc_floor_plan(dir: &Path) -> Result<(Vec<u8>, f32, f32, usize, usize)> {
             .as_f64()
             .with_context(|| format!("{}: no number at map_info.{k}", info_path.display()))?;
         if !(x.is_finite() && x > 0.0) {
-            bail!("{}: map_info.{k} = {x}: must be positive", info_path.display());
+            bail!(
+                "{}: map_info.{k} = {x}: must be positive",
+                info_path.display()
+            );
         }
         Ok(x as f32)
     };
@@ -449,7 +454,10 @@ impl Floor {
                 [lo[0].min(0.0) - margin, lo[1].min(0.0) - margin],
                 [hi[0].max(*w) + margin, hi[1].max(*h) + margin],
             ),
-            None => ([lo[0] - margin, lo[1] - margin], [hi[0] + margin, hi[1] + margin]),
+            None => (
+                [lo[0] - margin, lo[1] - margin],
+                [hi[0] + margin, hi[1] + margin],
+            ),
         };
         let wc = cfg.walk_cell_m;
         let walk_size = [
@@ -489,10 +497,19 @@ impl Floor {
             for iy in 1..ny.saturating_sub(1) {
                 for ix in 1..nx.saturating_sub(1) {
                     let i = iy * nx + ix;
-                    let around = [i - nx - 1, i - nx, i - nx + 1, i - 1, i + 1, i + nx - 1, i + nx, i + nx + 1]
-                        .iter()
-                        .filter(|j| before[**j])
-                        .count();
+                    let around = [
+                        i - nx - 1,
+                        i - nx,
+                        i - nx + 1,
+                        i - 1,
+                        i + 1,
+                        i + nx - 1,
+                        i + nx,
+                        i + nx + 1,
+                    ]
+                    .iter()
+                    .filter(|j| before[**j])
+                    .count();
                     if !before[i] && around >= 5 {
                         walk[i] = true;
                     }
@@ -532,13 +549,19 @@ impl Floor {
         // The field grid over the survey's extent (three lengths around it).
         let pad = 3.0 * cfg.length_m;
         let field_origin = [survey_lo[0] - pad, survey_lo[1] - pad];
-        let span = [survey_hi[0] - survey_lo[0] + 2.0 * pad, survey_hi[1] - survey_lo[1] + 2.0 * pad];
+        let span = [
+            survey_hi[0] - survey_lo[0] + 2.0 * pad,
+            survey_hi[1] - survey_lo[1] + 2.0 * pad,
+        ];
         let mut cell_m = cfg.cell_m;
         let bytes_at = |c: f32| 3.0 * (span[0] / c).ceil() * (span[1] / c).ceil();
         while bytes_at(cell_m) > cfg.max_field_bytes as f32 {
             cell_m *= 1.1;
         }
-        let size = [(span[0] / cell_m).ceil() as usize, (span[1] / cell_m).ceil() as usize];
+        let size = [
+            (span[0] / cell_m).ceil() as usize,
+            (span[1] / cell_m).ceil() as usize,
+        ];
         let gp = Gp::new(&samples, cfg);
         let cv = cross_validate(&gp, traces.len());
         let (mean, spread, prior_mean, prior_std) = gp_grid(&gp, field_origin, cell_m, size);
@@ -557,9 +580,7 @@ impl Floor {
         let coverage = cv.points as f64 / samples.len() as f64;
         let field_on = match cfg.field {
             FieldUse::Auto => {
-                cv.points >= 20
-                    && coverage >= MIN_COVERAGE
-                    && skill.iter().any(|k| *k >= MIN_SKILL)
+                cv.points >= 20 && coverage >= MIN_COVERAGE && skill.iter().any(|k| *k >= MIN_SKILL)
             }
             FieldUse::On => true,
             FieldUse::Off => false,
@@ -616,7 +637,10 @@ impl Floor {
             filter,
             summary,
         };
-        floor.map().check().map_err(|e| anyhow::anyhow!("floor map: {e}"))?;
+        floor
+            .map()
+            .check()
+            .map_err(|e| anyhow::anyhow!("floor map: {e}"))?;
         Ok(floor)
     }
 
@@ -666,7 +690,11 @@ impl<'s> Gp<'s> {
         let mut prior_std = [0.0f32; 2];
         for c in 0..2 {
             let m = samples.iter().map(|s| f64::from(s.field[c])).sum::<f64>() / n;
-            let v = samples.iter().map(|s| (f64::from(s.field[c]) - m).powi(2)).sum::<f64>() / n;
+            let v = samples
+                .iter()
+                .map(|s| (f64::from(s.field[c]) - m).powi(2))
+                .sum::<f64>()
+                / n;
             prior_mean[c] = m as f32;
             prior_std[c] = (v.sqrt() as f32).max(0.1);
         }
@@ -675,7 +703,10 @@ impl<'s> Gp<'s> {
             std::collections::HashMap::new();
         for s in samples {
             cells
-                .entry(((s.pos[0] / 0.5).floor() as i64, (s.pos[1] / 0.5).floor() as i64))
+                .entry((
+                    (s.pos[0] / 0.5).floor() as i64,
+                    (s.pos[1] / 0.5).floor() as i64,
+                ))
                 .or_default()
                 .push(s.field);
         }
@@ -687,7 +718,11 @@ impl<'s> Gp<'s> {
                 ss += v.iter().map(|f| (f64::from(f[c]) - m).powi(2)).sum::<f64>();
                 dof += v.len() - 1;
             }
-            let var = if dof > 0 { ss / dof as f64 } else { 0.09 * f64::from(prior_std[c]).powi(2) };
+            let var = if dof > 0 {
+                ss / dof as f64
+            } else {
+                0.09 * f64::from(prior_std[c]).powi(2)
+            };
             nr = nr.max(var / f64::from(prior_std[c]).powi(2));
         }
         let l = cfg.length_m;
@@ -802,7 +837,10 @@ fn cross_validate(gp: &Gp<'_>, walks: usize) -> CrossValidation {
         }
         for c in 0..2 {
             for which in 0..2 {
-                let mut v: Vec<f64> = res.iter().map(|r| if which == 0 { r.0[c] } else { r.1[c] }).collect();
+                let mut v: Vec<f64> = res
+                    .iter()
+                    .map(|r| if which == 0 { r.0[c] } else { r.1[c] })
+                    .collect();
                 v.sort_by(f64::total_cmp);
                 let off = v[v.len() / 2];
                 let sum: f64 = v.iter().map(|x| (x - off).powi(2)).sum();
@@ -845,8 +883,9 @@ fn gp_grid(gp: &Gp<'_>, origin: [f32; 2], cell_m: f32, size: [usize; 2]) -> Grid
             let cell = iy * size[0] + ix;
             spread[cell] = (var.sqrt() * 255.0).round() as u8;
             for c in 0..2 {
-                let code =
-                    (z[c] * 127.0 / f64::from(FIELD_RANGE)).round().clamp(-127.0, 127.0) as i8;
+                let code = (z[c] * 127.0 / f64::from(FIELD_RANGE))
+                    .round()
+                    .clamp(-127.0, 127.0) as i8;
                 mean[2 * cell + c] = code as u8;
             }
         }
@@ -944,7 +983,10 @@ pub fn map_fit(
             if c.spread < 0.5 {
                 res.push((
                     [e.field[0] - c.mean[0], e.field[1] - c.mean[1]],
-                    [e.field[0] - map.prior_mean[0], e.field[1] - map.prior_mean[1]],
+                    [
+                        e.field[0] - map.prior_mean[0],
+                        e.field[1] - map.prior_mean[1],
+                    ],
                 ));
             }
         }
@@ -962,6 +1004,11 @@ pub fn map_fit(
         }
         k += res.len();
     }
-    let rms = |v: [f64; 2]| [(v[0] / k.max(1) as f64).sqrt() as f32, (v[1] / k.max(1) as f64).sqrt() as f32];
+    let rms = |v: [f64; 2]| {
+        [
+            (v[0] / k.max(1) as f64).sqrt() as f32,
+            (v[1] / k.max(1) as f64).sqrt() as f32,
+        ]
+    };
     Ok((rms(se), rms(s0), k, all))
 }

@@ -339,16 +339,18 @@ pub fn predicted_paths(
     if let Some(f) = floor {
         // The walkable cells inside the plot, from the weight file's map.
         let h = f64::from(f.walk_cell_m);
-        let cells = (0..f.walk_cells()).filter(|i| f.walkable_cell(*i)).filter_map(|i| {
-            let c = f.walk_cell_centre(i);
-            let (x, y) = (f64::from(c[0]), f64::from(c[1]));
-            (x >= lo[0] && x <= hi[0] && y >= lo[1] && y <= hi[1]).then(|| {
-                Rectangle::new(
-                    [(x - h / 2.0, y - h / 2.0), (x + h / 2.0, y + h / 2.0)],
-                    RGBColor(225, 225, 225).filled(),
-                )
-            })
-        });
+        let cells = (0..f.walk_cells())
+            .filter(|i| f.walkable_cell(*i))
+            .filter_map(|i| {
+                let c = f.walk_cell_centre(i);
+                let (x, y) = (f64::from(c[0]), f64::from(c[1]));
+                (x >= lo[0] && x <= hi[0] && y >= lo[1] && y <= hi[1]).then(|| {
+                    Rectangle::new(
+                        [(x - h / 2.0, y - h / 2.0), (x + h / 2.0, y + h / 2.0)],
+                        RGBColor(225, 225, 225).filled(),
+                    )
+                })
+            });
         chart.draw_series(cells).map_err(&e)?;
     }
     for tw in &ds.traces {

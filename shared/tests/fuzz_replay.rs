@@ -102,8 +102,12 @@ fn floor_file() -> Vec<u8> {
     let w = Weights::from_bytes(&bytes).unwrap();
     let (fx, fy, wx, wy) = (12usize, 10usize, 24usize, 20usize);
     let mean: Vec<u8> = (0..2 * fx * fy).map(|i| (i * 37 % 251) as u8).collect();
-    let spread: Vec<u8> = (0..fx * fy).map(|i| if i % fx < 6 { 20 } else { 255 }).collect();
-    let walkable: Vec<u8> = (0..(wx * wy).div_ceil(8)).map(|i| if i % 3 == 0 { 0 } else { 0xff }).collect();
+    let spread: Vec<u8> = (0..fx * fy)
+        .map(|i| if i % fx < 6 { 20 } else { 255 })
+        .collect();
+    let walkable: Vec<u8> = (0..(wx * wy).div_ceil(8))
+        .map(|i| if i % 3 == 0 { 0 } else { 0xff })
+        .collect();
     let mut floor = w.clone();
     floor.images = None;
     floor.levels = None;

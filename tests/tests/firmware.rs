@@ -83,7 +83,9 @@ fn localiser(config: &str, dir: &Path) -> QuantModel {
 
 /// Host and board on `traces` from `start`: every run clean, the same bits.
 fn same_bits(m: &QuantModel, traces: &[OwnedTrace], start: Start) -> Vec<[f32; 2]> {
-    let (hds, host) = m.predict(traces, start, DEFAULT_START_NOISE_M, DEFAULT_SEED).unwrap();
+    let (hds, host) = m
+        .predict(traces, start, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
     let (bds, board, runs) =
         magloc_train::board::predict(m, elf(), traces, start, Duration::from_secs(300)).unwrap();
     for r in &runs {
@@ -130,7 +132,11 @@ fn the_floor_localiser_runs_bit_for_bit_on_the_board_with_and_without_a_start() 
     // of it (the ground truth of the dataset).
     let first = traces[0].samples.iter().find_map(|s| s.position).unwrap();
     let at = same_bits(&m, &traces, Start::At(first));
-    assert!((at[0][0] - first[0]).hypot(at[0][1] - first[1]) < 3.0, "{:?} {first:?}", at[0]);
+    assert!(
+        (at[0][0] - first[0]).hypot(at[0][1] - first[1]) < 3.0,
+        "{:?} {first:?}",
+        at[0]
+    );
 }
 
 #[test]
@@ -154,7 +160,8 @@ fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
         .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
         .unwrap();
     let (bds, board, runs) =
-        magloc_train::board::predict(&m, elf(), &traces, Start::Noisy, Duration::from_secs(300)).unwrap();
+        magloc_train::board::predict(&m, elf(), &traces, Start::Noisy, Duration::from_secs(300))
+            .unwrap();
     for r in &runs {
         assert_eq!(r.exit_code, Some(0), "{r:?}");
         assert!(r.problems.is_empty(), "{:?}", r.problems);
@@ -196,7 +203,8 @@ fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
         .predict(&one, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
         .unwrap();
     let (_, board_plain, _) =
-        magloc_train::board::predict(&q, elf(), &one, Start::Noisy, Duration::from_secs(300)).unwrap();
+        magloc_train::board::predict(&q, elf(), &one, Start::Noisy, Duration::from_secs(300))
+            .unwrap();
     let bits = |v: &[[f32; 2]]| {
         v.iter()
             .map(|p| [p[0].to_bits(), p[1].to_bits()])
@@ -266,9 +274,14 @@ fn alignments_are_applied_alike_on_the_host_and_the_board() {
         let (_, host) = a
             .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
             .unwrap();
-        let (_, board, runs) =
-            magloc_train::board::predict(&a, elf(), &traces, Start::Noisy, Duration::from_secs(300))
-                .unwrap();
+        let (_, board, runs) = magloc_train::board::predict(
+            &a,
+            elf(),
+            &traces,
+            Start::Noisy,
+            Duration::from_secs(300),
+        )
+        .unwrap();
         assert_eq!(runs[0].exit_code, Some(0), "{:?}", runs[0]);
         let bits = |v: &[[f32; 2]]| -> Vec<[u32; 2]> {
             v.iter().map(|p| [p[0].to_bits(), p[1].to_bits()]).collect()
@@ -409,10 +422,15 @@ fn a_trace_that_gives_no_position_is_an_error_with_its_counts() {
         .to_string();
     assert!(e.contains("invensense-5: no position"), "{e}");
     assert!(e.contains("a window needs 350 readings"), "{e}");
-    let e =
-        magloc_train::board::predict(&m, elf(), &[t], Start::At([0.0, 0.0]), Duration::from_secs(60))
-            .unwrap_err()
-            .to_string();
+    let e = magloc_train::board::predict(
+        &m,
+        elf(),
+        &[t],
+        Start::At([0.0, 0.0]),
+        Duration::from_secs(60),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("no position from the board"), "{e}");
     assert!(e.contains("health:"), "{e}");
 }

@@ -96,7 +96,9 @@ fn run_baseline(config: &std::path::Path, attitude: &str, points: usize) -> anyh
                         first[1] + (rng.normal() * noise) as f32,
                     ];
                     let every = t.sample_rate_hz.round().max(1.0) as usize;
-                    for (i, p) in magloc_train::floor::dead_reckoning(&pdr, t, mahony, start, every)? {
+                    for (i, p) in
+                        magloc_train::floor::dead_reckoning(&pdr, t, mahony, start, every)?
+                    {
                         if let Some(g) = t.samples[i].position {
                             d.push(f64::from((p[0] - g[0]).hypot(p[1] - g[1])));
                         }

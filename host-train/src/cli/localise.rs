@@ -113,7 +113,11 @@ pub fn run(args: Args) -> Result<()> {
     }
     let e = Errors::of_distances(&all);
     let e_dr = Errors::of_distances(&all_dr);
-    let what = if args.no_start { "no start" } else { "noisy start" };
+    let what = if args.no_start {
+        "no start"
+    } else {
+        "noisy start"
+    };
     let range = |v: &[f64]| {
         let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);

@@ -107,7 +107,11 @@ fn run_pathfilter(
                 cfg.train.seed,
                 no_start,
             )?;
-            let what = if no_start { "path filter, no start" } else { "path filter" };
+            let what = if no_start {
+                "path filter, no start"
+            } else {
+                "path filter"
+            };
             (ds, pred, what.to_string())
         }
         Some(dir) => {

@@ -178,7 +178,11 @@ pub fn new_routes(seed: u64) -> (Vec<OwnedTrace>, Vec<OwnedTrace>) {
         let path = motion::route(&building, &mut r, cfg.legs);
         for k in 0..2 {
             let mut rr = r.fork(k);
-            survey.push(walk(format!("survey{w:02}-rep{:02}", k + 1), &path, &mut rr));
+            survey.push(walk(
+                format!("survey{w:02}-rep{:02}", k + 1),
+                &path,
+                &mut rr,
+            ));
         }
         if w == 0 {
             first = path;

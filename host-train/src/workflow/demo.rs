@@ -144,7 +144,13 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
     // The board needs the thumb target and qemu-system-arm; without them
     // the demo says so and stops after the host's int8 result.
     let board_run = crate::board::firmware_elf(elf).and_then(|elf| {
-        crate::board::predict(&q, &elf, &test, crate::inference::Start::Noisy, std::time::Duration::from_secs(600))
+        crate::board::predict(
+            &q,
+            &elf,
+            &test,
+            crate::inference::Start::Noisy,
+            std::time::Duration::from_secs(600),
+        )
     });
     let (bds, bpred, runs) = match board_run {
         Ok(r) => r,

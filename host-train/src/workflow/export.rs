@@ -102,7 +102,9 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
     let cfg = crate::config::Config::read(config)?;
     let (tr, _) = crate::split::load_split(&cfg)?;
     let features = cfg.feature_spec()?;
-    let rate = tr.first().map_or(cfg.data.rate as f32, |t| t.sample_rate_hz);
+    let rate = tr
+        .first()
+        .map_or(cfg.data.rate as f32, |t| t.sample_rate_hz);
     let origin = tr.iter().find_map(|t| t.origin);
     let positions: Vec<[f32; 2]> = tr
         .iter()
@@ -120,13 +122,38 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
     ];
     if path_filter || cfg.floor.localiser == crate::floor::Localiser::Path {
         let pm = crate::pathfilter::PathMap::build(&tr, cfg.features.attitude, cfg.filter)?;
-        eprintln!("path filter: {} nodes from {} survey recordings", pm.len(), tr.len());
-        crate::quantize::export_localiser(&cfg.name, rate, features, origin, mean, Some(pm.view()), None)
+        eprintln!(
+            "path filter: {} nodes from {} survey recordings",
+            pm.len(),
+            tr.len()
+        );
+        crate::quantize::export_localiser(
+            &cfg.name,
+            rate,
+            features,
+            origin,
+            mean,
+            Some(pm.view()),
+            None,
+        )
     } else {
         let plan = cfg.floor_plan_dir();
-        let fl = crate::floor::Floor::build(&tr, cfg.features.attitude, &cfg.floor, plan.as_deref())?;
-        eprintln!("floor map from {} survey recordings: {}", tr.len(), fl.summary);
-        crate::quantize::export_localiser(&cfg.name, rate, features, origin, mean, None, Some(fl.map()))
+        let fl =
+            crate::floor::Floor::build(&tr, cfg.features.attitude, &cfg.floor, plan.as_deref())?;
+        eprintln!(
+            "floor map from {} survey recordings: {}",
+            tr.len(),
+            fl.summary
+        );
+        crate::quantize::export_localiser(
+            &cfg.name,
+            rate,
+            features,
+            origin,
+            mean,
+            None,
+            Some(fl.map()),
+        )
     }
 }
 

@@ -738,7 +738,10 @@ pub(crate) mod tests {
         assert_eq!(read.to_bytes().unwrap(), v3);
         let mut v1 = v2.clone();
         v1[MAGIC.len()] = 1;
-        assert_eq!(Weights::from_bytes(&v1), Err(WeightError::UnsupportedVersion(1)));
+        assert_eq!(
+            Weights::from_bytes(&v1),
+            Err(WeightError::UnsupportedVersion(1))
+        );
     }
 
     #[test]

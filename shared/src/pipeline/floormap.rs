@@ -171,7 +171,10 @@ impl FloorMap<'_> {
     /// Whether one can stand at `p` (false off the grid).
     pub fn walkable_at(&self, p: [f32; 2]) -> bool {
         match cell_of(self.origin, self.walk_cell_m, self.walk_size, p) {
-            Some(i) => self.walkable.get(i / 8).is_some_and(|b| b & (1 << (i % 8)) != 0),
+            Some(i) => self
+                .walkable
+                .get(i / 8)
+                .is_some_and(|b| b & (1 << (i % 8)) != 0),
             None => false,
         }
     }
@@ -187,7 +190,9 @@ impl FloorMap<'_> {
 
     /// Whether walkable cell `i` is walkable.
     pub fn walkable_cell(&self, i: usize) -> bool {
-        self.walkable.get(i / 8).is_some_and(|b| b & (1 << (i % 8)) != 0)
+        self.walkable
+            .get(i / 8)
+            .is_some_and(|b| b & (1 << (i % 8)) != 0)
     }
 
     /// The field at `p`: the cell's estimate, or the prior off the grid.
@@ -330,18 +335,57 @@ pub(crate) mod tests {
         let good = map(&b);
         let none = std::vec![0u8; b.walkable.len()];
         for (bad, want) in [
-            (FloorMap { mean: &b.mean[1..], ..good }, MapError::Shape("floor_map")),
-            (FloorMap { size: [0, 10], ..good }, MapError::Shape("floor_map")),
-            (FloorMap { cell_m: f32::NAN, ..good }, MapError::BadValue("floor_map.cell_m")),
-            (FloorMap { noise: [0.3, 0.0], ..good }, MapError::BadValue("floor_map.noise")),
-            (FloorMap { walkable: &none, ..good }, MapError::BadValue("floor_map.walkable")),
             (
-                FloorMap { pdr: PdrParams { step_m: -1.0, ..PdrParams::DEFAULT }, ..good },
+                FloorMap {
+                    mean: &b.mean[1..],
+                    ..good
+                },
+                MapError::Shape("floor_map"),
+            ),
+            (
+                FloorMap {
+                    size: [0, 10],
+                    ..good
+                },
+                MapError::Shape("floor_map"),
+            ),
+            (
+                FloorMap {
+                    cell_m: f32::NAN,
+                    ..good
+                },
+                MapError::BadValue("floor_map.cell_m"),
+            ),
+            (
+                FloorMap {
+                    noise: [0.3, 0.0],
+                    ..good
+                },
+                MapError::BadValue("floor_map.noise"),
+            ),
+            (
+                FloorMap {
+                    walkable: &none,
+                    ..good
+                },
+                MapError::BadValue("floor_map.walkable"),
+            ),
+            (
+                FloorMap {
+                    pdr: PdrParams {
+                        step_m: -1.0,
+                        ..PdrParams::DEFAULT
+                    },
+                    ..good
+                },
                 MapError::BadValue("pdr.step_m"),
             ),
             (
                 FloorMap {
-                    filter: FilterParams { particles: 0, ..FilterParams::DEFAULT },
+                    filter: FilterParams {
+                        particles: 0,
+                        ..FilterParams::DEFAULT
+                    },
                     ..good
                 },
                 MapError::BadValue("filter.particles"),

@@ -29,8 +29,8 @@ pub use crate::pipeline::reading::Reading;
 use crate::format::weights::{Attitude, Head, WeightError, Weights};
 use crate::nn::quant::{self, f32_at, GruScratch, QParams, Segment};
 use crate::pipeline::attitude::{rotate, Mahony};
-use crate::pipeline::motion::{CueAccumulator, CUES};
 use crate::pipeline::floormap::FloorMap;
+use crate::pipeline::motion::{CueAccumulator, CUES};
 use crate::pipeline::particles::ParticleFilter;
 use crate::pipeline::pathfilter::BlockMean;
 use crate::pipeline::pdr::StepDetector;
@@ -940,12 +940,18 @@ mod tests {
         let walk = |k: usize| {
             let t = k as f32 / 50.0;
             Reading {
-                acc: [0.0, 0.0, 9.8 + 3.0 * libm::sinf(2.0 * core::f32::consts::PI * 2.0 * t)],
+                acc: [
+                    0.0,
+                    0.0,
+                    9.8 + 3.0 * libm::sinf(2.0 * core::f32::consts::PI * 2.0 * t),
+                ],
                 gyro: [0.0; 3],
                 mag: [0.0, 20.0, -40.0],
             }
         };
-        let fixes: std::vec::Vec<Fix> = (0..400).filter_map(|k| loc.push(walk(k)).unwrap()).collect();
+        let fixes: std::vec::Vec<Fix> = (0..400)
+            .filter_map(|k| loc.push(walk(k)).unwrap())
+            .collect();
         // A fix every `step` readings from the first, not after a window.
         let step = w.features.step;
         assert_eq!(fixes.len(), 400 / step);
@@ -955,10 +961,18 @@ mod tests {
         // Same readings, same fixes (the filter's draws are seeded).
         loc.set_start([2.0, 2.0]);
         loc.reset();
-        let again: std::vec::Vec<Fix> = (0..400).filter_map(|k| loc.push(walk(k)).unwrap()).collect();
+        let again: std::vec::Vec<Fix> = (0..400)
+            .filter_map(|k| loc.push(walk(k)).unwrap())
+            .collect();
         assert_eq!(
-            fixes.iter().map(|f| f.position).collect::<std::vec::Vec<_>>(),
-            again.iter().map(|f| f.position).collect::<std::vec::Vec<_>>()
+            fixes
+                .iter()
+                .map(|f| f.position)
+                .collect::<std::vec::Vec<_>>(),
+            again
+                .iter()
+                .map(|f| f.position)
+                .collect::<std::vec::Vec<_>>()
         );
         // Without a start the particles begin everywhere one can walk.
         loc.clear_start();

@@ -173,8 +173,7 @@ fn sin_cos_small(d: f32) -> (f32, f32) {
     let d2 = d * d;
     let s = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0))));
     let c = 1.0
-        - d2 / 2.0
-            * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))));
+        - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0))));
     (s, c)
 }
 
@@ -356,7 +355,9 @@ impl ParticleFilter {
     fn resample(&mut self, state: &mut [f32], scratch: &mut [f32]) {
         let n = self.n;
         let p = parts(state, n);
-        let (sum, sq) = p.w.iter().fold((0.0f32, 0.0f32), |(s, q), w| (s + w, q + w * w));
+        let (sum, sq) =
+            p.w.iter()
+                .fold((0.0f32, 0.0f32), |(s, q), w| (s + w, q + w * w));
         if !(sum > 0.0 && sq > 0.0) || sum * sum / sq >= 0.5 * n as f32 {
             return;
         }
@@ -435,7 +436,11 @@ impl ParticleFilter {
         }
         let predictive = if before > 0.0 { total / before } else { 0.0 };
         let lp = ln(predictive.max(1e-20));
-        self.fit = if self.steps == 0 { lp } else { 0.9 * self.fit + 0.1 * lp };
+        self.fit = if self.steps == 0 {
+            lp
+        } else {
+            0.9 * self.fit + 0.1 * lp
+        };
         // Normalise.
         let s: f32 = p.w.iter().sum();
         if s > 0.0 && s.is_finite() {
@@ -530,7 +535,11 @@ impl ParticleFilter {
                 best = i;
             }
         }
-        let mut c = if sw > 0.0 { [sx / sw, sy / sw] } else { [x[0], y[0]] };
+        let mut c = if sw > 0.0 {
+            [sx / sw, sy / sw]
+        } else {
+            [x[0], y[0]]
+        };
         let mut mass = around(c).2;
         for k in 0..9 {
             let i = if k == 8 { best } else { k * n / 8 };
@@ -576,14 +585,20 @@ mod tests {
         }
         for x in [1e-20f32, 1e-3, 0.5, 0.999, 1.0, 1.5, 2.0, 3.7, 1e3, 1e20] {
             let (a, b) = (ln(x), libm::logf(x));
-            assert!((a - b).abs() < 2e-5 * b.abs().max(1.0), "ln({x}) = {a}, libm {b}");
+            assert!(
+                (a - b).abs() < 2e-5 * b.abs().max(1.0),
+                "ln({x}) = {a}, libm {b}"
+            );
         }
         assert_eq!(ln(0.0), -100.0);
         assert_eq!(ln(f32::NAN), -100.0);
         let mut d = -core::f32::consts::FRAC_PI_2;
         while d <= core::f32::consts::FRAC_PI_2 {
             let (s, c) = sin_cos_small(d);
-            assert!((s - libm::sinf(d)).abs() < 2e-5 && (c - libm::cosf(d)).abs() < 2e-5, "{d}");
+            assert!(
+                (s - libm::sinf(d)).abs() < 2e-5 && (c - libm::cosf(d)).abs() < 2e-5,
+                "{d}"
+            );
             d += 0.01;
         }
     }
@@ -603,7 +618,10 @@ mod tests {
             f.step(&m, &mut s, &mut sc, &event(0.0, at));
         }
         let e = f.estimate(&m, &s);
-        assert!((e[1] - 7.0).abs() < 1.5 && (e[0] - 2.0).abs() < 1.5, "{e:?}");
+        assert!(
+            (e[1] - 7.0).abs() < 1.5 && (e[0] - 2.0).abs() < 1.5,
+            "{e:?}"
+        );
         let w_sum: f32 = s[4 * n..].iter().sum();
         assert!((w_sum - 1.0).abs() < 1e-3);
     }
@@ -620,7 +638,11 @@ mod tests {
         // Walk north then south along x = 1.25 (the field says m_z = 1 code
         // column), reading that column's field.
         for k in 0..30 {
-            let h = if (k / 6) % 2 == 0 { 0.0 } else { core::f32::consts::PI };
+            let h = if (k / 6) % 2 == 0 {
+                0.0
+            } else {
+                core::f32::consts::PI
+            };
             let at = m.field_at([1.25, 5.0]).mean;
             f.step(&m, &mut s, &mut sc, &event(h, at));
         }

@@ -243,7 +243,10 @@ mod tests {
             .collect();
         assert!((19..=20).contains(&steps.len()), "{}", steps.len());
         for e in &steps[1..] {
-            assert!((e.heading - core::f32::consts::FRAC_PI_2).abs() < 1e-3, "{e:?}");
+            assert!(
+                (e.heading - core::f32::consts::FRAC_PI_2).abs() < 1e-3,
+                "{e:?}"
+            );
             assert!((e.dt - 0.5).abs() < 0.05, "{e:?}");
             assert!((e.field[0] - 20.0).abs() < 1e-3 && (e.field[1] + 40.0).abs() < 1e-3);
         }
@@ -256,7 +259,13 @@ mod tests {
         let n = (0..500)
             .filter_map(|i| {
                 let jitter = 0.2 * libm::sinf(i as f32);
-                d.push(&p, [0.0, 0.0, G + jitter], [1.0, 0.0, 0.0, 0.0], [0.0; 3], 0.02)
+                d.push(
+                    &p,
+                    [0.0, 0.0, G + jitter],
+                    [1.0, 0.0, 0.0, 0.0],
+                    [0.0; 3],
+                    0.02,
+                )
             })
             .count();
         assert_eq!(n, 0);
