@@ -51,7 +51,9 @@ fn default_model() -> crate::model::ModelConfig {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Data {
-    /// `ipin`, `ilc`, `aalto`, or `sim` (simulated with `seed`).
+    /// `ipin`, `ilc`, `aalto` (raw recordings), `mlt` (traces written by
+    /// `magloc import` or `magloc simulate`, read as they are), or `sim`
+    /// (simulated with `seed`).
     pub format: String,
     /// Root of the datasets (default `../shared/data`, or `$MAGLOC_DATA`).
     #[serde(default)]
@@ -162,7 +164,7 @@ impl Config {
         Metric::from_name(&f.metric).map_err(|_| {
             anyhow::anyhow!("features.metric = {:?} is not a known distance", f.metric)
         })?;
-        if self.data.format != "sim" {
+        if self.data.format != "sim" && self.data.format != "mlt" {
             self.data.format.parse::<Format>().context("data.format")?;
             if self.data.train.is_empty() {
                 bail!("data.train lists no recordings");
@@ -494,18 +496,6 @@ impl Default for TrainConfig {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn globs() {
-        assert!(glob_match("Trial0?_rep*.txt", "Trial01_rep03.txt"));
-        assert!(!glob_match("Trial0?_rep*.txt", "Trial21_rep03.txt"));
-        assert!(glob_match("*", ""));
-    }
-}
-
 /// The floor localiser's config with `--set NAME=VALUE` overrides
 /// (`filter.NAME` for the particle filter's).
 ///
@@ -533,4 +523,16 @@ pub fn floor_with_overrides(
         into.0.insert(into.1.to_string(), v["v"].clone());
     }
     table.try_into().with_context(|| format!("--set {set:?}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn globs() {
+        assert!(glob_match("Trial0?_rep*.txt", "Trial01_rep03.txt"));
+        assert!(!glob_match("Trial0?_rep*.txt", "Trial21_rep03.txt"));
+        assert!(glob_match("*", ""));
+    }
 }

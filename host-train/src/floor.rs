@@ -156,7 +156,11 @@ struct FieldSample {
 }
 
 /// The world-frame field and the attitude of every sample of a trace.
-fn world(t: &OwnedTrace, attitude: AttitudeSource) -> Result<(Vec<[f32; 4]>, Vec<[f32; 3]>)> {
+/// Per sample of a trace: the device-to-world attitude and the world-frame
+/// field.
+type WorldFrame = (Vec<[f32; 4]>, Vec<[f32; 3]>);
+
+fn world(t: &OwnedTrace, attitude: AttitudeSource) -> Result<WorldFrame> {
     let att = attitudes(t, attitude)?;
     let w = t
         .samples
@@ -270,8 +274,9 @@ fn field_samples(
     let mut offset = vec![[0.0f32; 2]; walks];
     let key = |p: [f32; 2]| ((p[0] / 2.0).floor() as i64, (p[1] / 2.0).floor() as i64);
     for _ in 0..3 {
-        let mut cells: std::collections::HashMap<(i64, i64), Vec<(usize, [f32; 2])>> =
-            std::collections::HashMap::new();
+        // Per 2 m cell: (walk, field) of its samples.
+        type Cells = std::collections::HashMap<(i64, i64), Vec<(usize, [f32; 2])>>;
+        let mut cells: Cells = std::collections::HashMap::new();
         for s in &out {
             let o = offset[s.walk];
             cells
@@ -824,10 +829,10 @@ fn cross_validate(gp: &Gp<'_>, walks: usize) -> CrossValidation {
                 continue;
             }
             let mut r = ([0.0; 2], [0.0; 2], var);
-            for c in 0..2 {
+            for (c, zc) in z.iter().enumerate() {
                 let sd = f64::from(gp.prior_std[c]);
                 let y = f64::from(s.field[c] - gp.prior_mean[c]);
-                r.0[c] = y - z[c] * sd;
+                r.0[c] = y - zc * sd;
                 r.1[c] = y;
             }
             res.push(r);

@@ -47,6 +47,46 @@ pub fn load_split(cfg: &Config) -> Result<(Vec<OwnedTrace>, Vec<OwnedTrace>)> {
             .partition(|t| t.recording.ends_with("rep03"));
         return Ok((train, test));
     }
+    if cfg.data.format == "mlt" {
+        // Traces already imported (`magloc import`, `magloc simulate`): read
+        // as they are, at the config's rate, in one frame.
+        let (train, test) = cfg.split()?;
+        let read = |paths: &[std::path::PathBuf]| -> Result<Vec<OwnedTrace>> {
+            paths
+                .iter()
+                .map(|p| {
+                    let t = OwnedTrace::read(p)?;
+                    if (f64::from(t.sample_rate_hz) - cfg.data.rate).abs() > 1e-3 {
+                        anyhow::bail!(
+                            "{}: sampled at {} Hz, the config's data.rate is {} Hz (import it with --rate {})",
+                            p.display(),
+                            t.sample_rate_hz,
+                            cfg.data.rate,
+                            cfg.data.rate
+                        );
+                    }
+                    Ok(t)
+                })
+                .collect()
+        };
+        let (tr, te) = (read(&train)?, read(&test)?);
+        let all: Vec<(&std::path::PathBuf, &OwnedTrace)> =
+            train.iter().zip(&tr).chain(test.iter().zip(&te)).collect();
+        if let Some(((pa, a), (pb, b))) = all.first().and_then(|first| {
+            all.iter()
+                .find(|(_, t)| t.origin != first.1.origin)
+                .map(|other| (*first, *other))
+        }) {
+            anyhow::bail!(
+                "{} and {}: traces in different frames (origins {:?} and {:?}); import them together, or with the same --origin",
+                pa.display(),
+                pb.display(),
+                a.origin,
+                b.origin
+            );
+        }
+        return Ok((tr, te));
+    }
     let format: Format = cfg.data.format.parse()?;
     let (train, test) = cfg.split()?;
     let opts = import::Options {
@@ -70,4 +110,51 @@ pub fn load_split(cfg: &Config) -> Result<(Vec<OwnedTrace>, Vec<OwnedTrace>)> {
             .collect()
     };
     Ok((to_traces(tr)?, to_traces(te)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trace(name: &str, rate: f32) -> OwnedTrace {
+        let samples = (0..100)
+            .map(|k| magloc_shared::format::trace::Sample {
+                t: k as f32 / rate,
+                acc: [0.0, 0.0, 9.8],
+                gyro: [0.0; 3],
+                mag: [20.0, 0.0, -40.0],
+                orientation: None,
+                position: Some([k as f32 * 0.02, 0.0]),
+            })
+            .collect();
+        crate::sim::sim_trace(name.into(), "test", f64::from(rate), samples)
+    }
+
+    fn config(dir: &std::path::Path) -> Config {
+        let text = format!(
+            "name = \"mlt\"\n[data]\nformat = \"mlt\"\nroot = {:?}\ndir = \".\"\ntrain = [\"*.mlt\"]\ntest_every = 3\nrate = 50.0\n",
+            dir
+        );
+        let p = dir.join("c.toml");
+        std::fs::write(&p, text).unwrap();
+        Config::read(&p).unwrap()
+    }
+
+    #[test]
+    fn a_config_reads_traces_and_refuses_another_rate_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        for n in ["a", "b", "c"] {
+            trace(n, 50.0)
+                .write(&dir.path().join(format!("{n}.mlt")))
+                .unwrap();
+        }
+        let (train, test) = load_split(&config(dir.path())).unwrap();
+        assert_eq!(
+            (train.len(), test.len(), test[0].recording.as_str()),
+            (2, 1, "c")
+        );
+        trace("d", 10.0).write(&dir.path().join("d.mlt")).unwrap();
+        let e = format!("{:#}", load_split(&config(dir.path())).unwrap_err());
+        assert!(e.contains("d.mlt") && e.contains("10 Hz"), "{e}");
+    }
 }

@@ -48,7 +48,7 @@ fn filter_and_knn(cfg: &Config, filter: FilterConfig) -> (Errors, Errors) {
     let (train, test) = magloc_train::split::load_split(cfg).unwrap();
     let map = PathMap::build(&train, cfg.features.attitude, filter).unwrap();
     let ds = windows(cfg, &test);
-    let pred = pathfilter::predict(&map, &test, &ds, 3.0, cfg.train.seed).unwrap();
+    let pred = pathfilter::predict(&map, &test, &ds, 3.0, cfg.train.seed, false).unwrap();
     let train_ds = windows(cfg, &train);
     let knn = magloc_train::knn::predict(
         &train_ds,
@@ -113,7 +113,7 @@ fn an_estimate_never_depends_on_later_readings() {
     let map = PathMap::build(&train, cfg.features.attitude, cfg.filter).unwrap();
     let t = &test[0];
     let at: Vec<usize> = (400..t.samples.len()).step_by(50).collect();
-    let full = pathfilter::locate(&map, t, 350, [1.0, 2.0], &at).unwrap();
+    let full = pathfilter::locate(&map, t, 350, Some([1.0, 2.0]), &at).unwrap();
     // The same walk cut after sample `cut`, and with every reading after it
     // replaced by nonsense: the estimates up to the cut are the same bits.
     let cut = at[at.len() / 2];
@@ -124,8 +124,8 @@ fn an_estimate_never_depends_on_later_readings() {
         s.mag = [500.0, -500.0, 500.0];
     }
     let n = at.iter().filter(|&&q| q <= cut).count();
-    let a = pathfilter::locate(&map, &short, 350, [1.0, 2.0], &at[..n]).unwrap();
-    let b = pathfilter::locate(&map, &garbled, 350, [1.0, 2.0], &at).unwrap();
+    let a = pathfilter::locate(&map, &short, 350, Some([1.0, 2.0]), &at[..n]).unwrap();
+    let b = pathfilter::locate(&map, &garbled, 350, Some([1.0, 2.0]), &at).unwrap();
     assert_eq!(a, full[..n]);
     assert_eq!(b[..n], full[..n]);
     assert_ne!(

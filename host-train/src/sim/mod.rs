@@ -150,7 +150,7 @@ pub fn new_routes(seed: u64) -> (Vec<OwnedTrace>, Vec<OwnedTrace>) {
         seed,
         ..Config::default()
     };
-    let mut rng = Rng::new(seed ^ 0x6e65_77);
+    let mut rng = Rng::new(seed ^ 0x006e_6577);
     let building = Building::generate(
         cfg.seed,
         cfg.size,
@@ -200,7 +200,7 @@ pub fn new_routes(seed: u64) -> (Vec<OwnedTrace>, Vec<OwnedTrace>) {
 }
 
 /// A simulated trace of `samples`.
-fn sim_trace(name: String, device: &str, rate: f64, samples: Vec<Sample>) -> OwnedTrace {
+pub(crate) fn sim_trace(name: String, device: &str, rate: f64, samples: Vec<Sample>) -> OwnedTrace {
     OwnedTrace {
         source: "magloc-sim".into(),
         recording: name,

@@ -50,6 +50,9 @@ pub fn predict_maybe_fused(
 ///
 /// # Errors
 /// No position at a ground-truth position, and the writes'.
+// The evaluation's inputs and its labels, each needed; a struct would only
+// rename them.
+#[allow(clippy::too_many_arguments)]
 pub fn write_evaluation(
     summary: &mut dyn Write,
     dir: &std::path::Path,

@@ -225,12 +225,12 @@ impl FloorMap<'_> {
     /// [`FloorMap::field_at`]).
     pub fn cell_log_evidence(&self, c: &CellField, obs: [f32; 2]) -> f32 {
         let mut ll = 0.0f32;
-        for k in 0..2 {
+        for (k, o) in obs.iter().enumerate() {
             let (s, n) = (self.prior_std[k], self.noise[k]);
             let post = c.spread * c.spread * s * s + n * n;
             let prior = s * s + n * n;
-            let d = obs[k] - c.mean[k];
-            let d0 = obs[k] - self.prior_mean[k];
+            let d = o - c.mean[k];
+            let d0 = o - self.prior_mean[k];
             ll += -0.5 * d * d / post
                 + 0.5 * d0 * d0 / prior
                 + 0.5 * crate::pipeline::particles::ln(prior / post);

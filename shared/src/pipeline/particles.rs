@@ -454,8 +454,8 @@ impl ParticleFilter {
         // the map knows the field.
         if fp.bias_tau_steps > 0.0 && ew > 0.05 {
             let a = (1.0 / fp.bias_tau_steps).min(1.0);
-            for c in 0..2 {
-                let r = e.field[c] - ex[c] / ew;
+            for (c, x) in ex.iter().enumerate() {
+                let r = e.field[c] - x / ew;
                 let b = (1.0 - a) * self.bias[c] + a * r;
                 self.bias[c] = b.max(-fp.bias_max).min(fp.bias_max);
             }
