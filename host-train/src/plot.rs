@@ -305,6 +305,84 @@ pub fn error_cdf(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &Path) -
     Ok(())
 }
 
+/// One moment of a walk for [`hypotheses`]: its time, the truth, the
+/// estimate, and the particles `(x, y, weight)`.
+pub type Moment = (f32, [f32; 2], [f32; 2], Vec<(f32, f32, f32)>);
+
+/// The floor localiser's hypotheses at a few moments of a walk: one panel
+/// each, the walkable cells grey, the particles blue (darker: heavier), the
+/// truth black, the estimate red.
+///
+/// # Errors
+/// A drawing/encoding error naming the file.
+pub fn hypotheses(
+    name: &str,
+    moments: &[Moment],
+    floor: &magloc_shared::pipeline::floormap::FloorMap<'_>,
+    path: &Path,
+) -> Result<()> {
+    let e = err(path);
+    let root = BitMapBackend::new(path, (1200, 1200)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let cols = 2usize;
+    let rows = moments.len().div_ceil(cols).max(1);
+    let panels = root.split_evenly((rows, cols));
+    for (area, (t, truth, est, parts)) in panels.iter().zip(moments) {
+        let pts = parts
+            .iter()
+            .map(|p| [f64::from(p.0), f64::from(p.1)])
+            .chain(
+                [*truth, *est]
+                    .into_iter()
+                    .map(|p| [f64::from(p[0]), f64::from(p[1])]),
+            )
+            .filter(|p| p[0].is_finite() && p[1].is_finite());
+        let (lo, hi) = bounds(pts).ok_or_else(|| anyhow!("nothing to draw"))?;
+        let mut chart = framed(
+            area,
+            &format!("{name}, t = {t:.0} s"),
+            ("x (m)", "y (m)"),
+            lo[0]..hi[0],
+            lo[1]..hi[1],
+            true,
+        )
+        .map_err(&e)?;
+        let h = f64::from(floor.walk_cell_m);
+        let cells = (0..floor.walk_cells())
+            .filter(|i| floor.walkable_cell(*i))
+            .filter_map(|i| {
+                let c = floor.walk_cell_centre(i);
+                let (x, y) = (f64::from(c[0]), f64::from(c[1]));
+                (x >= lo[0] && x <= hi[0] && y >= lo[1] && y <= hi[1]).then(|| {
+                    Rectangle::new(
+                        [(x - h / 2.0, y - h / 2.0), (x + h / 2.0, y + h / 2.0)],
+                        RGBColor(225, 225, 225).filled(),
+                    )
+                })
+            });
+        chart.draw_series(cells).map_err(&e)?;
+        let wmax = parts.iter().map(|p| p.2).fold(0.0f32, f32::max).max(1e-12);
+        chart
+            .draw_series(parts.iter().map(|p| {
+                let a = 0.15 + 0.85 * f64::from(p.2 / wmax);
+                Circle::new((f64::from(p.0), f64::from(p.1)), 2, BLUE.mix(a).filled())
+            }))
+            .map_err(&e)?;
+        chart
+            .draw_series([
+                Circle::new(
+                    (f64::from(truth[0]), f64::from(truth[1])),
+                    6,
+                    BLACK.filled(),
+                ),
+                Circle::new((f64::from(est[0]), f64::from(est[1])), 6, RED.filled()),
+            ])
+            .map_err(&e)?;
+    }
+    root.present().map_err(&e)?;
+    Ok(())
+}
+
 /// Predicted (red) against true (black) paths of every trace, over the
 /// floor's walkable cells (grey) when a floor map is given.
 ///

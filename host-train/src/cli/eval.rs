@@ -57,6 +57,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         mode,
         floor.as_ref(),
     )?;
+    // The longest walk shows the most.
+    let longest = traces.iter().max_by_key(|t| t.samples.len());
+    if let (Some(f), magloc_train::inference::AnyModel::Int8(q), Some(t)) =
+        (floor.as_ref(), &m, longest)
+    {
+        let start = magloc_train::inference::Start::of_args(None, args.no_start);
+        let moments = magloc_train::workflow::evaluate::floor_moments(q, t, start)?;
+        let png = args.output.join("hypotheses.png");
+        magloc_train::plot::hypotheses(&t.recording, &moments, f, &png)?;
+        println!(
+            "the particles at {} moments of {} -> {}",
+            moments.len(),
+            t.recording,
+            png.display()
+        );
+    }
     if args.no_start {
         // How far each walk went before the estimate found it for good.
         for tw in &ds.traces {

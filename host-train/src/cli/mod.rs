@@ -74,10 +74,12 @@ enum Command {
     /// deployable mode: CSV `trace,t,x,y[,lat,lon]`.
     Predict(predict::Args),
     /// Evaluate a model on traces with ground truth: report.json, report.md,
-    /// predictions.csv, cdf.png, paths.png.
+    /// predictions.csv, cdf.png, paths.png (and, for a floor map's weight
+    /// file, hypotheses.png).
     Eval(eval::Args),
     /// Quantize a trained model to int8 (calibrated on its training windows)
-    /// and write the weight file the board and `magloc predict` run.
+    /// and write the weight file the board and `magloc predict` run; without
+    /// --model, the config's default localiser (`[floor] localiser`) alone.
     Export(export::Args),
     /// Run the firmware under QEMU (netduinoplus2) with a weight file on
     /// traces: the board's own positions, in predict's CSV layout.

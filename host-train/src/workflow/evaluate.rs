@@ -84,3 +84,70 @@ pub fn write_evaluation(
     write!(summary, "{md}")?;
     Ok(())
 }
+
+/// The floor localiser's particles at four moments of `t` (its first
+/// position, 10 s, half way, the end), from the pipeline itself (a
+/// [`magloc_shared::pipeline::locator::HostLocator`] on the weight file,
+/// started as `magloc predict` starts a first trace), for
+/// [`crate::plot::hypotheses`].
+///
+/// # Errors
+/// The start plan's and the pipeline's.
+pub fn floor_moments(
+    q: &crate::inference::QuantModel,
+    t: &crate::import::OwnedTrace,
+    start: crate::inference::Start,
+) -> anyhow::Result<Vec<crate::plot::Moment>> {
+    use magloc_shared::board::sensors::{round_trip, Settings};
+    use magloc_shared::pipeline::locator::{HostLocator, Reading};
+    let w = q.weights();
+    let mut rng = crate::sim::rng::Rng::new(crate::inference::DEFAULT_SEED ^ 0x5eed);
+    let plan = crate::inference::StartPlan::of(
+        t,
+        &w,
+        start,
+        &mut rng,
+        crate::inference::DEFAULT_START_NOISE_M,
+    )?;
+    let mut loc = Box::new(HostLocator::new(w.clone())?);
+    if let Some(p) = plan.start {
+        loc.set_start(p);
+    }
+    if plan.unknown {
+        loc.clear_start();
+    }
+    let step = w.features.step.max(1);
+    let fixes = (t.samples.len() - plan.offset) / step;
+    let ten = (10 * w.sample_rate_hz as usize / step).saturating_sub(1);
+    let mut at = vec![
+        0,
+        ten.min(fixes.saturating_sub(1)),
+        fixes / 2,
+        fixes.saturating_sub(1),
+    ];
+    at.dedup();
+    let mut out = Vec::new();
+    let mut k = 0usize;
+    for s in &t.samples[plan.offset..] {
+        let r = round_trip(
+            &Reading {
+                acc: s.acc,
+                gyro: s.gyro,
+                mag: s.mag,
+            },
+            Settings::BOARD,
+        );
+        if let Ok(Some(fix)) = loc.push(r) {
+            if at.contains(&k) {
+                out.push((
+                    s.t,
+                    s.position.unwrap_or([f32::NAN; 2]),
+                    fix.position,
+                    loc.particles().collect(),
+                ));
+            }
+            k += 1;
+        }
+    }
+    Ok(out)
+}
