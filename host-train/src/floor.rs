@@ -1017,3 +1017,81 @@ pub fn map_fit(
     };
     Ok((rms(se), rms(s0), k, all))
 }
+
+/// The floor localiser along one trace, advanced by hand: what the network
+/// fusion needs (a CNN+GRU's window positions as the filter's observation).
+pub struct FloorTracker<'f> {
+    map: FloorMap<'f>,
+    att: Vec<[f32; 4]>,
+    world: Vec<[f32; 3]>,
+    acc: Vec<[f32; 3]>,
+    dt: f32,
+    pf: ParticleFilter,
+    state: Vec<f32>,
+    scratch: Vec<f32>,
+    steps: StepDetector,
+    next: usize,
+}
+
+impl<'f> FloorTracker<'f> {
+    /// A tracker of `t` from sample `from`, at `start` (None: no start).
+    ///
+    /// # Errors
+    /// The attitude's.
+    pub fn new(
+        floor: &'f Floor,
+        t: &OwnedTrace,
+        attitude: AttitudeSource,
+        from: usize,
+        start: Option<[f32; 2]>,
+        seed: u32,
+    ) -> Result<Self> {
+        let map = floor.map();
+        let (att, world) = world(t, attitude)?;
+        let mut pf = ParticleFilter::new(&map, seed);
+        let n = pf.len();
+        let mut state = vec![0.0f32; ParticleFilter::state_words(n)];
+        pf.start(&map, &mut state, start);
+        Ok(FloorTracker {
+            map,
+            att,
+            world,
+            acc: t.samples.iter().map(|s| s.acc).collect(),
+            dt: 1.0 / t.sample_rate_hz,
+            pf,
+            state,
+            scratch: vec![0.0f32; ParticleFilter::scratch_words(n)],
+            steps: StepDetector::new(),
+            next: from,
+        })
+    }
+
+    /// Takes in the samples up to and including `sample`.
+    pub fn advance_to(&mut self, sample: usize) {
+        while self.next <= sample && self.next < self.acc.len() {
+            let i = self.next;
+            let e = self.steps.push(
+                &self.map.pdr,
+                self.acc[i],
+                self.att[i],
+                self.world[i],
+                self.dt,
+            );
+            if let Some(e) = e {
+                self.pf
+                    .step(&self.map, &mut self.state, &mut self.scratch, &e);
+            }
+            self.next += 1;
+        }
+    }
+
+    /// Weighs the particles by a position with its standard deviation.
+    pub fn fix(&mut self, at: [f32; 2], sigma_m: f32) {
+        self.pf.fix(&mut self.state, at, sigma_m);
+    }
+
+    /// The estimate.
+    pub fn estimate(&self) -> [f32; 2] {
+        self.pf.estimate(&self.map, &self.state)
+    }
+}

@@ -878,3 +878,58 @@ pub fn predict_fused(
         },
     ))
 }
+
+/// The floor localiser fused with a float CNN+GRU at every window of `ds`
+/// (built from `traces`): each window's GRU position weighs the particles
+/// (a Gaussian of `sigma_m`; `None`: not at all, the filter alone on the
+/// same windows and starts) and the filter's estimate is the position
+/// reported and fed back to the GRU. The filter starts at the first
+/// window's end, where the GRU's noisy start is.
+///
+/// # Errors
+/// The trackers'.
+#[allow(clippy::too_many_arguments)]
+pub fn predict_floor_fused(
+    floor: &crate::floor::Floor,
+    traces: &[OwnedTrace],
+    net: &crate::model::GruNet,
+    meta: &crate::model::ModelMeta,
+    ds: &crate::dataset::Dataset,
+    attitude: crate::dataset::AttitudeSource,
+    start_noise_m: f64,
+    seed: u64,
+    sigma_m: Option<f32>,
+) -> Result<Vec<[f32; 2]>> {
+    let starts = crate::dataset::noisy_starts(ds, start_noise_m, seed);
+    let mut trackers = Vec::with_capacity(ds.traces.len());
+    for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
+        let from = tw.windows.first().map_or(0, |&i| ds.windows[i].end + 1);
+        trackers.push(crate::floor::FloorTracker::new(
+            floor,
+            t,
+            attitude,
+            from,
+            Some(start.unwrap_or_default()),
+            seed as u32,
+        )?);
+    }
+    Ok(crate::inference::predict_gru_with(
+        net,
+        meta,
+        ds,
+        Deploy {
+            start_noise_m,
+            seed,
+            restart_from_truth: false,
+        },
+        &burn::tensor::Device::default(),
+        |ti, step, p| {
+            let tr = &mut trackers[ti];
+            tr.advance_to(ds.windows[ds.traces[ti].windows[step]].end);
+            if let Some(s) = sigma_m {
+                tr.fix(p, s);
+            }
+            tr.estimate()
+        },
+    ))
+}

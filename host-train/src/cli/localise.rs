@@ -29,6 +29,15 @@ pub struct Args {
     /// syntax, `filter.NAME` for the filter's), repeatable.
     #[arg(long = "set")]
     pub set: Vec<String>,
+    /// A trained CNN+GRU (`magloc train --output DIR`) as the filter's
+    /// observation: at every window its position weighs the particles, the
+    /// filter's estimate is fed back to it; reported beside the filter
+    /// alone on the same windows and starts.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Standard deviation of the network's position as an observation, metres.
+    #[arg(long, default_value_t = 6.0)]
+    pub fix_sigma_m: f32,
     /// Write the first seed's positions here as CSV
     /// (`trace,t,x,y,dr_x,dr_y,true_x,true_y`).
     #[arg(long)]
@@ -64,6 +73,60 @@ pub fn run(args: Args) -> Result<()> {
         "  the map at the test walks' true places: {known} of {steps} steps where it knows the field; RMS |m_h| {:.2} (prior {:.2}), m_z {:.2} (prior {:.2})",
         fit[0], prior[0], fit[1], prior[1]
     );
+    if let Some(dir) = &args.model {
+        use anyhow::Context as _;
+        let m = magloc_train::inference::Model::load(dir)?;
+        let net = m.gru().with_context(|| dir.display().to_string())?;
+        let spec = magloc_train::dataset::WindowSpec {
+            features: m.saved.features.clone(),
+            attitude: m.saved.attitude,
+        };
+        let ds = magloc_train::dataset::Dataset::build(&test, &spec)?.from_first_truth();
+        let truth: Vec<[f32; 2]> = ds.windows.iter().map(|w| w.target).collect();
+        let (mut with, mut without) = (Vec::new(), Vec::new());
+        for seed in 1..=u64::from(args.seeds) {
+            for (sigma, out) in [(Some(args.fix_sigma_m), &mut with), (None, &mut without)] {
+                let p = magloc_train::inference::predict_floor_fused(
+                    &fl,
+                    &test,
+                    net,
+                    &m.saved.meta,
+                    &ds,
+                    cfg.features.attitude,
+                    noise,
+                    seed,
+                    sigma,
+                )?;
+                out.extend(
+                    p.iter()
+                        .zip(&truth)
+                        .filter(|(_, t)| !t[0].is_nan())
+                        .map(|(p, t)| f64::from((p[0] - t[0]).hypot(p[1] - t[1]))),
+                );
+            }
+        }
+        for (what, d) in [
+            (
+                format!(
+                    "with the CNN+GRU ({}) as its observation ({} m)",
+                    dir.display(),
+                    args.fix_sigma_m
+                ),
+                &with,
+            ),
+            (
+                "alone, on the same windows and starts".to_string(),
+                &without,
+            ),
+        ] {
+            let e = Errors::of_distances(d);
+            println!(
+                "{} floor localiser {what} ({} seeds): mean {:.2} m, median {:.2} m, p75 {:.2} m, p90 {:.2} m ({} window ends)",
+                cfg.name, args.seeds, e.mean, e.median, e.p75, e.p90, e.n
+            );
+        }
+        return Ok(());
+    }
     let mut all = Vec::new();
     let mut all_dr = Vec::new();
     let mut means = Vec::new();

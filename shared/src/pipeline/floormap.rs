@@ -19,7 +19,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::pipeline::particles::FilterParams;
 use crate::pipeline::pathfilter::MapError;
 use crate::pipeline::pdr::PdrParams;
 
@@ -65,6 +64,113 @@ pub struct FloorMap<'a> {
     /// The particle filter's parameters.
     pub filter: FilterParams,
 }
+
+/// The particle filter's parameters ([`crate::pipeline::particles`]), as
+/// the map carries them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[serde(default, deny_unknown_fields)]
+pub struct FilterParams {
+    /// Particles.
+    pub particles: u16,
+    /// Standard deviation of the start position, metres.
+    pub start_sigma_m: f32,
+    /// Standard deviation of the heading offset at the start, radians.
+    pub start_heading_sigma: f32,
+    /// Standard deviation of the step scale at the start.
+    pub start_scale_sigma: f32,
+    /// Drift of the heading offset per step, radians.
+    pub heading_drift: f32,
+    /// Noise of a step's length, as a share of it.
+    pub step_noise: f32,
+    /// Noise of the position per step, metres.
+    pub pos_noise_m: f32,
+    /// Exponent on the field's likelihood ratio (readings a step apart are
+    /// not independent).
+    pub field_weight: f32,
+    /// Factor on a particle that lands where one cannot walk.
+    pub wall_weight: f32,
+    /// Steps over which the walk's field offset is averaged (0: off).
+    pub bias_tau_steps: f32,
+    /// Largest offset followed, in the field's unit.
+    pub bias_max: f32,
+    /// Smoothed log predictive likelihood under which the filter is lost.
+    pub lost_below: f32,
+    /// Share of the particles re-seeded at a step while lost.
+    pub reseed_share: f32,
+    /// Radius of the estimate's mode, metres.
+    pub estimate_radius_m: f32,
+    /// Steps before the field weighs (the attitude filter settles, and
+    /// with it the world-frame field).
+    pub field_after_steps: u16,
+}
+
+impl FilterParams {
+    /// The defaults: 512 particles.
+    pub const DEFAULT: FilterParams = FilterParams {
+        particles: 512,
+        start_sigma_m: 3.0,
+        start_heading_sigma: 0.15,
+        start_scale_sigma: 0.1,
+        heading_drift: 0.01,
+        step_noise: 0.05,
+        pos_noise_m: 0.05,
+        field_weight: 0.3,
+        wall_weight: 0.01,
+        bias_tau_steps: 30.0,
+        bias_max: 10.0,
+        lost_below: -2.0,
+        reseed_share: 0.0,
+        estimate_radius_m: 5.0,
+        field_after_steps: 40,
+    };
+
+    /// The name of the first parameter out of range, if any.
+    pub fn invalid(&self) -> Option<&'static str> {
+        let nonneg = |v: f32| v.is_finite() && v >= 0.0;
+        let share = |v: f32| v.is_finite() && (0.0..=1.0).contains(&v);
+        if self.particles == 0 || usize::from(self.particles) > MAX_PARTICLES {
+            return Some("filter.particles");
+        }
+        for (name, v) in [
+            ("filter.start_sigma_m", self.start_sigma_m),
+            ("filter.start_heading_sigma", self.start_heading_sigma),
+            ("filter.start_scale_sigma", self.start_scale_sigma),
+            ("filter.heading_drift", self.heading_drift),
+            ("filter.step_noise", self.step_noise),
+            ("filter.pos_noise_m", self.pos_noise_m),
+            ("filter.field_weight", self.field_weight),
+            ("filter.bias_tau_steps", self.bias_tau_steps),
+            ("filter.bias_max", self.bias_max),
+        ] {
+            if !nonneg(v) {
+                return Some(name);
+            }
+        }
+        if !share(self.wall_weight) {
+            return Some("filter.wall_weight");
+        }
+        if !share(self.reseed_share) {
+            return Some("filter.reseed_share");
+        }
+        if !self.lost_below.is_finite() {
+            return Some("filter.lost_below");
+        }
+        if !(self.estimate_radius_m.is_finite() && self.estimate_radius_m > 0.0) {
+            return Some("filter.estimate_radius_m");
+        }
+        None
+    }
+}
+
+impl Default for FilterParams {
+    fn default() -> Self {
+        FilterParams::DEFAULT
+    }
+}
+
+/// The most particles a filter runs.
+pub const MAX_PARTICLES: usize = 4096;
 
 /// A field cell's estimate, in the field's unit.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -233,7 +339,7 @@ impl FloorMap<'_> {
             let d0 = o - self.prior_mean[k];
             ll += -0.5 * d * d / post
                 + 0.5 * d0 * d0 / prior
-                + 0.5 * crate::pipeline::particles::ln(prior / post);
+                + 0.5 * crate::pipeline::fastmath::ln(prior / post);
         }
         ll
     }

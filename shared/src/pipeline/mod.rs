@@ -16,6 +16,7 @@
 pub mod alignment;
 pub mod attitude;
 pub mod calibration;
+pub mod fastmath;
 pub mod floormap;
 pub mod health;
 pub mod locator;
