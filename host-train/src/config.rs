@@ -496,6 +496,22 @@ impl Default for TrainConfig {
     }
 }
 
+/// One `--set NAME=VALUE` override: the name and the TOML value.
+///
+/// # Errors
+/// No `=`, or a value that is not TOML, naming the override.
+pub fn parse_override(s: &str) -> Result<(String, toml::Value)> {
+    let Some((k, v)) = s.split_once('=') else {
+        bail!("--set {s:?}: expected NAME=VALUE");
+    };
+    let mut v: toml::Table =
+        toml::from_str(&format!("v = {v}")).with_context(|| format!("--set {s:?}"))?;
+    let v = v
+        .remove("v")
+        .with_context(|| format!("--set {s:?}: no value"))?;
+    Ok((k.trim().to_string(), v))
+}
+
 /// The floor localiser's config with `--set NAME=VALUE` overrides
 /// (`filter.NAME` for the particle filter's).
 ///
@@ -507,12 +523,8 @@ pub fn floor_with_overrides(
 ) -> Result<crate::floor::FloorConfig> {
     let mut table = toml::Table::try_from(cfg)?;
     for s in set {
-        let Some((k, v)) = s.split_once('=') else {
-            bail!("--set {s:?}: expected NAME=VALUE");
-        };
-        let v: toml::Table =
-            toml::from_str(&format!("v = {v}")).with_context(|| format!("--set {s:?}"))?;
-        let k = k.trim();
+        let (k, v) = parse_override(s)?;
+        let k = k.as_str();
         let into = match k.strip_prefix("filter.") {
             Some(f) => match table.get_mut("filter") {
                 Some(toml::Value::Table(ft)) => (ft, f),
@@ -520,7 +532,7 @@ pub fn floor_with_overrides(
             },
             None => (&mut table, k),
         };
-        into.0.insert(into.1.to_string(), v["v"].clone());
+        into.0.insert(into.1.to_string(), v);
     }
     table.try_into().with_context(|| format!("--set {set:?}"))
 }

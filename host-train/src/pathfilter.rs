@@ -399,12 +399,8 @@ pub fn locate(
 pub fn with_overrides(cfg: &FilterConfig, set: &[String]) -> Result<FilterConfig> {
     let mut table = toml::Table::try_from(cfg)?;
     for s in set {
-        let Some((k, v)) = s.split_once('=') else {
-            bail!("--set {s:?}: expected NAME=VALUE");
-        };
-        let v: toml::Table =
-            toml::from_str(&format!("v = {v}")).with_context(|| format!("--set {s:?}"))?;
-        table.insert(k.trim().to_string(), v["v"].clone());
+        let (k, v) = crate::config::parse_override(s)?;
+        table.insert(k, v);
     }
     let out: FilterConfig = table.try_into().context("--set")?;
     out.validate()?;

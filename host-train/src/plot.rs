@@ -305,6 +305,27 @@ pub fn error_cdf(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &Path) -
     Ok(())
 }
 
+/// A floor map's walkable cells inside `lo..hi`, as grey squares.
+fn walkable_cells<'m>(
+    floor: &'m magloc_shared::pipeline::floormap::FloorMap<'_>,
+    lo: [f64; 2],
+    hi: [f64; 2],
+) -> impl Iterator<Item = Rectangle<(f64, f64)>> + 'm {
+    let h = f64::from(floor.walk_cell_m);
+    (0..floor.walk_cells())
+        .filter(|i| floor.walkable_cell(*i))
+        .filter_map(move |i| {
+            let c = floor.walk_cell_centre(i);
+            let (x, y) = (f64::from(c[0]), f64::from(c[1]));
+            (x >= lo[0] && x <= hi[0] && y >= lo[1] && y <= hi[1]).then(|| {
+                Rectangle::new(
+                    [(x - h / 2.0, y - h / 2.0), (x + h / 2.0, y + h / 2.0)],
+                    RGBColor(225, 225, 225).filled(),
+                )
+            })
+        })
+}
+
 /// One moment of a walk for [`hypotheses`]: its time, the truth, the
 /// estimate, and the particles `(x, y, weight)`.
 pub type Moment = (f32, [f32; 2], [f32; 2], Vec<(f32, f32, f32)>);
@@ -347,20 +368,9 @@ pub fn hypotheses(
             true,
         )
         .map_err(&e)?;
-        let h = f64::from(floor.walk_cell_m);
-        let cells = (0..floor.walk_cells())
-            .filter(|i| floor.walkable_cell(*i))
-            .filter_map(|i| {
-                let c = floor.walk_cell_centre(i);
-                let (x, y) = (f64::from(c[0]), f64::from(c[1]));
-                (x >= lo[0] && x <= hi[0] && y >= lo[1] && y <= hi[1]).then(|| {
-                    Rectangle::new(
-                        [(x - h / 2.0, y - h / 2.0), (x + h / 2.0, y + h / 2.0)],
-                        RGBColor(225, 225, 225).filled(),
-                    )
-                })
-            });
-        chart.draw_series(cells).map_err(&e)?;
+        chart
+            .draw_series(walkable_cells(floor, lo, hi))
+            .map_err(&e)?;
         let wmax = parts.iter().map(|p| p.2).fold(0.0f32, f32::max).max(1e-12);
         chart
             .draw_series(parts.iter().map(|p| {
@@ -415,21 +425,7 @@ pub fn predicted_paths(
     )
     .map_err(&e)?;
     if let Some(f) = floor {
-        // The walkable cells inside the plot, from the weight file's map.
-        let h = f64::from(f.walk_cell_m);
-        let cells = (0..f.walk_cells())
-            .filter(|i| f.walkable_cell(*i))
-            .filter_map(|i| {
-                let c = f.walk_cell_centre(i);
-                let (x, y) = (f64::from(c[0]), f64::from(c[1]));
-                (x >= lo[0] && x <= hi[0] && y >= lo[1] && y <= hi[1]).then(|| {
-                    Rectangle::new(
-                        [(x - h / 2.0, y - h / 2.0), (x + h / 2.0, y + h / 2.0)],
-                        RGBColor(225, 225, 225).filled(),
-                    )
-                })
-            });
-        chart.draw_series(cells).map_err(&e)?;
+        chart.draw_series(walkable_cells(f, lo, hi)).map_err(&e)?;
     }
     for tw in &ds.traces {
         let truth: Vec<(f64, f64)> = tw

@@ -120,6 +120,9 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
         positions.iter().map(|p| p[0]).sum::<f32>() / n,
         positions.iter().map(|p| p[1]).sum::<f32>() / n,
     ];
+    let export = |pm, fm| {
+        crate::quantize::export_localiser(&cfg.name, rate, features.clone(), origin, mean, pm, fm)
+    };
     if path_filter || cfg.floor.localiser == crate::floor::Localiser::Path {
         let pm = crate::pathfilter::PathMap::build(&tr, cfg.features.attitude, cfg.filter)?;
         eprintln!(
@@ -127,15 +130,7 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
             pm.len(),
             tr.len()
         );
-        crate::quantize::export_localiser(
-            &cfg.name,
-            rate,
-            features,
-            origin,
-            mean,
-            Some(pm.view()),
-            None,
-        )
+        export(Some(pm.view()), None)
     } else {
         let plan = cfg.floor_plan_dir();
         let fl =
@@ -145,15 +140,7 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
             tr.len(),
             fl.summary
         );
-        crate::quantize::export_localiser(
-            &cfg.name,
-            rate,
-            features,
-            origin,
-            mean,
-            None,
-            Some(fl.map()),
-        )
+        export(None, Some(fl.map()))
     }
 }
 
