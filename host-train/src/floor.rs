@@ -155,7 +155,6 @@ struct FieldSample {
     walk: usize,
 }
 
-/// The world-frame field and the attitude of every sample of a trace.
 /// Per sample of a trace: the device-to-world attitude and the world-frame
 /// field.
 type WorldFrame = (Vec<[f32; 4]>, Vec<[f32; 3]>);
@@ -193,15 +192,23 @@ fn steps(
 /// # Errors
 /// Fewer than 10 steps with ground truth, or a fit out of range.
 pub fn fit_pdr(traces: &[OwnedTrace], attitude: AttitudeSource) -> Result<(PdrParams, String)> {
+    let frames = traces
+        .iter()
+        .map(|t| world(t, attitude))
+        .collect::<Result<Vec<_>>>()?;
+    fit_pdr_on(traces, &frames)
+}
+
+/// [`fit_pdr`] on the traces' world frames, computed once.
+fn fit_pdr_on(traces: &[OwnedTrace], frames: &[WorldFrame]) -> Result<(PdrParams, String)> {
     let base = PdrParams {
         heading_offset: 0.0,
         ..PdrParams::DEFAULT
     };
     let (mut dist, mut count) = (0.0f64, 0usize);
     let (mut s, mut c) = (0.0f64, 0.0f64);
-    for t in traces {
-        let (att, w) = world(t, attitude)?;
-        let ev = steps(t, &att, &w, &base);
+    for (t, (att, w)) in traces.iter().zip(frames) {
+        let ev = steps(t, att, w, &base);
         for pair in ev.windows(2) {
             let (a, b) = (pair[0].0, pair[1].0);
             let (Some(pa), Some(pb)) = (t.samples[a].position, t.samples[b].position) else {
@@ -241,15 +248,15 @@ pub fn fit_pdr(traces: &[OwnedTrace], attitude: AttitudeSource) -> Result<(PdrPa
     ))
 }
 
-/// The field samples of the survey, each walk's offset taken off.
+/// The field samples of the survey (from its traces' world frames), each
+/// walk's offset taken off.
 fn field_samples(
     traces: &[OwnedTrace],
-    attitude: AttitudeSource,
+    frames: &[WorldFrame],
     block: usize,
 ) -> Result<Vec<FieldSample>> {
     let mut out = Vec::new();
-    for (wi, t) in traces.iter().enumerate() {
-        let (_, w) = world(t, attitude)?;
+    for (wi, (t, (_, w))) in traces.iter().zip(frames).enumerate() {
         for (k, chunk) in w.chunks_exact(block.max(1)).enumerate() {
             let end = (k + 1) * block - 1;
             let Some(pos) = t.samples[end].position else {
@@ -436,8 +443,13 @@ impl Floor {
         if cfg.block == 0 || cfg.neighbours == 0 {
             bail!("[floor] block and neighbours must be at least 1");
         }
-        let (pdr, pdr_summary) = fit_pdr(traces, attitude)?;
-        let samples = field_samples(traces, attitude, cfg.block)?;
+        // The attitude filter over every survey trace, once for both fits.
+        let frames = traces
+            .iter()
+            .map(|t| world(t, attitude))
+            .collect::<Result<Vec<_>>>()?;
+        let (pdr, pdr_summary) = fit_pdr_on(traces, &frames)?;
+        let samples = field_samples(traces, &frames, cfg.block)?;
         // The extents: the survey's, and the plan's.
         let mut lo = [f32::INFINITY; 2];
         let mut hi = [f32::NEG_INFINITY; 2];

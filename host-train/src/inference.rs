@@ -521,25 +521,27 @@ impl StartPlan {
         start_noise_m: f64,
     ) -> Result<Self> {
         use magloc_shared::format::weights::Head;
-        let from = |start| StartPlan {
-            offset: 0,
-            start,
-            unknown: false,
-        };
         // No start runs the same stretch of the walk as a noisy one, from
         // nowhere: the walk, not what the recording holds before it (IPIN's
         // logs begin with the phone's calibration).
         let unknown = start == Start::Unknown;
+        let plan = |offset, start| StartPlan {
+            offset,
+            start,
+            unknown,
+        };
+        let mut noisy = |p: [f32; 2]| {
+            Some([
+                p[0] + (rng.normal() * start_noise_m) as f32,
+                p[1] + (rng.normal() * start_noise_m) as f32,
+            ])
+        };
         if let Start::At(p) = start {
-            return Ok(from(Some(p)));
+            return Ok(plan(0, Some(p)));
         }
         if w.floor_map.is_some() {
             if unknown {
-                return Ok(StartPlan {
-                    offset: 0,
-                    start: None,
-                    unknown,
-                });
+                return Ok(plan(0, None));
             }
             let Some(p) = t.samples.iter().find_map(|s| s.position) else {
                 bail!(
@@ -547,32 +549,21 @@ impl StartPlan {
                     t.recording
                 );
             };
-            return Ok(from(Some([
-                p[0] + (rng.normal() * start_noise_m) as f32,
-                p[1] + (rng.normal() * start_noise_m) as f32,
-            ])));
+            return Ok(plan(0, noisy(p)));
         }
         let windowed = matches!(w.head, Head::Gru { .. })
             || (matches!(w.head, Head::None) && w.path_map.is_some());
         let (wl, step) = (w.features.window_len, w.features.step);
         let n = t.samples.len();
         if !windowed || n < wl {
-            return Ok(StartPlan {
-                offset: 0,
-                start: None,
-                unknown,
-            });
+            return Ok(plan(0, None));
         }
         let Some(e) = (wl - 1..n)
             .step_by(step)
             .find(|&e| t.samples[e].position.is_some())
         else {
             if unknown {
-                return Ok(StartPlan {
-                    offset: 0,
-                    start: None,
-                    unknown,
-                });
+                return Ok(plan(0, None));
             }
             bail!(
                 "{}: no ground truth at any window's end to start from; give --start X,Y",
@@ -580,21 +571,10 @@ impl StartPlan {
             );
         };
         if unknown {
-            return Ok(StartPlan {
-                offset: e + 1 - wl,
-                start: None,
-                unknown,
-            });
+            return Ok(plan(e + 1 - wl, None));
         }
         let p = t.samples[e].position.expect("found");
-        Ok(StartPlan {
-            offset: e + 1 - wl,
-            start: Some([
-                p[0] + (rng.normal() * start_noise_m) as f32,
-                p[1] + (rng.normal() * start_noise_m) as f32,
-            ]),
-            unknown: false,
-        })
+        Ok(plan(e + 1 - wl, noisy(p)))
     }
 }
 
@@ -852,13 +832,45 @@ pub fn predict_fused(
     seed: u64,
     device: &burn::tensor::Device,
 ) -> Result<Vec<[f32; 2]>> {
-    // Every tracker is made up front (its errors surface here), at the
-    // starts the GRU loop draws.
+    fused_with(
+        traces,
+        net,
+        meta,
+        ds,
+        start_noise_m,
+        seed,
+        device,
+        |t, from, start| map.track(t, from, Some(start)),
+        |tr, end, p| {
+            tr.advance_to(end);
+            tr.fix(p);
+            tr.estimate()
+        },
+    )
+}
+
+/// The CNN+GRU in the deployable mode with a filter beside it: one tracker
+/// a trace (`make(trace, first sample, start)`, made up front so that its
+/// errors surface here, at the starts the GRU loop draws), and at every
+/// window `step(tracker, window's end, network's position)` gives the
+/// position reported and fed back.
+#[allow(clippy::too_many_arguments)]
+fn fused_with<T>(
+    traces: &[OwnedTrace],
+    net: &crate::model::GruNet,
+    meta: &crate::model::ModelMeta,
+    ds: &crate::dataset::Dataset,
+    start_noise_m: f64,
+    seed: u64,
+    device: &burn::tensor::Device,
+    mut make: impl FnMut(&OwnedTrace, usize, [f32; 2]) -> Result<T>,
+    mut step: impl FnMut(&mut T, usize, [f32; 2]) -> [f32; 2],
+) -> Result<Vec<[f32; 2]>> {
     let starts = crate::dataset::noisy_starts(ds, start_noise_m, seed);
     let mut trackers = Vec::with_capacity(ds.traces.len());
     for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
         let from = tw.windows.first().map_or(0, |&i| ds.windows[i].end + 1);
-        trackers.push(map.track(t, from, Some(start.unwrap_or_default()))?);
+        trackers.push(make(t, from, start.unwrap_or_default())?);
     }
     Ok(crate::inference::predict_gru_with(
         net,
@@ -870,11 +882,12 @@ pub fn predict_fused(
             restart_from_truth: false,
         },
         device,
-        |ti, step, p| {
-            let tr = &mut trackers[ti];
-            tr.advance_to(ds.windows[ds.traces[ti].windows[step]].end);
-            tr.fix(p);
-            tr.estimate()
+        |ti, k, p| {
+            step(
+                &mut trackers[ti],
+                ds.windows[ds.traces[ti].windows[k]].end,
+                p,
+            )
         },
     ))
 }
@@ -900,36 +913,23 @@ pub fn predict_floor_fused(
     seed: u64,
     sigma_m: Option<f32>,
 ) -> Result<Vec<[f32; 2]>> {
-    let starts = crate::dataset::noisy_starts(ds, start_noise_m, seed);
-    let mut trackers = Vec::with_capacity(ds.traces.len());
-    for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
-        let from = tw.windows.first().map_or(0, |&i| ds.windows[i].end + 1);
-        trackers.push(crate::floor::FloorTracker::new(
-            floor,
-            t,
-            attitude,
-            from,
-            Some(start.unwrap_or_default()),
-            seed as u32,
-        )?);
-    }
-    Ok(crate::inference::predict_gru_with(
+    fused_with(
+        traces,
         net,
         meta,
         ds,
-        Deploy {
-            start_noise_m,
-            seed,
-            restart_from_truth: false,
-        },
+        start_noise_m,
+        seed,
         &burn::tensor::Device::default(),
-        |ti, step, p| {
-            let tr = &mut trackers[ti];
-            tr.advance_to(ds.windows[ds.traces[ti].windows[step]].end);
+        |t, from, start| {
+            crate::floor::FloorTracker::new(floor, t, attitude, from, Some(start), seed as u32)
+        },
+        |tr, end, p| {
+            tr.advance_to(end);
             if let Some(s) = sigma_m {
                 tr.fix(p, s);
             }
             tr.estimate()
         },
-    ))
+    )
 }

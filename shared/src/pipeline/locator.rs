@@ -355,8 +355,9 @@ impl<
     /// (none before its first reading, or without a floor map): for
     /// pictures of the hypotheses.
     pub fn particles(&self) -> impl Iterator<Item = (f32, f32, f32)> + '_ {
-        let n = self.particles.map_or(0, |p| p.len());
-        (0..n).filter_map(move |i| self.particles.map(|p| p.particle(&self.work, i)))
+        self.particles
+            .iter()
+            .flat_map(move |p| (0..p.len()).map(move |i| p.particle(&self.work, i)))
     }
 
     /// Seeds the floor localiser's particle filter (from the next trial on).

@@ -29,6 +29,7 @@
 
 use crate::pipeline::fastmath::{exp, ln, sin_cos_small};
 pub use crate::pipeline::floormap::{FilterParams, FloorMap, MAX_PARTICLES};
+use crate::pipeline::pathfilter::normalise;
 use crate::pipeline::pdr::StepEvent;
 
 /// `f32` words of state per particle: `x, y, heading offset, scale, weight`.
@@ -292,15 +293,7 @@ impl ParticleFilter {
         } else {
             0.9 * self.fit + 0.1 * lp
         };
-        // Normalise.
-        let s: f32 = p.w.iter().sum();
-        if s > 0.0 && s.is_finite() {
-            let k = 1.0 / s;
-            p.w.iter_mut().for_each(|w| *w *= k);
-        } else {
-            let u = 1.0 / n as f32;
-            p.w.iter_mut().for_each(|w| *w = u);
-        }
+        normalise(p.w);
         // The walk's offset: the reading minus what the belief expects where
         // the map knows the field.
         if fp.bias_tau_steps > 0.0 && ew > 0.05 {
@@ -328,11 +321,7 @@ impl ParticleFilter {
                     }
                 }
             }
-            let s: f32 = p.w.iter().sum();
-            if s > 0.0 {
-                let k = 1.0 / s;
-                p.w.iter_mut().for_each(|w| *w *= k);
-            }
+            normalise(p.w);
         }
         self.steps = self.steps.saturating_add(1);
     }
@@ -347,11 +336,7 @@ impl ParticleFilter {
             let d2 = (p.x[i] - at[0]) * (p.x[i] - at[0]) + (p.y[i] - at[1]) * (p.y[i] - at[1]);
             p.w[i] *= libm::expf(-w * d2) + 1e-6;
         }
-        let s: f32 = p.w.iter().sum();
-        if s > 0.0 && s.is_finite() {
-            let k = 1.0 / s;
-            p.w.iter_mut().for_each(|v| *v *= k);
-        }
+        normalise(p.w);
     }
 
     /// The estimate: the mode's weighted mean (see the module's text).

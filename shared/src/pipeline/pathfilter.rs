@@ -338,7 +338,8 @@ impl PathMap<'_> {
     }
 }
 
-fn normalise(p: &mut [f32]) {
+/// Scales `p` to sum 1 (uniform when its sum is 0 or not finite).
+pub(crate) fn normalise(p: &mut [f32]) {
     let s: f32 = p.iter().sum();
     if s > 0.0 && s.is_finite() {
         let k = 1.0 / s;
