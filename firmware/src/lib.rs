@@ -8,6 +8,8 @@
 
 #[cfg(target_os = "none")]
 pub mod cycles;
+#[cfg(target_os = "none")]
+pub mod qemu_flash;
 pub mod sensors;
 pub mod slot;
 #[cfg(target_os = "none")]

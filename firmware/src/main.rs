@@ -29,6 +29,8 @@ use magloc_firmware::report_fix;
 use magloc_firmware::sensors::Sensors;
 use magloc_shared::board::contract::{BoardArg, FaultSpan};
 use magloc_shared::board::replay::{Fault, Replayer};
+use magloc_firmware::qemu_flash::{self, FileFlash};
+use magloc_shared::format::release::ReleaseStore;
 use magloc_shared::format::trace_stream::{StreamError, TraceStream};
 use magloc_shared::pipeline::locator::{BoardLocator, Reading};
 use semihosting::fs::File;
@@ -40,6 +42,8 @@ struct Args {
     start: Option<[f32; 2]>,
     no_start: bool,
     faults: heapless::Vec<FaultSpan, 8>,
+    store: heapless::String<120>,
+    cut: Option<u32>,
 }
 
 /// The command line, as `magloc_shared::board::contract::board_argv` writes it.
@@ -53,6 +57,8 @@ fn args() -> Option<Args> {
         start: None,
         no_start: false,
         faults: heapless::Vec::new(),
+        store: heapless::String::new(),
+        cut: None,
     };
     for a in it {
         match BoardArg::parse(a)? {
@@ -64,6 +70,8 @@ fn args() -> Option<Args> {
                     out.faults.push(f?).ok()?;
                 }
             }
+            BoardArg::Store(p) => out.store.push_str(p).ok()?,
+            BoardArg::Cut(n) => out.cut = Some(n),
             BoardArg::Trace(t) => out.trace.push_str(t).ok()?,
         }
     }
@@ -87,6 +95,53 @@ fn finish(code: i32) -> ! {
     semihosting::process::exit(code)
 }
 
+/// A NUL-terminated copy of `s` for semihosting.
+fn c_path<'a>(s: &str, buf: &'a mut [u8; 121]) -> Option<&'a core::ffi::CStr> {
+    buf.fill(0);
+    buf.get_mut(..s.len())?.copy_from_slice(s.as_bytes());
+    core::ffi::CStr::from_bytes_until_nul(buf).ok()
+}
+
+/// The release store: the `store=` file standing in for the sector
+/// `memory.x` reserves, or RAM for this run when there is none (or it does
+/// not open), with a warning either way.
+fn release_store(args: &Args) -> ReleaseStore<FileFlash> {
+    let (_, len) = magloc_firmware::slot::release_region();
+    let mut buf = [0u8; 121];
+    let flash = match c_path(&args.store, &mut buf) {
+        Some(p) if !args.store.is_empty() => match FileFlash::open(p, len) {
+            Ok(f) => f,
+            Err(_) => {
+                defmt::error!(
+                    "release store {=str}: cannot open it; the confirmed release is kept in RAM for this run only",
+                    args.store.as_str()
+                );
+                FileFlash::in_ram()
+            }
+        },
+        _ => {
+            defmt::warn!("no release store (store=PATH): the confirmed release is kept in RAM for this run only");
+            FileFlash::in_ram()
+        }
+    };
+    let mut flash = flash;
+    flash.cut_at = args.cut;
+    let len = flash.len();
+    match ReleaseStore::open(flash, 0, len) {
+        Ok(s) => s,
+        Err(e) => {
+            defmt::error!(
+                "release store: {}; the confirmed release is kept in RAM for this run only",
+                e
+            );
+            match ReleaseStore::open(FileFlash::in_ram(), 0, qemu_flash::RAM_LEN as u32) {
+                Ok(s) => s,
+                Err(_) => finish(1),
+            }
+        }
+    }
+}
+
 #[entry]
 fn main() -> ! {
     let _ = magloc_firmware::stack::paint();
@@ -100,13 +155,14 @@ fn main() -> ! {
     );
     let Some(args) = args() else {
         defmt::error!(
-            "usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS|start=none] [faults=KIND@FIRST+COUNT;...]"
+            "usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS|start=none] [faults=KIND@FIRST+COUNT;...] [store=PATH] [cut=N]"
         );
         finish(2)
     };
+    let mut store = release_store(&args);
     // The weights: the newest usable slot (refused ones are reported), the
     // slots read again until one is usable.
-    magloc_firmware::boot!(loc, || pause(50_000_000));
+    magloc_firmware::boot!(loc, &mut store, || pause(50_000_000));
     let weights = loc.weights().clone();
     loc.set_clock(cortex_m::peripheral::SYST::get_current);
     if let Some(p) = args.start {
@@ -140,8 +196,7 @@ fn main() -> ! {
     };
 
     let mut path = [0u8; 121];
-    path[..args.trace.len()].copy_from_slice(args.trace.as_bytes());
-    let Ok(cpath) = core::ffi::CStr::from_bytes_until_nul(&path) else {
+    let Some(cpath) = c_path(&args.trace, &mut path) else {
         finish(2)
     };
     let mut file = match File::open(cpath) {

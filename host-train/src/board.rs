@@ -36,16 +36,46 @@ pub struct BoardRun {
     pub offset: usize,
 }
 
-/// The QEMU board's flash image of both slots: `weights` in slot A
-/// (sequence 1), slot B erased. Loaded at [`QEMU_BOARD`]'s first slot.
+/// The QEMU board's flash image of both slots: `file` (a signed weight
+/// file) in slot A (sequence 1), slot B erased. Loaded at [`QEMU_BOARD`]'s
+/// first slot.
 ///
 /// # Errors
 /// A weight file larger than a slot.
-pub fn slot_image(weights: &[u8]) -> Result<Vec<u8>> {
+pub fn slot_image(file: &[u8]) -> Result<Vec<u8>> {
     let mut image = QEMU_BOARD.erased();
-    let plan = QEMU_BOARD.plan(&image, weights)?;
+    let plan = QEMU_BOARD.plan(&image, file)?;
     QEMU_BOARD.apply_all(&mut image, &plan.steps);
     Ok(image)
+}
+
+/// What goes into the QEMU board's slot for `model`: its file as signed,
+/// or, unsigned, signed with the development key for release 1 (the
+/// firmware built from this checkout trusts that key; one built with a
+/// fleet's keys refuses it, and says so).
+///
+/// # Errors
+/// The signer's.
+pub fn board_file(model: &QuantModel) -> Result<Vec<u8>> {
+    match model.signed {
+        Some(_) => Ok(model.file.clone()),
+        None => crate::keys::SecretKey::development().sign(&model.bytes, 1),
+    }
+}
+
+/// A new, empty release store file for a QEMU board run in `dir` (a board
+/// that has confirmed no release), and its `store=` argument.
+///
+/// # Errors
+/// The file not writable.
+pub fn new_store(dir: &Path) -> Result<(PathBuf, String)> {
+    let p = dir.join("release-store.bin");
+    std::fs::write(&p, []).with_context(|| format!("writing {}", p.display()))?;
+    let arg = magloc_shared::board::contract::store_arg(
+        p.to_str()
+            .with_context(|| format!("{}: not UTF-8", p.display()))?,
+    );
+    Ok((p, arg))
 }
 
 /// The firmware ELF: `elf` when given, else built from this checkout's
@@ -120,8 +150,9 @@ pub fn run(
     let tpath = dir.path().join("trace.mlt");
     trace.write(&tpath)?;
     let spath = dir.path().join("slot.bin");
-    std::fs::write(&spath, slot_image(&model.bytes)?)
+    std::fs::write(&spath, slot_image(&board_file(model)?)?)
         .with_context(|| format!("writing {}", spath.display()))?;
+    let (_, store) = new_store(dir.path())?;
     let trace_arg = tpath
         .to_str()
         .with_context(|| format!("{}: not UTF-8", tpath.display()))?;
@@ -139,7 +170,10 @@ pub fn run(
                 )
             },
             &[],
-        ),
+        )
+        .into_iter()
+        .chain([store])
+        .collect(),
         extra_args: vec![
             "-device".into(),
             QEMU_BOARD.loader_arg(&spath),

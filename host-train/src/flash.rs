@@ -114,12 +114,40 @@ impl Layout {
         })
     }
 
-    /// The update that writes `file` into the slot not in service (A when
-    /// neither is), with the next sequence number.
+    /// The signed release of each slot whose header and CRC are valid (0
+    /// for an unsigned file; the signature is the board's to verify).
+    pub fn releases(&self, image: &[u8]) -> [Option<u32>; 2] {
+        let heads = self.headers(image);
+        [0, 1].map(|i| {
+            let h = heads[i]?;
+            let s = self.slot(image, i);
+            let body = &s[BODY_OFFSET..BODY_OFFSET + h.length as usize];
+            Some(magloc_shared::format::signature::split(body).map_or(0, |x| x.release))
+        })
+    }
+
+    /// The update that writes `file` into the slot not in service (the
+    /// board's choice: the higher release, then sequence; A when neither
+    /// holds a file), with the next sequence number.
+    ///
+    /// # Errors
+    /// A file that does not fit a slot, or whose release is below the one
+    /// in service (the board would refuse it as a rollback).
+    pub fn plan(&self, image: &[u8], file: &[u8]) -> Result<Plan> {
+        self.plan_with(image, file, true)
+    }
+
+    /// [`Layout::plan`] without its release check: the update anyone with
+    /// a probe could write (the tests' rollback attempts, which the board
+    /// must refuse itself).
     ///
     /// # Errors
     /// A file that does not fit a slot.
-    pub fn plan(&self, image: &[u8], file: &[u8]) -> Result<Plan> {
+    pub fn plan_unchecked(&self, image: &[u8], file: &[u8]) -> Result<Plan> {
+        self.plan_with(image, file, false)
+    }
+
+    fn plan_with(&self, image: &[u8], file: &[u8], check_release: bool) -> Result<Plan> {
         if BODY_OFFSET + file.len() > self.slot_len {
             bail!(
                 "the weight file ({} bytes) does not fit a {} KiB slot",
@@ -128,14 +156,30 @@ impl Layout {
             );
         }
         let heads = self.headers(image);
-        let current = (0..2)
-            .filter_map(|i| heads[i].map(|h| (i, h.sequence)))
-            .max_by_key(|&(_, s)| s);
+        let releases = self.releases(image);
+        let in_service = (0..2)
+            .filter_map(|i| heads[i].map(|h| (i, releases[i].unwrap_or(0), h.sequence)))
+            .max_by_key(|&(_, r, s)| (r, s));
+        let release = magloc_shared::format::signature::split(file).map_or(0, |x| x.release);
+        if let Some((i, r, _)) = in_service.filter(|_| check_release) {
+            if release < r {
+                bail!(
+                    "release {release} is older than release {r} in slot {}: the board would refuse it as a rollback (sign it with a higher --release)",
+                    ["A", "B"][i]
+                );
+            }
+        }
+        let current = in_service.map(|(i, _, s)| (i, s));
         let slot = match current {
             Some((i, _)) => 1 - i,
             None => 0,
         };
-        let sequence = current.map_or(1, |(_, s)| s.wrapping_add(1));
+        let sequence = heads
+            .iter()
+            .flatten()
+            .map(|h| h.sequence)
+            .max()
+            .map_or(1, |s| s.wrapping_add(1));
         let whole = slots::image(file, sequence);
         let base = self.slots[slot];
         let mut steps = vec![Step::Erase { slot }];

@@ -235,8 +235,14 @@ impl Model {
 pub struct QuantModel {
     /// Where it was read from.
     pub path: PathBuf,
-    /// The file's bytes (the decoded weights borrow from them).
+    /// The weight file's bytes (the decoded weights borrow from them),
+    /// without a signature trailer.
     pub bytes: Vec<u8>,
+    /// The file as read: `bytes`, and its signature trailer when signed.
+    pub file: Vec<u8>,
+    /// The signed release and key, when signed (not verified here:
+    /// `magloc verify` and the board verify).
+    pub signed: Option<(u32, magloc_shared::format::signature::KeyId)>,
 }
 
 /// Either kind of model `magloc predict` and `magloc eval` take.
@@ -323,7 +329,22 @@ impl QuantModel {
     /// # Errors
     /// I/O errors and the decoder's, naming the file.
     pub fn load(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        let file = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        Self::from_file(path, file)
+    }
+
+    /// A weight file's bytes, signed or not, read from `path`.
+    ///
+    /// # Errors
+    /// The decoder's, and a signature trailer that does not fit the file,
+    /// naming `path`.
+    pub fn from_file(path: &Path, file: Vec<u8>) -> Result<Self> {
+        use magloc_shared::format::signature::{split, SignatureError};
+        let (bytes, signed) = match split(&file) {
+            Ok(s) => (s.body.to_vec(), Some((s.release, s.key))),
+            Err(SignatureError::Unsigned) => (file.clone(), None),
+            Err(e) => bail!("{}: {e}", path.display()),
+        };
         // Decoded once, and checked against the host's buffers without
         // building a pipeline.
         let w = magloc_shared::format::weights::Weights::from_bytes(&bytes)
@@ -333,6 +354,8 @@ impl QuantModel {
         Ok(QuantModel {
             path: path.to_path_buf(),
             bytes,
+            file,
+            signed,
         })
     }
 

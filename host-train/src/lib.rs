@@ -19,6 +19,7 @@ pub mod geo;
 pub mod images;
 pub mod import;
 pub mod inference;
+pub mod keys;
 pub mod knn;
 pub mod landmarks;
 pub mod model;

@@ -68,18 +68,52 @@ pub fn trace(data: &[u8]) {
     }
 }
 
+/// The key [`slot`] and [`signed`] trust: RFC 8032's first test key (its
+/// seed is public; nothing but fuzzing trusts it).
+pub const FUZZ_KEY: crate::format::signature::PublicKey = [
+    0xd7, 0x5a, 0x98, 0x01, 0x82, 0xb1, 0x0a, 0xb7, 0xd5, 0x4b, 0xfe, 0xd3, 0xc9, 0x64, 0x07, 0x3a,
+    0x0e, 0xe1, 0x72, 0xf3, 0xda, 0xa6, 0x23, 0x25, 0xaf, 0x02, 0x1a, 0x68, 0xf7, 0x07, 0x51, 0x1a,
+];
+
 /// Opens `data` as a weight slot, and again with the header's CRCs made
-/// right (so that the fuzzer reaches the length and body checks).
+/// right (so that the fuzzer reaches the length, body and signature
+/// checks).
 pub fn slot(data: &[u8]) {
     use crate::format::slots::{open, Header, HEADER_LEN};
-    let _ = open(data);
+    let _ = open(data, &[FUZZ_KEY], 3);
     if data.len() >= HEADER_LEN {
         let mut fixed = data.to_vec();
         fixed[..8].copy_from_slice(&crate::format::slots::MAGIC);
         let c = crate::format::crc::crc32(&fixed[..28]);
         fixed[28..32].copy_from_slice(&c.to_le_bytes());
         if Header::parse(&fixed).is_ok() {
-            let _ = open(&fixed);
+            let _ = open(&fixed, &[FUZZ_KEY], 3);
         }
+    }
+}
+
+/// Parses `data` as a signed weight file and verifies it with
+/// [`FUZZ_KEY`], and again with the trailer's length field made right (so
+/// that the fuzzer reaches the key and signature checks); whatever verifies
+/// is decoded. Panics only on a bug.
+pub fn signed(data: &[u8]) {
+    use crate::format::signature::{split, verify, TRAILER_LEN};
+    let check = |d: &[u8]| {
+        if let Ok(s) = split(d) {
+            assert_eq!(s.body.len() + TRAILER_LEN, d.len());
+            assert_eq!(s.message.len() + 64, d.len());
+        }
+        if let Ok(s) = verify(d, &[FUZZ_KEY]) {
+            let _ = Weights::from_bytes(s.body);
+        }
+    };
+    check(data);
+    let n = data.len();
+    if n >= TRAILER_LEN {
+        let mut fixed = data.to_vec();
+        let at = n - TRAILER_LEN;
+        fixed[at..at + 8].copy_from_slice(&crate::format::signature::MAGIC);
+        fixed[at + 8..at + 12].copy_from_slice(&(at as u32).to_le_bytes());
+        check(&fixed);
     }
 }

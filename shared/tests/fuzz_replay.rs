@@ -299,3 +299,39 @@ fn mutated_traces_never_panic_and_both_readers_agree() {
         fuzzing::trace(&b);
     }
 }
+
+/// The signature target on mutations of the real weight file signed with
+/// the fuzzing key (RFC 8032's first test seed): only the file as signed
+/// verifies; every mutation is refused, none panics.
+#[test]
+fn mutated_signed_files_never_panic_and_never_verify() {
+    use magloc_shared::format::signature::{self, public_key, sign, verify};
+    let seed: [u8; 32] = [
+        0x9d, 0x61, 0xb1, 0x9d, 0xef, 0xfd, 0x5a, 0x60, 0xba, 0x84, 0x4a, 0xf4, 0x92, 0xec, 0x2c,
+        0xc4, 0x44, 0x49, 0xc5, 0x69, 0x7b, 0x32, 0x69, 0x19, 0x70, 0x3b, 0xac, 0x03, 0x1c, 0xae,
+        0x7f, 0x60,
+    ];
+    assert_eq!(public_key(&seed), fuzzing::FUZZ_KEY);
+    let signed = sign(&fixture(), 4, &seed).unwrap();
+    assert_eq!(verify(&signed, &[fuzzing::FUZZ_KEY]).unwrap().release, 4);
+    fuzzing::signed(&signed);
+    let mut rng = Rng(0xD1B5_4A32_D192_ED03);
+    let n = signed.len();
+    for round in 0..300 {
+        let mut b = signed.clone();
+        match round % 3 {
+            // Anywhere, and in the trailer especially.
+            0 => {
+                let i = rng.below(n);
+                b[i] ^= 1 << rng.below(8);
+            }
+            1 => {
+                let i = n - signature::TRAILER_LEN + rng.below(signature::TRAILER_LEN);
+                b[i] = b[i].wrapping_add(1 + rng.below(255) as u8);
+            }
+            _ => b.truncate(rng.below(n)),
+        }
+        assert!(verify(&b, &[fuzzing::FUZZ_KEY]).is_err(), "round {round}");
+        fuzzing::signed(&b);
+    }
+}

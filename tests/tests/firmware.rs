@@ -36,6 +36,14 @@ fn model() -> QuantModel {
     QuantModel::load(&repo_root().join("tests/fixtures/ipin-floor0.mlw")).unwrap()
 }
 
+/// `file` signed with the development key (the firmware built from this
+/// checkout trusts it) for `release`.
+fn signed(file: &[u8], release: u32) -> Vec<u8> {
+    magloc_train::keys::SecretKey::development()
+        .sign(file, release)
+        .unwrap()
+}
+
 /// The recording at `path` imported at `m`'s rate, in its frame.
 fn recording(format: Format, path: &Path, m: &QuantModel) -> OwnedTrace {
     let w = m.weights();
@@ -435,12 +443,13 @@ fn a_trace_that_gives_no_position_is_an_error_with_its_counts() {
     assert!(e.contains("health:"), "{e}");
 }
 
-/// Boots the board on `image` (both slots) and `trace`, for `secs` at most.
+/// Boots the board on `image` (both slots) and `trace`, for `secs` at most,
+/// with a new release store.
 fn run_with_image(image: &[u8], trace: &OwnedTrace, secs: u64) -> magloc_qemu::Outcome {
     run_board(image, trace, secs, &[])
 }
 
-/// [`run_with_image`] with more semihosting arguments (`,arg=...`).
+/// [`run_with_image`] with sensor faults.
 fn run_board(
     image: &[u8],
     trace: &OwnedTrace,
@@ -448,18 +457,39 @@ fn run_board(
     faults: &[FaultSpan],
 ) -> magloc_qemu::Outcome {
     let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("release.bin");
+    std::fs::write(&store, []).unwrap();
+    boot(image, trace, secs, faults, &store, None)
+}
+
+/// Boots the board on `image` and `trace` with the release store `store`
+/// (a file that lasts across boots, as the flash sector does), a power cut
+/// during its `cut`-th byte written when given.
+fn boot(
+    image: &[u8],
+    trace: &OwnedTrace,
+    secs: u64,
+    faults: &[FaultSpan],
+    store: &Path,
+    cut: Option<u32>,
+) -> magloc_qemu::Outcome {
+    use magloc_shared::board::contract::{cut_arg, store_arg};
+    let dir = tempfile::tempdir().unwrap();
     let s = dir.path().join("slots.bin");
     std::fs::write(&s, image).unwrap();
     let t = dir.path().join("trace.mlt");
     trace.write(&t).unwrap();
+    let mut argv = board_argv(
+        t.to_str().unwrap(),
+        0,
+        magloc_shared::board::contract::BoardStart::Default,
+        faults,
+    );
+    argv.push(store_arg(store.to_str().unwrap()));
+    argv.extend(cut.map(cut_arg));
     let qemu = magloc_qemu::Qemu {
         timeout: Duration::from_secs(secs),
-        argv: board_argv(
-            t.to_str().unwrap(),
-            0,
-            magloc_shared::board::contract::BoardStart::Default,
-            faults,
-        ),
+        argv,
         extra_args: vec!["-device".into(), QEMU_BOARD.loader_arg(&s)],
         ..Default::default()
     };
@@ -471,12 +501,13 @@ fn log(out: &magloc_qemu::Outcome) -> Vec<String> {
 }
 
 /// Slot A holds `good` (sequence 1); slot B is written with `file`
-/// (sequence 2), its flash then damaged by `damage`.
+/// (sequence 2), its flash then damaged by `damage`. Both as flashed
+/// (signed).
 fn image_with_b(good: &[u8], file: &[u8], damage: impl Fn(&mut [u8])) -> Vec<u8> {
     let mut image = QEMU_BOARD.erased();
     let first = QEMU_BOARD.plan(&image, good).unwrap();
     QEMU_BOARD.apply_all(&mut image, &first.steps);
-    let plan = QEMU_BOARD.plan(&image, file).unwrap();
+    let plan = QEMU_BOARD.plan_unchecked(&image, file).unwrap();
     assert_eq!(plan.slot, 1);
     QEMU_BOARD.apply_all(&mut image, &plan.steps);
     let at = (QEMU_BOARD.slots[1] - QEMU_BOARD.slots[0]) as usize;
@@ -489,6 +520,7 @@ fn a_bad_slot_b_leaves_the_board_on_slot_a_and_says_why() {
     let m = model();
     let trace = walk(2, 12.0, &m);
     let good = m.bytes.clone();
+    let sign = |b: &[u8]| signed(b, 1);
     let mut flipped = good.clone();
     flipped[good.len() / 2] ^= 0x04;
     let mut version = good.clone();
@@ -504,37 +536,38 @@ fn a_bad_slot_b_leaves_the_board_on_slot_a_and_says_why() {
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![
         (
             "a bit flipped in flash",
-            image_with_b(&good, &good, |s| s[4000] ^= 0x10),
+            image_with_b(&sign(&good), &sign(&good), |s| s[4000] ^= 0x10),
             "BadBody",
         ),
         (
             "a cut write (no header)",
-            image_with_b(&good, &good, |s| s[..32].fill(0xFF)),
+            image_with_b(&sign(&good), &sign(&good), |s| s[..32].fill(0xFF)),
             "slot B: empty",
         ),
         (
             "a torn header",
-            image_with_b(&good, &good, |s| s[10] ^= 0x01),
+            image_with_b(&sign(&good), &sign(&good), |s| s[10] ^= 0x01),
             "BadHeader",
         ),
+        // Files the owner signed as they are: the decoder's refusals.
         (
             "a flipped bit in the file",
-            image_with_b(&good, &flipped, none),
+            image_with_b(&sign(&good), &sign(&flipped), none),
             "Refused(BadCrc",
         ),
         (
             "a truncated file",
-            image_with_b(&good, &cut, none),
+            image_with_b(&sign(&good), &sign(&cut), none),
             "Refused(BadCrc",
         ),
         (
             "a future version",
-            image_with_b(&good, &version, none),
+            image_with_b(&sign(&good), &sign(&version), none),
             "Refused(UnsupportedVersion(9))",
         ),
         (
             "a model too large for the build",
-            image_with_b(&good, &big, none),
+            image_with_b(&sign(&good), &sign(&big), none),
             "TooLarge",
         ),
     ];
@@ -547,7 +580,8 @@ fn a_bad_slot_b_leaves_the_board_on_slot_a_and_says_why() {
             "{what}: nothing says {expect}: {l:#?}"
         );
         assert!(
-            l.iter().any(|x| x.starts_with("using slot A (sequence 1)")),
+            l.iter()
+                .any(|x| x.starts_with("using slot A (release 1, sequence 1)")),
             "{what}: not on slot A: {l:#?}"
         );
         assert!(
@@ -580,13 +614,172 @@ fn with_no_usable_slot_the_board_waits_for_weights() {
     let mut t = w.self_test.unwrap();
     t.expect[0] ^= 1;
     w.self_test = Some(t);
-    let lie = w.to_bytes().unwrap();
+    let lie = signed(&w.to_bytes().unwrap(), 1);
     let plan = QEMU_BOARD.plan(&image, &lie).unwrap();
     QEMU_BOARD.apply_all(&mut image, &plan.steps);
     let out = run_with_image(&image, &trace, 4);
     let l = log(&out);
     assert!(out.timed_out, "{l:#?}");
     assert!(l.iter().any(|x| x.contains("SelfTest(Mismatch")), "{l:#?}");
+}
+
+/// A release store file in which the board, booted on slot A alone with
+/// `a` (signed for release 2), has confirmed release 2.
+fn store_at_release_2(a: &[u8], trace: &OwnedTrace, dir: &Path) -> PathBuf {
+    let store = dir.join("confirmed-2.bin");
+    std::fs::write(&store, []).unwrap();
+    let image = magloc_train::board::slot_image(a).unwrap();
+    let out = boot(&image, trace, 60, &[], &store, None);
+    let l = log(&out);
+    assert!(out.success(), "{l:#?}");
+    assert!(
+        l.iter()
+            .any(|x| x.starts_with("release 2 confirmed (was 0")),
+        "{l:#?}"
+    );
+    let bytes = std::fs::read(&store).unwrap();
+    assert_eq!(bytes, magloc_shared::format::release::record(2));
+    store
+}
+
+/// Only the owner's weights, and never backwards: with slot A holding the
+/// owner's file (release 2, confirmed), slot B holding an unsigned file,
+/// one signed by another key, one with a bit flipped after signing, a file
+/// carrying another file's valid signature, or a validly signed older
+/// release, the board refuses B with its reason and stays on A.
+#[test]
+fn the_board_takes_only_the_owners_weights_and_never_an_older_release() {
+    use magloc_shared::format::signature::{KeyId, TRAILER_LEN};
+    let m = model();
+    let trace = walk(2, 12.0, &m);
+    let dir = tempfile::tempdir().unwrap();
+    let a = signed(&m.bytes, 2);
+    let store = store_at_release_2(&a, &trace, dir.path());
+    let stranger = magloc_train::keys::SecretKey::generate().unwrap();
+    let with_start = |p: [f32; 2]| {
+        let mut w = m.weights();
+        w.start = Some(p);
+        magloc_train::quantize::with_self_test(w).unwrap()
+    };
+    let (x, y) = (with_start([1.0, 2.0]), with_start([3.0, 4.0]));
+    assert_eq!(x.len(), y.len());
+    let mut spliced = y.clone();
+    let sx = signed(&x, 3);
+    spliced.extend_from_slice(&sx[sx.len() - TRAILER_LEN..]);
+    let mut flipped = signed(&m.bytes, 3);
+    let n = flipped.len();
+    flipped[n / 2] ^= 0x08;
+    let dev = KeyId::of(&magloc_train::keys::SecretKey::development().public());
+    let cases: Vec<(&str, Vec<u8>, String)> = vec![
+        ("an unsigned file", m.bytes.clone(), "Signature(Unsigned)".into()),
+        (
+            "a file signed by another key",
+            stranger.sign(&m.bytes, 3).unwrap(),
+            format!("Signature(UntrustedKey({}))", stranger.id()),
+        ),
+        (
+            "one bit flipped after signing",
+            flipped,
+            format!("Signature(BadSignature({dev}))"),
+        ),
+        (
+            "another file's valid signature",
+            spliced,
+            format!("Signature(BadSignature({dev}))"),
+        ),
+        (
+            "a validly signed older release",
+            signed(&m.bytes, 1),
+            "Rollback { release: 1, confirmed: 2 }".into(),
+        ),
+    ];
+    for (what, file, expect) in cases {
+        let case_store = dir.path().join("case.bin");
+        std::fs::copy(&store, &case_store).unwrap();
+        let image = image_with_b(&a, &file, |_| {});
+        let out = boot(&image, &trace, 60, &[], &case_store, None);
+        let l = log(&out);
+        assert!(out.success(), "{what}: {l:#?}");
+        assert!(
+            l.iter()
+                .any(|x| x.contains("slot B passed over") && x.contains(&expect)),
+            "{what}: nothing says {expect}: {l:#?}"
+        );
+        assert!(
+            l.iter()
+                .any(|x| x.starts_with("using slot A (release 2, sequence 1)")),
+            "{what}: not on slot A: {l:#?}"
+        );
+        assert!(
+            l.iter().filter_map(|x| FixLine::parse(x)).count() >= 4,
+            "{what}: {l:#?}"
+        );
+        assert_eq!(std::fs::read(&case_store).unwrap(), std::fs::read(&store).unwrap());
+    }
+    // The owner's newer release in B is taken, and confirmed.
+    let image = image_with_b(&a, &signed(&m.bytes, 3), |_| {});
+    let out = boot(&image, &trace, 60, &[], &store, None);
+    let l = log(&out);
+    assert!(
+        l.iter()
+            .any(|x| x.starts_with("using slot B (release 3, sequence 2)")),
+        "{l:#?}"
+    );
+    assert!(l.iter().any(|x| x.starts_with("release 3 confirmed (was 2")), "{l:#?}");
+}
+
+/// A power cut while the board confirms a new release (during any byte of
+/// its record) never lowers the confirmed release: at the next boot the
+/// torn record is passed over, release 2 still holds, an older release is
+/// still refused and the board stays on slot A; booted with the new
+/// release again, it confirms it.
+#[test]
+fn a_power_cut_while_confirming_a_release_never_opens_a_rollback() {
+    use magloc_shared::format::release::{record, Record, RECORD_LEN};
+    let m = model();
+    let trace = walk(2, 12.0, &m);
+    let dir = tempfile::tempdir().unwrap();
+    let a = signed(&m.bytes, 2);
+    let store = store_at_release_2(&a, &trace, dir.path());
+    let update = image_with_b(&a, &signed(&m.bytes, 3), |_| {});
+    let rollback = image_with_b(&a, &signed(&m.bytes, 1), |_| {});
+    for cut in 1..=RECORD_LEN as u32 {
+        let s = dir.path().join(format!("cut{cut}.bin"));
+        std::fs::copy(&store, &s).unwrap();
+        let out = boot(&update, &trace, 60, &[], &s, Some(cut));
+        let l = log(&out);
+        assert_eq!(out.exit_code, Some(3), "cut {cut}: {l:#?}");
+        assert!(l.iter().any(|x| x.contains("power cut (injected)")), "{l:#?}");
+        // Bytes past the file's end are erased flash.
+        let mut bytes = std::fs::read(&s).unwrap();
+        bytes.resize(2 * RECORD_LEN, 0xFF);
+        assert_eq!(bytes[..RECORD_LEN], record(2), "cut {cut}");
+        let torn: [u8; RECORD_LEN] = bytes[RECORD_LEN..2 * RECORD_LEN].try_into().unwrap();
+        assert_eq!(Record::of(&torn), Record::Torn, "cut {cut}: {torn:02x?}");
+        // An older release after the cut: still refused.
+        let out = boot(&rollback, &trace, 60, &[], &s, None);
+        let l = log(&out);
+        assert!(out.success(), "cut {cut}: {l:#?}");
+        for expect in [
+            "release store: release 2 confirmed",
+            "Rollback { release: 1, confirmed: 2 }",
+            "using slot A (release 2, sequence 1)",
+        ] {
+            assert!(l.iter().any(|x| x.contains(expect)), "cut {cut}: {expect}: {l:#?}");
+        }
+        assert!(l.iter().any(|x| x.contains("1 torn passed over")), "{l:#?}");
+        if cut == 1 || cut == RECORD_LEN as u32 {
+            // The update again: taken, and its release confirmed.
+            let out = boot(&update, &trace, 60, &[], &s, None);
+            let l = log(&out);
+            assert!(
+                l.iter().any(|x| x.starts_with("release 3 confirmed (was 2")),
+                "cut {cut}: {l:#?}"
+            );
+            let bytes = std::fs::read(&s).unwrap();
+            assert_eq!(bytes[2 * RECORD_LEN..], record(3));
+        }
+    }
 }
 
 /// Every state an update passes through (cut after the erase, after each
@@ -596,11 +789,11 @@ fn with_no_usable_slot_the_board_waits_for_weights() {
 fn an_update_cut_at_any_step_leaves_a_valid_model() {
     let m = model();
     let trace = walk(5, 10.0, &m);
-    let old = m.bytes.clone();
+    let old = signed(&m.bytes, 1);
     let new = {
         let mut w = m.weights();
         w.start = Some([1.0, 1.0]);
-        magloc_train::quantize::with_self_test(w).unwrap()
+        signed(&magloc_train::quantize::with_self_test(w).unwrap(), 2)
     };
     let mut image = QEMU_BOARD.erased();
     let first = QEMU_BOARD.plan(&image, &old).unwrap();
@@ -614,9 +807,9 @@ fn an_update_cut_at_any_step_leaves_a_valid_model() {
         let l = log(&out);
         assert!(out.success(), "after {done} steps: {l:#?}");
         let expect = if done == plan.steps.len() {
-            "using slot B (sequence 2)"
+            "using slot B (release 2, sequence 2)"
         } else {
-            "using slot A (sequence 1)"
+            "using slot A (release 1, sequence 1)"
         };
         assert!(
             l.iter().any(|x| x.starts_with(expect)),
@@ -635,7 +828,7 @@ fn an_update_cut_at_any_step_leaves_a_valid_model() {
 fn the_board_survives_sensor_faults_and_recovers() {
     let m = model();
     let trace = walk(2, 95.0, &m);
-    let image = magloc_train::board::slot_image(&m.bytes).unwrap();
+    let image = magloc_train::board::slot_image(&signed(&m.bytes, 1)).unwrap();
     let clean = run_board(&image, &trace, 120, &[]);
     let faults: Vec<FaultSpan> =
         "bus@500+20;notready@1000+40;stuck@1500+60;saturate@2050+30;zero@2550+30;notready@3050+300"
@@ -723,10 +916,12 @@ fn the_linker_scripts_place_the_slots_where_shared_declares_them() {
         let script = std::fs::read_to_string(repo_root().join("firmware").join(file)).unwrap();
         let (a, la) = region(&script, "SLOT_A");
         let (b, lb) = region(&script, "SLOT_B");
+        let (r, lr) = region(&script, "RELEASE");
         assert_eq!(
             SlotMap {
                 starts: [a, b],
-                len: la
+                len: la,
+                release: [r, lr],
             },
             map,
             "{file}"

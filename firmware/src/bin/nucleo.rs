@@ -15,10 +15,42 @@ use cortex_m_rt::entry;
 use defmt_rtt as _;
 use magloc_firmware::report_fix;
 use magloc_firmware::sensors::Sensors;
+use embedded_storage::nor_flash::{ErrorType, NorFlash, ReadNorFlash};
+use magloc_shared::format::release::ReleaseStore;
+use stm32f4xx_hal::flash::{FlashExt as _, LockedFlash};
 use stm32f4xx_hal::i2c::{I2c, Mode};
 use stm32f4xx_hal::pac;
 use stm32f4xx_hal::prelude::*;
 use stm32f4xx_hal::rcc::Config;
+
+/// The chip's flash for the release store, unlocked only for the length of
+/// each write (stm32f4xx-hal's driver; offsets from the start of flash).
+struct Sector(LockedFlash);
+
+impl ErrorType for Sector {
+    type Error = stm32f4xx_hal::flash::Error;
+}
+
+impl ReadNorFlash for Sector {
+    const READ_SIZE: usize = 1;
+    fn read(&mut self, offset: u32, bytes: &mut [u8]) -> Result<(), Self::Error> {
+        ReadNorFlash::read(&mut self.0, offset, bytes)
+    }
+    fn capacity(&self) -> usize {
+        ReadNorFlash::capacity(&self.0)
+    }
+}
+
+impl NorFlash for Sector {
+    const WRITE_SIZE: usize = 1;
+    const ERASE_SIZE: usize = 128 * 1024;
+    fn erase(&mut self, from: u32, to: u32) -> Result<(), Self::Error> {
+        NorFlash::erase(&mut self.0.unlocked(), from, to)
+    }
+    fn write(&mut self, offset: u32, bytes: &[u8]) -> Result<(), Self::Error> {
+        NorFlash::write(&mut self.0.unlocked(), offset, bytes)
+    }
+}
 
 #[entry]
 fn main() -> ! {
@@ -37,7 +69,17 @@ fn main() -> ! {
         env!("CARGO_PKG_VERSION")
     );
 
-    magloc_firmware::boot!(loc, || delay.delay_ms(1000));
+    // The release store (memory-nucleo.x's sector 5): a store that cannot
+    // be read is reported, and the board waits rather than run unchecked.
+    let (base, len) = magloc_firmware::slot::release_region();
+    let mut store = match ReleaseStore::open(Sector(LockedFlash::new(dp.FLASH)), base, len) {
+        Ok(s) => s,
+        Err(e) => loop {
+            defmt::error!("release store: {}; not starting", e);
+            delay.delay_ms(1000);
+        },
+    };
+    magloc_firmware::boot!(loc, &mut store, || delay.delay_ms(1000));
     let weights = loc.weights().clone();
     if let Some(p) = weights.start {
         loc.set_start(p);

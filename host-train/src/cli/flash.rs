@@ -23,6 +23,12 @@ pub struct Args {
     /// Print what would be written where, and write nothing.
     #[arg(long)]
     pub dry_run: bool,
+    /// Public key file(s) the board trusts (default: the list this
+    /// checkout's firmware is built with, firmware/keys/trusted.pub). A
+    /// file not signed by one of them is refused before any flash is
+    /// touched.
+    #[arg(long)]
+    pub key: Vec<PathBuf>,
 }
 
 /// Runs the command.
@@ -36,8 +42,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         qemu_image,
         from,
         dry_run,
+        key,
     } = args;
     run_flash(
+        &key,
         &weights,
         chip.as_deref(),
         qemu_image.as_deref(),
@@ -47,6 +55,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn run_flash(
+    keys: &[PathBuf],
     weights: &std::path::Path,
     chip: Option<&str>,
     qemu_image: Option<&std::path::Path>,
@@ -55,8 +64,28 @@ fn run_flash(
 ) -> anyhow::Result<()> {
     use anyhow::Context as _;
     use magloc_train::flash::{NUCLEO_F401RE, QEMU_BOARD};
-    // Refuse what the board would refuse, before touching any flash.
-    let q = magloc_train::inference::QuantModel::load(weights)?;
+    // Refuse what the board would refuse, before touching any flash: the
+    // signature first.
+    let keys = if keys.is_empty() {
+        vec![magloc_train::keys::checkout_trusted_list()]
+    } else {
+        keys.to_vec()
+    };
+    let trusted = magloc_train::keys::read_public(&keys)?;
+    let file = std::fs::read(weights).with_context(|| format!("reading {}", weights.display()))?;
+    let s = magloc_shared::format::signature::verify(&file, &trusted).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: {e}; nothing written (sign it with magloc sign or export --sign)",
+            weights.display()
+        )
+    })?;
+    println!(
+        "{}: signed by key {} for release {}",
+        weights.display(),
+        s.key,
+        s.release
+    );
+    let q = magloc_train::inference::QuantModel::from_file(weights, file.clone())?;
     let w = q.weights();
     magloc_shared::pipeline::locator::BoardLocator::new(w.clone())
         .with_context(|| format!("{}: does not fit the board", weights.display()))?;
@@ -79,7 +108,7 @@ fn run_flash(
                 image.len(),
                 layout.erased().len()
             );
-            let plan = layout.plan(&image, &q.bytes)?;
+            let plan = layout.plan(&image, &q.file)?;
             print!("{}", layout.describe(&plan));
             if dry_run {
                 println!("dry run: nothing written");
@@ -95,7 +124,7 @@ fn run_flash(
             );
             Ok(())
         }
-        (None, Some(chip)) => flash_probe(&NUCLEO_F401RE, chip, &q.bytes, dry_run),
+        (None, Some(chip)) => flash_probe(&NUCLEO_F401RE, chip, &q.file, dry_run),
         (Some(_), Some(_)) => anyhow::bail!("give --chip or --qemu-image, not both"),
         (None, None) => {
             anyhow::bail!("give --chip CHIP (a board behind a debug probe) or --qemu-image OUT")

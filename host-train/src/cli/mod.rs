@@ -19,6 +19,7 @@ pub mod flash;
 pub mod images;
 pub mod import;
 pub mod info;
+pub mod keys;
 pub mod localise;
 pub mod pathfilter;
 pub mod plot;
@@ -96,6 +97,13 @@ enum Command {
     /// program page by page, verify, and activate by writing its header
     /// last. Through a debug probe (probe-rs), or into a QEMU flash image.
     Flash(flash::Args),
+    /// Make a signing key pair: NAME.secret (owner-only) and NAME.pub.
+    Keygen(keys::KeygenArgs),
+    /// Sign a weight file (or sign it again) for a release.
+    Sign(keys::SignArgs),
+    /// Check a signed weight file as a board would: exit status 0 only for
+    /// a good signature by a trusted key.
+    Verify(keys::VerifyArgs),
     /// Print a trace's header and a summary of its samples.
     Info(info::Args),
     /// Export a trace as CSV.
@@ -125,6 +133,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(a),
         Command::Align(a) => align::run(a),
         Command::Flash(a) => flash::run(a),
+        Command::Keygen(a) => keys::keygen(a),
+        Command::Sign(a) => keys::sign(a),
+        Command::Verify(a) => keys::verify(a),
         Command::Info(a) => info::run(a),
         Command::Csv(a) => csv::run(a),
     }

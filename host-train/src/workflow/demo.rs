@@ -118,6 +118,8 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
             windows: 2000,
             output: weights.clone(),
             path_filter: true,
+            sign: None,
+            release: None,
         },
         summary,
     )?;

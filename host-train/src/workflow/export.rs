@@ -33,6 +33,14 @@ pub struct ExportOptions {
     /// the network with it.
     #[arg(long)]
     pub path_filter: bool,
+    /// Sign the file with this secret key (from magloc keygen): boards
+    /// take only files signed by a key they trust.
+    #[arg(long, requires = "release")]
+    pub sign: Option<PathBuf>,
+    /// The release number signed into the file (from 1; a board refuses a
+    /// release lower than the highest it has confirmed).
+    #[arg(long, requires = "sign", value_parser = clap::value_parser!(u32).range(1..))]
+    pub release: Option<u32>,
 }
 
 /// Quantizes a trained model into a weight file for the board (with the
@@ -42,13 +50,19 @@ pub struct ExportOptions {
 /// # Errors
 /// The model's, the config's, the recordings', quantization's and the write's.
 pub fn export(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
+    // The key is read first: a bad key costs no calibration.
+    let signer = match (&opts.sign, opts.release) {
+        (Some(k), Some(r)) => Some((crate::keys::SecretKey::read(k)?, r)),
+        _ => None,
+    };
+    let signer = signer.as_ref();
     let Some(model) = opts.model.as_deref() else {
         let config = opts
             .config
             .as_deref()
             .ok_or_else(|| anyhow::anyhow!("give --model DIR or --config FILE"))?;
         let bytes = export_localiser(config, opts.path_filter)?;
-        return write_and_summarise(&bytes, &opts.output, summary);
+        return write_and_summarise(&bytes, &opts.output, signer, summary);
     };
     let (config, windows, output, path_filter) = (
         opts.config.as_deref(),
@@ -90,7 +104,7 @@ pub fn export(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<(
         None
     };
     let bytes = crate::quantize::export(&m, &ranges, map.as_ref().map(|p| p.view()))?;
-    write_and_summarise(&bytes, output, summary)
+    write_and_summarise(&bytes, output, signer, summary)
 }
 
 /// The default localiser of the config at `config` as a weight file with no
@@ -144,16 +158,30 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
     }
 }
 
-/// Writes `bytes` to `output` (atomically) and its summary.
+/// Writes `bytes` to `output` (atomically; signed by `signer` for its
+/// release when given) and its summary.
 fn write_and_summarise(
     bytes: &[u8],
     output: &std::path::Path,
+    signer: Option<&(crate::keys::SecretKey, u32)>,
     summary: &mut dyn Write,
 ) -> anyhow::Result<()> {
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    crate::atomic::write_atomically(output, |w| Ok(w.write_all(bytes)?))?;
+    let file = match signer {
+        Some((key, release)) => key.sign(bytes, *release)?,
+        None => bytes.to_vec(),
+    };
+    crate::atomic::write_atomically(output, |w| Ok(w.write_all(&file)?))?;
+    if let Some((key, release)) = signer {
+        writeln!(
+            summary,
+            "{}: signed by key {} for release {release}",
+            output.display(),
+            key.id()
+        )?;
+    }
     let w = magloc_shared::format::weights::Weights::from_bytes(bytes)
         .map_err(|e| anyhow::anyhow!("{}: {e}", output.display()))?;
     let board = magloc_shared::pipeline::locator::BoardLocator::new(w.clone());

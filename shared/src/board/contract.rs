@@ -128,8 +128,27 @@ pub enum BoardArg<'a> {
     /// `faults=SPAN;SPAN;...`: faults to inject ([`FaultSpan::parse`] each,
     /// through [`BoardArg::faults`]).
     Faults(&'a str),
+    /// `store=PATH`: the host file standing in for the release store's
+    /// flash sector (QEMU's flash is read-only); [`store_arg`].
+    Store(&'a str),
+    /// `cut=N`: a power cut during the N-th byte written to the release
+    /// store (counted from 1); [`cut_arg`].
+    Cut(u32),
     /// Anything else: the trace's path.
     Trace(&'a str),
+}
+
+/// The `store=` argument for `path`.
+#[cfg(any(test, feature = "std"))]
+pub fn store_arg(path: &str) -> std::string::String {
+    std::format!("store={path}")
+}
+
+/// The `cut=` argument: power fails during the `n`-th byte the release
+/// store writes.
+#[cfg(any(test, feature = "std"))]
+pub fn cut_arg(n: u32) -> std::string::String {
+    std::format!("cut={n}")
 }
 
 impl<'a> BoardArg<'a> {
@@ -140,6 +159,10 @@ impl<'a> BoardArg<'a> {
             BoardArg::Skip(v.parse().ok()?)
         } else if let Some(v) = a.strip_prefix("faults=") {
             BoardArg::Faults(v)
+        } else if let Some(v) = a.strip_prefix("store=") {
+            BoardArg::Store(v)
+        } else if let Some(v) = a.strip_prefix("cut=") {
+            BoardArg::Cut(v.parse().ok()?)
         } else if a == "start=none" {
             BoardArg::NoStart
         } else if let Some(v) = a.strip_prefix("start=") {
@@ -260,6 +283,12 @@ mod tests {
         assert_eq!(back, spans);
         assert!(back[1].covers(929) && !back[1].covers(930));
         assert!(BoardArg::parse("skip=x").is_none());
+        assert_eq!(
+            BoardArg::parse(&store_arg("/tmp/r.bin")),
+            Some(BoardArg::Store("/tmp/r.bin"))
+        );
+        assert_eq!(BoardArg::parse(&cut_arg(3)), Some(BoardArg::Cut(3)));
+        assert!(BoardArg::parse("cut=-1").is_none());
         assert!(BoardArg::parse("start=1").is_none());
         assert!(BoardArg::faults("bus@1+2;melt@3+4").any(|s| s.is_none()));
     }

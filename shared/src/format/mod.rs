@@ -8,6 +8,8 @@
 //! record) in the types those stages define; nothing here runs them.
 
 pub mod crc;
+pub mod release;
+pub mod signature;
 pub mod slots;
 pub mod trace;
 pub mod trace_stream;

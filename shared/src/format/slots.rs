@@ -5,11 +5,14 @@
 //! weight file. The header is written last: `MAGIC`, a sequence number, the
 //! file's length and CRC-32, and the header's own CRC-32 over the 28 bytes
 //! before it (all little-endian). Erased flash (all 0xFF, or 0x00 on the
-//! QEMU board) has no magic. At boot the newest slot whose header, CRC,
-//! decoding, capacity check and self-test all pass is used; the reasons the
-//! others were passed over are reported.
+//! QEMU board) has no magic. The file is a signed weight file
+//! ([`crate::format::signature`]). At boot the newest slot (highest
+//! release, then sequence) whose header, CRC, signature, release, decoding,
+//! capacity check and self-test all pass is used; the reasons the others
+//! were passed over are reported.
 
 use crate::format::crc::crc32;
+use crate::format::signature::{self, KeyId, PublicKey, SignatureError};
 use crate::format::weights::{WeightError, Weights};
 
 /// The first 8 bytes of a written header.
@@ -30,18 +33,25 @@ pub struct SlotMap {
     pub starts: [u32; 2],
     /// Bytes per slot.
     pub len: u32,
+    /// Start and length of the release store
+    /// ([`crate::format::release`]; one erase sector, never erased).
+    pub release: [u32; 2],
 }
 
-/// The QEMU board (netduinoplus2, STM32F405): flash sectors 10 and 11.
+/// The QEMU board (netduinoplus2, STM32F405): flash sectors 10 and 11; the
+/// release store in sector 9.
 pub const QEMU_BOARD: SlotMap = SlotMap {
     starts: [0x080C_0000, 0x080E_0000],
     len: 128 * 1024,
+    release: [0x080A_0000, 128 * 1024],
 };
 
-/// The NUCLEO-F401RE (STM32F401RE, 512 KiB): flash sectors 6 and 7.
+/// The NUCLEO-F401RE (STM32F401RE, 512 KiB): flash sectors 6 and 7; the
+/// release store in sector 5.
 pub const NUCLEO_F401RE: SlotMap = SlotMap {
     starts: [0x0804_0000, 0x0806_0000],
     len: 128 * 1024,
+    release: [0x0802_0000, 128 * 1024],
 };
 
 /// A slot's header.
@@ -102,6 +112,15 @@ pub enum SlotError {
     TooLong(u32),
     /// The file's CRC is not the header's (a cut or corrupted body).
     BadBody,
+    /// The file's signature was refused (unsigned, another key, changed).
+    Signature(SignatureError),
+    /// A release older than the one this board has confirmed.
+    Rollback {
+        /// The file's release.
+        release: u32,
+        /// The highest release the board has confirmed.
+        confirmed: u32,
+    },
     /// The weight file was refused by the decoder or does not fit the build.
     Refused(WeightError),
     /// The self-test failed on this board.
@@ -115,6 +134,11 @@ impl core::fmt::Display for SlotError {
             SlotError::BadHeader => write!(f, "header CRC mismatch (a torn write)"),
             SlotError::TooLong(n) => write!(f, "length {n} runs past the slot"),
             SlotError::BadBody => write!(f, "weight file CRC differs from the header's"),
+            SlotError::Signature(e) => write!(f, "signature refused: {e}"),
+            SlotError::Rollback { release, confirmed } => write!(
+                f,
+                "rollback refused: release {release} is older than release {confirmed}, the highest this board has confirmed"
+            ),
             SlotError::Refused(e) => write!(f, "weights refused: {e}"),
             SlotError::SelfTest(e) => write!(f, "self-test failed: {e:?}"),
         }
@@ -123,11 +147,38 @@ impl core::fmt::Display for SlotError {
 
 impl core::error::Error for SlotError {}
 
-/// The header and the weight file of `slot`, checked up to decoding.
+/// A slot that opened: its header, its signed file's release and key, the
+/// weights (borrowed from the slot).
+#[derive(Debug, Clone)]
+pub struct Opened<'a> {
+    /// The header.
+    pub header: Header,
+    /// The signed release.
+    pub release: u32,
+    /// The key that signed it.
+    pub key: KeyId,
+    /// The weights.
+    pub weights: Weights<'a>,
+}
+
+impl Opened<'_> {
+    /// The order of slots: the higher release, then the higher sequence.
+    pub fn rank(&self) -> (u32, u32) {
+        (self.release, self.header.sequence)
+    }
+}
+
+/// The header and the signed weight file of `slot`, checked up to decoding:
+/// the CRC, the signature by one of `keys`, a release not below
+/// `confirmed`, the decoder.
 ///
 /// # Errors
 /// [`SlotError`] up to [`SlotError::Refused`].
-pub fn open(slot: &[u8]) -> Result<(Header, Weights<'_>), SlotError> {
+pub fn open<'a>(
+    slot: &'a [u8],
+    keys: &[PublicKey],
+    confirmed: u32,
+) -> Result<Opened<'a>, SlotError> {
     let h = Header::parse(slot)?;
     let end = BODY_OFFSET
         .checked_add(h.length as usize)
@@ -137,8 +188,20 @@ pub fn open(slot: &[u8]) -> Result<(Header, Weights<'_>), SlotError> {
     if crc32(file) != h.crc {
         return Err(SlotError::BadBody);
     }
-    let w = Weights::from_bytes(file).map_err(SlotError::Refused)?;
-    Ok((h, w))
+    let s = signature::verify(file, keys).map_err(SlotError::Signature)?;
+    if s.release < confirmed {
+        return Err(SlotError::Rollback {
+            release: s.release,
+            confirmed,
+        });
+    }
+    let weights = Weights::from_bytes(s.body).map_err(SlotError::Refused)?;
+    Ok(Opened {
+        header: h,
+        release: s.release,
+        key: s.key,
+        weights,
+    })
 }
 
 /// A whole slot's image: header, padding, the weight file.
