@@ -25,11 +25,11 @@ use cortex_m as _;
 use cortex_m_rt::entry;
 use defmt_semihosting as _;
 use magloc_firmware::cycles::Stopwatch;
+use magloc_firmware::qemu_flash::{self, FileFlash};
 use magloc_firmware::report_fix;
 use magloc_firmware::sensors::Sensors;
 use magloc_shared::board::contract::{BoardArg, FaultSpan};
 use magloc_shared::board::replay::{Fault, Replayer};
-use magloc_firmware::qemu_flash::{self, FileFlash};
 use magloc_shared::format::release::ReleaseStore;
 use magloc_shared::format::trace_stream::{StreamError, TraceStream};
 use magloc_shared::pipeline::locator::{BoardLocator, Reading};
@@ -142,6 +142,32 @@ fn release_store(args: &Args) -> ReleaseStore<FileFlash> {
     }
 }
 
+/// The cost of the boot's signature check, measured once more on the
+/// newest slot that verifies: instructions under `-icount`, and the bytes
+/// signed.
+fn signature_cost(clock: &Stopwatch) {
+    use magloc_shared::format::{signature, slots};
+    for s in magloc_firmware::slot::flash() {
+        let Ok(h) = slots::Header::parse(s) else {
+            continue;
+        };
+        let Some(file) = s.get(slots::BODY_OFFSET..slots::BODY_OFFSET + h.length as usize) else {
+            continue;
+        };
+        let t = clock.now();
+        let ok = signature::verify(file, &magloc_firmware::slot::keys::TRUSTED_KEYS).is_ok();
+        let n = clock.instructions(clock.ticks_since(t));
+        if ok {
+            defmt::println!(
+                "signature: verified in {=u64} instructions ({=usize} bytes signed)",
+                n,
+                file.len() - 64
+            );
+            return;
+        }
+    }
+}
+
 #[entry]
 fn main() -> ! {
     let _ = magloc_firmware::stack::paint();
@@ -164,6 +190,7 @@ fn main() -> ! {
     // slots read again until one is usable.
     magloc_firmware::boot!(loc, &mut store, || pause(50_000_000));
     let weights = loc.weights().clone();
+    signature_cost(&clock);
     loc.set_clock(cortex_m::peripheral::SYST::get_current);
     if let Some(p) = args.start {
         loc.set_start(p);

@@ -27,6 +27,8 @@ impl NorFlashError for FileError {
 /// Bytes of the RAM stand-in (32 records).
 pub const RAM_LEN: usize = 256;
 
+// One instance, in main's frame; there is no heap to box the 256 bytes.
+#[allow(clippy::large_enum_variant)]
 enum Backing {
     File(File),
     Ram([u8; RAM_LEN]),
@@ -169,8 +171,16 @@ impl NorFlash for FileFlash {
             let cut = Some(self.programmed) == self.cut_at;
             // Cut: the highest bit this write clears stays set.
             let clears = old[0] & !b;
-            let highest = if clears == 0 { 0 } else { 0x80u8 >> clears.leading_zeros() };
-            let new = if cut { (old[0] & b) | highest } else { old[0] & b };
+            let highest = if clears == 0 {
+                0
+            } else {
+                0x80u8 >> clears.leading_zeros()
+            };
+            let new = if cut {
+                (old[0] & b) | highest
+            } else {
+                old[0] & b
+            };
             self.put(at, new)?;
             if cut {
                 defmt::println!(

@@ -196,9 +196,18 @@ pub fn run(
             run.fixes.push((f.reading, f.position));
         } else if line.message.starts_with("done:") {
             run.summary = line.message.clone();
-        } else if ["memory:", "health:", "using slot", "pipeline state"]
-            .iter()
-            .any(|p| line.message.starts_with(p))
+        } else if [
+            "memory:",
+            "health:",
+            "using slot",
+            "pipeline state",
+            "signature:",
+            "release",
+            // The QEMU runs sign with that key on purpose (board_file).
+            "this firmware trusts the development key",
+        ]
+        .iter()
+        .any(|p| line.message.starts_with(p))
         {
             run.notes.push(line.message.clone());
         } else if matches!(line.level.as_deref(), Some("warn" | "error")) {

@@ -87,9 +87,13 @@ impl SecretKey {
                 None => bail!("{what}: the secret key is not 64 hexadecimal digits"),
             },
             (Some(PUBLIC_TAG), ..) => {
-                bail!("{what}: a public key; signing needs the secret key file (from magloc keygen)")
+                bail!(
+                    "{what}: a public key; signing needs the secret key file (from magloc keygen)"
+                )
             }
-            _ => bail!("{what}: not a magloc secret key file (one line: {SECRET_TAG} <64 hex digits>)"),
+            _ => bail!(
+                "{what}: not a magloc secret key file (one line: {SECRET_TAG} <64 hex digits>)"
+            ),
         }
     }
 
@@ -100,6 +104,7 @@ impl SecretKey {
     pub fn read(path: &Path) -> Result<SecretKey> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading the secret key {}", path.display()))?;
+        let key = SecretKey::parse(&text, &path.display().to_string())?;
         #[cfg(unix)]
         {
             use std::os::unix::fs::PermissionsExt as _;
@@ -116,7 +121,7 @@ impl SecretKey {
                 );
             }
         }
-        SecretKey::parse(&text, &path.display().to_string())
+        Ok(key)
     }
 
     /// The development key ([`DEVELOPMENT_SECRET`]).
@@ -266,7 +271,10 @@ mod tests {
         }
         let sk = SecretKey::read(&sp).unwrap();
         assert_eq!(sk.id(), id);
-        assert_eq!(read_public(&[pp.clone()]).unwrap(), vec![sk.public()]);
+        assert_eq!(
+            read_public(std::slice::from_ref(&pp)).unwrap(),
+            vec![sk.public()]
+        );
         assert!(keygen(dir.path(), "owner").is_err(), "overwrote a key");
         assert!(format!("{sk:?}").contains(&id.to_string()));
         let text = std::fs::read_to_string(&sp).unwrap();
@@ -276,7 +284,9 @@ mod tests {
         assert!(e.contains("a public key"), "{e}");
         let e = read_public(&[sp]).unwrap_err().to_string();
         assert!(e.contains("a secret key"), "{e}");
-        let e = parse_public("# nothing\n", "k.pub").unwrap_err().to_string();
+        let e = parse_public("# nothing\n", "k.pub")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no public key"), "{e}");
         let e = parse_public("magloc-ed25519-public-key abc\n", "k.pub")
             .unwrap_err()
@@ -289,6 +299,10 @@ mod tests {
         let dev = SecretKey::development();
         let trusted = read_public(&[checkout_trusted_list()]).unwrap();
         assert!(trusted.contains(&dev.public()));
-        assert_eq!(dev.sign(b"x", 0).unwrap_err().to_string().contains("--release 0"), true);
+        assert!(dev
+            .sign(b"x", 0)
+            .unwrap_err()
+            .to_string()
+            .contains("--release 0"));
     }
 }

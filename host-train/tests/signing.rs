@@ -62,12 +62,19 @@ fn keygen_sign_verify_and_flash_refusals_through_the_binary() {
     let ds = d.to_str().unwrap();
     let o = magloc(&["keygen", "--output", ds, "--name", "owner"]);
     assert!(o.status.success(), "{}", text(&o));
-    assert!(!text(&o).contains(
-        &std::fs::read_to_string(d.join("owner.secret")).unwrap()[26..90]
-    ), "keygen printed the secret");
+    assert!(
+        !text(&o).contains(&std::fs::read_to_string(d.join("owner.secret")).unwrap()[26..90]),
+        "keygen printed the secret"
+    );
     let o = magloc(&["keygen", "--output", ds, "--name", "owner"]);
-    assert!(!o.status.success() && text(&o).contains("never overwritten"), "{}", text(&o));
-    assert!(magloc(&["keygen", "--output", ds, "--name", "other"]).status.success());
+    assert!(
+        !o.status.success() && text(&o).contains("never overwritten"),
+        "{}",
+        text(&o)
+    );
+    assert!(magloc(&["keygen", "--output", ds, "--name", "other"])
+        .status
+        .success());
     let (secret, public, other) = (
         d.join("owner.secret"),
         d.join("owner.pub"),
@@ -79,8 +86,15 @@ fn keygen_sign_verify_and_flash_refusals_through_the_binary() {
     let signed = d.join("signed.mlw");
     let cfg = root().join("configs/sim-new-routes-tune.toml");
     let o = magloc(&[
-        "export", "--config", &s(&cfg), "--output", &s(&signed), "--sign", &s(&secret),
-        "--release", "4",
+        "export",
+        "--config",
+        &s(&cfg),
+        "--output",
+        &s(&signed),
+        "--sign",
+        &s(&secret),
+        "--release",
+        "4",
     ]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("for release 4"), "{}", text(&o));
@@ -102,36 +116,77 @@ fn keygen_sign_verify_and_flash_refusals_through_the_binary() {
         assert!(text(&o).contains("bad.mlw: "), "byte {i}: {}", text(&o));
     }
     let o = magloc(&["verify", "--weights", &s(&signed), "--key", &s(&other)]);
-    assert!(!o.status.success() && text(&o).contains("not a trusted key"), "{}", text(&o));
+    assert!(
+        !o.status.success() && text(&o).contains("not a trusted key"),
+        "{}",
+        text(&o)
+    );
     let unsigned = root().join("tests/fixtures/ipin-floor0.mlw");
     let o = magloc(&["verify", "--weights", &s(&unsigned), "--key", &s(&public)]);
-    assert!(!o.status.success() && text(&o).contains("unsigned"), "{}", text(&o));
+    assert!(
+        !o.status.success() && text(&o).contains("unsigned"),
+        "{}",
+        text(&o)
+    );
     let o = magloc(&["verify", "--weights", &s(&signed), "--key", &s(&secret)]);
-    assert!(!o.status.success() && text(&o).contains("a secret key"), "{}", text(&o));
+    assert!(
+        !o.status.success() && text(&o).contains("a secret key"),
+        "{}",
+        text(&o)
+    );
 
     // sign: an unsigned file, then re-signed for another release.
     let resigned = d.join("resigned.mlw");
     let o = magloc(&[
-        "sign", "--weights", &s(&unsigned), "--key", &s(&secret), "--release", "9", "--output",
+        "sign",
+        "--weights",
+        &s(&unsigned),
+        "--key",
+        &s(&secret),
+        "--release",
+        "9",
+        "--output",
         &s(&resigned),
     ]);
     assert!(o.status.success(), "{}", text(&o));
     let o = magloc(&[
-        "sign", "--weights", &s(&resigned), "--key", &s(&secret), "--release", "10", "--output",
+        "sign",
+        "--weights",
+        &s(&resigned),
+        "--key",
+        &s(&secret),
+        "--release",
+        "10",
+        "--output",
         &s(&resigned),
     ]);
     assert!(o.status.success(), "{}", text(&o));
     let o = magloc(&["verify", "--weights", &s(&resigned), "--key", &s(&public)]);
-    assert!(o.status.success() && text(&o).contains("release 10"), "{}", text(&o));
+    assert!(
+        o.status.success() && text(&o).contains("release 10"),
+        "{}",
+        text(&o)
+    );
     assert_eq!(
         std::fs::metadata(&resigned).unwrap().len(),
         std::fs::metadata(&unsigned).unwrap().len() + 88
     );
     let o = magloc(&[
-        "sign", "--weights", &s(&unsigned), "--key", &s(&secret), "--release", "0", "--output",
+        "sign",
+        "--weights",
+        &s(&unsigned),
+        "--key",
+        &s(&secret),
+        "--release",
+        "0",
+        "--output",
         &s(&d.join("zero.mlw")),
     ]);
-    assert!(!o.status.success() && !d.join("zero.mlw").exists(), "{}", text(&o));
+    assert!(
+        !o.status.success() && !d.join("zero.mlw").exists(),
+        "{}",
+        text(&o)
+    );
 
     // flash: unsigned, another key, a changed byte: refused, nothing written.
     let image = d.join("slots.bin");
@@ -141,20 +196,47 @@ fn keygen_sign_verify_and_flash_refusals_through_the_binary() {
         (&bad, &public, "does not match"),
     ] {
         let o = magloc(&[
-            "flash", "--weights", &s(file), "--key", &s(key), "--qemu-image", &s(&image),
+            "flash",
+            "--weights",
+            &s(file),
+            "--key",
+            &s(key),
+            "--qemu-image",
+            &s(&image),
         ]);
         assert!(!o.status.success(), "{}", text(&o));
-        assert!(text(&o).contains(why) && text(&o).contains("nothing written"), "{}", text(&o));
+        assert!(
+            text(&o).contains(why) && text(&o).contains("nothing written"),
+            "{}",
+            text(&o)
+        );
         assert!(!image.exists());
     }
     let o = magloc(&[
-        "flash", "--weights", &s(&resigned), "--key", &s(&public), "--qemu-image", &s(&image),
+        "flash",
+        "--weights",
+        &s(&resigned),
+        "--key",
+        &s(&public),
+        "--qemu-image",
+        &s(&image),
     ]);
     assert!(o.status.success(), "{}", text(&o));
     // A lower release than the one in service: the board would refuse it.
     let o = magloc(&[
-        "flash", "--weights", &s(&signed), "--key", &s(&public), "--qemu-image", &s(&d.join("next.bin")),
-        "--from", &s(&image),
+        "flash",
+        "--weights",
+        &s(&signed),
+        "--key",
+        &s(&public),
+        "--qemu-image",
+        &s(&d.join("next.bin")),
+        "--from",
+        &s(&image),
     ]);
-    assert!(!o.status.success() && text(&o).contains("rollback"), "{}", text(&o));
+    assert!(
+        !o.status.success() && text(&o).contains("rollback"),
+        "{}",
+        text(&o)
+    );
 }

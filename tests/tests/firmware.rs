@@ -671,7 +671,11 @@ fn the_board_takes_only_the_owners_weights_and_never_an_older_release() {
     flipped[n / 2] ^= 0x08;
     let dev = KeyId::of(&magloc_train::keys::SecretKey::development().public());
     let cases: Vec<(&str, Vec<u8>, String)> = vec![
-        ("an unsigned file", m.bytes.clone(), "Signature(Unsigned)".into()),
+        (
+            "an unsigned file",
+            m.bytes.clone(),
+            "Signature(Unsigned)".into(),
+        ),
         (
             "a file signed by another key",
             stranger.sign(&m.bytes, 3).unwrap(),
@@ -714,7 +718,10 @@ fn the_board_takes_only_the_owners_weights_and_never_an_older_release() {
             l.iter().filter_map(|x| FixLine::parse(x)).count() >= 4,
             "{what}: {l:#?}"
         );
-        assert_eq!(std::fs::read(&case_store).unwrap(), std::fs::read(&store).unwrap());
+        assert_eq!(
+            std::fs::read(&case_store).unwrap(),
+            std::fs::read(&store).unwrap()
+        );
     }
     // The owner's newer release in B is taken, and confirmed.
     let image = image_with_b(&a, &signed(&m.bytes, 3), |_| {});
@@ -725,7 +732,11 @@ fn the_board_takes_only_the_owners_weights_and_never_an_older_release() {
             .any(|x| x.starts_with("using slot B (release 3, sequence 2)")),
         "{l:#?}"
     );
-    assert!(l.iter().any(|x| x.starts_with("release 3 confirmed (was 2")), "{l:#?}");
+    assert!(
+        l.iter()
+            .any(|x| x.starts_with("release 3 confirmed (was 2")),
+        "{l:#?}"
+    );
 }
 
 /// A power cut while the board confirms a new release (during any byte of
@@ -749,7 +760,10 @@ fn a_power_cut_while_confirming_a_release_never_opens_a_rollback() {
         let out = boot(&update, &trace, 60, &[], &s, Some(cut));
         let l = log(&out);
         assert_eq!(out.exit_code, Some(3), "cut {cut}: {l:#?}");
-        assert!(l.iter().any(|x| x.contains("power cut (injected)")), "{l:#?}");
+        assert!(
+            l.iter().any(|x| x.contains("power cut (injected)")),
+            "{l:#?}"
+        );
         // Bytes past the file's end are erased flash.
         let mut bytes = std::fs::read(&s).unwrap();
         bytes.resize(2 * RECORD_LEN, 0xFF);
@@ -765,7 +779,10 @@ fn a_power_cut_while_confirming_a_release_never_opens_a_rollback() {
             "Rollback { release: 1, confirmed: 2 }",
             "using slot A (release 2, sequence 1)",
         ] {
-            assert!(l.iter().any(|x| x.contains(expect)), "cut {cut}: {expect}: {l:#?}");
+            assert!(
+                l.iter().any(|x| x.contains(expect)),
+                "cut {cut}: {expect}: {l:#?}"
+            );
         }
         assert!(l.iter().any(|x| x.contains("1 torn passed over")), "{l:#?}");
         if cut == 1 || cut == RECORD_LEN as u32 {
@@ -773,7 +790,8 @@ fn a_power_cut_while_confirming_a_release_never_opens_a_rollback() {
             let out = boot(&update, &trace, 60, &[], &s, None);
             let l = log(&out);
             assert!(
-                l.iter().any(|x| x.starts_with("release 3 confirmed (was 2")),
+                l.iter()
+                    .any(|x| x.starts_with("release 3 confirmed (was 2")),
                 "cut {cut}: {l:#?}"
             );
             let bytes = std::fs::read(&s).unwrap();

@@ -13,9 +13,9 @@ use core::cell::RefCell;
 
 use cortex_m_rt::entry;
 use defmt_rtt as _;
+use embedded_storage::nor_flash::{ErrorType, NorFlash, ReadNorFlash};
 use magloc_firmware::report_fix;
 use magloc_firmware::sensors::Sensors;
-use embedded_storage::nor_flash::{ErrorType, NorFlash, ReadNorFlash};
 use magloc_shared::format::release::ReleaseStore;
 use stm32f4xx_hal::flash::{FlashExt as _, LockedFlash};
 use stm32f4xx_hal::i2c::{I2c, Mode};

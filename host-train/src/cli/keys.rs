@@ -24,8 +24,15 @@ pub struct KeygenArgs {
 pub fn keygen(a: KeygenArgs) -> anyhow::Result<()> {
     let (sp, pp, id) = magloc_train::keys::keygen(&a.output, &a.name)?;
     println!("key {id}");
-    println!("  secret: {} (owner-only; keep it off the boards and out of version control)", sp.display());
-    println!("  public: {} (build the firmware with it: MAGLOC_TRUSTED_KEYS={})", pp.display(), pp.display());
+    println!(
+        "  secret: {} (owner-only; keep it off the boards and out of version control)",
+        sp.display()
+    );
+    println!(
+        "  public: {} (build the firmware with it: MAGLOC_TRUSTED_KEYS={})",
+        pp.display(),
+        pp.display()
+    );
     Ok(())
 }
 
@@ -53,7 +60,8 @@ pub struct SignArgs {
 /// The key's, the file's (it must decode as a weight file), the write's.
 pub fn sign(a: SignArgs) -> anyhow::Result<()> {
     let key = magloc_train::keys::SecretKey::read(&a.key)?;
-    let file = std::fs::read(&a.weights).with_context(|| format!("reading {}", a.weights.display()))?;
+    let file =
+        std::fs::read(&a.weights).with_context(|| format!("reading {}", a.weights.display()))?;
     let q = magloc_train::inference::QuantModel::from_file(&a.weights, file)?;
     let signed = key.sign(&q.bytes, a.release)?;
     magloc_train::atomic::write_atomically(&a.output, |f| Ok(f.write_all(&signed)?))?;
@@ -94,11 +102,16 @@ pub fn verify(a: VerifyArgs) -> anyhow::Result<()> {
         a.key
     };
     let trusted = magloc_train::keys::read_public(&keys)?;
-    let file = std::fs::read(&a.weights).with_context(|| format!("reading {}", a.weights.display()))?;
+    let file =
+        std::fs::read(&a.weights).with_context(|| format!("reading {}", a.weights.display()))?;
     let s = magloc_shared::format::signature::verify(&file, &trusted)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.weights.display()))?;
-    let w = magloc_shared::format::weights::Weights::from_bytes(s.body)
-        .map_err(|e| anyhow::anyhow!("{}: signed, but the weight file is refused: {e}", a.weights.display()))?;
+    let w = magloc_shared::format::weights::Weights::from_bytes(s.body).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: signed, but the weight file is refused: {e}",
+            a.weights.display()
+        )
+    })?;
     println!(
         "{}: good signature by key {}, release {}; {} ({} bytes)",
         a.weights.display(),

@@ -16,7 +16,7 @@
 //! of them can be changed or moved to another file without the key.
 //! The slot header's sequence number is written when a file is flashed and
 //! is not signed: it only breaks ties between two files of the same release
-//! (the release orders slots, [`crate::format::slots::newest`]).
+//! (the release orders slots first, [`crate::format::slots::Opened::rank`]).
 //!
 //! Verification is ed25519-compact's (built with `opt_size`): the smallest
 //! code of the maintained Ed25519 crates measured on the Cortex-M4F
@@ -271,7 +271,10 @@ mod tests {
         for i in 0..signed.len() {
             let mut b = signed.clone();
             b[i] ^= 0x20;
-            assert!(verify(&b, &[pk]).is_err(), "byte {i} changed, still verifies");
+            assert!(
+                verify(&b, &[pk]).is_err(),
+                "byte {i} changed, still verifies"
+            );
         }
         // Another file's trailer, and the trailer on a cut file.
         let theirs = sign(&body[1..], 5, &seed).unwrap();
