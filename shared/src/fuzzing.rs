@@ -93,9 +93,10 @@ pub fn slot(data: &[u8]) {
 }
 
 /// Parses `data` as a signed weight file and verifies it with
-/// [`FUZZ_KEY`], and again with the trailer's length field made right (so
-/// that the fuzzer reaches the key and signature checks); whatever verifies
-/// is decoded. Panics only on a bug.
+/// [`FUZZ_KEY`], and again with the trailer's magic and length made right
+/// (so that the fuzzer reaches the key check), and its key id made
+/// [`FUZZ_KEY`]'s (the signature check); whatever verifies is decoded.
+/// Panics only on a bug.
 pub fn signed(data: &[u8]) {
     use crate::format::signature::{split, verify, TRAILER_LEN};
     let check = |d: &[u8]| {
@@ -114,6 +115,9 @@ pub fn signed(data: &[u8]) {
         let at = n - TRAILER_LEN;
         fixed[at..at + 8].copy_from_slice(&crate::format::signature::MAGIC);
         fixed[at + 8..at + 12].copy_from_slice(&(at as u32).to_le_bytes());
+        check(&fixed);
+        // And as if by the trusted key: the signature check itself.
+        fixed[at + 16..at + 24].copy_from_slice(&FUZZ_KEY[..8]);
         check(&fixed);
     }
 }
