@@ -98,6 +98,20 @@ pub fn firmware_elf(elf: Option<&Path>) -> Result<PathBuf> {
 /// # Errors
 /// cargo's output when the build fails.
 pub fn build_firmware(repo_root: &Path, bin: &str, release: bool) -> Result<PathBuf> {
+    build_firmware_with(repo_root, bin, release, &[])
+}
+
+/// [`build_firmware`] with environment variables for the build: a fleet's
+/// key list (`MAGLOC_TRUSTED_KEYS`), a target directory of its own.
+///
+/// # Errors
+/// cargo's output when the build fails.
+pub fn build_firmware_with(
+    repo_root: &Path,
+    bin: &str,
+    release: bool,
+    envs: &[(&str, &std::ffi::OsStr)],
+) -> Result<PathBuf> {
     let mut cmd =
         std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
     cmd.current_dir(repo_root.join("firmware")).args([
@@ -112,6 +126,9 @@ pub fn build_firmware(repo_root: &Path, bin: &str, release: bool) -> Result<Path
     // The outer cargo's target selection must not leak into the firmware build.
     for var in ["CARGO_BUILD_TARGET", "RUSTFLAGS", "CARGO_ENCODED_RUSTFLAGS"] {
         cmd.env_remove(var);
+    }
+    for (k, v) in envs {
+        cmd.env(k, v);
     }
     let out = cmd.output().context("running cargo for the firmware")?;
     if !out.status.success() {

@@ -11,6 +11,7 @@ use std::sync::OnceLock;
 use std::time::Duration;
 
 use magloc_shared::board::contract::{board_argv, FaultSpan, FixLine};
+use magloc_shared::format::signature::KeyId;
 use magloc_tests::repo_root;
 use magloc_train::flash::QEMU_BOARD;
 use magloc_train::import::{self, Format, OwnedTrace};
@@ -473,6 +474,19 @@ fn boot(
     store: &Path,
     cut: Option<u32>,
 ) -> magloc_qemu::Outcome {
+    boot_on(elf(), image, trace, secs, faults, store, cut)
+}
+
+/// [`boot`] with another firmware ELF.
+fn boot_on(
+    elf: &Path,
+    image: &[u8],
+    trace: &OwnedTrace,
+    secs: u64,
+    faults: &[FaultSpan],
+    store: &Path,
+    cut: Option<u32>,
+) -> magloc_qemu::Outcome {
     use magloc_shared::board::contract::{cut_arg, store_arg};
     let dir = tempfile::tempdir().unwrap();
     let s = dir.path().join("slots.bin");
@@ -493,7 +507,7 @@ fn boot(
         extra_args: vec!["-device".into(), QEMU_BOARD.loader_arg(&s)],
         ..Default::default()
     };
-    qemu.run(elf()).unwrap()
+    qemu.run(elf).unwrap()
 }
 
 fn log(out: &magloc_qemu::Outcome) -> Vec<String> {
@@ -649,7 +663,7 @@ fn store_at_release_2(a: &[u8], trace: &OwnedTrace, dir: &Path) -> PathBuf {
 /// release, the board refuses B with its reason and stays on A.
 #[test]
 fn the_board_takes_only_the_owners_weights_and_never_an_older_release() {
-    use magloc_shared::format::signature::{KeyId, TRAILER_LEN};
+    use magloc_shared::format::signature::TRAILER_LEN;
     let m = model();
     let trace = walk(2, 12.0, &m);
     let dir = tempfile::tempdir().unwrap();
@@ -798,6 +812,81 @@ fn a_power_cut_while_confirming_a_release_never_opens_a_rollback() {
             assert_eq!(bytes[2 * RECORD_LEN..], record(3));
         }
     }
+}
+
+/// The firmware as a fleet builds it, with its own key list
+/// (`MAGLOC_TRUSTED_KEYS`): it takes the owner's signed file and gives the
+/// host's positions bit for bit, does not warn of the development key, and
+/// refuses a file signed with the development key.
+#[test]
+fn a_firmware_built_with_the_owners_key_takes_only_the_owners_weights() {
+    use magloc_train::keys::SecretKey;
+    let dir = tempfile::tempdir().unwrap();
+    let (secret, public, id) = magloc_train::keys::keygen(dir.path(), "owner").unwrap();
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("target"))
+        .join("owner-key-firmware");
+    let elf = magloc_train::board::build_firmware_with(
+        &repo_root(),
+        "magloc-firmware",
+        true,
+        &[
+            ("MAGLOC_TRUSTED_KEYS", public.as_os_str()),
+            ("CARGO_TARGET_DIR", target.as_os_str()),
+        ],
+    )
+    .unwrap();
+    let m = model();
+    let key = SecretKey::read(&secret).unwrap();
+    let file = dir.path().join("owner.mlw");
+    std::fs::write(&file, key.sign(&m.bytes, 1).unwrap()).unwrap();
+    let owner = QuantModel::load(&file).unwrap();
+    assert_eq!(owner.signed.map(|s| s.1), Some(id));
+    let traces = [walk(5, 30.0, &m)];
+    let (_, host) = owner
+        .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    let (_, board, runs) = magloc_train::board::predict(
+        &owner,
+        &elf,
+        &traces,
+        Start::Noisy,
+        Duration::from_secs(300),
+    )
+    .unwrap();
+    assert!(runs[0].problems.is_empty(), "{:?}", runs[0].problems);
+    assert!(
+        !runs[0].notes.iter().any(|n| n.contains("development key")),
+        "{:?}",
+        runs[0].notes
+    );
+    assert!(!board.is_empty());
+    let bits = |v: &[[f32; 2]]| -> Vec<[u32; 2]> {
+        v.iter().map(|p| [p[0].to_bits(), p[1].to_bits()]).collect()
+    };
+    assert_eq!(bits(&board), bits(&host));
+    // The development key's file in B, newer: refused by this firmware.
+    let store = dir.path().join("store.bin");
+    std::fs::write(&store, []).unwrap();
+    let image = image_with_b(
+        &key.sign(&m.bytes, 1).unwrap(),
+        &signed(&m.bytes, 2),
+        |_| {},
+    );
+    let out = boot_on(&elf, &image, &traces[0], 60, &[], &store, None);
+    let l = log(&out);
+    let dev = KeyId::of(&SecretKey::development().public());
+    assert!(
+        l.iter()
+            .any(|x| x.contains(&format!("Signature(UntrustedKey({dev}))"))),
+        "{l:#?}"
+    );
+    assert!(
+        l.iter()
+            .any(|x| x.starts_with("using slot A (release 1, sequence 1)")),
+        "{l:#?}"
+    );
 }
 
 /// Every state an update passes through (cut after the erase, after each
