@@ -18,6 +18,12 @@ use crate::import::Format;
 pub struct Config {
     /// A name for reports.
     pub name: String,
+    /// The optional sections ([`SECTIONS`]) this config takes at their
+    /// defaults, on purpose: a section neither written nor named here is
+    /// an error, so that a forgotten `[train]` is not trained with
+    /// defaults unawares.
+    #[serde(default)]
+    pub defaults: Vec<String>,
     /// The recordings.
     pub data: Data,
     /// The windows and images.
@@ -132,15 +138,44 @@ impl Default for Features {
     }
 }
 
+/// The sections a config may leave out, when its `defaults` names them.
+pub const SECTIONS: [&str; 5] = ["features", "model", "train", "filter", "floor"];
+
 impl Config {
     /// Reads and checks a config file.
     ///
     /// # Errors
-    /// Unreadable file, TOML errors (with line and column), inconsistent fields.
+    /// Unreadable file, TOML errors (with line and column), a section
+    /// neither written nor named in `defaults`, inconsistent fields.
     pub fn read(path: &Path) -> Result<Self> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let table: toml::Table =
+            toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
         let cfg: Config = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+        for d in &cfg.defaults {
+            if !SECTIONS.contains(&d.as_str()) {
+                bail!(
+                    "{}: defaults names {d:?}, not an optional section (those are {})",
+                    path.display(),
+                    SECTIONS.join(", ")
+                );
+            }
+            if table.contains_key(d) {
+                bail!(
+                    "{}: defaults names {d:?}, and the file has a [{d}] section too: one or the other",
+                    path.display()
+                );
+            }
+        }
+        for sec in SECTIONS {
+            if !table.contains_key(sec) && !cfg.defaults.iter().any(|d| d == sec) {
+                bail!(
+                    "{}: no [{sec}] section: write one, or take its defaults on purpose with `defaults = [\"{sec}\"]` (docs in host-train/src/config.rs)",
+                    path.display()
+                );
+            }
+        }
         cfg.check().with_context(|| format!("{}", path.display()))?;
         Ok(cfg)
     }
@@ -151,6 +186,7 @@ impl Config {
     /// The first inconsistency, naming the field.
     pub fn check(&self) -> Result<()> {
         self.filter.validate()?;
+        self.floor.validate()?;
         let f = &self.features;
         if !(f.window_s > 0.0 && f.step_s > 0.0) {
             bail!("features.window_s and features.step_s must be positive");
@@ -540,6 +576,130 @@ pub fn floor_with_overrides(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `configs/sim-tiny.toml` with `key = value` in `[section]` (the key
+    /// replaced, or the section added), read as a file.
+    fn read_with(section: &str, key: &str, value: &str) -> Result<Config> {
+        let base = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/sim-tiny.toml"),
+        )
+        .unwrap();
+        let header = format!("[{section}]");
+        let mut text = String::new();
+        let mut in_section = false;
+        let mut done = false;
+        for line in base.lines() {
+            if line.starts_with('[') {
+                in_section = line == header;
+            }
+            if in_section && line.split('=').next().is_some_and(|k| k.trim() == key) {
+                text.push_str(&format!("{key} = {value}\n"));
+                done = true;
+            } else {
+                text.push_str(line);
+                text.push('\n');
+            }
+        }
+        if !done {
+            // An optional section the base takes at its defaults.
+            let top = section.split('.').next().unwrap();
+            text = text.replace(
+                "defaults = [\"filter\", \"floor\"]",
+                &format!(
+                    "defaults = [{}]",
+                    ["filter", "floor"]
+                        .iter()
+                        .filter(|s| **s != top)
+                        .map(|s| format!("{s:?}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            );
+            text.push_str(&format!("\n{header}\n{key} = {value}\n"));
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.toml");
+        std::fs::write(&p, text).unwrap();
+        Config::read(&p)
+    }
+
+    /// One bad value for every key of every section: each refused, the
+    /// message naming the key.
+    #[test]
+    fn every_config_key_with_a_bad_value_is_refused_by_name() {
+        let cases: &[(&str, &str, &str)] = &[
+            ("data", "format", "\"nope\""),
+            ("data", "rate", "0.0"),
+            ("data", "rate", "nan"),
+            ("data", "rate", "1e9"),
+            ("features", "window_s", "-1.0"),
+            ("features", "window_s", "inf"),
+            ("features", "step_s", "nan"),
+            ("features", "image_size", "6"),
+            ("features", "image_size", "1000"),
+            ("features", "channels", "5"),
+            ("features", "metric", "\"nope\""),
+            ("features", "bins", "1"),
+            ("features", "bins", "1000"),
+            ("features", "attitude", "\"nope\""),
+            ("model", "kind", "\"nope\""),
+            ("model", "conv", "[0, 8]"),
+            ("model", "embedding", "0"),
+            ("model", "hidden", "0"),
+            ("model", "hidden", "5000"),
+            ("model", "max_steps", "0"),
+            ("train", "epochs", "0"),
+            ("train", "batch", "0"),
+            ("train", "lr", "-1.0"),
+            ("train", "lr", "nan"),
+            ("train", "loss", "\"nope\""),
+            ("train", "p_teach", "2.0"),
+            ("train", "start_noise_m", "nan"),
+            ("train", "prev_noise_m", "-1.0"),
+            ("filter", "block", "0"),
+            ("filter", "sigma", "0.0"),
+            ("filter", "moves", "[0.0, 0.0, 0.0, 0.0]"),
+            ("filter", "p_jump", "1.0"),
+            ("filter", "jump_radius_m", "nan"),
+            ("filter", "start_sigma_m", "-1.0"),
+            ("filter", "fix_sigma_m", "0.0"),
+            ("filter", "mode_radius_m", "inf"),
+            ("filter", "bias_tau_s", "-1.0"),
+            ("filter", "bias_max", "nan"),
+            ("floor", "localiser", "\"nope\""),
+            ("floor", "field", "\"nope\""),
+            ("floor", "cell_m", "0.0"),
+            ("floor", "walk_cell_m", "nan"),
+            ("floor", "length_m", "1e9"),
+            ("floor", "coverage_m", "-1.0"),
+            ("floor", "block", "0"),
+            ("floor", "neighbours", "0"),
+            ("floor", "max_field_bytes", "0"),
+            ("floor.filter", "particles", "0"),
+            ("floor.filter", "wall_weight", "2.0"),
+            ("floor.filter", "step_noise", "nan"),
+            ("floor.filter", "estimate_radius_m", "0.0"),
+        ];
+        let mut wrong = Vec::new();
+        for (section, key, value) in cases {
+            match read_with(section, key, value) {
+                Ok(_) => wrong.push(format!("[{section}] {key} = {value}: accepted")),
+                Err(e) => {
+                    let m = format!("{e:#}");
+                    if !m.contains(key) {
+                        wrong.push(format!("[{section}] {key} = {value}: {m}"));
+                    }
+                }
+            }
+        }
+        assert!(
+            wrong.is_empty(),
+            "{} of {}:\n{}",
+            wrong.len(),
+            cases.len(),
+            wrong.join("\n")
+        );
+    }
 
     #[test]
     fn globs() {

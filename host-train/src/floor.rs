@@ -104,6 +104,43 @@ pub struct FloorConfig {
     pub filter: FilterParams,
 }
 
+impl FloorConfig {
+    /// Refuses a value the map or the filter cannot be built with, naming
+    /// its key (`floor.NAME`, `floor.filter.NAME`) and the range accepted.
+    ///
+    /// # Errors
+    /// The first such value.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        for (key, v, lo, hi) in [
+            ("floor.cell_m", self.cell_m, 0.05, 20.0),
+            ("floor.walk_cell_m", self.walk_cell_m, 0.05, 20.0),
+            ("floor.length_m", self.length_m, 0.05, 100.0),
+            ("floor.coverage_m", self.coverage_m, 0.0, 100.0),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v) && (v > 0.0 || key == "floor.coverage_m"))
+            {
+                anyhow::bail!("{key} = {v}: must be finite, from {lo} to {hi} m (and above 0)");
+            }
+        }
+        for (key, v, lo, hi) in [
+            ("floor.block", self.block, 1, 10_000),
+            ("floor.neighbours", self.neighbours, 1, 10_000),
+            ("floor.max_field_bytes", self.max_field_bytes, 16, 1 << 20),
+        ] {
+            if !(lo..=hi).contains(&v) {
+                anyhow::bail!("{key} = {v}: must be from {lo} to {hi}");
+            }
+        }
+        if let Some(name) = self.filter.invalid() {
+            anyhow::bail!(
+                "floor.{name}: out of range (particles 1 to {}; deviations, noises and weights finite and not negative; wall_weight and reseed_share from 0 to 1; estimate_radius_m above 0)",
+                magloc_shared::pipeline::floormap::MAX_PARTICLES
+            );
+        }
+        Ok(())
+    }
+}
+
 impl Default for FloorConfig {
     fn default() -> Self {
         FloorConfig {

@@ -114,6 +114,14 @@ pub fn parse_series(line: &str) -> Result<Vec<f64>> {
 /// The transform's own error (a size larger than the series, bad bins, ...).
 pub fn transform<F: Real>(opts: &Options, series: &[f64]) -> Result<Vec<F>> {
     let x: Vec<F> = series.iter().map(|&v| F::from_f64(v)).collect();
+    if let Some(i) = x.iter().position(|v| !v.to_f64().is_finite()) {
+        bail!(
+            "field {}: {} does not fit the {} precision",
+            i + 1,
+            series[i],
+            std::any::type_name::<F>()
+        );
+    }
     let s = opts.size;
     let mut out = vec![F::ZERO; s * s];
     let len = match opts.method {
@@ -150,6 +158,14 @@ pub fn transform<F: Real>(opts: &Options, series: &[f64]) -> Result<Vec<F>> {
         }
     };
     out.truncate(len);
+    // Values near the type's limits overflow inside the transforms
+    // (differences, squares): refused rather than written as inf or NaN.
+    if out.iter().any(|v| !v.to_f64().is_finite()) {
+        bail!(
+            "the series' values are too large for the {} transform (an image cell overflows); scale them down",
+            std::any::type_name::<F>()
+        );
+    }
     Ok(out)
 }
 

@@ -83,6 +83,15 @@ impl Model {
     /// # Errors
     /// Missing or malformed files, with their paths.
     pub fn load(dir: &Path) -> Result<Self> {
+        if dir.is_file() {
+            bail!(
+                "{}: a file; this needs a model directory (model.json and model.bpk, from magloc train)",
+                dir.display()
+            );
+        }
+        if !dir.exists() {
+            bail!("{}: no such model directory", dir.display());
+        }
         let jp = dir.join("model.json");
         let text =
             std::fs::read_to_string(&jp).with_context(|| format!("reading {}", jp.display()))?;
@@ -159,6 +168,17 @@ impl Model {
         map: Option<&crate::pathfilter::PathMap>,
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
         let s = &self.saved;
+        for t in traces {
+            if (t.sample_rate_hz - s.rate).abs() > 1e-3 {
+                bail!(
+                    "{}: sampled at {} Hz, the model was trained at {} Hz (import it with --rate {})",
+                    t.recording,
+                    t.sample_rate_hz,
+                    s.rate,
+                    s.rate
+                );
+            }
+        }
         // A levels-only model (`images = false`) ignores the images: its
         // input shape has no channels.
         let spec = WindowSpec {

@@ -102,8 +102,9 @@ impl SecretKey {
     /// # Errors
     /// I/O, the format ([`SecretKey::parse`]), or a file others can read.
     pub fn read(path: &Path) -> Result<SecretKey> {
-        let text = std::fs::read_to_string(path)
+        let bytes = std::fs::read(path)
             .with_context(|| format!("reading the secret key {}", path.display()))?;
+        let text = String::from_utf8_lossy(&bytes);
         let key = SecretKey::parse(&text, &path.display().to_string())?;
         #[cfg(unix)]
         {
@@ -206,9 +207,12 @@ pub fn parse_public(text: &str, what: &str) -> Result<Vec<PublicKey>> {
 pub fn read_public(paths: &[PathBuf]) -> Result<Vec<PublicKey>> {
     let mut keys = Vec::new();
     for p in paths {
-        let text = std::fs::read_to_string(p)
-            .with_context(|| format!("reading the public key {}", p.display()))?;
-        keys.extend(parse_public(&text, &p.display().to_string())?);
+        let bytes =
+            std::fs::read(p).with_context(|| format!("reading the public key {}", p.display()))?;
+        keys.extend(parse_public(
+            &String::from_utf8_lossy(&bytes),
+            &p.display().to_string(),
+        )?);
     }
     Ok(keys)
 }

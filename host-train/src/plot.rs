@@ -92,8 +92,43 @@ pub fn colour(x: f64) -> RGBColor {
     RGBColor(200, 30, 30)
 }
 
-fn err<E: std::fmt::Debug>(path: &Path) -> impl Fn(E) -> anyhow::Error + '_ {
-    move |e| anyhow!("drawing {}: {e:?}", path.display())
+fn err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> anyhow::Error + '_ {
+    move |e| anyhow!("drawing {}: {e}", path.display())
+}
+
+/// Draws a PNG into a temporary file beside `path` (the encoder goes by
+/// the `.png` suffix), renamed over `path` only when the drawing is done:
+/// an error, or a panic inside the backend, leaves no partial picture and
+/// an existing `path` as it was.
+fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let tmp = tempfile::Builder::new()
+        .prefix(".magloc-")
+        .suffix(".png")
+        .tempfile_in(dir)
+        .map_err(|e| {
+            anyhow!(
+                "{}: cannot create a file in {}: {e}",
+                path.display(),
+                dir.display()
+            )
+        })?;
+    draw(tmp.path())?;
+    // The temporary file is the owner's alone (0600); the picture gets a
+    // new file's usual 0644.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        tmp.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(0o644))
+            .map_err(|e| anyhow!("writing {}: {e}", path.display()))?;
+    }
+    tmp.persist(path)
+        .map_err(|e| anyhow!("writing {}: {}", path.display(), e.error))?;
+    Ok(())
 }
 
 fn bounds(points: impl Iterator<Item = [f64; 2]>) -> Option<([f64; 2], [f64; 2])> {
@@ -118,54 +153,56 @@ fn bounds(points: impl Iterator<Item = [f64; 2]>) -> Option<([f64; 2], [f64; 2])
 /// # Errors
 /// A trace without positions, or a drawing/encoding error naming the file.
 pub fn trace_path(t: &OwnedTrace, path: &Path) -> Result<()> {
-    let pts: Vec<([f64; 2], f64)> = t
-        .samples
-        .iter()
-        .filter_map(|s| {
-            let p = s.position?;
-            let m = s
-                .mag
-                .iter()
-                .map(|v| (*v as f64).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            Some(([p[0] as f64, p[1] as f64], m))
-        })
-        .collect();
-    let (lo, hi) = bounds(pts.iter().map(|p| p.0))
-        .ok_or_else(|| anyhow!("{}: no ground-truth positions to draw", t.recording))?;
-    // Colour scale over the 2nd-98th percentiles, so that one pass next to
-    // a steel pillar does not wash out the rest of the walk.
-    let mut mags: Vec<f64> = pts.iter().map(|p| p.1).collect();
-    mags.sort_by(f64::total_cmp);
-    let (mmin, mmax) = (
-        mags[mags.len() / 50],
-        mags[(mags.len() * 49 / 50).min(mags.len() - 1)],
-    );
-    let e = err(path);
-    let root = BitMapBackend::new(path, (900, 760)).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
-    let (main, bar) = root.split_horizontally(820);
-    let has_font = font();
-    let mut chart = framed(
-        &main,
-        &format!("{}: ground truth coloured by |m|", t.recording),
-        ("x (m)", "y (m)"),
-        lo[0]..hi[0],
-        lo[1]..hi[1],
-        true,
-    )
-    .map_err(&e)?;
-    let span = (mmax - mmin).max(1e-9);
-    chart
-        .draw_series(
-            pts.iter()
-                .map(|(p, m)| Circle::new((p[0], p[1]), 2, colour((m - mmin) / span).filled())),
+    atomic_png(path, |file| {
+        let pts: Vec<([f64; 2], f64)> = t
+            .samples
+            .iter()
+            .filter_map(|s| {
+                let p = s.position?;
+                let m = s
+                    .mag
+                    .iter()
+                    .map(|v| (*v as f64).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                Some(([p[0] as f64, p[1] as f64], m))
+            })
+            .collect();
+        let (lo, hi) = bounds(pts.iter().map(|p| p.0))
+            .ok_or_else(|| anyhow!("{}: no ground-truth positions to draw", t.recording))?;
+        // Colour scale over the 2nd-98th percentiles, so that one pass next to
+        // a steel pillar does not wash out the rest of the walk.
+        let mut mags: Vec<f64> = pts.iter().map(|p| p.1).collect();
+        mags.sort_by(f64::total_cmp);
+        let (mmin, mmax) = (
+            mags[mags.len() / 50],
+            mags[(mags.len() * 49 / 50).min(mags.len() - 1)],
+        );
+        let e = err(path);
+        let root = BitMapBackend::new(file, (900, 760)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let (main, bar) = root.split_horizontally(820);
+        let has_font = font();
+        let mut chart = framed(
+            &main,
+            &format!("{}: ground truth coloured by |m|", t.recording),
+            ("x (m)", "y (m)"),
+            lo[0]..hi[0],
+            lo[1]..hi[1],
+            true,
         )
         .map_err(&e)?;
-    colour_bar(&bar, mmin, mmax, has_font).map_err(&e)?;
-    root.present().map_err(&e)?;
-    Ok(())
+        let span = (mmax - mmin).max(1e-9);
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|(p, m)| Circle::new((p[0], p[1]), 2, colour((m - mmin) / span).filled())),
+            )
+            .map_err(&e)?;
+        colour_bar(&bar, mmin, mmax, has_font).map_err(&e)?;
+        root.present().map_err(&e)?;
+        Ok(())
+    })
 }
 
 fn colour_bar<DB: DrawingBackend>(
@@ -199,73 +236,75 @@ fn colour_bar<DB: DrawingBackend>(
 /// # Errors
 /// A drawing/encoding error naming the file.
 pub fn field_map(b: &Building, traces: &[OwnedTrace], path: &Path) -> Result<()> {
-    let e = err(path);
-    let res = 0.25;
-    let (nx, ny) = ((b.size[0] / res) as usize, (b.size[1] / res) as usize);
-    let mut grid = vec![0.0; nx * ny];
-    for j in 0..ny {
-        for i in 0..nx {
-            let f = b.field([(i as f64 + 0.5) * res, (j as f64 + 0.5) * res, 1.2]);
-            grid[j * nx + i] = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+    atomic_png(path, |file| {
+        let e = err(path);
+        let res = 0.25;
+        let (nx, ny) = ((b.size[0] / res) as usize, (b.size[1] / res) as usize);
+        let mut grid = vec![0.0; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let f = b.field([(i as f64 + 0.5) * res, (j as f64 + 0.5) * res, 1.2]);
+                grid[j * nx + i] = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+            }
         }
-    }
-    // Clip the colour scale to the 2nd-98th percentiles: next to the lift
-    // the field is far out of the range that matters along the corridors.
-    let mut sorted = grid.clone();
-    sorted.sort_by(f64::total_cmp);
-    let (lo, hi) = (sorted[sorted.len() / 50], sorted[sorted.len() * 49 / 50]);
-    let root = BitMapBackend::new(path, (1000, 780)).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
-    let (main, bar) = root.split_horizontally(920);
-    let has_font = font();
-    let mut chart = framed(
-        &main,
-        &format!(
-            "simulated building (seed {}): |B| at 1.2 m, corridors, routes",
-            b.seed
-        ),
-        ("x east (m)", "y north (m)"),
-        0.0..b.size[0],
-        0.0..b.size[1],
-        false,
-    )
-    .map_err(&e)?;
-    chart
-        .draw_series(
-            (0..ny)
-                .flat_map(|j| (0..nx).map(move |i| (i, j)))
-                .map(|(i, j)| {
-                    let (x, y) = (i as f64 * res, j as f64 * res);
-                    Rectangle::new(
-                        [(x, y), (x + res, y + res)],
-                        colour((grid[j * nx + i] - lo) / (hi - lo)).filled(),
-                    )
-                }),
+        // Clip the colour scale to the 2nd-98th percentiles: next to the lift
+        // the field is far out of the range that matters along the corridors.
+        let mut sorted = grid.clone();
+        sorted.sort_by(f64::total_cmp);
+        let (lo, hi) = (sorted[sorted.len() / 50], sorted[sorted.len() * 49 / 50]);
+        let root = BitMapBackend::new(file, (1000, 780)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let (main, bar) = root.split_horizontally(920);
+        let has_font = font();
+        let mut chart = framed(
+            &main,
+            &format!(
+                "simulated building (seed {}): |B| at 1.2 m, corridors, routes",
+                b.seed
+            ),
+            ("x east (m)", "y north (m)"),
+            0.0..b.size[0],
+            0.0..b.size[1],
+            false,
         )
         .map_err(&e)?;
-    for &(i, k) in &b.edges {
-        let (p, q) = (b.nodes[i], b.nodes[k]);
         chart
-            .draw_series(LineSeries::new(
-                [(p[0], p[1]), (q[0], q[1])],
-                WHITE.stroke_width(1),
-            ))
+            .draw_series(
+                (0..ny)
+                    .flat_map(|j| (0..nx).map(move |i| (i, j)))
+                    .map(|(i, j)| {
+                        let (x, y) = (i as f64 * res, j as f64 * res);
+                        Rectangle::new(
+                            [(x, y), (x + res, y + res)],
+                            colour((grid[j * nx + i] - lo) / (hi - lo)).filled(),
+                        )
+                    }),
+            )
             .map_err(&e)?;
-    }
-    for t in traces {
-        let pts: Vec<(f64, f64)> = t
-            .samples
-            .iter()
-            .step_by(10)
-            .filter_map(|s| s.position.map(|p| (p[0] as f64, p[1] as f64)))
-            .collect();
-        chart
-            .draw_series(LineSeries::new(pts, BLACK.stroke_width(1)))
-            .map_err(&e)?;
-    }
-    colour_bar(&bar, lo, hi, has_font).map_err(&e)?;
-    root.present().map_err(&e)?;
-    Ok(())
+        for &(i, k) in &b.edges {
+            let (p, q) = (b.nodes[i], b.nodes[k]);
+            chart
+                .draw_series(LineSeries::new(
+                    [(p[0], p[1]), (q[0], q[1])],
+                    WHITE.stroke_width(1),
+                ))
+                .map_err(&e)?;
+        }
+        for t in traces {
+            let pts: Vec<(f64, f64)> = t
+                .samples
+                .iter()
+                .step_by(10)
+                .filter_map(|s| s.position.map(|p| (p[0] as f64, p[1] as f64)))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts, BLACK.stroke_width(1)))
+                .map_err(&e)?;
+        }
+        colour_bar(&bar, lo, hi, has_font).map_err(&e)?;
+        root.present().map_err(&e)?;
+        Ok(())
+    })
 }
 
 /// The cumulative distribution of localisation errors.
@@ -273,36 +312,38 @@ pub fn field_map(b: &Building, traces: &[OwnedTrace], path: &Path) -> Result<()>
 /// # Errors
 /// A drawing/encoding error naming the file.
 pub fn error_cdf(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &Path) -> Result<()> {
-    let mut d: Vec<f64> = ds
-        .windows
-        .iter()
-        .zip(pred)
-        .filter(|(w, _)| !w.target[0].is_nan())
-        .map(|(w, p)| ((p[0] - w.target[0]) as f64).hypot((p[1] - w.target[1]) as f64))
-        .collect();
-    d.sort_by(f64::total_cmp);
-    let max = d.last().copied().unwrap_or(1.0).max(1.0);
-    let e = err(path);
-    let root = BitMapBackend::new(path, (800, 560)).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
-    let mut chart = framed(
-        &root,
-        "localisation error CDF",
-        ("error (m)", "fraction of windows"),
-        0.0..max,
-        0.0..1.0,
-        true,
-    )
-    .map_err(&e)?;
-    let n = d.len().max(1) as f64;
-    chart
-        .draw_series(LineSeries::new(
-            d.iter().enumerate().map(|(i, v)| (*v, (i + 1) as f64 / n)),
-            BLUE.stroke_width(2),
-        ))
+    atomic_png(path, |file| {
+        let mut d: Vec<f64> = ds
+            .windows
+            .iter()
+            .zip(pred)
+            .filter(|(w, _)| !w.target[0].is_nan())
+            .map(|(w, p)| ((p[0] - w.target[0]) as f64).hypot((p[1] - w.target[1]) as f64))
+            .collect();
+        d.sort_by(f64::total_cmp);
+        let max = d.last().copied().unwrap_or(1.0).max(1.0);
+        let e = err(path);
+        let root = BitMapBackend::new(file, (800, 560)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let mut chart = framed(
+            &root,
+            "localisation error CDF",
+            ("error (m)", "fraction of windows"),
+            0.0..max,
+            0.0..1.0,
+            true,
+        )
         .map_err(&e)?;
-    root.present().map_err(&e)?;
-    Ok(())
+        let n = d.len().max(1) as f64;
+        chart
+            .draw_series(LineSeries::new(
+                d.iter().enumerate().map(|(i, v)| (*v, (i + 1) as f64 / n)),
+                BLUE.stroke_width(2),
+            ))
+            .map_err(&e)?;
+        root.present().map_err(&e)?;
+        Ok(())
+    })
 }
 
 /// A floor map's walkable cells inside `lo..hi`, as grey squares.
@@ -342,55 +383,57 @@ pub fn hypotheses(
     floor: &magloc_shared::pipeline::floormap::FloorMap<'_>,
     path: &Path,
 ) -> Result<()> {
-    let e = err(path);
-    let root = BitMapBackend::new(path, (1200, 1200)).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
-    let cols = 2usize;
-    let rows = moments.len().div_ceil(cols).max(1);
-    let panels = root.split_evenly((rows, cols));
-    for (area, (t, truth, est, parts)) in panels.iter().zip(moments) {
-        let pts = parts
-            .iter()
-            .map(|p| [f64::from(p.0), f64::from(p.1)])
-            .chain(
-                [*truth, *est]
-                    .into_iter()
-                    .map(|p| [f64::from(p[0]), f64::from(p[1])]),
+    atomic_png(path, |file| {
+        let e = err(path);
+        let root = BitMapBackend::new(file, (1200, 1200)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let cols = 2usize;
+        let rows = moments.len().div_ceil(cols).max(1);
+        let panels = root.split_evenly((rows, cols));
+        for (area, (t, truth, est, parts)) in panels.iter().zip(moments) {
+            let pts = parts
+                .iter()
+                .map(|p| [f64::from(p.0), f64::from(p.1)])
+                .chain(
+                    [*truth, *est]
+                        .into_iter()
+                        .map(|p| [f64::from(p[0]), f64::from(p[1])]),
+                )
+                .filter(|p| p[0].is_finite() && p[1].is_finite());
+            let (lo, hi) = bounds(pts).ok_or_else(|| anyhow!("nothing to draw"))?;
+            let mut chart = framed(
+                area,
+                &format!("{name}, t = {t:.0} s"),
+                ("x (m)", "y (m)"),
+                lo[0]..hi[0],
+                lo[1]..hi[1],
+                true,
             )
-            .filter(|p| p[0].is_finite() && p[1].is_finite());
-        let (lo, hi) = bounds(pts).ok_or_else(|| anyhow!("nothing to draw"))?;
-        let mut chart = framed(
-            area,
-            &format!("{name}, t = {t:.0} s"),
-            ("x (m)", "y (m)"),
-            lo[0]..hi[0],
-            lo[1]..hi[1],
-            true,
-        )
-        .map_err(&e)?;
-        chart
-            .draw_series(walkable_cells(floor, lo, hi))
             .map_err(&e)?;
-        let wmax = parts.iter().map(|p| p.2).fold(0.0f32, f32::max).max(1e-12);
-        chart
-            .draw_series(parts.iter().map(|p| {
-                let a = 0.15 + 0.85 * f64::from(p.2 / wmax);
-                Circle::new((f64::from(p.0), f64::from(p.1)), 2, BLUE.mix(a).filled())
-            }))
-            .map_err(&e)?;
-        chart
-            .draw_series([
-                Circle::new(
-                    (f64::from(truth[0]), f64::from(truth[1])),
-                    6,
-                    BLACK.filled(),
-                ),
-                Circle::new((f64::from(est[0]), f64::from(est[1])), 6, RED.filled()),
-            ])
-            .map_err(&e)?;
-    }
-    root.present().map_err(&e)?;
-    Ok(())
+            chart
+                .draw_series(walkable_cells(floor, lo, hi))
+                .map_err(&e)?;
+            let wmax = parts.iter().map(|p| p.2).fold(0.0f32, f32::max).max(1e-12);
+            chart
+                .draw_series(parts.iter().map(|p| {
+                    let a = 0.15 + 0.85 * f64::from(p.2 / wmax);
+                    Circle::new((f64::from(p.0), f64::from(p.1)), 2, BLUE.mix(a).filled())
+                }))
+                .map_err(&e)?;
+            chart
+                .draw_series([
+                    Circle::new(
+                        (f64::from(truth[0]), f64::from(truth[1])),
+                        6,
+                        BLACK.filled(),
+                    ),
+                    Circle::new((f64::from(est[0]), f64::from(est[1])), 6, RED.filled()),
+                ])
+                .map_err(&e)?;
+        }
+        root.present().map_err(&e)?;
+        Ok(())
+    })
 }
 
 /// Predicted (red) against true (black) paths of every trace, over the
@@ -404,49 +447,51 @@ pub fn predicted_paths(
     floor: Option<&magloc_shared::pipeline::floormap::FloorMap<'_>>,
     path: &Path,
 ) -> Result<()> {
-    let pts = ds
-        .windows
-        .iter()
-        .map(|w| w.target)
-        .chain(pred.iter().copied())
-        .filter(|p| p[0].is_finite())
-        .map(|p| [p[0] as f64, p[1] as f64]);
-    let (lo, hi) = bounds(pts).ok_or_else(|| anyhow!("nothing to draw"))?;
-    let e = err(path);
-    let root = BitMapBackend::new(path, (820, 820)).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
-    let mut chart = framed(
-        &root,
-        "true (black) and predicted (red) paths",
-        ("x (m)", "y (m)"),
-        lo[0]..hi[0],
-        lo[1]..hi[1],
-        true,
-    )
-    .map_err(&e)?;
-    if let Some(f) = floor {
-        chart.draw_series(walkable_cells(f, lo, hi)).map_err(&e)?;
-    }
-    for tw in &ds.traces {
-        let truth: Vec<(f64, f64)> = tw
+    atomic_png(path, |file| {
+        let pts = ds
             .windows
             .iter()
-            .map(|&i| ds.windows[i].target)
+            .map(|w| w.target)
+            .chain(pred.iter().copied())
             .filter(|p| p[0].is_finite())
-            .map(|p| (p[0] as f64, p[1] as f64))
-            .collect();
-        let guess: Vec<(f64, f64)> = tw
-            .windows
-            .iter()
-            .map(|&i| (pred[i][0] as f64, pred[i][1] as f64))
-            .collect();
-        chart
-            .draw_series(LineSeries::new(truth, BLACK.stroke_width(2)))
-            .map_err(&e)?;
-        chart
-            .draw_series(LineSeries::new(guess, RED.mix(0.6).stroke_width(1)))
-            .map_err(&e)?;
-    }
-    root.present().map_err(&e)?;
-    Ok(())
+            .map(|p| [p[0] as f64, p[1] as f64]);
+        let (lo, hi) = bounds(pts).ok_or_else(|| anyhow!("nothing to draw"))?;
+        let e = err(path);
+        let root = BitMapBackend::new(file, (820, 820)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let mut chart = framed(
+            &root,
+            "true (black) and predicted (red) paths",
+            ("x (m)", "y (m)"),
+            lo[0]..hi[0],
+            lo[1]..hi[1],
+            true,
+        )
+        .map_err(&e)?;
+        if let Some(f) = floor {
+            chart.draw_series(walkable_cells(f, lo, hi)).map_err(&e)?;
+        }
+        for tw in &ds.traces {
+            let truth: Vec<(f64, f64)> = tw
+                .windows
+                .iter()
+                .map(|&i| ds.windows[i].target)
+                .filter(|p| p[0].is_finite())
+                .map(|p| (p[0] as f64, p[1] as f64))
+                .collect();
+            let guess: Vec<(f64, f64)> = tw
+                .windows
+                .iter()
+                .map(|&i| (pred[i][0] as f64, pred[i][1] as f64))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(truth, BLACK.stroke_width(2)))
+                .map_err(&e)?;
+            chart
+                .draw_series(LineSeries::new(guess, RED.mix(0.6).stroke_width(1)))
+                .map_err(&e)?;
+        }
+        root.present().map_err(&e)?;
+        Ok(())
+    })
 }

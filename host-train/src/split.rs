@@ -132,7 +132,7 @@ mod tests {
 
     fn config(dir: &std::path::Path) -> Config {
         let text = format!(
-            "name = \"mlt\"\n[data]\nformat = \"mlt\"\nroot = {:?}\ndir = \".\"\ntrain = [\"*.mlt\"]\ntest_every = 3\nrate = 50.0\n",
+            "name = \"mlt\"\ndefaults = [\"features\", \"model\", \"train\", \"filter\", \"floor\"]\n[data]\nformat = \"mlt\"\nroot = {:?}\ndir = \".\"\ntrain = [\"*.mlt\"]\ntest_every = 3\nrate = 50.0\n",
             dir
         );
         let p = dir.join("c.toml");

@@ -25,7 +25,7 @@ pub enum Error {
         binary: String,
     },
     /// Starting or waiting for QEMU failed.
-    #[error("running {binary}: {source}")]
+    #[error("running {binary}")]
     Spawn {
         /// The QEMU binary.
         binary: String,
@@ -33,12 +33,18 @@ pub enum Error {
         source: std::io::Error,
     },
     /// The firmware ELF could not be read.
-    #[error("{path}: {source}")]
+    #[error("{path}: cannot read the firmware ELF")]
     Elf {
         /// The ELF file.
         path: PathBuf,
         /// The OS error.
         source: std::io::Error,
+    },
+    /// The file is not an ELF executable.
+    #[error("{path}: not an ELF file (give the firmware as cargo builds it: target/thumbv7em-none-eabihf/release/magloc-firmware)")]
+    NotElf {
+        /// The file.
+        path: PathBuf,
     },
     /// The ELF carries no defmt table (not built with defmt, or stripped).
     #[error("{path}: no defmt table (was it linked with -Tdefmt.x?)")]
@@ -163,6 +169,11 @@ impl Qemu {
             source,
         })?;
         // Parse the table first: a bad ELF is refused before QEMU starts.
+        if !elf_bytes.starts_with(b"\x7fELF") {
+            return Err(Error::NotElf {
+                path: elf.to_path_buf(),
+            });
+        }
         let table = parse_table(elf, &elf_bytes)?;
         let start = Instant::now();
         let mut child = Command::new(&self.binary)

@@ -2,6 +2,8 @@
 //! reference sensor's (pairs matched by position), and store it in a weight
 //! file.
 
+use super::args::{f32_in, f64_in, usize_in};
+
 use std::path::PathBuf;
 
 use magloc_train::import::Format;
@@ -22,28 +24,28 @@ pub struct Args {
     #[arg(long, default_value = "linear")]
     pub method: String,
     /// Common segment: target readings from this second of each trace...
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = f32_in(0.0, 1e6))]
     pub from: f32,
     /// ... to this one (the rest is held out for testing).
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_parser = f32_in(0.0, 1e6))]
     pub to: f32,
     /// Common segment as a region X0,Y0,X1,Y1 (metres) instead of a time range.
     #[arg(long)]
     pub region: Option<String>,
     /// Largest distance between matched positions, metres.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, value_parser = f32_in(1e-3, 10.0))]
     pub epsilon: f32,
     /// Nearest reference readings considered per target reading.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = usize_in(1, 100))]
     pub k: usize,
     /// Deep: epochs (the paper: 5000).
-    #[arg(long, default_value_t = 300)]
+    #[arg(long, default_value_t = 300, value_parser = usize_in(1, 100_000))]
     pub epochs: usize,
     /// Deep: hidden width.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = usize_in(1, 4096))]
     pub hidden: usize,
     /// Deep: peak of the cyclic learning rate (the cycle runs from a tenth of it).
-    #[arg(long, default_value_t = 1e-3)]
+    #[arg(long, default_value_t = 1e-3, value_parser = f64_in(1e-7, 1.0))]
     pub lr: f64,
     /// Weight file to add the alignment to.
     #[arg(long)]

@@ -87,3 +87,75 @@ pub(crate) fn parse_xy(s: &str) -> Result<[f32; 2], String> {
     };
     Ok([coordinate(x)?, coordinate(y)?])
 }
+
+/// A value parser for a finite `f64` in `lo..=hi`: NaN, infinities and
+/// values outside are refused with the range accepted.
+pub(crate) fn f64_in(
+    lo: f64,
+    hi: f64,
+) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s: &str| {
+        let v: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("{s:?} is not a number (accepted: {lo} to {hi})"))?;
+        if v.is_finite() && (lo..=hi).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("{s}: must be a finite number from {lo} to {hi}"))
+        }
+    }
+}
+
+/// [`f64_in`] for `f32` values.
+pub(crate) fn f32_in(
+    lo: f32,
+    hi: f32,
+) -> impl Fn(&str) -> Result<f32, String> + Clone + Send + Sync + 'static {
+    let p = f64_in(lo as f64, hi as f64);
+    move |s: &str| p(s).map(|v| v as f32)
+}
+
+/// A value parser for a `usize` in `lo..=hi`.
+pub(crate) fn usize_in(
+    lo: usize,
+    hi: usize,
+) -> impl Fn(&str) -> Result<usize, String> + Clone + Send + Sync + 'static {
+    move |s: &str| {
+        let v: usize = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("{s:?} is not a whole number (accepted: {lo} to {hi})"))?;
+        if (lo..=hi).contains(&v) {
+            Ok(v)
+        } else {
+            Err(format!("{s}: must be from {lo} to {hi}"))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranged_parsers_refuse_nan_infinity_and_out_of_range() {
+        let f = f64_in(0.0, 10.0);
+        assert_eq!(f("2.5"), Ok(2.5));
+        for bad in [
+            "nan", "NaN", "inf", "-inf", "1e309", "-0.5", "10.5", "x", "",
+        ] {
+            let e = f(bad).unwrap_err();
+            assert!(
+                e.contains("0 to 10") || e.contains("0 to 10)"),
+                "{bad}: {e}"
+            );
+        }
+        let u = usize_in(1, 64);
+        assert_eq!(u("64"), Ok(64));
+        for bad in ["0", "65", "-1", "1.5", "18446744073709551616"] {
+            assert!(u(bad).unwrap_err().contains("1 to 64"), "{bad}");
+        }
+        assert_eq!(f32_in(-1.0, 1.0)("0.25"), Ok(0.25));
+    }
+}

@@ -2,6 +2,8 @@
 //! orientation (median and 95th percentile tilt and heading differences),
 //! 6-axis and 9-axis.
 
+use super::args::f32_in;
+
 use std::path::PathBuf;
 
 use magloc_train::import::OwnedTrace;
@@ -13,16 +15,16 @@ pub struct Args {
     #[arg(required = true)]
     pub traces: Vec<PathBuf>,
     /// Seconds at the start of each trace left out while the filter settles.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, value_parser = f32_in(0.0, 3600.0))]
     pub settle: f32,
     /// Proportional gain on gravity.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = f32_in(0.0, 100.0))]
     pub kp: f32,
     /// Integral gain (gyroscope bias).
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, value_parser = f32_in(0.0, 10.0))]
     pub ki: f32,
     /// Proportional gain on the magnetic heading (9-axis).
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.2, value_parser = f32_in(0.0, 100.0))]
     pub kp_mag: f32,
     /// One line per trace as well as the totals.
     #[arg(long)]

@@ -3,6 +3,8 @@
 //! the mean, and dead reckoning alone (the floor localiser's steps from the
 //! same noisy start, no field, no walls).
 
+use super::args::usize_in;
+
 use std::path::PathBuf;
 
 /// The arguments of `magloc baseline` (its help is the variant's in [`super::Command`]).
@@ -15,7 +17,7 @@ pub struct Args {
     #[arg(long, default_value = "phone")]
     pub attitude: String,
     /// PAA points per level series.
-    #[arg(long, default_value_t = 32)]
+    #[arg(long, default_value_t = 32, value_parser = usize_in(1, 100_000))]
     pub points: usize,
 }
 

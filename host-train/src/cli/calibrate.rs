@@ -1,6 +1,8 @@
 //! `magloc calibrate`: Fit a hard/soft-iron calibration to a trace's
 //! magnetometer readings and report the spread of |m| before and after.
 
+use super::args::f32_in;
+
 use std::path::PathBuf;
 
 use magloc_train::import::OwnedTrace;
@@ -15,10 +17,10 @@ pub struct Args {
     #[arg(long, default_value = "auto")]
     pub method: magloc_train::calibrate::Method,
     /// First second of the trace to use.
-    #[arg(long)]
+    #[arg(long, value_parser = f32_in(0.0, 1e6))]
     pub from: Option<f32>,
     /// Last second of the trace to use.
-    #[arg(long)]
+    #[arg(long, value_parser = f32_in(0.0, 1e6))]
     pub to: Option<f32>,
     /// Write the calibration as JSON.
     #[arg(long)]

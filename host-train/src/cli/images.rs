@@ -1,6 +1,8 @@
 //! `magloc images`: Turn series (one per CSV line) into images (one per output
 //! line, row-major).
 
+use super::args::usize_in;
+
 use std::path::PathBuf;
 
 use magloc_shared::Metric;
@@ -15,19 +17,19 @@ pub struct Args {
     #[arg(long)]
     pub method: Method,
     /// Image side S (at most 64, and at most the series length).
-    #[arg(long)]
+    #[arg(long, value_parser = usize_in(2, magloc_shared::MAX_IMAGE_SIZE))]
     pub size: usize,
     /// RP distance: euclidean, sqeuclidean, canberra, braycurtis, chebyshev, cityblock.
     #[arg(long, default_value = "canberra", value_parser = parse_metric)]
     pub metric: Metric,
     /// RP time-delay embedding dimension (pyts' `dimension`).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = usize_in(1, magloc_shared::MAX_DIMENSION))]
     pub dimension: usize,
     /// RP time delay (pyts' `time_delay`).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = usize_in(1, 1000))]
     pub time_delay: usize,
     /// MTF quantile bins Q.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = usize_in(2, magloc_shared::MAX_BINS))]
     pub bins: usize,
     /// PAA with overlapping segments (paa only).
     #[arg(long)]

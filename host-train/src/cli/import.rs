@@ -1,6 +1,8 @@
 //! `magloc import`: Import real recordings into traces (one .mlt file per
 //! recording).
 
+use super::args::f64_in;
+
 use std::path::PathBuf;
 
 use magloc_shared::format::trace::Geodetic;
@@ -21,7 +23,7 @@ pub struct Args {
     #[arg(long)]
     pub output: PathBuf,
     /// Rate of the common clock, Hz.
-    #[arg(long, default_value_t = 50.0)]
+    #[arg(long, default_value_t = 50.0, value_parser = f64_in(0.1, 1000.0))]
     pub rate: f64,
     /// Refuse a file at its first malformed line (default: skip and count).
     #[arg(long)]

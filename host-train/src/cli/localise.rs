@@ -2,6 +2,8 @@
 //! localiser (steps, walls and the field's map, a particle filter), in the
 //! deployable mode, with dead reckoning alone beside it.
 
+use super::args::{f32_in, f64_in};
+
 use std::path::PathBuf;
 
 use anyhow::Result;
@@ -19,11 +21,11 @@ pub struct Args {
     pub no_start: bool,
     /// Start draws (seeds 1..=N), each a new draw of the start's noise and
     /// of the filter's.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub seeds: u32,
     /// Standard deviation of the noise added to the first ground truth,
     /// metres (default: the config's train.start_noise_m).
-    #[arg(long)]
+    #[arg(long, value_parser = f64_in(0.0, 1000.0))]
     pub start_noise_m: Option<f64>,
     /// Override a `[floor]` or `[floor.filter]` field, `NAME=VALUE` (TOML
     /// syntax, `filter.NAME` for the filter's), repeatable.
@@ -36,7 +38,7 @@ pub struct Args {
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Standard deviation of the network's position as an observation, metres.
-    #[arg(long, default_value_t = 6.0)]
+    #[arg(long, default_value_t = 6.0, value_parser = f32_in(0.01, 1000.0))]
     pub fix_sigma_m: f32,
     /// Write the first seed's positions here as CSV
     /// (`trace,t,x,y,dr_x,dr_y,true_x,true_y`).

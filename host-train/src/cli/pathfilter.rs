@@ -2,6 +2,8 @@
 //! (a hidden Markov model over the training walks' places), in the deployable
 //! mode.
 
+use super::args::f64_in;
+
 use std::path::PathBuf;
 
 use magloc_train::workflow::evaluate::write_evaluation;
@@ -25,7 +27,7 @@ pub struct Args {
     pub model: Option<PathBuf>,
     /// Standard deviation of the noise added to the true start, metres
     /// (default: the config's train.start_noise_m).
-    #[arg(long)]
+    #[arg(long, value_parser = f64_in(0.0, 1000.0))]
     pub start_noise_m: Option<f64>,
     /// Seed of the start noise's draws (default: the config's
     /// train.seed, or the model's).

@@ -76,6 +76,18 @@ fn run_qemu(
     let m = QuantModel::load(weights)?;
     let w = m.weights();
     let traces = read_inputs(input, format, w.sample_rate_hz as f64, w.origin)?;
+    // What the board would refuse, before it runs (and before any output).
+    for t in &traces {
+        if (t.sample_rate_hz - w.sample_rate_hz).abs() > 1e-3 {
+            anyhow::bail!(
+                "{}: sampled at {} Hz, the weights expect {} Hz (import it with --rate {}); nothing written",
+                t.recording,
+                t.sample_rate_hz,
+                w.sample_rate_hz,
+                w.sample_rate_hz
+            );
+        }
+    }
     let elf = magloc_train::board::firmware_elf(elf)?;
     let (ds, pred, runs) = magloc_train::board::predict(
         &m,
@@ -84,8 +96,22 @@ fn run_qemu(
         start,
         std::time::Duration::from_secs(timeout),
     )?;
-    let failed = runs.iter().any(|r| r.exit_code != Some(0));
-
+    // A run that timed out or failed gives part of a trace: no CSV then.
+    if let Some((t, r)) = traces
+        .iter()
+        .zip(&runs)
+        .find(|(_, r)| r.exit_code != Some(0))
+    {
+        anyhow::bail!(
+            "{}: the firmware did not finish the trace ({}; see above); nothing written to {}",
+            t.recording,
+            r.exit_code
+                .map_or(format!("killed after {timeout} s"), |c| format!(
+                    "exit status {c}"
+                )),
+            output.display()
+        );
+    }
     write_predictions(output, &traces, &ds, &pred)?;
     eprintln!("{} positions -> {}", pred.len(), output.display());
     if ds.windows.iter().any(|w| !w.target[0].is_nan()) {
@@ -94,9 +120,6 @@ fn run_qemu(
             "board (QEMU): mean error {:.2} m, median {:.2} m over {} positions",
             r.overall.mean, r.overall.median, r.overall.n
         );
-    }
-    if failed {
-        anyhow::bail!("the firmware did not finish every trace cleanly (see above)");
     }
     Ok(())
 }

@@ -64,7 +64,52 @@ pub fn earth_field(intensity: f64, inclination_deg: f64, declination_deg: f64) -
     [h * d.sin(), h * d.cos(), -intensity * i.sin()]
 }
 
+/// The largest floor side a building may have, metres.
+pub const MAX_SIDE_M: f64 = 2000.0;
+
 impl Building {
+    /// Refuses a building that cannot be simulated or drawn (one read from
+    /// a file), naming the field: sides not finite or outside 1 m to
+    /// [`MAX_SIDE_M`], a non-finite Earth field, node or dipole, an edge to
+    /// a node that does not exist.
+    ///
+    /// # Errors
+    /// The first such field.
+    pub fn check(&self) -> anyhow::Result<()> {
+        use anyhow::bail;
+        for (k, v) in self.size.iter().enumerate() {
+            if !(v.is_finite() && (1.0..=MAX_SIDE_M).contains(v)) {
+                bail!("size[{k}] = {v}: must be from 1 to {MAX_SIDE_M} m");
+            }
+        }
+        if !self
+            .earth
+            .iter()
+            .all(|v| v.is_finite() && v.abs() <= 1000.0)
+        {
+            bail!("earth = {:?}: must be finite, at most 1000 uT", self.earth);
+        }
+        for (i, n) in self.nodes.iter().enumerate() {
+            if !n.iter().all(|v| v.is_finite()) {
+                bail!("nodes[{i}] = {n:?}: not finite");
+            }
+        }
+        for (i, &(a, b)) in self.edges.iter().enumerate() {
+            if a >= self.nodes.len() || b >= self.nodes.len() {
+                bail!(
+                    "edges[{i}] = ({a}, {b}): there are {} nodes",
+                    self.nodes.len()
+                );
+            }
+        }
+        for (i, (_, d)) in self.dipoles.iter().enumerate() {
+            if !d.pos.iter().chain(&d.moment).all(|v| v.is_finite()) {
+                bail!("dipoles[{i}]: position or moment not finite");
+            }
+        }
+        Ok(())
+    }
+
     /// A building of corridors on a grid, its structures placed from `seed`.
     pub fn generate(seed: u64, size: [f64; 2], earth: [f64; 3]) -> Self {
         let mut rng = Rng::new(seed);

@@ -247,6 +247,9 @@ pub fn read_building(path: &Path) -> Result<Building> {
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let v: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-    serde_json::from_value(v["building"].clone())
-        .with_context(|| format!("{}: no valid \"building\"", path.display()))
+    let b: Building = serde_json::from_value(v["building"].clone())
+        .with_context(|| format!("{}: no valid \"building\"", path.display()))?;
+    b.check()
+        .with_context(|| format!("{}: building", path.display()))?;
+    Ok(b)
 }

@@ -18,7 +18,7 @@ pub struct DemoOptions {
     #[arg(long, default_value = "out/demo")]
     pub output: PathBuf,
     /// Training epochs (default: the config's).
-    #[arg(long)]
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=10_000))]
     pub epochs: Option<usize>,
     /// A firmware ELF to run (default: build firmware/ in release).
     #[arg(long)]

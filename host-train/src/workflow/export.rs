@@ -23,7 +23,7 @@ pub struct ExportOptions {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Training windows to calibrate on (evenly spread).
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=1_000_000))]
     pub windows: usize,
     /// Weight file to write (.mlw).
     #[arg(long)]
@@ -80,6 +80,27 @@ pub fn export(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<(
             )
         })?,
     };
+    if let (Some(mc), Some(given)) = (&m.saved.config, config) {
+        let place = |c: &crate::config::Config| {
+            (
+                c.data.format.clone(),
+                c.data.dir.clone(),
+                c.data.sim.clone(),
+                c.data.seed,
+            )
+        };
+        if place(mc) != place(&cfg) {
+            anyhow::bail!(
+                "--config {}: its recordings ({:?} in {:?}) are not the ones the model {} was trained on ({:?} in {:?}): calibration and the path filter's map must come from the model's building",
+                given.display(),
+                cfg.data.format,
+                cfg.data.dir,
+                model.display(),
+                mc.data.format,
+                mc.data.dir
+            );
+        }
+    }
     let (tr, _) = crate::split::load_split(&cfg)?;
     let spec = WindowSpec {
         features: m.saved.features.clone(),

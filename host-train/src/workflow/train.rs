@@ -21,7 +21,7 @@ pub struct TrainOptions {
     #[arg(long)]
     pub output: PathBuf,
     /// Override the config's number of epochs.
-    #[arg(long)]
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=100_000))]
     pub epochs: Option<usize>,
     /// Override the config's channel set (1, 3, 9, 12; 0: levels only).
     #[arg(long)]

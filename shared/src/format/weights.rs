@@ -292,7 +292,7 @@ impl core::fmt::Display for WeightError {
             WeightError::Truncated => write!(f, "weight file is truncated"),
             WeightError::BadCrc { stored, computed } => write!(
                 f,
-                "weight file CRC mismatch: stored {stored:#010x}, computed {computed:#010x}"
+                "weight file CRC mismatch (a truncated or corrupted file): stored {stored:#010x}, computed {computed:#010x}"
             ),
             WeightError::Malformed => write!(f, "weight file contents could not be decoded"),
             WeightError::TrailingBytes => write!(f, "bytes left between the contents and the CRC"),
