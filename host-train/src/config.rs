@@ -185,6 +185,39 @@ impl Config {
     /// # Errors
     /// The first inconsistency, naming the field.
     pub fn check(&self) -> Result<()> {
+        // Every number finite and inside its range, named by its key.
+        let positive = [
+            ("data.rate", self.data.rate, 1e4),
+            ("features.window_s", self.features.window_s, 600.0),
+            ("features.step_s", self.features.step_s, 600.0),
+            ("train.lr", self.train.lr, 1.0),
+        ];
+        for (key, v, max) in positive {
+            if !(v.is_finite() && v > 0.0 && v <= max) {
+                bail!("{key} = {v}: must be > 0 and at most {max}");
+            }
+        }
+        let f = &self.features;
+        if !(2..=magloc_shared::MAX_IMAGE_SIZE).contains(&f.image_size) {
+            bail!(
+                "features.image_size = {}: must be from 2 to {}",
+                f.image_size,
+                magloc_shared::MAX_IMAGE_SIZE
+            );
+        }
+        if !(2..=magloc_shared::MAX_BINS).contains(&f.bins) {
+            bail!(
+                "features.bins = {}: must be from 2 to {}",
+                f.bins,
+                magloc_shared::MAX_BINS
+            );
+        }
+        if !["mse", "mae", "huber"].contains(&self.train.loss.as_str()) {
+            bail!(
+                "train.loss = {:?}: must be \"mse\", \"mae\" or \"huber\"",
+                self.train.loss
+            );
+        }
         self.filter.validate()?;
         self.floor.validate()?;
         let f = &self.features;
@@ -224,18 +257,6 @@ impl Config {
         }
         if self.train.epochs == 0 || self.train.batch == 0 {
             bail!("train.epochs and train.batch must be at least 1");
-        }
-        // Every number finite and inside its range, named by its key.
-        let positive = [
-            ("data.rate", self.data.rate, 1e4),
-            ("features.window_s", self.features.window_s, 600.0),
-            ("features.step_s", self.features.step_s, 600.0),
-            ("train.lr", self.train.lr, 1.0),
-        ];
-        for (key, v, max) in positive {
-            if !(v.is_finite() && v > 0.0 && v <= max) {
-                bail!("{key} = {v}: must be > 0 and at most {max}");
-            }
         }
         for (key, v) in [
             ("train.start_noise_m", self.train.start_noise_m),

@@ -116,7 +116,7 @@ pub fn transform<F: Real>(opts: &Options, series: &[f64]) -> Result<Vec<F>> {
     let x: Vec<F> = series.iter().map(|&v| F::from_f64(v)).collect();
     if let Some(i) = x.iter().position(|v| !v.to_f64().is_finite()) {
         bail!(
-            "field {}: {} does not fit the {} precision",
+            "field {}: {:?} does not fit the {} precision",
             i + 1,
             series[i],
             std::any::type_name::<F>()

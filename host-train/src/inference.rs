@@ -44,6 +44,11 @@ pub struct SavedModel {
     /// training windows (`magloc export`).
     #[serde(default)]
     pub config: Option<crate::config::Config>,
+    /// CRC-32 of `model.bpk` (the parameters), checked when the model is
+    /// read: a `model.json` beside another training's parameters, or a
+    /// damaged file, is refused (absent in models saved before it).
+    #[serde(default)]
+    pub bpk_crc32: Option<u32>,
 }
 
 /// A loaded model.
@@ -61,10 +66,9 @@ impl Model {
     /// I/O errors with the path.
     pub fn save(saved: &SavedModel, net: &Trained, dir: &Path) -> Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let json = serde_json::to_string_pretty(saved)?;
-        crate::atomic::write_atomically(&dir.join("model.json"), |w| {
-            Ok(w.write_all(json.as_bytes())?)
-        })?;
+        // The parameters first (to a temporary name), so that model.json
+        // can carry their CRC; then model.json, then the rename: a cut
+        // anywhere leaves a pair that load refuses or the previous pair.
         let tmp = dir.join("model.bpk.tmp");
         let record = match net {
             Trained::Fc(n) | Trained::Landmarks(n) => n.clone().into_record(),
@@ -72,7 +76,14 @@ impl Model {
         };
         record
             .save(&tmp)
-            .map_err(|e| anyhow::anyhow!("writing {}: {e:?}", tmp.display()))?;
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", tmp.display()))?;
+        let bytes = std::fs::read(&tmp).with_context(|| format!("reading {}", tmp.display()))?;
+        let mut saved = saved.clone();
+        saved.bpk_crc32 = Some(magloc_shared::format::crc::crc32(&bytes));
+        let json = serde_json::to_string_pretty(&saved)?;
+        crate::atomic::write_atomically(&dir.join("model.json"), |w| {
+            Ok(w.write_all(json.as_bytes())?)
+        })?;
         std::fs::rename(&tmp, dir.join("model.bpk"))
             .with_context(|| format!("writing {}", dir.join("model.bpk").display()))?;
         Ok(())
@@ -98,8 +109,19 @@ impl Model {
         let saved: SavedModel =
             serde_json::from_str(&text).with_context(|| format!("parsing {}", jp.display()))?;
         let bp = dir.join("model.bpk");
+        if let Some(want) = saved.bpk_crc32 {
+            let bytes = std::fs::read(&bp).with_context(|| format!("reading {}", bp.display()))?;
+            let got = magloc_shared::format::crc::crc32(&bytes);
+            if got != want {
+                bail!(
+                    "{}: CRC-32 {got:#010x}, {} says {want:#010x}: the parameters are of another training, or damaged",
+                    bp.display(),
+                    jp.display()
+                );
+            }
+        }
         let record = burn::store::ModuleRecord::load(&bp)
-            .map_err(|e| anyhow::anyhow!("reading {}: {e:?}", bp.display()))?;
+            .map_err(|e| anyhow::anyhow!("reading {}: {e}", bp.display()))?;
         let device = Device::default();
         let m = &saved.meta;
         let net = match m.model.kind {
@@ -169,7 +191,7 @@ impl Model {
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
         let s = &self.saved;
         for t in traces {
-            if (t.sample_rate_hz - s.rate).abs() > 1e-3 {
+            if (t.sample_rate_hz as f64 - s.rate).abs() > 1e-3 {
                 bail!(
                     "{}: sampled at {} Hz, the model was trained at {} Hz (import it with --rate {})",
                     t.recording,

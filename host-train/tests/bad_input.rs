@@ -133,13 +133,14 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
     let w = s.weights.display().to_string();
     let tiny = root().join("configs/sim-tiny.toml").display().to_string();
     let a = |v: &[&str]| -> Vec<String> { v.iter().map(|x| x.to_string()).collect() };
-    let building = s.dir.join("building.json");
+
     let sim_building = s.trace.parent().unwrap().join("building.json");
     let b: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&sim_building).unwrap()).unwrap();
-    let with = |f: &dyn Fn(&mut serde_json::Value)| {
+    let with = |name: &str, f: &dyn Fn(&mut serde_json::Value)| {
         let mut v = b.clone();
         f(&mut v["building"]);
+        let building = s.dir.join(format!("{name}.json"));
         std::fs::write(&building, v.to_string()).unwrap();
         building.display().to_string()
     };
@@ -226,13 +227,13 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
             a(&[
                 "images", "--method", "rp", "--size", "0", "--input", &series, "--output", &o,
             ]),
-            "from 2 to 64",
+            "from 1 to 64",
         ),
         (
             a(&[
                 "images", "--method", "rp", "--size", "1000", "--input", &series, "--output", &o,
             ]),
-            "from 2 to 64",
+            "from 1 to 64",
         ),
         (
             a(&[
@@ -416,7 +417,7 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
         // localise, pathfilter
         (a(&["localise", "--config", &tiny, "--seeds", "0"]), "seeds"),
         (
-            a(&["localise", "--config", &tiny, "--start-noise-m", "-1"]),
+            a(&["localise", "--config", &tiny, "--start-noise-m=-1"]),
             "0 to 1000",
         ),
         (
@@ -518,7 +519,7 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
             a(&[
                 "plot",
                 "--building",
-                &with(&|b| b["size"] = serde_json::json!([0.0, 30.0])),
+                &with("zero", &|b| b["size"] = serde_json::json!([0.0, 30.0])),
                 "--output",
                 &o,
             ]),
@@ -528,7 +529,7 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
             a(&[
                 "plot",
                 "--building",
-                &with(&|b| b["size"] = serde_json::json!([-5.0, 30.0])),
+                &with("negative", &|b| b["size"] = serde_json::json!([-5.0, 30.0])),
                 "--output",
                 &o,
             ]),
@@ -538,7 +539,7 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
             a(&[
                 "plot",
                 "--building",
-                &with(&|b| b["size"] = serde_json::json!([1e9, 30.0])),
+                &with("huge", &|b| b["size"] = serde_json::json!([1e9, 30.0])),
                 "--output",
                 &o,
             ]),
@@ -548,7 +549,7 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
             a(&[
                 "plot",
                 "--building",
-                &with(&|b| b["edges"] = serde_json::json!([[0, 9999]])),
+                &with("edge", &|b| b["edges"] = serde_json::json!([[0, 9999]])),
                 "--output",
                 &o,
             ]),
@@ -637,6 +638,29 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
             "not a public key line",
         ),
     ];
+    // Values at the type's limits: refused, not written as inf or NaN.
+    let huge = s.dir.join("huge.csv");
+    let line: Vec<String> = (0..64).map(|i| if i == 5 { "1e308".into() } else { format!("{i}") }).collect();
+    std::fs::write(&huge, line.join(",") + "\n").unwrap();
+    let huge = huge.display().to_string();
+    cases.push((a(&["images", "--method", "paa", "--size", "16", "--precision", "f32", "--input", &huge, "--output", &o]), "field 6: 1e308 does not fit"));
+    cases.push((a(&["images", "--method", "gasf", "--size", "16", "--precision", "f32", "--input", &huge, "--output", &o]), "does not fit"));
+    let big = s.dir.join("big.csv");
+    let line: Vec<String> = (0..64).map(|i| format!("{}e307", i % 9 + 1)).collect();
+    std::fs::write(&big, line.join(",") + "\n").unwrap();
+    cases.push((a(&["images", "--method", "rp", "--size", "16", "--metric", "euclidean", "--precision", "f64", "--input", &big.display().to_string(), "--output", &o]), "too large"));
+    // A truncated weight file.
+    let cut = s.dir.join("cut.mlw");
+    let bytes = std::fs::read(&s.weights).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    cases.push((a(&["predict", "--model", &cut.display().to_string(), "--input", &t, "--output", &o]), "truncated or corrupted"));
+    // A board run killed by the timeout: no CSV at all.
+    let elf = magloc_train::board::build_firmware(&root(), "magloc-firmware", true).unwrap();
+    let fast_dir = s.dir.join("fast");
+    let o50 = magloc(&a(&["import", "--format", "ipin", "--rate", "50", "--input", &raw, "--output", &fast_dir.display().to_string()]));
+    assert!(o50.status.success(), "{}", stderr(&o50));
+    let long = fast_dir.join("IPIN2023_T3_TrainingTrial01_repetition01.mlt").display().to_string();
+    cases.push((a(&["qemu", "--weights", &w, "--trace", &long, "--elf", &elf.display().to_string(), "--timeout", "1", "--output", &o]), "killed after 1 s; see above); nothing written"));
     // A missing firmware ELF is named once, with the OS's reason once.
     let missing = s.dir.join("missing.elf").display().to_string();
     cases.push((

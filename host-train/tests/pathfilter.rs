@@ -253,6 +253,9 @@ fn bad_parameters_name_the_field() {
     .unwrap();
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("c.toml");
+    // sim-tiny takes [filter] at its defaults (`defaults = [...]`): the
+    // section written instead.
+    let base = base.replace("defaults = [\"filter\", ", "defaults = [");
     std::fs::write(&p, format!("{base}\n[filter]\nsigma = 0.0\n")).unwrap();
     let err = format!("{:#}", Config::read(&p).unwrap_err());
     assert!(

@@ -8,6 +8,12 @@ use std::process::Command;
 
 use magloc_train::config::Config;
 
+fn data_root() -> std::path::PathBuf {
+    std::env::var_os("MAGLOC_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data"))
+}
+
 fn config(name: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../configs")
@@ -176,6 +182,55 @@ fn trains_saves_loads_and_predicts_the_same() {
             "variant {k}: {err}"
         );
         assert!(!dir.path().join("never.csv").exists());
+    }
+
+    // A model folder checks its own parts and its inputs: model.json beside
+    // another training's parameters (b's model.bpk: random parameter ids),
+    // a trace at another rate, a map from another building's config.
+    let mixed = dir.path().join("mixed");
+    std::fs::create_dir_all(&mixed).unwrap();
+    std::fs::copy(a.join("model.json"), mixed.join("model.json")).unwrap();
+    std::fs::copy(b.join("model.bpk"), mixed.join("model.bpk")).unwrap();
+    let never = dir.path().join("never2.csv");
+    let walk = traces.join("walk00-rep01.mlt");
+    let slow = dir.path().join("slow");
+    let o = magloc(&[
+        "import",
+        "--format",
+        "ipin",
+        "--rate",
+        "10",
+        "--input",
+        &format!("{}/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)/IPIN2023_T3_TrainingTrial01_repetition01.txt", data_root().display()),
+        "--output",
+        slow.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let slow = slow.join("IPIN2023_T3_TrainingTrial01_repetition01.mlt");
+    let ipin = config("ipin-floor0.toml");
+    for (args, expect) in [
+        (
+            vec!["predict", "--model", mixed.to_str().unwrap(), "--input", walk.to_str().unwrap(), "--output", never.to_str().unwrap()],
+            "parameters are of another training",
+        ),
+        (
+            vec!["predict", "--model", a.to_str().unwrap(), "--input", slow.to_str().unwrap(), "--output", never.to_str().unwrap()],
+            "the model was trained at 50 Hz",
+        ),
+        (
+            vec!["eval", "--model", a.to_str().unwrap(), "--input", walk.to_str().unwrap(), "--map", ipin.to_str().unwrap(), "--output", never.to_str().unwrap()],
+            "a path filter's map must be of the model's building",
+        ),
+        (
+            vec!["export", "--model", a.to_str().unwrap(), "--config", ipin.to_str().unwrap(), "--path-filter", "--output", never.to_str().unwrap()],
+            "must come from the model's building",
+        ),
+    ] {
+        let o = magloc(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains(expect), "{args:?}: {err}");
+        assert!(!never.exists(), "{args:?} wrote its output");
     }
 }
 

@@ -109,10 +109,10 @@ pub(crate) fn f64_in(
 
 /// [`f64_in`] for `f32` values.
 pub(crate) fn f32_in(
-    lo: f32,
-    hi: f32,
+    lo: f64,
+    hi: f64,
 ) -> impl Fn(&str) -> Result<f32, String> + Clone + Send + Sync + 'static {
-    let p = f64_in(lo as f64, hi as f64);
+    let p = f64_in(lo, hi);
     move |s: &str| p(s).map(|v| v as f32)
 }
 

@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long)]
     pub method: Method,
     /// Image side S (at most 64, and at most the series length).
-    #[arg(long, value_parser = usize_in(2, magloc_shared::MAX_IMAGE_SIZE))]
+    #[arg(long, value_parser = usize_in(1, magloc_shared::MAX_IMAGE_SIZE))]
     pub size: usize,
     /// RP distance: euclidean, sqeuclidean, canberra, braycurtis, chebyshev, cityblock.
     #[arg(long, default_value = "canberra", value_parser = parse_metric)]

@@ -186,6 +186,7 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
             .iter()
             .all(|t| t.frame == magloc_shared::format::trace::Frame::World),
         config: Some(cfg.clone()),
+        bpk_crc32: None,
     };
     crate::inference::Model::save(&saved, &out.net, output)?;
     let report = crate::inference::Report::of(&cfg.name, &test_ds, &deploy);
