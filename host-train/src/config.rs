@@ -722,6 +722,75 @@ mod tests {
         );
     }
 
+    /// Seeded mutations of every checked-in config (a line dropped,
+    /// duplicated, or its value replaced by a hostile one): each reads to a
+    /// config that passes its checks or to an error naming the file, and
+    /// never panics.
+    #[test]
+    fn mutated_configs_never_panic() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut files: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        files.sort();
+        let hostile = [
+            "nan",
+            "inf",
+            "-inf",
+            "-1",
+            "0",
+            "1e308",
+            "18446744073709551616",
+            "\"\"",
+            "[]",
+            "{}",
+            "true",
+            "\"nope\"",
+            "[1e308, -1e308]",
+            "-0.0",
+        ];
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path().join("m.toml");
+        let mut rng = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            rng as usize
+        };
+        let (mut ok, mut refused) = (0, 0);
+        for round in 0..600 {
+            let base = std::fs::read_to_string(&files[round % files.len()]).unwrap();
+            let mut lines: Vec<String> = base.lines().map(String::from).collect();
+            let i = next() % lines.len();
+            match round % 3 {
+                0 => {
+                    lines.remove(i);
+                }
+                1 => {
+                    let l = lines[i].clone();
+                    lines.insert(i, l);
+                }
+                _ => {
+                    if let Some((k, _)) = lines[i].split_once('=') {
+                        lines[i] = format!("{k}= {}", hostile[next() % hostile.len()]);
+                    }
+                }
+            }
+            std::fs::write(&p, lines.join("\n")).unwrap();
+            match Config::read(&p) {
+                Ok(_) => ok += 1,
+                Err(e) => {
+                    assert!(format!("{e:#}").contains("m.toml"), "{e:#}");
+                    refused += 1;
+                }
+            }
+        }
+        assert!(refused > 200, "only {refused} of 600 refused ({ok} read)");
+    }
+
     #[test]
     fn globs() {
         assert!(glob_match("Trial0?_rep*.txt", "Trial01_rep03.txt"));

@@ -640,27 +640,121 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
     ];
     // Values at the type's limits: refused, not written as inf or NaN.
     let huge = s.dir.join("huge.csv");
-    let line: Vec<String> = (0..64).map(|i| if i == 5 { "1e308".into() } else { format!("{i}") }).collect();
+    let line: Vec<String> = (0..64)
+        .map(|i| {
+            if i == 5 {
+                "1e308".into()
+            } else {
+                format!("{i}")
+            }
+        })
+        .collect();
     std::fs::write(&huge, line.join(",") + "\n").unwrap();
     let huge = huge.display().to_string();
-    cases.push((a(&["images", "--method", "paa", "--size", "16", "--precision", "f32", "--input", &huge, "--output", &o]), "field 6: 1e308 does not fit"));
-    cases.push((a(&["images", "--method", "gasf", "--size", "16", "--precision", "f32", "--input", &huge, "--output", &o]), "does not fit"));
+    cases.push((
+        a(&[
+            "images",
+            "--method",
+            "paa",
+            "--size",
+            "16",
+            "--precision",
+            "f32",
+            "--input",
+            &huge,
+            "--output",
+            &o,
+        ]),
+        "field 6: 1e308 does not fit",
+    ));
+    cases.push((
+        a(&[
+            "images",
+            "--method",
+            "gasf",
+            "--size",
+            "16",
+            "--precision",
+            "f32",
+            "--input",
+            &huge,
+            "--output",
+            &o,
+        ]),
+        "does not fit",
+    ));
     let big = s.dir.join("big.csv");
     let line: Vec<String> = (0..64).map(|i| format!("{}e307", i % 9 + 1)).collect();
     std::fs::write(&big, line.join(",") + "\n").unwrap();
-    cases.push((a(&["images", "--method", "rp", "--size", "16", "--metric", "euclidean", "--precision", "f64", "--input", &big.display().to_string(), "--output", &o]), "too large"));
+    cases.push((
+        a(&[
+            "images",
+            "--method",
+            "rp",
+            "--size",
+            "16",
+            "--metric",
+            "euclidean",
+            "--precision",
+            "f64",
+            "--input",
+            &big.display().to_string(),
+            "--output",
+            &o,
+        ]),
+        "too large",
+    ));
     // A truncated weight file.
     let cut = s.dir.join("cut.mlw");
     let bytes = std::fs::read(&s.weights).unwrap();
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    cases.push((a(&["predict", "--model", &cut.display().to_string(), "--input", &t, "--output", &o]), "truncated or corrupted"));
+    cases.push((
+        a(&[
+            "predict",
+            "--model",
+            &cut.display().to_string(),
+            "--input",
+            &t,
+            "--output",
+            &o,
+        ]),
+        "truncated or corrupted",
+    ));
     // A board run killed by the timeout: no CSV at all.
     let elf = magloc_train::board::build_firmware(&root(), "magloc-firmware", true).unwrap();
     let fast_dir = s.dir.join("fast");
-    let o50 = magloc(&a(&["import", "--format", "ipin", "--rate", "50", "--input", &raw, "--output", &fast_dir.display().to_string()]));
+    let o50 = magloc(&a(&[
+        "import",
+        "--format",
+        "ipin",
+        "--rate",
+        "50",
+        "--input",
+        &raw,
+        "--output",
+        &fast_dir.display().to_string(),
+    ]));
     assert!(o50.status.success(), "{}", stderr(&o50));
-    let long = fast_dir.join("IPIN2023_T3_TrainingTrial01_repetition01.mlt").display().to_string();
-    cases.push((a(&["qemu", "--weights", &w, "--trace", &long, "--elf", &elf.display().to_string(), "--timeout", "1", "--output", &o]), "killed after 1 s; see above); nothing written"));
+    let long = fast_dir
+        .join("IPIN2023_T3_TrainingTrial01_repetition01.mlt")
+        .display()
+        .to_string();
+    cases.push((
+        a(&[
+            "qemu",
+            "--weights",
+            &w,
+            "--trace",
+            &long,
+            "--elf",
+            &elf.display().to_string(),
+            "--timeout",
+            "1",
+            "--output",
+            &o,
+        ]),
+        "killed after 1 s; see above); nothing written",
+    ));
     // A missing firmware ELF is named once, with the OS's reason once.
     let missing = s.dir.join("missing.elf").display().to_string();
     cases.push((

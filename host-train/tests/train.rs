@@ -210,19 +210,54 @@ fn trains_saves_loads_and_predicts_the_same() {
     let ipin = config("ipin-floor0.toml");
     for (args, expect) in [
         (
-            vec!["predict", "--model", mixed.to_str().unwrap(), "--input", walk.to_str().unwrap(), "--output", never.to_str().unwrap()],
+            vec![
+                "predict",
+                "--model",
+                mixed.to_str().unwrap(),
+                "--input",
+                walk.to_str().unwrap(),
+                "--output",
+                never.to_str().unwrap(),
+            ],
             "parameters are of another training",
         ),
         (
-            vec!["predict", "--model", a.to_str().unwrap(), "--input", slow.to_str().unwrap(), "--output", never.to_str().unwrap()],
+            vec![
+                "predict",
+                "--model",
+                a.to_str().unwrap(),
+                "--input",
+                slow.to_str().unwrap(),
+                "--output",
+                never.to_str().unwrap(),
+            ],
             "the model was trained at 50 Hz",
         ),
         (
-            vec!["eval", "--model", a.to_str().unwrap(), "--input", walk.to_str().unwrap(), "--map", ipin.to_str().unwrap(), "--output", never.to_str().unwrap()],
+            vec![
+                "eval",
+                "--model",
+                a.to_str().unwrap(),
+                "--input",
+                walk.to_str().unwrap(),
+                "--map",
+                ipin.to_str().unwrap(),
+                "--output",
+                never.to_str().unwrap(),
+            ],
             "a path filter's map must be of the model's building",
         ),
         (
-            vec!["export", "--model", a.to_str().unwrap(), "--config", ipin.to_str().unwrap(), "--path-filter", "--output", never.to_str().unwrap()],
+            vec![
+                "export",
+                "--model",
+                a.to_str().unwrap(),
+                "--config",
+                ipin.to_str().unwrap(),
+                "--path-filter",
+                "--output",
+                never.to_str().unwrap(),
+            ],
             "must come from the model's building",
         ),
     ] {
