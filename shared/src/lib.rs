@@ -9,7 +9,7 @@
 //! | [`transforms`] | the window, projections, PAA, distances, RP/GASF/GADF/MTF, the [`FeatureSpec`] that stacks them, the level channels | [`Error`], [`Real`] |
 //! | [`nn`] | the int8 kernels (dense, conv, GRU) and their quantization | nothing |
 //! | [`pipeline`] | reading, health, calibration, attitude, alignment, motion, the [`pipeline::locator::Locator`] (images, CNN, heads, fusion), the path filter, the floor localiser (steps, the floor map, the particle filter, their f32 functions), the self-test | transforms, nn, format |
-//! | [`format`](mod@format) | CRC, traces (whole and streamed), the weight file, the flash slots, their errors | transforms, nn, the stages' parameter types |
+//! | [`format`](mod@format) | CRC, traces (whole and streamed), the weight file, its signature, the flash slots, the release store, their errors | transforms, nn, the stages' parameter types |
 //! | `board` (feature `board`) | sensor conversions and the LSM6DSL's registers, the trace replayer, the board/host contract (the fix line, the replayer's arguments) | pipeline, format |
 //! | `fuzzing` (feature `fuzzing`) | the fuzz targets' bodies | format, pipeline |
 //!
