@@ -5,8 +5,10 @@ release 7 with RFC 8032's first test seed, as docs/weight-format.md lays the
 trailer out. tests/tests/signing.rs checks that magloc signs to exactly
 these bytes and that its verifier accepts them.
 
-    pip install cryptography && python3 tools/golden_signature.py
+    pip install -r tools/requirements-golden.txt
+    python3 tools/golden_signature.py [--output PATH]
 """
+import argparse
 import json
 import pathlib
 import struct
@@ -15,6 +17,9 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
+ap = argparse.ArgumentParser()
+ap.add_argument("--output", default=str(ROOT / "tests/fixtures/signature-golden.json"))
+args = ap.parse_args()
 SEED = bytes.fromhex("9d61b19deffd5a60ba844af492ec2cc44449c5697b326919703bac031cae7f60")
 RELEASE = 7
 
@@ -32,5 +37,5 @@ out = {
     "release": RELEASE,
     "trailer": (message[len(body):] + sig).hex(),
 }
-(ROOT / "tests/fixtures/signature-golden.json").write_text(json.dumps(out, indent=1) + "\n")
+pathlib.Path(args.output).write_text(json.dumps(out, indent=1) + "\n")
 print(out["trailer"][:32], "...")
