@@ -112,6 +112,21 @@ pub fn build_firmware_with(
     release: bool,
     envs: &[(&str, &std::ffi::OsStr)],
 ) -> Result<PathBuf> {
+    build_firmware_args(repo_root, bin, release, envs, &[])
+}
+
+/// [`build_firmware_with`] with more arguments for cargo (`--features
+/// nucleo` for the real board's binary).
+///
+/// # Errors
+/// cargo's output when the build fails.
+pub fn build_firmware_args(
+    repo_root: &Path,
+    bin: &str,
+    release: bool,
+    envs: &[(&str, &std::ffi::OsStr)],
+    args: &[&str],
+) -> Result<PathBuf> {
     let mut cmd =
         std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
     cmd.current_dir(repo_root.join("firmware")).args([
@@ -123,6 +138,7 @@ pub fn build_firmware_with(
     if release {
         cmd.arg("--release");
     }
+    cmd.args(args);
     // The outer cargo's target selection must not leak into the firmware build.
     for var in ["CARGO_BUILD_TARGET", "RUSTFLAGS", "CARGO_ENCODED_RUSTFLAGS"] {
         cmd.env_remove(var);

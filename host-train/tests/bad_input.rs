@@ -755,6 +755,36 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
         ]),
         "killed after 1 s; see above); nothing written",
     ));
+    // A trace shorter than one window: no report of 0 m.
+    let short = s.dir.join("short.mlt");
+    let mut st = magloc_train::import::OwnedTrace::read(&s.trace).unwrap();
+    st.samples.truncate(50);
+    st.write(&short).unwrap();
+    cases.push((
+        a(&[
+            "eval",
+            "--model",
+            &w,
+            "--input",
+            &short.display().to_string(),
+            "--output",
+            &o,
+        ]),
+        "no position",
+    ));
+    // An output where nothing can be written: named.
+    cases.push((
+        a(&[
+            "predict",
+            "--model",
+            &w,
+            "--input",
+            &t,
+            "--output",
+            "/nonexistent/dir/p.csv",
+        ]),
+        "/nonexistent/dir/p.csv",
+    ));
     // A missing firmware ELF is named once, with the OS's reason once.
     let missing = s.dir.join("missing.elf").display().to_string();
     cases.push((

@@ -10,6 +10,7 @@ pub mod align;
 pub mod args;
 pub mod attitude;
 pub mod baseline;
+pub mod budget;
 pub mod calibrate;
 pub mod csv;
 pub mod demo;
@@ -93,6 +94,10 @@ enum Command {
     /// Fit an alignment of a target sensor's field onto the reference
     /// sensor's (pairs matched by position), and store it in a weight file.
     Align(align::Args),
+    /// Whether a weight file fits a board, before flashing: flash, RAM,
+    /// instructions per update and per stage, the signature check, the time
+    /// awake, each against its budget (a QEMU run on a recording).
+    Budget(budget::Args),
     /// Write a weight file into a board's inactive slot (A/B): erase,
     /// program page by page, verify, and activate by writing its header
     /// last. Through a debug probe (probe-rs), or into a QEMU flash image.
@@ -132,6 +137,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Qemu(a) => qemu::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Align(a) => align::run(a),
+        Command::Budget(a) => budget::run(a),
         Command::Flash(a) => flash::run(a),
         Command::Keygen(a) => keys::keygen(a),
         Command::Sign(a) => keys::sign(a),

@@ -1,0 +1,286 @@
+//! `magloc budget`: whether a weight file fits a board, before it is
+//! flashed: flash (code, read-only data, the weight slot), RAM (statics,
+//! the peak stack, the pipeline's state), instructions per update and per
+//! stage, the signature check at boot, and the time the core is awake, each
+//! against its budget. Sizes come from the firmware ELF; RAM peaks and
+//! instructions from a run of the QEMU board on a recording (`-icount`:
+//! exact), the same application code the NUCLEO runs.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context as _};
+use magloc_train::import::Format;
+
+use super::args::parse_xy;
+
+/// Which board's budgets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Board {
+    /// The QEMU board (netduinoplus2, STM32F405 at 168 MHz, 128 KiB RAM).
+    Qemu,
+    /// NUCLEO-F401RE (STM32F401RE at 84 MHz, 96 KiB RAM).
+    Nucleo,
+}
+
+/// The arguments of `magloc budget`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Weight file (signed or not: the QEMU run signs it with the
+    /// development key, as `magloc qemu` does).
+    #[arg(long)]
+    pub weights: PathBuf,
+    /// A recording to run the board on (a trace, or a raw recording with
+    /// --format), at the weights' rate.
+    #[arg(long)]
+    pub trace: PathBuf,
+    /// Raw recording format (ipin, ilc, aalto).
+    #[arg(long)]
+    pub format: Option<Format>,
+    /// Start position X,Y (metres) instead of the first ground truth plus noise.
+    #[arg(long, value_parser = parse_xy)]
+    pub start: Option<[f32; 2]>,
+    /// The board whose budgets are shown.
+    #[arg(long, value_enum, default_value = "qemu")]
+    pub board: Board,
+    /// Seconds before the QEMU run is killed.
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..=86_400))]
+    pub timeout: u64,
+}
+
+/// A board's limits.
+struct Limits {
+    name: &'static str,
+    binary: &'static str,
+    features: &'static [&'static str],
+    clock_hz: f64,
+    /// The linker's FLASH region (code, read-only data, initialised data).
+    code_region: u64,
+    ram: u64,
+}
+
+const QEMU: Limits = Limits {
+    name: "QEMU board (netduinoplus2)",
+    binary: "magloc-firmware",
+    features: &[],
+    clock_hz: 168e6,
+    code_region: 640 * 1024,
+    ram: 128 * 1024,
+};
+
+const NUCLEO: Limits = Limits {
+    name: "NUCLEO-F401RE",
+    binary: "nucleo",
+    features: &["--features", "nucleo"],
+    clock_hz: 84e6,
+    code_region: 128 * 1024,
+    ram: 96 * 1024,
+};
+
+/// Instructions per update the issue sets for the default pipeline.
+const UPDATE_BUDGET: u64 = 1_500_000;
+
+/// The first number after `key` in `line`.
+fn number_after(line: &str, key: &str) -> Option<u64> {
+    let rest = &line[line.find(key)? + key.len()..];
+    let digits: String = rest
+        .trim_start()
+        .chars()
+        .take_while(|c| c.is_ascii_digit())
+        .collect();
+    digits.parse().ok()
+}
+
+/// Runs the command.
+///
+/// # Errors
+/// The weight file's, the recording's, the firmware build's and the QEMU
+/// run's; a run that does not finish cleanly.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    use magloc_train::inference::{read_inputs, QuantModel, Start};
+    let limits = match args.board {
+        Board::Qemu => QEMU,
+        Board::Nucleo => NUCLEO,
+    };
+    let q = QuantModel::load(&args.weights)?;
+    let w = q.weights();
+    let traces = read_inputs(
+        std::slice::from_ref(&args.trace),
+        args.format,
+        w.sample_rate_hz as f64,
+        w.origin,
+    )?;
+    let t = &traces[0];
+    if (t.sample_rate_hz - w.sample_rate_hz).abs() > 1e-3 {
+        bail!(
+            "{}: sampled at {} Hz, the weights expect {} Hz",
+            t.recording,
+            t.sample_rate_hz,
+            w.sample_rate_hz
+        );
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    eprintln!("building the firmware for the {} ...", limits.name);
+    let elf_path =
+        magloc_train::board::build_firmware_args(&root, limits.binary, true, &[], limits.features)?;
+    let elf =
+        std::fs::read(&elf_path).with_context(|| format!("reading {}", elf_path.display()))?;
+    let sections = sizes(&elf).with_context(|| format!("{}", elf_path.display()))?;
+    // The run is on the QEMU board's binary, whichever board is shown.
+    let qemu_elf = if args.board == Board::Qemu {
+        elf_path.clone()
+    } else {
+        magloc_train::board::build_firmware(&root, QEMU.binary, true)?
+    };
+    let start = args.start.map_or(Start::Noisy, Start::At);
+    let (_, _, runs) = magloc_train::board::predict(
+        &q,
+        &qemu_elf,
+        &traces,
+        start,
+        std::time::Duration::from_secs(args.timeout),
+    )?;
+    let r = &runs[0];
+    if r.exit_code != Some(0) {
+        bail!(
+            "{}: the board did not finish the recording ({:?})",
+            t.recording,
+            r.exit_code
+        );
+    }
+    let note = |p: &str| r.notes.iter().find(|n| n.starts_with(p)).cloned();
+    let memory = note("memory:").context("the board printed no memory line")?;
+    let state = note("pipeline state").context("the board printed no pipeline state")?;
+    let sig = note("signature:");
+    let s = &r.summary;
+    let get = |line: &str, key: &str| {
+        number_after(line, key).with_context(|| format!("no {key:?} in {line:?}"))
+    };
+    let peak = get(&memory, "peak stack")?;
+    let state_bytes = get(&state, "):")?;
+    let (mean, max) = (get(s, "mean")?, get(s, "max")?);
+    let stages = [
+        ("transforms", get(s, "(transforms")?),
+        ("CNN", get(s, "CNN")?),
+        ("head (network)", get(s, "head")?),
+        (
+            "path filter or floor localiser (with its work between updates)",
+            get(s, "path filter")?,
+        ),
+    ];
+    let between = get(s, "two updates")?;
+    let signature = sig.as_deref().and_then(|l| number_after(l, "verified in"));
+    let file = magloc_train::board::board_file(&q)?;
+    let slot_room = (magloc_shared::format::slots::QEMU_BOARD.len as usize
+        - magloc_shared::format::slots::BODY_OFFSET) as u64;
+    let updates_per_s = w.sample_rate_hz as f64 / w.features.step as f64;
+    let per_s = (mean + between) as f64 * updates_per_s;
+    let awake = per_s / limits.clock_hz;
+
+    let verdict = |ok: bool| if ok { "met" } else { "**missed**" };
+    let kib = |b: u64| format!("{:.1} KiB ({b} B)", b as f64 / 1024.0);
+    println!(
+        "{}: {} on the {} ({} of {}; instructions from the QEMU board, -icount)\n",
+        args.weights.display(),
+        w.name,
+        limits.name,
+        r.summary
+            .split(',')
+            .next()
+            .unwrap_or("")
+            .trim_start_matches("done: "),
+        t.recording
+    );
+    println!("| budget | limit | measured | |");
+    println!("|---|---:|---:|---|");
+    let flash = sections.code + sections.rodata + sections.data;
+    println!(
+        "| weight file (signed) in a slot | {} | {} | {} |",
+        kib(slot_room),
+        kib(file.len() as u64),
+        verdict(file.len() as u64 <= slot_room)
+    );
+    println!(
+        "| code + read-only data + initialised data | {} | {} (code {}, rodata {}) | {} |",
+        kib(limits.code_region),
+        kib(flash),
+        sections.code,
+        sections.rodata,
+        verdict(flash <= limits.code_region)
+    );
+    let ram = sections.data + sections.bss + peak;
+    println!(
+        "| static RAM + peak stack (boot included; the pipeline state inside it) | {} | {} (statics {} B, stack {} B, pipeline state {} B) | {} |",
+        kib(limits.ram),
+        kib(ram),
+        sections.data + sections.bss,
+        peak,
+        state_bytes,
+        verdict(ram <= limits.ram)
+    );
+    println!(
+        "| instructions per update | {} | mean {}, max {} | {} |",
+        UPDATE_BUDGET,
+        mean,
+        max,
+        verdict(max <= UPDATE_BUDGET)
+    );
+    for (name, n) in stages {
+        println!("| - {name} | | {n} | |");
+    }
+    println!("| instructions over the readings between two updates | | {between} | |");
+    if let Some(n) = signature {
+        println!(
+            "| signature check at boot | | {n} ({:.0} ms at {:.0} MHz) | |",
+            n as f64 / limits.clock_hz * 1e3,
+            limits.clock_hz / 1e6
+        );
+    }
+    println!(
+        "| awake per second of readings ({:.2} updates/s, one instruction a cycle) | 100% | {:.2} M instructions, {:.1}% at {:.0} MHz | {} |",
+        updates_per_s,
+        per_s / 1e6,
+        100.0 * awake,
+        limits.clock_hz / 1e6,
+        verdict(awake < 1.0)
+    );
+    if args.board == Board::Nucleo {
+        println!(
+            "\nRAM peaks and instructions are the QEMU board's (the same application code); code and data sizes are the NUCLEO binary's."
+        );
+    }
+    Ok(())
+}
+
+/// Section sizes of an ELF, bytes.
+struct Sections {
+    code: u64,
+    rodata: u64,
+    data: u64,
+    bss: u64,
+}
+
+fn sizes(elf: &[u8]) -> anyhow::Result<Sections> {
+    use object::{Object, ObjectSection, SectionKind};
+    let file = object::File::parse(elf).map_err(|e| anyhow::anyhow!("not an ELF: {e}"))?;
+    let mut s = Sections {
+        code: 0,
+        rodata: 0,
+        data: 0,
+        bss: 0,
+    };
+    for sec in file.sections() {
+        let name = sec.name().unwrap_or("");
+        // Not loaded (debug info), or defmt's table (host-only strings).
+        if sec.address() == 0 || name.starts_with(".defmt") {
+            continue;
+        }
+        match (name, sec.kind()) {
+            (".vector_table", _) | (_, SectionKind::Text) => s.code += sec.size(),
+            (_, SectionKind::ReadOnlyData | SectionKind::ReadOnlyString) => s.rodata += sec.size(),
+            (_, SectionKind::Data) => s.data += sec.size(),
+            (_, SectionKind::UninitializedData) => s.bss += sec.size(),
+            _ => {}
+        }
+    }
+    Ok(s)
+}

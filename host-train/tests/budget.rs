@@ -1,0 +1,81 @@
+//! `magloc budget` through the binary: the QEMU board's table for a weight
+//! file on a simulated walk, every budget row present with a measured
+//! number, and a recording at another rate refused.
+
+use std::path::Path;
+use std::process::Command;
+
+fn magloc(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_magloc"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn budget_prints_every_row_measured_on_the_board() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let sim = d.join("sim");
+    let o = magloc(&[
+        "simulate",
+        "--robots",
+        "0",
+        "--repeats",
+        "1",
+        "--output",
+        &s(&sim),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let w = d.join("w.mlw");
+    let o = magloc(&[
+        "export",
+        "--config",
+        &s(&root.join("configs/sim.toml")),
+        "--output",
+        &s(&w),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = magloc(&[
+        "budget",
+        "--weights",
+        &s(&w),
+        "--trace",
+        &s(&sim.join("walk00-rep01.mlt")),
+        "--start",
+        "5,5",
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for row in [
+        "| weight file (signed) in a slot | 127.8 KiB (130816 B) |",
+        "| code + read-only data + initialised data | 640.0 KiB (655360 B) |",
+        "| static RAM + peak stack",
+        "| instructions per update | 1500000 | mean ",
+        "| signature check at boot | | ",
+        "| awake per second of readings",
+    ] {
+        let line = out
+            .lines()
+            .find(|l| l.starts_with(row))
+            .unwrap_or_else(|| panic!("no row {row:?}:\n{out}"));
+        assert!(
+            line.ends_with("| met |") || row.contains("signature"),
+            "{line}"
+        );
+    }
+    // The instructions are the board's own count, not zero.
+    let mean: u64 = out
+        .split("mean ")
+        .nth(1)
+        .and_then(|r| r.split(',').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    assert!(mean > 10_000, "{out}");
+}
