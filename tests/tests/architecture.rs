@@ -464,3 +464,33 @@ fn the_checker_finds_a_cycle_and_reads_groups_and_super() {
     assert_eq!(cycles(&e), vec![vec!["a::x".to_string(), "b".to_string()]]);
     assert!(report("t", &e).contains("a::x -> b"));
 }
+
+/// Unsafe code is denied in every host crate and in magloc-shared, and
+/// allowed in one place only: the M4F's SMLAD in `shared/src/nn/dsp.rs`.
+#[test]
+fn unsafe_code_is_allowed_in_the_dsp_module_only() {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                if !p.ends_with("target") && !p.ends_with("fuzz") {
+                    walk(&p, out);
+                }
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                out.push(p);
+            }
+        }
+    }
+    let root = magloc_tests::repo_root();
+    let mut files = Vec::new();
+    for d in ["shared", "host-train", "qemu", "tests"] {
+        walk(&root.join(d), &mut files);
+    }
+    let needle = ["allow(", "unsafe_code)"].concat();
+    let allowed: Vec<PathBuf> = files
+        .into_iter()
+        .filter(|p| std::fs::read_to_string(p).unwrap().contains(&needle))
+        .map(|p| p.strip_prefix(&root).unwrap().to_path_buf())
+        .collect();
+    assert_eq!(allowed, vec![PathBuf::from("shared/src/nn/dsp.rs")]);
+}

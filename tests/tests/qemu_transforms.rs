@@ -34,6 +34,11 @@ fn firmware_images_match_the_host_bit_for_bit_and_pyts_to_1e5() {
         log.iter().any(|l| l.starts_with("done: 9 cases, 0 failed")),
         "no summary line in {log:#?}"
     );
+    assert!(
+        log.iter().any(|l| l
+            .starts_with("dsp: 140 dot products, SMLAD and the portable reference differ in 0")),
+        "no dsp line in {log:#?}"
+    );
 
     let golden = load_golden().unwrap();
     let mut methods = BTreeSet::new();

@@ -122,6 +122,48 @@ fn main() -> ! {
             }
         }
     }
+    // The int8 dot product: SMLAD against its portable reference, on
+    // seeded vectors (the extremes first) of every length the kernels use.
+    let (mut dots, mut differ) = (0u32, 0u32);
+    let mut seed = 0x2545_F491u32;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 17;
+        seed ^= seed << 5;
+        seed
+    };
+    let mut w = [0u8; 512];
+    let mut x = [0i16; 512];
+    let mut packed = [0u32; 256];
+    for n in [4usize, 8, 12, 64, 128, 256, 512] {
+        for round in 0..20 {
+            for (a, b) in w[..n].iter_mut().zip(&mut x[..n]) {
+                (*a, *b) = if round == 0 {
+                    (0x80, -255)
+                } else if round == 1 {
+                    (0x7F, 255)
+                } else {
+                    (next() as u8, (next() % 511) as i16 - 255)
+                };
+            }
+            magloc_shared::nn::dsp::pack(&x[..n], &mut packed);
+            let p = &packed[..n / 2];
+            dots += 1;
+            if magloc_shared::nn::dsp::dot_smlad(&w[..n], p)
+                != magloc_shared::nn::dsp::dot_portable(&w[..n], p)
+            {
+                differ += 1;
+            }
+        }
+    }
+    defmt::println!(
+        "dsp: {=u32} dot products, SMLAD and the portable reference differ in {=u32}",
+        dots,
+        differ
+    );
+    if differ > 0 {
+        failed += 1;
+    }
     defmt::println!(
         "done: {=usize} cases, {=usize} failed",
         golden::CASES.len(),

@@ -299,8 +299,10 @@ pub fn dense(m: &Matrix<'_>, segments: &[Segment<'_>], out: &mut [f32]) {
     let n_out = m.outputs as usize;
     let covered: usize = segments.iter().map(|s| s.codes.len()).sum();
     assert_eq!(covered, n_in, "segments cover the matrix's columns");
-    // The codes, centred once: every row reuses them.
+    // The codes, centred once (and packed two to a word for the M4F's
+    // SMLAD, `super::dsp`): every row reuses them.
     let mut centred = [0i16; DENSE_COLUMNS];
+    let mut packed = [0u32; DENSE_COLUMNS / 2];
     let mut col = 0;
     for (k, seg) in segments.iter().enumerate() {
         let z = seg.q.zero as i16;
@@ -310,13 +312,17 @@ pub fn dense(m: &Matrix<'_>, segments: &[Segment<'_>], out: &mut [f32]) {
             for (c, x) in centred.iter_mut().zip(&seg.codes[done..done + n]) {
                 *c = *x as i16 - z;
             }
+            let n4 = n / 4 * 4;
+            super::dsp::pack(&centred[..n4], &mut packed);
             let first = k == 0 && done == 0;
             for (o, y) in out.iter_mut().enumerate().take(n_out) {
                 let row = &m.weights[o * n_in + col + done..o * n_in + col + done + n];
                 let bias = if first { i32_at(m.bias, o) } else { 0 };
                 // The dot product of a chunk is bounded (127 * 255 * 512); a
                 // bias read from a file is not: saturate rather than wrap.
-                let acc = bias.saturating_add(dot(row, &centred[..n]));
+                let sum = super::dsp::dot(&row[..n4], &packed[..n4 / 2])
+                    + dot(&row[n4..], &centred[n4..n]);
+                let acc = bias.saturating_add(sum);
                 let part = seg.q.scale * acc as f32;
                 *y = if first { part } else { *y + part };
             }
