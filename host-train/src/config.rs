@@ -286,6 +286,14 @@ impl Config {
         Ok(())
     }
 
+    /// Whether `other` reads the same recordings as this config (format,
+    /// folder, simulator protocol and seed): a map or a calibration from it
+    /// is of the same building.
+    pub fn same_recordings(&self, other: &Config) -> bool {
+        let (a, b) = (&self.data, &other.data);
+        (&a.format, &a.dir, &a.sim, a.seed) == (&b.format, &b.dir, &b.sim, b.seed)
+    }
+
     /// Window length and step in samples.
     pub fn window_samples(&self) -> (usize, usize) {
         let r = self.data.rate;

@@ -28,15 +28,7 @@ pub fn predict_maybe_fused(
     let cfg = crate::config::Config::read(config)?;
     // The map must be of the building the model was trained in.
     if let Some(mc) = &f.saved.config {
-        let place = |c: &crate::config::Config| {
-            (
-                c.data.format.clone(),
-                c.data.dir.clone(),
-                c.data.sim.clone(),
-                c.data.seed,
-            )
-        };
-        if place(mc) != place(&cfg) {
+        if !mc.same_recordings(&cfg) {
             anyhow::bail!(
                 "--map {}: its recordings ({:?} in {:?}) are not the ones the model {} was trained on ({:?} in {:?}): a path filter's map must be of the model's building",
                 config.display(),

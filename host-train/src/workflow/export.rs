@@ -81,15 +81,7 @@ pub fn export(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<(
         })?,
     };
     if let (Some(mc), Some(given)) = (&m.saved.config, config) {
-        let place = |c: &crate::config::Config| {
-            (
-                c.data.format.clone(),
-                c.data.dir.clone(),
-                c.data.sim.clone(),
-                c.data.seed,
-            )
-        };
-        if place(mc) != place(&cfg) {
+        if !mc.same_recordings(&cfg) {
             anyhow::bail!(
                 "--config {}: its recordings ({:?} in {:?}) are not the ones the model {} was trained on ({:?} in {:?}): calibration and the path filter's map must come from the model's building",
                 given.display(),
