@@ -190,17 +190,7 @@ impl Model {
         map: Option<&crate::pathfilter::PathMap>,
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
         let s = &self.saved;
-        for t in traces {
-            if (t.sample_rate_hz as f64 - s.rate).abs() > 1e-3 {
-                bail!(
-                    "{}: sampled at {} Hz, the model was trained at {} Hz (import it with --rate {})",
-                    t.recording,
-                    t.sample_rate_hz,
-                    s.rate,
-                    s.rate
-                );
-            }
-        }
+        check_rate(traces, s.rate, "the model was trained at")?;
         // A levels-only model (`images = false`) ignores the images: its
         // input shape has no channels.
         let spec = WindowSpec {
@@ -360,6 +350,24 @@ impl AnyModel {
     }
 }
 
+/// Refuses the first of `traces` sampled at another rate than `rate_hz`,
+/// naming the trace and the rate (`whose`: "the weights expect", ...).
+///
+/// # Errors
+/// That trace, with both rates.
+pub fn check_rate(traces: &[OwnedTrace], rate_hz: f64, whose: &str) -> Result<()> {
+    for t in traces {
+        if (t.sample_rate_hz as f64 - rate_hz).abs() > 1e-3 {
+            bail!(
+                "{}: sampled at {} Hz, {whose} {rate_hz} Hz (import it with --rate {rate_hz})",
+                t.recording,
+                t.sample_rate_hz
+            );
+        }
+    }
+    Ok(())
+}
+
 /// Start-position noise of a weight file's GRU, metres (the paper's 3 m).
 pub const DEFAULT_START_NOISE_M: f64 = 3.0;
 /// Seed of that noise (the training configs' seed).
@@ -432,16 +440,8 @@ impl QuantModel {
             traces: Vec::new(),
         };
         let mut pred = Vec::new();
+        check_rate(traces, w.sample_rate_hz as f64, "the weights expect")?;
         for (ti, t) in traces.iter().enumerate() {
-            if (t.sample_rate_hz - w.sample_rate_hz).abs() > 1e-3 {
-                bail!(
-                    "{}: sampled at {} Hz, the weights expect {} Hz (import it with --rate {})",
-                    t.recording,
-                    t.sample_rate_hz,
-                    w.sample_rate_hz,
-                    w.sample_rate_hz
-                );
-            }
             let mut tw = crate::dataset::TraceWindows {
                 name: t.recording.clone(),
                 t0: t.t0,

@@ -109,15 +109,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         w.sample_rate_hz as f64,
         w.origin,
     )?;
+    magloc_train::inference::check_rate(&traces, w.sample_rate_hz as f64, "the weights expect")?;
     let t = &traces[0];
-    if (t.sample_rate_hz - w.sample_rate_hz).abs() > 1e-3 {
-        bail!(
-            "{}: sampled at {} Hz, the weights expect {} Hz",
-            t.recording,
-            t.sample_rate_hz,
-            w.sample_rate_hz
-        );
-    }
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     eprintln!("building the firmware for the {} ...", limits.name);
     let elf_path =

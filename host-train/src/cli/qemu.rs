@@ -77,17 +77,8 @@ fn run_qemu(
     let w = m.weights();
     let traces = read_inputs(input, format, w.sample_rate_hz as f64, w.origin)?;
     // What the board would refuse, before it runs (and before any output).
-    for t in &traces {
-        if (t.sample_rate_hz - w.sample_rate_hz).abs() > 1e-3 {
-            anyhow::bail!(
-                "{}: sampled at {} Hz, the weights expect {} Hz (import it with --rate {}); nothing written",
-                t.recording,
-                t.sample_rate_hz,
-                w.sample_rate_hz,
-                w.sample_rate_hz
-            );
-        }
-    }
+    magloc_train::inference::check_rate(&traces, w.sample_rate_hz as f64, "the weights expect")
+        .map_err(|e| anyhow::anyhow!("{e}; nothing written"))?;
     let elf = magloc_train::board::firmware_elf(elf)?;
     let (ds, pred, runs) = magloc_train::board::predict(
         &m,
