@@ -59,9 +59,9 @@ impl Stopwatch {
     }
 }
 
-/// `n` iterations of a two-instruction loop.
+/// `n` iterations of a two-instruction loop (`2 * n` instructions).
 #[inline(never)]
-fn spin(n: u32) {
+pub fn spin(n: u32) {
     // SAFETY: a register-only countdown loop; it touches no memory.
     #[allow(unsafe_code)]
     unsafe {

@@ -7,6 +7,10 @@
 #![no_std]
 
 #[cfg(target_os = "none")]
+pub mod app;
+#[cfg(target_os = "none")]
+pub mod clock;
+#[cfg(target_os = "none")]
 pub mod cycles;
 #[cfg(target_os = "none")]
 pub mod qemu_flash;
@@ -14,6 +18,15 @@ pub mod sensors;
 pub mod slot;
 #[cfg(target_os = "none")]
 pub mod stack;
+
+/// The board's peripheral access crate: the STM32F405's for the QEMU board
+/// (`netduinoplus2`), the STM32F401's (through stm32f4xx-hal) for the
+/// NUCLEO-F401RE. What magloc uses of it (TIM2, SysTick, the interrupt
+/// table RTIC binds) is the same on both.
+#[cfg(not(feature = "nucleo"))]
+pub use stm32f4::stm32f405 as pac;
+#[cfg(feature = "nucleo")]
+pub use stm32f4xx_hal::pac;
 
 /// Position updates are logged with their raw IEEE-754 bits, so that the
 /// host compares them exactly (`magloc qemu` parses this line); a position

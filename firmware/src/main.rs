@@ -1,38 +1,52 @@
 //! magloc on the QEMU board `netduinoplus2` (STM32F405, Cortex-M4F): the
-//! real drivers and the real pipeline on a recorded trace. The I2C bus is
-//! `magloc_shared::board::replay::Replayer`, which answers the drivers' register
-//! reads with the trace's samples as sensor counts; the trace is read over
-//! semihosting, a chunk at a time. Weights come from the newest usable of
-//! two flash slots (`memory.x`, `magloc_shared::format::slots`), put there by `qemu
-//! -device loader`.
+//! real drivers and the real pipeline on a recorded trace, in real time.
+//! The I2C bus is `magloc_shared::board::replay::Replayer`, which answers
+//! the drivers' register reads with the trace's samples as sensor counts;
+//! the trace is read over semihosting, a chunk at a time. Weights come from
+//! the newest usable of two flash slots (`memory.x`,
+//! `magloc_shared::format::slots`), put there by `qemu -device loader`.
+//!
+//! Time (RTIC 2, `magloc_firmware::app`): SysTick ticks at the trace's
+//! rate and the sampling task reads the sensors into a queue; the pipeline
+//! runs in `idle` and sleeps (WFI) when the queue is empty. Under
+//! `qemu -icount shift=0,sleep=off` an instruction is a nanosecond of
+//! virtual time and a sleep jumps to the next tick; the board stands for
+//! one at `clock=HZ` (84 MHz without it, one instruction a cycle): reading
+//! k of the trace is in the sensor from k - 1/2 periods of that clock after
+//! the first, so a reading the sampling task comes to too late has been
+//! replaced, and is lost.
 //!
 //! Arguments (semihosting command line, `magloc_shared::board::contract`):
-//! `TRACE [skip=N] [start=XBITS:YBITS] [faults=KIND@FIRST+COUNT;...]` — the
-//! trace file, readings to skip before the first, the start position as
-//! hexadecimal IEEE-754 bits (what `magloc qemu` passes so that the board
-//! starts exactly where `magloc predict` does), and sensor faults to inject.
+//! `TRACE [skip=N] [start=XBITS:YBITS] [faults=KIND@FIRST+COUNT;...]
+//! [store=PATH] [cut=N] [clock=HZ]` — the trace file, readings to skip
+//! before the first, the start position as hexadecimal IEEE-754 bits (what
+//! `magloc qemu` passes so that the board starts exactly where `magloc
+//! predict` does), sensor faults to inject, the release store's file, a
+//! power cut in it, and the board's clock.
 //!
 //! Logs every position (`fix ...`, with its bits), a summary with the
-//! instructions per update, and exits through semihosting: 0 when the
-//! whole trace was read and its CRC matched, 1 otherwise. Bad weights are
-//! reported and the firmware waits for good ones, re-reading the slots.
+//! instructions per update and the lost readings, and exits through
+//! semihosting: 0 when the whole trace was read and its CRC matched, 1
+//! otherwise. Bad weights are reported and the firmware waits for good
+//! ones, re-reading the slots.
 #![no_std]
 #![no_main]
 
 use core::cell::RefCell;
 
-use cortex_m as _;
-use cortex_m_rt::entry;
+use critical_section::Mutex;
 use defmt_semihosting as _;
-use magloc_firmware::cycles::Stopwatch;
+use magloc_firmware::app::{Sample, Source};
+use magloc_firmware::clock::{self, Rate};
 use magloc_firmware::qemu_flash::{self, FileFlash};
-use magloc_firmware::report_fix;
 use magloc_firmware::sensors::Sensors;
-use magloc_shared::board::contract::{BoardArg, FaultSpan};
+use magloc_shared::board::contract::{BoardArg, FaultSpan, DEFAULT_CLOCK_HZ};
 use magloc_shared::board::replay::{Fault, Replayer};
 use magloc_shared::format::release::ReleaseStore;
+use magloc_shared::format::trace::Sample as TraceSample;
 use magloc_shared::format::trace_stream::{StreamError, TraceStream};
-use magloc_shared::pipeline::locator::{BoardLocator, Reading};
+use magloc_shared::pipeline::health;
+use magloc_shared::pipeline::locator::Reading;
 use semihosting::fs::File;
 use semihosting::io::Read as _;
 
@@ -44,6 +58,7 @@ struct Args {
     faults: heapless::Vec<FaultSpan, 8>,
     store: heapless::String<120>,
     cut: Option<u32>,
+    clock_hz: u32,
 }
 
 /// The command line, as `magloc_shared::board::contract::board_argv` writes it.
@@ -59,6 +74,7 @@ fn args() -> Option<Args> {
         faults: heapless::Vec::new(),
         store: heapless::String::new(),
         cut: None,
+        clock_hz: DEFAULT_CLOCK_HZ,
     };
     for a in it {
         match BoardArg::parse(a)? {
@@ -72,6 +88,7 @@ fn args() -> Option<Args> {
             }
             BoardArg::Store(p) => out.store.push_str(p).ok()?,
             BoardArg::Cut(n) => out.cut = Some(n),
+            BoardArg::Clock(hz) => out.clock_hz = hz,
             BoardArg::Trace(t) => out.trace.push_str(t).ok()?,
         }
     }
@@ -145,7 +162,7 @@ fn release_store(args: &Args) -> ReleaseStore<FileFlash> {
 /// The cost of the boot's signature check, measured once more on the
 /// newest slot that verifies: instructions under `-icount`, and the bytes
 /// signed.
-fn signature_cost(clock: &Stopwatch) {
+fn signature_cost(rate: Rate) {
     use magloc_shared::format::{signature, slots};
     for s in magloc_firmware::slot::flash() {
         let Ok(h) = slots::Header::parse(s) else {
@@ -154,9 +171,9 @@ fn signature_cost(clock: &Stopwatch) {
         let Some(file) = s.get(slots::BODY_OFFSET..slots::BODY_OFFSET + h.length as usize) else {
             continue;
         };
-        let t = clock.now();
+        let t = clock::now();
         let ok = signature::verify(file, &magloc_firmware::slot::keys::TRUSTED_KEYS).is_ok();
-        let n = clock.instructions(clock.ticks_since(t));
+        let n = rate.instructions(clock::now().wrapping_sub(t) as u64);
         if ok {
             defmt::println!(
                 "signature: verified in {=u64} instructions ({=usize} bytes signed)",
@@ -168,135 +185,83 @@ fn signature_cost(clock: &Stopwatch) {
     }
 }
 
-#[entry]
-fn main() -> ! {
-    let _ = magloc_firmware::stack::paint();
-    let cp = cortex_m::Peripherals::take().expect("first and only take");
-    let mut clock = Stopwatch::new(cp.SYST);
-    clock.calibrate();
-    defmt::println!(
-        "magloc-firmware {=str} on netduinoplus2 (QEMU): sensors replayed from a trace; {=u32} instructions per 1024 SysTick ticks",
-        env!("CARGO_PKG_VERSION"),
-        clock.instr_per_1024_ticks
-    );
-    let Some(args) = args() else {
-        defmt::error!(
-            "usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS|start=none] [faults=KIND@FIRST+COUNT;...] [store=PATH] [cut=N]"
-        );
-        finish(2)
-    };
-    let mut store = release_store(&args);
-    // The weights: the newest usable slot (refused ones are reported), the
-    // slots read again until one is usable.
-    magloc_firmware::boot!(loc, &mut store, || pause(50_000_000));
-    let weights = loc.weights().clone();
-    signature_cost(&clock);
-    loc.set_clock(cortex_m::peripheral::SYST::get_current);
-    if let Some(p) = args.start {
-        loc.set_start(p);
-    }
-    if args.no_start {
-        loc.clear_start();
-    }
-    defmt::println!(
-        "pipeline state (BoardLocator: window, images, activations, GRU history): {=usize} bytes",
-        core::mem::size_of::<BoardLocator<'static>>()
-    );
-    defmt::println!(
-        "weights {=str}: {=usize} bytes of parameters; window {=usize} readings, step {=usize}, {=usize} channels of {=usize}x{=usize}",
-        weights.name,
-        weights.parameter_bytes(),
-        weights.features.window_len,
-        weights.features.step,
-        weights.features.channels(),
-        weights.features.image_size,
-        weights.features.image_size
-    );
 
-    let bus = RefCell::new(Replayer::new());
-    let mut sensors = match Sensors::new(&bus, weights.sample_rate_hz, &mut Spin) {
-        Ok(s) => s,
-        Err(e) => {
-            defmt::error!("sensors: {}", e);
-            finish(1)
-        }
-    };
+/// The trace, replayed through the sensors' registers in virtual time.
+pub struct Replay {
+    file: File,
+    stream: TraceStream<512>,
+    bus: &'static Mutex<RefCell<Replayer>>,
+    sensors: Sensors<'static, Replayer>,
+    kind: health::Sensors,
+    faults: heapless::Vec<FaultSpan, 8>,
+    /// Ticks of TIM2 between two readings.
+    period: u64,
+    /// Ticks since the first reading arrived.
+    elapsed: u64,
+    last: u32,
+    /// The next reading of the trace (counted from the first fed).
+    next: u32,
+    replaced: u32,
+    failures: u32,
+    /// The longest a reading waited in the sensor, in ticks.
+    latency: u64,
+}
 
-    let mut path = [0u8; 121];
-    let Some(cpath) = c_path(&args.trace, &mut path) else {
-        finish(2)
-    };
-    let mut file = match File::open(cpath) {
-        Ok(f) => f,
-        Err(_) => {
-            defmt::error!("cannot open trace {=str}", args.trace.as_str());
-            finish(1)
-        }
-    };
-    let mut read = |buf: &mut [u8]| file.read(buf);
-    let mut stream: TraceStream<512> = TraceStream::new();
-    let header = match stream.header(&mut read) {
-        Ok(h) => h,
-        Err(StreamError::Trace(e)) => {
-            defmt::error!("trace {=str}: {}", args.trace.as_str(), e);
-            finish(1)
-        }
-        Err(StreamError::Read(_)) => {
-            defmt::error!("trace {=str}: read error", args.trace.as_str());
-            finish(1)
-        }
-    };
-    if (header.sample_rate_hz - weights.sample_rate_hz).abs() > 1e-3 {
-        defmt::error!(
-            "trace at {=f32} Hz, weights at {=f32} Hz",
-            header.sample_rate_hz,
-            weights.sample_rate_hz
-        );
-        finish(1)
-    }
-
-    let (mut readings, mut fixes, mut errors) = (0u32, 0u32, 0u32);
-    let (mut total, mut worst) = (0u64, 0u64);
-    let (mut t_tr, mut t_cnn, mut t_head, mut t_filter) = (0u64, 0u64, 0u64, 0u64);
-    // Instructions of the readings that end no window (attitude, window
-    // ring, the path filter's blocks), to add to an update's cost.
-    let mut between = 0u64;
-    let mut index = 0u32;
-    // What the trace says of its sensors. A field in another sensor's own
-    // unit (Aalto's Trivisio, |m| ~ 0.8) cannot pass through the LSM303AGR's
-    // registers (0.15 uT a count would leave it 5 counts): the board takes
-    // such samples as they are, as `magloc predict` does.
-    let kind = magloc_shared::pipeline::health::Sensors::of_trace(
-        header.has_imu,
-        header.mag_unit,
-        weights.alignment.is_some(),
-    );
-    let mut health =
-        magloc_shared::pipeline::health::Health::new(weights.features.window_len, kind);
-    let mut inference_stack: Option<usize> = None;
-    // Painted again: what the loop (drivers, pipeline, kernels) adds below
-    // main's frame is then measured on its own.
-    let mut deepest = magloc_firmware::stack::peak().0; // boot, self-test
-    let base = magloc_firmware::stack::paint();
-    let status = loop {
-        let sample = match stream.next_sample(&mut read) {
-            Ok(Some(s)) => s,
-            Ok(None) => break 0,
+impl Replay {
+    fn read(&mut self) -> Result<Option<TraceSample>, i32> {
+        let file = &mut self.file;
+        match self.stream.next_sample(&mut |buf: &mut [u8]| file.read(buf)) {
+            Ok(s) => Ok(s),
             Err(StreamError::Trace(e)) => {
                 defmt::error!("trace: {}", e);
-                break 1;
+                Err(1)
             }
             Err(StreamError::Read(_)) => {
                 defmt::error!("trace: read error");
-                break 1;
+                Err(1)
             }
-        };
-        index += 1;
-        if index <= args.skip {
-            continue;
         }
-        let k = index - args.skip - 1;
-        let fault = args
+    }
+
+    /// Starts the clock: reading 0 is in the sensor now.
+    fn start(&mut self) {
+        self.last = clock::now();
+        self.elapsed = 0;
+    }
+}
+
+impl Source for Replay {
+    fn sample(&mut self) -> (u32, Sample) {
+        let now = clock::now();
+        self.elapsed += now.wrapping_sub(self.last) as u64;
+        self.last = now;
+        // Reading k arrives k periods after reading 0.
+        let newest = (self.elapsed / self.period) as u32;
+        if newest < self.next {
+            return (self.next, Sample::Nothing);
+        }
+        // Those before the newest were replaced unread.
+        while self.next < newest {
+            match self.read() {
+                Ok(Some(_)) => {
+                    self.replaced += 1;
+                    self.next += 1;
+                }
+                Ok(None) => return (self.next, Sample::End(0)),
+                Err(status) => return (self.next, Sample::End(status)),
+            }
+        }
+        let sample = match self.read() {
+            Ok(Some(s)) => s,
+            Ok(None) => return (self.next, Sample::End(0)),
+            Err(status) => return (self.next, Sample::End(status)),
+        };
+        let k = self.next;
+        self.next += 1;
+        self.latency = self
+            .latency
+            .max(self.elapsed - k as u64 * self.period);
+        let fault = self
             .faults
             .iter()
             .find(|f| f.covers(k))
@@ -306,88 +271,278 @@ fn main() -> ! {
             gyro: sample.gyro,
             mag: sample.mag,
         };
-        bus.borrow_mut().load_with(&recorded, fault);
-        let reading = match sensors.read() {
-            Ok(r) if kind.through_counts() => r,
-            Ok(_) => recorded,
+        critical_section::with(|cs| self.bus.borrow_ref_mut(cs).load_with(&recorded, fault));
+        // What the trace says of its sensors. A field in another sensor's
+        // own unit (Aalto's Trivisio, |m| ~ 0.8) cannot pass through the
+        // LSM303AGR's registers (0.15 uT a count would leave it 5 counts):
+        // the board takes such samples as they are, as `magloc predict` does.
+        match self.sensors.read() {
+            Ok(r) if self.kind.through_counts() => (k, Sample::Reading(r)),
+            Ok(_) => (k, Sample::Reading(recorded)),
             Err(e) => {
-                errors += 1;
-                if errors <= 3 {
+                self.failures += 1;
+                if self.failures <= 3 {
                     defmt::warn!("reading {=u32}: sensors: {}", k, e);
                 }
-                health.missed(&mut loc);
-                continue;
+                (k, Sample::Failed)
             }
-        };
-        if !health.admit(&reading, &mut loc) {
-            continue;
         }
-        readings += 1;
-        // Once, on the reading that ends the first window: paint the stack,
-        // so that what one position update (transforms, CNN, GRU) uses
-        // below this frame is measured on its own.
-        let first_window =
-            readings == weights.features.window_len as u32 && inference_stack.is_none();
-        let before = if first_window {
-            deepest = deepest.max(magloc_firmware::stack::peak().0);
-            Some(magloc_firmware::stack::paint())
-        } else {
-            None
-        };
-        let t = clock.now();
-        let pushed = loc.push(reading);
-        if let Some(b) = before {
-            let p = magloc_firmware::stack::peak().0;
-            deepest = deepest.max(p);
-            inference_stack = Some(p.saturating_sub(b));
-            magloc_firmware::stack::paint();
-        }
-        match pushed {
-            Ok(Some(fix)) => {
-                let n = clock.instructions(clock.ticks_since(t));
-                total += n;
-                worst = worst.max(n);
-                let p = loc.profile();
-                t_tr += clock.instructions(p.transforms);
-                t_cnn += clock.instructions(p.cnn);
-                t_head += clock.instructions(p.head);
-                t_filter += clock.instructions(p.filter);
-                fixes += 1;
-                let degraded = health.fix(fix.position);
-                report_fix(k, &fix, degraded);
+    }
+
+    fn replaced(&self) -> u32 {
+        self.replaced
+    }
+
+    fn latency(&self) -> u64 {
+        self.latency
+    }
+}
+
+#[rtic::app(device = magloc_firmware::pac, peripherals = true)]
+mod app {
+    use core::cell::RefCell;
+
+    use critical_section::Mutex;
+    use heapless::spsc::{Consumer, Producer};
+    use magloc_firmware::app::{self as magloc, Duty, Event, EventQueue, Pipeline, Sampler};
+    use magloc_firmware::clock::{self, Rate};
+    use magloc_firmware::sensors::Sensors;
+    use magloc_shared::board::replay::Replayer;
+    use magloc_shared::format::trace_stream::{StreamError, TraceStream};
+    use magloc_shared::pipeline::locator::BoardLocator;
+    use semihosting::fs::File;
+    use semihosting::io::Read as _;
+
+    use super::{args, c_path, finish, pause, release_store, signature_cost, Replay, Spin};
+
+    #[shared]
+    struct Shared {
+        sampler: Option<Sampler<'static, Replay>>,
+    }
+
+    #[local]
+    struct Local {
+        consumer: Consumer<'static, Event>,
+        producer: Option<Producer<'static, Event>>,
+        replayer: &'static Mutex<RefCell<Replayer>>,
+        syst: cortex_m::peripheral::SYST,
+        rate: Rate,
+    }
+
+    #[init(local = [queue: EventQueue = EventQueue::new(), bus: Option<Mutex<RefCell<Replayer>>> = None])]
+    fn init(cx: init::Context) -> (Shared, Local) {
+        let _ = magloc_firmware::stack::paint();
+        clock::start(cx.device.TIM2);
+        let rate = Rate::calibrate();
+        defmt::println!(
+            "magloc-firmware {=str} on netduinoplus2 (QEMU): sensors replayed from a trace in real time (RTIC 2); {=u32} instructions per 1024 TIM2 ticks",
+            env!("CARGO_PKG_VERSION"),
+            rate.instr_per_1024_ticks
+        );
+        let (producer, consumer) = cx.local.queue.split();
+        let bus: &'static Mutex<RefCell<Replayer>> =
+            cx.local.bus.insert(Mutex::new(RefCell::new(Replayer::new())));
+        (
+            Shared { sampler: None },
+            Local {
+                consumer,
+                producer: Some(producer),
+                replayer: bus,
+                syst: cx.core.SYST,
+                rate,
+            },
+        )
+    }
+
+    /// The sampling task: one reading a tick.
+    #[task(binds = SysTick, priority = 1, shared = [sampler])]
+    fn tick(mut cx: tick::Context) {
+        let t = clock::now();
+        cx.shared.sampler.lock(|s| {
+            if let Some(s) = s {
+                s.tick();
             }
-            Ok(None) => between += clock.instructions(clock.ticks_since(t)),
+        });
+        clock::sampling(clock::now().wrapping_sub(t));
+    }
+
+    #[idle(local = [consumer, producer, replayer, syst, rate], shared = [sampler])]
+    fn idle(mut cx: idle::Context) -> ! {
+        let rate = *cx.local.rate;
+        let Some(args) = args() else {
+            defmt::error!(
+                "usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS|start=none] [faults=KIND@FIRST+COUNT;...] [store=PATH] [cut=N] [clock=HZ]"
+            );
+            finish(2)
+        };
+        let mut store = release_store(&args);
+        // The weights: the newest usable slot (refused ones are reported),
+        // the slots read again until one is usable.
+        magloc_firmware::boot!(loc, &mut store, || pause(50_000_000));
+        let weights = loc.weights().clone();
+        signature_cost(rate);
+        loc.set_clock(clock::pipeline_down);
+        if let Some(p) = args.start {
+            loc.set_start(p);
+        }
+        if args.no_start {
+            loc.clear_start();
+        }
+        defmt::println!(
+            "pipeline state (BoardLocator: window, images, activations, GRU history): {=usize} bytes",
+            core::mem::size_of::<BoardLocator<'static>>()
+        );
+        defmt::println!(
+            "weights {=str}: {=usize} bytes of parameters; window {=usize} readings, step {=usize}, {=usize} channels of {=usize}x{=usize}",
+            weights.name,
+            weights.parameter_bytes(),
+            weights.features.window_len,
+            weights.features.step,
+            weights.features.channels(),
+            weights.features.image_size,
+            weights.features.image_size
+        );
+
+        let bus = *cx.local.replayer;
+        let sensors = match Sensors::new(bus, weights.sample_rate_hz, &mut Spin) {
+            Ok(s) => s,
             Err(e) => {
-                errors += 1;
-                defmt::warn!("reading {=u32} refused: {}", readings, e);
+                defmt::error!("sensors: {}", e);
+                finish(1)
+            }
+        };
+        let mut path = [0u8; 121];
+        let Some(cpath) = c_path(&args.trace, &mut path) else {
+            finish(2)
+        };
+        let mut file = match File::open(cpath) {
+            Ok(f) => f,
+            Err(_) => {
+                defmt::error!("cannot open trace {=str}", args.trace.as_str());
+                finish(1)
+            }
+        };
+        let mut stream: TraceStream<512> = TraceStream::new();
+        let header = match stream.header(&mut |buf: &mut [u8]| file.read(buf)) {
+            Ok(h) => h,
+            Err(StreamError::Trace(e)) => {
+                defmt::error!("trace {=str}: {}", args.trace.as_str(), e);
+                finish(1)
+            }
+            Err(StreamError::Read(_)) => {
+                defmt::error!("trace {=str}: read error", args.trace.as_str());
+                finish(1)
+            }
+        };
+        if (header.sample_rate_hz - weights.sample_rate_hz).abs() > 1e-3 {
+            defmt::error!(
+                "trace at {=f32} Hz, weights at {=f32} Hz",
+                header.sample_rate_hz,
+                weights.sample_rate_hz
+            );
+            finish(1)
+        }
+        let kind = magloc_shared::pipeline::health::Sensors::of_trace(
+            header.has_imu,
+            header.mag_unit,
+            weights.alignment.is_some(),
+        );
+        // The board's clock: a reading every clock/rate cycles, one
+        // instruction (a tick of TIM2) a cycle.
+        let cycles = (args.clock_hz as f32 / header.sample_rate_hz) as u64;
+        let period = cycles * 1024 / rate.instr_per_1024_ticks.max(1) as u64;
+        let mut replay = Replay {
+            file,
+            stream,
+            bus,
+            sensors,
+            kind,
+            faults: args.faults.clone(),
+            period: period.max(1),
+            elapsed: 0,
+            last: 0,
+            next: 0,
+            replaced: 0,
+            failures: 0,
+            latency: 0,
+        };
+        for _ in 0..args.skip {
+            match replay.read() {
+                Ok(Some(_)) => {}
+                Ok(None) => break,
+                Err(status) => finish(status),
             }
         }
-    };
-    let per = |v: u64| if fixes > 0 { v / fixes as u64 } else { 0 };
-    let (stack, free) = magloc_firmware::stack::peak();
-    let stack = stack.max(deepest);
-    defmt::println!(
-        "memory: peak stack {=usize} bytes of the {=usize} the statics leave; main's frame {=usize} bytes (the pipeline state inside it); one position update {=usize} bytes below its caller",
-        stack,
-        free,
-        base,
-        inference_stack.unwrap_or(0)
-    );
-    defmt::println!("health: {}", health.counters);
-    defmt::println!(
-        "done: {=u32} readings, {=u32} fixes, {=u32} errors; instructions per update: mean {=u64}, max {=u64} (transforms {=u64}, CNN {=u64}, head {=u64}, path filter {=u64}); the readings between two updates {=u64}",
-        readings,
-        fixes,
-        errors,
-        per(total),
-        worst,
-        per(t_tr),
-        per(t_cnn),
-        per(t_head),
-        per(t_filter),
-        per(between)
-    );
-    finish(status)
+        let Some(syst_period) =
+            systick_period(cx.local.syst, period / magloc::TICKS_PER_READING as u64)
+        else {
+            defmt::error!(
+                "clock={=u32}: {=u64} ticks between readings do not fit SysTick's 24 bits",
+                args.clock_hz,
+                period
+            );
+            finish(2)
+        };
+        defmt::println!(
+            "realtime: a reading every {=u64} cycles of a {=u32} Hz board ({=f32} Hz); SysTick {=u32} times a reading (reload {=u32}); queue of {=usize}",
+            cycles,
+            args.clock_hz,
+            header.sample_rate_hz,
+            magloc::TICKS_PER_READING,
+            syst_period,
+            magloc::QUEUE_LEN - 1
+        );
+
+        // Painted again: what the loop (drivers, pipeline, kernels) adds
+        // below this frame is then measured on its own.
+        let deepest = magloc_firmware::stack::peak().0; // boot, self-test
+        let base = magloc_firmware::stack::paint();
+        let mut pipeline = Pipeline::new(&loc, kind, rate, base, deepest);
+        let Some(producer) = cx.local.producer.take() else {
+            finish(1)
+        };
+        let mut duty = Duty::start();
+        cx.shared.sampler.lock(|s| {
+            replay.start();
+            let s = s.insert(Sampler::new(replay, producer));
+            // Reading 0 now; SysTick's ticks bring the others.
+            s.tick();
+            start_systick(cx.local.syst, syst_period);
+        });
+        let status = magloc::run(&mut loc, &mut pipeline, cx.local.consumer, &mut duty);
+        cx.local.syst.disable_interrupt();
+        let lost = cx
+            .shared
+            .sampler
+            .lock(|s| s.as_ref().map(|s| s.lost()).unwrap_or_default());
+        pipeline.report(&lost, &duty, args.clock_hz);
+        finish(status)
+    }
+
+    /// SysTick's reload for a tick every `period` TIM2 ticks (SysTick runs from the
+    /// core clock, at its own rate against TIM2, measured here).
+    fn systick_period(syst: &mut cortex_m::peripheral::SYST, period: u64) -> Option<u32> {
+        use cortex_m::peripheral::syst::SystClkSource;
+        syst.set_clock_source(SystClkSource::Core);
+        syst.set_reload(0x00FF_FFFF);
+        syst.clear_current();
+        syst.enable_counter();
+        let (s0, t0) = (cortex_m::peripheral::SYST::get_current(), clock::now());
+        magloc_firmware::cycles::spin(200_000);
+        let (s1, t1) = (cortex_m::peripheral::SYST::get_current(), clock::now());
+        syst.disable_counter();
+        let ticks = (s0.wrapping_sub(s1) & 0x00FF_FFFF) as u64;
+        let tim = t1.wrapping_sub(t0).max(1) as u64;
+        let reload = (period * ticks + tim / 2) / tim;
+        (1..=0x00FF_FFFF).contains(&reload).then_some(reload as u32 - 1)
+    }
+
+    fn start_systick(syst: &mut cortex_m::peripheral::SYST, reload: u32) {
+        syst.set_reload(reload);
+        syst.clear_current();
+        syst.enable_interrupt();
+        syst.enable_counter();
+    }
 }
 
 #[panic_handler]

@@ -6,14 +6,15 @@
 use core::cell::RefCell;
 
 use embedded_hal::i2c::I2c;
-use embedded_hal_bus::i2c::RefCellDevice;
+use critical_section::Mutex;
+use embedded_hal_bus::i2c::CriticalSectionDevice;
 use lsm303agr::{mode, Lsm303agr, MagMode, MagOutputDataRate};
 use magloc_shared::board::sensors::lsm6dsl::{self, DataRate, Lsm6dsl};
 use magloc_shared::board::sensors::{mag_ut_from_nt, Settings};
 use magloc_shared::pipeline::locator::Reading;
 
 type Agr<'a, B> =
-    Lsm303agr<lsm303agr::interface::I2cInterface<RefCellDevice<'a, B>>, mode::MagContinuous>;
+    Lsm303agr<lsm303agr::interface::I2cInterface<CriticalSectionDevice<'a, B>>, mode::MagContinuous>;
 
 /// Why the sensors failed; `E` is the bus error.
 #[derive(Debug, defmt::Format)]
@@ -40,7 +41,7 @@ impl<E: core::fmt::Debug> core::error::Error for SensorError<E> {}
 
 /// Both sensors.
 pub struct Sensors<'a, B: I2c> {
-    imu: Lsm6dsl<RefCellDevice<'a, B>>,
+    imu: Lsm6dsl<CriticalSectionDevice<'a, B>>,
     mag: Agr<'a, B>,
 }
 
@@ -55,15 +56,15 @@ impl<'a, B: I2c> Sensors<'a, B> {
     /// # Errors
     /// The chip that failed.
     pub fn new(
-        bus: &'a RefCell<B>,
+        bus: &'a Mutex<RefCell<B>>,
         rate_hz: f32,
         delay: &mut impl embedded_hal::delay::DelayNs,
     ) -> Result<Self, SensorError<B::Error>> {
         let s = Settings::BOARD;
-        let mut imu = Lsm6dsl::new(RefCellDevice::new(bus), lsm6dsl::ADDRESS_SA0_HIGH);
+        let mut imu = Lsm6dsl::new(CriticalSectionDevice::new(bus), lsm6dsl::ADDRESS_SA0_HIGH);
         imu.init(DataRate::at_least(rate_hz), s.acc, s.gyro)
             .map_err(SensorError::Imu)?;
-        let mut agr = Lsm303agr::new_with_i2c(RefCellDevice::new(bus));
+        let mut agr = Lsm303agr::new_with_i2c(CriticalSectionDevice::new(bus));
         agr.init().map_err(|_| SensorError::Mag)?;
         let odr = if rate_hz > 50.0 {
             MagOutputDataRate::Hz100

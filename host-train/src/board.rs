@@ -211,7 +211,7 @@ pub fn run(
             "-device".into(),
             QEMU_BOARD.loader_arg(&spath),
             "-icount".into(),
-            "shift=0".into(),
+            "shift=0,sleep=off".into(),
         ],
         ..Default::default()
     };
@@ -235,6 +235,8 @@ pub fn run(
             "using slot",
             "pipeline state",
             "signature:",
+            "realtime:",
+            "magloc-firmware",
             "release",
             // The QEMU runs sign with that key on purpose (board_file).
             "this firmware trusts the development key",

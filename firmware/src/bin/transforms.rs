@@ -9,6 +9,7 @@
 #![no_main]
 
 use cortex_m as _; // its critical-section implementation (single core)
+use stm32f4 as _; // the interrupt table cortex-m-rt links
 use cortex_m_rt::entry;
 use defmt_semihosting as _;
 use magloc_shared::transforms::gaf::{self, GafKind};

@@ -134,6 +134,10 @@ pub enum BoardArg<'a> {
     /// `cut=N`: a power cut during the N-th byte written to the release
     /// store (counted from 1); [`cut_arg`].
     Cut(u32),
+    /// `clock=HZ`: the processor clock of the board the QEMU board stands
+    /// for (one instruction a cycle; [`DEFAULT_CLOCK_HZ`] without it):
+    /// readings arrive at their recorded times on that clock; [`clock_arg`].
+    Clock(u32),
     /// Anything else: the trace's path.
     Trace(&'a str),
 }
@@ -142,6 +146,16 @@ pub enum BoardArg<'a> {
 #[cfg(any(test, feature = "std"))]
 pub fn store_arg(path: &str) -> std::string::String {
     std::format!("store={path}")
+}
+
+/// The clock the QEMU board models without `clock=`: the NUCLEO-F401RE's
+/// 84 MHz.
+pub const DEFAULT_CLOCK_HZ: u32 = 84_000_000;
+
+/// The `clock=` argument: the QEMU board stands for a board at `hz`.
+#[cfg(any(test, feature = "std"))]
+pub fn clock_arg(hz: u32) -> std::string::String {
+    std::format!("clock={hz}")
 }
 
 /// The `cut=` argument: power fails during the `n`-th byte the release
@@ -163,6 +177,8 @@ impl<'a> BoardArg<'a> {
             BoardArg::Store(v)
         } else if let Some(v) = a.strip_prefix("cut=") {
             BoardArg::Cut(v.parse().ok()?)
+        } else if let Some(v) = a.strip_prefix("clock=") {
+            BoardArg::Clock(v.parse().ok().filter(|&hz| hz > 0)?)
         } else if a == "start=none" {
             BoardArg::NoStart
         } else if let Some(v) = a.strip_prefix("start=") {
@@ -289,6 +305,12 @@ mod tests {
         );
         assert_eq!(BoardArg::parse(&cut_arg(3)), Some(BoardArg::Cut(3)));
         assert!(BoardArg::parse("cut=-1").is_none());
+        assert_eq!(
+            BoardArg::parse(&clock_arg(84_000_000)),
+            Some(BoardArg::Clock(84_000_000))
+        );
+        assert!(BoardArg::parse("clock=0").is_none());
+        assert!(BoardArg::parse("clock=84MHz").is_none());
         assert!(BoardArg::parse("start=1").is_none());
         assert!(BoardArg::faults("bus@1+2;melt@3+4").any(|s| s.is_none()));
     }
