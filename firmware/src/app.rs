@@ -433,15 +433,34 @@ pub fn run(
     duty: &mut Duty,
 ) -> i32 {
     loop {
+        if let Some(status) = run_for(loc, pipeline, queue, duty, u32::MAX) {
+            return status;
+        }
+    }
+}
+
+/// [`run`] for at most `events` events: `Some(status)` when the readings
+/// ended, `None` after `events`.
+pub fn run_for(
+    loc: &mut BoardLocator<'_>,
+    pipeline: &mut Pipeline,
+    queue: &mut Consumer<'_, Event>,
+    duty: &mut Duty,
+    events: u32,
+) -> Option<i32> {
+    let mut n = 0;
+    while n < events {
         duty.update();
         match queue.dequeue() {
             Some(event) => {
+                n += 1;
                 if let Some(status) = pipeline.handle(loc, event) {
                     duty.update();
-                    return status;
+                    return Some(status);
                 }
             }
             None => duty.sleep_unless(|| queue.ready()),
         }
     }
+    None
 }

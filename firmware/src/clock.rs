@@ -75,9 +75,11 @@ impl Rate {
         const N: u32 = 100_000;
         let t = now();
         crate::cycles::spin(N);
-        let ticks = now().wrapping_sub(t).max(1);
+        let ticks = now().wrapping_sub(t).max(1) as u64;
+        // Rounded: the call around the loop adds a few instructions, which
+        // truncation would turn into one part in 1024 too slow a clock.
         Rate {
-            instr_per_1024_ticks: ((2 * N as u64 * 1024) / ticks as u64) as u32,
+            instr_per_1024_ticks: ((2 * N as u64 * 1024 + ticks / 2) / ticks) as u32,
         }
     }
 

@@ -19,14 +19,11 @@ pub mod slot;
 #[cfg(target_os = "none")]
 pub mod stack;
 
-/// The board's peripheral access crate: the STM32F405's for the QEMU board
-/// (`netduinoplus2`), the STM32F401's (through stm32f4xx-hal) for the
-/// NUCLEO-F401RE. What magloc uses of it (TIM2, SysTick, the interrupt
-/// table RTIC binds) is the same on both.
-#[cfg(not(feature = "nucleo"))]
-pub use stm32f4::stm32f405 as pac;
-#[cfg(feature = "nucleo")]
-pub use stm32f4xx_hal::pac;
+/// The peripheral access crate of the NUCLEO-F401RE's STM32F401 (the one
+/// stm32f4xx-hal uses), on both boards: what magloc uses of it (TIM2 at
+/// 0x4000_0000, SysTick, the interrupt table RTIC binds) is the same on
+/// the STM32F405 QEMU's `netduinoplus2` emulates.
+pub use stm32f4::stm32f401 as pac;
 
 /// Position updates are logged with their raw IEEE-754 bits, so that the
 /// host compares them exactly (`magloc qemu` parses this line); a position

@@ -84,27 +84,38 @@ impl<'a, B: I2c> Sensors<'a, B> {
     pub fn read(&mut self) -> Result<Reading, SensorError<B::Error>> {
         let mut polls = 0;
         loop {
-            let (xl, g) = self.imu.data_ready().map_err(SensorError::Imu)?;
-            let m = self
-                .mag
-                .mag_status()
-                .map_err(|_| SensorError::Mag)?
-                .xyz_new_data();
-            if xl && g && m {
-                break;
+            if let Some((r, _)) = self.poll()? {
+                return Ok(r);
             }
             polls += 1;
             if polls >= MAX_POLLS {
                 return Err(SensorError::NotReady);
             }
         }
+    }
+
+    /// One look at both chips' status: the reading when both have new
+    /// data (with whether the magnetometer says it overwrote a reading
+    /// nobody read), `None` when one has not.
+    ///
+    /// # Errors
+    /// The chips'.
+    pub fn poll(&mut self) -> Result<Option<(Reading, bool)>, SensorError<B::Error>> {
+        let (xl, g) = self.imu.data_ready().map_err(SensorError::Imu)?;
+        let status = self.mag.mag_status().map_err(|_| SensorError::Mag)?;
+        if !(xl && g && status.xyz_new_data()) {
+            return Ok(None);
+        }
         let imu = self.imu.read().map_err(SensorError::Imu)?;
         let f = self.mag.magnetic_field().map_err(|_| SensorError::Mag)?;
         let (x, y, z) = f.xyz_nt();
-        Ok(Reading {
-            acc: imu.acc,
-            gyro: imu.gyro,
-            mag: mag_ut_from_nt([x, y, z]),
-        })
+        Ok(Some((
+            Reading {
+                acc: imu.acc,
+                gyro: imu.gyro,
+                mag: mag_ut_from_nt([x, y, z]),
+            },
+            status.xyz_overrun(),
+        )))
     }
 }

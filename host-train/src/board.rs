@@ -34,6 +34,71 @@ pub struct BoardRun {
     pub exit_code: Option<i32>,
     /// Readings skipped before the first fed.
     pub offset: usize,
+    /// What the board measured of time (its `realtime: lost readings`
+    /// line), when it got that far.
+    pub realtime: Option<Realtime>,
+}
+
+/// The board's account of time over a run (`app::Pipeline::report`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Realtime {
+    /// Readings lost in all.
+    pub lost: u32,
+    /// Of those, replaced in the sensor before they were read.
+    pub replaced: u32,
+    /// Of those, dropped because the queue was full.
+    pub queue_full: u32,
+    /// The most readings the queue held.
+    pub queue_peak: u32,
+    /// The longest a reading waited in the sensor (ticks of the clock).
+    pub longest_wait: u64,
+    /// Ticks awake.
+    pub awake: u64,
+    /// Ticks in all, from the first reading to the last.
+    pub total: u64,
+    /// The board's clock: ticks a second.
+    pub clock_hz: u32,
+    /// Instructions of the sampling task in all.
+    pub sampling: u64,
+}
+
+impl Realtime {
+    /// The line `realtime: lost readings: N (replaced before they were read
+    /// A, queue full B; ...); queue peak P of C; ...; longest wait in the
+    /// sensor W ticks; awake X of Y ticks at H Hz; sampling task S
+    /// instructions`, or `None` for another line.
+    pub fn parse(line: &str) -> Option<Realtime> {
+        let rest = line.strip_prefix("realtime: lost readings: ")?;
+        // The number after the first `label` in `rest`.
+        let num = |label: &str| -> Option<u64> {
+            let t = &rest[rest.find(label)? + label.len()..];
+            let j = t.find(|c: char| !c.is_ascii_digit()).unwrap_or(t.len());
+            t[..j].parse().ok()
+        };
+        let awake = &rest[rest.find("awake ")?..];
+        let total = awake.split(' ').nth(3)?.parse().ok()?;
+        Some(Realtime {
+            lost: rest.split(' ').next()?.parse().ok()?,
+            replaced: num("replaced before they were read ")?.try_into().ok()?,
+            queue_full: num("queue full ")?.try_into().ok()?,
+            queue_peak: num("queue peak ")?.try_into().ok()?,
+            longest_wait: num("longest wait in the sensor ")?,
+            awake: num("awake ")?,
+            total,
+            clock_hz: num("ticks at ")?.try_into().ok()?,
+            sampling: num("sampling task ")?,
+        })
+    }
+
+    /// Fraction of the time awake.
+    pub fn awake_fraction(&self) -> f64 {
+        self.awake as f64 / self.total.max(1) as f64
+    }
+
+    /// Seconds of the board's time the run covered.
+    pub fn seconds(&self) -> f64 {
+        self.total as f64 / self.clock_hz.max(1) as f64
+    }
 }
 
 /// The QEMU board's flash image of both slots: `file` (a signed weight
@@ -179,6 +244,21 @@ pub fn run(
     plan: StartPlan,
     timeout: Duration,
 ) -> Result<BoardRun> {
+    run_with(model, elf, trace, plan, timeout, &[])
+}
+
+/// [`run`] with more arguments for the firmware (`clock=HZ`, ...).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with(
+    model: &QuantModel,
+    elf: &Path,
+    trace: &OwnedTrace,
+    plan: StartPlan,
+    timeout: Duration,
+    firmware_args: &[String],
+) -> Result<BoardRun> {
     let dir = tempfile::tempdir().context("creating a temporary directory")?;
     let tpath = dir.path().join("trace.mlt");
     trace.write(&tpath)?;
@@ -206,12 +286,11 @@ pub fn run(
         )
         .into_iter()
         .chain([store])
+        .chain(firmware_args.iter().cloned())
         .collect(),
         extra_args: vec![
             "-device".into(),
             QEMU_BOARD.loader_arg(&spath),
-            "-icount".into(),
-            "shift=0,sleep=off".into(),
         ],
         ..Default::default()
     };
@@ -223,10 +302,14 @@ pub fn run(
         notes: Vec::new(),
         exit_code: out.exit_code,
         offset: plan.offset,
+        realtime: None,
     };
     for line in &out.lines {
         if let Some(f) = FixLine::parse(&line.message) {
             run.fixes.push((f.reading, f.position));
+        } else if let Some(r) = Realtime::parse(&line.message) {
+            run.realtime = Some(r);
+            run.notes.push(line.message.clone());
         } else if line.message.starts_with("done:") {
             run.summary = line.message.clone();
         } else if [
@@ -270,6 +353,21 @@ pub fn predict(
     start: crate::inference::Start,
     timeout: Duration,
 ) -> Result<(Dataset, Vec<[f32; 2]>, Vec<BoardRun>)> {
+    predict_with(model, elf, traces, start, timeout, &[])
+}
+
+/// [`predict`] with more arguments for the firmware (`clock=HZ`, ...).
+///
+/// # Errors
+/// As [`predict`].
+pub fn predict_with(
+    model: &QuantModel,
+    elf: &Path,
+    traces: &[OwnedTrace],
+    start: crate::inference::Start,
+    timeout: Duration,
+    firmware_args: &[String],
+) -> Result<(Dataset, Vec<[f32; 2]>, Vec<BoardRun>)> {
     use crate::inference::{DEFAULT_SEED, DEFAULT_START_NOISE_M};
     let w = model.weights();
     let mut rng = crate::sim::rng::Rng::new(DEFAULT_SEED ^ 0x5eed);
@@ -277,7 +375,7 @@ pub fn predict(
     for t in traces {
         let plan = StartPlan::of(t, &w, start, &mut rng, DEFAULT_START_NOISE_M)?;
         eprintln!("{}: running on the board ...", t.recording);
-        let r = run(model, elf, t, plan, timeout)?;
+        let r = run_with(model, elf, t, plan, timeout, firmware_args)?;
         for p in r.notes.iter().chain(&r.problems) {
             eprintln!("  board: {p}");
         }
@@ -336,4 +434,33 @@ pub fn as_dataset(traces: &[OwnedTrace], runs: &[BoardRun]) -> (Dataset, Vec<[f3
         ds.traces.push(tw);
     }
     (ds, pred)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Realtime;
+
+    #[test]
+    fn the_boards_realtime_line_parses() {
+        // As `firmware/src/app.rs`'s `Pipeline::report` writes it.
+        let line = "realtime: lost readings: 3 (replaced before they were read 1, queue full 2; gaps seen by the pipeline 3); queue peak 63 of 63; 14746 sampling ticks (7443 found nothing new); longest wait in the sensor 840789 ticks; awake 261379159 of 12280182280 ticks at 84000000 Hz; sampling task 25345746 instructions";
+        let r = Realtime::parse(line).unwrap();
+        assert_eq!(
+            r,
+            Realtime {
+                lost: 3,
+                replaced: 1,
+                queue_full: 2,
+                queue_peak: 63,
+                longest_wait: 840_789,
+                awake: 261_379_159,
+                total: 12_280_182_280,
+                clock_hz: 84_000_000,
+                sampling: 25_345_746,
+            }
+        );
+        assert!((r.seconds() - 146.19).abs() < 0.01);
+        assert!(Realtime::parse("realtime: a reading every 1680000 cycles").is_none());
+        assert!(Realtime::parse("health: Counters").is_none());
+    }
 }

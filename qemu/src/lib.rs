@@ -127,7 +127,15 @@ pub struct Qemu {
     pub argv: Vec<String>,
     /// More arguments (for example `-device loader,file=..,addr=..`).
     pub extra_args: Vec<String>,
+    /// QEMU's `-icount` option: [`ICOUNT`] unless changed. Time on the
+    /// board is instructions: one a nanosecond of virtual time, and a sleep
+    /// (WFI) jumps to the next timer event, so that a run is the same
+    /// however busy the host is.
+    pub icount: Option<String>,
 }
+
+/// The board's clock: `-icount shift=0,sleep=off`.
+pub const ICOUNT: &str = "shift=0,sleep=off";
 
 impl Default for Qemu {
     fn default() -> Self {
@@ -138,6 +146,7 @@ impl Default for Qemu {
             timeout: Duration::from_secs(120),
             argv: Vec::new(),
             extra_args: Vec::new(),
+            icount: Some(ICOUNT.into()),
         }
     }
 }
@@ -181,6 +190,7 @@ impl Qemu {
             .args(["-display", "none", "-monitor", "none", "-serial", "null"])
             .args(["-semihosting-config", "enable=on,target=native"])
             .args(self.argv_option())
+            .args(self.icount.iter().flat_map(|i| ["-icount", i.as_str()]))
             .args(&self.extra_args)
             .arg("-kernel")
             .arg(elf)

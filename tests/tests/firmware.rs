@@ -100,6 +100,10 @@ fn same_bits(m: &QuantModel, traces: &[OwnedTrace], start: Start) -> Vec<[f32; 2
     for r in &runs {
         assert_eq!(r.exit_code, Some(0), "{r:?}");
         assert!(r.problems.is_empty(), "{:?}", r.problems);
+        // In real time at the NUCLEO's 84 MHz, no reading lost.
+        let t = r.realtime.expect("the board reports its time");
+        assert_eq!(t.lost, 0, "{t:?}");
+        assert_eq!(t.clock_hz, 84_000_000);
     }
     assert_eq!(board.len(), host.len());
     assert!(!board.is_empty());
@@ -159,6 +163,51 @@ fn the_path_filter_alone_runs_bit_for_bit_on_the_board_without_a_start() {
     let nowhere = same_bits(&m, &traces, Start::Unknown);
     assert_eq!(noisy.len(), nowhere.len());
     assert_ne!(noisy, nowhere);
+}
+
+#[test]
+fn no_reading_is_lost_on_whole_walks_and_a_board_too_slow_counts_what_it_lost() {
+    use magloc_shared::board::contract::clock_arg;
+    let dir = tempfile::tempdir().unwrap();
+    // The default weight file for IPIN floor 0, on all five repetition-3
+    // walks, whole: host and board bit for bit, and (`same_bits`) no
+    // reading lost at 50 Hz on an 84 MHz board.
+    let m = localiser("ipin-floor0.toml", dir.path());
+    let traces: Vec<OwnedTrace> = (1..=5).map(|k| walk(k, f32::INFINITY, &m)).collect();
+    same_bits(&m, &traces, Start::Noisy);
+    // The board's time is the recording's: each reading at its recorded
+    // time (readings / rate seconds, to two reading periods: the end of the
+    // trace is seen at the tick after its last reading).
+    let (_, _, runs) =
+        magloc_train::board::predict(&m, elf(), &traces[3..4], Start::Noisy, Duration::from_secs(300))
+            .unwrap();
+    let t = runs[0].realtime.unwrap();
+    let fed = (traces[3].samples.len() - runs[0].offset) as f64;
+    let rate = f64::from(m.weights().sample_rate_hz);
+    assert!(
+        (t.seconds() - fed / rate).abs() <= 2.0 / rate,
+        "{} s on the board for {fed} readings at {rate} Hz",
+        t.seconds()
+    );
+    assert!(t.awake < t.total / 10, "{t:?}");
+    // At 1 MHz the pipeline (about 0.7 M instructions every 10 readings)
+    // cannot keep up: the queue fills and the board counts every reading
+    // it lost, and still ends its trace.
+    let (_, _, runs) = magloc_train::board::predict_with(
+        &m,
+        elf(),
+        &traces[3..4],
+        Start::Noisy,
+        Duration::from_secs(300),
+        &[clock_arg(1_000_000)],
+    )
+    .unwrap();
+    assert_eq!(runs[0].exit_code, Some(0));
+    let slow = runs[0].realtime.unwrap();
+    assert!(slow.queue_full > 0, "{slow:?}");
+    assert_eq!(slow.lost, slow.replaced + slow.queue_full);
+    assert_eq!(slow.queue_peak, 63);
+    assert!(slow.awake > slow.total * 9 / 10, "{slow:?}");
 }
 
 #[test]

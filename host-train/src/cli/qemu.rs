@@ -35,6 +35,12 @@ pub struct Args {
     /// Seconds before a run is killed.
     #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..=86_400))]
     pub timeout: u64,
+    /// The clock (Hz) of the board the QEMU board stands for, one
+    /// instruction a cycle: the trace's readings arrive at their recorded
+    /// times on it, and one the board is too busy to read is lost
+    /// [default: 84000000, the NUCLEO-F401RE's].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1_000_000..=1_000_000_000))]
+    pub clock: Option<u32>,
 }
 
 /// Runs the command.
@@ -51,6 +57,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         output,
         elf,
         timeout,
+        clock,
     } = args;
     run_qemu(
         &weights,
@@ -60,6 +67,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &output,
         elf.as_deref(),
         timeout,
+        clock,
     )
 }
 
@@ -71,6 +79,7 @@ fn run_qemu(
     output: &std::path::Path,
     elf: Option<&std::path::Path>,
     timeout: u64,
+    clock: Option<u32>,
 ) -> anyhow::Result<()> {
     use magloc_train::inference::{read_inputs, write_predictions, QuantModel, Report};
     let m = QuantModel::load(weights)?;
@@ -80,12 +89,17 @@ fn run_qemu(
     magloc_train::inference::check_rate(&traces, w.sample_rate_hz as f64, "the weights expect")
         .map_err(|e| anyhow::anyhow!("{e}; nothing written"))?;
     let elf = magloc_train::board::firmware_elf(elf)?;
-    let (ds, pred, runs) = magloc_train::board::predict(
+    let firmware_args: Vec<String> = clock
+        .map(magloc_shared::board::contract::clock_arg)
+        .into_iter()
+        .collect();
+    let (ds, pred, runs) = magloc_train::board::predict_with(
         &m,
         &elf,
         &traces,
         start,
         std::time::Duration::from_secs(timeout),
+        &firmware_args,
     )?;
     // A run that timed out or failed gives part of a trace: no CSV then.
     if let Some((t, r)) = traces
@@ -105,6 +119,23 @@ fn run_qemu(
     }
     write_predictions(output, &traces, &ds, &pred)?;
     eprintln!("{} positions -> {}", pred.len(), output.display());
+    // Time on the board: every run reports it (a firmware that does not is
+    // older than the real-time board).
+    let times: Vec<_> = runs.iter().filter_map(|r| r.realtime).collect();
+    if times.len() == runs.len() {
+        let lost: u32 = times.iter().map(|r| r.lost).sum();
+        let (awake, total) = times
+            .iter()
+            .fold((0u64, 0u64), |(a, t), r| (a + r.awake, t + r.total));
+        println!(
+            "lost readings: {lost} (of {} traces at {:.0} MHz; awake {:.2}% of the time)",
+            runs.len(),
+            times[0].clock_hz as f64 / 1e6,
+            100.0 * awake as f64 / total.max(1) as f64
+        );
+    } else {
+        println!("lost readings: not reported by this firmware");
+    }
     if ds.windows.iter().any(|w| !w.target[0].is_nan()) {
         let r = Report::of(m.weights().name, &ds, &pred);
         println!(
