@@ -46,6 +46,12 @@ fn budget_prints_every_row_measured_on_the_board() {
         &s(&sim.join("walk00-rep01.mlt")),
         "--start",
         "5,5",
+        // Currents given on the command line (not a datasheet's): the
+        // arithmetic of the row is checked below.
+        "--run-ma",
+        "10",
+        "--sleep-ma",
+        "4",
     ]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(
@@ -59,14 +65,17 @@ fn budget_prints_every_row_measured_on_the_board() {
         "| static RAM + peak stack",
         "| instructions per update | 1500000 | mean ",
         "| signature check at boot | | ",
-        "| awake per second of readings",
+        "| readings lost (replaced unread, or the queue of 63 full) | 0 | 0 (",
+        "| longest a reading waited in the sensor |",
+        "| awake (measured: time out of WFI, sampling task included) | 100% |",
+        "| mean current of the microcontroller (10 mA run, 4 mA sleep, as given) |",
     ] {
         let line = out
             .lines()
             .find(|l| l.starts_with(row))
             .unwrap_or_else(|| panic!("no row {row:?}:\n{out}"));
         assert!(
-            line.ends_with("| met |") || row.contains("signature"),
+            line.ends_with("| met |") || row.contains("signature") || row.contains("current"),
             "{line}"
         );
     }
@@ -78,4 +87,20 @@ fn budget_prints_every_row_measured_on_the_board() {
         .and_then(|n| n.parse().ok())
         .unwrap();
     assert!(mean > 10_000, "{out}");
+    // The mean current is the awake fraction's mix of the two currents.
+    let pct = |line: &str| -> f64 {
+        let m = line.split("% at ").next().unwrap();
+        m.rsplit(' ').next().unwrap().parse().unwrap()
+    };
+    let awake = pct(out.lines().find(|l| l.starts_with("| awake")).unwrap());
+    assert!(awake > 0.0 && awake < 100.0, "{out}");
+    let ma: f64 = out
+        .lines()
+        .find(|l| l.starts_with("| mean current"))
+        .and_then(|l| l.split("| | ").nth(1))
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap();
+    let expect = awake / 100.0 * 10.0 + (1.0 - awake / 100.0) * 4.0;
+    assert!((ma - expect).abs() < 0.01, "{ma} mA, {expect} mA expected:\n{out}");
 }

@@ -45,6 +45,14 @@ pub struct Args {
     /// Seconds before the QEMU run is killed.
     #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..=86_400))]
     pub timeout: u64,
+    /// The microcontroller's supply current in Run mode at the board's
+    /// clock, mA (from its datasheet): with --sleep-ma, the table adds the
+    /// mean current and the charge an hour of use takes.
+    #[arg(long, requires = "sleep_ma", value_parser = super::args::f64_in(0.0, 1000.0))]
+    pub run_ma: Option<f64>,
+    /// Its supply current in Sleep mode (WFI) at that clock, mA.
+    #[arg(long, requires = "run_ma", value_parser = super::args::f64_in(0.0, 1000.0))]
+    pub sleep_ma: Option<f64>,
 }
 
 /// A board's limits.
@@ -125,12 +133,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         magloc_train::board::build_firmware(&root, QEMU.binary, true)?
     };
     let start = args.start.map_or(Start::Noisy, Start::At);
-    let (_, _, runs) = magloc_train::board::predict(
+    // The QEMU board stands for this board's clock: readings arrive at
+    // their recorded times on it.
+    let (_, _, runs) = magloc_train::board::predict_with(
         &q,
         &qemu_elf,
         &traces,
         start,
         std::time::Duration::from_secs(args.timeout),
+        &[magloc_shared::board::contract::clock_arg(limits.clock_hz as u32)],
     )?;
     let r = &runs[0];
     if r.exit_code != Some(0) {
@@ -165,9 +176,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let file = magloc_train::board::board_file(&q)?;
     let slot_room = (magloc_shared::format::slots::QEMU_BOARD.len as usize
         - magloc_shared::format::slots::BODY_OFFSET) as u64;
-    let updates_per_s = w.sample_rate_hz as f64 / w.features.step as f64;
-    let per_s = (mean + between) as f64 * updates_per_s;
-    let awake = per_s / limits.clock_hz;
+    let time = r
+        .realtime
+        .context("the board printed no realtime line (a firmware older than the real-time board)")?;
+    let awake = time.awake_fraction();
+    let per_s = time.awake as f64 / time.seconds().max(1e-9);
 
     let verdict = |ok: bool| if ok { "met" } else { "**missed**" };
     let kib = |b: u64| format!("{:.1} KiB ({b} B)", b as f64 / 1024.0);
@@ -229,16 +242,40 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     println!(
-        "| awake per second of readings ({:.2} updates/s, one instruction a cycle) | 100% | {:.2} M instructions, {:.1}% at {:.0} MHz | {} |",
-        updates_per_s,
+        "| readings lost (replaced unread, or the queue of {} full) | 0 | {} ({} replaced, {} queue full; queue peak {}) | {} |",
+        63,
+        time.lost,
+        time.replaced,
+        time.queue_full,
+        time.queue_peak,
+        verdict(time.lost == 0)
+    );
+    println!(
+        "| longest a reading waited in the sensor | one reading period ({:.1} ms) | {:.2} ms | {} |",
+        1e3 / w.sample_rate_hz as f64,
+        time.longest_wait as f64 / limits.clock_hz * 1e3,
+        verdict((time.longest_wait as f64 / limits.clock_hz) < 1.0 / w.sample_rate_hz as f64)
+    );
+    println!(
+        "| awake (measured: time out of WFI, sampling task included) | 100% | {:.2} M cycles a second of readings, {:.2}% at {:.0} MHz | {} |",
         per_s / 1e6,
         100.0 * awake,
         limits.clock_hz / 1e6,
         verdict(awake < 1.0)
     );
+    println!(
+        "| - of which the sampling task | | {:.2} M instructions a second | |",
+        time.sampling as f64 / time.seconds().max(1e-9) / 1e6
+    );
+    if let (Some(run_ma), Some(sleep_ma)) = (args.run_ma, args.sleep_ma) {
+        let ma = awake * run_ma + (1.0 - awake) * sleep_ma;
+        println!(
+            "| mean current of the microcontroller ({run_ma} mA run, {sleep_ma} mA sleep, as given) | | {ma:.2} mA, {ma:.2} mAh an hour of use | |"
+        );
+    }
     if args.board == Board::Nucleo {
         println!(
-            "\nRAM peaks and instructions are the QEMU board's (the same application code); code and data sizes are the NUCLEO binary's."
+            "\nRAM peaks, instructions and time are the QEMU board's (the same application code, at the NUCLEO's clock, one instruction a cycle); code and data sizes are the NUCLEO binary's. On the NUCLEO the sampling task also waits on the I2C bus (400 kHz), which the QEMU board's replayer does not."
         );
     }
     Ok(())
