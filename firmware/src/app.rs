@@ -194,6 +194,17 @@ impl<'q, S: Source> Sampler<'q, S> {
     }
 }
 
+/// The sampling task's body on every board: one [`Sampler::tick`] (once
+/// the pipeline has handed the sampler over), its time added to
+/// [`clock::sampling`].
+pub fn sampling_task<S: Source>(sampler: &mut Option<Sampler<'_, S>>) {
+    let t = clock::now();
+    if let Some(s) = sampler {
+        s.tick();
+    }
+    clock::sampling(clock::now().wrapping_sub(t));
+}
+
 /// Time awake and asleep, from TIM2 ([`clock::now`]).
 #[derive(Clone, Copy, Debug)]
 pub struct Duty {

@@ -185,7 +185,6 @@ fn signature_cost(rate: Rate) {
     }
 }
 
-
 /// The trace, replayed through the sensors' registers in virtual time.
 pub struct Replay {
     file: File,
@@ -210,7 +209,10 @@ pub struct Replay {
 impl Replay {
     fn read(&mut self) -> Result<Option<TraceSample>, i32> {
         let file = &mut self.file;
-        match self.stream.next_sample(&mut |buf: &mut [u8]| file.read(buf)) {
+        match self
+            .stream
+            .next_sample(&mut |buf: &mut [u8]| file.read(buf))
+        {
             Ok(s) => Ok(s),
             Err(StreamError::Trace(e)) => {
                 defmt::error!("trace: {}", e);
@@ -258,9 +260,7 @@ impl Source for Replay {
         };
         let k = self.next;
         self.next += 1;
-        self.latency = self
-            .latency
-            .max(self.elapsed - k as u64 * self.period);
+        self.latency = self.latency.max(self.elapsed - k as u64 * self.period);
         let fault = self
             .faults
             .iter()
@@ -340,8 +340,10 @@ mod app {
             rate.instr_per_1024_ticks
         );
         let (producer, consumer) = cx.local.queue.split();
-        let bus: &'static Mutex<RefCell<Replayer>> =
-            cx.local.bus.insert(Mutex::new(RefCell::new(Replayer::new())));
+        let bus: &'static Mutex<RefCell<Replayer>> = cx
+            .local
+            .bus
+            .insert(Mutex::new(RefCell::new(Replayer::new())));
         (
             Shared { sampler: None },
             Local {
@@ -357,13 +359,7 @@ mod app {
     /// The sampling task: one reading a tick.
     #[task(binds = SysTick, priority = 1, shared = [sampler])]
     fn tick(mut cx: tick::Context) {
-        let t = clock::now();
-        cx.shared.sampler.lock(|s| {
-            if let Some(s) = s {
-                s.tick();
-            }
-        });
-        clock::sampling(clock::now().wrapping_sub(t));
+        cx.shared.sampler.lock(magloc::sampling_task);
     }
 
     #[idle(local = [consumer, producer, replayer, syst, rate], shared = [sampler])]
@@ -534,7 +530,9 @@ mod app {
         let ticks = (s0.wrapping_sub(s1) & 0x00FF_FFFF) as u64;
         let tim = t1.wrapping_sub(t0).max(1) as u64;
         let reload = (period * ticks + tim / 2) / tim;
-        (1..=0x00FF_FFFF).contains(&reload).then_some(reload as u32 - 1)
+        (1..=0x00FF_FFFF)
+            .contains(&reload)
+            .then_some(reload as u32 - 1)
     }
 
     fn start_systick(syst: &mut cortex_m::peripheral::SYST, reload: u32) {

@@ -5,16 +5,18 @@
 
 use core::cell::RefCell;
 
-use embedded_hal::i2c::I2c;
 use critical_section::Mutex;
+use embedded_hal::i2c::I2c;
 use embedded_hal_bus::i2c::CriticalSectionDevice;
 use lsm303agr::{mode, Lsm303agr, MagMode, MagOutputDataRate};
 use magloc_shared::board::sensors::lsm6dsl::{self, DataRate, Lsm6dsl};
 use magloc_shared::board::sensors::{mag_ut_from_nt, Settings};
 use magloc_shared::pipeline::locator::Reading;
 
-type Agr<'a, B> =
-    Lsm303agr<lsm303agr::interface::I2cInterface<CriticalSectionDevice<'a, B>>, mode::MagContinuous>;
+type Agr<'a, B> = Lsm303agr<
+    lsm303agr::interface::I2cInterface<CriticalSectionDevice<'a, B>>,
+    mode::MagContinuous,
+>;
 
 /// Why the sensors failed; `E` is the bus error.
 #[derive(Debug, defmt::Format)]

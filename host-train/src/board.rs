@@ -288,10 +288,7 @@ pub fn run_with(
         .chain([store])
         .chain(firmware_args.iter().cloned())
         .collect(),
-        extra_args: vec![
-            "-device".into(),
-            QEMU_BOARD.loader_arg(&spath),
-        ],
+        extra_args: vec!["-device".into(), QEMU_BOARD.loader_arg(&spath)],
         ..Default::default()
     };
     let out = qemu.run(elf)?;

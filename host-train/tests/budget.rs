@@ -102,5 +102,8 @@ fn budget_prints_every_row_measured_on_the_board() {
         .and_then(|n| n.parse().ok())
         .unwrap();
     let expect = awake / 100.0 * 10.0 + (1.0 - awake / 100.0) * 4.0;
-    assert!((ma - expect).abs() < 0.01, "{ma} mA, {expect} mA expected:\n{out}");
+    assert!(
+        (ma - expect).abs() < 0.01,
+        "{ma} mA, {expect} mA expected:\n{out}"
+    );
 }

@@ -178,9 +178,14 @@ fn no_reading_is_lost_on_whole_walks_and_a_board_too_slow_counts_what_it_lost() 
     // The board's time is the recording's: each reading at its recorded
     // time (readings / rate seconds, to two reading periods: the end of the
     // trace is seen at the tick after its last reading).
-    let (_, _, runs) =
-        magloc_train::board::predict(&m, elf(), &traces[3..4], Start::Noisy, Duration::from_secs(300))
-            .unwrap();
+    let (_, _, runs) = magloc_train::board::predict(
+        &m,
+        elf(),
+        &traces[3..4],
+        Start::Noisy,
+        Duration::from_secs(300),
+    )
+    .unwrap();
     let t = runs[0].realtime.unwrap();
     let fed = (traces[3].samples.len() - runs[0].offset) as f64;
     let rate = f64::from(m.weights().sample_rate_hz);

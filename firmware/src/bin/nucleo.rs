@@ -76,11 +76,7 @@ impl Source for Live {
             Err(e) => {
                 self.failures += 1;
                 if self.failures <= 3 || self.failures % 1000 == 0 {
-                    defmt::warn!(
-                        "reading {=u32}: sensors: {}",
-                        k,
-                        defmt::Debug2Format(&e)
-                    );
+                    defmt::warn!("reading {=u32}: sensors: {}", k, defmt::Debug2Format(&e));
                 }
                 self.next += 1;
                 (k, Sample::Failed)
@@ -176,13 +172,7 @@ mod app {
     /// The sampling task: a look at the sensors a tick.
     #[task(binds = SysTick, priority = 1, shared = [sampler])]
     fn tick(mut cx: tick::Context) {
-        let t = clock::now();
-        cx.shared.sampler.lock(|s| {
-            if let Some(s) = s {
-                s.tick();
-            }
-        });
-        clock::sampling(clock::now().wrapping_sub(t));
+        cx.shared.sampler.lock(magloc::sampling_task);
     }
 
     #[idle(local = [consumer, producer, i2c, syst, delay, flash, rate], shared = [sampler])]

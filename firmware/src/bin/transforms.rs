@@ -9,13 +9,13 @@
 #![no_main]
 
 use cortex_m as _; // its critical-section implementation (single core)
-use stm32f4 as _; // the interrupt table cortex-m-rt links
 use cortex_m_rt::entry;
 use defmt_semihosting as _;
 use magloc_shared::transforms::gaf::{self, GafKind};
 use magloc_shared::transforms::paa::{self, Segmentation};
 use magloc_shared::transforms::rp::{self, RpParams};
 use magloc_shared::{transforms::mtf, Error, Metric, Real};
+use stm32f4 as _; // the interrupt table cortex-m-rt links
 
 /// A transform, as the golden fixture names it.
 #[derive(Clone, Copy, defmt::Format)]

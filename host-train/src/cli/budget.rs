@@ -141,7 +141,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &traces,
         start,
         std::time::Duration::from_secs(args.timeout),
-        &[magloc_shared::board::contract::clock_arg(limits.clock_hz as u32)],
+        &[magloc_shared::board::contract::clock_arg(
+            limits.clock_hz as u32,
+        )],
     )?;
     let r = &runs[0];
     if r.exit_code != Some(0) {
@@ -176,9 +178,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let file = magloc_train::board::board_file(&q)?;
     let slot_room = (magloc_shared::format::slots::QEMU_BOARD.len as usize
         - magloc_shared::format::slots::BODY_OFFSET) as u64;
-    let time = r
-        .realtime
-        .context("the board printed no realtime line (a firmware older than the real-time board)")?;
+    let time = r.realtime.context(
+        "the board printed no realtime line (a firmware older than the real-time board)",
+    )?;
     let awake = time.awake_fraction();
     let per_s = time.awake as f64 / time.seconds().max(1e-9);
 
