@@ -50,7 +50,7 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let Args {
         weights,
-        trace,
+        trace: input,
         format,
         start,
         no_start,
@@ -59,32 +59,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         timeout,
         clock,
     } = args;
-    run_qemu(
-        &weights,
-        &trace,
-        format,
-        magloc_train::inference::Start::of_args(start, no_start),
-        &output,
-        elf.as_deref(),
-        timeout,
-        clock,
-    )
-}
-
-fn run_qemu(
-    weights: &std::path::Path,
-    input: &[PathBuf],
-    format: Option<Format>,
-    start: magloc_train::inference::Start,
-    output: &std::path::Path,
-    elf: Option<&std::path::Path>,
-    timeout: u64,
-    clock: Option<u32>,
-) -> anyhow::Result<()> {
+    let start = magloc_train::inference::Start::of_args(start, no_start);
+    let (weights, output, elf) = (weights.as_path(), output.as_path(), elf.as_deref());
     use magloc_train::inference::{read_inputs, write_predictions, QuantModel, Report};
     let m = QuantModel::load(weights)?;
     let w = m.weights();
-    let traces = read_inputs(input, format, w.sample_rate_hz as f64, w.origin)?;
+    let traces = read_inputs(&input, format, w.sample_rate_hz as f64, w.origin)?;
     // What the board would refuse, before it runs (and before any output).
     magloc_train::inference::check_rate(&traces, w.sample_rate_hz as f64, "the weights expect")
         .map_err(|e| anyhow::anyhow!("{e}; nothing written"))?;
