@@ -1,9 +1,12 @@
 //! The magloc application, the same on every board: the sensors over an
 //! `embedded_hal::i2c::I2c` bus, the weights from their flash slot, and the
 //! shared pipeline (`magloc_shared::pipeline::locator`) from readings to positions.
-//! A board's binary supplies the bus and the loop: `src/main.rs` the QEMU
-//! board (sensors replayed from a recorded trace), `src/bin/nucleo.rs` the
-//! NUCLEO-F401RE with an X-NUCLEO-IKS01A2.
+//! It runs in real time ([`app`], RTIC 2): a sampling task on SysTick reads
+//! the sensors into a queue, the pipeline empties it in `idle` and sleeps
+//! (WFI) when it is empty; [`clock`] is TIM2. A board's binary supplies the
+//! RTIC `init` and the [`app::Source`] of readings: `src/main.rs` the QEMU
+//! board (sensors replayed from a recorded trace in virtual time),
+//! `src/bin/nucleo.rs` the NUCLEO-F401RE with an X-NUCLEO-IKS01A2.
 #![no_std]
 
 #[cfg(target_os = "none")]
