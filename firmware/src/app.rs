@@ -308,7 +308,16 @@ impl Pipeline {
     }
 
     /// Readings the index jumped over are gaps, as the sensors failing.
+    /// Each run of them is logged (`magloc_shared::board::contract::GapLine`),
+    /// so that the host can model the same readings.
     fn catch_up(&mut self, k: u32, loc: &mut BoardLocator<'_>) {
+        if self.next < k {
+            defmt::warn!(
+                "lost {=u32}+{=u32} (the board fell behind, or read too late)",
+                self.next,
+                k - self.next
+            );
+        }
         while self.next < k {
             self.gaps += 1;
             self.health.missed(loc);

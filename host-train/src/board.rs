@@ -37,6 +37,9 @@ pub struct BoardRun {
     /// What the board measured of time (its `realtime: lost readings`
     /// line), when it got that far.
     pub realtime: Option<Realtime>,
+    /// The runs of readings it lost, in order (its `lost FIRST+COUNT` lines):
+    /// [`crate::inference::QuantModel::predict_with_gaps`] models them.
+    pub gaps: Vec<magloc_shared::board::contract::GapLine>,
 }
 
 /// The board's account of time over a run (`app::Pipeline::report`).
@@ -300,6 +303,7 @@ pub fn run_with(
         exit_code: out.exit_code,
         offset: plan.offset,
         realtime: None,
+        gaps: Vec::new(),
     };
     for line in &out.lines {
         if let Some(f) = FixLine::parse(&line.message) {
@@ -307,6 +311,9 @@ pub fn run_with(
         } else if let Some(r) = Realtime::parse(&line.message) {
             run.realtime = Some(r);
             run.notes.push(line.message.clone());
+        } else if let Some(g) = magloc_shared::board::contract::GapLine::parse(&line.message) {
+            run.gaps.push(g);
+            run.problems.push(line.to_string());
         } else if line.message.starts_with("done:") {
             run.summary = line.message.clone();
         } else if [

@@ -431,6 +431,25 @@ impl QuantModel {
         start_noise_m: f64,
         seed: u64,
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
+        self.predict_with_gaps(traces, start, start_noise_m, seed, &[])
+    }
+
+    /// [`QuantModel::predict`] with readings lost: `gaps[i]` the runs of
+    /// readings of trace `i` (counted from the first fed, as a board run's
+    /// `lost FIRST+COUNT` lines count them) that are taken as readings the
+    /// sensors did not give, as the board took them. Traces past the end of
+    /// `gaps` lose none.
+    ///
+    /// # Errors
+    /// As [`QuantModel::predict`].
+    pub fn predict_with_gaps(
+        &self,
+        traces: &[OwnedTrace],
+        start: Start,
+        start_noise_m: f64,
+        seed: u64,
+        gaps: &[Vec<magloc_shared::board::contract::GapLine>],
+    ) -> Result<(Dataset, Vec<[f32; 2]>)> {
         use magloc_shared::board::sensors::{round_trip, Settings};
         use magloc_shared::pipeline::locator::{HostLocator, Reading};
         let w = self.weights();
@@ -466,7 +485,12 @@ impl QuantModel {
             );
             let mut health =
                 magloc_shared::pipeline::health::Health::new(w.features.window_len, sensors);
+            let lost = gaps.get(ti).map_or(&[][..], |g| g.as_slice());
             for (k, s) in t.samples[offset..].iter().enumerate() {
+                if lost.iter().any(|g| g.covers(k as u32)) {
+                    health.missed(&mut loc);
+                    continue;
+                }
                 // What the board's drivers read for this sample (a trace in
                 // another sensor's own unit, Aalto's Trivisio, is taken as it is).
                 let raw = Reading {

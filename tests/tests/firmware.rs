@@ -198,7 +198,7 @@ fn no_reading_is_lost_on_whole_walks_and_a_board_too_slow_counts_what_it_lost() 
     // At 1 MHz the pipeline (about 0.7 M instructions every 10 readings)
     // cannot keep up: the queue fills and the board counts every reading
     // it lost, and still ends its trace.
-    let (_, _, runs) = magloc_train::board::predict_with(
+    let (_, board, runs) = magloc_train::board::predict_with(
         &m,
         elf(),
         &traces[3..4],
@@ -213,6 +213,43 @@ fn no_reading_is_lost_on_whole_walks_and_a_board_too_slow_counts_what_it_lost() 
     assert_eq!(slow.lost, slow.replaced + slow.queue_full);
     assert_eq!(slow.queue_peak, 63);
     assert!(slow.awake > slow.total * 9 / 10, "{slow:?}");
+    // The board logs each run of readings it lost; the host, told of them,
+    // gives the board's positions bit for bit (the same readings, the same
+    // gaps), and they are not the positions of the whole walk.
+    let gaps = &runs[0].gaps;
+    assert!(!gaps.is_empty());
+    let in_gaps: u32 = gaps.iter().map(|g| g.count).sum();
+    assert!(
+        in_gaps <= slow.lost,
+        "{in_gaps} in gaps, {} lost",
+        slow.lost
+    );
+    let (_, host) = m
+        .predict_with_gaps(
+            &traces[3..4],
+            Start::Noisy,
+            DEFAULT_START_NOISE_M,
+            DEFAULT_SEED,
+            std::slice::from_ref(gaps),
+        )
+        .unwrap();
+    assert_eq!(board.len(), host.len());
+    for (k, (b, h)) in board.iter().zip(&host).enumerate() {
+        assert_eq!(
+            [b[0].to_bits(), b[1].to_bits()],
+            [h[0].to_bits(), h[1].to_bits()],
+            "position {k}"
+        );
+    }
+    let (_, whole) = m
+        .predict(
+            &traces[3..4],
+            Start::Noisy,
+            DEFAULT_START_NOISE_M,
+            DEFAULT_SEED,
+        )
+        .unwrap();
+    assert_ne!(whole, host);
 }
 
 #[test]

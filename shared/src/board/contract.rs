@@ -195,6 +195,41 @@ impl<'a> BoardArg<'a> {
     }
 }
 
+/// Readings the board lost, as it logs them: `lost FIRST+COUNT (...)`,
+/// FIRST the index of the first (counted as [`FixLine::reading`] is), COUNT
+/// how many in a row. The pipeline took them as readings the sensors did
+/// not give (a gap in its window); the host models the same readings by
+/// treating them so. The firmware's defmt format string starts
+/// `"lost {=u32}+{=u32}"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GapLine {
+    /// Index of the first reading lost.
+    pub first: u32,
+    /// Readings lost in a row.
+    pub count: u32,
+}
+
+impl GapLine {
+    /// Every gap line starts with it.
+    pub const PREFIX: &'static str = "lost ";
+
+    /// The gap a board's log line holds, or `None` for any other line.
+    pub fn parse(line: &str) -> Option<GapLine> {
+        let rest = line.strip_prefix(Self::PREFIX)?;
+        let span = rest.split_whitespace().next()?;
+        let (first, count) = span.split_once('+')?;
+        Some(GapLine {
+            first: first.parse().ok()?,
+            count: count.parse().ok()?,
+        })
+    }
+
+    /// Whether reading `k` is in the gap.
+    pub fn covers(&self, k: u32) -> bool {
+        k >= self.first && k - self.first < self.count
+    }
+}
+
 /// The start a board run is given.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum BoardStart {
@@ -310,6 +345,17 @@ mod tests {
             Some(BoardArg::Clock(84_000_000))
         );
         assert!(BoardArg::parse("clock=0").is_none());
+        let g = GapLine::parse("lost 120+3 (the board fell behind, or read too late)").unwrap();
+        assert_eq!(
+            g,
+            GapLine {
+                first: 120,
+                count: 3
+            }
+        );
+        assert!(!g.covers(119) && g.covers(120) && g.covers(122) && !g.covers(123));
+        assert!(GapLine::parse("lost readings: 0").is_none());
+        assert!(GapLine::parse("fix 1 0 0 bits 0 0").is_none());
         assert!(BoardArg::parse("clock=84MHz").is_none());
         assert!(BoardArg::parse("start=1").is_none());
         assert!(BoardArg::faults("bus@1+2;melt@3+4").any(|s| s.is_none()));
