@@ -2,9 +2,10 @@
 //! apart from computing. RTIC 2 binds it to each board (`src/main.rs`,
 //! `src/bin/nucleo.rs`):
 //!
-//! - the **sampling task** ([`Sampler::tick`]), bound to SysTick at one
-//!   tick a reading, preempts everything else: it reads the sensors (a
-//!   board's [`Source`]) into a queue and returns;
+//! - the **sampling task** ([`sampling_task`], [`Sampler::tick`]), bound
+//!   to SysTick at [`TICKS_PER_READING`] ticks a reading period
+//!   ([`start_sampling`]), preempts everything else: it reads the sensors
+//!   (a board's [`Source`]) into a queue and returns;
 //! - the **pipeline** ([`Pipeline::handle`], driven by [`run`]) is `idle`,
 //!   the lowest priority: it empties the queue, one reading at a time,
 //!   and sleeps (WFI) when the queue is empty.
@@ -86,8 +87,7 @@ pub trait Source {
 
 /// The sampling task's state: the source and the queue's producer end.
 pub struct Sampler<'q, S> {
-    /// The board's sensors.
-    pub source: S,
+    source: S,
     out: Producer<'q, Event>,
     full: u32,
     peak: usize,
@@ -176,11 +176,6 @@ impl<'q, S: Source> Sampler<'q, S> {
         }
     }
 
-    /// Whether the end has been queued.
-    pub fn done(&self) -> bool {
-        self.done
-    }
-
     /// The counts so far.
     pub fn lost(&self) -> Lost {
         Lost {
@@ -203,6 +198,16 @@ pub fn sampling_task<S: Source>(sampler: &mut Option<Sampler<'_, S>>) {
         s.tick();
     }
     clock::sampling(clock::now().wrapping_sub(t));
+}
+
+/// Starts SysTick from the core clock, interrupting every `reload + 1`
+/// ticks: the sampling task's pace, on every board.
+pub fn start_sampling(syst: &mut cortex_m::peripheral::SYST, reload: u32) {
+    syst.set_clock_source(cortex_m::peripheral::syst::SystClkSource::Core);
+    syst.set_reload(reload);
+    syst.clear_current();
+    syst.enable_interrupt();
+    syst.enable_counter();
 }
 
 /// Time awake and asleep, from TIM2 ([`clock::now`]).
@@ -311,17 +316,17 @@ impl Pipeline {
     /// Each run of them is logged (`magloc_shared::board::contract::GapLine`),
     /// so that the host can model the same readings.
     fn catch_up(&mut self, k: u32, loc: &mut BoardLocator<'_>) {
-        if self.next < k {
+        let lost = k.saturating_sub(self.next);
+        if lost > 0 {
             defmt::warn!(
                 "lost {=u32}+{=u32} (the board fell behind, or read too late)",
                 self.next,
-                k - self.next
+                lost
             );
-        }
-        while self.next < k {
-            self.gaps += 1;
-            self.health.missed(loc);
-            self.next += 1;
+            self.gaps += lost;
+            for _ in 0..lost {
+                self.health.missed(loc);
+            }
         }
         self.next = k.wrapping_add(1);
     }

@@ -6,15 +6,15 @@
 //! the newest usable of two flash slots (`memory.x`,
 //! `magloc_shared::format::slots`), put there by `qemu -device loader`.
 //!
-//! Time (RTIC 2, `magloc_firmware::app`): SysTick ticks at the trace's
-//! rate and the sampling task reads the sensors into a queue; the pipeline
-//! runs in `idle` and sleeps (WFI) when the queue is empty. Under
-//! `qemu -icount shift=0,sleep=off` an instruction is a nanosecond of
+//! Time (RTIC 2, `magloc_firmware::app`): SysTick ticks four times a
+//! reading period and the sampling task reads the sensors into a queue;
+//! the pipeline runs in `idle` and sleeps (WFI) when the queue is empty.
+//! Under `qemu -icount shift=0,sleep=off` an instruction is a nanosecond of
 //! virtual time and a sleep jumps to the next tick; the board stands for
 //! one at `clock=HZ` (84 MHz without it, one instruction a cycle): reading
-//! k of the trace is in the sensor from k - 1/2 periods of that clock after
-//! the first, so a reading the sampling task comes to too late has been
-//! replaced, and is lost.
+//! k of the trace is in the sensor from k periods of that clock after the
+//! first, so a reading the sampling task comes to after the next one
+//! arrived has been replaced, and is lost.
 //!
 //! Arguments (semihosting command line, `magloc_shared::board::contract`):
 //! `TRACE [skip=N] [start=XBITS:YBITS] [faults=KIND@FIRST+COUNT;...]
@@ -207,13 +207,16 @@ pub struct Replay {
 }
 
 impl Replay {
-    fn read(&mut self) -> Result<Option<TraceSample>, i32> {
+    /// The next sample of the trace; `Err(0)` at its end (the whole trace
+    /// read and its CRC matched), `Err(1)` when it is damaged or unreadable.
+    fn read(&mut self) -> Result<TraceSample, i32> {
         let file = &mut self.file;
         match self
             .stream
             .next_sample(&mut |buf: &mut [u8]| file.read(buf))
         {
-            Ok(s) => Ok(s),
+            Ok(Some(s)) => Ok(s),
+            Ok(None) => Err(0),
             Err(StreamError::Trace(e)) => {
                 defmt::error!("trace: {}", e);
                 Err(1)
@@ -224,12 +227,6 @@ impl Replay {
             }
         }
     }
-
-    /// Starts the clock: reading 0 is in the sensor now.
-    fn start(&mut self) {
-        self.last = clock::now();
-        self.elapsed = 0;
-    }
 }
 
 impl Source for Replay {
@@ -237,30 +234,27 @@ impl Source for Replay {
         let now = clock::now();
         self.elapsed += now.wrapping_sub(self.last) as u64;
         self.last = now;
+        let elapsed = self.elapsed;
         // Reading k arrives k periods after reading 0.
-        let newest = (self.elapsed / self.period) as u32;
+        let newest = (elapsed / self.period) as u32;
         if newest < self.next {
             return (self.next, Sample::Nothing);
         }
         // Those before the newest were replaced unread.
         while self.next < newest {
-            match self.read() {
-                Ok(Some(_)) => {
-                    self.replaced += 1;
-                    self.next += 1;
-                }
-                Ok(None) => return (self.next, Sample::End(0)),
-                Err(status) => return (self.next, Sample::End(status)),
+            if let Err(status) = self.read() {
+                return (self.next, Sample::End(status));
             }
+            self.replaced += 1;
+            self.next += 1;
         }
         let sample = match self.read() {
-            Ok(Some(s)) => s,
-            Ok(None) => return (self.next, Sample::End(0)),
+            Ok(s) => s,
             Err(status) => return (self.next, Sample::End(status)),
         };
         let k = self.next;
         self.next += 1;
-        self.latency = self.latency.max(self.elapsed - k as u64 * self.period);
+        self.latency = self.latency.max(elapsed - k as u64 * self.period);
         let fault = self
             .faults
             .iter()
@@ -464,8 +458,8 @@ mod app {
         };
         for _ in 0..args.skip {
             match replay.read() {
-                Ok(Some(_)) => {}
-                Ok(None) => break,
+                Ok(_) => {}
+                Err(0) => break,
                 Err(status) => finish(status),
             }
         }
@@ -499,11 +493,11 @@ mod app {
         };
         let mut duty = Duty::start();
         cx.shared.sampler.lock(|s| {
-            replay.start();
+            // Reading 0 is in the sensor now; SysTick's ticks bring the others.
+            (replay.elapsed, replay.last) = (0, clock::now());
             let s = s.insert(Sampler::new(replay, producer));
-            // Reading 0 now; SysTick's ticks bring the others.
             s.tick();
-            start_systick(cx.local.syst, syst_period);
+            magloc::start_sampling(cx.local.syst, syst_period);
         });
         let status = magloc::run(&mut loc, &mut pipeline, cx.local.consumer, &mut duty);
         cx.local.syst.disable_interrupt();
@@ -533,13 +527,6 @@ mod app {
         (1..=0x00FF_FFFF)
             .contains(&reload)
             .then_some(reload as u32 - 1)
-    }
-
-    fn start_systick(syst: &mut cortex_m::peripheral::SYST, reload: u32) {
-        syst.set_reload(reload);
-        syst.clear_current();
-        syst.enable_interrupt();
-        syst.enable_counter();
     }
 }
 

@@ -235,26 +235,13 @@ pub fn build_firmware_args(
         .with_context(|| format!("cargo reported no executable named {bin}"))
 }
 
-/// Runs `trace` on the board with `model`'s weights.
+/// Runs `trace` on the board with `model`'s weights, and more arguments
+/// for the firmware (`clock=HZ`, ...) when given.
 ///
 /// # Errors
 /// QEMU missing or failing, the trace not writable to the temporary
 /// directory.
 pub fn run(
-    model: &QuantModel,
-    elf: &Path,
-    trace: &OwnedTrace,
-    plan: StartPlan,
-    timeout: Duration,
-) -> Result<BoardRun> {
-    run_with(model, elf, trace, plan, timeout, &[])
-}
-
-/// [`run`] with more arguments for the firmware (`clock=HZ`, ...).
-///
-/// # Errors
-/// As [`run`].
-pub fn run_with(
     model: &QuantModel,
     elf: &Path,
     trace: &OwnedTrace,
@@ -379,7 +366,7 @@ pub fn predict_with(
     for t in traces {
         let plan = StartPlan::of(t, &w, start, &mut rng, DEFAULT_START_NOISE_M)?;
         eprintln!("{}: running on the board ...", t.recording);
-        let r = run_with(model, elf, t, plan, timeout, firmware_args)?;
+        let r = run(model, elf, t, plan, timeout, firmware_args)?;
         for p in r.notes.iter().chain(&r.problems) {
             eprintln!("  board: {p}");
         }

@@ -246,11 +246,7 @@ mod app {
         let syst = cx.local.syst;
         cx.shared.sampler.lock(|s| {
             *s = Some(Sampler::new(live, producer));
-            syst.set_clock_source(cortex_m::peripheral::syst::SystClkSource::Core);
-            syst.set_reload(reload - 1);
-            syst.clear_current();
-            syst.enable_interrupt();
-            syst.enable_counter();
+            magloc::start_sampling(syst, reload - 1);
         });
         let mut duty = Duty::start();
         // A live board never ends; a report every minute of readings.
