@@ -21,6 +21,10 @@ pub(crate) struct CheckpointState {
     pub(crate) ends: Vec<(usize, usize)>,
     /// GRU: the last epoch's predictions.
     pub(crate) cache: Vec<[f32; 2]>,
+    /// Carried GRU: both layers' states after every training window, the
+    /// last epoch's (`2 * hidden` a window).
+    #[serde(default)]
+    pub(crate) states: Vec<f32>,
 }
 
 impl CheckpointState {
@@ -32,6 +36,7 @@ impl CheckpointState {
             order: order.to_vec(),
             ends: Vec::new(),
             cache: Vec::new(),
+            states: Vec::new(),
         }
     }
 
@@ -43,6 +48,15 @@ impl CheckpointState {
             order: Vec::new(),
             ends: ends.to_vec(),
             cache: cache.to_vec(),
+            states: Vec::new(),
+        }
+    }
+
+    /// A carried GRU run's state after `epoch` epochs.
+    pub(crate) fn carried(epoch: usize, rng: u64, cache: &[[f32; 2]], states: &[f32]) -> Self {
+        CheckpointState {
+            states: states.to_vec(),
+            ..Self::gru(epoch, rng, &[], cache)
         }
     }
 }

@@ -50,6 +50,8 @@ fn default_model() -> crate::model::ModelConfig {
         embedding: 64,
         hidden: 64,
         max_steps: 16,
+        carry: false,
+        restart: 0,
     }
 }
 
@@ -254,6 +256,17 @@ impl Config {
                 "model.max_steps = {} is not in 1..=64",
                 self.model.max_steps
             );
+        }
+        if self.model.restart == 1 || self.model.restart > 4096 {
+            bail!(
+                "model.restart = {}: 0 (none) or between 2 and 4096 windows",
+                self.model.restart
+            );
+        }
+        if self.model.restart > 0
+            && (self.model.carry || self.model.kind != crate::model::ModelKind::Gru)
+        {
+            bail!("model.restart is for a GRU trained as the paper's (model.kind = \"gru\", model.carry = false)");
         }
         if self.train.epochs == 0 || self.train.batch == 0 {
             bail!("train.epochs and train.batch must be at least 1");

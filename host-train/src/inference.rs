@@ -640,7 +640,7 @@ impl StartPlan {
             };
             return Ok(plan(0, noisy(p)));
         }
-        let windowed = matches!(w.head, Head::Gru { .. })
+        let windowed = matches!(w.head, Head::Gru { .. } | Head::GruCarried { .. })
             || (matches!(w.head, Head::None) && w.path_map.is_some());
         let (wl, step) = (w.features.window_len, w.features.step);
         let n = t.samples.len();
@@ -874,8 +874,40 @@ pub fn predict_gru_with(
         let emb = n.encoder.forward(im, lv); // [T, E]
         let e = meta.model.embedding;
         let mut preds: Vec<[f32; 2]> = Vec::with_capacity(idx.len());
+        // The carried GRU: one step a window from the states the last left.
+        let mut state: Option<[Tensor<2>; 2]> = None;
         for t in 0..idx.len() {
-            let k = (t + 1).min(meta.model.max_steps);
+            if meta.model.carry {
+                let p = if t == 0 {
+                    start
+                } else if restart_from_truth {
+                    ds.windows[idx[t - 1]].target
+                } else {
+                    preds[t - 1]
+                };
+                let mut prev = meta.norm(p).to_vec();
+                prev.extend_from_slice(&ds.windows[idx[t]].cues[..meta.shape.cues]);
+                let seq = emb.clone().narrow(0, t, 1).reshape([1, 1, e]);
+                let prev = Tensor::<3>::from_data(
+                    TensorData::new(prev, [1, 1, 2 + meta.shape.cues]),
+                    device,
+                );
+                let (out, h1, h2) = n.forward_carried(seq, prev, state.take());
+                let h = meta.model.hidden;
+                state = Some([h1.reshape([1, h]), h2.reshape([1, h])]);
+                let p = meta.denorm(to_vec2(out.reshape([1, 2]))[0]);
+                preds.push(feedback(ti, t, p));
+                continue;
+            }
+            // The GRU pair restarted in turn computes, at each window, the
+            // re-run GRU over the older instance's windows.
+            let k = match magloc_shared::pipeline::locator::pair_age(
+                t as u32,
+                meta.model.restart as u16,
+            ) {
+                Some(age) => age as usize,
+                None => (t + 1).min(meta.model.max_steps),
+            };
             let first = t + 1 - k;
             let mut prev = Vec::with_capacity(k * 2);
             for j in first..=t {

@@ -83,9 +83,27 @@ pub struct ModelConfig {
     /// GRU hidden size (both layers).
     #[serde(default = "default_hidden")]
     pub hidden: usize,
-    /// Longest GRU input sequence (the paper: 10-20).
+    /// Longest GRU input sequence (the paper: 10-20); with `carry`, the
+    /// length of the sequences training back-propagates through.
     #[serde(default = "default_max_steps")]
     pub max_steps: usize,
+    /// The GRU carries its state from window to window: one step an update
+    /// on the board, trained on whole walks with the state carried (the
+    /// paper's GRU, `false`, re-runs the last `max_steps` windows from a
+    /// zero state at every window).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub carry: bool,
+    /// A GRU trained as the paper's, deployed as a pair of carried states
+    /// restarted in turn every `restart` windows (`restart / 2` apart; the
+    /// older one's output): the re-run GRU over the last `restart / 2 + 1`
+    /// to `restart` windows, for two steps an update. 0: re-run the last
+    /// `max_steps` windows at every update.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub restart: usize,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 fn default_conv() -> [usize; 2] {
@@ -224,6 +242,32 @@ impl GruNet {
             gru2: GruConfig::new(cfg.hidden, cfg.hidden, true).init(device),
             out: LinearConfig::new(cfg.hidden, 2).init(device),
         }
+    }
+
+    /// The carried GRU: `embeddings` `[B, K, E]` and `prev` `[B, K, 2 +
+    /// cues]` from the layers' states `state` (`[B, H]` each; None: zero)
+    /// to the position at every step `[B, K, 2]` and each layer's state
+    /// after every step `[B, K, H]`.
+    pub fn forward_carried(
+        &self,
+        embeddings: Tensor<3>,
+        prev: Tensor<3>,
+        state: Option<[Tensor<2>; 2]>,
+    ) -> (Tensor<3>, Tensor<3>, Tensor<3>) {
+        let [b, k, _] = embeddings.shape().dims();
+        let x = Tensor::cat(vec![embeddings, prev], 2);
+        let [s1, s2] = match state {
+            Some([a, c]) => [Some(a), Some(c)],
+            None => [None, None],
+        };
+        let h1 = self.gru1.forward(x, s1);
+        let h2 = self.gru2.forward(h1.clone(), s2);
+        let [_, _, hn] = h2.shape().dims();
+        let out = self
+            .out
+            .forward(h2.clone().reshape([b * k, hn]))
+            .reshape([b, k, 2]);
+        (out, h1, h2)
     }
 
     /// `embeddings` `[B, K, E]`, `prev` `[B, K, 2 + cues]` (previous position,

@@ -282,11 +282,8 @@ pub fn export(
             out: owned_head[1].view(),
             positions: &positions,
         },
-        Trained::Gru(_) => Head::Gru {
-            max_steps: u16::try_from(meta.model.max_steps).context("max_steps")?,
-            cues: meta.shape.cues as u8,
-            prev_q,
-            layers: [
+        Trained::Gru(_) => {
+            let layers = [
                 GruLayer {
                     input: owned_head[0].view(),
                     hidden: owned_head[1].view(),
@@ -295,11 +292,32 @@ pub fn export(
                     input: owned_head[2].view(),
                     hidden: owned_head[3].view(),
                 },
-            ],
-            out: owned_head[4].view(),
-        },
+            ];
+            let (cues, out) = (meta.shape.cues as u8, owned_head[4].view());
+            if meta.model.carry || meta.model.restart > 0 {
+                Head::GruCarried {
+                    restart: if meta.model.carry {
+                        0
+                    } else {
+                        u16::try_from(meta.model.restart).context("model.restart")?
+                    },
+                    cues,
+                    prev_q,
+                    layers,
+                    out,
+                }
+            } else {
+                Head::Gru {
+                    max_steps: u16::try_from(meta.model.max_steps).context("max_steps")?,
+                    cues,
+                    prev_q,
+                    layers,
+                    out,
+                }
+            }
+        }
     };
-    let w = Weights {
+    let mut w = Weights {
         version: weights::VERSION,
         name: &s.name,
         sample_rate_hz: s.rate as f32,
@@ -343,6 +361,7 @@ pub fn export(
         floor_map: None,
         self_test: None,
     };
+    w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;
     let decoded = Weights::from_bytes(&bytes).context("the exported file does not decode")?;
     with_self_test(decoded)
@@ -372,7 +391,7 @@ pub fn export_localiser(
         bias: &[],
         scales: &[],
     };
-    let w = Weights {
+    let mut w = Weights {
         version: weights::VERSION,
         name,
         sample_rate_hz,
@@ -392,6 +411,7 @@ pub fn export_localiser(
         floor_map,
         self_test: None,
     };
+    w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;
     let decoded = Weights::from_bytes(&bytes).context("the exported file does not decode")?;
     with_self_test(decoded)

@@ -197,6 +197,46 @@ pub fn train(
             }
             wrap(net.valid())
         }
+        ModelKind::Gru if model.carry => {
+            let mut net = GruNet::new(model, shape, &device);
+            let mut carried = Carried::new(train, &meta, tc, &mut rng);
+            let mut first = 0;
+            if let Some(ck) = Checkpoint::resume(checkpoint, resume)? {
+                let st = ck.restore(&mut net, &mut opt, &mut rng, &bar)?;
+                anyhow::ensure!(
+                    st.cache.len() == carried.cache.len()
+                        && st.states.len() == carried.states.len(),
+                    "the checkpoint is not a carried GRU's of these training windows"
+                );
+                carried.cache = st.cache;
+                carried.states = st.states;
+                first = st.epoch;
+            }
+            for epoch in first..tc.epochs {
+                carried.refresh(&net.valid(), &validation.device, &mut rng);
+                let mut total = 0.0;
+                for (k, batch) in carried.batches(tc, &mut rng) {
+                    let (loss, n) = carried.step(&net, k, &batch, &device, &mut rng);
+                    total +=
+                        loss.clone().into_data().try_to_vec::<f32>().unwrap()[0] as f64 * n as f64;
+                    let grads = GradientsParams::from_grads(loss.backward(), &net);
+                    net = opt.step(tc.lr, net, grads);
+                }
+                report(&bar, epoch, total / train.windows.len() as f64, || {
+                    validation.mean(&Trained::Gru(net.valid()), tc.start_noise_m)
+                });
+                if let Some(dir) = checkpoint {
+                    let state = CheckpointState::carried(
+                        epoch + 1,
+                        rng.state(),
+                        &carried.cache,
+                        &carried.states,
+                    );
+                    Checkpoint::save(dir, net.clone().into_record(), &opt, &state)?;
+                }
+            }
+            Trained::Gru(net.valid())
+        }
         ModelKind::Gru => {
             let mut net = GruNet::new(model, shape, &device);
             // Last epoch's prediction for every training window: fed back as the
@@ -324,6 +364,217 @@ pub fn train(
         meta,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// The carried GRU's training: every epoch, each training walk is cut into
+/// sequences of `max_steps` windows at a random phase, and each sequence
+/// starts from the states the last epoch left after the window before it
+/// (zero at a walk's start), so that the network learns to run on from its
+/// own state as the board does; the loss is over every step. The previous
+/// position fed at each step is the truth (teacher forcing, `p_teach`) or the
+/// last epoch's prediction, with a per-sequence offset of `prev_noise_m`;
+/// a walk's first window gets its noisy start.
+struct Carried<'a> {
+    train: &'a Dataset,
+    meta: &'a ModelMeta,
+    /// Each training window's last prediction, metres.
+    cache: Vec<[f32; 2]>,
+    /// Each training window's states after it: layer 1, then layer 2.
+    states: Vec<f32>,
+    hidden: usize,
+    p_teach: f64,
+    prev_noise_m: f64,
+    start_noise_m: f64,
+    loss: String,
+}
+
+impl<'a> Carried<'a> {
+    fn new(train: &'a Dataset, meta: &'a ModelMeta, tc: &TrainConfig, rng: &mut Rng) -> Self {
+        let hidden = meta.model.hidden;
+        let cache = train
+            .windows
+            .iter()
+            .map(|w| {
+                [
+                    w.target[0] + (rng.normal() * tc.start_noise_m) as f32,
+                    w.target[1] + (rng.normal() * tc.start_noise_m) as f32,
+                ]
+            })
+            .collect();
+        Carried {
+            train,
+            meta,
+            cache,
+            states: vec![0.0; train.windows.len() * 2 * hidden],
+            hidden,
+            p_teach: tc.p_teach,
+            prev_noise_m: tc.prev_noise_m,
+            start_noise_m: tc.start_noise_m,
+            loss: tc.loss.clone(),
+        }
+    }
+
+    /// The caches as the board would leave them: each training walk run
+    /// through `net` as deployed (from a noisy start, its own predictions
+    /// fed back, the state carried), so that a sequence starts from a state
+    /// the network reaches on its own, not one teacher forcing led it to.
+    fn refresh(&mut self, net: &GruNet, device: &Device, rng: &mut Rng) {
+        let (meta, train, h) = (self.meta, self.train, self.hidden);
+        let (e, cues) = (meta.model.embedding, meta.shape.cues);
+        for tw in &train.traces {
+            let idx = &tw.windows;
+            let Some(&w0) = idx.first() else {
+                continue;
+            };
+            let (im, lv) = inputs(train, idx, meta, device);
+            let emb = net.encoder.forward(im, lv);
+            let t0 = train.windows[w0].target;
+            let mut p = [
+                t0[0] + (rng.normal() * self.start_noise_m) as f32,
+                t0[1] + (rng.normal() * self.start_noise_m) as f32,
+            ];
+            let mut state: Option<[Tensor<2>; 2]> = None;
+            for (t, &wi) in idx.iter().enumerate() {
+                let mut prev = meta.norm(p).to_vec();
+                prev.extend_from_slice(&train.windows[wi].cues[..cues]);
+                let prev = Tensor::<3>::from_data(TensorData::new(prev, [1, 1, 2 + cues]), device);
+                let seq = emb.clone().narrow(0, t, 1).reshape([1, 1, e]);
+                let (out, h1, h2) = net.forward_carried(seq, prev, state.take());
+                let (h1, h2) = (h1.reshape([1, h]), h2.reshape([1, h]));
+                let at = wi * 2 * h;
+                for (r, t) in [(at, &h1), (at + h, &h2)] {
+                    let v = t
+                        .clone()
+                        .into_data()
+                        .try_to_vec::<f32>()
+                        .expect("f32 tensor");
+                    self.states[r..r + h].copy_from_slice(&v);
+                }
+                p = meta.denorm(to_vec2(out.reshape([1, 2]))[0]);
+                self.cache[wi] = p;
+                state = Some([h1, h2]);
+            }
+        }
+    }
+
+    /// This epoch's batches: `(length, [(trace, first window, noisy
+    /// start)])`, one length a batch, in random order.
+    #[allow(clippy::type_complexity)]
+    fn batches(
+        &self,
+        tc: &TrainConfig,
+        rng: &mut Rng,
+    ) -> Vec<(usize, Vec<(usize, usize, [f32; 2])>)> {
+        let l = self.meta.model.max_steps.max(1);
+        let mut buckets: std::collections::BTreeMap<usize, Vec<(usize, usize, [f32; 2])>> =
+            Default::default();
+        for (ti, tw) in self.train.traces.iter().enumerate() {
+            let n = tw.windows.len();
+            let Some(&w0) = tw.windows.first() else {
+                continue;
+            };
+            let t0 = self.train.windows[w0].target;
+            let start = [
+                t0[0] + (rng.normal() * self.start_noise_m) as f32,
+                t0[1] + (rng.normal() * self.start_noise_m) as f32,
+            ];
+            let phase = (rng.uniform() * l as f64) as usize % l;
+            let mut a = 0;
+            let mut b = if phase == 0 { l } else { phase };
+            while a < n {
+                let e = b.min(n);
+                buckets.entry(e - a).or_default().push((ti, a, start));
+                a = e;
+                b = e + l;
+            }
+        }
+        let mut batches = Vec::new();
+        for (k, mut v) in buckets {
+            shuffle(&mut v, rng);
+            for c in v.chunks(tc.batch.max(1)) {
+                batches.push((k, c.to_vec()));
+            }
+        }
+        shuffle(&mut batches, rng);
+        batches
+    }
+
+    /// The loss of one batch of sequences of `k` windows (and how many
+    /// windows it covers); the caches take the batch's predictions and
+    /// states.
+    fn step(
+        &mut self,
+        net: &GruNet,
+        k: usize,
+        batch: &[(usize, usize, [f32; 2])],
+        device: &Device,
+        rng: &mut Rng,
+    ) -> (Tensor<1>, usize) {
+        let (meta, train, h) = (self.meta, self.train, self.hidden);
+        let cues = meta.shape.cues;
+        let b = batch.len();
+        let mut idx = Vec::with_capacity(b * k);
+        let mut prev = Vec::with_capacity(b * k * (2 + cues));
+        let mut tg = Vec::with_capacity(b * k * 2);
+        let mut s1 = Vec::with_capacity(b * h);
+        let mut s2 = Vec::with_capacity(b * h);
+        for &(ti, a, start) in batch {
+            let w = &train.traces[ti].windows;
+            let scale = if rng.uniform() < 0.2 { 4.0 } else { 1.0 } * self.prev_noise_m;
+            let offset = [(rng.normal() * scale) as f32, (rng.normal() * scale) as f32];
+            for j in a..a + k {
+                idx.push(w[j]);
+                let p = if j == 0 {
+                    start
+                } else {
+                    let p = if rng.uniform() < self.p_teach {
+                        train.windows[w[j - 1]].target
+                    } else {
+                        self.cache[w[j - 1]]
+                    };
+                    [p[0] + offset[0], p[1] + offset[1]]
+                };
+                prev.extend(meta.norm(p));
+                prev.extend_from_slice(&train.windows[w[j]].cues[..cues]);
+                tg.extend(meta.norm(train.windows[w[j]].target));
+            }
+            if a == 0 {
+                s1.extend(std::iter::repeat_n(0.0, h));
+                s2.extend(std::iter::repeat_n(0.0, h));
+            } else {
+                let at = w[a - 1] * 2 * h;
+                s1.extend_from_slice(&self.states[at..at + h]);
+                s2.extend_from_slice(&self.states[at + h..at + 2 * h]);
+            }
+        }
+        let (im, lv) = inputs(train, &idx, meta, device);
+        let emb = net
+            .encoder
+            .forward(im, lv)
+            .reshape([b, k, meta.model.embedding]);
+        let prev = Tensor::<3>::from_data(TensorData::new(prev, [b, k, 2 + cues]), device);
+        let state = [
+            Tensor::<2>::from_data(TensorData::new(s1, [b, h]), device),
+            Tensor::<2>::from_data(TensorData::new(s2, [b, h]), device),
+        ];
+        let (out, h1, h2) = net.forward_carried(emb, prev, Some(state));
+        let out = out.reshape([b * k, 2]);
+        let values = |t: Tensor<3>| -> Vec<f32> {
+            t.detach()
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32 tensor")
+        };
+        let (h1v, h2v) = (values(h1), values(h2));
+        for (r, (&wi, p)) in idx.iter().zip(to_vec2(out.clone().detach())).enumerate() {
+            self.cache[wi] = meta.denorm(p);
+            let at = wi * 2 * h;
+            self.states[at..at + h].copy_from_slice(&h1v[r * h..(r + 1) * h]);
+            self.states[at + h..at + 2 * h].copy_from_slice(&h2v[r * h..(r + 1) * h]);
+        }
+        let tg = Tensor::<2>::from_data(TensorData::new(tg, [b * k, 2]), device);
+        (loss_of(&self.loss, out, tg), b * k)
+    }
 }
 
 /// The validation set of the per-epoch progress line.

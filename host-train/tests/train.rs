@@ -388,3 +388,93 @@ fn an_interrupted_run_resumed_from_its_checkpoint_ends_where_an_uninterrupted_on
     assert!(o.status.success());
     assert_ne!(report_mean(&full), report_mean(&cut));
 }
+
+#[test]
+fn a_carried_gru_trains_resumes_and_exports_a_version_4_file_the_int8_pipeline_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config("sim-tiny.toml");
+    let cfg = cfg.to_str().unwrap();
+    let (full, cut) = (dir.path().join("full"), dir.path().join("cut"));
+    let train = |out: &Path, epochs: &str, resume: bool| {
+        let mut args = vec![
+            "train",
+            "--config",
+            cfg,
+            "--output",
+            out.to_str().unwrap(),
+            "--carry",
+            "true",
+            "--epochs",
+            epochs,
+        ];
+        if resume {
+            args.push("--resume");
+        }
+        let o = magloc(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    train(&full, "3", false);
+    // The model says it carries its state.
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(full.join("model.json")).unwrap()).unwrap();
+    assert_eq!(meta["meta"]["model"]["carry"], true, "{meta}");
+    // Resumed from the one-epoch checkpoint (its states and predictions
+    // included), it ends where the uninterrupted run does.
+    train(&cut, "1", false);
+    train(&cut, "3", true);
+    assert_eq!(report_mean(&full), report_mean(&cut));
+
+    // Exported: a version 4 file with the carried head; its int8
+    // predictions on the validation walk close to the float model's.
+    let traces = dir.path().join("sim");
+    let o = magloc(&[
+        "simulate",
+        "--seed",
+        "1",
+        "--output",
+        traces.to_str().unwrap(),
+        "--robots",
+        "0",
+    ]);
+    assert!(o.status.success());
+    let mlw = dir.path().join("carried.mlw");
+    let o = magloc(&[
+        "export",
+        "--model",
+        full.to_str().unwrap(),
+        "--output",
+        mlw.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(&mlw).unwrap();
+    let w = magloc_shared::format::weights::Weights::from_bytes(&bytes).unwrap();
+    assert_eq!(w.version, 4);
+    assert!(matches!(
+        w.head,
+        magloc_shared::format::weights::Head::GruCarried { .. }
+    ));
+    let (fev, qev) = (dir.path().join("fev"), dir.path().join("qev"));
+    let mut means = Vec::new();
+    for (model, out) in [(&full, &fev), (&mlw, &qev)] {
+        let o = magloc(&[
+            "eval",
+            "--model",
+            model.to_str().unwrap(),
+            "--input",
+            traces.join("walk00-rep03.mlt").to_str().unwrap(),
+            "--output",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
+        means.push(v["overall"]["mean"].as_f64().unwrap());
+    }
+    let (fm, qm) = (means[0], means[1]);
+    assert!((fm - report_mean(&full)).abs() < 1e-9, "eval {fm} m");
+    assert!(
+        (qm - fm).abs() < 0.25 * fm,
+        "int8 {qm} m against float {fm} m"
+    );
+}

@@ -75,6 +75,61 @@ fn mutated_weight_files_never_panic() {
     assert_eq!(past_crc, 160);
 }
 
+/// The fixture's network with its GRU carrying its state (version 4).
+fn carried_file() -> Vec<u8> {
+    use magloc_shared::format::weights::Head;
+    let bytes = fixture();
+    let mut w = Weights::from_bytes(&bytes).unwrap();
+    let Head::Gru {
+        cues,
+        prev_q,
+        layers,
+        out,
+        ..
+    } = w.head
+    else {
+        panic!("the fixture has a GRU")
+    };
+    w.head = Head::GruCarried {
+        restart: 0,
+        cues,
+        prev_q,
+        layers,
+        out,
+    };
+    w.version = w.layout_version();
+    w.self_test = None;
+    let b = w.to_bytes().unwrap();
+    assert_eq!(Weights::from_bytes(&b).unwrap().version, 4);
+    b
+}
+
+#[test]
+fn mutated_carried_gru_files_never_panic() {
+    let bytes = carried_file();
+    fuzzing::weights(&bytes);
+    let mut rng = Rng(0xCA22_1ED0_0000_0004);
+    let mut refused = 0;
+    for _ in 0..200 {
+        let mut b = bytes.clone();
+        for _ in 0..1 + rng.below(3) {
+            let i = 8 + rng.below(b.len() - 12);
+            b[i] = rng.next() as u8;
+        }
+        recrc(&mut b);
+        if Weights::from_bytes(&b).is_err() {
+            refused += 1;
+        }
+        fuzzing::weights(&b);
+    }
+    assert!(refused > 20, "only {refused} of 200 refused");
+    // The version byte lowered to 3: refused by name.
+    let mut v3 = bytes.clone();
+    v3[8] = 3;
+    recrc(&mut v3);
+    assert_eq!(Weights::from_bytes(&v3), Err(WeightError::BadValue("head")));
+}
+
 #[test]
 fn a_shape_lie_behind_a_good_crc_is_refused_by_name() {
     let bytes = fixture();

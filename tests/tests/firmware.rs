@@ -318,6 +318,61 @@ fn the_board_gives_the_hosts_positions_bit_for_bit_on_real_walks() {
     );
 }
 
+#[test]
+fn the_carried_gru_runs_bit_for_bit_on_the_board_with_and_without_the_path_filter() {
+    // The fixture's layers as a GRU that carries its state (a version 4
+    // file): one state for the walk (one step an update), with and without
+    // the path filter, and the pair restarted in turn every 24 windows (two
+    // steps an update); the states lie in the work area beside the path
+    // filter's belief. The arithmetic is what the test is about, so the
+    // fixture's trained layers serve.
+    use magloc_shared::format::weights::Head;
+    let fixture = model();
+    let dir = tempfile::tempdir().unwrap();
+    let traces = [walk(2, 60.0, &fixture)];
+    let mut runs = Vec::new();
+    for (restart, map) in [(0, true), (0, false), (24, true)] {
+        let mut w = fixture.weights();
+        let Head::Gru {
+            cues,
+            prev_q,
+            layers,
+            out,
+            ..
+        } = w.head
+        else {
+            panic!("the fixture has a GRU")
+        };
+        w.head = Head::GruCarried {
+            restart,
+            cues,
+            prev_q,
+            layers,
+            out,
+        };
+        w.version = w.layout_version();
+        if !map {
+            w.path_map = None;
+        }
+        let file = dir.path().join(format!("carried-{restart}-{map}.mlw"));
+        std::fs::write(&file, magloc_train::quantize::with_self_test(w).unwrap()).unwrap();
+        let m = QuantModel::load(&file).unwrap();
+        assert_eq!(m.weights().version, 4);
+        let board = same_bits(&m, &traces, Start::Noisy);
+        assert!(board.len() >= 40, "{} positions", board.len());
+        runs.push(board);
+    }
+    // The re-run GRU on the same walk gives other positions once its
+    // history is full: the state is carried, not re-run.
+    let (_, rerun) = fixture
+        .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    assert_eq!(rerun.len(), runs[0].len());
+    assert_ne!(rerun, runs[0]);
+    assert_ne!(runs[0], runs[1], "the path filter changed nothing");
+    assert_ne!(runs[0], runs[2], "the restarts changed nothing");
+}
+
 /// The fixture with an alignment added (as `magloc align` adds one), as a
 /// weight file on disk.
 fn aligned(m: &QuantModel, deep: bool, dir: &Path) -> QuantModel {

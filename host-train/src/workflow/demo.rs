@@ -102,6 +102,8 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
             levels: None,
             kind: None,
             motion: None,
+            carry: None,
+            restart: None,
             resume: false,
         },
         summary,

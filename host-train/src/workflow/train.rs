@@ -35,6 +35,15 @@ pub struct TrainOptions {
     /// Override: feed the GRU the IMU's motion cues or not.
     #[arg(long)]
     pub motion: Option<bool>,
+    /// Override: the GRU carries its state from window to window (one step
+    /// an update) or re-runs its last `max_steps` windows (the paper's).
+    #[arg(long)]
+    pub carry: Option<bool>,
+    /// Override: deploy the paper's GRU as a pair of carried states
+    /// restarted in turn every RESTART windows (two steps an update; 0:
+    /// re-run the last `max_steps` windows).
+    #[arg(long)]
+    pub restart: Option<usize>,
     /// Continue from OUTPUT/checkpoint (written after every epoch).
     #[arg(long)]
     pub resume: bool,
@@ -64,6 +73,12 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
     }
     if let Some(m) = opts.motion {
         cfg.features.motion = m;
+    }
+    if let Some(c) = opts.carry {
+        cfg.model.carry = c;
+    }
+    if let Some(r) = opts.restart {
+        cfg.model.restart = r;
     }
     cfg.check()?;
     let mut spec = WindowSpec {

@@ -20,8 +20,11 @@ use crate::FeatureSpec;
 
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
-/// The layout version this code writes.
-pub const VERSION: u16 = 3;
+/// The newest layout version this code reads and writes. A file is written
+/// at the oldest version that holds it ([`Weights::layout_version`]): 4 only
+/// for a GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so
+/// that a build that reads 3 names a file it cannot run by its version.
+pub const VERSION: u16 = 4;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -106,6 +109,56 @@ pub enum Head<'a> {
     /// map) gives the positions; the embedding is empty and there are
     /// neither images nor levels.
     None,
+    /// CNN+GRU regression that carries its state (version 4): at each
+    /// window the two GRU layers take one step, the window's embedding, the
+    /// previous position (standardised) and the motion cues, from the
+    /// hidden states the previous window left (zero at a trial's start);
+    /// a dense layer maps the second layer's state to the standardised
+    /// position. With `restart = 0`, one state for the whole trial (a GRU
+    /// trained that way, `model.carry`): one step an update, where
+    /// [`Head::Gru`] re-runs `max_steps`. With `restart = R` (at least 2),
+    /// two states restarted from zero in turn, every `R` windows and `R / 2`
+    /// apart, the older one's output
+    /// ([`crate::pipeline::locator::pair_age`]): at each window exactly the
+    /// re-run GRU over the older one's `R / 2 + 1` to `R` windows, for two
+    /// steps an update (a GRU trained as the paper's).
+    GruCarried {
+        /// Windows between a state's restarts; 0: never.
+        restart: u16,
+        /// Motion cues per step (0 or [`crate::pipeline::motion::CUES`]).
+        cues: u8,
+        /// Quantization of the previous position and the cues.
+        prev_q: QParams,
+        /// The two layers; the first's inputs are `E + 2 + cues`.
+        #[serde(borrow)]
+        layers: [GruLayer<'a>; 2],
+        /// `[2][H]`.
+        #[serde(borrow)]
+        out: Matrix<'a>,
+    },
+}
+
+impl Head<'_> {
+    /// The GRU's parts, for either GRU head: `(cues, prev_q, layers, out)`.
+    pub fn gru_parts(&self) -> Option<(u8, QParams, &[GruLayer<'_>; 2], &Matrix<'_>)> {
+        match self {
+            Head::Gru {
+                cues,
+                prev_q,
+                layers,
+                out,
+                ..
+            }
+            | Head::GruCarried {
+                cues,
+                prev_q,
+                layers,
+                out,
+                ..
+            } => Some((*cues, *prev_q, layers, out)),
+            _ => None,
+        }
+    }
 }
 
 /// The model's output frame: `position = mean + scale * output`, metres in
@@ -205,7 +258,7 @@ impl<'a> From<WeightsV2<'a>> for Weights<'a> {
         let _ = w.version;
         Weights {
             // Encoded again, it is a version 3 file.
-            version: VERSION,
+            version: 3,
             name: w.name,
             sample_rate_hz: w.sample_rate_hz,
             features: w.features,
@@ -360,7 +413,7 @@ impl<'a> Weights<'a> {
             return Err(WeightError::BadCrc { stored, computed });
         }
         let contents = &body[MAGIC.len()..];
-        let (w, left) = if version == VERSION {
+        let (w, left) = if version >= 3 {
             postcard::take_from_bytes::<Weights<'a>>(contents)
         } else {
             postcard::take_from_bytes::<WeightsV2<'a>>(contents).map(|(w, l)| (w.into(), l))
@@ -369,8 +422,24 @@ impl<'a> Weights<'a> {
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
+        if matches!(w.head, Head::GruCarried { .. }) && version < 4 {
+            // A version 3 file cannot hold a carried GRU: written by
+            // something other than this code.
+            return Err(WeightError::BadValue("head"));
+        }
         w.check()?;
         Ok(w)
+    }
+
+    /// The oldest layout version that holds these weights, which the
+    /// writer puts in `version`: [`VERSION`] for a [`Head::GruCarried`], 3
+    /// otherwise.
+    pub fn layout_version(&self) -> u16 {
+        if matches!(self.head, Head::GruCarried { .. }) {
+            4
+        } else {
+            3
+        }
     }
 
     /// Checks shapes and values (what [`Weights::from_bytes`] does after
@@ -497,42 +566,40 @@ impl<'a> Weights<'a> {
                     return Err(WeightError::Shape("head.out"));
                 }
             }
-            Head::Gru {
-                max_steps,
-                cues,
-                prev_q,
-                layers,
-                out,
-            } => {
-                if *max_steps == 0 {
-                    return Err(WeightError::BadValue("head.max_steps"));
+            Head::Gru { max_steps: 0, .. } => {
+                return Err(WeightError::BadValue("head.max_steps"));
+            }
+            Head::GruCarried { restart: 1, .. } => {
+                return Err(WeightError::BadValue("head.restart"));
+            }
+            Head::Gru { .. } | Head::GruCarried { .. } => {}
+        }
+        if let Some((cues, prev_q, layers, out)) = self.head.gru_parts() {
+            if !(cues == 0 || cues as usize == crate::pipeline::motion::CUES) {
+                return Err(WeightError::BadValue("head.cues"));
+            }
+            qp(&prev_q, "head.prev_q")?;
+            let mut inputs = e + 2 + cues as usize;
+            let names = [
+                ("head.layers[0].input", "head.layers[0].hidden"),
+                ("head.layers[1].input", "head.layers[1].hidden"),
+            ];
+            for (l, (ni, nh)) in layers.iter().zip(names) {
+                matrix(&l.input, ni)?;
+                matrix(&l.hidden, nh)?;
+                let h = l.hidden_size();
+                if h == 0
+                    || l.input.inputs as usize != inputs
+                    || l.input.outputs as usize != 3 * h
+                    || l.hidden.outputs as usize != 3 * h
+                {
+                    return Err(WeightError::Shape(ni));
                 }
-                if !(*cues == 0 || *cues as usize == crate::pipeline::motion::CUES) {
-                    return Err(WeightError::BadValue("head.cues"));
-                }
-                qp(prev_q, "head.prev_q")?;
-                let mut inputs = e + 2 + *cues as usize;
-                let names = [
-                    ("head.layers[0].input", "head.layers[0].hidden"),
-                    ("head.layers[1].input", "head.layers[1].hidden"),
-                ];
-                for (l, (ni, nh)) in layers.iter().zip(names) {
-                    matrix(&l.input, ni)?;
-                    matrix(&l.hidden, nh)?;
-                    let h = l.hidden_size();
-                    if h == 0
-                        || l.input.inputs as usize != inputs
-                        || l.input.outputs as usize != 3 * h
-                        || l.hidden.outputs as usize != 3 * h
-                    {
-                        return Err(WeightError::Shape(ni));
-                    }
-                    inputs = h;
-                }
-                matrix(out, "head.out")?;
-                if out.inputs as usize != inputs || out.outputs != 2 {
-                    return Err(WeightError::Shape("head.out"));
-                }
+                inputs = h;
+            }
+            matrix(out, "head.out")?;
+            if out.inputs as usize != inputs || out.outputs != 2 {
+                return Err(WeightError::Shape("head.out"));
             }
         }
         if !(self.output.scale.is_finite()
@@ -559,7 +626,7 @@ impl<'a> Weights<'a> {
                 positions,
                 ..
             } => m(hidden) + m(out) + positions.len(),
-            Head::Gru { layers, out, .. } => {
+            Head::Gru { layers, out, .. } | Head::GruCarried { layers, out, .. } => {
                 layers
                     .iter()
                     .map(|l| m(&l.input) + m(&l.hidden))
@@ -652,7 +719,7 @@ pub(crate) mod tests {
             zero: -128,
         };
         Weights {
-            version: VERSION,
+            version: 3,
             name: "test",
             sample_rate_hz: 50.0,
             features: FeatureSpec::paper(3, 40, 10, 8).unwrap(),
@@ -710,6 +777,50 @@ pub(crate) mod tests {
             floor_map: None,
             self_test: None,
         }
+    }
+
+    #[test]
+    fn a_carried_gru_is_version_4_and_a_version_3_file_cannot_hold_one() {
+        let o = owned();
+        let mut w = weights(&o);
+        assert_eq!(w.layout_version(), 3);
+        let Head::Gru {
+            cues,
+            prev_q,
+            layers,
+            out,
+            ..
+        } = w.head
+        else {
+            panic!("the test weights have a GRU")
+        };
+        w.head = Head::GruCarried {
+            restart: 0,
+            cues,
+            prev_q,
+            layers,
+            out,
+        };
+        assert_eq!(w.layout_version(), 4);
+        w.version = 4;
+        let bytes = w.to_bytes().unwrap();
+        assert_eq!(Weights::from_bytes(&bytes).unwrap(), w);
+        w.version = 3;
+        assert_eq!(
+            Weights::from_bytes(&w.to_bytes().unwrap()),
+            Err(WeightError::BadValue("head"))
+        );
+        // Its shapes are checked as the re-run GRU's are.
+        w.version = 4;
+        if let Head::GruCarried { out, .. } = &mut w.head {
+            out.outputs = 3;
+        }
+        assert_eq!(w.check(), Err(WeightError::Shape("head.out")));
+        if let Head::GruCarried { out, restart, .. } = &mut w.head {
+            out.outputs = 2;
+            *restart = 1;
+        }
+        assert_eq!(w.check(), Err(WeightError::BadValue("head.restart")));
     }
 
     #[test]

@@ -8,13 +8,15 @@
 //! and the level channels, quantized; the int8 CNN embedding; then the head
 //! (for the GRU: the last `max_steps` windows from a zero state, each with
 //! the position predicted before it, so the input grows at start-up as in
-//! training). With a path filter map in the weights, its blocks are taken
+//! training; for the GRU that carries its state, one step from the state the
+//! last window left). With a path filter map in the weights, its blocks are taken
 //! in as the readings come, and the head's output is fused with it at every
 //! window ([`crate::pipeline::pathfilter`]).
 //!
 //! Every buffer is inside the struct, sized by const generics: the window
 //! ring holds `WIN` readings; a work area of `WORK` `f32` words holds, laid
-//! out per model when it is loaded, the path filter's belief and then either
+//! out per model when it is loaded, the path filter's belief (and a carried
+//! GRU's state) and then either
 //! the filter's scratch or the window's buffers (the window, the transforms'
 //! scratch, one image plane, the padded image codes, two activation
 //! buffers). `PLANES`, `IMG` and `ACT` cap an image plane, the codes and an
@@ -84,7 +86,8 @@ pub const fn work_words(win: usize, planes: usize, img: usize, act: usize) -> us
 }
 
 /// Where a model's buffers lie in the work area, in `f32` words: the path
-/// filter's belief first (it lasts from window to window), then, from
+/// filter's belief first (it lasts from window to window), then a carried
+/// GRU's two hidden states (from `nodes`; they last too), then, from
 /// `base`, either the filter's scratch (while a block is taken in) or the
 /// window's buffers (while a window is computed): never both at once.
 #[derive(Debug, Clone, Copy)]
@@ -108,6 +111,15 @@ impl Layout {
         let particles = w.floor_map.map_or(0, |m| usize::from(m.filter.particles));
         let nodes = w.path_map.map_or(0, |m| m.len()) + ParticleFilter::state_words(particles);
         let floor_scratch = ParticleFilter::scratch_words(particles);
+        let carry = match &w.head {
+            Head::GruCarried {
+                layers, restart, ..
+            } => {
+                let instances = if *restart == 0 { 1 } else { 2 };
+                instances * (layers[0].hidden_size() + layers[1].hidden_size())
+            }
+            _ => 0,
+        };
         let (mut planes, mut codes, mut act_a, mut act_b) = (0, 0, 0, 0);
         if let Some(im) = &w.images {
             let [c1, c2] = [im.conv[0].out_channels(), im.conv[1].out_channels()];
@@ -121,7 +133,7 @@ impl Layout {
         Layout {
             nodes,
             floor_scratch,
-            base: nodes,
+            base: nodes + carry,
             linear: 3 * f.window_len,
             scratch: f.scratch_len(),
             planes,
@@ -187,6 +199,13 @@ pub struct Locator<
     start: Option<[f32; 2]>,
     last: Option<[f32; 2]>,
     history: HistoryBuf<Step, MAX_STEPS>,
+    /// Windows since the trial started (a carried GRU pair's restarts).
+    windows: u32,
+    /// A GRU pair's younger state's step, put off from the window's reading
+    /// (whose output it does not give) to the next reading: which state,
+    /// and the previous position's and cues' codes (the embedding stays in
+    /// `embedding` until the next window).
+    deferred: Option<(usize, [i8; 2 + CUES])>,
     /// The work area ([`Layout`]): the belief, then the window's buffers or
     /// the filter's scratch.
     work: [f32; WORK],
@@ -234,6 +253,147 @@ pub struct Profile {
     pub head: u32,
     /// The path filter: the blocks since the last window and the fusion.
     pub filter: u32,
+}
+
+/// The scratch of the two GRU layers' steps (kept across the steps of one
+/// window).
+struct GruPair {
+    gi: [f32; 3 * MAX_HIDDEN],
+    gh: [f32; 3 * MAX_HIDDEN],
+    hq: [i8; MAX_HIDDEN],
+    h1q: [i8; MAX_HIDDEN],
+}
+
+impl GruPair {
+    fn new() -> Self {
+        GruPair {
+            gi: [0.0; 3 * MAX_HIDDEN],
+            gh: [0.0; 3 * MAX_HIDDEN],
+            hq: [0; MAX_HIDDEN],
+            h1q: [0; MAX_HIDDEN],
+        }
+    }
+
+    /// One step of both layers: `input` into the first layer's state `h1`,
+    /// its codes into the second's, `h2`.
+    fn step(
+        &mut self,
+        layers: &[quant::GruLayer<'_>; 2],
+        input: &[Segment<'_>],
+        h1: &mut [f32],
+        h2: &mut [f32],
+    ) {
+        let (h1n, h2n) = (h1.len(), h2.len());
+        quant::gru_step(
+            &layers[0],
+            input,
+            h1,
+            GruScratch {
+                gi: &mut self.gi[..3 * h1n],
+                gh: &mut self.gh[..3 * h1n],
+                hq: &mut self.hq[..h1n],
+            },
+        );
+        for (c, v) in self.h1q[..h1n].iter_mut().zip(h1.iter()) {
+            *c = QParams::UNIT.quantize(*v);
+        }
+        let input = [Segment {
+            codes: &self.h1q[..h1n],
+            q: QParams::UNIT,
+        }];
+        quant::gru_step(
+            &layers[1],
+            &input,
+            h2,
+            GruScratch {
+                gi: &mut self.gi[..3 * h2n],
+                gh: &mut self.gh[..3 * h2n],
+                hq: &mut self.hq[..h2n],
+            },
+        );
+    }
+
+    /// The second layer's state `h2` as codes, the output layer's input.
+    fn codes(&mut self, h2: &[f32]) -> Segment<'_> {
+        for (c, v) in self.hq[..h2.len()].iter_mut().zip(h2) {
+            *c = QParams::UNIT.quantize(*v);
+        }
+        Segment {
+            codes: &self.hq[..h2.len()],
+            q: QParams::UNIT,
+        }
+    }
+}
+
+/// The GRU pair restarted in turn every `restart` windows, `restart / 2`
+/// apart: at the trial's window `t` (from 0), the older state's age in
+/// windows, which are the windows its output covers (the re-run GRU over
+/// them gives the same bits). None for `restart = 0`: one state for the
+/// whole trial.
+pub fn pair_age(t: u32, restart: u16) -> Option<u32> {
+    let r = u32::from(restart);
+    if r == 0 {
+        return None;
+    }
+    let half = r / 2;
+    let a = t % r + 1;
+    let b = if t >= half { (t - half) % r + 1 } else { 0 };
+    Some(a.max(b))
+}
+
+/// One window of a carried GRU ([`Head::GruCarried`]) at the trial's window
+/// `t`: `state` holds one instance (`restart = 0`) or two, each the first
+/// layer's state then the second's; an instance due for its restart starts
+/// from zero. The instance whose output the window gives (the older) takes
+/// `input` now; returns where in `state` its second-layer state is, and
+/// the younger instance, which must take the same input with
+/// [`instance_step`] before the next window.
+fn carried_step(
+    layers: &[quant::GruLayer<'_>; 2],
+    restart: u16,
+    t: u32,
+    state: &mut [f32],
+    input: &[Segment<'_>],
+    gru: &mut GruPair,
+) -> (core::ops::Range<usize>, Option<usize>) {
+    let one = layers[0].hidden_size() + layers[1].hidden_size();
+    let r = u32::from(restart);
+    let (older, younger) = if r == 0 {
+        (0, None)
+    } else {
+        let half = r / 2;
+        if t % r == 0 {
+            state[..one].fill(0.0);
+        }
+        if t >= half && (t - half) % r == 0 {
+            state[one..2 * one].fill(0.0);
+        }
+        if t < half {
+            (0, None)
+        } else if t % r >= (t - half) % r {
+            (0, Some(1))
+        } else {
+            (1, Some(0))
+        }
+    };
+    instance_step(layers, state, older, input, gru);
+    let at = older * one + layers[0].hidden_size();
+    (at..(older + 1) * one, younger)
+}
+
+/// One step of a carried GRU's instance `i` in `state` (its first layer's
+/// state, then its second's).
+fn instance_step(
+    layers: &[quant::GruLayer<'_>; 2],
+    state: &mut [f32],
+    i: usize,
+    input: &[Segment<'_>],
+    gru: &mut GruPair,
+) {
+    let (h1n, h2n) = (layers[0].hidden_size(), layers[1].hidden_size());
+    let s = &mut state[i * (h1n + h2n)..(i + 1) * (h1n + h2n)];
+    let (h1, h2) = s.split_at_mut(h1n);
+    gru.step(layers, input, h1, h2);
 }
 
 /// The FC heads' last layer on the hidden codes.
@@ -302,6 +462,11 @@ impl<
                     too_large("gru hidden", l.hidden_size(), MAX_HIDDEN)?;
                 }
             }
+            Head::GruCarried { layers, .. } => {
+                for l in layers {
+                    too_large("gru hidden", l.hidden_size(), MAX_HIDDEN)?;
+                }
+            }
             Head::None => {}
         }
         Ok(())
@@ -331,6 +496,8 @@ impl<
             start,
             last: None,
             history: HistoryBuf::new(),
+            windows: 0,
+            deferred: None,
             work: [0.0; WORK],
             layout,
             levels: [0.0; LEVEL_COUNT * MAX_IMAGE_SIZE],
@@ -390,7 +557,7 @@ impl<
     pub fn set_start(&mut self, start: [f32; 2]) {
         self.start = Some(start);
         self.last = None;
-        self.history.clear();
+        self.forget_steps();
         self.filtering = false;
         self.particles = None;
     }
@@ -402,7 +569,7 @@ impl<
         self.start = None;
         self.particles = None;
         self.last = None;
-        self.history.clear();
+        self.forget_steps();
         self.filtering = false;
     }
 
@@ -435,10 +602,19 @@ impl<
         self.filled = 0;
         self.index = 0;
         self.last = None;
-        self.history.clear();
+        self.forget_steps();
         self.filtering = false;
         self.block.clear();
         self.particles = None;
+    }
+
+    /// Forgets the GRU's steps: its history, and a carried GRU's state
+    /// (zero again, as at a trial's start).
+    fn forget_steps(&mut self) {
+        self.history.clear();
+        self.windows = 0;
+        self.deferred = None;
+        self.work[self.layout.nodes..self.layout.base].fill(0.0);
     }
 
     /// Starts the window again (after a gap in the readings), keeping the
@@ -513,6 +689,7 @@ impl<
     /// positions so far are kept). A transform's error (none is expected
     /// with checked weights) drops that window.
     pub fn push(&mut self, r: Reading) -> Result<Option<Fix>, Error> {
+        self.deferred_step();
         let index = self.index;
         self.index = self.index.wrapping_add(1);
         let all = [r.acc, r.gyro, r.mag];
@@ -544,8 +721,8 @@ impl<
             if let Some(f) = self.block.push(world, m.params.block) {
                 let t0 = self.tick();
                 let dt = f32::from(m.params.block) * dt;
-                let (belief, rest) = self.work.split_at_mut(self.layout.base);
-                m.step(belief, rest, &mut self.bias, f, dt);
+                let (kept, rest) = self.work.split_at_mut(self.layout.base);
+                m.step(&mut kept[..self.layout.nodes], rest, &mut self.bias, f, dt);
                 let t = t0.wrapping_sub(self.tick()) & TICK_MASK;
                 self.filter_ticks = self.filter_ticks.wrapping_add(t);
             }
@@ -628,6 +805,154 @@ impl<
             self.last = Some(f.position);
         }
         fix
+    }
+
+    /// The paper's GRU: this window into the history, then both layers from
+    /// zero over the last `max_steps` windows (inlined into the window's
+    /// frame, where its buffers share the stack with the transforms').
+    #[inline(always)]
+    fn rerun_gru(&mut self, cues: [f32; CUES], gru: &mut GruPair) -> [f32; 2] {
+        let Head::Gru {
+            max_steps,
+            cues: n_cues,
+            prev_q,
+            layers,
+            out: o,
+        } = &self.w.head
+        else {
+            return self.last.or(self.start).unwrap_or(self.w.output.mean);
+        };
+        let (e, out) = (self.w.embedding.outputs as usize, self.w.output);
+        let denorm = |p: [f32; 2]| {
+            [
+                p[0] * out.scale + out.mean[0],
+                p[1] * out.scale + out.mean[1],
+            ]
+        };
+        let p = self.last.or(self.start).unwrap_or(out.mean);
+        let mut step = Step {
+            embedding: [0; MAX_EMBEDDING],
+            prev: [0.0; 2 + CUES],
+        };
+        step.embedding[..e].copy_from_slice(&self.embedding[..e]);
+        step.prev[0] = (p[0] - out.mean[0]) / out.scale;
+        step.prev[1] = (p[1] - out.mean[1]) / out.scale;
+        step.prev[2..].copy_from_slice(&cues);
+        self.history.write(step);
+        let k = self.history.len().min(*max_steps as usize);
+        let skip = self.history.len() - k;
+        let nc = *n_cues as usize;
+        let (h1n, h2n) = (layers[0].hidden_size(), layers[1].hidden_size());
+        let mut h1 = [0.0f32; MAX_HIDDEN];
+        let mut h2 = [0.0f32; MAX_HIDDEN];
+        for st in self.history.oldest_ordered().skip(skip) {
+            let mut pq = [0i8; 2 + CUES];
+            for (c, v) in pq.iter_mut().zip(&st.prev[..2 + nc]) {
+                *c = prev_q.quantize(*v);
+            }
+            let input = [
+                Segment {
+                    codes: &st.embedding[..e],
+                    q: self.w.embedding_q,
+                },
+                Segment {
+                    codes: &pq[..2 + nc],
+                    q: *prev_q,
+                },
+            ];
+            gru.step(layers, &input, &mut h1[..h1n], &mut h2[..h2n]);
+        }
+        let seg = gru.codes(&h2[..h2n]);
+        quant::dense(o, &[seg], &mut self.values[..2]);
+        denorm([self.values[0], self.values[1]])
+    }
+
+    /// The GRU that carries its state: one step (of the older instance of
+    /// a pair; the younger's is put off to the next reading). Not inlined,
+    /// so that its buffers are on the stack only while it runs.
+    #[inline(never)]
+    fn carried_gru(&mut self, cues: [f32; CUES], gru: &mut GruPair) -> [f32; 2] {
+        let Head::GruCarried {
+            restart,
+            cues: n_cues,
+            prev_q,
+            layers,
+            out: o,
+        } = &self.w.head
+        else {
+            return self.last.or(self.start).unwrap_or(self.w.output.mean);
+        };
+        let (e, out) = (self.w.embedding.outputs as usize, self.w.output);
+        let denorm = |p: [f32; 2]| {
+            [
+                p[0] * out.scale + out.mean[0],
+                p[1] * out.scale + out.mean[1],
+            ]
+        };
+        let emb = Segment {
+            codes: &self.embedding[..e],
+            q: self.w.embedding_q,
+        };
+        let lay = self.layout;
+        let carried = &mut self.work[lay.nodes..lay.base];
+        let p = self.last.or(self.start).unwrap_or(out.mean);
+        let nc = *n_cues as usize;
+        let mut pq = [0i8; 2 + CUES];
+        let prev = [
+            (p[0] - out.mean[0]) / out.scale,
+            (p[1] - out.mean[1]) / out.scale,
+        ];
+        for (c, v) in pq.iter_mut().zip(prev.iter().chain(&cues[..nc])) {
+            *c = prev_q.quantize(*v);
+        }
+        let input = [
+            emb,
+            Segment {
+                codes: &pq[..2 + nc],
+                q: *prev_q,
+            },
+        ];
+        let t = self.windows;
+        self.windows = self.windows.wrapping_add(1);
+        let (h2, younger) = carried_step(layers, *restart, t, carried, &input, gru);
+        if let Some(i) = younger {
+            self.deferred = Some((i, pq));
+        }
+        let seg = gru.codes(&carried[h2]);
+        quant::dense(o, &[seg], &mut self.values[..2]);
+        denorm([self.values[0], self.values[1]])
+    }
+
+    /// The GRU pair's younger state takes the last window's step, if it was
+    /// put off.
+    #[inline(never)]
+    fn deferred_step(&mut self) {
+        let Some((instance, pq)) = self.deferred.take() else {
+            return;
+        };
+        let Head::GruCarried {
+            cues,
+            prev_q,
+            layers,
+            ..
+        } = &self.w.head
+        else {
+            return;
+        };
+        let e = self.w.embedding.outputs as usize;
+        let input = [
+            Segment {
+                codes: &self.embedding[..e],
+                q: self.w.embedding_q,
+            },
+            Segment {
+                codes: &pq[..2 + *cues as usize],
+                q: *prev_q,
+            },
+        ];
+        let lay = self.layout;
+        let state = &mut self.work[lay.nodes..lay.base];
+        instance_step(layers, state, instance, &input, &mut GruPair::new());
     }
 
     /// Quantized images and levels of the window just completed, the
@@ -717,6 +1042,9 @@ impl<
             &mut self.values,
             &mut self.embedding[..e],
         );
+        // The window's buffers are done with (the heads may borrow the work
+        // area again).
+        drop(segments);
         let t2 = tick();
         let emb = Segment {
             codes: &self.embedding[..e],
@@ -770,86 +1098,8 @@ impl<
                 }
                 [f32_at(positions, 2 * best), f32_at(positions, 2 * best + 1)]
             }
-            Head::Gru {
-                max_steps,
-                cues: n_cues,
-                prev_q,
-                layers,
-                out: o,
-            } => {
-                let p = self.last.or(self.start).unwrap_or(out.mean);
-                let mut step = Step {
-                    embedding: [0; MAX_EMBEDDING],
-                    prev: [0.0; 2 + CUES],
-                };
-                step.embedding[..e].copy_from_slice(&self.embedding[..e]);
-                step.prev[0] = (p[0] - out.mean[0]) / out.scale;
-                step.prev[1] = (p[1] - out.mean[1]) / out.scale;
-                step.prev[2..].copy_from_slice(&cues);
-                self.history.write(step);
-                let k = self.history.len().min(*max_steps as usize);
-                let skip = self.history.len() - k;
-                let nc = *n_cues as usize;
-                let (h1n, h2n) = (layers[0].hidden_size(), layers[1].hidden_size());
-                let mut h1 = [0.0f32; MAX_HIDDEN];
-                let mut h2 = [0.0f32; MAX_HIDDEN];
-                let mut gi = [0.0f32; 3 * MAX_HIDDEN];
-                let mut gh = [0.0f32; 3 * MAX_HIDDEN];
-                let mut hq = [0i8; MAX_HIDDEN];
-                let mut h1q = [0i8; MAX_HIDDEN];
-                for st in self.history.oldest_ordered().skip(skip) {
-                    let mut pq = [0i8; 2 + CUES];
-                    for (c, v) in pq.iter_mut().zip(&st.prev[..2 + nc]) {
-                        *c = prev_q.quantize(*v);
-                    }
-                    let input = [
-                        Segment {
-                            codes: &st.embedding[..e],
-                            q: self.w.embedding_q,
-                        },
-                        Segment {
-                            codes: &pq[..2 + nc],
-                            q: *prev_q,
-                        },
-                    ];
-                    quant::gru_step(
-                        &layers[0],
-                        &input,
-                        &mut h1[..h1n],
-                        GruScratch {
-                            gi: &mut gi[..3 * h1n],
-                            gh: &mut gh[..3 * h1n],
-                            hq: &mut hq[..h1n],
-                        },
-                    );
-                    for (c, v) in h1q[..h1n].iter_mut().zip(&h1[..h1n]) {
-                        *c = QParams::UNIT.quantize(*v);
-                    }
-                    let input = [Segment {
-                        codes: &h1q[..h1n],
-                        q: QParams::UNIT,
-                    }];
-                    quant::gru_step(
-                        &layers[1],
-                        &input,
-                        &mut h2[..h2n],
-                        GruScratch {
-                            gi: &mut gi[..3 * h2n],
-                            gh: &mut gh[..3 * h2n],
-                            hq: &mut hq[..h2n],
-                        },
-                    );
-                }
-                for (c, v) in hq[..h2n].iter_mut().zip(&h2[..h2n]) {
-                    *c = QParams::UNIT.quantize(*v);
-                }
-                let seg = Segment {
-                    codes: &hq[..h2n],
-                    q: QParams::UNIT,
-                };
-                quant::dense(o, &[seg], &mut self.values[..2]);
-                denorm([self.values[0], self.values[1]])
-            }
+            Head::Gru { .. } => self.rerun_gru(cues, &mut GruPair::new()),
+            Head::GruCarried { .. } => self.carried_gru(cues, &mut GruPair::new()),
             // Not called without a network; the last position stands.
             Head::None => self.last.or(self.start).unwrap_or(out.mean),
         };
@@ -914,6 +1164,141 @@ mod tests {
             p = loc2.push(reading(k)).unwrap().map(|f| f.position).or(p);
         }
         assert_eq!(first, p);
+    }
+
+    /// The test weights with the GRU re-run over `max_steps` windows, and
+    /// the same layers carrying their state.
+    fn gru_pair(o: &crate::format::weights::tests::Owned, max_steps: u16) -> [Weights<'_>; 2] {
+        let mut rerun = weights(o);
+        let Head::Gru {
+            cues,
+            prev_q,
+            layers,
+            out,
+            ..
+        } = rerun.head
+        else {
+            panic!("the test weights have a GRU")
+        };
+        rerun.head = Head::Gru {
+            max_steps,
+            cues,
+            prev_q,
+            layers,
+            out,
+        };
+        let mut carried = rerun.clone();
+        carried.head = Head::GruCarried {
+            restart: 0,
+            cues,
+            prev_q,
+            layers,
+            out,
+        };
+        carried.version = carried.layout_version();
+        [rerun, carried]
+    }
+
+    type Small<'w> = Locator<'w, 64, 256, 320, 512, { work_words(64, 256, 320, 512) }>;
+
+    fn positions(
+        loc: &mut Small<'_>,
+        readings: core::ops::Range<usize>,
+    ) -> std::vec::Vec<[u32; 2]> {
+        readings
+            .filter_map(|k| loc.push(reading(k)).unwrap())
+            .map(|f| f.position.map(f32::to_bits))
+            .collect()
+    }
+
+    #[test]
+    fn the_carried_gru_is_the_rerun_gru_until_the_history_is_full() {
+        // From a zero state both run the same steps on the same inputs for
+        // the first `max_steps` windows; then the re-run GRU drops its
+        // oldest window and the carried one does not.
+        let o = owned();
+        let [rerun, carried] = gru_pair(&o, MAX_STEPS as u16);
+        let mut a = Small::new(rerun).unwrap();
+        let mut b = Small::new(carried).unwrap();
+        // window 40, step 10: fix k ends at reading 39 + 10 k.
+        let n = 39 + 10 * MAX_STEPS;
+        let (pa, pb) = (positions(&mut a, 0..n), positions(&mut b, 0..n));
+        assert_eq!(pa.len(), MAX_STEPS);
+        assert_eq!(pa, pb);
+        let (qa, qb) = (positions(&mut a, n..n + 30), positions(&mut b, n..n + 30));
+        assert_eq!(qa.len(), 3);
+        assert_ne!(qa, qb, "the carried state reaches past max_steps");
+        // A reset starts the state from zero again: a new locator's
+        // positions.
+        b.reset();
+        let mut fresh = Small::new(gru_pair(&o, MAX_STEPS as u16)[1].clone()).unwrap();
+        assert_eq!(positions(&mut b, 0..n), positions(&mut fresh, 0..n));
+    }
+
+    #[test]
+    fn the_gru_pair_gives_the_rerun_gru_over_the_older_states_windows() {
+        // Fixed inputs (no feedback): at every window the pair's output
+        // state is, bit for bit, the two layers run from zero over the last
+        // `pair_age` windows.
+        let o = owned();
+        let w = weights(&o);
+        let Head::Gru { layers, .. } = w.head else {
+            panic!("the test weights have a GRU")
+        };
+        let inputs = layers[0].input.inputs as usize;
+        let (h1n, h2n) = (layers[0].hidden_size(), layers[1].hidden_size());
+        let mut seed = 0x2468_ace1u32;
+        let codes: std::vec::Vec<std::vec::Vec<i8>> = (0..60)
+            .map(|_| {
+                (0..inputs)
+                    .map(|_| {
+                        seed ^= seed << 13;
+                        seed ^= seed >> 17;
+                        seed ^= seed << 5;
+                        seed as i8
+                    })
+                    .collect()
+            })
+            .collect();
+        let seg = |t: usize| {
+            [Segment {
+                codes: &codes[t],
+                q: QParams::UNIT,
+            }]
+        };
+        for restart in [2u16, 5, 8] {
+            let mut state = std::vec![0.0f32; 2 * (h1n + h2n)];
+            let mut gru = GruPair::new();
+            let mut deferred: Option<(usize, usize)> = None;
+            for t in 0..codes.len() {
+                // The younger state's step, put off to the reading after the
+                // window, lands before this window's.
+                if let Some((i, k)) = deferred.take() {
+                    instance_step(&layers, &mut state, i, &seg(k), &mut gru);
+                }
+                let (at, younger) =
+                    carried_step(&layers, restart, t as u32, &mut state, &seg(t), &mut gru);
+                deferred = younger.map(|i| (i, t));
+                let age = pair_age(t as u32, restart).unwrap() as usize;
+                assert!(
+                    age > usize::from(restart) / 2 || age == t + 1,
+                    "t {t}: age {age}"
+                );
+                assert!(age <= usize::from(restart));
+                let (mut h1, mut h2) = ([0.0f32; MAX_HIDDEN], [0.0f32; MAX_HIDDEN]);
+                let mut again = GruPair::new();
+                for k in t + 1 - age..=t {
+                    again.step(&layers, &seg(k), &mut h1[..h1n], &mut h2[..h2n]);
+                }
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<std::vec::Vec<_>>();
+                assert_eq!(
+                    bits(&state[at]),
+                    bits(&h2[..h2n]),
+                    "restart {restart}, window {t}"
+                );
+            }
+        }
+        assert_eq!(pair_age(7, 0), None);
     }
 
     /// Weights with no network and a floor map (the 10 m x 10 m test floor).
