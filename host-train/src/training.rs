@@ -241,16 +241,7 @@ pub fn train(
             let mut net = GruNet::new(model, shape, &device);
             // Last epoch's prediction for every training window: fed back as the
             // previous position when teacher forcing is not drawn.
-            let mut cache: Vec<[f32; 2]> = train
-                .windows
-                .iter()
-                .map(|w| {
-                    [
-                        w.target[0] + (rng.normal() * tc.start_noise_m) as f32,
-                        w.target[1] + (rng.normal() * tc.start_noise_m) as f32,
-                    ]
-                })
-                .collect();
+            let mut cache = noisy_targets(train, tc.start_noise_m, &mut rng);
             // (trace, position in trace) of every sequence end.
             let mut ends: Vec<(usize, usize)> = Vec::new();
             for (ti, tw) in train.traces.iter().enumerate() {
@@ -292,10 +283,7 @@ pub fn train(
                             .first()
                             .map(|&i| train.windows[i].target)
                             .unwrap_or([0.0; 2]);
-                        [
-                            t0[0] + (rng.normal() * tc.start_noise_m) as f32,
-                            t0[1] + (rng.normal() * tc.start_noise_m) as f32,
-                        ]
+                        noisy(t0, tc.start_noise_m, &mut rng)
                     })
                     .collect();
                 let mut total = 0.0;
@@ -366,6 +354,24 @@ pub fn train(
     })
 }
 
+/// `p` with Gaussian noise of `sigma_m` on each axis (x drawn first).
+fn noisy(p: [f32; 2], sigma_m: f64, rng: &mut Rng) -> [f32; 2] {
+    [
+        p[0] + (rng.normal() * sigma_m) as f32,
+        p[1] + (rng.normal() * sigma_m) as f32,
+    ]
+}
+
+/// Every training window's target with [`noisy`] noise: the GRU's first
+/// cache of predictions.
+fn noisy_targets(train: &Dataset, sigma_m: f64, rng: &mut Rng) -> Vec<[f32; 2]> {
+    train
+        .windows
+        .iter()
+        .map(|w| noisy(w.target, sigma_m, rng))
+        .collect()
+}
+
 /// The carried GRU's training: every epoch, each training walk is cut into
 /// sequences of `max_steps` windows at a random phase, and each sequence
 /// starts from the states the last epoch left after the window before it
@@ -391,16 +397,7 @@ struct Carried<'a> {
 impl<'a> Carried<'a> {
     fn new(train: &'a Dataset, meta: &'a ModelMeta, tc: &TrainConfig, rng: &mut Rng) -> Self {
         let hidden = meta.model.hidden;
-        let cache = train
-            .windows
-            .iter()
-            .map(|w| {
-                [
-                    w.target[0] + (rng.normal() * tc.start_noise_m) as f32,
-                    w.target[1] + (rng.normal() * tc.start_noise_m) as f32,
-                ]
-            })
-            .collect();
+        let cache = noisy_targets(train, tc.start_noise_m, rng);
         Carried {
             train,
             meta,
@@ -428,11 +425,7 @@ impl<'a> Carried<'a> {
             };
             let (im, lv) = inputs(train, idx, meta, device);
             let emb = net.encoder.forward(im, lv);
-            let t0 = train.windows[w0].target;
-            let mut p = [
-                t0[0] + (rng.normal() * self.start_noise_m) as f32,
-                t0[1] + (rng.normal() * self.start_noise_m) as f32,
-            ];
+            let mut p = noisy(train.windows[w0].target, self.start_noise_m, rng);
             let mut state: Option<[Tensor<2>; 2]> = None;
             for (t, &wi) in idx.iter().enumerate() {
                 let mut prev = meta.norm(p).to_vec();
@@ -473,11 +466,7 @@ impl<'a> Carried<'a> {
             let Some(&w0) = tw.windows.first() else {
                 continue;
             };
-            let t0 = self.train.windows[w0].target;
-            let start = [
-                t0[0] + (rng.normal() * self.start_noise_m) as f32,
-                t0[1] + (rng.normal() * self.start_noise_m) as f32,
-            ];
+            let start = noisy(self.train.windows[w0].target, self.start_noise_m, rng);
             let phase = (rng.uniform() * l as f64) as usize % l;
             let mut a = 0;
             let mut b = if phase == 0 { l } else { phase };

@@ -77,26 +77,9 @@ fn mutated_weight_files_never_panic() {
 
 /// The fixture's network with its GRU carrying its state (version 4).
 fn carried_file() -> Vec<u8> {
-    use magloc_shared::format::weights::Head;
     let bytes = fixture();
     let mut w = Weights::from_bytes(&bytes).unwrap();
-    let Head::Gru {
-        cues,
-        prev_q,
-        layers,
-        out,
-        ..
-    } = w.head
-    else {
-        panic!("the fixture has a GRU")
-    };
-    w.head = Head::GruCarried {
-        restart: 0,
-        cues,
-        prev_q,
-        layers,
-        out,
-    };
+    w.head = w.head.carried(0).unwrap();
     w.version = w.layout_version();
     w.self_test = None;
     let b = w.to_bytes().unwrap();

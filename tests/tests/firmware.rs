@@ -326,30 +326,13 @@ fn the_carried_gru_runs_bit_for_bit_on_the_board_with_and_without_the_path_filte
     // steps an update); the states lie in the work area beside the path
     // filter's belief. The arithmetic is what the test is about, so the
     // fixture's trained layers serve.
-    use magloc_shared::format::weights::Head;
     let fixture = model();
     let dir = tempfile::tempdir().unwrap();
     let traces = [walk(2, 60.0, &fixture)];
     let mut runs = Vec::new();
     for (restart, map) in [(0, true), (0, false), (24, true)] {
         let mut w = fixture.weights();
-        let Head::Gru {
-            cues,
-            prev_q,
-            layers,
-            out,
-            ..
-        } = w.head
-        else {
-            panic!("the fixture has a GRU")
-        };
-        w.head = Head::GruCarried {
-            restart,
-            cues,
-            prev_q,
-            layers,
-            out,
-        };
+        w.head = w.head.carried(restart).unwrap();
         w.version = w.layout_version();
         if !map {
             w.path_map = None;

@@ -138,7 +138,30 @@ pub enum Head<'a> {
     },
 }
 
-impl Head<'_> {
+impl<'a> Head<'a> {
+    /// The re-run GRU's layers as a GRU that carries its state, restarted
+    /// every `restart` windows (0: never): with `restart` at least 2 the
+    /// same network deployed as a pair ([`Head::GruCarried`]); None for any
+    /// other head.
+    pub fn carried(&self, restart: u16) -> Option<Head<'a>> {
+        match *self {
+            Head::Gru {
+                cues,
+                prev_q,
+                layers,
+                out,
+                ..
+            } => Some(Head::GruCarried {
+                restart,
+                cues,
+                prev_q,
+                layers,
+                out,
+            }),
+            _ => None,
+        }
+    }
+
     /// The GRU's parts, for either GRU head: `(cues, prev_q, layers, out)`.
     pub fn gru_parts(&self) -> Option<(u8, QParams, &[GruLayer<'_>; 2], &Matrix<'_>)> {
         match self {
@@ -170,6 +193,16 @@ pub struct Output {
     pub mean: [f32; 2],
     /// Scale of the positions.
     pub scale: f32,
+}
+
+impl Output {
+    /// The position, metres, of the model's standardised output `v`.
+    pub fn position(&self, v: [f32; 2]) -> [f32; 2] {
+        [
+            v[0] * self.scale + self.mean[0],
+            v[1] * self.scale + self.mean[1],
+        ]
+    }
 }
 
 /// A decoded weight file; every slice borrows from the file's bytes.
@@ -784,23 +817,7 @@ pub(crate) mod tests {
         let o = owned();
         let mut w = weights(&o);
         assert_eq!(w.layout_version(), 3);
-        let Head::Gru {
-            cues,
-            prev_q,
-            layers,
-            out,
-            ..
-        } = w.head
-        else {
-            panic!("the test weights have a GRU")
-        };
-        w.head = Head::GruCarried {
-            restart: 0,
-            cues,
-            prev_q,
-            layers,
-            out,
-        };
+        w.head = w.head.carried(0).unwrap();
         assert_eq!(w.layout_version(), 4);
         w.version = 4;
         let bytes = w.to_bytes().unwrap();

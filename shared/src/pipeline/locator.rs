@@ -823,12 +823,6 @@ impl<
             return self.last.or(self.start).unwrap_or(self.w.output.mean);
         };
         let (e, out) = (self.w.embedding.outputs as usize, self.w.output);
-        let denorm = |p: [f32; 2]| {
-            [
-                p[0] * out.scale + out.mean[0],
-                p[1] * out.scale + out.mean[1],
-            ]
-        };
         let p = self.last.or(self.start).unwrap_or(out.mean);
         let mut step = Step {
             embedding: [0; MAX_EMBEDDING],
@@ -864,7 +858,7 @@ impl<
         }
         let seg = gru.codes(&h2[..h2n]);
         quant::dense(o, &[seg], &mut self.values[..2]);
-        denorm([self.values[0], self.values[1]])
+        out.position([self.values[0], self.values[1]])
     }
 
     /// The GRU that carries its state: one step (of the older instance of
@@ -883,12 +877,6 @@ impl<
             return self.last.or(self.start).unwrap_or(self.w.output.mean);
         };
         let (e, out) = (self.w.embedding.outputs as usize, self.w.output);
-        let denorm = |p: [f32; 2]| {
-            [
-                p[0] * out.scale + out.mean[0],
-                p[1] * out.scale + out.mean[1],
-            ]
-        };
         let emb = Segment {
             codes: &self.embedding[..e],
             q: self.w.embedding_q,
@@ -920,7 +908,7 @@ impl<
         }
         let seg = gru.codes(&carried[h2]);
         quant::dense(o, &[seg], &mut self.values[..2]);
-        denorm([self.values[0], self.values[1]])
+        out.position([self.values[0], self.values[1]])
     }
 
     /// The GRU pair's younger state takes the last window's step, if it was
@@ -1051,12 +1039,6 @@ impl<
             q: self.w.embedding_q,
         };
         let out = &self.w.output;
-        let denorm = |p: [f32; 2]| {
-            [
-                p[0] * out.scale + out.mean[0],
-                p[1] * out.scale + out.mean[1],
-            ]
-        };
         let position = match &self.w.head {
             Head::Fc {
                 hidden,
@@ -1072,7 +1054,7 @@ impl<
                     &mut self.hidden_q[..h],
                 );
                 fc_scores(o, &self.hidden_q[..h], *hidden_q, &mut self.values[..2]);
-                denorm([self.values[0], self.values[1]])
+                out.position([self.values[0], self.values[1]])
             }
             Head::Landmarks {
                 hidden,
@@ -1170,31 +1152,11 @@ mod tests {
     /// the same layers carrying their state.
     fn gru_pair(o: &crate::format::weights::tests::Owned, max_steps: u16) -> [Weights<'_>; 2] {
         let mut rerun = weights(o);
-        let Head::Gru {
-            cues,
-            prev_q,
-            layers,
-            out,
-            ..
-        } = rerun.head
-        else {
-            panic!("the test weights have a GRU")
-        };
-        rerun.head = Head::Gru {
-            max_steps,
-            cues,
-            prev_q,
-            layers,
-            out,
-        };
+        if let Head::Gru { max_steps: m, .. } = &mut rerun.head {
+            *m = max_steps;
+        }
         let mut carried = rerun.clone();
-        carried.head = Head::GruCarried {
-            restart: 0,
-            cues,
-            prev_q,
-            layers,
-            out,
-        };
+        carried.head = rerun.head.carried(0).unwrap();
         carried.version = carried.layout_version();
         [rerun, carried]
     }
