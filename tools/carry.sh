@@ -33,7 +33,10 @@ for seed in $seeds; do
     for variant in rerun pair carried; do
         name="c$channels-s$seed-$variant"
         cfg="$out/$name.toml"
-        sed -e "s/^seed = .*/seed = $seed/" "$config" > "$cfg"
+        # The training seed: `seed` in [train] only (a [data] seed is the
+        # simulator's building).
+        awk -v s="$seed" '/^\[/ { sec = $0 } sec == "[train]" && /^seed = / { $0 = "seed = " s; n++ } { print } END { exit n != 1 }' \
+            "$config" > "$cfg" || { echo "$config: no seed in [train] to set" >&2; exit 1; }
         epochs=20; carry=false; every=0
         if [ "$variant" = carried ]; then
             sed -i -e "s/^max_steps = .*/max_steps = $steps/" "$cfg"
