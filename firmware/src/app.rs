@@ -218,6 +218,11 @@ pub struct Duty {
     pub total: u64,
     /// Ticks asleep in WFI.
     pub asleep: u64,
+    sampling_last: u32,
+    /// Ticks in the sampling task since [`Duty::start`] (its 32-bit count,
+    /// [`clock::sampling_total`], wraps after about 7 hours of a board's
+    /// sampling at 84 MHz; the NUCLEO reports without end).
+    pub sampling: u64,
 }
 
 impl Duty {
@@ -227,6 +232,8 @@ impl Duty {
             last: clock::now(),
             total: 0,
             asleep: 0,
+            sampling_last: clock::sampling_total(),
+            sampling: 0,
         }
     }
 
@@ -235,6 +242,15 @@ impl Duty {
         let n = clock::now();
         self.total += n.wrapping_sub(self.last) as u64;
         self.last = n;
+    }
+
+    /// Brings `sampling` up to now (called more often than the sampling
+    /// task's 32-bit count wraps: [`Pipeline::report`] does, every minute on
+    /// the NUCLEO).
+    pub fn update_sampling(&mut self) {
+        let s = clock::sampling_total();
+        self.sampling += s.wrapping_sub(self.sampling_last) as u64;
+        self.sampling_last = s;
     }
 
     /// Sleeps until the next interrupt unless `ready()`: checked with
@@ -395,10 +411,11 @@ impl Pipeline {
     }
 
     /// The end-of-run report: memory, health, instructions per update,
-    /// and (with the sampling side's `lost` and `duty`) time: lost
-    /// readings, the queue, time awake at `clock_hz` (ticks a second of
-    /// the board being modelled).
-    pub fn report(&self, lost: &Lost, duty: &Duty, clock_hz: u32) {
+    /// and (with the sampling side's `lost` and `duty`, whose sampling
+    /// total it brings up to date) time: lost readings, the queue, time
+    /// awake at `clock_hz` (ticks a second of the board being modelled).
+    pub fn report(&self, lost: &Lost, duty: &mut Duty, clock_hz: u32) {
+        duty.update_sampling();
         let per = |v: u64| {
             if self.fixes > 0 {
                 v / self.fixes as u64
@@ -429,7 +446,7 @@ impl Pipeline {
             per(self.stages[3]),
             per(self.between)
         );
-        let sampling = self.rate.instructions(clock::sampling_total() as u64);
+        let sampling = self.rate.instructions(duty.sampling);
         defmt::println!(
             "realtime: lost readings: {=u32} (replaced before they were read {=u32}, queue full {=u32}; gaps seen by the pipeline {=u32}); queue peak {=usize} of {=usize}; {=u32} sampling ticks ({=u32} found nothing new); longest wait in the sensor {=u64} ticks; awake {=u64} of {=u64} ticks at {=u32} Hz; sampling task {=u64} instructions",
             lost.total(),
