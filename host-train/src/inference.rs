@@ -874,39 +874,22 @@ pub fn predict_gru_with(
         let emb = n.encoder.forward(im, lv); // [T, E]
         let e = meta.model.embedding;
         let mut preds: Vec<[f32; 2]> = Vec::with_capacity(idx.len());
-        // The carried GRU: one step a window from the states the last left.
+        // The carried GRU's states, left by the last window.
         let mut state: Option<[Tensor<2>; 2]> = None;
         for t in 0..idx.len() {
-            if meta.model.carry {
-                let p = if t == 0 {
-                    start
-                } else if restart_from_truth {
-                    ds.windows[idx[t - 1]].target
-                } else {
-                    preds[t - 1]
-                };
-                let mut prev = meta.norm(p).to_vec();
-                prev.extend_from_slice(&ds.windows[idx[t]].cues[..meta.shape.cues]);
-                let seq = emb.clone().narrow(0, t, 1).reshape([1, 1, e]);
-                let prev = Tensor::<3>::from_data(
-                    TensorData::new(prev, [1, 1, 2 + meta.shape.cues]),
-                    device,
-                );
-                let (out, h1, h2) = n.forward_carried(seq, prev, state.take());
-                let h = meta.model.hidden;
-                state = Some([h1.reshape([1, h]), h2.reshape([1, h])]);
-                let p = meta.denorm(to_vec2(out.reshape([1, 2]))[0]);
-                preds.push(feedback(ti, t, p));
-                continue;
-            }
-            // The GRU pair restarted in turn computes, at each window, the
-            // re-run GRU over the older instance's windows.
-            let k = match magloc_shared::pipeline::locator::pair_age(
-                t as u32,
-                meta.model.restart as u16,
-            ) {
-                Some(age) => age as usize,
-                None => (t + 1).min(meta.model.max_steps),
+            // The windows this step runs over: the carried GRU one, from its
+            // states; the pair (as the re-run GRU) the older instance's; the
+            // paper's GRU the last `max_steps`.
+            let k = if meta.model.carry {
+                1
+            } else {
+                match magloc_shared::pipeline::locator::pair_age(
+                    t as u32,
+                    meta.model.restart as u16,
+                ) {
+                    Some(age) => age as usize,
+                    None => (t + 1).min(meta.model.max_steps),
+                }
             };
             let first = t + 1 - k;
             let mut prev = Vec::with_capacity(k * 2);
@@ -924,8 +907,15 @@ pub fn predict_gru_with(
             let seq = emb.clone().narrow(0, first, k).reshape([1, k, e]);
             let prev =
                 Tensor::<3>::from_data(TensorData::new(prev, [1, k, 2 + meta.shape.cues]), device);
-            let p = meta.denorm(to_vec2(n.forward_embedded(seq, prev))[0]);
-            preds.push(feedback(ti, t, p));
+            let p = if meta.model.carry {
+                let (out, h1, h2) = n.forward_carried(seq, prev, state.take());
+                let h = meta.model.hidden;
+                state = Some([h1.reshape([1, h]), h2.reshape([1, h])]);
+                to_vec2(out.reshape([1, 2]))[0]
+            } else {
+                to_vec2(n.forward_embedded(seq, prev))[0]
+            };
+            preds.push(feedback(ti, t, meta.denorm(p)));
         }
         for (i, p) in idx.iter().zip(preds) {
             out[*i] = p;

@@ -294,22 +294,18 @@ pub fn train(
                     let mut tg = Vec::with_capacity(batch.len() * 2);
                     for &(ti, t) in batch {
                         let w = &train.traces[ti].windows;
-                        let scale = if rng.uniform() < 0.2 { 4.0 } else { 1.0 } * tc.prev_noise_m;
-                        let offset = [(rng.normal() * scale) as f32, (rng.normal() * scale) as f32];
-                        for j in (t + 1 - k)..=t {
-                            idx.push(w[j]);
-                            let p = if j == 0 {
-                                starts[ti]
-                            } else {
-                                let p = if rng.uniform() < tc.p_teach {
-                                    train.windows[w[j - 1]].target
-                                } else {
-                                    cache[w[j - 1]]
-                                };
-                                [p[0] + offset[0], p[1] + offset[1]]
-                            };
-                            prev.extend(meta.norm(p));
-                            prev.extend_from_slice(&train.windows[w[j]].cues[..meta.shape.cues]);
+                        let fed = Fed {
+                            train,
+                            walk: w,
+                            start: starts[ti],
+                            offset: sequence_offset(tc.prev_noise_m, &mut rng),
+                            p_teach: tc.p_teach,
+                            cache: &cache,
+                        };
+                        for (j, &wi) in w.iter().enumerate().take(t + 1).skip(t + 1 - k) {
+                            idx.push(wi);
+                            prev.extend(meta.norm(fed.at(j, &mut rng)));
+                            prev.extend_from_slice(&train.windows[wi].cues[..meta.shape.cues]);
                         }
                         tg.extend(meta.norm(train.windows[w[t]].target));
                     }
@@ -352,6 +348,46 @@ pub fn train(
         meta,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// A training sequence's offset on all its previous positions (beyond the
+/// paper: the drift the model meets when it runs on its own predictions):
+/// Gaussian, of `prev_noise_m`, four times that for one sequence in five.
+fn sequence_offset(prev_noise_m: f64, rng: &mut Rng) -> [f32; 2] {
+    let scale = if rng.uniform() < 0.2 { 4.0 } else { 1.0 } * prev_noise_m;
+    [(rng.normal() * scale) as f32, (rng.normal() * scale) as f32]
+}
+
+/// What a GRU in training is fed as the previous position, along one walk.
+struct Fed<'a> {
+    train: &'a Dataset,
+    /// The walk's windows.
+    walk: &'a [usize],
+    /// Its noisy start.
+    start: [f32; 2],
+    /// The sequence's [`sequence_offset`].
+    offset: [f32; 2],
+    p_teach: f64,
+    /// Each training window's last prediction.
+    cache: &'a [[f32; 2]],
+}
+
+impl Fed<'_> {
+    /// At the walk's window `j`: the start at its first; else the truth
+    /// before it (teacher forcing, `p_teach`) or the last prediction there,
+    /// with the offset.
+    fn at(&self, j: usize, rng: &mut Rng) -> [f32; 2] {
+        if j == 0 {
+            return self.start;
+        }
+        let before = self.walk[j - 1];
+        let p = if rng.uniform() < self.p_teach {
+            self.train.windows[before].target
+        } else {
+            self.cache[before]
+        };
+        [p[0] + self.offset[0], p[1] + self.offset[1]]
+    }
 }
 
 /// `p` with Gaussian noise of `sigma_m` on each axis (x drawn first).
@@ -509,23 +545,19 @@ impl<'a> Carried<'a> {
         let mut s2 = Vec::with_capacity(b * h);
         for &(ti, a, start) in batch {
             let w = &train.traces[ti].windows;
-            let scale = if rng.uniform() < 0.2 { 4.0 } else { 1.0 } * self.prev_noise_m;
-            let offset = [(rng.normal() * scale) as f32, (rng.normal() * scale) as f32];
-            for j in a..a + k {
-                idx.push(w[j]);
-                let p = if j == 0 {
-                    start
-                } else {
-                    let p = if rng.uniform() < self.p_teach {
-                        train.windows[w[j - 1]].target
-                    } else {
-                        self.cache[w[j - 1]]
-                    };
-                    [p[0] + offset[0], p[1] + offset[1]]
-                };
-                prev.extend(meta.norm(p));
-                prev.extend_from_slice(&train.windows[w[j]].cues[..cues]);
-                tg.extend(meta.norm(train.windows[w[j]].target));
+            let fed = Fed {
+                train,
+                walk: w,
+                start,
+                offset: sequence_offset(self.prev_noise_m, rng),
+                p_teach: self.p_teach,
+                cache: &self.cache,
+            };
+            for (j, &wi) in w.iter().enumerate().skip(a).take(k) {
+                idx.push(wi);
+                prev.extend(meta.norm(fed.at(j, rng)));
+                prev.extend_from_slice(&train.windows[wi].cues[..cues]);
+                tg.extend(meta.norm(train.windows[wi].target));
             }
             if a == 0 {
                 s1.extend(std::iter::repeat_n(0.0, h));

@@ -196,6 +196,15 @@ pub struct Output {
 }
 
 impl Output {
+    /// The position `p`, metres, standardised as the model's inputs and
+    /// outputs are ([`Output::position`] undoes it).
+    pub fn standardised(&self, p: [f32; 2]) -> [f32; 2] {
+        [
+            (p[0] - self.mean[0]) / self.scale,
+            (p[1] - self.mean[1]) / self.scale,
+        ]
+    }
+
     /// The position, metres, of the model's standardised output `v`.
     pub fn position(&self, v: [f32; 2]) -> [f32; 2] {
         [

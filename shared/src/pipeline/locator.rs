@@ -331,14 +331,21 @@ impl GruPair {
 /// them gives the same bits). None for `restart = 0`: one state for the
 /// whole trial.
 pub fn pair_age(t: u32, restart: u16) -> Option<u32> {
+    let [a, b] = pair_ages(t, restart)?;
+    Some(a.max(b))
+}
+
+/// The pair's two states' ages in windows at the trial's window `t`, this
+/// window counted (1: restarted at it; 0: the second not started yet, before
+/// window `restart / 2`); None for `restart = 0`.
+fn pair_ages(t: u32, restart: u16) -> Option<[u32; 2]> {
     let r = u32::from(restart);
     if r == 0 {
         return None;
     }
     let half = r / 2;
-    let a = t % r + 1;
     let b = if t >= half { (t - half) % r + 1 } else { 0 };
-    Some(a.max(b))
+    Some([t % r + 1, b])
 }
 
 /// One window of a carried GRU ([`Head::GruCarried`]) at the trial's window
@@ -357,23 +364,19 @@ fn carried_step(
     gru: &mut GruPair,
 ) -> (core::ops::Range<usize>, Option<usize>) {
     let one = layers[0].hidden_size() + layers[1].hidden_size();
-    let r = u32::from(restart);
-    let (older, younger) = if r == 0 {
-        (0, None)
-    } else {
-        let half = r / 2;
-        if t % r == 0 {
-            state[..one].fill(0.0);
-        }
-        if t >= half && (t - half) % r == 0 {
-            state[one..2 * one].fill(0.0);
-        }
-        if t < half {
-            (0, None)
-        } else if t % r >= (t - half) % r {
-            (0, Some(1))
-        } else {
-            (1, Some(0))
+    let (older, younger) = match pair_ages(t, restart) {
+        None => (0, None),
+        Some(ages) => {
+            for (i, age) in ages.into_iter().enumerate() {
+                if age == 1 {
+                    state[i * one..(i + 1) * one].fill(0.0);
+                }
+            }
+            match ages {
+                [_, 0] => (0, None),
+                [a, b] if a >= b => (0, Some(1)),
+                _ => (1, Some(0)),
+            }
         }
     };
     instance_step(layers, state, older, input, gru);
@@ -454,20 +457,13 @@ impl<
                 too_large("head.hidden", hidden.outputs as usize, MAX_EMBEDDING)?;
                 too_large("landmarks", out.outputs as usize, MAX_CLASSES)?;
             }
-            Head::Gru {
-                max_steps, layers, ..
-            } => {
-                too_large("max_steps", *max_steps as usize, MAX_STEPS)?;
-                for l in layers {
-                    too_large("gru hidden", l.hidden_size(), MAX_HIDDEN)?;
-                }
+            Head::Gru { max_steps, .. } => too_large("max_steps", *max_steps as usize, MAX_STEPS)?,
+            Head::GruCarried { .. } | Head::None => {}
+        }
+        if let Some((_, _, layers, _)) = weights.head.gru_parts() {
+            for l in layers {
+                too_large("gru hidden", l.hidden_size(), MAX_HIDDEN)?;
             }
-            Head::GruCarried { layers, .. } => {
-                for l in layers {
-                    too_large("gru hidden", l.hidden_size(), MAX_HIDDEN)?;
-                }
-            }
-            Head::None => {}
         }
         Ok(())
     }
@@ -829,8 +825,7 @@ impl<
             prev: [0.0; 2 + CUES],
         };
         step.embedding[..e].copy_from_slice(&self.embedding[..e]);
-        step.prev[0] = (p[0] - out.mean[0]) / out.scale;
-        step.prev[1] = (p[1] - out.mean[1]) / out.scale;
+        step.prev[..2].copy_from_slice(&out.standardised(p));
         step.prev[2..].copy_from_slice(&cues);
         self.history.write(step);
         let k = self.history.len().min(*max_steps as usize);
@@ -886,10 +881,7 @@ impl<
         let p = self.last.or(self.start).unwrap_or(out.mean);
         let nc = *n_cues as usize;
         let mut pq = [0i8; 2 + CUES];
-        let prev = [
-            (p[0] - out.mean[0]) / out.scale,
-            (p[1] - out.mean[1]) / out.scale,
-        ];
+        let prev = out.standardised(p);
         for (c, v) in pq.iter_mut().zip(prev.iter().chain(&cues[..nc])) {
             *c = prev_q.quantize(*v);
         }
