@@ -100,6 +100,9 @@ pub struct FloorConfig {
     pub max_field_bytes: usize,
     /// Use the dataset's floor plan when it has one.
     pub floor_plan: bool,
+    /// Choose the filter's heading drift and position noise by locating the
+    /// survey's own walks (see [`HEADING_DRIFTS`]); `false` keeps `filter`'s.
+    pub fit_motion: bool,
     /// The particle filter's parameters.
     pub filter: FilterParams,
 }
@@ -154,6 +157,7 @@ impl Default for FloorConfig {
             neighbours: 40,
             max_field_bytes: 64 * 1024,
             floor_plan: true,
+            fit_motion: true,
             filter: FilterParams::DEFAULT,
         }
     }
@@ -674,7 +678,7 @@ impl Floor {
                 None => String::new(),
             },
         );
-        let floor = Floor {
+        let mut floor = Floor {
             origin,
             field_origin,
             cell_m,
@@ -695,6 +699,12 @@ impl Floor {
             .map()
             .check()
             .map_err(|e| anyhow::anyhow!("floor map: {e}"))?;
+        if cfg.fit_motion {
+            let (filter, line) = fit_motion(&floor.map(), traces, &frames);
+            floor.filter = filter;
+            floor.summary.push_str("; ");
+            floor.summary.push_str(&line);
+        }
         Ok(floor)
     }
 
@@ -961,8 +971,20 @@ pub fn locate(
     seed: u32,
     every: usize,
 ) -> Result<Vec<(usize, [f32; 2])>> {
-    let map = floor.map();
-    let (att, w) = world(t, attitude)?;
+    let frame = world(t, attitude)?;
+    Ok(locate_on(&floor.map(), t, &frame, start, seed, every))
+}
+
+/// [`locate`] on a trace's world frame, computed once.
+fn locate_on(
+    map: &FloorMap<'_>,
+    t: &OwnedTrace,
+    (att, w): &WorldFrame,
+    start: Option<[f32; 2]>,
+    seed: u32,
+    every: usize,
+) -> Vec<(usize, [f32; 2])> {
+    let map = *map;
     let mut f = ParticleFilter::new(&map, seed);
     let n = f.len();
     let mut state = vec![0.0f32; ParticleFilter::state_words(n)];
@@ -979,7 +1001,87 @@ pub fn locate(
             out.push((i, f.estimate(&map, &state)));
         }
     }
-    Ok(out)
+    out
+}
+
+/// The heading drifts per step the motion fit (`[floor] fit_motion`) tries,
+/// radians: each survey walk is located with every pair of these and
+/// [`POS_NOISES_M`], and the pair with the least mean error is kept.
+pub const HEADING_DRIFTS: [f32; 4] = [0.005, 0.01, 0.02, 0.04];
+/// The position noises per step it tries, metres.
+pub const POS_NOISES_M: [f32; 4] = [0.05, 0.1, 0.2, 0.4];
+/// Start draws per survey walk in the motion fit.
+const FIT_DRAWS: u32 = 3;
+
+/// Chooses the filter's motion noise (heading drift, position noise per
+/// step) on the survey: each survey walk is located from its first ground
+/// truth plus the filter's own start spread (`start_sigma_m`, three draws),
+/// with steps and walls only (the map holds the walk's own field, so the
+/// field would flatter it), for every pair of [`HEADING_DRIFTS`] and
+/// [`POS_NOISES_M`]; the pair with the least mean error at the walks'
+/// ground truth (once a second) is kept. A real phone's heading holds
+/// better than the simulator's gyroscope bias lets it, and the fit says
+/// so. Returns the map's parameters with the pair, and a line saying what
+/// was fitted.
+fn fit_motion(
+    map: &FloorMap<'_>,
+    traces: &[OwnedTrace],
+    frames: &[WorldFrame],
+) -> (FilterParams, String) {
+    let mut best: Option<(f64, FilterParams)> = None;
+    let mut table = Vec::new();
+    for hd in HEADING_DRIFTS {
+        for pn in POS_NOISES_M {
+            let filter = FilterParams {
+                heading_drift: hd,
+                pos_noise_m: pn,
+                ..map.filter
+            };
+            let trial = FloorMap {
+                filter: FilterParams {
+                    field_weight: 0.0,
+                    ..filter
+                },
+                ..*map
+            };
+            let (mut sum, mut n) = (0.0f64, 0usize);
+            for draw in 1..=FIT_DRAWS {
+                let mut rng = crate::sim::rng::Rng::new(u64::from(draw) ^ 0xf17);
+                for (t, frame) in traces.iter().zip(frames) {
+                    let Some(first) = t.samples.iter().find_map(|s| s.position) else {
+                        continue;
+                    };
+                    let sigma = f64::from(map.filter.start_sigma_m);
+                    let start = [
+                        first[0] + (rng.normal() * sigma) as f32,
+                        first[1] + (rng.normal() * sigma) as f32,
+                    ];
+                    let rate = t.sample_rate_hz.round().max(1.0) as usize;
+                    for (i, p) in locate_on(&trial, t, frame, Some(start), draw, rate) {
+                        if let Some(g) = t.samples[i].position {
+                            sum += f64::from((p[0] - g[0]).hypot(p[1] - g[1]));
+                            n += 1;
+                        }
+                    }
+                }
+            }
+            let mean = sum / n.max(1) as f64;
+            table.push(format!("{hd}/{pn}: {mean:.2}"));
+            if best.as_ref().is_none_or(|(m, _)| mean < *m) {
+                best = Some((mean, filter));
+            }
+        }
+    }
+    let (mean, filter) = best.unwrap_or((f64::NAN, map.filter));
+    (
+        filter,
+        format!(
+            "motion fitted on the survey's walks (steps and walls, {FIT_DRAWS} starts each): heading drift {} rad, position noise {} m a step ({mean:.2} m; heading drift/position noise: {})",
+            filter.heading_drift,
+            filter.pos_noise_m,
+            table.join(", ")
+        ),
+    )
 }
 
 /// Dead reckoning alone: the same steps from `start`, no field, no walls.
