@@ -459,6 +459,10 @@ pub struct FilterConfig {
     pub bias_max: f32,
     /// Jumps keep to passes going the same way (off: any pass nearby).
     pub same_way: bool,
+    /// Standard deviation of a block's turn rate about its node's, rad/s
+    /// (0: the field alone weighs; the map then keeps the layout of weight
+    /// format versions 2 to 4).
+    pub turn_sigma: f32,
 }
 
 impl Default for FilterConfig {
@@ -475,6 +479,7 @@ impl Default for FilterConfig {
             bias_tau_s: 30.0,
             bias_max: 8.0,
             same_way: true,
+            turn_sigma: 0.1,
         }
     }
 }
@@ -519,6 +524,12 @@ impl FilterConfig {
         }
         if !(0.0..1.0).contains(&self.p_jump) {
             bail!("filter.p_jump: must be in [0, 1), is {}", self.p_jump);
+        }
+        if !(self.turn_sigma.is_finite() && self.turn_sigma >= 0.0) {
+            bail!(
+                "filter.turn_sigma: must be 0 (off) or positive, is {}",
+                self.turn_sigma
+            );
         }
         Ok(())
     }

@@ -11,20 +11,17 @@
 use anyhow::{bail, Context, Result};
 use magloc_shared::pipeline::attitude::{quat, rotate};
 use magloc_shared::pipeline::pathfilter::{
-    self as shared, BlockMean, Params, FIELD_SCALE, POS_SCALE,
+    self as shared, Block, BlockMean, Params, FIELD_SCALE, POS_SCALE, TURN_SCALE,
 };
 
 use crate::config::FilterConfig;
 use crate::dataset::{attitudes, AttitudeSource};
 use crate::import::OwnedTrace;
 
-/// The block means of the heading-free world-frame field of a trace (the
-/// shared [`BlockMean`]): `(last sample of the block, [|m_h|, m_z])`.
-fn blocks(
-    t: &OwnedTrace,
-    attitude: AttitudeSource,
-    block: usize,
-) -> Result<Vec<(usize, [f32; 2])>> {
+/// The block means of the heading-free world-frame field and of the turn
+/// rate of a trace (the shared [`BlockMean`]): `(last sample of the block,
+/// block)`.
+fn blocks(t: &OwnedTrace, attitude: AttitudeSource, block: usize) -> Result<Vec<(usize, Block)>> {
     let att = attitudes(t, attitude)?;
     let block = u16::try_from(block)
         .map_err(|_| anyhow::anyhow!("filter.block = {block}: at most {}", u16::MAX))?;
@@ -33,7 +30,11 @@ fn blocks(
         .iter()
         .zip(&att)
         .enumerate()
-        .filter_map(|(i, (s, q))| acc.push(rotate(quat(*q), s.mag), block).map(|f| (i, f)))
+        .filter_map(|(i, (s, q))| {
+            let turn = shared::turn_rate(*q, s.gyro);
+            acc.push(rotate(quat(*q), s.mag), turn, block)
+                .map(|f| (i, f))
+        })
         .collect())
 }
 
@@ -61,6 +62,8 @@ pub struct PathMap {
     last: Vec<u8>,
     jump_count: Vec<u8>,
     jumps: Vec<u8>,
+    /// The nodes' turn rates (empty: no turn cue).
+    turn: Vec<u8>,
 }
 
 impl PathMap {
@@ -76,6 +79,7 @@ impl PathMap {
         cfg.validate()?;
         let mut pos = Vec::new();
         let mut field = Vec::new();
+        let mut turn = Vec::new();
         let mut run_of = Vec::new();
         let mut run_id = 0u32;
         for t in traces {
@@ -84,7 +88,8 @@ impl PathMap {
                 match t.samples[end].position {
                     Some(p) => {
                         pos.push(p);
-                        field.push(f);
+                        field.push(f.field);
+                        turn.push(f.turn);
                         run_of.push(run_id);
                         in_run = true;
                     }
@@ -216,6 +221,7 @@ impl PathMap {
             last: vec![0u8; n.div_ceil(8)],
             jump_count: Vec::with_capacity(n),
             jumps: Vec::new(),
+            turn: Vec::new(),
         };
         let q16 = |v: f32, scale: f32, what: &str| -> Result<[u8; 2]> {
             let x = (v * scale).round();
@@ -232,6 +238,10 @@ impl PathMap {
             }
             if run_end[i] as usize == i {
                 map.last[i / 8] |= 1 << (i % 8);
+            }
+            if cfg.turn_sigma > 0.0 {
+                let r = turn[i].clamp(-30.0, 30.0);
+                map.turn.extend(q16(r, TURN_SCALE, "turn rate (rad/s)")?);
             }
             let js = &jumps[i][..jumps[i].len().min(usize::from(u8::MAX))];
             map.jump_count.push(js.len() as u8);
@@ -254,6 +264,10 @@ impl PathMap {
             last: &self.last,
             jump_count: &self.jump_count,
             jumps: &self.jumps,
+            turn: (self.cfg.turn_sigma > 0.0).then_some(shared::Turn {
+                sigma: self.cfg.turn_sigma,
+                rate: &self.turn,
+            }),
         }
     }
 
@@ -284,10 +298,10 @@ impl PathMap {
         b
     }
 
-    /// One block of `dt` seconds with the mean field `field`.
-    fn step(&self, b: &mut Belief, field: [f32; 2], dt: f32) {
+    /// One block of `dt` seconds.
+    fn step(&self, b: &mut Belief, block: Block, dt: f32) {
         self.view()
-            .step(&mut b.p, &mut b.next, &mut b.bias, field, dt);
+            .step(&mut b.p, &mut b.next, &mut b.bias, block, dt);
     }
 
     /// Weighs the belief by an external position estimate.
@@ -311,7 +325,7 @@ impl PathMap {
         from: usize,
         start: Option<[f32; 2]>,
     ) -> Result<Tracker<'_>> {
-        let blocks: Vec<(usize, [f32; 2])> = blocks(t, self.attitude, self.cfg.block)?
+        let blocks: Vec<(usize, Block)> = blocks(t, self.attitude, self.cfg.block)?
             .into_iter()
             .filter(|b| b.0 >= from)
             .collect();
@@ -329,8 +343,8 @@ impl PathMap {
 #[derive(Debug, Clone)]
 pub struct Tracker<'m> {
     map: &'m PathMap,
-    /// (last sample, field) of every block.
-    blocks: Vec<(usize, [f32; 2])>,
+    /// (last sample, block) of every block.
+    blocks: Vec<(usize, Block)>,
     next: usize,
     belief: Belief,
     dt: f32,

@@ -82,7 +82,8 @@ fn meets_the_target_on_ipin_floor_0() {
     // truth interpolated from the recordings' POSI points.
     let cfg = config("ipin-floor0.toml");
     let (f, knn) = filter_and_knn(&cfg, cfg.filter);
-    // Measured 1.09 m; the trainer issue's target is 3 m, the yardstick's
+    // Measured 1.05 m (1.03 m with the field alone); the trainer issue's
+    // target is 3 m, the yardstick's
     // 12.6 m (our kNN on levels, same windows).
     assert!(f.mean < 3.0, "filter mean {:.2} m", f.mean);
     assert!(
@@ -103,6 +104,48 @@ fn meets_the_target_on_ipin_floor_0() {
         "offset off {:.2} m, on {:.2} m",
         f0.mean,
         f.mean
+    );
+}
+
+#[test]
+fn the_turn_cue_meets_the_target_on_ipin_floor_minus_2_and_finds_a_walker_with_no_start() {
+    // The turn of each block (the world-frame gyroscope's vertical axis)
+    // weighs the nodes beside the field: IPIN floor -2 (the localiser
+    // issue's target 1.2 m; 1.38 m with the field alone), and floor 0 with
+    // no start at all.
+    let cfg = config("ipin-floor-2.toml");
+    assert!(cfg.filter.turn_sigma > 0.0, "on by default");
+    let (with, _) = filter_and_knn(&cfg, cfg.filter);
+    let field_alone = FilterConfig {
+        turn_sigma: 0.0,
+        ..cfg.filter
+    };
+    let (without, _) = filter_and_knn(&cfg, field_alone);
+    assert!(with.mean < 1.2, "with the turn {:.2} m", with.mean);
+    assert!(
+        with.mean < without.mean,
+        "with the turn {:.2} m, field alone {:.2} m",
+        with.mean,
+        without.mean
+    );
+    let cfg = config("ipin-floor0.toml");
+    let (train, test) = magloc_train::split::load_split(&cfg).unwrap();
+    let ds = windows(&cfg, &test);
+    let no_start = |filter: FilterConfig| {
+        let map = PathMap::build(&train, cfg.features.attitude, filter).unwrap();
+        let pred = pathfilter::predict(&map, &test, &ds, 3.0, cfg.train.seed, true).unwrap();
+        Errors::of(&pred, &truth(&ds)).mean
+    };
+    let (with, without) = (
+        no_start(cfg.filter),
+        no_start(FilterConfig {
+            turn_sigma: 0.0,
+            ..cfg.filter
+        }),
+    );
+    assert!(
+        with < 0.8 * without,
+        "no start: with the turn {with:.2} m, field alone {without:.2} m"
     );
 }
 
@@ -236,6 +279,7 @@ fn bad_parameters_name_the_field() {
         ("moves=[0, 0, 0, 0]", "filter.moves"),
         ("block=0", "filter.block"),
         ("bias_tau_s=-3", "filter.bias_tau_s"),
+        ("turn_sigma=-0.1", "filter.turn_sigma"),
         ("nope=1", "nope"),
         ("sigma", "NAME=VALUE"),
         ("sigma=\"wide\"", "sigma"),

@@ -113,6 +113,71 @@ fn mutated_carried_gru_files_never_panic() {
     assert_eq!(Weights::from_bytes(&v3), Err(WeightError::BadValue("head")));
 }
 
+/// The fixture's network and path map, with a turn rate on every node
+/// (version 5: the turns follow the rest of the file), and the length of
+/// that trailing part.
+fn turn_file() -> (Vec<u8>, usize) {
+    let bytes = fixture();
+    let mut w = Weights::from_bytes(&bytes).unwrap();
+    let mut m = w.path_map.unwrap();
+    let rate: Vec<u8> = (0..m.len())
+        .flat_map(|i| ((i % 700) as i16 - 350).to_le_bytes())
+        .collect();
+    // Leaked: the file borrows it, as from a flash slot.
+    let rate: &'static [u8] = Box::leak(rate.into_boxed_slice());
+    m.turn = Some(magloc_shared::pipeline::pathfilter::Turn { sigma: 0.1, rate });
+    w.path_map = Some(m);
+    w.version = w.layout_version();
+    w.self_test = None;
+    let b = w.to_bytes().unwrap();
+    assert_eq!(Weights::from_bytes(&b).unwrap().version, 5);
+    let tail = postcard::to_stdvec(&m.turn).unwrap().len();
+    (b, tail)
+}
+
+#[test]
+fn mutated_turn_files_never_panic_and_their_lies_are_named() {
+    let (bytes, tail) = turn_file();
+    fuzzing::weights(&bytes);
+    let mut rng = Rng(0x7E21_0000_0000_0005);
+    let mut refused = 0;
+    for k in 0..400 {
+        let mut b = bytes.clone();
+        // Half anywhere, half inside the trailing turns.
+        let from = if k % 2 == 0 { 8 } else { b.len() - 4 - tail };
+        for _ in 0..1 + rng.below(3) {
+            let i = from + rng.below(b.len() - 4 - from);
+            b[i] = rng.next() as u8;
+        }
+        recrc(&mut b);
+        if Weights::from_bytes(&b).is_err() {
+            refused += 1;
+        }
+        fuzzing::weights(&b);
+    }
+    assert!(refused > 20, "only {refused} of 400 refused");
+    // The turns cut short, or a version that has no turns: named.
+    let n = bytes.len();
+    let mut cut = [&bytes[..n - 6], &bytes[n - 4..]].concat();
+    recrc(&mut cut);
+    assert_eq!(Weights::from_bytes(&cut), Err(WeightError::Malformed));
+    let mut v4 = bytes.clone();
+    v4[8] = 4;
+    recrc(&mut v4);
+    assert_eq!(Weights::from_bytes(&v4), Err(WeightError::TrailingBytes));
+    // A deviation that is not positive, behind a good CRC.
+    let mut w = Weights::from_bytes(&bytes).unwrap();
+    let mut m = w.path_map.unwrap();
+    m.turn = m
+        .turn
+        .map(|t| magloc_shared::pipeline::pathfilter::Turn { sigma: -0.1, ..t });
+    w.path_map = Some(m);
+    assert_eq!(
+        Weights::from_bytes(&w.to_bytes().unwrap()),
+        Err(WeightError::BadValue("path_map.turn.sigma"))
+    );
+}
+
 #[test]
 fn a_shape_lie_behind_a_good_crc_is_refused_by_name() {
     let bytes = fixture();

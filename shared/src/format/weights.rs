@@ -15,16 +15,19 @@ use crate::nn::quant::{Conv, GruLayer, Matrix, QParams};
 pub use crate::pipeline::alignment::{Aligned, Alignment};
 use crate::pipeline::attitude::MahonyConfig;
 use crate::pipeline::calibration::Calibration;
+use crate::pipeline::pathfilter::Turn;
 use crate::transforms::levels::LevelNorm;
 use crate::FeatureSpec;
 
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// The newest layout version this code reads and writes. A file is written
-/// at the oldest version that holds it ([`Weights::layout_version`]): 4 only
-/// for a GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so
-/// that a build that reads 3 names a file it cannot run by its version.
-pub const VERSION: u16 = 4;
+/// at the oldest version that holds it ([`Weights::layout_version`]): 5 for
+/// a path map with turns ([`crate::pipeline::pathfilter::Turn`], stored
+/// after the rest), 4 for a GRU that carries its state
+/// ([`Head::GruCarried`]), 3 otherwise, so that a build that reads an
+/// older version names a file it cannot run by its version.
+pub const VERSION: u16 = 5;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -455,14 +458,31 @@ impl<'a> Weights<'a> {
             return Err(WeightError::BadCrc { stored, computed });
         }
         let contents = &body[MAGIC.len()..];
-        let (w, left) = if version >= 3 {
+        let (mut w, mut left) = if version >= 3 {
             postcard::take_from_bytes::<Weights<'a>>(contents)
         } else {
             postcard::take_from_bytes::<WeightsV2<'a>>(contents).map(|(w, l)| (w.into(), l))
         }
         .map_err(|_| WeightError::Malformed)?;
+        if version >= 5 {
+            // The path map's turns follow the rest (a file without them
+            // keeps the older layout).
+            let (turn, l) = postcard::take_from_bytes::<Option<Turn<'a>>>(left)
+                .map_err(|_| WeightError::Malformed)?;
+            left = l;
+            match (&mut w.path_map, turn) {
+                (Some(m), t) => m.turn = t,
+                (None, Some(_)) => return Err(WeightError::Shape("path_map.turn")),
+                (None, None) => {}
+            }
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
+        }
+        if w.path_map.is_some_and(|m| m.turn.is_some()) && version < 5 {
+            // Not reachable from bytes (an older layout has no turns), kept
+            // so that the rule reads as the carried GRU's does.
+            return Err(WeightError::BadValue("path_map.turn"));
         }
         if matches!(w.head, Head::GruCarried { .. }) && version < 4 {
             // A version 3 file cannot hold a carried GRU: written by
@@ -474,10 +494,12 @@ impl<'a> Weights<'a> {
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: [`VERSION`] for a [`Head::GruCarried`], 3
-    /// otherwise.
+    /// writer puts in `version`: 5 for a path map with turns, 4 for a
+    /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if matches!(self.head, Head::GruCarried { .. }) {
+        if self.path_map.is_some_and(|m| m.turn.is_some()) {
+            5
+        } else if matches!(self.head, Head::GruCarried { .. }) {
             4
         } else {
             3
@@ -691,6 +713,9 @@ impl<'a> Weights<'a> {
     pub fn to_bytes(&self) -> Result<std::vec::Vec<u8>, postcard::Error> {
         let mut out = MAGIC.to_vec();
         out.extend(postcard::to_stdvec(self)?);
+        if self.version >= 5 {
+            out.extend(postcard::to_stdvec(&self.path_map.and_then(|m| m.turn))?);
+        }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
         Ok(out)
@@ -983,6 +1008,7 @@ pub(crate) mod tests {
             last: &last,
             jump_count: &counts,
             jumps: &jumps,
+            turn: None,
         };
         let mut w = weights(&o);
         w.path_map = Some(map);
@@ -1007,6 +1033,76 @@ pub(crate) mod tests {
         assert_eq!(
             Weights::from_bytes(&bytes),
             Err(WeightError::Shape("path_map"))
+        );
+        // Turns: a version 5 file, its rates borrowed from the bytes; the
+        // file without them keeps version 3's bytes.
+        w.path_map = Some(map);
+        assert_eq!(w.layout_version(), 3);
+        let v3 = w.to_bytes().unwrap();
+        let rate: Vec<u8> = (0..n).flat_map(|i| (i as i16 * 50).to_le_bytes()).collect();
+        let turn = Turn {
+            sigma: 0.1,
+            rate: &rate,
+        };
+        w.path_map = Some(PathMap {
+            turn: Some(turn),
+            ..map
+        });
+        assert_eq!(w.layout_version(), 5);
+        w.version = 5;
+        let v5 = w.to_bytes().unwrap();
+        let back = Weights::from_bytes(&v5).unwrap();
+        assert_eq!(back, w);
+        let t = back.path_map.unwrap().turn.unwrap();
+        assert!(v5.as_ptr_range().contains(&t.rate.as_ptr()));
+        assert_eq!(t.at(3), 150.0 / 1024.0);
+        // Version 5 without turns is version 3's layout and a `None`.
+        w.path_map = Some(map);
+        let plain = w.to_bytes().unwrap();
+        assert_eq!(plain.len(), v3.len() + 1);
+        // The version (one byte after the magic) differs, nothing else.
+        assert_eq!(plain[9..plain.len() - 5], v3[9..v3.len() - 4]);
+        assert_eq!(Weights::from_bytes(&plain).unwrap().path_map, Some(map));
+        // Turns of the wrong length, a deviation that is not positive,
+        // turns with no path map: named, in files with a right CRC.
+        let short = &rate[..rate.len() - 2];
+        for (t, want) in [
+            (
+                Turn {
+                    rate: short,
+                    ..turn
+                },
+                WeightError::Shape("path_map.turn"),
+            ),
+            (
+                Turn { sigma: 0.0, ..turn },
+                WeightError::BadValue("path_map.turn.sigma"),
+            ),
+            (
+                Turn {
+                    sigma: f32::NAN,
+                    ..turn
+                },
+                WeightError::BadValue("path_map.turn.sigma"),
+            ),
+        ] {
+            w.path_map = Some(PathMap {
+                turn: Some(t),
+                ..map
+            });
+            assert_eq!(Weights::from_bytes(&w.to_bytes().unwrap()), Err(want));
+        }
+        let mut body = {
+            w.path_map = None;
+            let b = w.to_bytes().unwrap();
+            b[..b.len() - 5].to_vec()
+        };
+        body.extend(postcard::to_stdvec(&Some(turn)).unwrap());
+        let crc = crate::format::crc::crc32(&body);
+        body.extend(crc.to_le_bytes());
+        assert_eq!(
+            Weights::from_bytes(&body),
+            Err(WeightError::Shape("path_map.turn"))
         );
     }
 }

@@ -714,7 +714,12 @@ impl<
         self.cues.push(q, r.acc);
         self.window.push(world);
         if let (true, Some(m)) = (self.filtering, self.w.path_map) {
-            if let Some(f) = self.block.push(world, m.params.block) {
+            // The turn only where the map weighs it.
+            let turn = match m.turn {
+                Some(_) => crate::pipeline::pathfilter::turn_rate(q, r.gyro),
+                None => 0.0,
+            };
+            if let Some(f) = self.block.push(world, turn, m.params.block) {
                 let t0 = self.tick();
                 let dt = f32::from(m.params.block) * dt;
                 let (kept, rest) = self.work.split_at_mut(self.layout.base);

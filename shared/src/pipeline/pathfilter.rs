@@ -16,6 +16,11 @@
 //! it by how well the node's field matches, after taking off the walk's own
 //! field offset (a phone's calibration moves between walks), followed as a
 //! slow average of the readings minus the field the belief expects.
+//! Where the map has one, the block's turn (the mean rate of the device's
+//! heading, the gyroscope's vertical axis in the world frame, which no
+//! magnetic disturbance bends) weighs it too, against the rate the node's
+//! own walk turned at there ([`Turn`]): corners and bends tell stretches of
+//! like field apart.
 //!
 //! The map is borrowed from a weight file (little-endian integers, checked
 //! by [`PathMap::check`]); the belief is two `f32` slices of one value per
@@ -81,6 +86,28 @@ pub struct Params {
     pub std: [f32; 2],
 }
 
+/// Standardised turn rates are stored in 1/1024ths of a radian a second.
+pub const TURN_SCALE: f32 = 1024.0;
+
+/// The turn of each node's block: the mean rate of the walk's heading
+/// (the world-frame gyroscope's vertical axis, rad/s), and how far a
+/// block's rate may stray from it (weight format version 5).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Turn<'a> {
+    /// Standard deviation of a block's rate about its node's, rad/s.
+    pub sigma: f32,
+    /// The rate per node, `i16` in 1/1024ths of a rad/s.
+    #[serde(borrow)]
+    pub rate: &'a [u8],
+}
+
+impl Turn<'_> {
+    /// Node `i`'s rate, rad/s.
+    pub fn at(&self, i: usize) -> f32 {
+        f32::from(i16_at(self.rate, i)) / TURN_SCALE
+    }
+}
+
 /// A map of nodes, borrowed from a weight file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PathMap<'a> {
@@ -101,6 +128,11 @@ pub struct PathMap<'a> {
     /// The targets, `u16` node indices, node after node.
     #[serde(borrow)]
     pub jumps: &'a [u8],
+    /// The nodes' turns (None: the field alone weighs). Stored after the
+    /// rest of a version 5 file, so that a file without it keeps the
+    /// layout of versions 2 to 4 ([`crate::format::weights`]).
+    #[serde(skip)]
+    pub turn: Option<Turn<'a>>,
 }
 
 fn i16_at(b: &[u8], i: usize) -> i16 {
@@ -169,6 +201,14 @@ impl PathMap<'_> {
         if (0..total).any(|k| usize::from(u16_at(self.jumps, k)) >= n) {
             return shape;
         }
+        if let Some(t) = &self.turn {
+            if t.rate.len() != 2 * n {
+                return Err(MapError::Shape("path_map.turn"));
+            }
+            if !positive(t.sigma) {
+                return Err(MapError::BadValue("path_map.turn.sigma"));
+            }
+        }
         let p = &self.params;
         if p.block == 0 {
             return Err(MapError::BadValue("path_map.block"));
@@ -225,18 +265,19 @@ impl PathMap<'_> {
     }
 
     /// One block: moves the mass of `p` (using `next` as scratch), weighs it
-    /// by the block's mean field `raw` (`|m_h|`, `m_z`, not standardised)
-    /// after the walk's offset `bias`, and follows the offset over the
-    /// block's `dt` seconds. `p` and `next` hold at least [`PathMap::len`]
-    /// values.
+    /// by the block's mean field (`|m_h|`, `m_z`, not standardised) after
+    /// the walk's offset `bias`, and by its turn where the map has
+    /// [`Turn`]s, and follows the offset over the block's `dt` seconds. `p`
+    /// and `next` hold at least [`PathMap::len`] values.
     pub fn step(
         &self,
         p: &mut [f32],
         next: &mut [f32],
         bias: &mut [f32; 2],
-        raw: [f32; 2],
+        block: Block,
         dt: f32,
     ) {
+        let raw = block.field;
         let n = self.len();
         let (p, next) = (&mut p[..n], &mut next[..n]);
         let par = &self.params;
@@ -270,11 +311,27 @@ impl PathMap<'_> {
         ];
         let o = [z[0] - bias[0], z[1] - bias[1]];
         let w = 0.5 / (par.sigma * par.sigma);
-        for (i, (v, q)) in p.iter_mut().zip(next.iter()).enumerate() {
-            let f = self.field(i);
-            let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
-            // A floor keeps one outlying reading from wiping out the truth.
-            *v = *q * (libm::expf(-w * d2) + 1e-3);
+        match &self.turn {
+            None => {
+                for (i, (v, q)) in p.iter_mut().zip(next.iter()).enumerate() {
+                    let f = self.field(i);
+                    let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
+                    // A floor keeps one outlying reading from wiping out the
+                    // truth.
+                    *v = *q * (libm::expf(-w * d2) + 1e-3);
+                }
+            }
+            Some(t) => {
+                let wt = 0.5 / (t.sigma * t.sigma);
+                for (i, (v, q)) in p.iter_mut().zip(next.iter()).enumerate() {
+                    let f = self.field(i);
+                    let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
+                    let dr = block.turn - t.at(i);
+                    // Each cue has its own floor: a jolt of the phone's
+                    // heading does not wipe out the field's evidence.
+                    *v = *q * (libm::expf(-w * d2) + 1e-3) * (libm::expf(-wt * dr * dr) + 1e-3);
+                }
+            }
         }
         normalise(p);
         if par.bias_tau_s > 0.0 {
@@ -350,10 +407,28 @@ pub(crate) fn normalise(p: &mut [f32]) {
     }
 }
 
-/// The mean heading-free field of a block of world-frame readings.
+/// What a block of readings gives the filter.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Block {
+    /// The mean heading-free field, `|m_h|, m_z`, world frame.
+    pub field: [f32; 2],
+    /// The mean rate of the heading, rad/s (the world-frame gyroscope's
+    /// vertical axis).
+    pub turn: f32,
+}
+
+/// The rate of a reading's heading, rad/s: the vertical axis of the
+/// angular rate `gyro` turned into the world frame by the attitude `q`
+/// (`[w, x, y, z]`, device to world).
+pub fn turn_rate(q: [f32; 4], gyro: [f32; 3]) -> f32 {
+    crate::pipeline::attitude::rotate(crate::pipeline::attitude::quat(q), gyro)[2]
+}
+
+/// The mean heading-free field and turn rate of a block of world-frame
+/// readings.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct BlockMean {
-    sum: [f32; 2],
+    sum: [f32; 3],
     n: u16,
 }
 
@@ -361,22 +436,27 @@ impl BlockMean {
     /// An empty block.
     pub const fn new() -> Self {
         BlockMean {
-            sum: [0.0; 2],
+            sum: [0.0; 3],
             n: 0,
         }
     }
 
-    /// Adds a world-frame reading; returns the block's mean `|m_h|, m_z`
-    /// when it is the block's `block`-th, and starts the next block.
-    pub fn push(&mut self, world: [f32; 3], block: u16) -> Option<[f32; 2]> {
+    /// Adds a reading's world-frame field and the vertical axis of its
+    /// world-frame angular rate; returns the block's means when it is the
+    /// block's `block`-th, and starts the next block.
+    pub fn push(&mut self, world: [f32; 3], turn: f32, block: u16) -> Option<Block> {
         self.sum[0] += libm::sqrtf(world[0] * world[0] + world[1] * world[1]);
         self.sum[1] += world[2];
+        self.sum[2] += turn;
         self.n += 1;
         if self.n < block {
             return None;
         }
         let k = f32::from(self.n);
-        let mean = [self.sum[0] / k, self.sum[1] / k];
+        let mean = Block {
+            field: [self.sum[0] / k, self.sum[1] / k],
+            turn: self.sum[2] / k,
+        };
         *self = BlockMean::new();
         Some(mean)
     }
@@ -438,6 +518,7 @@ mod tests {
             last: &b.2,
             jump_count: &b.3,
             jumps: &[],
+            turn: None,
         }
     }
 
@@ -451,11 +532,95 @@ mod tests {
         // The walker moves one node a block; the field it reads is node i's.
         for i in 0..150 {
             let z = (i as f32 / 200.0) * 4.0 - 2.0;
-            map.step(&mut p, &mut next, &mut bias, [0.0, z], 0.2);
+            let block = Block {
+                field: [0.0, z],
+                turn: 0.0,
+            };
+            map.step(&mut p, &mut next, &mut bias, block, 0.2);
         }
         let e = map.estimate(&p);
         assert!((e[0] - 14.9).abs() < 1.0 && e[1] == 0.0, "{e:?}");
         assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn the_turn_tells_two_passes_of_like_field_apart() {
+        // Two corridors 10 m apart with the same field, walked once each;
+        // the second bends (0.5 rad/s) over its nodes 40 to 60.
+        let n = 100;
+        let (mut pos, mut rate) = (Vec::new(), Vec::new());
+        for pass in 0..2 {
+            for i in 0..n {
+                for v in [i as i16, 100 * pass as i16] {
+                    pos.extend(v.to_le_bytes());
+                }
+                let r = if pass == 1 && (40..60).contains(&i) {
+                    0.5
+                } else {
+                    0.0
+                };
+                rate.extend(((r * TURN_SCALE) as i16).to_le_bytes());
+            }
+        }
+        let field = std::vec![0u8; 8 * n];
+        let mut last = std::vec![0u8; (2 * n).div_ceil(8)];
+        for end in [n - 1, 2 * n - 1] {
+            last[end / 8] |= 1 << (end % 8);
+        }
+        let counts = std::vec![0u8; 2 * n];
+        let plain = PathMap {
+            params: params(),
+            pos: &pos,
+            field: &field,
+            last: &last,
+            jump_count: &counts,
+            jumps: &[],
+            turn: None,
+        };
+        let turning = PathMap {
+            turn: Some(Turn {
+                sigma: 0.1,
+                rate: &rate,
+            }),
+            ..plain
+        };
+        turning.check().unwrap();
+        // The walker goes down the second corridor, one node a block, from
+        // no start.
+        let walk = |map: &PathMap<'_>| {
+            let (mut p, mut next, mut bias) =
+                (std::vec![0.0; 2 * n], std::vec![0.0; 2 * n], [0.0; 2]);
+            map.start(&mut p, &mut bias, None);
+            for i in 0..70 {
+                let turn = if (40..60).contains(&i) { 0.5 } else { 0.0 };
+                let block = Block {
+                    field: [0.0, 0.0],
+                    turn,
+                };
+                map.step(&mut p, &mut next, &mut bias, block, 0.2);
+            }
+            p[n..].iter().sum::<f32>()
+        };
+        // The field alone cannot tell the corridors apart; the turn can.
+        assert!((walk(&plain) - 0.5).abs() < 1e-3, "{}", walk(&plain));
+        assert!(walk(&turning) > 0.999, "{}", walk(&turning));
+        // Turns of the wrong length, or a deviation that is not positive.
+        let bad = PathMap {
+            turn: Some(Turn {
+                sigma: 0.1,
+                rate: &rate[2..],
+            }),
+            ..plain
+        };
+        assert_eq!(bad.check(), Err(MapError::Shape("path_map.turn")));
+        let bad = PathMap {
+            turn: Some(Turn {
+                sigma: -1.0,
+                rate: &rate,
+            }),
+            ..plain
+        };
+        assert_eq!(bad.check(), Err(MapError::BadValue("path_map.turn.sigma")));
     }
 
     #[test]
