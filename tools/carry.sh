@@ -10,7 +10,11 @@
 # Usage: tools/carry.sh CONFIG OUTDIR CHANNELS "TRAIN_SEEDS" [CARRY_STEPS] [RESTART]
 # (CHANNELS as `magloc train --channels`; CARRY_STEPS, the carried GRU's
 # back-propagation length, default 32; RESTART default 24; the re-run GRU
-# keeps the config's max_steps). Build first: cargo build --release --bin magloc.
+# keeps the config's max_steps). REUSE=1 keeps a model OUTDIR already holds
+# (its report.json) instead of training it again: the fusions, and the path
+# filter alone, are run again (training is deterministic for a seed, so a
+# kept model is the one training would make). Build first: cargo build
+# --release --bin magloc.
 set -euo pipefail
 config=$1; out=$2; channels=$3; seeds=$4; steps=${5:-32}; restart=${6:-24}
 magloc=${MAGLOC:-target/release/magloc}
@@ -44,8 +48,10 @@ for seed in $seeds; do
         elif [ "$variant" = pair ]; then
             every=$restart
         fi
-        "$magloc" train --config "$cfg" --channels "$channels" --carry "$carry" --restart "$every" \
-            --epochs "$epochs" --output "$out/$name" > "$out/$name.log" 2>&1
+        if [ "${REUSE:-0}" != 1 ] || [ ! -f "$out/$name/report.json" ]; then
+            "$magloc" train --config "$cfg" --channels "$channels" --carry "$carry" --restart "$every" \
+                --epochs "$epochs" --output "$out/$name" > "$out/$name.log" 2>&1
+        fi
         alone=$(mean "$out/$name/report.json" validation)
         secs=$(python3 -c 'import json,sys; print("%.0f s" % json.load(open(sys.argv[1]))["train_seconds"])' "$out/$name/report.json")
         fused=()

@@ -314,6 +314,12 @@ impl PathMap<'_> {
         match &self.turn {
             None => {
                 for (i, (v, q)) in p.iter_mut().zip(next.iter()).enumerate() {
+                    // A node no mass reached stays empty (the same bits as
+                    // weighing it: 0 times a finite weight), at no cost.
+                    if *q == 0.0 {
+                        *v = 0.0;
+                        continue;
+                    }
                     let f = self.field(i);
                     let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
                     // A floor keeps one outlying reading from wiping out the
@@ -324,6 +330,10 @@ impl PathMap<'_> {
             Some(t) => {
                 let wt = 0.5 / (t.sigma * t.sigma);
                 for (i, (v, q)) in p.iter_mut().zip(next.iter()).enumerate() {
+                    if *q == 0.0 {
+                        *v = 0.0;
+                        continue;
+                    }
                     let f = self.field(i);
                     let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
                     let dr = block.turn - t.at(i);
