@@ -33,6 +33,24 @@ fn recrc(b: &mut [u8]) {
     b[n - 4..].copy_from_slice(&c.to_le_bytes());
 }
 
+/// Overwrites one to three bytes of `b` from `from` up to its CRC, and
+/// recomputes the CRC: the decoder's own checks must catch it (or the
+/// pipeline must run it).
+fn corrupt_inside(b: &mut [u8], rng: &mut Rng, from: usize) {
+    for _ in 0..1 + rng.below(3) {
+        let i = from + rng.below(b.len() - 4 - from);
+        b[i] = rng.next() as u8;
+    }
+    recrc(b);
+}
+
+/// Runs `b` through the weights target; whether the decoder refused it.
+fn refused(b: &[u8]) -> bool {
+    let no = Weights::from_bytes(b).is_err();
+    fuzzing::weights(b);
+    no
+}
+
 #[test]
 fn the_real_weight_file_decodes_and_runs() {
     let bytes = fixture();
@@ -55,21 +73,13 @@ fn mutated_weight_files_never_panic() {
             }
             1 => b.truncate(rng.below(b.len())),
             2 => b.insert(rng.below(b.len()), rng.next() as u8),
-            // Inside the contents, with a correct CRC: the decoder's own
-            // checks must catch it (or the pipeline must run it).
+            // Inside the contents, with a correct CRC.
             _ => {
-                for _ in 0..1 + rng.below(3) {
-                    let i = 8 + rng.below(b.len() - 12);
-                    b[i] = rng.next() as u8;
-                }
-                recrc(&mut b);
+                corrupt_inside(&mut b, &mut rng, 8);
                 past_crc += 1;
             }
         }
-        if Weights::from_bytes(&b).is_err() {
-            refused += 1;
-        }
-        fuzzing::weights(&b);
+        refused += usize::from(self::refused(&b));
     }
     assert!(refused > 100, "only {refused} of 400 refused");
     assert_eq!(past_crc, 160);
@@ -95,15 +105,8 @@ fn mutated_carried_gru_files_never_panic() {
     let mut refused = 0;
     for _ in 0..200 {
         let mut b = bytes.clone();
-        for _ in 0..1 + rng.below(3) {
-            let i = 8 + rng.below(b.len() - 12);
-            b[i] = rng.next() as u8;
-        }
-        recrc(&mut b);
-        if Weights::from_bytes(&b).is_err() {
-            refused += 1;
-        }
-        fuzzing::weights(&b);
+        corrupt_inside(&mut b, &mut rng, 8);
+        refused += usize::from(self::refused(&b));
     }
     assert!(refused > 20, "only {refused} of 200 refused");
     // The version byte lowered to 3: refused by name.
@@ -145,15 +148,8 @@ fn mutated_turn_files_never_panic_and_their_lies_are_named() {
         let mut b = bytes.clone();
         // Half anywhere, half inside the trailing turns.
         let from = if k % 2 == 0 { 8 } else { b.len() - 4 - tail };
-        for _ in 0..1 + rng.below(3) {
-            let i = from + rng.below(b.len() - 4 - from);
-            b[i] = rng.next() as u8;
-        }
-        recrc(&mut b);
-        if Weights::from_bytes(&b).is_err() {
-            refused += 1;
-        }
-        fuzzing::weights(&b);
+        corrupt_inside(&mut b, &mut rng, from);
+        refused += usize::from(self::refused(&b));
     }
     assert!(refused > 20, "only {refused} of 400 refused");
     // The turns cut short, or a version that has no turns: named.
@@ -258,20 +254,11 @@ fn mutated_floor_map_files_never_panic() {
         let mut b = bytes.clone();
         match round % 4 {
             0 => b.truncate(rng.below(b.len())),
-            _ => {
-                // Inside the contents, with a correct CRC: mostly the floor
-                // map's bytes, which are most of the file.
-                for _ in 0..1 + rng.below(3) {
-                    let i = 8 + rng.below(b.len() - 12);
-                    b[i] = rng.next() as u8;
-                }
-                recrc(&mut b);
-            }
+            // Inside the contents, with a correct CRC: mostly the floor
+            // map's bytes, which are most of the file.
+            _ => corrupt_inside(&mut b, &mut rng, 8),
         }
-        if Weights::from_bytes(&b).is_err() {
-            refused += 1;
-        }
-        fuzzing::weights(&b);
+        refused += usize::from(self::refused(&b));
     }
     assert!(refused > 50, "only {refused} of 400 refused");
 }
