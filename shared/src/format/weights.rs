@@ -479,11 +479,6 @@ impl<'a> Weights<'a> {
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
-        if w.path_map.is_some_and(|m| m.turn.is_some()) && version < 5 {
-            // Not reachable from bytes (an older layout has no turns), kept
-            // so that the rule reads as the carried GRU's does.
-            return Err(WeightError::BadValue("path_map.turn"));
-        }
         if matches!(w.head, Head::GruCarried { .. }) && version < 4 {
             // A version 3 file cannot hold a carried GRU: written by
             // something other than this code.

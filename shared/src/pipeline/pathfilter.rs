@@ -311,36 +311,23 @@ impl PathMap<'_> {
         ];
         let o = [z[0] - bias[0], z[1] - bias[1]];
         let w = 0.5 / (par.sigma * par.sigma);
-        match &self.turn {
-            None => {
-                for (i, (v, q)) in p.iter_mut().zip(next.iter()).enumerate() {
-                    // A node no mass reached stays empty (the same bits as
-                    // weighing it: 0 times a finite weight), at no cost.
-                    if *q == 0.0 {
-                        *v = 0.0;
-                        continue;
-                    }
-                    let f = self.field(i);
-                    let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
-                    // A floor keeps one outlying reading from wiping out the
-                    // truth.
-                    *v = *q * (libm::expf(-w * d2) + 1e-3);
-                }
+        let wt = self.turn.map_or(0.0, |t| 0.5 / (t.sigma * t.sigma));
+        for (i, (v, q)) in p.iter_mut().zip(next.iter()).enumerate() {
+            // A node no mass reached stays empty (the same bits as weighing
+            // it: 0 times a finite weight), at no cost.
+            if *q == 0.0 {
+                *v = 0.0;
+                continue;
             }
-            Some(t) => {
-                let wt = 0.5 / (t.sigma * t.sigma);
-                for (i, (v, q)) in p.iter_mut().zip(next.iter()).enumerate() {
-                    if *q == 0.0 {
-                        *v = 0.0;
-                        continue;
-                    }
-                    let f = self.field(i);
-                    let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
-                    let dr = block.turn - t.at(i);
-                    // Each cue has its own floor: a jolt of the phone's
-                    // heading does not wipe out the field's evidence.
-                    *v = *q * (libm::expf(-w * d2) + 1e-3) * (libm::expf(-wt * dr * dr) + 1e-3);
-                }
+            let f = self.field(i);
+            let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
+            // A floor keeps one outlying reading from wiping out the truth.
+            *v = *q * (libm::expf(-w * d2) + 1e-3);
+            if let Some(t) = &self.turn {
+                // The turn has a floor of its own: a jolt of the phone's
+                // heading does not wipe out the field's evidence.
+                let dr = block.turn - t.at(i);
+                *v *= libm::expf(-wt * dr * dr) + 1e-3;
             }
         }
         normalise(p);
