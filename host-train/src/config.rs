@@ -463,6 +463,9 @@ pub struct FilterConfig {
     /// (0: the field alone weighs; the map then keeps the layout of weight
     /// format versions 2 to 4).
     pub turn_sigma: f32,
+    /// Blocks a turn rate is averaged over, the node's and the ones before
+    /// it (1 to 8).
+    pub turn_blocks: usize,
 }
 
 impl Default for FilterConfig {
@@ -479,7 +482,8 @@ impl Default for FilterConfig {
             bias_tau_s: 30.0,
             bias_max: 8.0,
             same_way: true,
-            turn_sigma: 0.1,
+            turn_sigma: 0.15,
+            turn_blocks: 3,
         }
     }
 }
@@ -524,6 +528,13 @@ impl FilterConfig {
         }
         if !(0.0..1.0).contains(&self.p_jump) {
             bail!("filter.p_jump: must be in [0, 1), is {}", self.p_jump);
+        }
+        if !(1..=magloc_shared::pipeline::pathfilter::MAX_TURN_BLOCKS).contains(&self.turn_blocks) {
+            bail!(
+                "filter.turn_blocks: must be from 1 to {}, is {}",
+                magloc_shared::pipeline::pathfilter::MAX_TURN_BLOCKS,
+                self.turn_blocks
+            );
         }
         if !(self.turn_sigma.is_finite() && self.turn_sigma >= 0.0) {
             bail!(

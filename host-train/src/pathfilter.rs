@@ -240,7 +240,17 @@ impl PathMap {
                 map.last[i / 8] |= 1 << (i % 8);
             }
             if cfg.turn_sigma > 0.0 {
-                let r = turn[i].clamp(-30.0, 30.0);
+                // The mean over the node's block and the ones before it on
+                // its pass, oldest first, as the walk being located is
+                // averaged (`TurnHistory`).
+                let a = (i + 1)
+                    .saturating_sub(cfg.turn_blocks)
+                    .max(run_start(&run_of, i));
+                let mut sum = 0.0f32;
+                for r in &turn[a..=i] {
+                    sum += r;
+                }
+                let r = (sum / (i + 1 - a) as f32).clamp(-30.0, 30.0);
                 map.turn.extend(q16(r, TURN_SCALE, "turn rate (rad/s)")?);
             }
             let js = &jumps[i][..jumps[i].len().min(usize::from(u8::MAX))];
@@ -266,6 +276,7 @@ impl PathMap {
             jumps: &self.jumps,
             turn: (self.cfg.turn_sigma > 0.0).then_some(shared::Turn {
                 sigma: self.cfg.turn_sigma,
+                blocks: u8::try_from(self.cfg.turn_blocks).expect("validated"),
                 rate: &self.turn,
             }),
         }
@@ -332,6 +343,7 @@ impl PathMap {
         Ok(Tracker {
             map: self,
             blocks,
+            turns: shared::TurnHistory::new(),
             next: 0,
             belief: self.start(start),
             dt: self.cfg.block as f32 / t.sample_rate_hz,
@@ -345,6 +357,7 @@ pub struct Tracker<'m> {
     map: &'m PathMap,
     /// (last sample, block) of every block.
     blocks: Vec<(usize, Block)>,
+    turns: shared::TurnHistory,
     next: usize,
     belief: Belief,
     dt: f32,
@@ -356,6 +369,10 @@ impl Tracker<'_> {
         while let Some(&(end, f)) = self.blocks.get(self.next) {
             if end > sample {
                 break;
+            }
+            let mut f = f;
+            if let Some(t) = self.map.view().turn {
+                f.turn = self.turns.push(f.turn, t.blocks);
             }
             self.map.step(&mut self.belief, f, self.dt);
             self.next += 1;

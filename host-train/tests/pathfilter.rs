@@ -82,7 +82,7 @@ fn meets_the_target_on_ipin_floor_0() {
     // truth interpolated from the recordings' POSI points.
     let cfg = config("ipin-floor0.toml");
     let (f, knn) = filter_and_knn(&cfg, cfg.filter);
-    // Measured 1.05 m (1.03 m with the field alone); the trainer issue's
+    // Measured 0.48 m (1.03 m with the field alone); the trainer issue's
     // target is 3 m, the yardstick's
     // 12.6 m (our kNN on levels, same windows).
     assert!(f.mean < 3.0, "filter mean {:.2} m", f.mean);
@@ -143,8 +143,10 @@ fn the_turn_cue_meets_the_target_on_ipin_floor_minus_2_and_finds_a_walker_with_n
             ..cfg.filter
         }),
     );
+    // The localiser issue's target with no start is 1.5 m over the whole
+    // walk (2.85 m with the field alone).
     assert!(
-        with < 0.8 * without,
+        with < 1.5 && with < 0.8 * without,
         "no start: with the turn {with:.2} m, field alone {without:.2} m"
     );
 }
@@ -280,6 +282,8 @@ fn bad_parameters_name_the_field() {
         ("block=0", "filter.block"),
         ("bias_tau_s=-3", "filter.bias_tau_s"),
         ("turn_sigma=-0.1", "filter.turn_sigma"),
+        ("turn_blocks=0", "filter.turn_blocks"),
+        ("turn_blocks=9", "filter.turn_blocks"),
         ("nope=1", "nope"),
         ("sigma", "NAME=VALUE"),
         ("sigma=\"wide\"", "sigma"),

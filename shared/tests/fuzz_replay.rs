@@ -128,7 +128,11 @@ fn turn_file() -> (Vec<u8>, usize) {
         .collect();
     // Leaked: the file borrows it, as from a flash slot.
     let rate: &'static [u8] = Box::leak(rate.into_boxed_slice());
-    m.turn = Some(magloc_shared::pipeline::pathfilter::Turn { sigma: 0.1, rate });
+    m.turn = Some(magloc_shared::pipeline::pathfilter::Turn {
+        sigma: 0.1,
+        blocks: 3,
+        rate,
+    });
     w.path_map = Some(m);
     w.version = w.layout_version();
     w.self_test = None;

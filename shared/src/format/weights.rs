@@ -1037,6 +1037,7 @@ pub(crate) mod tests {
         let rate: Vec<u8> = (0..n).flat_map(|i| (i as i16 * 50).to_le_bytes()).collect();
         let turn = Turn {
             sigma: 0.1,
+            blocks: 3,
             rate: &rate,
         };
         w.path_map = Some(PathMap {
@@ -1079,6 +1080,10 @@ pub(crate) mod tests {
                     ..turn
                 },
                 WeightError::BadValue("path_map.turn.sigma"),
+            ),
+            (
+                Turn { blocks: 0, ..turn },
+                WeightError::BadValue("path_map.turn.blocks"),
             ),
         ] {
             w.path_map = Some(PathMap {

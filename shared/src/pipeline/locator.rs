@@ -34,7 +34,7 @@ use crate::pipeline::attitude::{rotate, Mahony};
 use crate::pipeline::floormap::FloorMap;
 use crate::pipeline::motion::{CueAccumulator, CUES};
 use crate::pipeline::particles::ParticleFilter;
-use crate::pipeline::pathfilter::BlockMean;
+use crate::pipeline::pathfilter::{BlockMean, TurnHistory};
 use crate::pipeline::pdr::StepDetector;
 use crate::transforms::levels::{self, COUNT as LEVEL_COUNT};
 use crate::{Error, SlidingWindow, MAX_IMAGE_SIZE};
@@ -221,6 +221,8 @@ pub struct Locator<
     bias: [f32; 2],
     /// The block of readings being averaged.
     block: BlockMean,
+    /// The last blocks' turn rates (a path map with turns).
+    turns: TurnHistory,
     /// Whether the belief has started (at the first window's end).
     filtering: bool,
     /// Ticks in the filter since the last window.
@@ -505,6 +507,7 @@ impl<
             profile: Profile::default(),
             bias: [0.0; 2],
             block: BlockMean::new(),
+            turns: TurnHistory::new(),
             filtering: false,
             filter_ticks: 0,
             particles: None,
@@ -601,6 +604,7 @@ impl<
         self.forget_steps();
         self.filtering = false;
         self.block.clear();
+        self.turns.clear();
         self.particles = None;
     }
 
@@ -620,6 +624,7 @@ impl<
         self.cues.clear();
         self.filled = 0;
         self.block.clear();
+        self.turns.clear();
     }
 
     /// The field calibrated and, for a device-frame alignment, aligned: what
@@ -719,7 +724,10 @@ impl<
                 Some(_) => crate::pipeline::pathfilter::turn_rate(q, r.gyro),
                 None => 0.0,
             };
-            if let Some(f) = self.block.push(world, turn, m.params.block) {
+            if let Some(mut f) = self.block.push(world, turn, m.params.block) {
+                if let Some(t) = m.turn {
+                    f.turn = self.turns.push(f.turn, t.blocks);
+                }
                 let t0 = self.tick();
                 let dt = f32::from(m.params.block) * dt;
                 let (kept, rest) = self.work.split_at_mut(self.layout.base);
@@ -747,6 +755,7 @@ impl<
                 let at = self.last.or(self.start);
                 m.start(&mut self.work[..self.layout.nodes], &mut self.bias, at);
                 self.block.clear();
+                self.turns.clear();
                 self.filtering = true;
             }
             let belief = &mut self.work[..self.layout.nodes];

@@ -89,13 +89,20 @@ pub struct Params {
 /// Standardised turn rates are stored in 1/1024ths of a radian a second.
 pub const TURN_SCALE: f32 = 1024.0;
 
-/// The turn of each node's block: the mean rate of the walk's heading
-/// (the world-frame gyroscope's vertical axis, rad/s), and how far a
-/// block's rate may stray from it (weight format version 5).
+/// The most blocks a turn rate is averaged over ([`Turn::blocks`]).
+pub const MAX_TURN_BLOCKS: usize = 8;
+
+/// The turn at each node: the mean rate of the walk's heading (the
+/// world-frame gyroscope's vertical axis, rad/s) over the node's block and
+/// the `blocks - 1` before it on its pass, and how far the walk being
+/// located, averaged the same way ([`TurnHistory`]), may stray from it
+/// (weight format version 5).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Turn<'a> {
     /// Standard deviation of a block's rate about its node's, rad/s.
     pub sigma: f32,
+    /// Blocks the rates are averaged over, 1 to [`MAX_TURN_BLOCKS`].
+    pub blocks: u8,
     /// The rate per node, `i16` in 1/1024ths of a rad/s.
     #[serde(borrow)]
     pub rate: &'a [u8],
@@ -105,6 +112,47 @@ impl Turn<'_> {
     /// Node `i`'s rate, rad/s.
     pub fn at(&self, i: usize) -> f32 {
         f32::from(i16_at(self.rate, i)) / TURN_SCALE
+    }
+}
+
+/// The last blocks' turn rates of the walk being located, for their mean
+/// over [`Turn::blocks`] (fewer at the start, as a node near its pass's
+/// start averages fewer).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TurnHistory {
+    rates: [f32; MAX_TURN_BLOCKS],
+    next: u8,
+    filled: u8,
+}
+
+impl TurnHistory {
+    /// No block yet.
+    pub const fn new() -> Self {
+        TurnHistory {
+            rates: [0.0; MAX_TURN_BLOCKS],
+            next: 0,
+            filled: 0,
+        }
+    }
+
+    /// Adds a block's rate; returns the mean of the last `blocks` (at most
+    /// [`MAX_TURN_BLOCKS`], at least 1), oldest first.
+    pub fn push(&mut self, rate: f32, blocks: u8) -> f32 {
+        let n = MAX_TURN_BLOCKS;
+        self.rates[usize::from(self.next) % n] = rate;
+        self.next = ((usize::from(self.next) + 1) % n) as u8;
+        self.filled = (usize::from(self.filled) + 1).min(n) as u8;
+        let k = usize::from(blocks).clamp(1, usize::from(self.filled));
+        let mut sum = 0.0f32;
+        for j in (1..=k).rev() {
+            sum += self.rates[(usize::from(self.next) + n - j) % n];
+        }
+        sum / k as f32
+    }
+
+    /// Forgets the blocks (a new belief, or a gap in the readings).
+    pub fn clear(&mut self) {
+        *self = TurnHistory::new();
     }
 }
 
@@ -207,6 +255,9 @@ impl PathMap<'_> {
             }
             if !positive(t.sigma) {
                 return Err(MapError::BadValue("path_map.turn.sigma"));
+            }
+            if !(1..=MAX_TURN_BLOCKS).contains(&usize::from(t.blocks)) {
+                return Err(MapError::BadValue("path_map.turn.blocks"));
             }
         }
         let p = &self.params;
@@ -577,6 +628,7 @@ mod tests {
         let turning = PathMap {
             turn: Some(Turn {
                 sigma: 0.1,
+                blocks: 1,
                 rate: &rate,
             }),
             ..plain
@@ -605,6 +657,7 @@ mod tests {
         let bad = PathMap {
             turn: Some(Turn {
                 sigma: 0.1,
+                blocks: 1,
                 rate: &rate[2..],
             }),
             ..plain
@@ -613,11 +666,41 @@ mod tests {
         let bad = PathMap {
             turn: Some(Turn {
                 sigma: -1.0,
+                blocks: 1,
                 rate: &rate,
             }),
             ..plain
         };
         assert_eq!(bad.check(), Err(MapError::BadValue("path_map.turn.sigma")));
+        for blocks in [0, 9] {
+            let bad = PathMap {
+                turn: Some(Turn {
+                    sigma: 0.1,
+                    blocks,
+                    rate: &rate,
+                }),
+                ..plain
+            };
+            assert_eq!(bad.check(), Err(MapError::BadValue("path_map.turn.blocks")));
+        }
+    }
+
+    #[test]
+    fn the_turn_history_averages_the_last_blocks() {
+        let mut h = TurnHistory::new();
+        // Fewer than `blocks` at the start: the mean of what there is.
+        assert_eq!(h.push(3.0, 3), 3.0);
+        assert_eq!(h.push(6.0, 3), 4.5);
+        assert_eq!(h.push(9.0, 3), 6.0);
+        assert_eq!(h.push(0.0, 3), 5.0);
+        // One block: the block's own rate; past the ring's length, the last.
+        assert_eq!(h.push(1.5, 1), 1.5);
+        for k in 0..20 {
+            h.push(k as f32, 8);
+        }
+        assert_eq!(h.push(20.0, 8), (13..=20).sum::<i32>() as f32 / 8.0);
+        h.clear();
+        assert_eq!(h.push(2.0, 8), 2.0);
     }
 
     #[test]
