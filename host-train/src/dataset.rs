@@ -356,10 +356,7 @@ pub fn noisy_starts(ds: &Dataset, start_noise_m: f64, seed: u64) -> Vec<Option<[
         .iter()
         .map(|tw| {
             let t0 = ds.windows[*tw.windows.first()?].target;
-            Some([
-                t0[0] + (rng.normal() * start_noise_m) as f32,
-                t0[1] + (rng.normal() * start_noise_m) as f32,
-            ])
+            Some(rng.around(t0, start_noise_m))
         })
         .collect()
 }

@@ -1051,11 +1051,7 @@ fn fit_motion(
                     let Some(first) = t.samples.iter().find_map(|s| s.position) else {
                         continue;
                     };
-                    let sigma = f64::from(map.filter.start_sigma_m);
-                    let start = [
-                        first[0] + (rng.normal() * sigma) as f32,
-                        first[1] + (rng.normal() * sigma) as f32,
-                    ];
+                    let start = rng.around(first, f64::from(map.filter.start_sigma_m));
                     let rate = t.sample_rate_hz.round().max(1.0) as usize;
                     for (i, p) in locate_on(&trial, t, frame, Some(start), draw, rate) {
                         if let Some(g) = t.samples[i].position {

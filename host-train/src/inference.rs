@@ -619,12 +619,7 @@ impl StartPlan {
             start,
             unknown,
         };
-        let mut noisy = |p: [f32; 2]| {
-            Some([
-                p[0] + (rng.normal() * start_noise_m) as f32,
-                p[1] + (rng.normal() * start_noise_m) as f32,
-            ])
-        };
+        let mut noisy = |p: [f32; 2]| Some(rng.around(p, start_noise_m));
         if let Start::At(p) = start {
             return Ok(plan(0, Some(p)));
         }

@@ -283,7 +283,7 @@ pub fn train(
                             .first()
                             .map(|&i| train.windows[i].target)
                             .unwrap_or([0.0; 2]);
-                        noisy(t0, tc.start_noise_m, &mut rng)
+                        rng.around(t0, tc.start_noise_m)
                     })
                     .collect();
                 let mut total = 0.0;
@@ -390,21 +390,13 @@ impl Fed<'_> {
     }
 }
 
-/// `p` with Gaussian noise of `sigma_m` on each axis (x drawn first).
-fn noisy(p: [f32; 2], sigma_m: f64, rng: &mut Rng) -> [f32; 2] {
-    [
-        p[0] + (rng.normal() * sigma_m) as f32,
-        p[1] + (rng.normal() * sigma_m) as f32,
-    ]
-}
-
 /// Every training window's target with [`noisy`] noise: the GRU's first
 /// cache of predictions.
 fn noisy_targets(train: &Dataset, sigma_m: f64, rng: &mut Rng) -> Vec<[f32; 2]> {
     train
         .windows
         .iter()
-        .map(|w| noisy(w.target, sigma_m, rng))
+        .map(|w| rng.around(w.target, sigma_m))
         .collect()
 }
 
@@ -461,7 +453,7 @@ impl<'a> Carried<'a> {
             };
             let (im, lv) = inputs(train, idx, meta, device);
             let emb = net.encoder.forward(im, lv);
-            let mut p = noisy(train.windows[w0].target, self.start_noise_m, rng);
+            let mut p = rng.around(train.windows[w0].target, self.start_noise_m);
             let mut state: Option<[Tensor<2>; 2]> = None;
             for (t, &wi) in idx.iter().enumerate() {
                 let mut prev = meta.norm(p).to_vec();
@@ -502,7 +494,7 @@ impl<'a> Carried<'a> {
             let Some(&w0) = tw.windows.first() else {
                 continue;
             };
-            let start = noisy(self.train.windows[w0].target, self.start_noise_m, rng);
+            let start = rng.around(self.train.windows[w0].target, self.start_noise_m);
             let phase = (rng.uniform() * l as f64) as usize % l;
             let mut a = 0;
             let mut b = if phase == 0 { l } else { phase };

@@ -23,10 +23,7 @@ fn errors(fl: &Floor, cfg: &Config, test: &[OwnedTrace], seeds: u32) -> (f64, f6
         for t in test {
             let rate = t.sample_rate_hz.round() as usize;
             let first = t.samples.iter().find_map(|s| s.position).unwrap();
-            let start = [
-                first[0] + (rng.normal() * noise) as f32,
-                first[1] + (rng.normal() * noise) as f32,
-            ];
+            let start = rng.around(first, noise);
             let att = cfg.features.attitude;
             let est = floor::locate(fl, t, att, Some(start), seed, rate).unwrap();
             let dr = floor::dead_reckoning(&fl.pdr, t, att, start, rate).unwrap();

@@ -92,11 +92,7 @@ fn run_baseline(config: &std::path::Path, attitude: &str, points: usize) -> anyh
                     let Some(first) = t.samples.iter().find_map(|s| s.position) else {
                         continue;
                     };
-                    let noise = cfg.train.start_noise_m;
-                    let start = [
-                        first[0] + (rng.normal() * noise) as f32,
-                        first[1] + (rng.normal() * noise) as f32,
-                    ];
+                    let start = rng.around(first, cfg.train.start_noise_m);
                     let every = t.sample_rate_hz.round().max(1.0) as usize;
                     for (i, p) in
                         magloc_train::floor::dead_reckoning(&pdr, t, mahony, start, every)?

@@ -142,10 +142,7 @@ pub fn run(args: Args) -> Result<()> {
             let Some(first) = t.samples.iter().find_map(|s| s.position) else {
                 continue;
             };
-            let start = [
-                first[0] + (rng.normal() * noise) as f32,
-                first[1] + (rng.normal() * noise) as f32,
-            ];
+            let start = rng.around(first, noise);
             let from = (!args.no_start).then_some(start);
             let est = floor::locate(&fl, t, cfg.features.attitude, from, seed, rate)?;
             let dr = floor::dead_reckoning(&fl.pdr, t, cfg.features.attitude, start, rate)?;

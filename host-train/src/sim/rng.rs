@@ -54,6 +54,14 @@ impl Rng {
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 
+    /// `p` with Gaussian noise of `sigma_m` on each axis (x drawn first).
+    pub fn around(&mut self, p: [f32; 2], sigma_m: f64) -> [f32; 2] {
+        [
+            p[0] + (self.normal() * sigma_m) as f32,
+            p[1] + (self.normal() * sigma_m) as f32,
+        ]
+    }
+
     /// An index below `n` (n > 0).
     pub fn below(&mut self, n: usize) -> usize {
         (self.uniform() * n as f64) as usize % n.max(1)
