@@ -230,6 +230,8 @@ impl PathMap {
             }
             Ok((x as i16).to_le_bytes())
         };
+        let turn_blocks = u8::try_from(cfg.turn_blocks).expect("validated: 1 to 8");
+        let mut history = shared::TurnHistory::new();
         for i in 0..n {
             for c in 0..2 {
                 map.pos.extend(q16(pos[i][c], POS_SCALE, "position (m)")?);
@@ -241,16 +243,12 @@ impl PathMap {
             }
             if cfg.turn_sigma > 0.0 {
                 // The mean over the node's block and the ones before it on
-                // its pass, oldest first, as the walk being located is
-                // averaged (`TurnHistory`).
-                let a = (i + 1)
-                    .saturating_sub(cfg.turn_blocks)
-                    .max(run_start(&run_of, i));
-                let mut sum = 0.0f32;
-                for r in &turn[a..=i] {
-                    sum += r;
+                // its pass, by the code that averages the walk being
+                // located.
+                if i == 0 || run_of[i - 1] != run_of[i] {
+                    history.clear();
                 }
-                let r = (sum / (i + 1 - a) as f32).clamp(-30.0, 30.0);
+                let r = history.push(turn[i], turn_blocks).clamp(-30.0, 30.0);
                 map.turn.extend(q16(r, TURN_SCALE, "turn rate (rad/s)")?);
             }
             let js = &jumps[i][..jumps[i].len().min(usize::from(u8::MAX))];
@@ -276,7 +274,7 @@ impl PathMap {
             jumps: &self.jumps,
             turn: (self.cfg.turn_sigma > 0.0).then_some(shared::Turn {
                 sigma: self.cfg.turn_sigma,
-                blocks: u8::try_from(self.cfg.turn_blocks).expect("validated"),
+                blocks: u8::try_from(self.cfg.turn_blocks).expect("validated: 1 to 8"),
                 rate: &self.turn,
             }),
         }
