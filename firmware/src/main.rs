@@ -42,6 +42,7 @@ use magloc_firmware::qemu_flash::{self, FileFlash};
 use magloc_firmware::sensors::Sensors;
 use magloc_shared::board::contract::{BoardArg, FaultSpan, DEFAULT_CLOCK_HZ};
 use magloc_shared::board::replay::{Fault, Replayer};
+use magloc_shared::board::sensors::taken_as_recorded;
 use magloc_shared::format::release::ReleaseStore;
 use magloc_shared::format::trace::Sample as TraceSample;
 use magloc_shared::format::trace_stream::{StreamError, TraceStream};
@@ -266,13 +267,14 @@ impl Source for Replay {
             mag: sample.mag,
         };
         critical_section::with(|cs| self.bus.borrow_ref_mut(cs).load_with(&recorded, fault));
-        // What the trace says of its sensors. A field in another sensor's
-        // own unit (Aalto's Trivisio, |m| ~ 0.8) cannot pass through the
-        // LSM303AGR's registers (0.15 uT a count would leave it 5 counts):
-        // the board takes such samples as they are, as `magloc predict` does.
+        // What the trace says of its sensors: a field in another sensor's
+        // own unit, or a sample with a NaN or an unphysical axis, cannot
+        // pass through the LSM303AGR's registers; the board takes such
+        // samples as they are (and the health checks drop the second kind),
+        // as `magloc predict` does.
         match self.sensors.read() {
-            Ok(r) if self.kind.through_counts() => (k, Sample::Reading(r)),
-            Ok(_) => (k, Sample::Reading(recorded)),
+            Ok(_) if taken_as_recorded(&recorded, self.kind) => (k, Sample::Reading(recorded)),
+            Ok(r) => (k, Sample::Reading(r)),
             Err(e) => {
                 self.failures += 1;
                 if self.failures <= 3 {

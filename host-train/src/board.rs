@@ -156,7 +156,9 @@ pub fn firmware_elf(elf: Option<&Path>) -> Result<PathBuf> {
         return Ok(e.to_path_buf());
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    eprintln!("building the firmware (firmware/, release) ...");
+    eprintln!(
+        "building the firmware (firmware/, release; a few minutes the first time, seconds after) ..."
+    );
     build_firmware(&root, "magloc-firmware", true)
 }
 
@@ -214,12 +216,11 @@ pub fn build_firmware_args(
     for (k, v) in envs {
         cmd.env(k, v);
     }
-    let out = cmd.output().context("running cargo for the firmware")?;
+    // cargo's progress and errors go to our stderr as it builds.
+    let out = magloc_qemu::children::output_showing_stderr(&mut cmd)
+        .context("running cargo for the firmware")?;
     if !out.status.success() {
-        anyhow::bail!(
-            "building the firmware failed:\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        anyhow::bail!("building the firmware failed (cargo's messages above)");
     }
     let stdout = String::from_utf8_lossy(&out.stdout);
     let needle = "\"executable\":\"";

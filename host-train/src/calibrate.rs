@@ -142,8 +142,18 @@ fn ellipsoid(m: &[[f64; 3]]) -> Result<(Fit, f64)> {
 /// Fits a calibration to `readings`.
 ///
 /// # Errors
-/// Fewer than 20 readings, or a degenerate fit (readings that do not turn).
+/// A reading with a non-finite axis (named by index), fewer than 20
+/// readings, or a degenerate fit (readings that do not turn).
 pub fn fit(readings: &[[f32; 3]], method: Method) -> Result<Fit> {
+    if let Some(i) = readings
+        .iter()
+        .position(|r| !r.iter().all(|v| v.is_finite()))
+    {
+        bail!(
+            "reading {i} is {:?}: a non-finite field cannot be fitted",
+            readings[i]
+        );
+    }
     if readings.len() < 20 {
         bail!(
             "{} readings are too few to calibrate (need at least 20)",

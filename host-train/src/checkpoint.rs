@@ -25,6 +25,43 @@ pub(crate) struct CheckpointState {
     /// last epoch's (`2 * hidden` a window).
     #[serde(default)]
     pub(crate) states: Vec<f32>,
+    /// What the run trains: the network, its inputs, the training
+    /// parameters but the epochs, and the number of training windows
+    /// ([`run_of`]); a resume from another run is refused by the first
+    /// field that differs (absent in checkpoints from before it: refused).
+    #[serde(default)]
+    pub(crate) run: Option<serde_json::Value>,
+}
+
+/// The run a checkpoint belongs to: `parts`, named, as one JSON object.
+pub(crate) fn run_of(parts: &[(&str, serde_json::Value)]) -> serde_json::Value {
+    serde_json::Value::Object(
+        parts
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect(),
+    )
+}
+
+/// The first key path at which `a` and `b` differ (`model.hidden`, say).
+fn first_difference(a: &serde_json::Value, b: &serde_json::Value, at: &str) -> Option<String> {
+    match (a, b) {
+        (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| {
+                let path = if at.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{at}.{k}")
+                };
+                match (x.get(k), y.get(k)) {
+                    (Some(p), Some(q)) => first_difference(p, q, &path),
+                    _ => Some(path),
+                }
+            })
+        }
+        _ => (a != b).then(|| at.to_string()),
+    }
 }
 
 impl CheckpointState {
@@ -37,6 +74,7 @@ impl CheckpointState {
             ends: Vec::new(),
             cache: Vec::new(),
             states: Vec::new(),
+            run: None,
         }
     }
 
@@ -49,6 +87,7 @@ impl CheckpointState {
             ends: ends.to_vec(),
             cache: cache.to_vec(),
             states: Vec::new(),
+            run: None,
         }
     }
 
@@ -65,6 +104,8 @@ impl CheckpointState {
 /// into `checkpoint.new` and swapped in whole, so an interruption leaves the
 /// previous checkpoint intact.
 pub(crate) struct Checkpoint {
+    /// Where it was read from, for messages.
+    pub(crate) dir: std::path::PathBuf,
     pub(crate) record: burn::store::ModuleRecord,
     pub(crate) optim: burn::tensor::Bytes,
     pub(crate) state: CheckpointState,
@@ -112,7 +153,12 @@ impl Checkpoint {
         *net = net.clone().load_record(self.record);
         *opt = std::mem::replace(opt, AdamConfig::new().init())
             .from_bytes(self.optim)
-            .map_err(|e| anyhow::anyhow!("checkpoint optimizer: {e:?}"))?;
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "{}: the optimizer's state does not read back ({e}): a damaged checkpoint; train again without --resume",
+                    self.dir.join("optim.bin").display()
+                )
+            })?;
         *rng = Rng::from_state(self.state.rng);
         if let Some(b) = bar {
             b.set_position(self.state.epoch as u64);
@@ -121,32 +167,73 @@ impl Checkpoint {
     }
 
     /// The checkpoint to resume from: `dir`, or its `.old` copy when an
-    /// interruption fell between the two renames of [`Checkpoint::save`].
-    pub(crate) fn resume(dir: Option<&std::path::Path>, resume: bool) -> Result<Option<Self>> {
+    /// interruption fell between the two renames of [`Checkpoint::save`];
+    /// None when not `resume`. The checkpoint must be of `run` ([`run_of`]),
+    /// so that its weights fit the network they are loaded into.
+    ///
+    /// # Errors
+    /// `resume` with no checkpoint, a checkpoint of another run, or files
+    /// that do not read, each naming the path.
+    pub(crate) fn resume(
+        dir: Option<&std::path::Path>,
+        resume: bool,
+        run: &serde_json::Value,
+    ) -> Result<Option<Self>> {
         let Some(dir) = dir.filter(|_| resume) else {
             return Ok(None);
         };
+        let given = dir;
         let dir = if dir.join("state.json").exists() {
             dir.to_path_buf()
         } else {
             dir.with_extension("old")
         };
         if !dir.join("state.json").exists() {
-            return Ok(None);
+            anyhow::bail!(
+                "--resume: no checkpoint in {} (no state.json): nothing to resume; train without --resume",
+                given.display()
+            );
         }
-        let state: CheckpointState =
-            serde_json::from_slice(&std::fs::read(dir.join("state.json"))?)
-                .with_context(|| format!("parsing {}", dir.join("state.json").display()))?;
-        let record = burn::store::ModuleRecord::load(dir.join("model.bpk"))
-            .map_err(|e| anyhow::anyhow!("reading {}: {e:?}", dir.display()))?;
+        let sp = dir.join("state.json");
+        let state: CheckpointState = serde_json::from_slice(
+            &std::fs::read(&sp).with_context(|| format!("reading {}", sp.display()))?,
+        )
+        .with_context(|| format!("parsing {}", sp.display()))?;
+        match &state.run {
+            None => anyhow::bail!(
+                "{}: a checkpoint from an older magloc, which does not say what it trains: train again without --resume",
+                sp.display()
+            ),
+            Some(was) => {
+                if let Some(field) = first_difference(was, run, "") {
+                    anyhow::bail!(
+                        "{}: a checkpoint of another training ({field} differs: {} there, {} here): train without --resume, or into another --output",
+                        sp.display(),
+                        lookup(was, &field),
+                        lookup(run, &field)
+                    );
+                }
+            }
+        }
+        let bp = dir.join("model.bpk");
+        let record = burn::store::ModuleRecord::load(&bp)
+            .map_err(|e| anyhow::anyhow!("reading {}: {e}", bp.display()))?;
+        let op = dir.join("optim.bin");
         let optim = burn::tensor::Bytes::from_bytes_vec(
-            std::fs::read(dir.join("optim.bin"))
-                .with_context(|| format!("reading {}", dir.display()))?,
+            std::fs::read(&op).with_context(|| format!("reading {}", op.display()))?,
         );
         Ok(Some(Checkpoint {
+            dir,
             record,
             optim,
             state,
         }))
     }
+}
+
+/// The value at a dotted key path of `v`, as JSON ("absent" where none).
+fn lookup(v: &serde_json::Value, path: &str) -> String {
+    path.split('.')
+        .try_fold(v, |v, k| v.get(k))
+        .map_or("absent".to_string(), |x| x.to_string())
 }

@@ -114,6 +114,35 @@ impl Layout {
         })
     }
 
+    /// Refuses an image with a slot that is neither erased flash (every
+    /// byte 0xFF) nor a slot with a valid header and CRC: not a flash image
+    /// of these slots (random bytes, another firmware's flash, a torn
+    /// write), which an update would pass off as empty.
+    ///
+    /// # Errors
+    /// As said, naming the slot.
+    pub fn check_image(&self, image: &[u8]) -> Result<()> {
+        let heads = self.headers(image);
+        for (i, h) in heads.iter().enumerate() {
+            let s = self.slot(image, i);
+            if h.is_none() && s.iter().any(|&b| b != 0xFF) {
+                let why = match Header::parse(s) {
+                    Ok(_) => {
+                        "a slot header whose file's CRC does not match (a torn or damaged write)"
+                    }
+                    Err(_) => "neither erased flash nor a slot header",
+                };
+                bail!(
+                    "slot {} (at {:#x}) holds {why}: not a {} flash image of magloc's slots",
+                    ["A", "B"][i],
+                    self.slots[i],
+                    self.name
+                );
+            }
+        }
+        Ok(())
+    }
+
     /// The signed release of each slot whose header and CRC are valid (0
     /// for an unsigned file; the signature is the board's to verify).
     pub fn releases(&self, image: &[u8]) -> [Option<u32>; 2] {

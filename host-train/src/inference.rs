@@ -46,9 +46,13 @@ pub struct SavedModel {
     pub config: Option<crate::config::Config>,
     /// CRC-32 of `model.bpk` (the parameters), checked when the model is
     /// read: a `model.json` beside another training's parameters, or a
-    /// damaged file, is refused (absent in models saved before it).
+    /// damaged file, is refused, and so is a `model.json` without it.
     #[serde(default)]
     pub bpk_crc32: Option<u32>,
+    /// Where its training recordings were made (absent in models saved
+    /// before it: nothing to check a trace against).
+    #[serde(default)]
+    pub site: Option<crate::site::SiteInfo>,
 }
 
 /// A loaded model.
@@ -109,7 +113,14 @@ impl Model {
         let saved: SavedModel =
             serde_json::from_str(&text).with_context(|| format!("parsing {}", jp.display()))?;
         let bp = dir.join("model.bpk");
-        if let Some(want) = saved.bpk_crc32 {
+        {
+            let want = saved.bpk_crc32.ok_or_else(|| {
+                anyhow::anyhow!(
+                    "{}: no bpk_crc32, so {} cannot be checked (saved by an older magloc, or edited): train it again",
+                    jp.display(),
+                    bp.display()
+                )
+            })?;
             let bytes = std::fs::read(&bp).with_context(|| format!("reading {}", bp.display()))?;
             let got = magloc_shared::format::crc::crc32(&bytes);
             if got != want {
@@ -317,6 +328,18 @@ impl AnyModel {
         }
     }
 
+    /// The frame its positions are in and the site its map is of.
+    pub fn frame(&self) -> crate::site::Frame {
+        match self {
+            AnyModel::Float(m) => crate::site::Frame {
+                name: m.saved.name.clone(),
+                origin: m.saved.origin,
+                site: m.saved.site.clone(),
+            },
+            AnyModel::Int8(q) => q.frame(),
+        }
+    }
+
     /// Positions in the deployable mode (see [`Model::predict`] and
     /// [`QuantModel::predict`]).
     ///
@@ -414,6 +437,23 @@ impl QuantModel {
         magloc_shared::format::weights::Weights::from_bytes(&self.bytes).expect("checked by load")
     }
 
+    /// The frame its positions are in and the site its map is of.
+    pub fn frame(&self) -> crate::site::Frame {
+        let w = self.weights();
+        crate::site::Frame {
+            name: w.name.to_string(),
+            origin: w.origin,
+            site: w.site.as_ref().map(crate::site::SiteInfo::of),
+        }
+    }
+
+    /// Why the board cannot run this file (the buffer its map or network
+    /// needs more of than the firmware holds, or a flash slot), or None
+    /// when it can.
+    pub fn board_misfit(&self) -> Option<String> {
+        crate::workflow::export::board_misfit(&self.weights(), self.file.len())
+    }
+
     /// Runs every trace through a fresh [`magloc_shared::pipeline::locator::Locator`]
     /// from its first reading, or, for a GRU without `start`, from the
     /// first window that ends at a ground-truth position, which starts the
@@ -450,7 +490,7 @@ impl QuantModel {
         seed: u64,
         gaps: &[Vec<magloc_shared::board::contract::GapLine>],
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
-        use magloc_shared::board::sensors::{round_trip, Settings};
+        use magloc_shared::board::sensors::{replayed, Settings};
         use magloc_shared::pipeline::locator::{HostLocator, Reading};
         let w = self.weights();
         let mut rng = crate::sim::rng::Rng::new(seed ^ 0x5eed);
@@ -498,11 +538,7 @@ impl QuantModel {
                     gyro: s.gyro,
                     mag: s.mag,
                 };
-                let r = if sensors.through_counts() {
-                    round_trip(&raw, Settings::BOARD)
-                } else {
-                    raw
-                };
+                let r = replayed(&raw, sensors, Settings::BOARD);
                 if !health.admit(&r, &mut loc) {
                     continue;
                 }
@@ -619,6 +655,12 @@ impl StartPlan {
             start,
             unknown,
         };
+        if unknown && w.path_map.is_none() && w.floor_map.is_none() {
+            bail!(
+                "--no-start: the weight file {} holds a network alone, with no path filter's map or floor map for a belief that begins everywhere; run it with a start (the default) or --start X,Y",
+                w.name
+            );
+        }
         let mut noisy = |p: [f32; 2]| Some(rng.around(p, start_noise_m));
         if let Start::At(p) = start {
             return Ok(plan(0, Some(p)));

@@ -28,6 +28,7 @@ pub mod plot;
 pub mod quantize;
 pub mod report;
 pub mod sim;
+pub mod site;
 pub mod split;
 pub mod training;
 pub mod workflow;

@@ -360,6 +360,7 @@ pub fn export(
         path_map,
         floor_map: None,
         self_test: None,
+        site: None,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;
@@ -410,6 +411,7 @@ pub fn export_localiser(
         path_map,
         floor_map,
         self_test: None,
+        site: None,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;

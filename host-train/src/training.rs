@@ -41,6 +41,24 @@ pub struct Outcome {
     pub seconds: f64,
 }
 
+/// A batch's loss, or an error when it is not finite (the weights
+/// diverged, or were resumed from a checkpoint that holds non-finite ones):
+/// training stops there, before the optimizer steps and before anything is
+/// saved.
+fn finite_loss(loss: &Tensor<1>, epoch: usize) -> Result<f64> {
+    let v = loss
+        .clone()
+        .into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow::anyhow!("reading the loss: {e:?}"))?[0];
+    anyhow::ensure!(
+        v.is_finite(),
+        "epoch {}: the training loss is {v} (the weights diverged: a smaller train.lr, or a checkpoint with non-finite weights); training stopped, nothing saved",
+        epoch + 1
+    );
+    Ok(v as f64)
+}
+
 /// Trains a network on `train`, reporting progress; `test` is only used for
 /// the per-epoch validation line.
 ///
@@ -107,6 +125,18 @@ pub fn train(
         pos_scale: var.sqrt().max(1e-3),
         landmarks: landmarks.to_vec(),
     };
+    // What a checkpoint of this run must be of to be resumed.
+    let run = {
+        let mut t = tc.clone();
+        t.epochs = 0;
+        crate::checkpoint::run_of(&[
+            ("model", serde_json::to_value(model)?),
+            ("shape", serde_json::to_value(shape)?),
+            ("features", serde_json::to_value(f)?),
+            ("train", serde_json::to_value(&t)?),
+            ("windows", train.windows.len().into()),
+        ])
+    };
     let classify = model.kind == ModelKind::Landmarks;
     anyhow::ensure!(
         !classify || landmarks.len() >= 2,
@@ -146,7 +176,7 @@ pub fn train(
             let mut net = FcNet::new(model, shape, outputs, &device);
             let mut order: Vec<usize> = (0..train.windows.len()).collect();
             let mut first = 0;
-            if let Some(ck) = Checkpoint::resume(checkpoint, resume)? {
+            if let Some(ck) = Checkpoint::resume(checkpoint, resume, &run)? {
                 let st = ck.restore(&mut net, &mut opt, &mut rng, &bar)?;
                 order = st.order;
                 first = st.epoch;
@@ -182,8 +212,7 @@ pub fn train(
                             Tensor::<2>::from_data(TensorData::new(tg, [chunk.len(), 2]), &device);
                         loss_of(&tc.loss, out, tg)
                     };
-                    total += loss.clone().into_data().try_to_vec::<f32>().unwrap()[0] as f64
-                        * chunk.len() as f64;
+                    total += finite_loss(&loss, epoch)? * chunk.len() as f64;
                     let grads = GradientsParams::from_grads(loss.backward(), &net);
                     net = opt.step(tc.lr, net, grads);
                 }
@@ -191,7 +220,10 @@ pub fn train(
                     validation.mean(&wrap(net.valid()), 0.0)
                 });
                 if let Some(dir) = checkpoint {
-                    let state = CheckpointState::fc(epoch + 1, rng.state(), &order);
+                    let state = CheckpointState {
+                        run: Some(run.clone()),
+                        ..CheckpointState::fc(epoch + 1, rng.state(), &order)
+                    };
                     Checkpoint::save(dir, net.clone().into_record(), &opt, &state)?;
                 }
             }
@@ -201,7 +233,7 @@ pub fn train(
             let mut net = GruNet::new(model, shape, &device);
             let mut carried = Carried::new(train, &meta, tc, &mut rng);
             let mut first = 0;
-            if let Some(ck) = Checkpoint::resume(checkpoint, resume)? {
+            if let Some(ck) = Checkpoint::resume(checkpoint, resume, &run)? {
                 let st = ck.restore(&mut net, &mut opt, &mut rng, &bar)?;
                 anyhow::ensure!(
                     st.cache.len() == carried.cache.len()
@@ -217,8 +249,7 @@ pub fn train(
                 let mut total = 0.0;
                 for (k, batch) in carried.batches(tc, &mut rng) {
                     let (loss, n) = carried.step(&net, k, &batch, &device, &mut rng);
-                    total +=
-                        loss.clone().into_data().try_to_vec::<f32>().unwrap()[0] as f64 * n as f64;
+                    total += finite_loss(&loss, epoch)? * n as f64;
                     let grads = GradientsParams::from_grads(loss.backward(), &net);
                     net = opt.step(tc.lr, net, grads);
                 }
@@ -226,12 +257,15 @@ pub fn train(
                     validation.mean(&Trained::Gru(net.valid()), tc.start_noise_m)
                 });
                 if let Some(dir) = checkpoint {
-                    let state = CheckpointState::carried(
-                        epoch + 1,
-                        rng.state(),
-                        &carried.cache,
-                        &carried.states,
-                    );
+                    let state = CheckpointState {
+                        run: Some(run.clone()),
+                        ..CheckpointState::carried(
+                            epoch + 1,
+                            rng.state(),
+                            &carried.cache,
+                            &carried.states,
+                        )
+                    };
                     Checkpoint::save(dir, net.clone().into_record(), &opt, &state)?;
                 }
             }
@@ -250,7 +284,7 @@ pub fn train(
                 }
             }
             let mut first = 0;
-            if let Some(ck) = Checkpoint::resume(checkpoint, resume)? {
+            if let Some(ck) = Checkpoint::resume(checkpoint, resume, &run)? {
                 let st = ck.restore(&mut net, &mut opt, &mut rng, &bar)?;
                 ends = st.ends;
                 cache = st.cache;
@@ -324,8 +358,7 @@ pub fn train(
                         cache[train.traces[ti].windows[t]] = meta.denorm(p);
                     }
                     let loss = loss_of(&tc.loss, pred, tg);
-                    total += loss.clone().into_data().try_to_vec::<f32>().unwrap()[0] as f64
-                        * batch.len() as f64;
+                    total += finite_loss(&loss, epoch)? * batch.len() as f64;
                     let grads = GradientsParams::from_grads(loss.backward(), &net);
                     net = opt.step(tc.lr, net, grads);
                 }
@@ -333,7 +366,10 @@ pub fn train(
                     validation.mean(&Trained::Gru(net.valid()), tc.start_noise_m)
                 });
                 if let Some(dir) = checkpoint {
-                    let state = CheckpointState::gru(epoch + 1, rng.state(), &ends, &cache);
+                    let state = CheckpointState {
+                        run: Some(run.clone()),
+                        ..CheckpointState::gru(epoch + 1, rng.state(), &ends, &cache)
+                    };
                     Checkpoint::save(dir, net.clone().into_record(), &opt, &state)?;
                 }
             }

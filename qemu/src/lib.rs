@@ -15,6 +15,8 @@ use std::time::{Duration, Instant};
 
 use defmt_decoder::{DecodeError, Table};
 
+pub mod children;
+
 /// Why a run could not be made or read.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -222,19 +224,12 @@ impl Qemu {
                 buf
             })
         });
-        let mut timed_out = false;
-        let status = loop {
-            match child.try_wait().map_err(|e| self.spawn_error(e))? {
-                Some(status) => break Some(status),
-                None if start.elapsed() > self.timeout => {
-                    timed_out = true;
-                    let _ = child.kill();
-                    let _ = child.wait();
-                    break None;
-                }
-                None => std::thread::sleep(Duration::from_millis(20)),
-            }
-        };
+        // Held while it runs, so that a magloc that is interrupted ends it.
+        let held = children::Held::new(child);
+        let status = held
+            .wait_for(Some(self.timeout.saturating_sub(start.elapsed())))
+            .map_err(|e| self.spawn_error(e))?;
+        let timed_out = status.is_none();
         let stream = stdout.and_then(|t| t.join().ok()).unwrap_or_default();
         let qemu_stderr = stderr.and_then(|t| t.join().ok()).unwrap_or_default();
         let lines = decode_stream(&table, &stream)?;

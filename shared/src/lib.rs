@@ -6,6 +6,7 @@
 //!
 //! | module | what it holds | builds on |
 //! |---|---|---|
+//! | [`limits`] | the physical world's ranges (latitude, positions, each sensor axis, the field and the force a working sensor gives), for the importers, the options and the health checks alike | nothing |
 //! | [`transforms`] | the window, projections, PAA, distances, RP/GASF/GADF/MTF, the [`FeatureSpec`] that stacks them, the level channels | [`Error`], [`Real`] |
 //! | [`nn`] | the int8 kernels (dense, conv, GRU) and their quantization | nothing |
 //! | [`pipeline`] | reading, health, calibration, attitude, alignment, motion, the [`pipeline::locator::Locator`] (images, CNN, heads, fusion), the path filter, the floor localiser (steps, the floor map, the particle filter, their f32 functions), the self-test | transforms, nn, format |
@@ -39,6 +40,7 @@
 #![cfg_attr(not(any(test, feature = "std")), no_std)]
 
 pub mod error;
+pub mod limits;
 pub mod real;
 
 pub mod transforms;

@@ -1120,6 +1120,50 @@ fn the_board_survives_sensor_faults_and_recovers() {
     }
 }
 
+/// A recorded walk with NaN, infinite and unphysical values on single axes
+/// among good readings (which the board's counts would have turned into a
+/// plausible zero): the board drops each as implausible, as the host does,
+/// and gives the host's positions bit for bit.
+#[test]
+fn unphysical_readings_among_good_ones_are_dropped_alike_on_the_host_and_the_board() {
+    let m = model();
+    let mut trace = walk(2, 60.0, &m);
+    let mut bad = 0;
+    for (k, s) in trace.samples.iter_mut().enumerate().skip(700) {
+        let v = match k % 37 {
+            0 => f32::NAN,
+            1 if k % 3 == 0 => f32::INFINITY,
+            2 if k % 5 == 0 => -1e9,
+            _ => continue,
+        };
+        match k % 3 {
+            0 => s.mag[k % 2] = v,
+            1 => s.acc[2] = v,
+            _ => s.gyro[0] = v,
+        }
+        bad += 1;
+    }
+    assert!(bad > 60, "{bad}");
+    same_bits(&m, std::slice::from_ref(&trace), Start::Noisy);
+    let image = magloc_train::board::slot_image(&signed(&m.bytes, 1)).unwrap();
+    let out = run_board(&image, &trace, 120, &[]);
+    let l = log(&out);
+    assert!(out.success(), "{l:#?}");
+    let health = l
+        .iter()
+        .find(|x| x.starts_with("health: "))
+        .expect("a health line");
+    let i = health.find("implausible").expect("implausible") + "implausible".len();
+    let n: u32 = health[i..]
+        .trim_start_matches(": ")
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(n, bad, "{health}");
+}
+
 /// The slots the linker scripts give each board are the ones declared in
 /// `magloc_shared::format::slots` (from which the host's flash plans are built),
 /// and the QEMU firmware was linked with them.

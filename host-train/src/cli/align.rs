@@ -144,7 +144,8 @@ fn run_align(
         before.0, after.0, before.1, after.1, common, rest
     );
     if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)?;
+        std::fs::create_dir_all(dir)
+            .map_err(|e| anyhow::anyhow!("creating the output folder {}: {e}", dir.display()))?;
     }
     magloc_train::atomic::write_atomically(output, |f| Ok(f.write_all(bytes)?))?;
     let report = serde_json::json!({

@@ -15,14 +15,21 @@ pub struct Recordings {
     /// Raw recording format (ipin, ilc, aalto).
     #[arg(long)]
     pub format: Option<Format>,
+    /// Run traces from another site than the model's (another source, or
+    /// an origin kilometres away) instead of refusing them.
+    #[arg(long)]
+    pub any_site: bool,
 }
 
 impl Recordings {
     /// The model at `model` (a model directory or a weight file) and these
-    /// recordings, read at its sample rate in its frame.
+    /// recordings, read at its sample rate and brought into its frame
+    /// ([`magloc_train::site::into_frame`]; a trace from another site is
+    /// refused by name unless `--any-site`). Warnings go to stderr.
     ///
     /// # Errors
-    /// The model's and the recordings' read errors.
+    /// The model's and the recordings' read errors, and a trace from
+    /// another site.
     pub fn read_for(
         &self,
         model: &std::path::Path,
@@ -31,10 +38,46 @@ impl Recordings {
         Vec<magloc_train::import::OwnedTrace>,
     )> {
         let m = magloc_train::inference::AnyModel::load(model)?;
+        if let magloc_train::inference::AnyModel::Int8(q) = &m {
+            if let Some(why) = q.board_misfit() {
+                eprintln!(
+                    "warning: {}: the board cannot run this file ({why}): these positions are the host's alone",
+                    model.display()
+                );
+            }
+        }
         let (rate, origin) = m.rate_and_origin();
-        let traces = magloc_train::inference::read_inputs(&self.input, self.format, rate, origin)?;
+        let traces = read_for_frame(
+            &self.input,
+            self.format,
+            rate,
+            origin,
+            &m.frame(),
+            self.any_site,
+        )?;
         Ok((m, traces))
     }
+}
+
+/// Recordings read at `rate` (raw ones imported with `origin`) and brought
+/// into `frame`, its warnings printed.
+///
+/// # Errors
+/// As [`magloc_train::inference::read_inputs`] and
+/// [`magloc_train::site::into_frame`].
+pub fn read_for_frame(
+    input: &[PathBuf],
+    format: Option<Format>,
+    rate: f64,
+    origin: Option<Geodetic>,
+    frame: &magloc_train::site::Frame,
+    any_site: bool,
+) -> anyhow::Result<Vec<magloc_train::import::OwnedTrace>> {
+    let mut traces = magloc_train::inference::read_inputs(input, format, rate, origin)?;
+    for line in magloc_train::site::into_frame(&mut traces, frame, any_site)? {
+        eprintln!("{line}");
+    }
+    Ok(traces)
 }
 
 /// The path filter a float CNN+GRU is fused with (`predict`, `eval`).
@@ -56,8 +99,11 @@ pub(crate) fn parse_origin(s: &str) -> Result<Geodetic, String> {
         .trim()
         .parse()
         .map_err(|_| format!("longitude {lon:?} is not a number"))?;
-    if !(-90.0..=90.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
-        return Err(format!("{lat},{lon} is not a latitude,longitude"));
+    use magloc_shared::limits::{LATITUDE_DEG, LONGITUDE_DEG};
+    if !LATITUDE_DEG.contains(lat) || !LONGITUDE_DEG.contains(lon) {
+        return Err(format!(
+            "{lat},{lon} is not a latitude,longitude ({LATITUDE_DEG}, {LONGITUDE_DEG})"
+        ));
     }
     Ok(Geodetic { lat, lon })
 }
@@ -79,10 +125,13 @@ pub(crate) fn parse_xy(s: &str) -> Result<[f32; 2], String> {
             .trim()
             .parse()
             .map_err(|_| format!("{v:?} is not a number"))?;
-        if c.is_finite() {
+        let r = magloc_shared::limits::POSITION_M;
+        if r.contains(c as f64) {
             Ok(c)
         } else {
-            Err(format!("{v:?} is not a finite number of metres"))
+            Err(format!(
+                "{v:?} is not a finite number of metres in a building's frame ({r})"
+            ))
         }
     };
     Ok([coordinate(x)?, coordinate(y)?])

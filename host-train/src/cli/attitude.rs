@@ -79,7 +79,14 @@ fn run_attitude(
         )
     };
     for path in traces {
-        let t = OwnedTrace::read(path)?;
+        let mut t = OwnedTrace::read(path)?;
+        let bad = t.drop_unphysical();
+        if bad.any() {
+            eprintln!(
+                "warning: {}: unphysical readings left out ({bad})",
+                path.display()
+            );
+        }
         anyhow::ensure!(
             t.has_orientation && t.has_imu,
             "{}: no IMU or no recorded orientation to compare with",

@@ -50,13 +50,35 @@ fn run_calibrate(
     output: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     use magloc_train::calibrate::{fit, magnitude_spread};
+    if let (Some(f), Some(e)) = (from, to) {
+        anyhow::ensure!(
+            f < e,
+            "--from {f} is not before --to {e}: no seconds between them"
+        );
+    }
     let t = OwnedTrace::read(path)?;
-    let m: Vec<[f32; 3]> = t
+    let span = t.samples.last().map_or(0.0, |s| s.t);
+    let (m, bad): (Vec<[f32; 3]>, Vec<[f32; 3]>) = t
         .samples
         .iter()
         .filter(|s| from.is_none_or(|f| s.t >= f) && to.is_none_or(|e| s.t <= e))
         .map(|s| s.mag)
-        .collect();
+        .partition(|r| r.iter().all(|v| v.is_finite()));
+    if m.is_empty() && bad.is_empty() {
+        anyhow::bail!(
+            "{}: no readings between --from {} and --to {} (the trace runs from 0 to {span:.1} s)",
+            path.display(),
+            from.map_or("0".into(), |f| f.to_string()),
+            to.map_or(format!("{span:.1}"), |e| e.to_string())
+        );
+    }
+    if !bad.is_empty() {
+        eprintln!(
+            "warning: {}: {} readings with a non-finite axis left out of the fit",
+            path.display(),
+            bad.len()
+        );
+    }
     let f = fit(&m, method).map_err(|e| e.context(format!("{}", path.display())))?;
     // The Earth's field is 22-67 uT at the surface: a fit far outside that did
     // not see enough directions (a phone held flat turns about one axis only,

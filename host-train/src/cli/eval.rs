@@ -32,9 +32,18 @@ pub struct Args {
 /// The command's.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (m, traces) = args.recordings.read_for(&args.model)?;
+    let without: Vec<String> = args
+        .recordings
+        .input
+        .iter()
+        .zip(&traces)
+        .filter(|(_, t)| !t.has_position)
+        .map(|(p, _)| p.display().to_string())
+        .collect();
     anyhow::ensure!(
-        traces.iter().all(|t| t.has_position),
-        "eval needs traces with ground truth"
+        without.is_empty(),
+        "eval needs traces with ground truth, and {} has none (magloc predict locates a walk without it); nothing written",
+        without.join(", ")
     );
     let (ds, pred, mode) = predict_maybe_fused(
         &m,

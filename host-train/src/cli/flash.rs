@@ -108,6 +108,11 @@ fn run_flash(
                 image.len(),
                 layout.erased().len()
             );
+            if let Some(p) = from {
+                layout
+                    .check_image(&image)
+                    .with_context(|| format!("{}; nothing written", p.display()))?;
+            }
             let plan = layout.plan(&image, &q.file)?;
             print!("{}", layout.describe(&plan));
             if dry_run {

@@ -119,6 +119,9 @@ fn run_pathfilter(
         Some(dir) => {
             use anyhow::Context as _;
             let m = magloc_train::inference::Model::load(dir)?;
+            magloc_train::workflow::evaluate::map_of_the_models_building(
+                &m.saved, &cfg, "--config", config,
+            )?;
             let net = m.gru().with_context(|| dir.display().to_string())?;
             let spec = WindowSpec {
                 features: m.saved.features.clone(),

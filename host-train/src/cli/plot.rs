@@ -34,8 +34,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         output,
     } = args;
     match (trace, building) {
-        (Some(t), _) => {
-            OwnedTrace::read(&t).and_then(|t| magloc_train::plot::trace_path(&t, &output))
+        (Some(path), _) => {
+            let mut t = OwnedTrace::read(&path)?;
+            let bad = t.drop_unphysical();
+            if bad.any() {
+                eprintln!(
+                    "warning: {}: unphysical readings left out of the picture ({bad})",
+                    path.display()
+                );
+            }
+            magloc_train::plot::trace_path(&t, &output)
         }
         (None, Some(b)) => magloc_train::sim::read_building(&b)
             .and_then(|b| magloc_train::plot::field_map(&b, &[], &output)),

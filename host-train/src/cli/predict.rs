@@ -35,6 +35,7 @@ pub struct Args {
 /// The command's.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (m, traces) = args.recordings.read_for(&args.model)?;
+    magloc_train::site::check_start(args.start, &m.frame())?;
     let (ds, pred, _) = predict_maybe_fused(
         &m,
         &traces,

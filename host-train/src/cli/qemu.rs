@@ -29,7 +29,12 @@ pub struct Args {
     /// CSV to write.
     #[arg(long)]
     pub output: PathBuf,
-    /// A firmware ELF to run (default: build firmware/ in release).
+    /// Run traces from another site than the weight file's (another
+    /// source, or an origin kilometres away) instead of refusing them.
+    #[arg(long)]
+    pub any_site: bool,
+    /// A firmware ELF to run (default: build firmware/ in release with
+    /// cargo, which takes a few minutes the first time).
     #[arg(long)]
     pub elf: Option<PathBuf>,
     /// Seconds before a run is killed.
@@ -58,13 +63,30 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         elf,
         timeout,
         clock,
+        any_site,
     } = args;
+    let start_xy = start;
     let start = magloc_train::inference::Start::of_args(start, no_start);
     let (weights, output, elf) = (weights.as_path(), output.as_path(), elf.as_deref());
-    use magloc_train::inference::{read_inputs, write_predictions, QuantModel, Report};
+    use magloc_train::inference::{write_predictions, QuantModel, Report};
     let m = QuantModel::load(weights)?;
+    if let Some(why) = m.board_misfit() {
+        anyhow::bail!(
+            "{}: the board cannot run this file ({why}); nothing run, nothing written",
+            weights.display()
+        );
+    }
     let w = m.weights();
-    let traces = read_inputs(&input, format, w.sample_rate_hz as f64, w.origin)?;
+    let frame = m.frame();
+    magloc_train::site::check_start(start_xy, &frame)?;
+    let traces = super::args::read_for_frame(
+        &input,
+        format,
+        w.sample_rate_hz as f64,
+        w.origin,
+        &frame,
+        any_site,
+    )?;
     // What the board would refuse, before it runs (and before any output).
     magloc_train::inference::check_rate(&traces, w.sample_rate_hz as f64, "the weights expect")
         .map_err(|e| anyhow::anyhow!("{e}; nothing written"))?;

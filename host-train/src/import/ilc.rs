@@ -11,8 +11,9 @@ use std::path::Path;
 
 use anyhow::Result;
 use magloc_shared::format::trace::Frame;
+use magloc_shared::limits;
 
-use super::recording::{numbers, read_text, Options, Recording};
+use super::recording::{clip, numbers, read_text, within, Options, Recording};
 
 /// Parses one trace.
 ///
@@ -60,16 +61,18 @@ pub fn parse(path: &Path, opts: &Options) -> Result<Recording> {
                     opts.strict,
                     path,
                     lineno,
-                    format!("{kind}: time {:?} is not a number", fields[0]),
+                    format!("{}: time {} is not a number", clip(kind), clip(fields[0])),
                 )?;
                 continue;
             }
         };
         let ok = match kind {
-            "TYPE_WAYPOINT" => numbers::<2>(&fields, 2).map(|v| {
+            "TYPE_WAYPOINT" => numbers::<2>(&fields, 2).and_then(|v| {
+                within(&v, limits::POSITION_M, 2)?;
                 if !rec.positions.push(t, v) {
                     rec.issues.out_of_order += 1;
                 }
+                Ok(())
             }),
             "TYPE_ROTATION_VECTOR" => numbers::<3>(&fields, 2).and_then(|v| {
                 let n2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
@@ -84,15 +87,17 @@ pub fn parse(path: &Path, opts: &Options) -> Result<Recording> {
                 }
                 Ok(())
             }),
-            _ => numbers::<3>(&fields, 2).map(|v| {
-                let s = match kind {
-                    "TYPE_ACCELEROMETER" => &mut rec.acc,
-                    "TYPE_GYROSCOPE" => &mut rec.gyro,
-                    _ => &mut rec.mag,
+            _ => numbers::<3>(&fields, 2).and_then(|v| {
+                let (s, range) = match kind {
+                    "TYPE_ACCELEROMETER" => (&mut rec.acc, limits::ACC_AXIS_MS2),
+                    "TYPE_GYROSCOPE" => (&mut rec.gyro, limits::GYRO_AXIS_RADS),
+                    _ => (&mut rec.mag, limits::MAG_AXIS_UT),
                 };
+                within(&v, range, 2)?;
                 if !s.push(t, v) {
                     rec.issues.out_of_order += 1;
                 }
+                Ok(())
             }),
         };
         if let Err(why) = ok {

@@ -11,8 +11,9 @@ use std::path::Path;
 
 use anyhow::Result;
 use magloc_shared::format::trace::Frame;
+use magloc_shared::limits;
 
-use super::recording::{numbers, read_text, Options, Recording};
+use super::recording::{numbers, read_text, within, Options, Recording};
 
 /// Parses one logfile.
 ///
@@ -37,8 +38,14 @@ pub fn parse(path: &Path, opts: &Options) -> Result<Recording> {
         let kind = fields[0];
         let ok = match kind {
             // KIND;AppTimestamp;SensorTimestamp;x;y;z;accuracy
-            "ACCE" | "GYRO" | "MAGN" => numbers::<5>(&fields, 1).map(|v| {
+            "ACCE" | "GYRO" | "MAGN" => numbers::<5>(&fields, 1).and_then(|v| {
                 let (t, x) = (v[0], [v[2], v[3], v[4]]);
+                let range = match kind {
+                    "ACCE" => limits::ACC_AXIS_MS2,
+                    "GYRO" => limits::GYRO_AXIS_RADS,
+                    _ => limits::MAG_AXIS_UT,
+                };
+                within(&x, range, 3)?;
                 let s = match kind {
                     "ACCE" => &mut rec.acc,
                     "GYRO" => &mut rec.gyro,
@@ -47,6 +54,7 @@ pub fn parse(path: &Path, opts: &Options) -> Result<Recording> {
                 if !s.push(t, x) {
                     rec.issues.out_of_order += 1;
                 }
+                Ok(())
             }),
             // AHRS;AppTimestamp;SensorTimestamp;pitch;roll;yaw;q2;q3;q4;accuracy
             "AHRS" => numbers::<8>(&fields, 1).and_then(|v| {
@@ -61,12 +69,18 @@ pub fn parse(path: &Path, opts: &Options) -> Result<Recording> {
                 }
                 Ok(())
             }),
-            "POSI" => numbers::<5>(&fields, 1).map(|v| {
+            "POSI" => numbers::<5>(&fields, 1).and_then(|v| {
                 // v: timestamp, counter, lat, lon, floor
+                within(&v[2..3], limits::LATITUDE_DEG, 3)?;
+                within(&v[3..4], limits::LONGITUDE_DEG, 4)?;
+                if v[4].fract() != 0.0 || v[4].abs() > 200.0 {
+                    return Err(format!("field 6 is {}, not a floor number", v[4]));
+                }
                 rec.floor.get_or_insert(v[4] as i16);
                 if !rec.geo_positions.push(v[0], [v[2], v[3]]) {
                     rec.issues.out_of_order += 1;
                 }
+                Ok(())
             }),
             _ => Ok(()),
         };

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
-pub use recording::{Issues, Options, OwnedTrace, Recording};
+pub use recording::{Issues, Options, OwnedTrace, Recording, Unphysical};
 
 /// A trace format to import.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -103,6 +103,18 @@ pub fn import(
             trace,
             issues: rec.issues,
         });
+    }
+    // One output for each input: two recordings of one name (the same
+    // file name in two folders) would overwrite each other.
+    for (i, d) in done.iter().enumerate() {
+        if let Some(e) = done[..i].iter().find(|e| e.output == d.output) {
+            bail!(
+                "{} and {} both become {}: import them into different --output folders; nothing written",
+                e.input.display(),
+                d.input.display(),
+                d.output.display()
+            );
+        }
     }
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     for d in &done {

@@ -138,15 +138,26 @@ impl Recording {
     /// # Errors
     /// No magnetometer readings, or sensors whose time spans do not overlap.
     pub fn to_trace(&self, rate: f64, origin: Option<Geodetic>) -> Result<OwnedTrace> {
+        let too_few = |name: &str, n: usize| {
+            let dropped = self.issues.out_of_order;
+            if dropped > 0 {
+                anyhow::anyhow!(
+                    "{}: {n} {name} reading(s) at distinct times, fewer than 2: {dropped} readings came at a time before the one they follow and were dropped, and readings at one repeated time count once (does the recording's clock run forwards?)",
+                    self.name
+                )
+            } else {
+                anyhow::anyhow!("{}: {n} {name} reading(s) at distinct times, fewer than 2 (readings at one repeated time count once)", self.name)
+            }
+        };
         if self.mag.len() < 2 {
-            bail!("{}: fewer than 2 magnetometer readings", self.name);
+            return Err(too_few("magnetometer", self.mag.len()));
         }
         let has_imu = !self.acc.is_empty() || !self.gyro.is_empty();
         let mut spans = vec![(self.mag.t[0], *self.mag.t.last().unwrap())];
         if has_imu {
             for (name, s) in [("accelerometer", &self.acc), ("gyroscope", &self.gyro)] {
                 if s.len() < 2 {
-                    bail!("{}: fewer than 2 {name} readings", self.name);
+                    return Err(too_few(name, s.len()));
                 }
                 spans.push((s.t[0], *s.t.last().unwrap()));
             }
@@ -244,7 +255,76 @@ pub struct OwnedTrace {
     pub reference_points: Stream<2>,
 }
 
+/// Samples with an axis outside the physical world, by sensor
+/// ([`OwnedTrace::unphysical`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Unphysical {
+    /// Magnetometer.
+    pub mag: usize,
+    /// Accelerometer.
+    pub acc: usize,
+    /// Gyroscope.
+    pub gyro: usize,
+}
+
+impl Unphysical {
+    /// Whether any sample has such an axis.
+    pub fn any(&self) -> bool {
+        self.mag + self.acc + self.gyro > 0
+    }
+}
+
+impl std::fmt::Display for Unphysical {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "magnetometer {}, accelerometer {}, gyroscope {}",
+            self.mag, self.acc, self.gyro
+        )
+    }
+}
+
+/// A field's axes are physical: in range where in uT, finite otherwise.
+fn mag_physical(m: &[f32; 3], ut: bool) -> bool {
+    if ut {
+        magloc_shared::limits::MAG_AXIS_UT.contains_all(m)
+    } else {
+        m.iter().all(|v| v.is_finite())
+    }
+}
+
 impl OwnedTrace {
+    /// How many samples have an axis that is not finite or outside
+    /// [`magloc_shared::limits`]'s physical ranges (the field's only where
+    /// it is in uT): what the pipeline drops as implausible, host and board.
+    pub fn unphysical(&self) -> Unphysical {
+        use magloc_shared::limits::{ACC_AXIS_MS2, GYRO_AXIS_RADS};
+        let ut = self.mag_unit == MagUnit::MicroTesla;
+        let mut u = Unphysical::default();
+        for s in &self.samples {
+            u.mag += usize::from(!mag_physical(&s.mag, ut));
+            u.acc += usize::from(!ACC_AXIS_MS2.contains_all(&s.acc));
+            u.gyro += usize::from(!GYRO_AXIS_RADS.contains_all(&s.gyro));
+        }
+        u
+    }
+
+    /// Whether a sample's field is physical in this trace's unit (in range
+    /// where in uT, finite otherwise).
+    pub fn field_physical(&self, s: &Sample) -> bool {
+        mag_physical(&s.mag, self.mag_unit == MagUnit::MicroTesla)
+    }
+
+    /// Removes the samples [`OwnedTrace::unphysical`] counts (for a summary
+    /// or a picture of the rest) and says how many there were.
+    pub fn drop_unphysical(&mut self) -> Unphysical {
+        let u = self.unphysical();
+        let ut = self.mag_unit == MagUnit::MicroTesla;
+        self.samples
+            .retain(|s| magloc_shared::limits::physical(&s.acc, &s.gyro, &s.mag, ut));
+        u
+    }
+
     /// The header, borrowing this trace's strings.
     pub fn header(&self) -> TraceHeader<'_> {
         TraceHeader {
@@ -364,7 +444,36 @@ pub(crate) fn read_text(path: &Path) -> Result<(String, String)> {
     Ok((String::from_utf8_lossy(&bytes).into_owned(), name))
 }
 
-/// Splits a line into fields and parses fields `range` as numbers.
+/// Checks that `v`, read from fields `first + 1`, `first + 2`, ... of a
+/// line (1-based, as [`numbers`] names them), are in the physical range
+/// `r` ([`magloc_shared::limits`]).
+pub(crate) fn within(
+    v: &[f64],
+    r: magloc_shared::limits::Range,
+    first: usize,
+) -> std::result::Result<(), String> {
+    match v.iter().position(|&x| !r.contains(x)) {
+        Some(k) => Err(format!(
+            "field {} is {}, outside the physical world ({r})",
+            first + k + 1,
+            v[k]
+        )),
+        None => Ok(()),
+    }
+}
+
+/// A field as an error message shows it: quoted, and cut to its first 40
+/// characters with its length where it is longer (a 20 MB line is not
+/// echoed whole).
+pub(crate) fn clip(f: &str) -> String {
+    const MAX: usize = 40;
+    match f.char_indices().nth(MAX) {
+        None => format!("{f:?}"),
+        Some((end, _)) => format!("{:?}... ({} bytes)", &f[..end], f.len()),
+    }
+}
+
+/// Parses fields `first..first + N` of a line as finite numbers.
 pub(crate) fn numbers<const N: usize>(
     fields: &[&str],
     first: usize,
@@ -383,7 +492,7 @@ pub(crate) fn numbers<const N: usize>(
             .parse::<f64>()
             .ok()
             .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("field {} is {f:?}, not a number", first + k + 1))?;
+            .ok_or_else(|| format!("field {} is {}, not a number", first + k + 1, clip(f)))?;
     }
     Ok(out)
 }

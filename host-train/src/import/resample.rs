@@ -134,6 +134,15 @@ pub fn common_clock(spans: &[(f64, f64)], rate: f64) -> Option<(f64, usize)> {
     Some((start, count))
 }
 
+impl Stream<2> {
+    /// Replaces every position `v` by `f(v)` (a change of frame), times kept.
+    pub fn map_values(&mut self, f: impl Fn([f64; 2]) -> [f64; 2]) {
+        for v in &mut self.v {
+            *v = f(*v);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

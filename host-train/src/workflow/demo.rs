@@ -122,6 +122,7 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
             path_filter: true,
             sign: None,
             release: None,
+            force: false,
         },
         summary,
     )?;

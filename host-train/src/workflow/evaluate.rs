@@ -5,6 +5,34 @@ use std::io::Write;
 
 use crate::inference::{write_predictions, AnyModel, Report};
 
+/// Refuses a path filter's map from config `cfg` (given as `option path`)
+/// for a model trained on other recordings: the map must be of the model's
+/// building.
+///
+/// # Errors
+/// As said, naming the option, the config and the model.
+pub fn map_of_the_models_building(
+    saved: &crate::inference::SavedModel,
+    cfg: &crate::config::Config,
+    option: &str,
+    path: &std::path::Path,
+) -> anyhow::Result<()> {
+    if let Some(mc) = &saved.config {
+        if !mc.same_recordings(cfg) {
+            anyhow::bail!(
+                "{option} {}: its recordings ({:?} in {:?}) are not the ones the model {} was trained on ({:?} in {:?}): a path filter's map must be of the model's building",
+                path.display(),
+                cfg.data.format,
+                cfg.data.dir,
+                saved.name,
+                mc.data.format,
+                mc.data.dir
+            );
+        }
+    }
+    Ok(())
+}
+
 /// The model's predictions, fused with the path filter when `map` names a
 /// config (its training recordings make the map); and the report's mode.
 ///
@@ -26,20 +54,7 @@ pub fn predict_maybe_fused(
         );
     };
     let cfg = crate::config::Config::read(config)?;
-    // The map must be of the building the model was trained in.
-    if let Some(mc) = &f.saved.config {
-        if !mc.same_recordings(&cfg) {
-            anyhow::bail!(
-                "--map {}: its recordings ({:?} in {:?}) are not the ones the model {} was trained on ({:?} in {:?}): a path filter's map must be of the model's building",
-                config.display(),
-                cfg.data.format,
-                cfg.data.dir,
-                f.saved.name,
-                mc.data.format,
-                mc.data.dir
-            );
-        }
-    }
+    map_of_the_models_building(&f.saved, &cfg, "--map", config)?;
     let (train, _) = crate::split::load_split(&cfg)?;
     let pm = crate::pathfilter::PathMap::build(&train, cfg.features.attitude, cfg.filter)?;
     let start = match start {
@@ -83,7 +98,8 @@ pub fn write_evaluation(
         "no position to evaluate: {} positions, none at a ground-truth position",
         pred.len()
     );
-    std::fs::create_dir_all(dir)?;
+    std::fs::create_dir_all(dir)
+        .map_err(|e| anyhow::anyhow!("creating the output folder {}: {e}", dir.display()))?;
     write_predictions(&dir.join("predictions.csv"), traces, ds, pred)?;
     let mut report = Report::of(name, ds, pred);
     report.mode = mode;

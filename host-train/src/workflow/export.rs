@@ -41,6 +41,11 @@ pub struct ExportOptions {
     /// release lower than the highest it has confirmed).
     #[arg(long, requires = "sign", value_parser = clap::value_parser!(u32).range(1..))]
     pub release: Option<u32>,
+    /// Write a file the board cannot hold (its map or network needs more
+    /// than the firmware's buffers, or the file more than a flash slot):
+    /// for the host alone. Without it such a file is an error.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Quantizes a trained model into a weight file for the board (with the
@@ -50,6 +55,10 @@ pub struct ExportOptions {
 /// # Errors
 /// The model's, the config's, the recordings', quantization's and the write's.
 pub fn export(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
+    export_to(opts, summary).with_context(|| format!("{}: nothing written", opts.output.display()))
+}
+
+fn export_to(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
     // The key is read first: a bad key costs no calibration.
     let signer = match (&opts.sign, opts.release) {
         (Some(k), Some(r)) => Some((crate::keys::SecretKey::read(k)?, r)),
@@ -62,7 +71,7 @@ pub fn export(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<(
             .as_deref()
             .ok_or_else(|| anyhow::anyhow!("give --model DIR or --config FILE"))?;
         let bytes = export_localiser(config, opts.path_filter)?;
-        return write_and_summarise(&bytes, &opts.output, signer, summary);
+        return write_and_summarise(&bytes, &opts.output, signer, opts.force, summary);
     };
     let (config, windows, output, path_filter) = (
         opts.config.as_deref(),
@@ -117,7 +126,8 @@ pub fn export(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<(
         None
     };
     let bytes = crate::quantize::export(&m, &ranges, map.as_ref().map(|p| p.view()))?;
-    write_and_summarise(&bytes, output, signer, summary)
+    let bytes = crate::site::stamp(&bytes, &crate::site::SiteInfo::of_survey(&tr)?)?;
+    write_and_summarise(&bytes, output, signer, opts.force, summary)
 }
 
 /// The default localiser of the config at `config` as a weight file with no
@@ -147,8 +157,11 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
         positions.iter().map(|p| p[0]).sum::<f32>() / n,
         positions.iter().map(|p| p[1]).sum::<f32>() / n,
     ];
+    let site =
+        crate::site::SiteInfo::of_survey(&tr).with_context(|| format!("{}", config.display()))?;
     let export = |pm, fm| {
         crate::quantize::export_localiser(&cfg.name, rate, features.clone(), origin, mean, pm, fm)
+            .and_then(|b| crate::site::stamp(&b, &site))
     };
     if path_filter || cfg.floor.localiser == crate::floor::Localiser::Path {
         let pm = crate::pathfilter::PathMap::build(&tr, cfg.features.attitude, cfg.filter)?;
@@ -172,20 +185,30 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
 }
 
 /// Writes `bytes` to `output` (atomically; signed by `signer` for its
-/// release when given) and its summary.
+/// release when given) and its summary; a file the board cannot hold is
+/// refused, nothing written, unless `force`.
 fn write_and_summarise(
     bytes: &[u8],
     output: &std::path::Path,
     signer: Option<&(crate::keys::SecretKey, u32)>,
+    force: bool,
     summary: &mut dyn Write,
 ) -> anyhow::Result<()> {
-    if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
     let file = match signer {
         Some((key, release)) => key.sign(bytes, *release)?,
         None => bytes.to_vec(),
     };
+    let w = magloc_shared::format::weights::Weights::from_bytes(bytes)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", output.display()))?;
+    let misfit = board_misfit(&w, file.len());
+    if let (Some(why), false) = (&misfit, force) {
+        anyhow::bail!(
+            "does not fit the board: {why} (a coarser [filter] block, a smaller survey or network makes one that does; --force writes it for the host alone)"
+        );
+    }
+    if let Some(dir) = output.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
     crate::atomic::write_atomically(output, |w| Ok(w.write_all(&file)?))?;
     if let Some((key, release)) = signer {
         writeln!(
@@ -195,9 +218,6 @@ fn write_and_summarise(
             key.id()
         )?;
     }
-    let w = magloc_shared::format::weights::Weights::from_bytes(bytes)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", output.display()))?;
-    let board = magloc_shared::pipeline::locator::BoardLocator::new(w.clone());
     writeln!(
         summary,
         "{}: {} bytes ({:.1} KiB; weights, biases and scales {:.1} KiB, budget 128 KiB); {}",
@@ -205,10 +225,32 @@ fn write_and_summarise(
         bytes.len(),
         bytes.len() as f64 / 1024.0,
         w.parameter_bytes() as f64 / 1024.0,
-        match board {
-            Ok(_) => "fits the board's buffers".to_string(),
-            Err(e) => format!("does NOT fit the board: {e}"),
+        match misfit {
+            None => "fits the board's buffers".to_string(),
+            Some(e) => format!("does NOT fit the board (written with --force): {e}"),
         }
     )?;
     Ok(())
+}
+
+/// Why the board cannot hold weights `w` in a file of `file_len` bytes
+/// (signed or not): its buffers ([`magloc_shared::pipeline::locator::BoardLocator::fits`]),
+/// or a flash slot (the NUCLEO-F401RE's and the QEMU board's, header
+/// included). None when it can.
+pub fn board_misfit(
+    w: &magloc_shared::format::weights::Weights<'_>,
+    file_len: usize,
+) -> Option<String> {
+    use magloc_shared::format::slots::{BODY_OFFSET, NUCLEO_F401RE};
+    if let Err(e) = magloc_shared::pipeline::locator::BoardLocator::fits(w) {
+        return Some(e.to_string());
+    }
+    let slot = NUCLEO_F401RE.len as usize;
+    (BODY_OFFSET + file_len > slot).then(|| {
+        format!(
+            "the flash slot: the file is {file_len} bytes, a slot holds {} after its header ({} bytes over)",
+            slot - BODY_OFFSET,
+            BODY_OFFSET + file_len - slot
+        )
+    })
 }

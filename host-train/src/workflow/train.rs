@@ -202,6 +202,7 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
             .all(|t| t.frame == magloc_shared::format::trace::Frame::World),
         config: Some(cfg.clone()),
         bpk_crc32: None,
+        site: Some(crate::site::SiteInfo::of_survey(&tr)?),
     };
     crate::inference::Model::save(&saved, &out.net, output)?;
     let report = crate::inference::Report::of(&cfg.name, &test_ds, &deploy);

@@ -98,6 +98,12 @@ pub struct Signed<'a> {
 pub enum SignatureError {
     /// No trailer: an unsigned weight file.
     Unsigned,
+    /// A trailer begins but the file ends before it does: a signed file
+    /// cut short (in transfer, by a full disk).
+    Cut {
+        /// Bytes of the trailer that are missing.
+        missing: u32,
+    },
     /// The trailer's length field is not the bytes before it (a trailer cut
     /// from another file, or a file cut or extended after signing).
     Length {
@@ -117,6 +123,10 @@ impl core::fmt::Display for SignatureError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
             SignatureError::Unsigned => write!(f, "unsigned (no MLWSIG01 trailer)"),
+            SignatureError::Cut { missing } => write!(
+                f,
+                "a signed file cut short: its MLWSIG01 trailer lacks its last {missing} bytes"
+            ),
             SignatureError::Length { stated, actual } => write!(
                 f,
                 "signature trailer is for a file of {stated} bytes, this one has {actual}"
@@ -141,7 +151,11 @@ impl core::error::Error for SignatureError {}
 pub fn split(file: &[u8]) -> Result<Signed<'_>, SignatureError> {
     let n = file.len();
     if n < TRAILER_LEN || file[n - TRAILER_LEN..n - TRAILER_LEN + 8] != MAGIC {
-        return Err(SignatureError::Unsigned);
+        return Err(
+            cut(file).map_or(SignatureError::Unsigned, |missing| SignatureError::Cut {
+                missing,
+            }),
+        );
     }
     let t = &file[n - TRAILER_LEN..];
     let u = |i: usize| u32::from_le_bytes([t[i], t[i + 1], t[i + 2], t[i + 3]]);
@@ -163,6 +177,21 @@ pub fn split(file: &[u8]) -> Result<Signed<'_>, SignatureError> {
         signature,
         message: &file[..n - 64],
     })
+}
+
+/// Where a trailer begins within the last [`TRAILER_LEN`] bytes of `file`
+/// but does not end with it: the bytes missing. A trailer is its magic
+/// followed, where that much is left, by the length of the bytes before it.
+fn cut(file: &[u8]) -> Option<u32> {
+    let n = file.len();
+    (n.saturating_sub(TRAILER_LEN - 1)..n.saturating_sub(MAGIC.len() - 1))
+        .find(|&p| {
+            file[p..p + MAGIC.len()] == MAGIC
+                && file
+                    .get(p + 8..p + 12)
+                    .is_none_or(|l| u32::from_le_bytes([l[0], l[1], l[2], l[3]]) as usize == p)
+        })
+        .map(|p| (TRAILER_LEN - (n - p)) as u32)
 }
 
 /// The parts of `file` when its signature verifies with one of `keys`.
@@ -264,6 +293,19 @@ mod tests {
         let s = verify(&signed, &[other, pk]).unwrap();
         assert_eq!((s.body, s.release, s.key), (&body[..], 5, KeyId::of(&pk)));
         assert_eq!(verify(&body, &[pk]), Err(SignatureError::Unsigned));
+        // Cut anywhere inside its trailer, a signed file says so.
+        for k in 1..TRAILER_LEN - 7 {
+            assert_eq!(
+                split(&signed[..signed.len() - k]),
+                Err(SignatureError::Cut { missing: k as u32 }),
+                "cut by {k}"
+            );
+        }
+        // Cut into the magic itself, it is no longer seen as signed.
+        assert_eq!(
+            split(&signed[..signed.len() - (TRAILER_LEN - 4)]),
+            Err(SignatureError::Unsigned)
+        );
         assert_eq!(
             verify(&signed, &[other]),
             Err(SignatureError::UntrustedKey(KeyId::of(&pk)))

@@ -22,12 +22,14 @@ use crate::FeatureSpec;
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// The newest layout version this code reads and writes. A file is written
-/// at the oldest version that holds it ([`Weights::layout_version`]): 5 for
-/// a path map with turns ([`crate::pipeline::pathfilter::Turn`], stored
-/// after the rest), 4 for a GRU that carries its state
-/// ([`Head::GruCarried`]), 3 otherwise, so that a build that reads an
-/// older version names a file it cannot run by its version.
-pub const VERSION: u16 = 5;
+/// at the oldest version that holds it ([`Weights::layout_version`]): 6 for
+/// a file that says which site it is for ([`Site`], stored after the
+/// turns), 5 for a path map with turns
+/// ([`crate::pipeline::pathfilter::Turn`], stored after the rest), 4 for a
+/// GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so that
+/// a build that reads an older version names a file it cannot run by its
+/// version.
+pub const VERSION: u16 = 6;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -268,6 +270,49 @@ pub struct Weights<'a> {
     pub floor_map: Option<crate::pipeline::floormap::FloorMap<'a>>,
     /// The self-test the board runs before it uses these weights.
     pub self_test: Option<SelfTest>,
+    /// What the file is for (version 6): the survey's source and floor and
+    /// the map's area, so that a trace from elsewhere is named before it
+    /// runs. Stored after the turns, so that a file without it keeps the
+    /// layout of versions 3 to 5.
+    #[serde(skip)]
+    pub site: Option<Site<'a>>,
+}
+
+/// Where a weight file's map was surveyed (version 6): what the host checks
+/// a trace against before it runs one (`magloc predict`, `eval`, `qemu`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Site<'a> {
+    /// The survey traces' `source` (their header's: `ipin2023-track3`,
+    /// `ilc2020`, `aalto-solin2018`, `magloc-sim`, a board's recorder).
+    #[serde(borrow)]
+    pub source: &'a str,
+    /// The survey's floor, where its traces name one.
+    pub floor: Option<i16>,
+    /// The surveyed area, `[min x, min y, max x, max y]` in metres of the
+    /// file's frame (`origin`): the survey's ground truth's bounding box.
+    pub area: [f32; 4],
+}
+
+impl Site<'_> {
+    /// Whether the fields are in range: a finite area whose minima are
+    /// not above its maxima, within [`crate::limits::POSITION_M`].
+    pub fn is_valid(&self) -> bool {
+        let [x0, y0, x1, y1] = self.area;
+        self.area
+            .iter()
+            .all(|v| crate::limits::POSITION_M.contains(*v as f64))
+            && x0 <= x1
+            && y0 <= y1
+    }
+
+    /// How far `p` lies outside the surveyed area, metres (0 inside it).
+    pub fn distance_outside(&self, p: [f32; 2]) -> f32 {
+        let [x0, y0, x1, y1] = self.area;
+        let dx = (x0 - p[0]).max(p[0] - x1).max(0.0);
+        let dy = (y0 - p[1]).max(p[1] - y1).max(0.0);
+        libm::sqrtf(dx * dx + dy * dy)
+    }
 }
 
 /// Version 2's layout: [`Weights`] without `floor_map`.
@@ -321,6 +366,7 @@ impl<'a> From<WeightsV2<'a>> for Weights<'a> {
             path_map: w.path_map,
             floor_map: None,
             self_test: w.self_test,
+            site: None,
         }
     }
 }
@@ -476,6 +522,13 @@ impl<'a> Weights<'a> {
                 (None, None) => {}
             }
         }
+        if version >= 6 {
+            // What the file is for follows the turns.
+            let (site, l) = postcard::take_from_bytes::<Option<Site<'a>>>(left)
+                .map_err(|_| WeightError::Malformed)?;
+            left = l;
+            w.site = site;
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -489,10 +542,12 @@ impl<'a> Weights<'a> {
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: 5 for a path map with turns, 4 for a
-    /// [`Head::GruCarried`], 3 otherwise.
+    /// writer puts in `version`: 6 for a file with a [`Site`], 5 for a path
+    /// map with turns, 4 for a [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self.path_map.is_some_and(|m| m.turn.is_some()) {
+        if self.site.is_some() {
+            6
+        } else if self.path_map.is_some_and(|m| m.turn.is_some()) {
             5
         } else if matches!(self.head, Head::GruCarried { .. }) {
             4
@@ -516,6 +571,9 @@ impl<'a> Weights<'a> {
             if !a.map.is_valid() {
                 return Err(WeightError::Shape("alignment"));
             }
+        }
+        if self.site.is_some_and(|s| !s.is_valid()) {
+            return Err(WeightError::BadValue("site.area"));
         }
         if let Some(m) = &self.floor_map {
             m.check()?;
@@ -711,6 +769,9 @@ impl<'a> Weights<'a> {
         if self.version >= 5 {
             out.extend(postcard::to_stdvec(&self.path_map.and_then(|m| m.turn))?);
         }
+        if self.version >= 6 {
+            out.extend(postcard::to_stdvec(&self.site)?);
+        }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
         Ok(out)
@@ -838,6 +899,7 @@ pub(crate) mod tests {
             path_map: None,
             floor_map: None,
             self_test: None,
+            site: None,
         }
     }
 

@@ -110,17 +110,23 @@ impl Sensors {
 }
 
 /// Whether a reading is physically possible for a device on Earth, judged
-/// on what `sensors` has: the specific force between 0.2 g and 3.9 g (below
-/// the +-4 g range) where there is an IMU; the field's magnitude
-/// `field_norm` (the reading's own in uT, or after the alignment, see
-/// [`Field`]) between 5 and 500 uT where it is in uT, and never zero; no
-/// axis at the magnetometer's full scale where it was read in its counts.
+/// on what `sensors` has: every axis finite and physical
+/// ([`crate::limits::physical`]: a NaN on one axis of a recorded reading,
+/// which the board's counts would turn into a zero, is refused before
+/// them); the specific force in [`crate::limits::FORCE_G`] (below the
+/// +-4 g range) where there is an IMU; the field's magnitude `field_norm`
+/// (the reading's own in uT, or after the alignment, see [`Field`]) in
+/// [`crate::limits::FIELD_UT`] where it is in uT, and never zero; no axis at
+/// the magnetometer's full scale where it was read in its counts.
 pub fn plausible(r: &Reading, field_norm: f32, sensors: Sensors) -> bool {
+    if !crate::limits::physical(&r.acc, &r.gyro, &r.mag, sensors.field == Field::MicroTesla) {
+        return false;
+    }
     let full = crate::pipeline::reading::MAG_NT_PER_COUNT as f32 * i16::MAX as f32 / 1000.0;
     let g = Projection::Xyz.apply(r.acc) / crate::pipeline::attitude::G;
-    let force = !sensors.imu || (0.2..3.9).contains(&g);
+    let force = !sensors.imu || crate::limits::FORCE_G.contains(g as f64);
     let field = match sensors.field {
-        Field::MicroTesla | Field::Aligned => (5.0..500.0).contains(&field_norm),
+        Field::MicroTesla | Field::Aligned => crate::limits::FIELD_UT.contains(field_norm as f64),
         Field::Own => field_norm > 0.0,
     };
     let scale = !sensors.through_counts() || r.mag.iter().all(|v| v.abs() < full * 0.99);

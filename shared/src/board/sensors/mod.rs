@@ -92,3 +92,24 @@ impl Counts {
 pub fn round_trip(r: &Reading, s: Settings) -> Reading {
     Counts::of(r, s).reading(s)
 }
+
+/// Whether a recorded reading (a trace's sample) is taken as it was
+/// recorded rather than through the board's counts: a field in another
+/// sensor's own unit (Aalto's Trivisio, |m| ~ 0.8, which 0.15 uT a count
+/// would leave 5 counts), and a reading with an axis that is not
+/// physical ([`crate::limits::physical`]: a NaN, which counts would turn
+/// into a plausible zero), so that the health checks see it and drop it as
+/// implausible. The replaying board and `magloc predict` both ask this.
+pub fn taken_as_recorded(raw: &Reading, sensors: crate::pipeline::health::Sensors) -> bool {
+    !sensors.through_counts() || !crate::limits::physical(&raw.acc, &raw.gyro, &raw.mag, true)
+}
+
+/// What the board reads for a recorded reading: [`round_trip`], or the
+/// reading as recorded where [`taken_as_recorded`].
+pub fn replayed(raw: &Reading, sensors: crate::pipeline::health::Sensors, s: Settings) -> Reading {
+    if taken_as_recorded(raw, sensors) {
+        *raw
+    } else {
+        round_trip(raw, s)
+    }
+}

@@ -1,0 +1,149 @@
+//! Child processes that end with the process that started them.
+//!
+//! A `magloc` that is interrupted (Ctrl-C, `kill`, a CI timeout's SIGTERM)
+//! must not leave a firmware build or a QEMU run behind it. Every child this
+//! crate and the host tool start is held here while it runs; the host tool's
+//! signal handler calls [`end_all`], which kills and reaps them, before it
+//! exits. (SIGKILL cannot be caught: a child outlives a `kill -9` of its
+//! parent.)
+
+use std::io::Read as _;
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+static RUNNING: Mutex<Vec<(u64, Child)>> = Mutex::new(Vec::new());
+static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// A running child held in the registry.
+#[derive(Debug)]
+pub struct Held(u64);
+
+impl Held {
+    /// Registers `child`, which [`end_all`] then ends.
+    pub fn new(child: Child) -> Held {
+        let id = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        lock().push((id, child));
+        Held(id)
+    }
+
+    /// Its exit status once it has exited (and it leaves the registry);
+    /// None while it runs. A child [`end_all`] took is reported as killed.
+    ///
+    /// # Errors
+    /// The OS's, waiting for it.
+    pub fn try_wait(&self) -> std::io::Result<Option<ExitStatus>> {
+        let mut all = lock();
+        let Some(i) = all.iter().position(|(id, _)| *id == self.0) else {
+            return Err(std::io::Error::other(
+                "the child was ended by a signal to magloc",
+            ));
+        };
+        let status = all[i].1.try_wait()?;
+        if status.is_some() {
+            all.remove(i);
+        }
+        Ok(status)
+    }
+
+    /// Kills it and waits for it (a timeout).
+    pub fn kill(&self) {
+        let mut all = lock();
+        if let Some(i) = all.iter().position(|(id, _)| *id == self.0) {
+            let (_, mut c) = all.remove(i);
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+
+    /// Waits for it to exit, polling every 20 ms, or kills it after
+    /// `timeout` (None then).
+    ///
+    /// # Errors
+    /// The OS's, waiting for it.
+    pub fn wait_for(&self, timeout: Option<Duration>) -> std::io::Result<Option<ExitStatus>> {
+        let start = Instant::now();
+        loop {
+            if let Some(s) = self.try_wait()? {
+                return Ok(Some(s));
+            }
+            if timeout.is_some_and(|t| start.elapsed() > t) {
+                self.kill();
+                return Ok(None);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        // A child whose waiter is gone (an error path) is not left running.
+        self.kill();
+    }
+}
+
+fn lock() -> std::sync::MutexGuard<'static, Vec<(u64, Child)>> {
+    RUNNING.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Kills and reaps every child still held (the signal handler's job).
+pub fn end_all() {
+    for (_, mut c) in lock().drain(..) {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+}
+
+/// `cmd`'s output as [`Command::output`] gives it, with stdout captured and
+/// stderr passed through to ours (so that cargo's progress shows), the
+/// child held while it runs.
+///
+/// # Errors
+/// The OS's, starting or waiting for it.
+pub fn output_showing_stderr(cmd: &mut Command) -> std::io::Result<Output> {
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()?;
+    let reader = child.stdout.take().map(|mut o| {
+        std::thread::spawn(move || {
+            let mut buf = Vec::new();
+            let _ = o.read_to_end(&mut buf);
+            buf
+        })
+    });
+    let held = Held::new(child);
+    let status = held
+        .wait_for(None)?
+        .ok_or_else(|| std::io::Error::other("the child was killed"))?;
+    let stdout = reader.and_then(|t| t.join().ok()).unwrap_or_default();
+    Ok(Output {
+        status,
+        stdout,
+        stderr: Vec::new(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // One test: end_all is global, and tests run in parallel.
+    #[test]
+    fn output_captures_stdout_and_end_all_kills_what_is_held() {
+        let o = output_showing_stderr(Command::new("sh").args(["-c", "echo out; exit 3"])).unwrap();
+        assert_eq!(o.stdout, b"out\n");
+        assert_eq!(o.status.code(), Some(3));
+        let child = Command::new("sleep").arg("30").spawn().unwrap();
+        let pid = child.id();
+        let held = Held::new(child);
+        assert!(held.try_wait().unwrap().is_none());
+        end_all();
+        // Gone from the registry, and reaped: its waiter is told so, and
+        // no process of that id is left.
+        assert!(held.try_wait().is_err());
+        assert!(!std::path::Path::new(&format!("/proc/{pid}")).exists());
+    }
+}
