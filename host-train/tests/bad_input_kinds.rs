@@ -429,7 +429,7 @@ fn nan_among_good_readings_is_counted_and_kept_out_of_the_arithmetic() {
     assert!(o.status.success(), "{}", err(&o));
     let clean = OwnedTrace::read(&d.join("IPIN2023_T3_TrainingTrial02_repetition03.mlt")).unwrap();
     let bad_values = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1e30, -7e4];
-    let mut g = Gen(0x0DD_BA11);
+    let mut g = Gen(0x00DD_BA11);
     for round in 0..4 {
         let mut t = clean.clone();
         let n = t.samples.len();
@@ -508,7 +508,7 @@ fn nan_among_good_readings_is_counted_and_kept_out_of_the_arithmetic() {
 fn two_inputs_for_one_output_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
-    let mut g = Gen(0xC0FF_EE);
+    let mut g = Gen(0x00C0_FFEE);
     for k in 0..3 {
         // A random number of copies in random folders, two of one name.
         let name = format!("walk{}.txt", g.below(100));
@@ -826,7 +826,7 @@ fn time_that_does_not_run_forwards_is_named() {
     let d = tmp.path();
     let text = std::fs::read_to_string(ipin(1, 1)).unwrap();
     let lines: Vec<&str> = text.lines().collect();
-    let mut g = Gen(0x7_1DE);
+    let mut g = Gen(0x71DE);
     for k in 0..3 {
         let from = 1e4 * (1.0 + g.unit());
         let rewritten: Vec<String> = lines

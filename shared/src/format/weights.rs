@@ -1001,6 +1001,59 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_site_is_version_6_and_a_file_without_one_keeps_its_bytes() {
+        let o = owned();
+        let mut w = weights(&o);
+        w.version = w.layout_version();
+        let plain = w.to_bytes().unwrap();
+        let source = std::string::String::from("ipin2023-track3");
+        let site = Site {
+            source: &source,
+            floor: Some(-2),
+            area: [-3.5, 0.0, 40.25, 12.0],
+        };
+        w.site = Some(site);
+        assert_eq!(w.layout_version(), 6);
+        w.version = 6;
+        let v6 = w.to_bytes().unwrap();
+        let back = Weights::from_bytes(&v6).unwrap();
+        assert_eq!(back, w);
+        // Borrowed from the file's bytes, like every slice.
+        assert!(v6.as_ptr_range().contains(&back.site.unwrap().source.as_ptr()));
+        assert_eq!(site.distance_outside([0.0, 5.0]), 0.0);
+        assert_eq!(site.distance_outside([43.25, 16.0]), 5.0);
+        // The contents are the older file's, then no turns, then the site.
+        assert_eq!(v6[9..plain.len() - 4], plain[9..plain.len() - 4]);
+        // Without a site, a version 6 file is the older layout, a `None`
+        // for the turns and one for the site.
+        w.site = None;
+        let empty = w.to_bytes().unwrap();
+        assert_eq!(empty.len(), plain.len() + 2);
+        assert_eq!(Weights::from_bytes(&empty).unwrap().site, None);
+        // An area that is not one is named.
+        for area in [
+            [f32::NAN, 0.0, 1.0, 1.0],
+            [2.0, 0.0, 1.0, 1.0],
+            [0.0, 0.0, 1.0, 1e9],
+        ] {
+            w.site = Some(Site { area, ..site });
+            assert_eq!(
+                Weights::from_bytes(&w.to_bytes().unwrap()),
+                Err(WeightError::BadValue("site.area"))
+            );
+        }
+        // In a version 5 file the same bytes are trailing.
+        w.site = Some(site);
+        w.version = 5;
+        let mut body = w.to_bytes().unwrap();
+        body.truncate(body.len() - 4);
+        body.extend(postcard::to_stdvec(&Some(site)).unwrap());
+        let crc = crate::format::crc::crc32(&body);
+        body.extend(crc.to_le_bytes());
+        assert_eq!(Weights::from_bytes(&body), Err(WeightError::TrailingBytes));
+    }
+
+    #[test]
     fn unknown_version_and_bad_shapes_are_named() {
         let o = owned();
         let mut w = weights(&o);
