@@ -1162,6 +1162,7 @@ fn unphysical_readings_among_good_ones_are_dropped_alike_on_the_host_and_the_boa
         .parse()
         .unwrap();
     assert_eq!(n, bad, "{health}");
+    eprintln!("{bad} unphysical readings among good ones: the board's implausible count {n}, its positions the host's bit for bit");
 }
 
 /// The slots the linker scripts give each board are the ones declared in

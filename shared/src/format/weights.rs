@@ -1019,7 +1019,9 @@ pub(crate) mod tests {
         let back = Weights::from_bytes(&v6).unwrap();
         assert_eq!(back, w);
         // Borrowed from the file's bytes, like every slice.
-        assert!(v6.as_ptr_range().contains(&back.site.unwrap().source.as_ptr()));
+        assert!(v6
+            .as_ptr_range()
+            .contains(&back.site.unwrap().source.as_ptr()));
         assert_eq!(site.distance_outside([0.0, 5.0]), 0.0);
         assert_eq!(site.distance_outside([43.25, 16.0]), 5.0);
         // The contents are the older file's, then no turns, then the site.
