@@ -451,7 +451,7 @@ impl QuantModel {
     /// needs more of than the firmware holds, or a flash slot), or None
     /// when it can.
     pub fn board_misfit(&self) -> Option<String> {
-        crate::workflow::export::board_misfit(&self.weights(), self.file.len())
+        crate::fit::board_misfit(&self.weights(), self.file.len())
     }
 
     /// Runs every trace through a fresh [`magloc_shared::pipeline::locator::Locator`]

@@ -13,6 +13,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod dataset;
 pub mod eval;
+pub mod fit;
 pub mod flash;
 pub mod floor;
 pub mod geo;

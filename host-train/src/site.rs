@@ -184,15 +184,22 @@ pub fn into_frame(traces: &mut [OwnedTrace], frame: &Frame, any_site: bool) -> R
                     t.recording, to.lat, to.lon, mo.lat, mo.lon, d[0], d[1]
                 ));
             }
-            (None, Some(mo)) if t.has_position => bail!(
-                "{}: its ground truth is in metres with no geodetic origin, but the model {}'s positions are east and north of {:.6},{:.6}: import it with --origin {:.6},{:.6}",
-                t.recording,
-                frame.name,
-                mo.lat,
-                mo.lon,
-                mo.lat,
-                mo.lon
-            ),
+            (None, Some(mo)) if t.has_position => {
+                let why = format!(
+                    "{}: its ground truth is in metres with no geodetic origin, but the model {}'s positions are east and north of {:.6},{:.6}",
+                    t.recording, frame.name, mo.lat, mo.lon
+                );
+                if !any_site {
+                    bail!(
+                        "{why}: import it with --origin {:.6},{:.6} ({hint})",
+                        mo.lat,
+                        mo.lon
+                    );
+                }
+                warnings.push(format!(
+                    "warning: {why}: its errors are against a truth in another frame"
+                ));
+            }
             _ => {}
         }
         if let Some(site) = &frame.site {

@@ -597,6 +597,8 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
                 &not_elf.display().to_string(),
                 "--output",
                 &o,
+                // A simulated walk on IPIN's map: run all the same.
+                "--any-site",
             ]),
             "not an ELF file",
         ),
@@ -769,6 +771,7 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
             &short.display().to_string(),
             "--output",
             &o,
+            "--any-site",
         ]),
         "no position",
     ));
@@ -782,6 +785,7 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
             &t,
             "--output",
             "/nonexistent/dir/p.csv",
+            "--any-site",
         ]),
         "/nonexistent/dir/p.csv",
     ));
@@ -798,6 +802,7 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
             &missing,
             "--output",
             &o,
+            "--any-site",
         ]),
         "cannot read the firmware ELF: No such file",
     ));

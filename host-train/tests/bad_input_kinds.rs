@@ -13,14 +13,11 @@ use std::process::{Command, Output};
 
 use magloc_train::import::OwnedTrace;
 
-const IPIN: &str = "ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)";
+mod common;
+use common::{data, Rng, IPIN};
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn data() -> PathBuf {
-    root().join("../shared/data")
 }
 
 fn ipin(trial: u32, rep: u32) -> PathBuf {
@@ -75,26 +72,6 @@ fn refused(o: &Output, expect: &[&str], output: &Path) -> Option<String> {
 fn assert_refused(o: &Output, expect: &[&str], output: &Path) {
     if let Some(w) = refused(o, expect, output) {
         panic!("{w}");
-    }
-}
-
-/// A seeded xorshift generator.
-struct Gen(u64);
-
-impl Gen {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
     }
 }
 
@@ -174,7 +151,7 @@ fn a_walk_in_another_frame_is_brought_into_the_maps_and_another_site_is_refused(
         "{m_alone} against {m_framed}"
     );
     // Origins drawn within +-0.004 degrees (+-450 m): the same figure.
-    let mut g = Gen(0x5EED_F4A3);
+    let mut g = Rng(0x5EED_F4A3);
     for k in 0..3 {
         let (lat, lon) = (
             49.461 + (g.unit() - 0.5) * 0.008,
@@ -240,26 +217,7 @@ fn a_walk_in_another_frame_is_brought_into_the_maps_and_another_site_is_refused(
     ]);
     assert!(o.status.success(), "--any-site runs it: {}", err(&o));
     std::fs::remove_file(&csv).unwrap();
-    let sim = d.join("sim");
-    let o = magloc(&[
-        "simulate",
-        "--walkers",
-        "1",
-        "--robots",
-        "0",
-        "--repeats",
-        "1",
-        "--legs",
-        "2",
-        "--output",
-        &s(&sim),
-    ]);
-    assert!(o.status.success(), "{}", err(&o));
-    let st = std::fs::read_dir(&sim)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .find(|p| p.extension().is_some_and(|x| x == "mlt"))
-        .unwrap();
+    let st = sim_trace(d);
     let o = magloc(&[
         "predict",
         "--model",
@@ -284,7 +242,34 @@ fn a_walk_in_another_frame_is_brought_into_the_maps_and_another_site_is_refused(
         &s(&csv),
         "--any-site",
     ]);
-    assert_refused(&o, &["no geodetic origin", "--origin"], &csv);
+    assert!(o.status.success(), "--any-site runs it: {}", err(&o));
+    assert!(
+        err(&o).contains(
+            "warning: walk00-rep01: its ground truth is in metres with no geodetic origin"
+        ),
+        "{}",
+        err(&o)
+    );
+    std::fs::remove_file(&csv).unwrap();
+    // The map's own site, its origin lost: metres in an unknown frame.
+    let mut lost = OwnedTrace::read(&framed).unwrap();
+    lost.origin = None;
+    let lp = d.join("lost.mlt");
+    lost.write(&lp).unwrap();
+    let o = magloc(&[
+        "predict",
+        "--model",
+        &s(&w),
+        "--input",
+        &s(&lp),
+        "--output",
+        &s(&csv),
+    ]);
+    assert_refused(
+        &o,
+        &["no geodetic origin", "--origin 49.461000,11.110000"],
+        &csv,
+    );
 }
 
 /// Values outside the physical world: a seeded generator puts one into a
@@ -309,7 +294,7 @@ fn values_outside_the_physical_world_are_refused_by_line_and_field() {
         .map(|(i, _)| i)
         .collect();
     let values = ["999", "-1e9", "1e12", "-181", "1e300", "5000.5", "-70000"];
-    let mut g = Gen(0xB0B5_1DE5);
+    let mut g = Rng(0xB0B5_1DE5);
     let mut n = 0;
     while n < 10 {
         let i = records[g.below(records.len())];
@@ -429,7 +414,7 @@ fn nan_among_good_readings_is_counted_and_kept_out_of_the_arithmetic() {
     assert!(o.status.success(), "{}", err(&o));
     let clean = OwnedTrace::read(&d.join("IPIN2023_T3_TrainingTrial02_repetition03.mlt")).unwrap();
     let bad_values = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 1e30, -7e4];
-    let mut g = Gen(0x00DD_BA11);
+    let mut g = Rng(0x00DD_BA11);
     for round in 0..4 {
         let mut t = clean.clone();
         let n = t.samples.len();
@@ -508,7 +493,7 @@ fn nan_among_good_readings_is_counted_and_kept_out_of_the_arithmetic() {
 fn two_inputs_for_one_output_are_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
-    let mut g = Gen(0x00C0_FFEE);
+    let mut g = Rng(0x00C0_FFEE);
     for k in 0..3 {
         // A random number of copies in random folders, two of one name.
         let name = format!("walk{}.txt", g.below(100));
@@ -826,7 +811,7 @@ fn time_that_does_not_run_forwards_is_named() {
     let d = tmp.path();
     let text = std::fs::read_to_string(ipin(1, 1)).unwrap();
     let lines: Vec<&str> = text.lines().collect();
-    let mut g = Gen(0x71DE);
+    let mut g = Rng(0x71DE);
     for k in 0..3 {
         let from = 1e4 * (1.0 + g.unit());
         let rewritten: Vec<String> = lines
@@ -1060,7 +1045,7 @@ fn mismatches_are_refused_by_name() {
         "1",
     ]);
     assert!(o.status.success(), "{}", err(&o));
-    let mut g = Gen(0xF1A5);
+    let mut g = Rng(0xF1A5);
     let noise: Vec<u8> = (0..256 * 1024).map(|_| g.next() as u8).collect();
     let from = d.join("noise.img");
     std::fs::write(&from, noise).unwrap();
