@@ -92,6 +92,11 @@ pub struct Data {
     /// same corridors, and one survey route backwards).
     #[serde(default)]
     pub sim: Option<String>,
+    /// Play the validation recordings backwards
+    /// ([`crate::import::OwnedTrace::played_backwards`]): the survey's
+    /// corridors walked the other way, a protocol of its own.
+    #[serde(default)]
+    pub backwards: bool,
 }
 
 fn default_rate() -> f64 {

@@ -345,7 +345,12 @@ impl AnyModel {
     ///
     /// # Errors
     /// The predictors'.
-    pub fn predict(&self, traces: &[OwnedTrace], start: Start) -> Result<(Dataset, Vec<[f32; 2]>)> {
+    pub fn predict(
+        &self,
+        traces: &[OwnedTrace],
+        start: Start,
+        seed: Option<u64>,
+    ) -> Result<(Dataset, Vec<[f32; 2]>)> {
         match self {
             AnyModel::Float(m) => m.predict(
                 traces,
@@ -357,7 +362,12 @@ impl AnyModel {
                     ),
                 },
             ),
-            AnyModel::Int8(q) => q.predict(traces, start, DEFAULT_START_NOISE_M, DEFAULT_SEED),
+            AnyModel::Int8(q) => q.predict(
+                traces,
+                start,
+                DEFAULT_START_NOISE_M,
+                seed.unwrap_or(DEFAULT_SEED),
+            ),
         }
     }
 

@@ -7,11 +7,23 @@ use crate::config::Config;
 use crate::import::{self, Format, OwnedTrace};
 
 /// The training and test traces of a config, imported in memory (one origin
-/// for both, so that they share a frame).
+/// for both, so that they share a frame); the test traces played backwards
+/// where `[data] backwards`.
 ///
 /// # Errors
 /// The split's or the importer's.
 pub fn load_split(cfg: &Config) -> Result<(Vec<OwnedTrace>, Vec<OwnedTrace>)> {
+    let (train, test) = load_split_as_recorded(cfg)?;
+    if cfg.data.backwards {
+        return Ok((
+            train,
+            test.iter().map(OwnedTrace::played_backwards).collect(),
+        ));
+    }
+    Ok((train, test))
+}
+
+fn load_split_as_recorded(cfg: &Config) -> Result<(Vec<OwnedTrace>, Vec<OwnedTrace>)> {
     if cfg.data.format == "sim" && cfg.data.sim.as_deref() == Some("robots") {
         let sim = crate::sim::simulate(&crate::sim::Config {
             seed: cfg.data.seed.unwrap_or(1),

@@ -230,6 +230,9 @@ fn trains_saves_loads_and_predicts_the_same() {
                 slow.to_str().unwrap(),
                 "--output",
                 never.to_str().unwrap(),
+                // An IPIN walk for a simulator model: past the site check,
+                // to the rate's.
+                "--any-site",
             ],
             "the model was trained at 50 Hz",
         ),
@@ -447,8 +450,13 @@ fn a_carried_gru_trains_resumes_and_exports_a_version_4_file_the_int8_pipeline_r
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let bytes = std::fs::read(&mlw).unwrap();
-    let w = magloc_shared::format::weights::Weights::from_bytes(&bytes).unwrap();
-    assert_eq!(w.version, 4);
+    let mut w = magloc_shared::format::weights::Weights::from_bytes(&bytes).unwrap();
+    // Version 6: it says its site; without that, the oldest layout that
+    // holds a carried GRU is version 4.
+    assert_eq!(w.version, 6);
+    assert_eq!(w.site.map(|s| s.source), Some("magloc-sim"));
+    w.site = None;
+    assert_eq!(w.layout_version(), 4);
     assert!(matches!(
         w.head,
         magloc_shared::format::weights::Head::GruCarried { .. }

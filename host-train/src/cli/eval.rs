@@ -20,6 +20,10 @@ pub struct Args {
     pub output: PathBuf,
     #[command(flatten)]
     pub fusion: Fusion,
+    /// Seed of the start noise's draws, for a weight file (default 1;
+    /// several seeds give several noisy starts).
+    #[arg(long, conflicts_with = "map")]
+    pub seed: Option<u64>,
     /// No start position at all (a path filter's or a floor map's weight
     /// file: the belief begins everywhere).
     #[arg(long)]
@@ -50,6 +54,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &traces,
         magloc_train::inference::Start::of_args(None, args.no_start),
         args.fusion.map.as_deref(),
+        args.seed,
     )?;
     let weights = match &m {
         magloc_train::inference::AnyModel::Int8(q) => Some(q.weights()),

@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 pub mod align;
 pub mod args;
 pub mod attitude;
+pub mod backwards;
 pub mod baseline;
 pub mod budget;
 pub mod calibrate;
@@ -113,6 +114,10 @@ enum Command {
     Info(info::Args),
     /// Export a trace as CSV.
     Csv(csv::Args),
+    /// Play traces backwards (the same places in the opposite order:
+    /// mirrored times, the gyroscope's rates negated), for the protocol of
+    /// corridors walked the other way.
+    Backwards(backwards::Args),
 }
 
 /// Runs the command `cli` names.
@@ -144,5 +149,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Verify(a) => keys::verify(a),
         Command::Info(a) => info::run(a),
         Command::Csv(a) => csv::run(a),
+        Command::Backwards(a) => backwards::run(a),
     }
 }

@@ -27,6 +27,10 @@ pub struct Args {
     pub output: PathBuf,
     #[command(flatten)]
     pub fusion: Fusion,
+    /// Seed of the start noise's draws, for a weight file (default 1;
+    /// several seeds give several noisy starts).
+    #[arg(long, conflicts_with = "map")]
+    pub seed: Option<u64>,
 }
 
 /// Runs the command.
@@ -41,6 +45,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &traces,
         magloc_train::inference::Start::of_args(args.start, args.no_start),
         args.fusion.map.as_deref(),
+        args.seed,
     )?;
     magloc_train::inference::write_predictions(&args.output, &traces, &ds, &pred)?;
     eprintln!("{} positions -> {}", pred.len(), args.output.display());

@@ -309,6 +309,45 @@ impl OwnedTrace {
         u
     }
 
+    /// The walk played backwards: the same places in the opposite order,
+    /// as a walker who retraces the recording would pass them. Samples in
+    /// reverse order at mirrored times (`t' = T - t`, `T` the last sample's
+    /// time), the gyroscope's rates negated (each rotation undone), every
+    /// other reading, the orientation and the ground truth as they were at
+    /// that place; the reference points mirrored the same way. The name gets
+    /// `-backwards`.
+    pub fn played_backwards(&self) -> OwnedTrace {
+        let end = self.samples.last().map_or(0.0, |s| s.t);
+        let samples = self
+            .samples
+            .iter()
+            .rev()
+            .map(|s| Sample {
+                t: end - s.t,
+                gyro: s.gyro.map(|g| -g),
+                ..*s
+            })
+            .collect();
+        // Reference points are in the recording's time base (t0 + t).
+        let mut reference_points = Stream::default();
+        let mirror = 2.0 * self.t0 + end as f64;
+        for (t, v) in self
+            .reference_points
+            .t
+            .iter()
+            .zip(&self.reference_points.v)
+            .rev()
+        {
+            reference_points.push(mirror - t, *v);
+        }
+        OwnedTrace {
+            recording: format!("{}-backwards", self.recording),
+            samples,
+            reference_points,
+            ..self.clone()
+        }
+    }
+
     /// Whether a sample's field is physical in this trace's unit (in range
     /// where in uT, finite otherwise).
     pub fn field_physical(&self, s: &Sample) -> bool {

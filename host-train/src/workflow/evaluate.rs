@@ -43,9 +43,10 @@ pub fn predict_maybe_fused(
     traces: &[crate::import::OwnedTrace],
     start: crate::inference::Start,
     map: Option<&std::path::Path>,
+    seed: Option<u64>,
 ) -> anyhow::Result<(crate::dataset::Dataset, Vec<[f32; 2]>, String)> {
     let Some(config) = map else {
-        let (ds, pred) = m.predict(traces, start)?;
+        let (ds, pred) = m.predict(traces, start, seed)?;
         return Ok((ds, pred, m.mode().into()));
     };
     let AnyModel::Float(f) = m else {

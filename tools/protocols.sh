@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# The protocols of the one-localiser issue, for both of today's localisers
+# (the path filter and the floor localiser), each from its config's default
+# weight file (`magloc export --config C`) in the deployable mode, five
+# start draws (`magloc eval --seed 1..5`):
+#   - IPIN floor 0, reps 1-2 -> 3, as walked and played backwards
+#     (`magloc backwards`: mirrored times, the gyroscope's rates negated);
+#   - IPIN floor 0, leave one route out: each trial's rep 3 with a map of
+#     the other four trials' reps 1-2.
+# Prints one line a protocol and localiser: the five means, their mean, and
+# the median and p90 of the first draw.
+#   tools/protocols.sh [MAGLOC] [OUTDIR]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+M=${1:-${CARGO_TARGET_DIR:-target}/release/magloc}
+OUT=${2:-$(mktemp -d)}
+DATA=${MAGLOC_DATA:-../shared/data}
+IPIN="$DATA/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)"
+mkdir -p "$OUT"
+
+# A copy of configs/ipin-floor0.toml with the data root made absolute and
+# sed expressions applied.
+config() {
+    local name=$1
+    shift
+    sed -e "s|^\[data\]|[data]\nroot = \"$(cd "$DATA" && pwd)\"|" "$@" configs/ipin-floor0.toml >"$OUT/$name.toml"
+    echo "$OUT/$name.toml"
+}
+
+# Five start draws of `eval` on the traces given: "m1 m2 m3 m4 m5 | mean
+# (median, p90 of draw 1)".
+five() {
+    local w=$1
+    shift
+    local means=() med p90
+    for s in 1 2 3 4 5; do
+        local row
+        row=$("$M" eval --model "$w" --input "$@" --output "$OUT/eval" --seed "$s" 2>/dev/null | grep '^| all |')
+        means+=("$(echo "$row" | awk -F'|' '{gsub(/ m/, "", $4); print $4 + 0}')")
+        if [ "$s" = 1 ]; then
+            med=$(echo "$row" | awk -F'|' '{gsub(/ m/, "", $5); print $5 + 0}')
+            p90=$(echo "$row" | awk -F'|' '{gsub(/ m/, "", $7); print $7 + 0}')
+        fi
+    done
+    printf '%s ' "${means[@]}"
+    printf '| mean %.2f m (median %.2f, p90 %.2f)\n' \
+        "$(printf '%s\n' "${means[@]}" | awk '{s += $1} END {print s / NR}')" "$med" "$p90"
+}
+
+# The map's origin: every IPIN floor 0 trace of these protocols is imported
+# in the frame of the weight files (a file brings others into its own, but
+# the protocol should not depend on that).
+ORIGIN=49.461,11.110
+"$M" import --format ipin --origin "$ORIGIN" --input "$IPIN"/IPIN2023_T3_TrainingTrial0?_repetition03.txt --output "$OUT/rep3" 2>/dev/null
+"$M" backwards --input "$OUT"/rep3/*.mlt --output "$OUT/rep3-backwards" 2>/dev/null
+
+for loc in path floor; do
+    c=$(config "floor0-$loc" -e "s|^localiser = .*|localiser = \"$loc\"|")
+    "$M" export --config "$c" --output "$OUT/floor0-$loc.mlw" >/dev/null 2>&1
+    echo "ipin-floor0 reps 1-2 -> 3, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3/*.mlt)"
+    echo "ipin-floor0 reps 1-2 -> 3 played backwards, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3-backwards/*.mlt)"
+done
+
+for t in 1 2 3 4 5; do
+    others=$(for o in 1 2 3 4 5; do [ "$o" != "$t" ] && printf '"IPIN2023_T3_TrainingTrial0%s_repetition01.txt", "IPIN2023_T3_TrainingTrial0%s_repetition02.txt", ' "$o" "$o"; done)
+    for loc in path floor; do
+        c=$(config "lor$t-$loc" \
+            -e "s|^train = .*|train = [${others%, }]|" \
+            -e "s|^test = .*|test = [\"IPIN2023_T3_TrainingTrial0${t}_repetition03.txt\"]|" \
+            -e "s|^localiser = .*|localiser = \"$loc\"|")
+        "$M" export --config "$c" --output "$OUT/lor$t-$loc.mlw" >/dev/null 2>&1
+        echo "ipin-floor0 leave route $t out, $loc: $(five "$OUT/lor$t-$loc.mlw" "$OUT/rep3/IPIN2023_T3_TrainingTrial0${t}_repetition03.mlt")"
+    done
+done
