@@ -62,7 +62,11 @@ for loc in path floor; do
 done
 
 for t in 1 2 3 4 5; do
-    others=$(for o in 1 2 3 4 5; do [ "$o" != "$t" ] && printf '"IPIN2023_T3_TrainingTrial0%s_repetition01.txt", "IPIN2023_T3_TrainingTrial0%s_repetition02.txt", ' "$o" "$o"; done)
+    others=$(for o in 1 2 3 4 5; do
+        if [ "$o" != "$t" ]; then
+            printf '"IPIN2023_T3_TrainingTrial0%s_repetition01.txt", "IPIN2023_T3_TrainingTrial0%s_repetition02.txt", ' "$o" "$o"
+        fi
+    done)
     for loc in path floor; do
         c=$(config "lor$t-$loc" \
             -e "s|^train = .*|train = [${others%, }]|" \
