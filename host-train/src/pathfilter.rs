@@ -21,7 +21,11 @@ use crate::import::OwnedTrace;
 /// The block means of the heading-free world-frame field and of the turn
 /// rate of a trace (the shared [`BlockMean`]): `(last sample of the block,
 /// block)`.
-fn blocks(t: &OwnedTrace, attitude: AttitudeSource, block: usize) -> Result<Vec<(usize, Block)>> {
+pub(crate) fn blocks(
+    t: &OwnedTrace,
+    attitude: AttitudeSource,
+    block: usize,
+) -> Result<Vec<(usize, Block)>> {
     let att = attitudes(t, attitude)?;
     let block = u16::try_from(block)
         .map_err(|_| anyhow::anyhow!("filter.block = {block}: at most {}", u16::MAX))?;

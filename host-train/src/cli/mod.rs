@@ -24,6 +24,7 @@ pub mod info;
 pub mod keys;
 pub mod localise;
 pub mod pathfilter;
+pub mod places;
 pub mod plot;
 pub mod predict;
 pub mod qemu;
@@ -66,6 +67,10 @@ enum Command {
     /// Locate a config's validation walks with the path filter (a hidden
     /// Markov model over the training walks' places), in the deployable mode.
     Pathfilter(pathfilter::Args),
+    /// The map of places a config's survey makes (a visit every --spacing
+    /// metres, visits of any walk and direction pooled into places, edges
+    /// both ways), beside the path filter's map of passes.
+    Places(places::Args),
     /// Locate a config's validation walks with the floor localiser (steps,
     /// walls and a map of the field over the floor, a particle filter), in
     /// the deployable mode, with dead reckoning alone beside it.
@@ -134,6 +139,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Plot(a) => plot::run(a),
         Command::Baseline(a) => baseline::run(a),
         Command::Pathfilter(a) => pathfilter::run(a),
+        Command::Places(a) => places::run(a),
         Command::Localise(a) => localise::run(a),
         Command::Train(a) => train::run(a),
         Command::Predict(a) => predict::run(a),

@@ -1,0 +1,228 @@
+//! A map of places: the survey as the places it went through, not the
+//! passes it made (the first step of the one-localiser issue; no filter
+//! runs on it yet).
+//!
+//! Each survey walk is cut into visits by distance along its ground truth,
+//! one every `spacing` metres: the visit's position, its world-frame field
+//! (`|m_h|`, `m_z`, the mean over the stretch) and its turn rate (the
+//! world-frame gyroscope's vertical axis), and its direction of travel. A
+//! visit within `spacing` of a place already made joins it, whichever walk
+//! or direction it comes from: the place pools the field over every visit
+//! (mean and spread, so that it knows how sure it is) and keeps the turn
+//! each of its two directions of travel makes there (along its axis, and
+//! against it). Consecutive visits of a walk join their places by an edge,
+//! walkable both ways, so that walks that cross or join share places and
+//! edges. The map then grows with the metres of corridor the survey
+//! covers, not with how long it walked.
+
+use std::collections::{HashMap, HashSet};
+
+use anyhow::{bail, Result};
+
+use crate::dataset::AttitudeSource;
+use crate::import::OwnedTrace;
+
+/// One place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Place {
+    /// Where it is: the mean of its visits' positions, metres.
+    pub pos: [f32; 2],
+    /// The mean of its visits' fields, `|m_h|` and `m_z`, uT.
+    pub field: [f32; 2],
+    /// Their standard deviation about it (0 for one visit).
+    pub spread: [f32; 2],
+    /// Visits pooled.
+    pub visits: u32,
+    /// The direction of travel of its first visit (a unit vector): its
+    /// axis, which tells the two directions apart.
+    pub axis: [f32; 2],
+    /// The mean turn rate of its visits along its axis and against it,
+    /// rad/s (None: no visit that way).
+    pub turn: [Option<f32>; 2],
+    sums: [f64; 6],
+    turns: [(f64, u32); 2],
+}
+
+/// The map.
+#[derive(Debug, Clone)]
+pub struct Places {
+    /// Metres between visits, and the radius within which a visit joins a
+    /// place.
+    pub spacing_m: f32,
+    /// The places.
+    pub places: Vec<Place>,
+    /// Edges between places (`a < b`), each walkable both ways.
+    pub edges: Vec<(u32, u32)>,
+    /// Visits made by the survey.
+    pub visits: usize,
+}
+
+impl Places {
+    /// The map of `traces` (their samples with ground truth), a visit every
+    /// `spacing_m` metres.
+    ///
+    /// # Errors
+    /// A spacing that is not positive, an attitude the traces cannot give,
+    /// or no visit at all.
+    pub fn build(traces: &[OwnedTrace], attitude: AttitudeSource, spacing_m: f32) -> Result<Self> {
+        if !(spacing_m.is_finite() && spacing_m >= 0.05) {
+            bail!("places: a spacing of {spacing_m} m (at least 0.05 m)");
+        }
+        let mut map = Places {
+            spacing_m,
+            places: Vec::new(),
+            edges: Vec::new(),
+            visits: 0,
+        };
+        let mut grid: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
+        let mut edges = HashSet::new();
+        for t in traces {
+            let levels = crate::pathfilter::blocks(t, attitude, 1)?;
+            let mut last: Option<([f32; 2], u32)> = None;
+            let mut stretch = ([0.0f64; 2], 0.0f64, 0u32);
+            let mut walked = 0.0f32;
+            let mut prev: Option<[f32; 2]> = None;
+            for (i, b) in levels {
+                let Some(p) = t.samples[i].position else {
+                    // Off the ground truth: the walk's run of visits ends.
+                    last = None;
+                    prev = None;
+                    stretch = ([0.0; 2], 0.0, 0);
+                    walked = 0.0;
+                    continue;
+                };
+                stretch.0[0] += f64::from(b.field[0]);
+                stretch.0[1] += f64::from(b.field[1]);
+                stretch.1 += f64::from(b.turn);
+                stretch.2 += 1;
+                if let Some(q) = prev {
+                    walked += (p[0] - q[0]).hypot(p[1] - q[1]);
+                }
+                prev = Some(p);
+                let first = last.is_none();
+                if !first && walked < spacing_m {
+                    continue;
+                }
+                let n = f64::from(stretch.2);
+                let field = [(stretch.0[0] / n) as f32, (stretch.0[1] / n) as f32];
+                let turn = (stretch.1 / n) as f32;
+                stretch = ([0.0; 2], 0.0, 0);
+                walked = 0.0;
+                let dir = last.and_then(|(q, _)| {
+                    let d = [p[0] - q[0], p[1] - q[1]];
+                    let l = d[0].hypot(d[1]);
+                    (l > 0.0).then(|| [d[0] / l, d[1] / l])
+                });
+                let k = map.visit(&mut grid, p, field, turn, dir);
+                if let Some((_, j)) = last {
+                    if j != k {
+                        edges.insert((j.min(k), j.max(k)));
+                    }
+                }
+                last = Some((p, k));
+            }
+        }
+        if map.places.is_empty() {
+            bail!("places: no survey sample with ground truth to build a map from");
+        }
+        let mut edges: Vec<(u32, u32)> = edges.into_iter().collect();
+        edges.sort_unstable();
+        map.edges = edges;
+        Ok(map)
+    }
+
+    fn cell(&self, p: [f32; 2]) -> (i32, i32) {
+        (
+            (p[0] / self.spacing_m).floor() as i32,
+            (p[1] / self.spacing_m).floor() as i32,
+        )
+    }
+
+    /// Adds a visit: to the nearest place within the spacing, or as a new
+    /// place. Returns the place's index.
+    fn visit(
+        &mut self,
+        grid: &mut HashMap<(i32, i32), Vec<u32>>,
+        p: [f32; 2],
+        field: [f32; 2],
+        turn: f32,
+        dir: Option<[f32; 2]>,
+    ) -> u32 {
+        self.visits += 1;
+        let (cx, cy) = self.cell(p);
+        let near = (-1..=1)
+            .flat_map(|dx| (-1..=1).map(move |dy| (cx + dx, cy + dy)))
+            .filter_map(|c| grid.get(&c))
+            .flatten()
+            .map(|&k| {
+                let q = self.places[k as usize].pos;
+                (k, (p[0] - q[0]).hypot(p[1] - q[1]))
+            })
+            .filter(|&(_, d)| d <= self.spacing_m)
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let k = match near {
+            Some((k, _)) => k,
+            None => {
+                let k = self.places.len() as u32;
+                self.places.push(Place {
+                    pos: p,
+                    field,
+                    spread: [0.0; 2],
+                    visits: 0,
+                    axis: dir.unwrap_or([1.0, 0.0]),
+                    turn: [None; 2],
+                    sums: [0.0; 6],
+                    turns: [(0.0, 0); 2],
+                });
+                grid.entry(self.cell(p)).or_default().push(k);
+                k
+            }
+        };
+        let pl = &mut self.places[k as usize];
+        pl.visits += 1;
+        let s = &mut pl.sums;
+        s[0] += f64::from(p[0]);
+        s[1] += f64::from(p[1]);
+        s[2] += f64::from(field[0]);
+        s[3] += f64::from(field[1]);
+        s[4] += f64::from(field[0]).powi(2);
+        s[5] += f64::from(field[1]).powi(2);
+        let n = f64::from(pl.visits);
+        pl.pos = [(s[0] / n) as f32, (s[1] / n) as f32];
+        pl.field = [(s[2] / n) as f32, (s[3] / n) as f32];
+        pl.spread = [
+            ((s[4] / n - (s[2] / n).powi(2)).max(0.0)).sqrt() as f32,
+            ((s[5] / n - (s[3] / n).powi(2)).max(0.0)).sqrt() as f32,
+        ];
+        // The turn belongs to the direction of travel along the axis or
+        // against it (a first visit with no direction yet: along).
+        let way = match dir {
+            Some(d) if d[0] * pl.axis[0] + d[1] * pl.axis[1] < 0.0 => 1,
+            _ => 0,
+        };
+        let (sum, count) = &mut pl.turns[way];
+        *sum += f64::from(turn);
+        *count += 1;
+        pl.turn[way] = Some((*sum / f64::from(*count)) as f32);
+        k
+    }
+
+    /// Metres of corridor: the edges' lengths added up.
+    pub fn corridor_m(&self) -> f32 {
+        self.edges
+            .iter()
+            .map(|&(a, b)| {
+                let (p, q) = (self.places[a as usize].pos, self.places[b as usize].pos);
+                (p[0] - q[0]).hypot(p[1] - q[1])
+            })
+            .sum()
+    }
+
+    /// Places walked in both directions.
+    pub fn both_ways(&self) -> usize {
+        self.places
+            .iter()
+            .filter(|p| p.turn.iter().all(Option::is_some))
+            .count()
+    }
+}
