@@ -669,29 +669,7 @@ fn training_that_goes_wrong_stops_by_name_and_saves_nothing() {
         let other = d.join("other.toml");
         assert!(text.contains(from), "{from}");
         std::fs::write(&other, text.replace(from, to)).unwrap();
-        let before = std::fs::read(m.join("model.json")).unwrap();
-        let o = magloc(&[
-            "train",
-            "--config",
-            &s(&other),
-            "--output",
-            &s(&m),
-            "--resume",
-            "--epochs",
-            "2",
-        ]);
-        let e = err(&o);
-        assert_eq!(o.status.code(), Some(1), "{e}");
-        assert!(
-            e.contains("a checkpoint of another training") && e.contains(field),
-            "{field}: {e}"
-        );
-        assert!(!e.contains("panicked"), "{e}");
-        assert_eq!(
-            std::fs::read(m.join("model.json")).unwrap(),
-            before,
-            "nothing saved"
-        );
+        resume_fails(&other, &m, &["a checkpoint of another training", field]);
     }
     // A cut optimizer state.
     let ck = d.join("cut");
@@ -699,20 +677,7 @@ fn training_that_goes_wrong_stops_by_name_and_saves_nothing() {
     let op = ck.join("checkpoint/optim.bin");
     let b = std::fs::read(&op).unwrap();
     std::fs::write(&op, &b[..b.len() / 2]).unwrap();
-    let before = std::fs::read(ck.join("model.json")).unwrap();
-    let o = magloc(&[
-        "train",
-        "--config",
-        &s(&tiny),
-        "--output",
-        &s(&ck),
-        "--resume",
-        "--epochs",
-        "2",
-    ]);
-    assert_eq!(o.status.code(), Some(1), "{}", err(&o));
-    assert!(err(&o).contains(&s(&op)), "{}", err(&o));
-    assert_eq!(std::fs::read(ck.join("model.json")).unwrap(), before);
+    resume_fails(&tiny, &ck, &[&s(&op)]);
     // A loss that is not finite: a checkpoint whose weights are the
     // largest finite f32 (the tensors' data ends the file).
     let huge = d.join("huge");
@@ -724,28 +689,7 @@ fn training_that_goes_wrong_stops_by_name_and_saves_nothing() {
         *x = 0x7F;
     }
     std::fs::write(&bp, b).unwrap();
-    let before = std::fs::read(huge.join("model.json")).unwrap();
-    let o = magloc(&[
-        "train",
-        "--config",
-        &s(&tiny),
-        "--output",
-        &s(&huge),
-        "--resume",
-        "--epochs",
-        "2",
-    ]);
-    let e = err(&o);
-    assert_eq!(o.status.code(), Some(1), "{e}");
-    assert!(
-        e.contains("the training loss is") && e.contains("nothing saved"),
-        "{e}"
-    );
-    assert_eq!(
-        std::fs::read(huge.join("model.json")).unwrap(),
-        before,
-        "nothing saved"
-    );
+    resume_fails(&tiny, &huge, &["the training loss is", "nothing saved"]);
     // A model.json that cannot vouch for its parameters.
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(m.join("model.json")).unwrap()).unwrap();
@@ -763,6 +707,34 @@ fn training_that_goes_wrong_stops_by_name_and_saves_nothing() {
         &s(&csv),
     ]);
     assert_refused(&o, &["model.json", "no bpk_crc32"], &csv);
+}
+
+/// Resumes the training in `dir` with `config` for two epochs: it must fail
+/// (exit status 1, no panic) with every one of `expect` in its message and
+/// leave `dir`'s model as it was.
+fn resume_fails(config: &Path, dir: &Path, expect: &[&str]) {
+    let before = std::fs::read(dir.join("model.json")).unwrap();
+    let o = magloc(&[
+        "train",
+        "--config",
+        &s(config),
+        "--output",
+        &s(dir),
+        "--resume",
+        "--epochs",
+        "2",
+    ]);
+    let e = err(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(!e.contains("panicked"), "{e}");
+    for x in expect {
+        assert!(e.contains(x), "{x:?}: {e}");
+    }
+    assert_eq!(
+        std::fs::read(dir.join("model.json")).unwrap(),
+        before,
+        "nothing saved"
+    );
 }
 
 fn copy_dir(from: &Path, to: &Path) {
