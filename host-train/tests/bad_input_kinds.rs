@@ -75,6 +75,16 @@ fn assert_refused(o: &Output, expect: &[&str], output: &Path) {
     }
 }
 
+/// `magloc import --format ipin` of `input` (a path's display) into
+/// `output`, with `extra` options.
+fn import_ipin(input: &str, output: &str, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "import", "--format", "ipin", "--input", input, "--output", output,
+    ];
+    args.extend_from_slice(extra);
+    magloc(&args)
+}
+
 /// The IPIN floor 0 default weight file, exported into `dir`.
 fn ipin_weights(dir: &Path) -> PathBuf {
     let w = dir.join("ipin0.mlw");
@@ -323,16 +333,7 @@ fn values_outside_the_physical_world_are_refused_by_line_and_field() {
         let file = d.join(format!("bad{n}.txt"));
         std::fs::write(&file, bad.join("\n")).unwrap();
         let o_dir = d.join(format!("out{n}"));
-        let o = magloc(&[
-            "import",
-            "--strict",
-            "--format",
-            "ipin",
-            "--input",
-            &s(&file),
-            "--output",
-            &s(&o_dir),
-        ]);
+        let o = import_ipin(&s(&file), &s(&o_dir), &["--strict"]);
         let at = format!("{}:{}:", file.display(), i + 1);
         let what = format!("field {} is ", field + 1);
         assert_refused(
@@ -340,15 +341,7 @@ fn values_outside_the_physical_world_are_refused_by_line_and_field() {
             &[&at, &what, "outside the physical world", range.name],
             &o_dir,
         );
-        let o = magloc(&[
-            "import",
-            "--format",
-            "ipin",
-            "--input",
-            &s(&file),
-            "--output",
-            &s(&o_dir),
-        ]);
+        let o = import_ipin(&s(&file), &s(&o_dir), &[]);
         assert!(o.status.success(), "{}", err(&o));
         let e = err(&o);
         assert!(
@@ -570,15 +563,7 @@ fn a_file_the_board_cannot_run_is_refused_before_it_runs() {
         "{}",
         out(&o)
     );
-    let o = magloc(&[
-        "import",
-        "--format",
-        "ipin",
-        "--input",
-        &s(&ipin(1, 3)),
-        "--output",
-        &s(d),
-    ]);
+    let o = import_ipin(&s(&ipin(1, 3)), &s(d), &[]);
     assert!(o.status.success(), "{}", err(&o));
     let t = d.join("IPIN2023_T3_TrainingTrial01_repetition03.mlt");
     let csv = d.join("p.csv");
@@ -805,15 +790,7 @@ fn time_that_does_not_run_forwards_is_named() {
         let file = d.join(format!("clock{k}.txt"));
         std::fs::write(&file, rewritten.join("\n")).unwrap();
         let o_dir = d.join(format!("o{k}"));
-        let o = magloc(&[
-            "import",
-            "--format",
-            "ipin",
-            "--input",
-            &s(&file),
-            "--output",
-            &s(&o_dir),
-        ]);
+        let o = import_ipin(&s(&file), &s(&o_dir), &[]);
         assert_refused(&o, &["clock", "at distinct times, fewer than 2"], &o_dir);
     }
 }
@@ -826,15 +803,7 @@ fn errors_name_their_path_and_reason() {
     let tmp = tempfile::tempdir().unwrap();
     let d = tmp.path();
     let w = ipin_weights(d);
-    let o = magloc(&[
-        "import",
-        "--format",
-        "ipin",
-        "--input",
-        &s(&ipin(2, 3)),
-        "--output",
-        &s(d),
-    ]);
+    let o = import_ipin(&s(&ipin(2, 3)), &s(d), &[]);
     assert!(o.status.success(), "{}", err(&o));
     let t = d.join("IPIN2023_T3_TrainingTrial02_repetition03.mlt");
     let file = d.join("a-file");
@@ -936,16 +905,7 @@ fn errors_name_their_path_and_reason() {
     huge.insert_str(at + 1, &format!("MAGN;{};", "9".repeat(20_000_000)));
     let hf = d.join("huge.txt");
     std::fs::write(&hf, huge).unwrap();
-    let o = magloc(&[
-        "import",
-        "--strict",
-        "--format",
-        "ipin",
-        "--input",
-        &s(&hf),
-        "--output",
-        &s(&d.join("h")),
-    ]);
+    let o = import_ipin(&s(&hf), &s(&d.join("h")), &["--strict"]);
     assert_refused(&o, &["huge.txt:", "bytes)"], &d.join("h"));
     assert!(err(&o).len() < 2_000, "{} bytes of message", err(&o).len());
 }
