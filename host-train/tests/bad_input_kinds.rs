@@ -350,6 +350,39 @@ fn values_outside_the_physical_world_are_refused_by_line_and_field() {
             "{e}"
         );
     }
+    // Aalto's three CSVs: a position 1e9 m away, a field axis of 1e7 uT.
+    let aalto = data().join("aalto-solin2018-robot-magnetic/data/invensense");
+    for (file, row, value) in [("1-loc.csv", 40, "1e9,2.0"), ("1-mag.csv", 77, "1e7,0,0")] {
+        let dir = d.join(format!("aalto-{file}/invensense"));
+        std::fs::create_dir_all(&dir).unwrap();
+        for f in ["1-loc.csv", "1-mag.csv", "1-time.csv"] {
+            std::fs::copy(aalto.join(f), dir.join(f)).unwrap();
+        }
+        let path = dir.join(file);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines: Vec<&str> = text.lines().collect();
+        lines[row - 1] = value;
+        std::fs::write(&path, lines.join("\n")).unwrap();
+        let o_dir = d.join(format!("aalto-out-{file}"));
+        let o = magloc(&[
+            "import",
+            "--strict",
+            "--format",
+            "aalto",
+            "--input",
+            &s(&dir.join("1-mag.csv")),
+            "--output",
+            &s(&o_dir),
+        ]);
+        assert_refused(
+            &o,
+            &[
+                &format!("{}:{row}:", path.display()),
+                "outside the physical world",
+            ],
+            &o_dir,
+        );
+    }
     // Starts: no finite number of metres, or far outside the survey.
     let w = ipin_weights(d);
     let t = d.join("out1/bad1.mlt");

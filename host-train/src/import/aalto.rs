@@ -10,19 +10,24 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use magloc_shared::format::trace::{Frame, MagUnit};
 
-use super::recording::{numbers, Options, Recording};
+use super::recording::{numbers, within, Options, Recording};
 
+/// The rows of a CSV of `N` numbers each; a row that does not parse, or
+/// (with `range`) holds a value outside that physical range, is malformed.
 fn rows<const N: usize>(
     path: &Path,
     rec: &mut Recording,
     opts: &Options,
+    range: Option<magloc_shared::limits::Range>,
 ) -> Result<Vec<Option<[f64; N]>>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let fields: Vec<&str> = line.split(',').collect();
-        match numbers::<N>(&fields, 0) {
+        let row = numbers::<N>(&fields, 0)
+            .and_then(|v| range.map_or(Ok(()), |r| within(&v, r, 0)).map(|()| v));
+        match row {
             Ok(v) => out.push(Some(v)),
             Err(why) => {
                 rec.issues.malformed(opts.strict, path, i + 1, why)?;
@@ -59,9 +64,11 @@ pub fn parse(mag_path: &Path, opts: &Options) -> Result<Recording> {
     };
     let time_path = dir.join(format!("{seq}-time.csv"));
     let loc_path = dir.join(format!("{seq}-loc.csv"));
-    let t = rows::<1>(&time_path, &mut rec, opts)?;
-    let m = rows::<3>(mag_path, &mut rec, opts)?;
-    let p = rows::<2>(&loc_path, &mut rec, opts)?;
+    use magloc_shared::limits::{MAG_AXIS_UT, POSITION_M, TRACE_TIME_S};
+    let field = (rec.mag_unit == MagUnit::MicroTesla).then_some(MAG_AXIS_UT);
+    let t = rows::<1>(&time_path, &mut rec, opts, Some(TRACE_TIME_S))?;
+    let m = rows::<3>(mag_path, &mut rec, opts, field)?;
+    let p = rows::<2>(&loc_path, &mut rec, opts, Some(POSITION_M))?;
     if t.len() != m.len() || t.len() != p.len() {
         bail!(
             "{}: {} rows, but {} has {} and {} has {}",
