@@ -95,6 +95,12 @@ impl SiteInfo {
         }
     }
 
+    /// The area, as messages give it.
+    fn area_text(&self) -> String {
+        let [x0, y0, x1, y1] = self.area;
+        format!("x {x0:.1} to {x1:.1}, y {y0:.1} to {y1:.1} m")
+    }
+
     fn describe(&self) -> String {
         match self.floor {
             Some(f) => format!("{} floor {f}", self.source),
@@ -211,8 +217,10 @@ pub fn into_frame(traces: &mut [OwnedTrace], frame: &Frame, any_site: bool) -> R
                 .fold(0.0f32, f32::max);
             if far > OUTSIDE_M {
                 warnings.push(format!(
-                    "warning: {}: its ground truth lies up to {far:.0} m outside the area the model {} was surveyed over (x {:.1} to {:.1}, y {:.1} to {:.1} m)",
-                    t.recording, frame.name, site.area[0], site.area[2], site.area[1], site.area[3]
+                    "warning: {}: its ground truth lies up to {far:.0} m outside the area the model {} was surveyed over ({})",
+                    t.recording,
+                    frame.name,
+                    site.area_text()
                 ));
             }
         }
@@ -230,14 +238,11 @@ pub fn check_start(start: Option<[f32; 2]>, frame: &Frame) -> Result<()> {
         let far = site.view().distance_outside(p);
         if far > OUTSIDE_M {
             bail!(
-                "--start {},{}: {far:.0} m outside the area the model {} was surveyed over (x {:.1} to {:.1}, y {:.1} to {:.1} m)",
+                "--start {},{}: {far:.0} m outside the area the model {} was surveyed over ({})",
                 p[0],
                 p[1],
                 frame.name,
-                site.area[0],
-                site.area[2],
-                site.area[1],
-                site.area[3]
+                site.area_text()
             );
         }
     }

@@ -142,11 +142,17 @@ pub const TRACE_TIME_S: Range = Range {
 pub fn physical(acc: &[f32; 3], gyro: &[f32; 3], mag: &[f32; 3], field_in_ut: bool) -> bool {
     ACC_AXIS_MS2.contains_all(acc)
         && GYRO_AXIS_RADS.contains_all(gyro)
-        && if field_in_ut {
-            MAG_AXIS_UT.contains_all(mag)
-        } else {
-            mag.iter().all(|v| v.is_finite())
-        }
+        && field_physical(mag, field_in_ut)
+}
+
+/// Whether a field's every axis is physical: within [`MAG_AXIS_UT`] where
+/// `in_ut`, finite otherwise (a sensor's own unit).
+pub fn field_physical(mag: &[f32; 3], in_ut: bool) -> bool {
+    if in_ut {
+        MAG_AXIS_UT.contains_all(mag)
+    } else {
+        mag.iter().all(|v| v.is_finite())
+    }
 }
 
 #[cfg(test)]

@@ -284,15 +284,6 @@ impl std::fmt::Display for Unphysical {
     }
 }
 
-/// A field's axes are physical: in range where in uT, finite otherwise.
-fn mag_physical(m: &[f32; 3], ut: bool) -> bool {
-    if ut {
-        magloc_shared::limits::MAG_AXIS_UT.contains_all(m)
-    } else {
-        m.iter().all(|v| v.is_finite())
-    }
-}
-
 impl OwnedTrace {
     /// How many samples have an axis that is not finite or outside
     /// [`magloc_shared::limits`]'s physical ranges (the field's only where
@@ -302,7 +293,7 @@ impl OwnedTrace {
         let ut = self.mag_unit == MagUnit::MicroTesla;
         let mut u = Unphysical::default();
         for s in &self.samples {
-            u.mag += usize::from(!mag_physical(&s.mag, ut));
+            u.mag += usize::from(!magloc_shared::limits::field_physical(&s.mag, ut));
             u.acc += usize::from(!ACC_AXIS_MS2.contains_all(&s.acc));
             u.gyro += usize::from(!GYRO_AXIS_RADS.contains_all(&s.gyro));
         }
@@ -351,7 +342,7 @@ impl OwnedTrace {
     /// Whether a sample's field is physical in this trace's unit (in range
     /// where in uT, finite otherwise).
     pub fn field_physical(&self, s: &Sample) -> bool {
-        mag_physical(&s.mag, self.mag_unit == MagUnit::MicroTesla)
+        magloc_shared::limits::field_physical(&s.mag, self.mag_unit == MagUnit::MicroTesla)
     }
 
     /// Removes the samples [`OwnedTrace::unphysical`] counts (for a summary
