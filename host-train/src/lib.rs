@@ -25,6 +25,7 @@ pub mod knn;
 pub mod landmarks;
 pub mod model;
 pub mod pathfilter;
+pub mod placefilter;
 pub mod places;
 pub mod plot;
 pub mod quantize;

@@ -49,12 +49,19 @@ pub struct Places {
     /// Metres between visits, and the radius within which a visit joins a
     /// place.
     pub spacing_m: f32,
+    /// The radius within which a visit joins a place another walk (or an
+    /// earlier stretch of its own) made: at least the spacing.
+    pub merge_m: f32,
     /// The places.
     pub places: Vec<Place>,
     /// Edges between places (`a < b`), each walkable both ways.
     pub edges: Vec<(u32, u32)>,
     /// Visits made by the survey.
     pub visits: usize,
+    /// Every visit in the survey's order: `(trace, sample, place)`, a run
+    /// of a walk's visits ending where its ground truth does
+    /// (`place == u32::MAX` marks the end of a run).
+    pub walks: Vec<(u32, u32, u32)>,
 }
 
 impl Places {
@@ -65,27 +72,54 @@ impl Places {
     /// A spacing that is not positive, an attitude the traces cannot give,
     /// or no visit at all.
     pub fn build(traces: &[OwnedTrace], attitude: AttitudeSource, spacing_m: f32) -> Result<Self> {
+        Self::build_merging(traces, attitude, spacing_m, spacing_m)
+    }
+
+    /// As [`Places::build`], a visit joining the nearest place within
+    /// `merge_m` that is not one of its own walk's last places (those
+    /// within `merge_m` along the walk), so that passes of one corridor a
+    /// little apart become one chain of places.
+    ///
+    /// # Errors
+    /// As [`Places::build`], or a merge radius below the spacing.
+    pub fn build_merging(
+        traces: &[OwnedTrace],
+        attitude: AttitudeSource,
+        spacing_m: f32,
+        merge_m: f32,
+    ) -> Result<Self> {
         if !(spacing_m.is_finite() && spacing_m >= 0.05) {
             bail!("places: a spacing of {spacing_m} m (at least 0.05 m)");
         }
+        if !(merge_m.is_finite() && merge_m >= spacing_m) {
+            bail!("places: a merge radius of {merge_m} m (at least the spacing, {spacing_m} m)");
+        }
+        let recent = (merge_m / spacing_m).ceil() as usize + 1;
         let mut map = Places {
             spacing_m,
+            merge_m,
             places: Vec::new(),
             edges: Vec::new(),
             visits: 0,
+            walks: Vec::new(),
         };
         let mut grid: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
         let mut edges = HashSet::new();
-        for t in traces {
+        for (ti, t) in traces.iter().enumerate() {
             let levels = crate::pathfilter::blocks(t, attitude, 1)?;
             let mut last: Option<([f32; 2], u32)> = None;
             let mut stretch = ([0.0f64; 2], 0.0f64, 0u32);
             let mut walked = 0.0f32;
             let mut prev: Option<[f32; 2]> = None;
+            let mut own: Vec<u32> = Vec::new();
             for (i, b) in levels {
                 let Some(p) = t.samples[i].position else {
                     // Off the ground truth: the walk's run of visits ends.
+                    if last.is_some() {
+                        map.walks.push((ti as u32, i as u32, u32::MAX));
+                    }
                     last = None;
+                    own.clear();
                     prev = None;
                     stretch = ([0.0; 2], 0.0, 0);
                     walked = 0.0;
@@ -113,13 +147,22 @@ impl Places {
                     let l = d[0].hypot(d[1]);
                     (l > 0.0).then(|| [d[0] / l, d[1] / l])
                 });
-                let k = map.visit(&mut grid, p, field, turn, dir);
+                let k = map.visit(&mut grid, p, field, turn, dir, &own);
+                own.push(k);
+                if own.len() > recent {
+                    own.remove(0);
+                }
+                map.walks.push((ti as u32, i as u32, k));
                 if let Some((_, j)) = last {
                     if j != k {
                         edges.insert((j.min(k), j.max(k)));
                     }
                 }
                 last = Some((p, k));
+            }
+            if last.is_some() {
+                map.walks
+                    .push((ti as u32, t.samples.len() as u32, u32::MAX));
             }
         }
         if map.places.is_empty() {
@@ -133,8 +176,8 @@ impl Places {
 
     fn cell(&self, p: [f32; 2]) -> (i32, i32) {
         (
-            (p[0] / self.spacing_m).floor() as i32,
-            (p[1] / self.spacing_m).floor() as i32,
+            (p[0] / self.merge_m).floor() as i32,
+            (p[1] / self.merge_m).floor() as i32,
         )
     }
 
@@ -147,6 +190,7 @@ impl Places {
         field: [f32; 2],
         turn: f32,
         dir: Option<[f32; 2]>,
+        own: &[u32],
     ) -> u32 {
         self.visits += 1;
         let (cx, cy) = self.cell(p);
@@ -158,7 +202,11 @@ impl Places {
                 let q = self.places[k as usize].pos;
                 (k, (p[0] - q[0]).hypot(p[1] - q[1]))
             })
-            .filter(|&(_, d)| d <= self.spacing_m)
+            .filter(|&(k, d)| {
+                // Its own walk's last places are behind it, not beside it
+                // (the spacing's own radius keeps the old behaviour).
+                d <= self.spacing_m || (d <= self.merge_m && !own.contains(&k))
+            })
             .min_by(|a, b| a.1.total_cmp(&b.1));
         let k = match near {
             Some((k, _)) => k,

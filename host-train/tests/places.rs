@@ -10,6 +10,18 @@ use magloc_train::places::Places;
 
 /// `configs/ipin-floor0.toml` with its training recordings replaced.
 fn survey(train: &str) -> Vec<magloc_train::import::OwnedTrace> {
+    split(train, r#"["IPIN2023_T3_TrainingTrial21_repetition03.txt"]"#).0
+}
+
+/// `configs/ipin-floor0.toml` with its recordings replaced: its training
+/// and validation walks.
+fn split(
+    train: &str,
+    test: &str,
+) -> (
+    Vec<magloc_train::import::OwnedTrace>,
+    Vec<magloc_train::import::OwnedTrace>,
+) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let text = std::fs::read_to_string(root.join("configs/ipin-floor0.toml")).unwrap();
     let mut lines: Vec<String> = Vec::new();
@@ -17,7 +29,7 @@ fn survey(train: &str) -> Vec<magloc_train::import::OwnedTrace> {
         if l.starts_with("train = ") {
             lines.push(format!("train = {train}"));
         } else if l.starts_with("test = ") {
-            lines.push(r#"test = ["IPIN2023_T3_TrainingTrial21_repetition03.txt"]"#.into());
+            lines.push(format!("test = {test}"));
         } else {
             lines.push(l.to_string());
         }
@@ -29,7 +41,7 @@ fn survey(train: &str) -> Vec<magloc_train::import::OwnedTrace> {
     let p = dir.path().join("c.toml");
     std::fs::write(&p, lines.join("\n")).unwrap();
     let cfg = Config::read(&p).unwrap();
-    magloc_train::split::load_split(&cfg).unwrap().0
+    magloc_train::split::load_split(&cfg).unwrap()
 }
 
 #[test]
@@ -107,4 +119,86 @@ fn places_grow_with_the_corridors_not_with_the_passes() {
         }
     }
     assert!(n > 20 && agree as f64 > 0.9 * n as f64, "{agree} of {n}");
+}
+
+/// The mean distance from the truth of estimates at a point a second of
+/// `t`, from its true start.
+fn mean_error(
+    t: &magloc_train::import::OwnedTrace,
+    locate: impl Fn(usize, [f32; 2], &[usize]) -> Vec<[f32; 2]>,
+) -> f64 {
+    let from = t.samples.iter().position(|s| s.position.is_some()).unwrap();
+    let at: Vec<usize> = (from..t.samples.len())
+        .step_by(50)
+        .filter(|&i| t.samples[i].position.is_some())
+        .collect();
+    let est = locate(from, t.samples[from].position.unwrap(), &at);
+    let e: f64 = at
+        .iter()
+        .zip(&est)
+        .map(|(&i, e)| {
+            let p = t.samples[i].position.unwrap();
+            f64::from((e[0] - p[0]).hypot(e[1] - p[1]))
+        })
+        .sum();
+    e / at.len() as f64
+}
+
+#[test]
+fn the_place_filter_follows_the_survey_walked_the_other_way() {
+    use magloc_train::dataset::AttitudeSource::Mahony;
+    use magloc_train::placefilter::{PlaceConfig, PlaceFilter};
+    let (survey, walks) = split(
+        r#"["IPIN2023_T3_TrainingTrial0?_repetition01.txt", "IPIN2023_T3_TrainingTrial0?_repetition02.txt"]"#,
+        r#"["IPIN2023_T3_TrainingTrial0?_repetition03.txt"]"#,
+    );
+    assert_eq!((survey.len(), walks.len()), (10, 5));
+    let places = PlaceFilter::build(&survey, Mahony, PlaceConfig::default()).unwrap();
+    let cfg = magloc_train::config::FilterConfig {
+        block: 25,
+        ..Default::default()
+    };
+    let passes = magloc_train::pathfilter::PathMap::build(&survey, Mahony, cfg).unwrap();
+    let (mut p_sum, mut s_sum, mut p_fwd) = (0.0, 0.0, 0.0);
+    for walk in &walks {
+        let back = walk.played_backwards();
+        let by_places = |t: &magloc_train::import::OwnedTrace| {
+            mean_error(t, |from, start, at| {
+                places.locate(t, from, Some(start), at).unwrap()
+            })
+        };
+        let by_passes = |t: &magloc_train::import::OwnedTrace| {
+            mean_error(t, |from, start, at| {
+                magloc_train::pathfilter::locate(&passes, t, from, Some(start), at).unwrap()
+            })
+        };
+        let (pf, pb, sb) = (by_places(walk), by_places(&back), by_passes(&back));
+        eprintln!(
+            "{}: places {pf:.2} m as walked, {pb:.2} m backwards; passes {sb:.2} m backwards",
+            walk.recording
+        );
+        p_sum += pb / walks.len() as f64;
+        s_sum += sb / walks.len() as f64;
+        p_fwd += pf / walks.len() as f64;
+    }
+    eprintln!(
+        "backwards: places {p_sum:.2} m ({} places, {} states, {} B), passes {s_sum:.2} m ({} nodes); as walked: places {p_fwd:.2} m",
+        places.places(),
+        places.len(),
+        places.stored_bytes(),
+        passes.len()
+    );
+    // The map of passes has no state for the other way; the map of places
+    // does.
+    assert!(
+        p_sum < 0.6 * s_sum,
+        "places {p_sum:.2} m, passes {s_sum:.2} m backwards"
+    );
+    assert!(
+        p_sum < 3.0 && p_fwd < 3.0,
+        "{p_sum:.2} m backwards, {p_fwd:.2} m as walked"
+    );
+    // Memory with the corridor: a few bytes a place, not a node a block.
+    assert!(places.len() < passes.len() / 2);
+    assert!(places.stored_bytes() < 24 * places.places());
 }

@@ -16,6 +16,26 @@ pub struct Args {
     /// Metres between visits, and the radius that pools them.
     #[arg(long, default_value_t = 0.5, value_parser = f32_in(0.05, 10.0))]
     pub spacing: f32,
+    /// Also locate the config's validation walks with the place filter on
+    /// this map (deployable mode) and print the errors.
+    #[arg(long)]
+    pub locate: bool,
+    /// Override a place filter parameter, `NAME=VALUE` (TOML), repeatable.
+    #[arg(long = "set", requires = "locate")]
+    pub set: Vec<String>,
+    /// Play the validation walks backwards first (`magloc backwards`).
+    #[arg(long, requires = "locate")]
+    pub backwards: bool,
+    /// No start position (uniform belief).
+    #[arg(long, requires = "locate")]
+    pub no_start: bool,
+    /// Take the parameters as given (defaults and --set), not chosen on
+    /// the survey.
+    #[arg(long, requires = "locate")]
+    pub no_fit: bool,
+    /// Seed of the start noise's draws (default: the config's train.seed).
+    #[arg(long, requires = "locate")]
+    pub seed: Option<u64>,
 }
 
 /// Runs the command.
@@ -61,6 +81,80 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "  the path filter's map of the same survey: {} nodes of passes (block = {} readings)",
         passes.len(),
         cfg.filter.block
+    );
+    if args.locate {
+        locate(&cfg, &train, args)?;
+    }
+    Ok(())
+}
+
+fn locate(
+    cfg: &magloc_train::config::Config,
+    train: &[magloc_train::import::OwnedTrace],
+    args: Args,
+) -> anyhow::Result<()> {
+    use anyhow::Context as _;
+    use magloc_train::dataset::{Dataset, WindowSpec};
+    use magloc_train::placefilter::{PlaceConfig, PlaceFilter};
+    let mut table = toml::Table::try_from(PlaceConfig {
+        spacing_m: args.spacing,
+        ..PlaceConfig::default()
+    })?;
+    for s in &args.set {
+        let (k, v) = magloc_train::config::parse_override(s)?;
+        table.insert(k, v);
+    }
+    let pc: PlaceConfig = table.try_into().context("--set")?;
+    let keep: Vec<String> = args
+        .set
+        .iter()
+        .filter_map(|s| s.split_once('=').map(|(k, _)| k.trim().to_string()))
+        .collect();
+    let pc = if args.no_fit {
+        pc
+    } else {
+        let started = std::time::Instant::now();
+        let (pc, line) = magloc_train::placefilter::fit(train, cfg.features.attitude, pc, &keep)?;
+        println!("  {line} ({:.0} s)", started.elapsed().as_secs_f64());
+        pc
+    };
+    let (_, mut test) = magloc_train::split::load_split(cfg)?;
+    if args.backwards {
+        test = test.iter().map(|t| t.played_backwards()).collect();
+    }
+    let map = PlaceFilter::build(train, cfg.features.attitude, pc)?;
+    let mut c = cfg.clone();
+    c.features.channels = 0;
+    c.features.levels = true;
+    let spec = WindowSpec {
+        features: c.feature_spec()?,
+        attitude: c.features.attitude,
+    };
+    let ds = Dataset::build(&test, &spec)?;
+    let started = std::time::Instant::now();
+    let pred = magloc_train::placefilter::predict(
+        &map,
+        &test,
+        &ds,
+        cfg.train.start_noise_m,
+        args.seed.unwrap_or(cfg.train.seed),
+        args.no_start,
+    )?;
+    let truth: Vec<[f32; 2]> = ds.windows.iter().map(|w| w.target).collect();
+    let e = magloc_train::eval::Errors::of(&pred, &truth);
+    let v = map.view();
+    println!(
+        "  place filter ({} places, {} states, {} B, hop {:.2} m, speed {:.2} m/s; run in {:.1} s): deployable mean {:.2} m, median {:.2} m, p90 {:.2} m ({} windows)",
+        map.places(),
+        map.len(),
+        map.stored_bytes(),
+        v.params.hop_m,
+        v.params.speed_mps,
+        started.elapsed().as_secs_f64(),
+        e.mean,
+        e.median,
+        e.p90,
+        e.n
     );
     Ok(())
 }

@@ -24,5 +24,6 @@ pub mod motion;
 pub mod particles;
 pub mod pathfilter;
 pub mod pdr;
+pub mod placefilter;
 pub mod reading;
 pub mod selftest;

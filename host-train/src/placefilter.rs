@@ -1,0 +1,591 @@
+//! The place filter on the host: stores a survey's map of places
+//! ([`crate::places::Places`]) the way the board reads it and runs it with
+//! `magloc_shared::pipeline::placefilter`, the code the board runs. See that
+//! module for the method.
+
+use anyhow::{bail, Context, Result};
+use magloc_shared::pipeline::attitude::{quat, rotate};
+use magloc_shared::pipeline::pathfilter::{FIELD_SCALE, POS_SCALE, TURN_SCALE};
+use magloc_shared::pipeline::placefilter::{
+    self as shared, Block, PlaceParams, Progress, TurnHistory,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::dataset::AttitudeSource;
+use crate::import::OwnedTrace;
+use crate::places::Places;
+
+/// The place filter's parameters (`[places]` in a config).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlaceConfig {
+    /// Metres between places along a walk, and the radius that pools
+    /// visits into one place.
+    pub spacing_m: f32,
+    /// Visits this near a place another pass made join it, metres (at
+    /// least the spacing).
+    pub merge_m: f32,
+    /// Readings per update.
+    pub block: usize,
+    /// Blocks a turn rate is averaged over (1 to 8).
+    pub turn_blocks: usize,
+    /// The walker's speed, m/s (0: the survey's own, distance over time).
+    pub speed_mps: f32,
+    /// Spread of the distance gone in a block, as a share of it.
+    pub progress_spread: f32,
+    /// Probability per block of turning round.
+    pub p_turn_round: f32,
+    /// Steps move the belief (their model fitted on the survey); off: the
+    /// speed alone.
+    pub steps: bool,
+    /// Time constant of the speed followed from the steps, seconds.
+    pub speed_tau_s: f32,
+    /// Standard deviation of a place's standardised field.
+    pub sigma: f32,
+    /// Standard deviation of a block's averaged turn rate, rad/s.
+    pub turn_sigma: f32,
+    /// Standard deviation of the start position, metres.
+    pub start_sigma_m: f32,
+    /// Standard deviation of an external position fix, metres.
+    pub fix_sigma_m: f32,
+    /// The estimate averages the places this near the most probable one.
+    pub mode_radius_m: f32,
+    /// Time constant of the walk's field offset, seconds (0: none).
+    pub bias_tau_s: f32,
+    /// Largest offset followed, uT.
+    pub bias_max: f32,
+}
+
+impl Default for PlaceConfig {
+    fn default() -> Self {
+        PlaceConfig {
+            spacing_m: 0.5,
+            merge_m: 1.0,
+            block: 25,
+            turn_blocks: 3,
+            speed_mps: 0.0,
+            progress_spread: 0.5,
+            p_turn_round: 0.01,
+            steps: true,
+            speed_tau_s: 1.0,
+            sigma: 0.7,
+            turn_sigma: 0.15,
+            start_sigma_m: 3.0,
+            fix_sigma_m: 6.0,
+            mode_radius_m: 4.0,
+            bias_tau_s: 30.0,
+            bias_max: 8.0,
+        }
+    }
+}
+
+impl PlaceConfig {
+    /// Refuses parameters the filter cannot run with, naming the field.
+    ///
+    /// # Errors
+    /// The first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        if self.block == 0 || self.block > usize::from(u16::MAX) {
+            bail!(
+                "places.block: 1 to {} readings, is {}",
+                u16::MAX,
+                self.block
+            );
+        }
+        if !(1..=8).contains(&self.turn_blocks) {
+            bail!("places.turn_blocks: 1 to 8, is {}", self.turn_blocks);
+        }
+        for (name, v) in [
+            ("places.spacing_m", self.spacing_m),
+            ("places.progress_spread", self.progress_spread),
+            ("places.speed_tau_s", self.speed_tau_s),
+            ("places.sigma", self.sigma),
+            ("places.turn_sigma", self.turn_sigma),
+            ("places.start_sigma_m", self.start_sigma_m),
+            ("places.fix_sigma_m", self.fix_sigma_m),
+            ("places.mode_radius_m", self.mode_radius_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{name}: must be positive, is {v}");
+            }
+        }
+        for (name, v) in [
+            ("places.speed_mps", self.speed_mps),
+            ("places.bias_tau_s", self.bias_tau_s),
+            ("places.bias_max", self.bias_max),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("{name}: must be 0 or positive, is {v}");
+            }
+        }
+        if !(self.p_turn_round.is_finite() && (0.0..1.0).contains(&self.p_turn_round)) {
+            bail!("places.p_turn_round: 0 to 1, is {}", self.p_turn_round);
+        }
+        Ok(())
+    }
+}
+
+/// A map of places as the board stores it.
+#[derive(Debug, Clone)]
+pub struct PlaceFilter {
+    cfg: PlaceConfig,
+    attitude: AttitudeSource,
+    params: PlaceParams,
+    pos: Vec<u8>,
+    field: Vec<u8>,
+    first: Vec<u8>,
+    next: Vec<u8>,
+    turn: Vec<u8>,
+}
+
+fn q16(v: f32, scale: f32, what: &str) -> Result<[u8; 2]> {
+    let x = (v * scale).round();
+    if !(f32::from(i16::MIN)..=f32::from(i16::MAX)).contains(&x) {
+        bail!("place filter: {what} {v} does not fit the stored range");
+    }
+    Ok((x as i16).to_le_bytes())
+}
+
+/// The mean of `rate[a..b]` (0 for an empty range).
+fn mean(rate: &[f32], a: usize, b: usize) -> f32 {
+    let (a, b) = (a.min(rate.len()), b.min(rate.len()));
+    if b <= a {
+        return 0.0;
+    }
+    rate[a..b].iter().sum::<f32>() / (b - a) as f32
+}
+
+impl PlaceFilter {
+    /// The map of `traces` (the survey, with ground truth).
+    ///
+    /// # Errors
+    /// Bad parameters, an attitude the traces cannot give, no place, or a
+    /// map larger than the stored indices take.
+    pub fn build(
+        traces: &[OwnedTrace],
+        attitude: AttitudeSource,
+        cfg: PlaceConfig,
+    ) -> Result<Self> {
+        cfg.validate()?;
+        let places = Places::build_merging(traces, attitude, cfg.spacing_m, cfg.merge_m)?;
+        let n = places.places.len();
+        if n + 1 >= usize::from(u16::MAX) {
+            bail!(
+                "place filter: {n} places, at most {} (raise places.spacing_m)",
+                u16::MAX - 2
+            );
+        }
+        // Adjacency, both ways, sorted.
+        let mut adj = vec![Vec::<u32>::new(); n];
+        for &(a, b) in &places.edges {
+            adj[a as usize].push(b);
+            adj[b as usize].push(a);
+        }
+        adj.iter_mut().for_each(|v| v.sort_unstable());
+        let mut first = vec![0usize; n + 1];
+        for i in 0..n {
+            first[i + 1] = first[i] + adj[i].len();
+        }
+        let states = first[n];
+        if states == 0 || states > usize::from(u16::MAX) {
+            bail!(
+                "place filter: {states} states (1 to {}; raise places.spacing_m)",
+                u16::MAX
+            );
+        }
+        let state = |i: u32, j: u32| -> Option<usize> {
+            adj[i as usize]
+                .iter()
+                .position(|&k| k == j)
+                .map(|o| first[i as usize] + o)
+        };
+        // The turn rate of each state: a visit at i heading on to j gives
+        // (i -> j) the mean rate over the readings before it, and (i -> h),
+        // h the place it came from, the mean over the readings after it,
+        // negated.
+        let w = cfg.turn_blocks * cfg.block;
+        let rates: Vec<Vec<f32>> = traces
+            .iter()
+            .map(|t| {
+                Ok(crate::pathfilter::blocks(t, attitude, 1)?
+                    .into_iter()
+                    .map(|(_, b)| b.turn)
+                    .collect())
+            })
+            .collect::<Result<_>>()?;
+        let mut sums = vec![(0.0f64, 0u32); states];
+        let walks = &places.walks;
+        for (v, &(ti, at, k)) in walks.iter().enumerate() {
+            if k == u32::MAX {
+                continue;
+            }
+            let (ti, at) = (ti as usize, at as usize);
+            let same_run = |o: usize| {
+                walks
+                    .get(o)
+                    .filter(|x| x.0 as usize == ti && x.2 != u32::MAX)
+            };
+            let before = v.checked_sub(1).and_then(&same_run).map(|x| x.2);
+            let after = same_run(v + 1).map(|x| x.2);
+            let r = &rates[ti];
+            if let Some(s) = after.filter(|&j| j != k).and_then(|j| state(k, j)) {
+                sums[s].0 += f64::from(mean(r, (at + 1).saturating_sub(w), at + 1));
+                sums[s].1 += 1;
+            }
+            if let Some(s) = before.filter(|&h| h != k).and_then(|h| state(k, h)) {
+                sums[s].0 -= f64::from(mean(r, at + 1, at + 1 + w));
+                sums[s].1 += 1;
+            }
+        }
+        let field: Vec<[f32; 2]> = places.places.iter().map(|p| p.field).collect();
+        let (mut mean_f, mut std_f) = ([0.0f32; 2], [1.0f32; 2]);
+        for c in 0..2 {
+            let m = field.iter().map(|f| f64::from(f[c])).sum::<f64>() / n as f64;
+            let v = field
+                .iter()
+                .map(|f| (f64::from(f[c]) - m).powi(2))
+                .sum::<f64>()
+                / n as f64;
+            mean_f[c] = m as f32;
+            std_f[c] = (v.sqrt() as f32).max(1e-3);
+        }
+        let hop_m = (places.corridor_m() / places.edges.len().max(1) as f32).max(0.05);
+        let speed = if cfg.speed_mps > 0.0 {
+            cfg.speed_mps
+        } else {
+            survey_speed(traces)
+        };
+        let pdr = if cfg.steps {
+            crate::floor::fit_pdr(traces, attitude)?.0
+        } else {
+            magloc_shared::pipeline::pdr::PdrParams {
+                step_m: 0.0,
+                ..magloc_shared::pipeline::pdr::PdrParams::DEFAULT
+            }
+        };
+        let mut m = PlaceFilter {
+            cfg,
+            attitude,
+            params: PlaceParams {
+                block: cfg.block as u16,
+                turn_blocks: cfg.turn_blocks as u8,
+                hop_m,
+                speed_mps: speed,
+                pdr,
+                speed_tau_s: cfg.speed_tau_s,
+                progress_spread: cfg.progress_spread,
+                p_turn_round: cfg.p_turn_round,
+                sigma: cfg.sigma,
+                turn_sigma: cfg.turn_sigma,
+                start_sigma_m: cfg.start_sigma_m,
+                fix_sigma_m: cfg.fix_sigma_m,
+                mode_radius_m: cfg.mode_radius_m,
+                bias_tau_s: cfg.bias_tau_s,
+                bias_max: cfg.bias_max,
+                mean: mean_f,
+                std: std_f,
+            },
+            pos: Vec::with_capacity(4 * n),
+            field: Vec::with_capacity(4 * n),
+            first: Vec::with_capacity(2 * (n + 1)),
+            next: Vec::with_capacity(2 * states),
+            turn: Vec::with_capacity(2 * states),
+        };
+        for (i, p) in places.places.iter().enumerate() {
+            for c in 0..2 {
+                m.pos.extend(q16(p.pos[c], POS_SCALE, "position (m)")?);
+                let z = ((p.field[c] - mean_f[c]) / std_f[c]).clamp(-30.0, 30.0);
+                m.field.extend(q16(z, FIELD_SCALE, "field")?);
+            }
+            for &j in &adj[i] {
+                m.next.extend((j as u16).to_le_bytes());
+            }
+        }
+        for f in &first {
+            m.first.extend((*f as u16).to_le_bytes());
+        }
+        for (sum, count) in &sums {
+            let r = if *count > 0 {
+                (*sum / f64::from(*count)) as f32
+            } else {
+                0.0
+            };
+            m.turn
+                .extend(q16(r.clamp(-30.0, 30.0), TURN_SCALE, "turn rate (rad/s)")?);
+        }
+        m.view()
+            .check()
+            .context("place filter: the map does not check")?;
+        Ok(m)
+    }
+
+    /// The map as stored in a weight file and run by the board.
+    pub fn view(&self) -> shared::PlaceMap<'_> {
+        shared::PlaceMap {
+            params: self.params,
+            pos: &self.pos,
+            field: &self.field,
+            first: &self.first,
+            next: &self.next,
+            turn: &self.turn,
+        }
+    }
+
+    /// The parameters it was built with.
+    pub fn config(&self) -> &PlaceConfig {
+        &self.cfg
+    }
+
+    /// Places in the map.
+    pub fn places(&self) -> usize {
+        self.view().places()
+    }
+
+    /// States (values of the belief).
+    pub fn len(&self) -> usize {
+        self.view().len()
+    }
+
+    /// Whether the map has no state.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Bytes of the stored map (its slices, not its parameters).
+    pub fn stored_bytes(&self) -> usize {
+        self.pos.len() + self.field.len() + self.first.len() + self.next.len() + self.turn.len()
+    }
+
+    /// Locates `t` from sample `from`, starting at `start` (None: not
+    /// known): the estimate at each sample of `at` (sorted), the last
+    /// block's ending at or before it.
+    ///
+    /// # Errors
+    /// An attitude the trace cannot give.
+    pub fn locate(
+        &self,
+        t: &OwnedTrace,
+        from: usize,
+        start: Option<[f32; 2]>,
+        at: &[usize],
+    ) -> Result<Vec<[f32; 2]>> {
+        let view = self.view();
+        let blocks: Vec<(usize, Block)> =
+            crate::pathfilter::blocks(t, self.attitude, self.cfg.block)?
+                .into_iter()
+                .filter(|b| b.0 >= from)
+                .collect();
+        let n = view.len();
+        let (mut p, mut a, mut b) = (vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
+        let mut bias = [0.0f32; 2];
+        view.start(&mut p, &mut bias, start);
+        let mut turns = TurnHistory::new();
+        let mut progress = Progress::new();
+        let att = crate::dataset::attitudes(t, self.attitude)?;
+        let rdt = 1.0 / t.sample_rate_hz;
+        let dt = self.cfg.block as f32 * rdt;
+        let mut next = 0usize;
+        let mut read = from;
+        let mut out = Vec::with_capacity(at.len());
+        for &q in at {
+            while let Some(&(end, f)) = blocks.get(next) {
+                if end > q {
+                    break;
+                }
+                while read <= end {
+                    let s = &t.samples[read];
+                    let world = rotate(quat(att[read]), s.mag);
+                    progress.push(&self.params, s.acc, att[read], world, rdt);
+                    read += 1;
+                }
+                let speed = progress.block(&self.params, dt);
+                let mut f = f;
+                f.turn = turns.push(f.turn, self.params.turn_blocks);
+                view.step(&mut p, &mut a, &mut b, &mut bias, f, speed, dt);
+                next += 1;
+            }
+            out.push(view.estimate(&p));
+        }
+        Ok(out)
+    }
+}
+
+/// The survey's walking speed: the ground truth's distance over its time,
+/// m/s (1.0 where it has none).
+fn survey_speed(traces: &[OwnedTrace]) -> f32 {
+    let (mut d, mut s) = (0.0f64, 0.0f64);
+    for t in traces {
+        let mut prev: Option<[f32; 2]> = None;
+        for x in &t.samples {
+            if let (Some(q), Some(p)) = (prev, x.position) {
+                d += f64::from((p[0] - q[0]).hypot(p[1] - q[1]));
+                s += 1.0 / f64::from(t.sample_rate_hz);
+            }
+            prev = x.position;
+        }
+    }
+    if d > 0.0 && s > 0.0 {
+        (d / s) as f32
+    } else {
+        1.0
+    }
+}
+
+/// The filter's deployable predictions at every window of `ds` (built from
+/// `traces`), from each trace's [`crate::dataset::noisy_starts`] position
+/// or, with `no_start`, from none.
+///
+/// # Errors
+/// As [`PlaceFilter::locate`].
+pub fn predict(
+    map: &PlaceFilter,
+    traces: &[OwnedTrace],
+    ds: &crate::dataset::Dataset,
+    start_noise_m: f64,
+    seed: u64,
+    no_start: bool,
+) -> Result<Vec<[f32; 2]>> {
+    let starts = crate::dataset::noisy_starts(ds, start_noise_m, seed);
+    let mut out = vec![[0.0f32; 2]; ds.windows.len()];
+    for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
+        let (Some(&first), Some(start)) = (tw.windows.first(), start) else {
+            continue;
+        };
+        let ends: Vec<usize> = tw.windows.iter().map(|&i| ds.windows[i].end).collect();
+        let from = ds.windows[first].end + 1;
+        let p = map.locate(t, from, (!no_start).then_some(start), &ends)?;
+        for (&i, q) in tw.windows.iter().zip(p) {
+            out[i] = q;
+        }
+    }
+    Ok(out)
+}
+
+/// The values [`fit`] tries for each parameter it chooses.
+pub const CANDIDATES: [(&str, [f32; 3]); 4] = [
+    ("sigma", [0.5, 0.7, 1.0]),
+    ("turn_sigma", [0.1, 0.15, 0.3]),
+    ("merge_m", [1.0, 1.5, 2.0]),
+    ("p_turn_round", [0.003, 0.01, 0.03]),
+];
+
+fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
+    match name {
+        "sigma" => cfg.sigma = v,
+        "turn_sigma" => cfg.turn_sigma = v,
+        // In spacings.
+        "merge_m" => cfg.merge_m = v * cfg.spacing_m,
+        "p_turn_round" => cfg.p_turn_round = v,
+        _ => unreachable!("a name of CANDIDATES"),
+    }
+}
+
+/// A point of a walk this near a place of the map is on it, metres.
+pub const ON_MAP_M: f32 = 1.5;
+
+/// The survey's walks each located on a map of the others, as walked and
+/// played backwards, from its true start: the mean error, metres, over a
+/// point a second where the walk is within [`ON_MAP_M`] of the map (None:
+/// fewer than two walks with ground truth, or no such point).
+///
+/// # Errors
+/// As [`PlaceFilter::build`] and [`PlaceFilter::locate`].
+pub fn left_out_error(
+    traces: &[OwnedTrace],
+    attitude: AttitudeSource,
+    cfg: PlaceConfig,
+) -> Result<Option<f64>> {
+    let walks: Vec<usize> = (0..traces.len())
+        .filter(|&i| traces[i].samples.iter().any(|s| s.position.is_some()))
+        .collect();
+    if walks.len() < 2 {
+        return Ok(None);
+    }
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for &k in &walks {
+        let others: Vec<OwnedTrace> = walks
+            .iter()
+            .filter(|&&i| i != k)
+            .map(|&i| traces[i].clone())
+            .collect();
+        let map = PlaceFilter::build(&others, attitude, cfg)?;
+        for t in [traces[k].clone(), traces[k].played_backwards()] {
+            let Some(from) = t.samples.iter().position(|s| s.position.is_some()) else {
+                continue;
+            };
+            let every = (t.sample_rate_hz.round() as usize).max(1);
+            let at: Vec<usize> = (from..t.samples.len())
+                .step_by(every)
+                .filter(|&i| t.samples[i].position.is_some())
+                .collect();
+            let est = map.locate(&t, from, t.samples[from].position, &at)?;
+            let v = map.view();
+            for (&i, e) in at.iter().zip(est) {
+                let p = t.samples[i].position.expect("filtered");
+                // Only where the walk is on the others' map: elsewhere no
+                // state of it is right, whatever the parameters.
+                let on_map = (0..v.places()).any(|j| {
+                    let q = v.pos(j);
+                    (q[0] - p[0]).hypot(q[1] - p[1]) <= ON_MAP_M
+                });
+                if !on_map {
+                    continue;
+                }
+                sum += f64::from((e[0] - p[0]).hypot(e[1] - p[1]));
+                n += 1;
+            }
+        }
+    }
+    Ok((n > 0).then(|| sum / n as f64))
+}
+
+/// Chooses the parameters not in `keep` on the survey: each in turn over
+/// a few values ([`CANDIDATES`]), twice round, by [`left_out_error`].
+/// Returns the config and a line saying what was chosen (the config as
+/// given where the survey has fewer than two walks).
+///
+/// # Errors
+/// As [`left_out_error`].
+pub fn fit(
+    traces: &[OwnedTrace],
+    attitude: AttitudeSource,
+    base: PlaceConfig,
+    keep: &[String],
+) -> Result<(PlaceConfig, String)> {
+    base.validate()?;
+    let Some(mut best) = left_out_error(traces, attitude, base)? else {
+        return Ok((
+            base,
+            "fewer than two survey walks: the parameters as given".into(),
+        ));
+    };
+    let first = best;
+    let mut cfg = base;
+    for _ in 0..2 {
+        for (name, values) in CANDIDATES {
+            if keep.iter().any(|k| k == name) {
+                continue;
+            }
+            for v in values {
+                let mut c = cfg;
+                set(&mut c, name, v);
+                if c == cfg {
+                    continue;
+                }
+                if let Some(e) = left_out_error(traces, attitude, c)? {
+                    if e < best {
+                        best = e;
+                        cfg = c;
+                    }
+                }
+            }
+        }
+    }
+    Ok((
+        cfg,
+        format!(
+            "chosen on the survey (each walk left out, as walked and backwards, where on the others' map): sigma {}, turn_sigma {}, merge_m {}, p_turn_round {}: {best:.2} m (the defaults' {first:.2} m)",
+            cfg.sigma, cfg.turn_sigma, cfg.merge_m, cfg.p_turn_round
+        ),
+    ))
+}

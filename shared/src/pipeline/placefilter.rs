@@ -1,0 +1,671 @@
+//! The place filter: a hidden Markov model over a map of places and the
+//! direction of travel through them; the same code on the board and on the
+//! host.
+//!
+//! The survey is stored as *places* (a place every `spacing` metres along
+//! each survey walk, the visits of any walk and direction that are the same
+//! place pooled) joined by edges that can be walked both ways. A state is
+//! a place and the neighbour the walker is heading to: an entry of the
+//! place's adjacency list, so that the states are the map's edges, each in
+//! both directions, and the map grows with the metres of corridor, not with
+//! how long the survey walked.
+//!
+//! Every block of readings moves the mass on by 0 to 3 places (a
+//! discretised Gaussian about the distance the walker is expected to have
+//! gone, in places), onwards through each place's other neighbours (a dead
+//! end turns the walker round), and lets a little of it turn round where it
+//! is. It weighs each state by its place's field (`|m_h|`, `m_z`, world
+//! frame, standardised, after the walk's own offset, as the path filter
+//! does) and by the turn the survey made there in that direction of travel
+//! (the world-frame gyroscope's vertical rate averaged over the last
+//! [`crate::pipeline::pathfilter::Turn::blocks`] blocks; a direction the
+//! survey never walked takes the other direction's turn ahead of the place,
+//! negated, which is what walking it backwards gives).
+//!
+//! The map is borrowed from a weight file (little-endian integers, checked
+//! by [`PlaceMap::check`]); the belief is two `f32` slices of one value per
+//! state that the caller owns. Nothing allocates, nothing panics.
+
+use serde::{Deserialize, Serialize};
+
+use crate::pipeline::pathfilter::{normalise, FIELD_SCALE, MAX_TURN_BLOCKS, POS_SCALE, TURN_SCALE};
+pub use crate::pipeline::pathfilter::{Block, BlockMean, MapError, TurnHistory};
+use crate::pipeline::pdr::{PdrParams, StepDetector};
+
+/// The filter's parameters, as the trainer chose them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct PlaceParams {
+    /// Readings per update.
+    pub block: u16,
+    /// Blocks the turn rates are averaged over, 1 to [`MAX_TURN_BLOCKS`].
+    pub turn_blocks: u8,
+    /// Metres between places along an edge, on average.
+    pub hop_m: f32,
+    /// The walker's expected speed where no step tells, metres a second.
+    pub speed_mps: f32,
+    /// The step model ([`Progress`]); a step length of 0: no steps, the
+    /// expected speed alone moves the belief (a robot's wheels, a trace
+    /// without an accelerometer).
+    pub pdr: PdrParams,
+    /// Time constant of the speed followed from the steps, seconds.
+    pub speed_tau_s: f32,
+    /// Standard deviation of the distance gone in a block, as a share of
+    /// the expected distance, and its floor in places.
+    pub progress_spread: f32,
+    /// Probability per block of turning round where one is.
+    pub p_turn_round: f32,
+    /// Standard deviation of a place's standardised field.
+    pub sigma: f32,
+    /// Standard deviation of a block's averaged turn rate about a state's,
+    /// rad/s.
+    pub turn_sigma: f32,
+    /// Standard deviation of the start position, metres.
+    pub start_sigma_m: f32,
+    /// Standard deviation of the network's position, metres.
+    pub fix_sigma_m: f32,
+    /// The estimate averages the places this near the most probable one.
+    pub mode_radius_m: f32,
+    /// Time constant of the walk's field offset, seconds (0: off).
+    pub bias_tau_s: f32,
+    /// Largest offset followed, in the field's own unit.
+    pub bias_max: f32,
+    /// Mean of `|m_h|` and `m_z` over the map (the standardisation).
+    pub mean: [f32; 2],
+    /// Their standard deviations.
+    pub std: [f32; 2],
+}
+
+/// A map of places, borrowed from a weight file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlaceMap<'a> {
+    /// The parameters.
+    pub params: PlaceParams,
+    /// `x, y` per place, `i16` decimetres.
+    #[serde(borrow)]
+    pub pos: &'a [u8],
+    /// `|m_h|, m_z` per place, standardised, `i16` in 1/1024ths.
+    #[serde(borrow)]
+    pub field: &'a [u8],
+    /// The first state of each place and one past the last state, `u16`
+    /// (`places + 1` values, the first 0, never decreasing).
+    #[serde(borrow)]
+    pub first: &'a [u8],
+    /// The neighbours, `u16` place indices, place after place: one state
+    /// each (at the place, heading to that neighbour).
+    #[serde(borrow)]
+    pub next: &'a [u8],
+    /// The turn rate per state, `i16` in 1/1024ths of a rad/s.
+    #[serde(borrow)]
+    pub turn: &'a [u8],
+}
+
+fn i16_at(b: &[u8], i: usize) -> i16 {
+    i16::from_le_bytes([b[2 * i], b[2 * i + 1]])
+}
+
+fn u16_at(b: &[u8], i: usize) -> usize {
+    usize::from(u16::from_le_bytes([b[2 * i], b[2 * i + 1]]))
+}
+
+fn positive(v: f32) -> bool {
+    v.is_finite() && v > 0.0
+}
+
+/// The most places a block may move the walker on.
+pub const MAX_HOPS: usize = 3;
+
+impl PlaceMap<'_> {
+    /// Number of places.
+    pub fn places(&self) -> usize {
+        (self.first.len() / 2).saturating_sub(1)
+    }
+
+    /// Place `i`'s states: at `i`, heading to each of its neighbours.
+    fn states_of(&self, i: usize) -> core::ops::Range<usize> {
+        u16_at(self.first, i)..u16_at(self.first, i + 1)
+    }
+
+    /// Number of states (one value of the belief each).
+    pub fn len(&self) -> usize {
+        self.next.len() / 2
+    }
+
+    /// Whether the map has no state (refused by [`PlaceMap::check`]).
+    pub fn is_empty(&self) -> bool {
+        self.next.is_empty()
+    }
+
+    /// Place `i`'s position, metres.
+    pub fn pos(&self, i: usize) -> [f32; 2] {
+        [
+            f32::from(i16_at(self.pos, 2 * i)) / POS_SCALE,
+            f32::from(i16_at(self.pos, 2 * i + 1)) / POS_SCALE,
+        ]
+    }
+
+    fn field(&self, i: usize) -> [f32; 2] {
+        [
+            f32::from(i16_at(self.field, 2 * i)) / FIELD_SCALE,
+            f32::from(i16_at(self.field, 2 * i + 1)) / FIELD_SCALE,
+        ]
+    }
+
+    /// State `s`'s turn rate, rad/s.
+    pub fn turn(&self, s: usize) -> f32 {
+        f32::from(i16_at(self.turn, s)) / TURN_SCALE
+    }
+
+    /// Checks every length against the place and state counts, every
+    /// neighbour (in range, not the place itself, and listing the place
+    /// back), and every parameter.
+    ///
+    /// # Errors
+    /// [`MapError::Shape`] (`"place_map"`) or [`MapError::BadValue`]
+    /// naming the parameter.
+    pub fn check(&self) -> Result<(), MapError> {
+        let n = self.places();
+        let shape = Err(MapError::Shape("place_map"));
+        if self.first.len() % 2 != 0 || n == 0 || n >= usize::from(u16::MAX) {
+            return shape;
+        }
+        let states = self.len();
+        if u16_at(self.first, 0) != 0
+            || u16_at(self.first, n) != states
+            || (0..n).any(|i| u16_at(self.first, i) > u16_at(self.first, i + 1))
+        {
+            return shape;
+        }
+        if states == 0
+            || self.pos.len() != 4 * n
+            || self.field.len() != 4 * n
+            || self.next.len() != 2 * states
+            || self.turn.len() != 2 * states
+        {
+            return shape;
+        }
+        for i in 0..n {
+            for s in self.states_of(i) {
+                let j = u16_at(self.next, s);
+                if j >= n || j == i || self.state(j, i).is_none() {
+                    return shape;
+                }
+            }
+        }
+        let p = &self.params;
+        if p.block == 0 {
+            return Err(MapError::BadValue("place_map.block"));
+        }
+        if !(1..=MAX_TURN_BLOCKS).contains(&usize::from(p.turn_blocks)) {
+            return Err(MapError::BadValue("place_map.turn_blocks"));
+        }
+        for (name, v) in [
+            ("place_map.hop_m", p.hop_m),
+            ("place_map.speed_mps", p.speed_mps),
+            ("place_map.progress_spread", p.progress_spread),
+            ("place_map.sigma", p.sigma),
+            ("place_map.turn_sigma", p.turn_sigma),
+            ("place_map.start_sigma_m", p.start_sigma_m),
+            ("place_map.fix_sigma_m", p.fix_sigma_m),
+            ("place_map.mode_radius_m", p.mode_radius_m),
+            ("place_map.std", p.std[0]),
+            ("place_map.std", p.std[1]),
+        ] {
+            if !positive(v) {
+                return Err(MapError::BadValue(name));
+            }
+        }
+        if !(p.mean[0].is_finite() && p.mean[1].is_finite()) {
+            return Err(MapError::BadValue("place_map.mean"));
+        }
+        if p.pdr.step_m != 0.0 && p.pdr.invalid().is_some() {
+            return Err(MapError::BadValue("place_map.pdr"));
+        }
+        if !positive(p.speed_tau_s) {
+            return Err(MapError::BadValue("place_map.speed_tau_s"));
+        }
+        if !(p.p_turn_round.is_finite() && (0.0..1.0).contains(&p.p_turn_round)) {
+            return Err(MapError::BadValue("place_map.p_turn_round"));
+        }
+        if !(p.bias_tau_s.is_finite() && p.bias_tau_s >= 0.0) {
+            return Err(MapError::BadValue("place_map.bias_tau_s"));
+        }
+        if !(p.bias_max.is_finite() && p.bias_max >= 0.0) {
+            return Err(MapError::BadValue("place_map.bias_max"));
+        }
+        Ok(())
+    }
+
+    /// The state at place `i` heading to `j`, if they are neighbours.
+    pub fn state(&self, i: usize, j: usize) -> Option<usize> {
+        self.states_of(i).find(|&s| u16_at(self.next, s) == j)
+    }
+
+    /// Every state in order with its place: `(state, place)`.
+    fn each(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        (0..self.places()).flat_map(move |i| self.states_of(i).map(move |s| (s, i)))
+    }
+
+    /// The belief at the start: a Gaussian of `start_sigma_m` about
+    /// `start` over the states' places (both ways alike), or uniform
+    /// without one; the walk's offset zeroed.
+    pub fn start(&self, p: &mut [f32], bias: &mut [f32; 2], start: Option<[f32; 2]>) {
+        let s2 = 2.0 * self.params.start_sigma_m * self.params.start_sigma_m;
+        let n = self.len();
+        for (s, i) in self.each() {
+            p[s] = match start {
+                Some(start) => {
+                    let q = self.pos(i);
+                    let d2 = (q[0] - start[0]) * (q[0] - start[0])
+                        + (q[1] - start[1]) * (q[1] - start[1]);
+                    libm::expf(-d2 / s2)
+                }
+                None => 1.0,
+            };
+        }
+        normalise(&mut p[..n]);
+        *bias = [0.0; 2];
+    }
+
+    /// The probabilities of moving on 0 to [`MAX_HOPS`] places in a block
+    /// of `dt` seconds at `speed` m/s.
+    pub fn moves(&self, speed: f32, dt: f32) -> [f32; MAX_HOPS + 1] {
+        let par = &self.params;
+        let h = speed * dt / par.hop_m;
+        let sd = (par.progress_spread * h).max(0.5);
+        let mut m = [0.0f32; MAX_HOPS + 1];
+        let mut total = 0.0;
+        for (k, v) in m.iter_mut().enumerate() {
+            let d = (k as f32 - h) / sd;
+            *v = libm::expf(-0.5 * d * d);
+            total += *v;
+        }
+        m.iter_mut().for_each(|v| *v /= total);
+        m
+    }
+
+    /// Moves the mass of `from` on by one place into `to` (zeroed first):
+    /// from the state at `i` heading to `j` to the states at `j` heading
+    /// on to its other neighbours, evenly (back to `i` at a dead end).
+    fn hop(&self, from: &[f32], to: &mut [f32]) {
+        to.iter_mut().for_each(|v| *v = 0.0);
+        for (s, i) in self.each() {
+            let m = from[s];
+            if m < 1e-12 {
+                continue;
+            }
+            let on = self.states_of(u16_at(self.next, s));
+            if on.len() <= 1 {
+                // A dead end: the walker turns round.
+                to[on.start] += m;
+                continue;
+            }
+            let share = m / (on.len() - 1) as f32;
+            for t in on {
+                if u16_at(self.next, t) != i {
+                    to[t] += share;
+                }
+            }
+        }
+    }
+
+    /// One block: moves the mass of `p` (with `a` and `b` as scratch, each
+    /// at least [`PlaceMap::len`] values), weighs it by the block's mean
+    /// field (not standardised) after the walk's offset `bias` and by its
+    /// averaged turn rate, and follows the offset over the block's `dt`
+    /// seconds, in which the walker went at `speed` m/s ([`Progress`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &self,
+        p: &mut [f32],
+        a: &mut [f32],
+        b: &mut [f32],
+        bias: &mut [f32; 2],
+        block: Block,
+        speed: f32,
+        dt: f32,
+    ) {
+        let n = self.len();
+        let (p, a, b) = (&mut p[..n], &mut a[..n], &mut b[..n]);
+        let par = &self.params;
+        let moves = self.moves(speed, dt);
+        // Turning round where one is: from heading to one neighbour to
+        // heading to the others (in a corridor, the one it came from).
+        if par.p_turn_round > 0.0 {
+            a.copy_from_slice(p);
+            for i in 0..self.places() {
+                let own = self.states_of(i);
+                if own.len() > 1 {
+                    for s in own.clone() {
+                        let m = a[s] * par.p_turn_round;
+                        p[s] -= m;
+                        let share = m / (own.len() - 1) as f32;
+                        for t in own.clone() {
+                            if t != s {
+                                p[t] += share;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // b accumulates the moved belief; a holds the mass after k hops.
+        for (v, m) in b.iter_mut().zip(p.iter()) {
+            *v = m * moves[0];
+        }
+        for &mk in &moves[1..] {
+            self.hop(p, a);
+            p.copy_from_slice(a);
+            for (v, m) in b.iter_mut().zip(p.iter()) {
+                *v += m * mk;
+            }
+        }
+        let raw = block.field;
+        let z = [
+            (raw[0] - par.mean[0]) / par.std[0],
+            (raw[1] - par.mean[1]) / par.std[1],
+        ];
+        let o = [z[0] - bias[0], z[1] - bias[1]];
+        let w = 0.5 / (par.sigma * par.sigma);
+        let wt = 0.5 / (par.turn_sigma * par.turn_sigma);
+        for (s, i) in self.each() {
+            let q = b[s];
+            if q == 0.0 {
+                p[s] = 0.0;
+                continue;
+            }
+            let f = self.field(i);
+            let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
+            let dr = block.turn - self.turn(s);
+            p[s] = q * (libm::expf(-w * d2) + 1e-3) * (libm::expf(-wt * dr * dr) + 1e-3);
+        }
+        normalise(p);
+        if par.bias_tau_s > 0.0 {
+            let mut expected = [0.0f32; 2];
+            for (s, i) in self.each() {
+                let f = self.field(i);
+                expected[0] += p[s] * f[0];
+                expected[1] += p[s] * f[1];
+            }
+            let a = (dt / par.bias_tau_s).clamp(0.0, 1.0);
+            for c in 0..2 {
+                let lim = par.bias_max / par.std[c];
+                let r = z[c] - expected[c];
+                #[allow(clippy::manual_clamp)]
+                let v = ((1.0 - a) * bias[c] + a * r).max(-lim).min(lim);
+                bias[c] = v;
+            }
+        }
+    }
+
+    /// Weighs `p` by a position estimate (the network's).
+    pub fn fix(&self, p: &mut [f32], at: [f32; 2]) {
+        let w = 0.5 / (self.params.fix_sigma_m * self.params.fix_sigma_m);
+        for (s, i) in self.each() {
+            let q = self.pos(i);
+            let d2 = (q[0] - at[0]) * (q[0] - at[0]) + (q[1] - at[1]) * (q[1] - at[1]);
+            p[s] *= libm::expf(-w * d2) + 1e-6;
+        }
+        normalise(&mut p[..self.len()]);
+    }
+
+    /// The estimate: the posterior mean of the places within
+    /// `mode_radius_m` of the most probable state's.
+    pub fn estimate(&self, p: &[f32]) -> [f32; 2] {
+        let mut best = (0usize, -1.0f32);
+        for (s, i) in self.each() {
+            if p[s] > best.1 {
+                best = (i, p[s]);
+            }
+        }
+        let c = self.pos(best.0);
+        let r2 = self.params.mode_radius_m * self.params.mode_radius_m;
+        let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
+        for (s, i) in self.each() {
+            let q = self.pos(i);
+            if (q[0] - c[0]) * (q[0] - c[0]) + (q[1] - c[1]) * (q[1] - c[1]) <= r2 {
+                sx += p[s] * q[0];
+                sy += p[s] * q[1];
+                sw += p[s];
+            }
+        }
+        if sw > 0.0 {
+            [sx / sw, sy / sw]
+        } else {
+            c
+        }
+    }
+}
+
+/// The walker's speed, from steps where the map has a step model, else the
+/// map's expected speed.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Progress {
+    detector: StepDetector,
+    walked: f32,
+    speed: f32,
+    primed: bool,
+}
+
+impl Progress {
+    /// No reading yet.
+    pub const fn new() -> Self {
+        Progress {
+            detector: StepDetector::new(),
+            walked: 0.0,
+            speed: 0.0,
+            primed: false,
+        }
+    }
+
+    /// One reading (as [`StepDetector::push`]).
+    pub fn push(
+        &mut self,
+        par: &PlaceParams,
+        acc: [f32; 3],
+        orientation: [f32; 4],
+        world: [f32; 3],
+        dt: f32,
+    ) {
+        if par.pdr.step_m > 0.0 {
+            if let Some(e) = self.detector.push(&par.pdr, acc, orientation, world, dt) {
+                self.walked += e.length;
+            }
+        }
+    }
+
+    /// The end of a block of `dt` seconds: the speed followed over it.
+    pub fn block(&mut self, par: &PlaceParams, dt: f32) -> f32 {
+        if par.pdr.step_m <= 0.0 {
+            return par.speed_mps;
+        }
+        let v = if dt > 0.0 { self.walked / dt } else { 0.0 };
+        self.walked = 0.0;
+        if self.primed {
+            let a = dt / (par.speed_tau_s + dt);
+            self.speed += a * (v - self.speed);
+        } else {
+            self.speed = v;
+            self.primed = true;
+        }
+        self.speed
+    }
+
+    /// Forgets everything.
+    pub fn clear(&mut self) {
+        *self = Progress::new();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use std::vec::Vec;
+
+    /// A corridor of `n` places 0.5 m apart along x, each with its own
+    /// field, joined in a line: its stored slices.
+    struct Corridor {
+        pos: Vec<u8>,
+        field: Vec<u8>,
+        first: Vec<u8>,
+        next: Vec<u8>,
+        turn: Vec<u8>,
+    }
+
+    fn field_at(i: usize) -> [f32; 2] {
+        // Distinct along the corridor, and not symmetric about its middle.
+        let x = i as f32;
+        [libm::sinf(0.7 * x) + 0.02 * x, libm::cosf(0.45 * x)]
+    }
+
+    fn corridor(n: usize) -> Corridor {
+        let mut c = Corridor {
+            pos: Vec::new(),
+            field: Vec::new(),
+            first: Vec::new(),
+            next: Vec::new(),
+            turn: Vec::new(),
+        };
+        let mut s = 0u16;
+        for i in 0..n {
+            for v in [i as f32 * 0.5 * POS_SCALE, 0.0] {
+                c.pos.extend((v as i16).to_le_bytes());
+            }
+            for v in field_at(i) {
+                c.field.extend(((v * FIELD_SCALE) as i16).to_le_bytes());
+            }
+            c.first.extend(s.to_le_bytes());
+            for j in [i.wrapping_sub(1), i + 1] {
+                if j < n {
+                    c.next.extend((j as u16).to_le_bytes());
+                    c.turn.extend(0i16.to_le_bytes());
+                    s += 1;
+                }
+            }
+        }
+        c.first.extend(s.to_le_bytes());
+        c
+    }
+
+    fn params() -> PlaceParams {
+        PlaceParams {
+            block: 25,
+            turn_blocks: 3,
+            hop_m: 0.5,
+            speed_mps: 1.0,
+            pdr: PdrParams {
+                step_m: 0.0,
+                ..PdrParams::DEFAULT
+            },
+            speed_tau_s: 1.0,
+            progress_spread: 0.5,
+            p_turn_round: 0.01,
+            sigma: 0.3,
+            turn_sigma: 0.15,
+            start_sigma_m: 3.0,
+            fix_sigma_m: 6.0,
+            mode_radius_m: 2.0,
+            bias_tau_s: 0.0,
+            bias_max: 0.0,
+            mean: [0.0; 2],
+            std: [1.0; 2],
+        }
+    }
+
+    fn map(c: &Corridor) -> PlaceMap<'_> {
+        PlaceMap {
+            params: params(),
+            pos: &c.pos,
+            field: &c.field,
+            first: &c.first,
+            next: &c.next,
+            turn: &c.turn,
+        }
+    }
+
+    /// Walks the corridor from place `a` to place `b` at 1 m/s (a place
+    /// every half second, a block each), from a start 2 m off: the largest
+    /// error after the first 4 m.
+    fn walk(m: &PlaceMap<'_>, a: usize, b: usize) -> f32 {
+        let n = m.len();
+        let (mut p, mut x, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let mut bias = [0.0; 2];
+        let s = m.pos(a);
+        m.start(&mut p, &mut bias, Some([s[0] + 2.0, s[1]]));
+        let order: Vec<usize> = if a < b {
+            (a..=b).collect()
+        } else {
+            (b..=a).rev().collect()
+        };
+        let mut worst = 0.0f32;
+        for (k, &i) in order.iter().enumerate() {
+            let block = Block {
+                field: field_at(i),
+                turn: 0.0,
+            };
+            m.step(&mut p, &mut x, &mut y, &mut bias, block, 1.0, 0.5);
+            let e = m.estimate(&p);
+            let t = m.pos(i);
+            if k >= 8 {
+                worst = worst.max((e[0] - t[0]).hypot(e[1] - t[1]));
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn a_corridor_is_followed_both_ways() {
+        let c = corridor(60);
+        let m = map(&c);
+        assert_eq!(m.check(), Ok(()));
+        assert_eq!((m.places(), m.len()), (60, 118));
+        let fwd = walk(&m, 5, 55);
+        let back = walk(&m, 55, 5);
+        assert!(fwd < 1.0 && back < 1.0, "{fwd} m, {back} m");
+    }
+
+    #[test]
+    fn moves_follow_the_speed() {
+        let c = corridor(10);
+        let m = map(&c);
+        let still = m.moves(0.0, 0.5);
+        let walking = m.moves(1.0, 0.5);
+        for v in [still, walking] {
+            assert!((v.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        }
+        assert!(still[0] > 0.7, "{still:?}");
+        assert!(
+            walking[1] > walking[0] && walking[1] > walking[3],
+            "{walking:?}"
+        );
+    }
+
+    #[test]
+    fn a_bad_map_is_refused_by_name() {
+        let c = corridor(10);
+        // A neighbour that does not list the place back.
+        let mut next = c.next.clone();
+        next[0] = 5;
+        let bad = PlaceMap {
+            next: &next,
+            ..map(&c)
+        };
+        assert_eq!(bad.check(), Err(MapError::Shape("place_map")));
+        // The state count's end not where the neighbours end.
+        let short = PlaceMap {
+            next: &c.next[..c.next.len() - 2],
+            ..map(&c)
+        };
+        assert_eq!(short.check(), Err(MapError::Shape("place_map")));
+        let mut m = map(&c);
+        m.params.sigma = f32::NAN;
+        assert_eq!(m.check(), Err(MapError::BadValue("place_map.sigma")));
+        let mut m = map(&c);
+        m.params.p_turn_round = 1.0;
+        assert_eq!(m.check(), Err(MapError::BadValue("place_map.p_turn_round")));
+        let mut m = map(&c);
+        m.params.turn_blocks = 0;
+        assert_eq!(m.check(), Err(MapError::BadValue("place_map.turn_blocks")));
+    }
+}
