@@ -7,9 +7,12 @@
 #     (`magloc backwards`: mirrored times, the gyroscope's rates negated);
 #   - IPIN floor 0, leave one route out: each trial's rep 3 with a map of
 #     the other four trials' reps 1-2.
+# The place filter (not yet in a weight file) runs from the same configs
+# with `magloc places --locate`, its parameters chosen on each survey.
 # Prints one line a protocol and localiser: the five means, their mean, and
 # the median and p90 of the first draw.
 #   tools/protocols.sh [MAGLOC] [OUTDIR]
+# LOCALISERS="path floor places" (the default) picks which run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 M=${1:-${CARGO_TARGET_DIR:-target}/release/magloc}
@@ -17,6 +20,7 @@ OUT=${2:-$(mktemp -d)}
 DATA=${MAGLOC_DATA:-../shared/data}
 IPIN="$DATA/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)"
 mkdir -p "$OUT"
+LOCALISERS=${LOCALISERS:-path floor places}
 
 # A copy of configs/ipin-floor0.toml with the data root made absolute and
 # sed expressions applied.
@@ -47,6 +51,26 @@ five() {
         "$(printf '%s\n' "${means[@]}" | awk '{s += $1} END {print s / NR}')" "$med" "$p90"
 }
 
+# The same for the place filter on a config: "m1 .. m5 | mean (median,
+# p90 of draw 1)"; extra arguments go to `magloc places`.
+five_places() {
+    local c=$1
+    shift
+    local means=() med p90
+    for s in 1 2 3 4 5; do
+        local row
+        row=$("$M" places --config "$c" --locate --seed "$s" "$@" 2>/dev/null | tail -n 1)
+        means+=("$(echo "$row" | sed -E 's/.*deployable mean ([0-9.]+) m.*/\1/')")
+        if [ "$s" = 1 ]; then
+            med=$(echo "$row" | sed -E 's/.*median ([0-9.]+) m.*/\1/')
+            p90=$(echo "$row" | sed -E 's/.*p90 ([0-9.]+) m.*/\1/')
+        fi
+    done
+    printf '%s ' "${means[@]}"
+    printf '| mean %.2f m (median %.2f, p90 %.2f)\n' \
+        "$(printf '%s\n' "${means[@]}" | awk '{s += $1} END {print s / NR}')" "$med" "$p90"
+}
+
 # The map's origin: every IPIN floor 0 trace of these protocols is imported
 # in the frame of the weight files (a file brings others into its own, but
 # the protocol should not depend on that).
@@ -54,7 +78,13 @@ ORIGIN=49.461,11.110
 "$M" import --format ipin --origin "$ORIGIN" --input "$IPIN"/IPIN2023_T3_TrainingTrial0?_repetition03.txt --output "$OUT/rep3" 2>/dev/null
 "$M" backwards --input "$OUT"/rep3/*.mlt --output "$OUT/rep3-backwards" 2>/dev/null
 
-for loc in path floor; do
+for loc in $LOCALISERS; do
+    if [ "$loc" = places ]; then
+        c=$(config floor0-places)
+        echo "ipin-floor0 reps 1-2 -> 3, places: $(five_places "$c")"
+        echo "ipin-floor0 reps 1-2 -> 3 played backwards, places: $(five_places "$c" --backwards)"
+        continue
+    fi
     c=$(config "floor0-$loc" -e "s|^localiser = .*|localiser = \"$loc\"|")
     "$M" export --config "$c" --output "$OUT/floor0-$loc.mlw" >/dev/null 2>&1
     echo "ipin-floor0 reps 1-2 -> 3, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3/*.mlt)"
@@ -67,7 +97,14 @@ for t in 1 2 3 4 5; do
             printf '"IPIN2023_T3_TrainingTrial0%s_repetition01.txt", "IPIN2023_T3_TrainingTrial0%s_repetition02.txt", ' "$o" "$o"
         fi
     done)
-    for loc in path floor; do
+    for loc in $LOCALISERS; do
+        if [ "$loc" = places ]; then
+            c=$(config "lor$t-places" \
+                -e "s|^train = .*|train = [${others%, }]|" \
+                -e "s|^test = .*|test = [\"IPIN2023_T3_TrainingTrial0${t}_repetition03.txt\"]|")
+            echo "ipin-floor0 leave route $t out, places: $(five_places "$c")"
+            continue
+        fi
         c=$(config "lor$t-$loc" \
             -e "s|^train = .*|train = [${others%, }]|" \
             -e "s|^test = .*|test = [\"IPIN2023_T3_TrainingTrial0${t}_repetition03.txt\"]|" \
