@@ -31,6 +31,16 @@ config() {
     echo "$OUT/$name.toml"
 }
 
+# "m1 .. m5 | mean (median, p90)" from the first draw's median and p90 and
+# the five means.
+summary() {
+    local med=$1 p90=$2
+    shift 2
+    printf '%s ' "$@"
+    printf '| mean %.2f m (median %.2f, p90 %.2f)\n' \
+        "$(printf '%s\n' "$@" | awk '{s += $1} END {print s / NR}')" "$med" "$p90"
+}
+
 # Five start draws of `eval` on the traces given: "m1 m2 m3 m4 m5 | mean
 # (median, p90 of draw 1)".
 five() {
@@ -46,9 +56,7 @@ five() {
             p90=$(echo "$row" | awk -F'|' '{gsub(/ m/, "", $7); print $7 + 0}')
         fi
     done
-    printf '%s ' "${means[@]}"
-    printf '| mean %.2f m (median %.2f, p90 %.2f)\n' \
-        "$(printf '%s\n' "${means[@]}" | awk '{s += $1} END {print s / NR}')" "$med" "$p90"
+    summary "$med" "$p90" "${means[@]}"
 }
 
 # The same for the place filter on a config: "m1 .. m5 | mean (median,
@@ -66,9 +74,7 @@ five_places() {
             p90=$(echo "$row" | sed -E 's/.*p90 ([0-9.]+) m.*/\1/')
         fi
     done
-    printf '%s ' "${means[@]}"
-    printf '| mean %.2f m (median %.2f, p90 %.2f)\n' \
-        "$(printf '%s\n' "${means[@]}" | awk '{s += $1} END {print s / NR}')" "$med" "$p90"
+    summary "$med" "$p90" "${means[@]}"
 }
 
 # The map's origin: every IPIN floor 0 trace of these protocols is imported

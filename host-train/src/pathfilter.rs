@@ -455,6 +455,31 @@ pub fn predict(
     seed: u64,
     no_start: bool,
 ) -> Result<Vec<[f32; 2]>> {
+    predict_with(
+        traces,
+        ds,
+        start_noise_m,
+        seed,
+        no_start,
+        |t, from, start, at| locate(map, t, from, start, at),
+    )
+}
+
+/// A causal localiser's deployable predictions at every window of `ds`
+/// (built from `traces`): `locate(trace, from, start, window ends)` from
+/// each trace's [`crate::dataset::noisy_starts`] position, or from none
+/// with `no_start`.
+///
+/// # Errors
+/// `locate`'s.
+pub fn predict_with(
+    traces: &[OwnedTrace],
+    ds: &crate::dataset::Dataset,
+    start_noise_m: f64,
+    seed: u64,
+    no_start: bool,
+    locate: impl Fn(&OwnedTrace, usize, Option<[f32; 2]>, &[usize]) -> Result<Vec<[f32; 2]>>,
+) -> Result<Vec<[f32; 2]>> {
     let starts = crate::dataset::noisy_starts(ds, start_noise_m, seed);
     let mut out = vec![[0.0f32; 2]; ds.windows.len()];
     for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
@@ -467,7 +492,7 @@ pub fn predict(
         // the attitude has settled, no start gives 19.8 m on IPIN floor 0
         // against 2.85 m).
         let from = ds.windows[first].end + 1;
-        let p = locate(map, t, from, (!no_start).then_some(start), &ends)?;
+        let p = locate(t, from, (!no_start).then_some(start), &ends)?;
         for (&i, q) in tw.windows.iter().zip(p) {
             out[i] = q;
         }

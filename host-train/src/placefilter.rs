@@ -433,7 +433,7 @@ fn survey_speed(traces: &[OwnedTrace]) -> f32 {
 
 /// The filter's deployable predictions at every window of `ds` (built from
 /// `traces`), from each trace's [`crate::dataset::noisy_starts`] position
-/// or, with `no_start`, from none.
+/// or, with `no_start`, from none ([`crate::pathfilter::predict_with`]).
 ///
 /// # Errors
 /// As [`PlaceFilter::locate`].
@@ -445,20 +445,14 @@ pub fn predict(
     seed: u64,
     no_start: bool,
 ) -> Result<Vec<[f32; 2]>> {
-    let starts = crate::dataset::noisy_starts(ds, start_noise_m, seed);
-    let mut out = vec![[0.0f32; 2]; ds.windows.len()];
-    for ((tw, t), start) in ds.traces.iter().zip(traces).zip(starts) {
-        let (Some(&first), Some(start)) = (tw.windows.first(), start) else {
-            continue;
-        };
-        let ends: Vec<usize> = tw.windows.iter().map(|&i| ds.windows[i].end).collect();
-        let from = ds.windows[first].end + 1;
-        let p = map.locate(t, from, (!no_start).then_some(start), &ends)?;
-        for (&i, q) in tw.windows.iter().zip(p) {
-            out[i] = q;
-        }
-    }
-    Ok(out)
+    crate::pathfilter::predict_with(
+        traces,
+        ds,
+        start_noise_m,
+        seed,
+        no_start,
+        |t, from, start, at| map.locate(t, from, start, at),
+    )
 }
 
 /// The values [`fit`] tries for each parameter it chooses.

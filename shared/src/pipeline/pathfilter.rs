@@ -183,16 +183,46 @@ pub struct PathMap<'a> {
     pub turn: Option<Turn<'a>>,
 }
 
-fn i16_at(b: &[u8], i: usize) -> i16 {
+pub(crate) fn i16_at(b: &[u8], i: usize) -> i16 {
     i16::from_le_bytes([b[2 * i], b[2 * i + 1]])
 }
 
-fn u16_at(b: &[u8], i: usize) -> u16 {
+pub(crate) fn u16_at(b: &[u8], i: usize) -> u16 {
     u16::from_le_bytes([b[2 * i], b[2 * i + 1]])
 }
 
-fn positive(v: f32) -> bool {
+pub(crate) fn positive(v: f32) -> bool {
     v.is_finite() && v > 0.0
+}
+
+/// `raw` standardised by `mean` and `std`.
+pub(crate) fn standardised(raw: [f32; 2], mean: [f32; 2], std: [f32; 2]) -> [f32; 2] {
+    [(raw[0] - mean[0]) / std[0], (raw[1] - mean[1]) / std[1]]
+}
+
+/// Follows the walk's field offset `bias` (standardised) over `dt`
+/// seconds: a slow average (time constant `tau_s`) of the standardised
+/// reading `z` minus the field the belief `expected`, within `max` (in the
+/// field's own unit, so `max / std` standardised).
+pub(crate) fn follow_offset(
+    bias: &mut [f32; 2],
+    z: [f32; 2],
+    expected: [f32; 2],
+    dt: f32,
+    tau_s: f32,
+    max: f32,
+    std: [f32; 2],
+) {
+    let a = (dt / tau_s).clamp(0.0, 1.0);
+    for c in 0..2 {
+        let lim = max / std[c];
+        let r = z[c] - expected[c];
+        // max/min, not clamp: clamp's assertion on bounds not known at
+        // compile time formats floats (10 KB of code on the board).
+        #[allow(clippy::manual_clamp)]
+        let b = ((1.0 - a) * bias[c] + a * r).max(-lim).min(lim);
+        bias[c] = b;
+    }
 }
 
 impl PathMap<'_> {
@@ -356,10 +386,7 @@ impl PathMap<'_> {
             }
             k += count;
         }
-        let z = [
-            (raw[0] - par.mean[0]) / par.std[0],
-            (raw[1] - par.mean[1]) / par.std[1],
-        ];
+        let z = standardised(raw, par.mean, par.std);
         let o = [z[0] - bias[0], z[1] - bias[1]];
         let w = 0.5 / (par.sigma * par.sigma);
         let wt = self.turn.map_or(0.0, |t| 0.5 / (t.sigma * t.sigma));
@@ -389,16 +416,7 @@ impl PathMap<'_> {
                 expected[0] += v * f[0];
                 expected[1] += v * f[1];
             }
-            let a = (dt / par.bias_tau_s).clamp(0.0, 1.0);
-            for c in 0..2 {
-                let lim = par.bias_max / par.std[c];
-                let r = z[c] - expected[c];
-                // max/min, not clamp: clamp's assertion on bounds not known
-                // at compile time formats floats (10 KB of code on the board).
-                #[allow(clippy::manual_clamp)]
-                let b = ((1.0 - a) * bias[c] + a * r).max(-lim).min(lim);
-                bias[c] = b;
-            }
+            follow_offset(bias, z, expected, dt, par.bias_tau_s, par.bias_max, par.std);
         }
     }
 

@@ -28,7 +28,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::pipeline::pathfilter::{normalise, FIELD_SCALE, MAX_TURN_BLOCKS, POS_SCALE, TURN_SCALE};
+use crate::pipeline::pathfilter::{
+    follow_offset, i16_at, normalise, positive, standardised, FIELD_SCALE, MAX_TURN_BLOCKS,
+    POS_SCALE, TURN_SCALE,
+};
 pub use crate::pipeline::pathfilter::{Block, BlockMean, MapError, TurnHistory};
 use crate::pipeline::pdr::{PdrParams, StepDetector};
 
@@ -100,16 +103,9 @@ pub struct PlaceMap<'a> {
     pub turn: &'a [u8],
 }
 
-fn i16_at(b: &[u8], i: usize) -> i16 {
-    i16::from_le_bytes([b[2 * i], b[2 * i + 1]])
-}
-
+/// The `i`-th `u16` of `b`, as an index.
 fn u16_at(b: &[u8], i: usize) -> usize {
-    usize::from(u16::from_le_bytes([b[2 * i], b[2 * i + 1]]))
-}
-
-fn positive(v: f32) -> bool {
-    v.is_finite() && v > 0.0
+    usize::from(crate::pipeline::pathfilter::u16_at(b, i))
 }
 
 /// The most places a block may move the walker on.
@@ -361,10 +357,7 @@ impl PlaceMap<'_> {
             }
         }
         let raw = block.field;
-        let z = [
-            (raw[0] - par.mean[0]) / par.std[0],
-            (raw[1] - par.mean[1]) / par.std[1],
-        ];
+        let z = standardised(raw, par.mean, par.std);
         let o = [z[0] - bias[0], z[1] - bias[1]];
         let w = 0.5 / (par.sigma * par.sigma);
         let wt = 0.5 / (par.turn_sigma * par.turn_sigma);
@@ -387,14 +380,7 @@ impl PlaceMap<'_> {
                 expected[0] += p[s] * f[0];
                 expected[1] += p[s] * f[1];
             }
-            let a = (dt / par.bias_tau_s).clamp(0.0, 1.0);
-            for c in 0..2 {
-                let lim = par.bias_max / par.std[c];
-                let r = z[c] - expected[c];
-                #[allow(clippy::manual_clamp)]
-                let v = ((1.0 - a) * bias[c] + a * r).max(-lim).min(lim);
-                bias[c] = v;
-            }
+            follow_offset(bias, z, expected, dt, par.bias_tau_s, par.bias_max, par.std);
         }
     }
 
