@@ -40,6 +40,9 @@ pub struct PlaceConfig {
     pub steps: bool,
     /// Time constant of the speed followed from the steps, seconds.
     pub speed_tau_s: f32,
+    /// Concentration of the steps' heading about a state's direction of
+    /// travel (0: not weighed; needs `steps`).
+    pub heading_kappa: f32,
     /// Standard deviation of a place's standardised field.
     pub sigma: f32,
     /// Standard deviation of a block's averaged turn rate, rad/s.
@@ -68,6 +71,7 @@ impl Default for PlaceConfig {
             p_turn_round: 0.01,
             steps: true,
             speed_tau_s: 1.0,
+            heading_kappa: 2.0,
             sigma: 0.7,
             turn_sigma: 0.15,
             start_sigma_m: 3.0,
@@ -113,6 +117,7 @@ impl PlaceConfig {
             ("places.speed_mps", self.speed_mps),
             ("places.bias_tau_s", self.bias_tau_s),
             ("places.bias_max", self.bias_max),
+            ("places.heading_kappa", self.heading_kappa),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 bail!("{name}: must be 0 or positive, is {v}");
@@ -273,6 +278,7 @@ impl PlaceFilter {
                 speed_mps: speed,
                 pdr,
                 speed_tau_s: cfg.speed_tau_s,
+                heading_kappa: if cfg.steps { cfg.heading_kappa } else { 0.0 },
                 progress_spread: cfg.progress_spread,
                 p_turn_round: cfg.p_turn_round,
                 sigma: cfg.sigma,
@@ -401,7 +407,16 @@ impl PlaceFilter {
                 let speed = progress.block(&self.params, dt);
                 let mut f = f;
                 f.turn = turns.push(f.turn, self.params.turn_blocks);
-                view.step(&mut p, &mut a, &mut b, &mut bias, f, speed, dt);
+                view.step(
+                    &mut p,
+                    &mut a,
+                    &mut b,
+                    &mut bias,
+                    f,
+                    speed,
+                    dt,
+                    progress.heading,
+                );
                 next += 1;
             }
             out.push(view.estimate(&p));
@@ -456,11 +471,12 @@ pub fn predict(
 }
 
 /// The values [`fit`] tries for each parameter it chooses.
-pub const CANDIDATES: [(&str, [f32; 3]); 4] = [
-    ("sigma", [0.5, 0.7, 1.0]),
-    ("turn_sigma", [0.1, 0.15, 0.3]),
-    ("merge_m", [1.0, 1.5, 2.0]),
-    ("p_turn_round", [0.003, 0.01, 0.03]),
+pub const CANDIDATES: [(&str, &[f32]); 5] = [
+    ("sigma", &[0.5, 0.7, 1.0]),
+    ("turn_sigma", &[0.1, 0.15, 0.3]),
+    ("merge_m", &[1.0, 1.5, 2.0]),
+    ("p_turn_round", &[0.003, 0.01, 0.03]),
+    ("heading_kappa", &[0.0, 1.0, 2.0, 4.0]),
 ];
 
 fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
@@ -470,6 +486,7 @@ fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
         // In spacings.
         "merge_m" => cfg.merge_m = v * cfg.spacing_m,
         "p_turn_round" => cfg.p_turn_round = v,
+        "heading_kappa" => cfg.heading_kappa = v,
         _ => unreachable!("a name of CANDIDATES"),
     }
 }
@@ -478,7 +495,8 @@ fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
 pub const ON_MAP_M: f32 = 1.5;
 
 /// The survey's walks each located on a map of the others, as walked and
-/// played backwards, from its true start: the mean error, metres, over a
+/// played backwards facing the way walked
+/// ([`OwnedTrace::turned_round`]), from its true start: the mean error, metres, over a
 /// point a second where the walk is within [`ON_MAP_M`] of the map (None:
 /// fewer than two walks with ground truth, or no such point).
 ///
@@ -503,7 +521,10 @@ pub fn left_out_error(
             .map(|&i| traces[i].clone())
             .collect();
         let map = PlaceFilter::build(&others, attitude, cfg)?;
-        for t in [traces[k].clone(), traces[k].played_backwards()] {
+        for t in [
+            traces[k].clone(),
+            traces[k].played_backwards().turned_round(),
+        ] {
             let Some(from) = t.samples.iter().position(|s| s.position.is_some()) else {
                 continue;
             };
@@ -560,7 +581,7 @@ pub fn fit(
             if keep.iter().any(|k| k == name) {
                 continue;
             }
-            for v in values {
+            for &v in values {
                 let mut c = cfg;
                 set(&mut c, name, v);
                 if c == cfg {
@@ -578,8 +599,8 @@ pub fn fit(
     Ok((
         cfg,
         format!(
-            "chosen on the survey (each walk left out, as walked and backwards, where on the others' map): sigma {}, turn_sigma {}, merge_m {}, p_turn_round {}: {best:.2} m (the defaults' {first:.2} m)",
-            cfg.sigma, cfg.turn_sigma, cfg.merge_m, cfg.p_turn_round
+            "chosen on the survey (each walk left out, as walked and backwards, where on the others' map): sigma {}, turn_sigma {}, merge_m {}, p_turn_round {}, heading_kappa {}: {best:.2} m (the defaults' {first:.2} m)",
+            cfg.sigma, cfg.turn_sigma, cfg.merge_m, cfg.p_turn_round, cfg.heading_kappa
         ),
     ))
 }

@@ -64,3 +64,68 @@ fn a_walk_played_backwards_passes_the_same_places_the_other_way() {
         assert_eq!((x.gyro, x.position), (y.gyro, y.position));
     }
 }
+
+#[test]
+fn a_walk_turned_round_reads_the_same_field_facing_the_other_way() {
+    use magloc_shared::pipeline::attitude::{quat, rotate};
+    use magloc_shared::pipeline::pdr::{device_heading, wrap};
+    use magloc_train::dataset::{attitudes, AttitudeSource::Mahony};
+    let tmp = tempfile::tempdir().unwrap();
+    let raw = tmp.path().join("walk.txt");
+    std::fs::write(
+        &raw,
+        ipin_slice("IPIN2023_T3_TrainingTrial02_repetition01.txt", 90.0),
+    )
+    .unwrap();
+    let s = |p: &std::path::Path| p.display().to_string();
+    let o = magloc(&[
+        "import",
+        "--format",
+        "ipin",
+        "--input",
+        &s(&raw),
+        "--output",
+        &s(tmp.path()),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let a = OwnedTrace::read(&tmp.path().join("walk.mlt")).unwrap();
+    let b = a.turned_round();
+    assert_eq!(b.recording, format!("{}-turned", a.recording));
+    let norm = |v: [f32; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    for (x, y) in a.samples.iter().zip(&b.samples) {
+        // A rotation: the magnitudes as they were, the rates and the truth
+        // untouched.
+        assert!((norm(x.acc) - norm(y.acc)).abs() < 1e-3 * norm(x.acc).max(1.0));
+        assert!((norm(x.mag) - norm(y.mag)).abs() < 1e-3 * norm(x.mag).max(1.0));
+        assert_eq!((x.gyro, x.position, x.t), (y.gyro, y.position, y.t));
+    }
+    // The attitude filter, run on the turned readings, finds the same
+    // heading-free field and a heading half a turn round.
+    let (qa, qb) = (
+        attitudes(&a, Mahony).unwrap(),
+        attitudes(&b, Mahony).unwrap(),
+    );
+    let settled = 10 * a.sample_rate_hz as usize;
+    let mut off: Vec<f32> = Vec::new();
+    let mut field: Vec<f32> = Vec::new();
+    for i in settled..a.samples.len() {
+        off.push(wrap(device_heading(qb[i]) - device_heading(qa[i]) - std::f32::consts::PI).abs());
+        let (wa, wb) = (
+            rotate(quat(qa[i]), a.samples[i].mag),
+            rotate(quat(qb[i]), b.samples[i].mag),
+        );
+        field.push(
+            (wa[2] - wb[2])
+                .abs()
+                .max((wa[0].hypot(wa[1]) - wb[0].hypot(wb[1])).abs()),
+        );
+    }
+    off.sort_by(f32::total_cmp);
+    field.sort_by(f32::total_cmp);
+    let (h, f) = (off[off.len() / 2].to_degrees(), field[field.len() / 2]);
+    eprintln!(
+        "turned: heading off half a turn by {h:.1} deg, heading-free field by {f:.2} uT (medians)"
+    );
+    assert!(h < 5.0, "{h} deg");
+    assert!(f < 0.6, "{f} uT");
+}

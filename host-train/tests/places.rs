@@ -146,6 +146,8 @@ fn mean_error(
 
 #[test]
 fn the_place_filter_follows_the_survey_walked_the_other_way() {
+    // The other way, facing the way walked (`magloc backwards --turned`):
+    // the compass says so too.
     use magloc_train::dataset::AttitudeSource::Mahony;
     use magloc_train::placefilter::{PlaceConfig, PlaceFilter};
     let (survey, walks) = split(
@@ -161,7 +163,7 @@ fn the_place_filter_follows_the_survey_walked_the_other_way() {
     let passes = magloc_train::pathfilter::PathMap::build(&survey, Mahony, cfg).unwrap();
     let (mut p_sum, mut s_sum, mut p_fwd) = (0.0, 0.0, 0.0);
     for walk in &walks {
-        let back = walk.played_backwards();
+        let back = walk.played_backwards().turned_round();
         let by_places = |t: &magloc_train::import::OwnedTrace| {
             mean_error(t, |from, start, at| {
                 places.locate(t, from, Some(start), at).unwrap()
@@ -191,11 +193,11 @@ fn the_place_filter_follows_the_survey_walked_the_other_way() {
     // The map of passes has no state for the other way; the map of places
     // does.
     assert!(
-        p_sum < 0.6 * s_sum,
+        p_sum < 0.4 * s_sum,
         "places {p_sum:.2} m, passes {s_sum:.2} m backwards"
     );
     assert!(
-        p_sum < 3.0 && p_fwd < 3.0,
+        p_sum < 2.0 && p_fwd < 2.0,
         "{p_sum:.2} m backwards, {p_fwd:.2} m as walked"
     );
     // Memory with the corridor: a few bytes a place, not a node a block.

@@ -16,6 +16,11 @@ pub struct Args {
     /// Output directory: NAME-backwards.mlt for each input.
     #[arg(long)]
     pub output: PathBuf,
+    /// Also turn the device round about the vertical, as a walker facing
+    /// the way walked holds it (NAME-backwards-turned.mlt): the compass
+    /// then says the other way too.
+    #[arg(long)]
+    pub turned: bool,
 }
 
 /// Runs the command.
@@ -27,7 +32,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // Every input is read and played backwards before anything is written.
     let mut out: Vec<(PathBuf, PathBuf, OwnedTrace)> = Vec::new();
     for p in &args.input {
-        let t = OwnedTrace::read(p)?.played_backwards();
+        let mut t = OwnedTrace::read(p)?.played_backwards();
+        if args.turned {
+            t = t.turned_round();
+        }
         let dest = args.output.join(format!("{}.mlt", t.recording));
         if let Some((other, _, _)) = out.iter().find(|(_, d, _)| *d == dest) {
             anyhow::bail!(

@@ -26,6 +26,10 @@ pub struct Args {
     /// Play the validation walks backwards first (`magloc backwards`).
     #[arg(long, requires = "locate")]
     pub backwards: bool,
+    /// With --backwards, the device turned round too (`magloc backwards
+    /// --turned`).
+    #[arg(long, requires = "backwards")]
+    pub turned: bool,
     /// No start position (uniform belief).
     #[arg(long, requires = "locate")]
     pub no_start: bool,
@@ -33,6 +37,9 @@ pub struct Args {
     /// the survey.
     #[arg(long, requires = "locate")]
     pub no_fit: bool,
+    /// Also write predictions.csv, report.json/.md and plots here.
+    #[arg(long, requires = "locate")]
+    pub output: Option<PathBuf>,
     /// Seed of the start noise's draws (default: the config's train.seed).
     #[arg(long, requires = "locate")]
     pub seed: Option<u64>,
@@ -120,7 +127,17 @@ fn locate(
     };
     let (_, mut test) = magloc_train::split::load_split(cfg)?;
     if args.backwards {
-        test = test.iter().map(|t| t.played_backwards()).collect();
+        test = test
+            .iter()
+            .map(|t| {
+                let b = t.played_backwards();
+                if args.turned {
+                    b.turned_round()
+                } else {
+                    b
+                }
+            })
+            .collect();
     }
     let map = PlaceFilter::build(train, cfg.features.attitude, pc)?;
     let mut c = cfg.clone();
@@ -156,5 +173,23 @@ fn locate(
         e.p90,
         e.n
     );
+    if let Some(dir) = &args.output {
+        let what = match (args.backwards, args.no_start) {
+            (true, true) => "place filter, backwards, no start",
+            (true, false) => "place filter, backwards",
+            (false, true) => "place filter, no start",
+            (false, false) => "place filter",
+        };
+        magloc_train::workflow::evaluate::write_evaluation(
+            &mut std::io::stdout().lock(),
+            dir,
+            &test,
+            &ds,
+            &pred,
+            &format!("{} {what}", cfg.name),
+            "deployable".into(),
+            None,
+        )?;
+    }
     Ok(())
 }

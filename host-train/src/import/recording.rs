@@ -339,6 +339,59 @@ impl OwnedTrace {
         }
     }
 
+    /// The walk with the device turned round about the vertical, as a
+    /// walker who faces the other way holds it: each sample's specific
+    /// force and field turned by 180 degrees about the device's up axis
+    /// (from the Mahony attitude of [`crate::attitude::orientations`]; the
+    /// world's `z` for a world-frame trace), the orientation turned about the world's vertical, the
+    /// angular rates as they were (a turned device turns alike), the ground
+    /// truth as it was. With [`OwnedTrace::played_backwards`]: the same
+    /// corridors walked the other way, facing the way walked, so that a
+    /// compass says so. The name gets `-turned`.
+    pub fn turned_round(&self) -> OwnedTrace {
+        // The device's up axis from the attitude filter (the code the
+        // localisers use; a world-frame trace's is the world's z).
+        let att = crate::attitude::orientations(
+            self,
+            magloc_shared::pipeline::attitude::MahonyConfig::default(),
+            true,
+        );
+        let samples = self
+            .samples
+            .iter()
+            .zip(&att)
+            .map(|(s, q)| {
+                let g = if self.frame == Frame::World {
+                    [0.0, 0.0, 1.0]
+                } else {
+                    // The world's z in the device frame: the conjugate's
+                    // rotation of (0, 0, 1).
+                    let [w, x, y, z] = *q;
+                    magloc_shared::pipeline::attitude::rotate(
+                        magloc_shared::pipeline::attitude::quat([w, -x, -y, -z]),
+                        [0.0, 0.0, 1.0],
+                    )
+                };
+                let turn = |v: [f32; 3]| {
+                    let d = 2.0 * (g[0] * v[0] + g[1] * v[1] + g[2] * v[2]);
+                    [d * g[0] - v[0], d * g[1] - v[1], d * g[2] - v[2]]
+                };
+                Sample {
+                    acc: turn(s.acc),
+                    mag: turn(s.mag),
+                    // (0, 0, 0, 1) * q: half a turn about the world's z.
+                    orientation: s.orientation.map(|[w, x, y, z]| [-z, -y, x, w]),
+                    ..*s
+                }
+            })
+            .collect();
+        OwnedTrace {
+            recording: format!("{}-turned", self.recording),
+            samples,
+            ..self.clone()
+        }
+    }
+
     /// Whether a sample's field is physical in this trace's unit (in range
     /// where in uT, finite otherwise).
     pub fn field_physical(&self, s: &Sample) -> bool {

@@ -53,6 +53,9 @@ pub struct PlaceParams {
     pub pdr: PdrParams,
     /// Time constant of the speed followed from the steps, seconds.
     pub speed_tau_s: f32,
+    /// Concentration of the steps' heading about a state's direction of
+    /// travel (0: the heading is not weighed).
+    pub heading_kappa: f32,
     /// Standard deviation of the distance gone in a block, as a share of
     /// the expected distance, and its floor in places.
     pub progress_spread: f32,
@@ -107,6 +110,14 @@ pub struct PlaceMap<'a> {
 fn u16_at(b: &[u8], i: usize) -> usize {
     usize::from(crate::pipeline::pathfilter::u16_at(b, i))
 }
+
+/// The steps' smoothed heading vector must be at least this long (steps
+/// that agree) to be weighed.
+pub const HEADING_AGREEMENT: f32 = 0.3;
+/// ... and the walker going at least this fast, m/s.
+pub const HEADING_SPEED_MPS: f32 = 0.2;
+/// The share of a new step's heading in the smoothed one.
+pub const HEADING_SMOOTHING: f32 = 0.3;
 
 /// The most places a block may move the walker on.
 pub const MAX_HOPS: usize = 3;
@@ -220,6 +231,9 @@ impl PlaceMap<'_> {
         if !positive(p.speed_tau_s) {
             return Err(MapError::BadValue("place_map.speed_tau_s"));
         }
+        if !(p.heading_kappa.is_finite() && p.heading_kappa >= 0.0) {
+            return Err(MapError::BadValue("place_map.heading_kappa"));
+        }
         if !(p.p_turn_round.is_finite() && (0.0..1.0).contains(&p.p_turn_round)) {
             return Err(MapError::BadValue("place_map.p_turn_round"));
         }
@@ -309,7 +323,8 @@ impl PlaceMap<'_> {
     /// at least [`PlaceMap::len`] values), weighs it by the block's mean
     /// field (not standardised) after the walk's offset `bias` and by its
     /// averaged turn rate, and follows the offset over the block's `dt`
-    /// seconds, in which the walker went at `speed` m/s ([`Progress`]).
+    /// seconds, in which the walker went at `speed` m/s with the steps'
+    /// smoothed heading `heading` ([`Progress`]).
     #[allow(clippy::too_many_arguments)]
     pub fn step(
         &self,
@@ -320,6 +335,7 @@ impl PlaceMap<'_> {
         block: Block,
         speed: f32,
         dt: f32,
+        heading: [f32; 2],
     ) {
         let n = self.len();
         let (p, a, b) = (&mut p[..n], &mut a[..n], &mut b[..n]);
@@ -361,16 +377,31 @@ impl PlaceMap<'_> {
         let o = [z[0] - bias[0], z[1] - bias[1]];
         let w = 0.5 / (par.sigma * par.sigma);
         let wt = 0.5 / (par.turn_sigma * par.turn_sigma);
+        // The steps' heading, where they say one (walking, and steps
+        // that agree): a von Mises weight about each state's direction of
+        // travel, with a floor (a compass indoors can be far off).
+        let kappa = par.heading_kappa;
+        let hn = libm::sqrtf(heading[0] * heading[0] + heading[1] * heading[1]);
         for (s, i) in self.each() {
             let q = b[s];
             if q == 0.0 {
                 p[s] = 0.0;
                 continue;
             }
+            let mut hw = 1.0;
+            if kappa > 0.0 && hn > HEADING_AGREEMENT && speed > HEADING_SPEED_MPS {
+                let (a, c) = (self.pos(i), self.pos(u16_at(self.next, s)));
+                let d = [c[0] - a[0], c[1] - a[1]];
+                let l = libm::sqrtf(d[0] * d[0] + d[1] * d[1]);
+                if l > 0.0 {
+                    let cos = (heading[0] * d[0] + heading[1] * d[1]) / (l * hn);
+                    hw = libm::expf(kappa * (cos - 1.0)) + 1e-2;
+                }
+            }
             let f = self.field(i);
             let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
             let dr = block.turn - self.turn(s);
-            p[s] = q * (libm::expf(-w * d2) + 1e-3) * (libm::expf(-wt * dr * dr) + 1e-3);
+            p[s] = q * (libm::expf(-w * d2) + 1e-3) * (libm::expf(-wt * dr * dr) + 1e-3) * hw;
         }
         normalise(p);
         if par.bias_tau_s > 0.0 {
@@ -431,6 +462,10 @@ pub struct Progress {
     walked: f32,
     speed: f32,
     primed: bool,
+    /// The steps' heading in the map frame, smoothed: the mean of
+    /// `(sin, cos)` over the last steps (its length says how well they
+    /// agree).
+    pub heading: [f32; 2],
 }
 
 impl Progress {
@@ -441,6 +476,7 @@ impl Progress {
             walked: 0.0,
             speed: 0.0,
             primed: false,
+            heading: [0.0; 2],
         }
     }
 
@@ -456,6 +492,9 @@ impl Progress {
         if par.pdr.step_m > 0.0 {
             if let Some(e) = self.detector.push(&par.pdr, acc, orientation, world, dt) {
                 self.walked += e.length;
+                let k = HEADING_SMOOTHING;
+                self.heading[0] += k * (libm::sinf(e.heading) - self.heading[0]);
+                self.heading[1] += k * (libm::cosf(e.heading) - self.heading[1]);
             }
         }
     }
@@ -545,6 +584,7 @@ mod tests {
                 ..PdrParams::DEFAULT
             },
             speed_tau_s: 1.0,
+            heading_kappa: 0.0,
             progress_spread: 0.5,
             p_turn_round: 0.01,
             sigma: 0.3,
@@ -590,7 +630,7 @@ mod tests {
                 field: field_at(i),
                 turn: 0.0,
             };
-            m.step(&mut p, &mut x, &mut y, &mut bias, block, 1.0, 0.5);
+            m.step(&mut p, &mut x, &mut y, &mut bias, block, 1.0, 0.5, [0.0; 2]);
             let e = m.estimate(&p);
             let t = m.pos(i);
             if k >= 8 {
