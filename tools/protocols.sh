@@ -64,15 +64,19 @@ five() {
 five_places() {
     local c=$1
     shift
-    local means=() med p90
+    local means=() med p90 chosen=()
     for s in 1 2 3 4 5; do
-        local row
-        row=$("$M" places --config "$c" --locate --seed "$s" "$@" 2>/dev/null | tail -n 1)
-        means+=("$(echo "$row" | sed -E 's/.*deployable mean ([0-9.]+) m.*/\1/')")
+        local out row
+        # The parameters are chosen on the survey once (they do not depend
+        # on the start's draw), then given to the other draws.
+        out=$("$M" places --config "$c" --locate --seed "$s" "$@" "${chosen[@]}" 2>/dev/null)
+        row=$(echo "$out" | tail -n 1)
         if [ "$s" = 1 ]; then
+            read -r -a chosen <<<"$(echo "$out" | sed -n -E 's/.*chosen on the survey.*: (--no-fit.*)/\1/p')"
             med=$(echo "$row" | sed -E 's/.*median ([0-9.]+) m.*/\1/')
             p90=$(echo "$row" | sed -E 's/.*p90 ([0-9.]+) m.*/\1/')
         fi
+        means+=("$(echo "$row" | sed -E 's/.*deployable mean ([0-9.]+) m.*/\1/')")
     done
     summary "$med" "$p90" "${means[@]}"
 }
@@ -89,6 +93,8 @@ for loc in $LOCALISERS; do
         c=$(config floor0-places)
         echo "ipin-floor0 reps 1-2 -> 3, places: $(five_places "$c")"
         echo "ipin-floor0 reps 1-2 -> 3 played backwards, places: $(five_places "$c" --backwards)"
+        echo "ipin-floor0 reps 1-2 -> 3 played backwards facing the way walked, places: $(five_places "$c" --backwards --turned)"
+        echo "ipin-floor0 rep 3 without a start, places: $(five_places "$c" --no-start)"
         continue
     fi
     c=$(config "floor0-$loc" -e "s|^localiser = .*|localiser = \"$loc\"|")

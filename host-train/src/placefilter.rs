@@ -43,6 +43,19 @@ pub struct PlaceConfig {
     /// Concentration of the steps' heading about a state's direction of
     /// travel (0: not weighed; needs `steps`).
     pub heading_kappa: f32,
+    /// The off-map state's likelihood against a place's perfect match (0:
+    /// none; needs `steps`).
+    pub off_like: f32,
+    /// Probability per block of leaving the map.
+    pub p_leave: f32,
+    /// Probability per block of coming back onto it.
+    pub p_enter: f32,
+    /// Spread of where the walker comes back about the off-map position,
+    /// metres.
+    pub enter_sigma_m: f32,
+    /// Spread of the places about the steps' track per block, metres (0:
+    /// not weighed).
+    pub track_sigma_m: f32,
     /// Standard deviation of a place's standardised field.
     pub sigma: f32,
     /// Standard deviation of a block's averaged turn rate, rad/s.
@@ -72,6 +85,11 @@ impl Default for PlaceConfig {
             steps: true,
             speed_tau_s: 1.0,
             heading_kappa: 2.0,
+            off_like: 0.0,
+            p_leave: 0.01,
+            p_enter: 0.05,
+            enter_sigma_m: 3.0,
+            track_sigma_m: 0.0,
             sigma: 0.7,
             turn_sigma: 0.15,
             start_sigma_m: 3.0,
@@ -118,13 +136,27 @@ impl PlaceConfig {
             ("places.bias_tau_s", self.bias_tau_s),
             ("places.bias_max", self.bias_max),
             ("places.heading_kappa", self.heading_kappa),
+            ("places.track_sigma_m", self.track_sigma_m),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 bail!("{name}: must be 0 or positive, is {v}");
             }
         }
-        if !(self.p_turn_round.is_finite() && (0.0..1.0).contains(&self.p_turn_round)) {
-            bail!("places.p_turn_round: 0 to 1, is {}", self.p_turn_round);
+        for (name, v) in [
+            ("places.p_turn_round", self.p_turn_round),
+            ("places.off_like", self.off_like),
+            ("places.p_leave", self.p_leave),
+            ("places.p_enter", self.p_enter),
+        ] {
+            if !(v.is_finite() && (0.0..1.0).contains(&v)) {
+                bail!("{name}: 0 to 1 (not 1), is {v}");
+            }
+        }
+        if !(self.enter_sigma_m.is_finite() && self.enter_sigma_m > 0.0) {
+            bail!(
+                "places.enter_sigma_m: must be positive, is {}",
+                self.enter_sigma_m
+            );
         }
         Ok(())
     }
@@ -279,6 +311,11 @@ impl PlaceFilter {
                 pdr,
                 speed_tau_s: cfg.speed_tau_s,
                 heading_kappa: if cfg.steps { cfg.heading_kappa } else { 0.0 },
+                off_like: if cfg.steps { cfg.off_like } else { 0.0 },
+                p_leave: cfg.p_leave,
+                p_enter: cfg.p_enter,
+                enter_sigma_m: cfg.enter_sigma_m,
+                track_sigma_m: cfg.track_sigma_m,
                 progress_spread: cfg.progress_spread,
                 p_turn_round: cfg.p_turn_round,
                 sigma: cfg.sigma,
@@ -384,7 +421,8 @@ impl PlaceFilter {
         let n = view.len();
         let (mut p, mut a, mut b) = (vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
         let mut bias = [0.0f32; 2];
-        view.start(&mut p, &mut bias, start);
+        let mut off = shared::OffMap::default();
+        view.start(&mut p, &mut bias, &mut off, start);
         let mut turns = TurnHistory::new();
         let mut progress = Progress::new();
         let att = crate::dataset::attitudes(t, self.attitude)?;
@@ -412,6 +450,7 @@ impl PlaceFilter {
                     &mut a,
                     &mut b,
                     &mut bias,
+                    &mut off,
                     f,
                     speed,
                     dt,
@@ -419,7 +458,7 @@ impl PlaceFilter {
                 );
                 next += 1;
             }
-            out.push(view.estimate(&p));
+            out.push(view.estimate(&p, &off));
         }
         Ok(out)
     }
@@ -471,13 +510,28 @@ pub fn predict(
 }
 
 /// The values [`fit`] tries for each parameter it chooses.
-pub const CANDIDATES: [(&str, &[f32]); 5] = [
+pub const CANDIDATES: [(&str, &[f32]); 7] = [
     ("sigma", &[0.5, 0.7, 1.0]),
     ("turn_sigma", &[0.1, 0.15, 0.3]),
     ("merge_m", &[1.0, 1.5, 2.0]),
     ("p_turn_round", &[0.003, 0.01, 0.03]),
     ("heading_kappa", &[0.0, 1.0, 2.0, 4.0]),
+    ("off_like", &[0.0, 0.05, 0.2]),
+    ("track_sigma_m", &[0.0, 5.0, 10.0]),
 ];
+
+fn get(cfg: &PlaceConfig, name: &str) -> f32 {
+    match name {
+        "sigma" => cfg.sigma,
+        "turn_sigma" => cfg.turn_sigma,
+        "merge_m" => cfg.merge_m,
+        "p_turn_round" => cfg.p_turn_round,
+        "heading_kappa" => cfg.heading_kappa,
+        "off_like" => cfg.off_like,
+        "track_sigma_m" => cfg.track_sigma_m,
+        _ => unreachable!("a name of CANDIDATES"),
+    }
+}
 
 fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
     match name {
@@ -487,18 +541,17 @@ fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
         "merge_m" => cfg.merge_m = v * cfg.spacing_m,
         "p_turn_round" => cfg.p_turn_round = v,
         "heading_kappa" => cfg.heading_kappa = v,
+        "off_like" => cfg.off_like = v,
+        "track_sigma_m" => cfg.track_sigma_m = v,
         _ => unreachable!("a name of CANDIDATES"),
     }
 }
 
-/// A point of a walk this near a place of the map is on it, metres.
-pub const ON_MAP_M: f32 = 1.5;
-
 /// The survey's walks each located on a map of the others, as walked and
 /// played backwards facing the way walked
-/// ([`OwnedTrace::turned_round`]), from its true start: the mean error, metres, over a
-/// point a second where the walk is within [`ON_MAP_M`] of the map (None:
-/// fewer than two walks with ground truth, or no such point).
+/// ([`OwnedTrace::turned_round`]), from its true start: the mean error,
+/// metres, over a point a second, on the others' map or off it (None:
+/// fewer than two walks with ground truth).
 ///
 /// # Errors
 /// As [`PlaceFilter::build`] and [`PlaceFilter::locate`].
@@ -534,18 +587,8 @@ pub fn left_out_error(
                 .filter(|&i| t.samples[i].position.is_some())
                 .collect();
             let est = map.locate(&t, from, t.samples[from].position, &at)?;
-            let v = map.view();
             for (&i, e) in at.iter().zip(est) {
                 let p = t.samples[i].position.expect("filtered");
-                // Only where the walk is on the others' map: elsewhere no
-                // state of it is right, whatever the parameters.
-                let on_map = (0..v.places()).any(|j| {
-                    let q = v.pos(j);
-                    (q[0] - p[0]).hypot(q[1] - p[1]) <= ON_MAP_M
-                });
-                if !on_map {
-                    continue;
-                }
                 sum += f64::from((e[0] - p[0]).hypot(e[1] - p[1]));
                 n += 1;
             }
@@ -599,8 +642,11 @@ pub fn fit(
     Ok((
         cfg,
         format!(
-            "chosen on the survey (each walk left out, as walked and backwards, where on the others' map): sigma {}, turn_sigma {}, merge_m {}, p_turn_round {}, heading_kappa {}: {best:.2} m (the defaults' {first:.2} m)",
-            cfg.sigma, cfg.turn_sigma, cfg.merge_m, cfg.p_turn_round, cfg.heading_kappa
+            "chosen on the survey (each walk left out, as walked and backwards facing the way walked): {best:.2} m, the defaults' {first:.2} m: --no-fit{}",
+            CANDIDATES
+                .iter()
+                .map(|(name, _)| format!(" --set {name}={}", get(&cfg, name)))
+                .collect::<String>()
         ),
     ))
 }

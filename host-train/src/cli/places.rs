@@ -122,7 +122,7 @@ fn locate(
     } else {
         let started = std::time::Instant::now();
         let (pc, line) = magloc_train::placefilter::fit(train, cfg.features.attitude, pc, &keep)?;
-        println!("  {line} ({:.0} s)", started.elapsed().as_secs_f64());
+        println!("  ({:.0} s) {line}", started.elapsed().as_secs_f64());
         pc
     };
     let (_, mut test) = magloc_train::split::load_split(cfg)?;

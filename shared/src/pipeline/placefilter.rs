@@ -56,6 +56,20 @@ pub struct PlaceParams {
     /// Concentration of the steps' heading about a state's direction of
     /// travel (0: the heading is not weighed).
     pub heading_kappa: f32,
+    /// The off-map state's likelihood, against a place's 1 for a perfect
+    /// match (0: no off-map state).
+    pub off_like: f32,
+    /// Probability per block of leaving the map, and of coming back.
+    pub p_leave: f32,
+    /// (see `p_leave`)
+    pub p_enter: f32,
+    /// Standard deviation of where the walker comes back onto the map
+    /// about the off-map position, metres.
+    pub enter_sigma_m: f32,
+    /// Standard deviation of the places about the steps' track, per
+    /// block, metres, at the last sure place (0: not weighed); it grows by
+    /// [`TRACK_GROWTH`] of the distance walked since.
+    pub track_sigma_m: f32,
     /// Standard deviation of the distance gone in a block, as a share of
     /// the expected distance, and its floor in places.
     pub progress_spread: f32,
@@ -234,6 +248,21 @@ impl PlaceMap<'_> {
         if !(p.heading_kappa.is_finite() && p.heading_kappa >= 0.0) {
             return Err(MapError::BadValue("place_map.heading_kappa"));
         }
+        for (name, v) in [
+            ("place_map.off_like", p.off_like),
+            ("place_map.p_leave", p.p_leave),
+            ("place_map.p_enter", p.p_enter),
+        ] {
+            if !(v.is_finite() && (0.0..1.0).contains(&v)) {
+                return Err(MapError::BadValue(name));
+            }
+        }
+        if !positive(p.enter_sigma_m) {
+            return Err(MapError::BadValue("place_map.enter_sigma_m"));
+        }
+        if !(p.track_sigma_m.is_finite() && p.track_sigma_m >= 0.0) {
+            return Err(MapError::BadValue("place_map.track_sigma_m"));
+        }
         if !(p.p_turn_round.is_finite() && (0.0..1.0).contains(&p.p_turn_round)) {
             return Err(MapError::BadValue("place_map.p_turn_round"));
         }
@@ -258,8 +287,15 @@ impl PlaceMap<'_> {
 
     /// The belief at the start: a Gaussian of `start_sigma_m` about
     /// `start` over the states' places (both ways alike), or uniform
-    /// without one; the walk's offset zeroed.
-    pub fn start(&self, p: &mut [f32], bias: &mut [f32; 2], start: Option<[f32; 2]>) {
+    /// without one; the walk's offset zeroed; the off-map state at the
+    /// start with [`OFF_AT_START`] of the mass (none without a start).
+    pub fn start(
+        &self,
+        p: &mut [f32],
+        bias: &mut [f32; 2],
+        off: &mut OffMap,
+        start: Option<[f32; 2]>,
+    ) {
         let s2 = 2.0 * self.params.start_sigma_m * self.params.start_sigma_m;
         let n = self.len();
         for (s, i) in self.each() {
@@ -275,6 +311,75 @@ impl PlaceMap<'_> {
         }
         normalise(&mut p[..n]);
         *bias = [0.0; 2];
+        *off = OffMap::default();
+        if let (Some(at), true) = (start, self.params.off_like > 0.0) {
+            off.mass = OFF_AT_START;
+            off.pos = at;
+            p[..n].iter_mut().for_each(|v| *v *= 1.0 - OFF_AT_START);
+        }
+    }
+
+    /// How well state `s` (at place `i`) goes the way the steps' heading
+    /// says (1 where it says none).
+    fn heading_weight(&self, s: usize, i: usize, heading: [f32; 2], speed: f32) -> f32 {
+        let kappa = self.params.heading_kappa;
+        let hn = libm::sqrtf(heading[0] * heading[0] + heading[1] * heading[1]);
+        if !(kappa > 0.0 && hn > HEADING_AGREEMENT && speed > HEADING_SPEED_MPS) {
+            return 1.0;
+        }
+        let (a, c) = (self.pos(i), self.pos(u16_at(self.next, s)));
+        let d = [c[0] - a[0], c[1] - a[1]];
+        let l = libm::sqrtf(d[0] * d[0] + d[1] * d[1]);
+        if l > 0.0 {
+            let cos = (heading[0] * d[0] + heading[1] * d[1]) / (l * hn);
+            libm::expf(kappa * (cos - 1.0)) + 1e-2
+        } else {
+            1.0
+        }
+    }
+
+    /// The off-map state's block: it goes on by the steps; a share
+    /// `p_leave` of the map's mass leaves the map, a share `p_enter` of its
+    /// own comes back onto the states near it going its way. (Where it is
+    /// is dead reckoning from the last place the belief was sure of:
+    /// [`PlaceMap::step`] puts it there.)
+    fn off_map(&self, p: &mut [f32], off: &mut OffMap, speed: f32, dt: f32, heading: [f32; 2]) {
+        let par = &self.params;
+        let hn = libm::sqrtf(heading[0] * heading[0] + heading[1] * heading[1]);
+        if hn > 1e-6 {
+            let d = speed * dt / hn;
+            off.pos[0] += d * heading[0];
+            off.pos[1] += d * heading[1];
+            off.walked += speed * dt;
+        }
+        let mut out = 0.0f32;
+        for (s, _) in self.each() {
+            let m = p[s] * par.p_leave;
+            p[s] -= m;
+            out += m;
+        }
+        let back = off.mass * par.p_enter;
+        let w = 0.5 / (par.enter_sigma_m * par.enter_sigma_m);
+        let near = |s: usize, i: usize| {
+            let q = self.pos(i);
+            let d2 = (q[0] - off.pos[0]) * (q[0] - off.pos[0])
+                + (q[1] - off.pos[1]) * (q[1] - off.pos[1]);
+            libm::expf(-w * d2) * self.heading_weight(s, i, heading, speed)
+        };
+        let total: f32 = self.each().map(|(s, i)| near(s, i)).sum();
+        let back = if total > 1e-12 && back > 0.0 {
+            back
+        } else {
+            0.0
+        };
+        if back > 0.0 {
+            let k = back / total;
+            for (s, i) in self.each() {
+                p[s] += k * near(s, i);
+            }
+        }
+        let mass = off.mass - back + out;
+        off.mass = mass;
     }
 
     /// The probabilities of moving on 0 to [`MAX_HOPS`] places in a block
@@ -332,6 +437,7 @@ impl PlaceMap<'_> {
         a: &mut [f32],
         b: &mut [f32],
         bias: &mut [f32; 2],
+        off: &mut OffMap,
         block: Block,
         speed: f32,
         dt: f32,
@@ -341,6 +447,9 @@ impl PlaceMap<'_> {
         let (p, a, b) = (&mut p[..n], &mut a[..n], &mut b[..n]);
         let par = &self.params;
         let moves = self.moves(speed, dt);
+        if par.off_like > 0.0 {
+            self.off_map(p, off, speed, dt, heading);
+        }
         // Turning round where one is: from heading to one neighbour to
         // heading to the others (in a corridor, the one it came from).
         if par.p_turn_round > 0.0 {
@@ -378,40 +487,66 @@ impl PlaceMap<'_> {
         let w = 0.5 / (par.sigma * par.sigma);
         let wt = 0.5 / (par.turn_sigma * par.turn_sigma);
         // The steps' heading, where they say one (walking, and steps
-        // that agree): a von Mises weight about each state's direction of
-        // travel, with a floor (a compass indoors can be far off).
-        let kappa = par.heading_kappa;
-        let hn = libm::sqrtf(heading[0] * heading[0] + heading[1] * heading[1]);
+        // that agree), weighs too: a von Mises weight about each state's
+        // direction of travel, with a floor (a compass indoors can be far
+        // off).
         for (s, i) in self.each() {
             let q = b[s];
             if q == 0.0 {
                 p[s] = 0.0;
                 continue;
             }
-            let mut hw = 1.0;
-            if kappa > 0.0 && hn > HEADING_AGREEMENT && speed > HEADING_SPEED_MPS {
-                let (a, c) = (self.pos(i), self.pos(u16_at(self.next, s)));
-                let d = [c[0] - a[0], c[1] - a[1]];
-                let l = libm::sqrtf(d[0] * d[0] + d[1] * d[1]);
-                if l > 0.0 {
-                    let cos = (heading[0] * d[0] + heading[1] * d[1]) / (l * hn);
-                    hw = libm::expf(kappa * (cos - 1.0)) + 1e-2;
-                }
-            }
+            let hw = self.heading_weight(s, i, heading, speed);
             let f = self.field(i);
             let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
             let dr = block.turn - self.turn(s);
             p[s] = q * (libm::expf(-w * d2) + 1e-3) * (libm::expf(-wt * dr * dr) + 1e-3) * hw;
         }
-        normalise(p);
+        // The places far from where the steps have gone since the belief
+        // was last sure weigh less (a Gaussian widening with the distance
+        // walked, per block as a share of it): the belief does not jump
+        // across the building.
+        if par.off_like > 0.0 && par.track_sigma_m > 0.0 {
+            let sd = par.track_sigma_m + TRACK_GROWTH * off.walked;
+            let wk = 0.5 / (sd * sd);
+            for (s, i) in self.each() {
+                let q = self.pos(i);
+                let d2 = (q[0] - off.pos[0]) * (q[0] - off.pos[0])
+                    + (q[1] - off.pos[1]) * (q[1] - off.pos[1]);
+                p[s] *= libm::expf(-wk * d2) + 1e-3;
+            }
+        }
+        // The off-map state matches any field and turn alike.
+        if par.off_like > 0.0 {
+            off.mass *= par.off_like;
+            let total = p.iter().sum::<f32>() + off.mass;
+            if total > 0.0 && total.is_finite() {
+                let k = 1.0 / total;
+                p.iter_mut().for_each(|v| *v *= k);
+                off.mass *= k;
+            } else {
+                normalise(p);
+                off.mass = 0.0;
+            }
+        } else {
+            normalise(p);
+        }
         if par.bias_tau_s > 0.0 {
             let mut expected = [0.0f32; 2];
+            let on = (1.0 - off.mass).max(1e-6);
             for (s, i) in self.each() {
                 let f = self.field(i);
-                expected[0] += p[s] * f[0];
-                expected[1] += p[s] * f[1];
+                expected[0] += p[s] * f[0] / on;
+                expected[1] += p[s] * f[1] / on;
             }
             follow_offset(bias, z, expected, dt, par.bias_tau_s, par.bias_max, par.std);
+        }
+        if par.off_like > 0.0 && off.mass < ANCHOR_OFF {
+            let (at, sure) = self.mode(p);
+            if sure >= ANCHOR_SURE * (1.0 - off.mass) {
+                off.pos = at;
+                off.walked = 0.0;
+            }
         }
     }
 
@@ -426,9 +561,19 @@ impl PlaceMap<'_> {
         normalise(&mut p[..self.len()]);
     }
 
-    /// The estimate: the posterior mean of the places within
+    /// The estimate: the off-map position where most of the mass is off
+    /// the map, else the posterior mean of the places within
     /// `mode_radius_m` of the most probable state's.
-    pub fn estimate(&self, p: &[f32]) -> [f32; 2] {
+    pub fn estimate(&self, p: &[f32], off: &OffMap) -> [f32; 2] {
+        if off.mass > 0.5 {
+            return off.pos;
+        }
+        self.mode(p).0
+    }
+
+    /// The posterior mean of the places within `mode_radius_m` of the most
+    /// probable state's, and their mass.
+    fn mode(&self, p: &[f32]) -> ([f32; 2], f32) {
         let mut best = (0usize, -1.0f32);
         for (s, i) in self.each() {
             if p[s] > best.1 {
@@ -447,11 +592,34 @@ impl PlaceMap<'_> {
             }
         }
         if sw > 0.0 {
-            [sx / sw, sy / sw]
+            ([sx / sw, sy / sw], sw)
         } else {
-            c
+            (c, 0.0)
         }
     }
+}
+
+/// The off-map state's share of the mass at the start (with a start).
+pub const OFF_AT_START: f32 = 0.1;
+/// The off-map position is put where the belief is sure of (the mass
+/// within `mode_radius_m` of its most probable state at least this share
+/// of the map's) ...
+pub const ANCHOR_SURE: f32 = 0.7;
+/// ... while the off-map state holds less than this.
+pub const ANCHOR_OFF: f32 = 0.2;
+/// The steps' track's spread grows by this share of the distance walked.
+pub const TRACK_GROWTH: f32 = 0.1;
+
+/// The off-map state: the walker is on none of the map's places, at `pos`
+/// (carried by the steps), with probability `mass`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct OffMap {
+    /// Its share of the belief.
+    pub mass: f32,
+    /// Where it is, metres.
+    pub pos: [f32; 2],
+    /// Metres walked since it was last put where the belief was sure of.
+    pub walked: f32,
 }
 
 /// The walker's speed, from steps where the map has a step model, else the
@@ -585,6 +753,11 @@ mod tests {
             },
             speed_tau_s: 1.0,
             heading_kappa: 0.0,
+            off_like: 0.0,
+            p_leave: 0.01,
+            p_enter: 0.05,
+            enter_sigma_m: 3.0,
+            track_sigma_m: 0.0,
             progress_spread: 0.5,
             p_turn_round: 0.01,
             sigma: 0.3,
@@ -617,8 +790,9 @@ mod tests {
         let n = m.len();
         let (mut p, mut x, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
         let mut bias = [0.0; 2];
+        let mut off = OffMap::default();
         let s = m.pos(a);
-        m.start(&mut p, &mut bias, Some([s[0] + 2.0, s[1]]));
+        m.start(&mut p, &mut bias, &mut off, Some([s[0] + 2.0, s[1]]));
         let order: Vec<usize> = if a < b {
             (a..=b).collect()
         } else {
@@ -630,8 +804,10 @@ mod tests {
                 field: field_at(i),
                 turn: 0.0,
             };
-            m.step(&mut p, &mut x, &mut y, &mut bias, block, 1.0, 0.5, [0.0; 2]);
-            let e = m.estimate(&p);
+            m.step(
+                &mut p, &mut x, &mut y, &mut bias, &mut off, block, 1.0, 0.5, [0.0; 2],
+            );
+            let e = m.estimate(&p, &off);
             let t = m.pos(i);
             if k >= 8 {
                 worst = worst.max((e[0] - t[0]).hypot(e[1] - t[1]));
@@ -649,6 +825,58 @@ mod tests {
         let fwd = walk(&m, 5, 55);
         let back = walk(&m, 55, 5);
         assert!(fwd < 1.0 && back < 1.0, "{fwd} m, {back} m");
+    }
+
+    #[test]
+    fn a_walker_who_leaves_the_map_is_carried_by_the_steps_and_comes_back() {
+        let c = corridor(60);
+        let mut m = map(&c);
+        m.params.off_like = 0.2;
+        m.params.heading_kappa = 1.0;
+        let n = m.len();
+        let (mut p, mut x, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let (mut bias, mut off) = ([0.0; 2], OffMap::default());
+        // From place 10 along the corridor (x), 10 m out at right angles
+        // (y) where no place is and the field matches none, and back.
+        let start = m.pos(10);
+        m.start(&mut p, &mut bias, &mut off, Some(start));
+        let mut at = start;
+        let mut worst_off: f32 = 0.0;
+        let legs: [([f32; 2], usize); 4] = [
+            ([1.0, 0.0], 10),
+            ([0.0, 1.0], 20),
+            ([0.0, -1.0], 20),
+            ([1.0, 0.0], 10),
+        ];
+        for (k, (dir, blocks)) in legs.iter().enumerate() {
+            for _ in 0..*blocks {
+                at = [at[0] + 0.5 * dir[0], at[1] + 0.5 * dir[1]];
+                let field = if at[1] > 0.25 {
+                    [5.0, -5.0]
+                } else {
+                    field_at((at[0] / 0.5).round() as usize)
+                };
+                let block = Block { field, turn: 0.0 };
+                // Heading clockwise from y: (sin, cos) is (x, y).
+                m.step(
+                    &mut p, &mut x, &mut y, &mut bias, &mut off, block, 1.0, 0.5, *dir,
+                );
+                let e = m.estimate(&p, &off);
+                let err = (e[0] - at[0]).hypot(e[1] - at[1]);
+                if k == 1 && at[1] > 3.0 {
+                    worst_off = worst_off.max(err);
+                    assert!(off.mass > 0.5, "off the map at {at:?}: {}", off.mass);
+                }
+            }
+        }
+        assert!(worst_off < 1.0, "{worst_off} m off the map");
+        // Back on the corridor and along it: the map has the walker again.
+        assert!(off.mass < 0.5, "{}", off.mass);
+        let e = m.estimate(&p, &off);
+        assert!(
+            (e[0] - at[0]).hypot(e[1] - at[1]) < 1.0,
+            "{e:?} against {at:?}"
+        );
     }
 
     #[test]
