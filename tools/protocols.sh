@@ -4,7 +4,9 @@
 # weight file (`magloc export --config C`) in the deployable mode, five
 # start draws (`magloc eval --seed 1..5`):
 #   - IPIN floor 0, reps 1-2 -> 3, as walked and played backwards
-#     (`magloc backwards`: mirrored times, the gyroscope's rates negated);
+#     (`magloc backwards`: mirrored times, the gyroscope's rates negated),
+#     and backwards facing the way walked (`--turned`: the device turned
+#     half a turn about its up axis too);
 #   - IPIN floor 0, leave one route out: each trial's rep 3 with a map of
 #     the other four trials' reps 1-2.
 # The place filter (not yet in a weight file) runs from the same configs
@@ -87,6 +89,7 @@ five_places() {
 ORIGIN=49.461,11.110
 "$M" import --format ipin --origin "$ORIGIN" --input "$IPIN"/IPIN2023_T3_TrainingTrial0?_repetition03.txt --output "$OUT/rep3" 2>/dev/null
 "$M" backwards --input "$OUT"/rep3/*.mlt --output "$OUT/rep3-backwards" 2>/dev/null
+"$M" backwards --turned --input "$OUT"/rep3/*.mlt --output "$OUT/rep3-turned" 2>/dev/null
 
 for loc in $LOCALISERS; do
     if [ "$loc" = places ]; then
@@ -101,6 +104,7 @@ for loc in $LOCALISERS; do
     "$M" export --config "$c" --output "$OUT/floor0-$loc.mlw" >/dev/null 2>&1
     echo "ipin-floor0 reps 1-2 -> 3, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3/*.mlt)"
     echo "ipin-floor0 reps 1-2 -> 3 played backwards, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3-backwards/*.mlt)"
+    echo "ipin-floor0 reps 1-2 -> 3 played backwards facing the way walked, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3-turned/*.mlt)"
 done
 
 for t in 1 2 3 4 5; do
