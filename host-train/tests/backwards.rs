@@ -14,11 +14,9 @@ fn magloc(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
-#[test]
-fn a_walk_played_backwards_passes_the_same_places_the_other_way() {
-    let tmp = tempfile::tempdir().unwrap();
-    let d = tmp.path();
-    let raw = d.join("walk.txt");
+/// 90 s of a real IPIN walk imported into `dir`: the trace's path.
+fn imported(dir: &std::path::Path) -> std::path::PathBuf {
+    let raw = dir.join("walk.txt");
     std::fs::write(
         &raw,
         ipin_slice("IPIN2023_T3_TrainingTrial02_repetition01.txt", 90.0),
@@ -32,10 +30,18 @@ fn a_walk_played_backwards_passes_the_same_places_the_other_way() {
         "--input",
         &s(&raw),
         "--output",
-        &s(d),
+        &s(dir),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let fwd = d.join("walk.mlt");
+    dir.join("walk.mlt")
+}
+
+#[test]
+fn a_walk_played_backwards_passes_the_same_places_the_other_way() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let fwd = imported(d);
+    let s = |p: &std::path::Path| p.display().to_string();
     let back_dir = d.join("back");
     let o = magloc(&["backwards", "--input", &s(&fwd), "--output", &s(&back_dir)]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -71,24 +77,7 @@ fn a_walk_turned_round_reads_the_same_field_facing_the_other_way() {
     use magloc_shared::pipeline::pdr::{device_heading, wrap};
     use magloc_train::dataset::{attitudes, AttitudeSource::Mahony};
     let tmp = tempfile::tempdir().unwrap();
-    let raw = tmp.path().join("walk.txt");
-    std::fs::write(
-        &raw,
-        ipin_slice("IPIN2023_T3_TrainingTrial02_repetition01.txt", 90.0),
-    )
-    .unwrap();
-    let s = |p: &std::path::Path| p.display().to_string();
-    let o = magloc(&[
-        "import",
-        "--format",
-        "ipin",
-        "--input",
-        &s(&raw),
-        "--output",
-        &s(tmp.path()),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let a = OwnedTrace::read(&tmp.path().join("walk.mlt")).unwrap();
+    let a = OwnedTrace::read(&imported(tmp.path())).unwrap();
     let b = a.turned_round();
     assert_eq!(b.recording, format!("{}-turned", a.recording));
     let norm = |v: [f32; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
