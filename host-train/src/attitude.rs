@@ -78,3 +78,10 @@ impl Comparison {
         self.heading.extend(other.heading);
     }
 }
+
+/// `trace` with its device turned half a turn about its up axis, the axis
+/// from this attitude filter (the code the localisers use):
+/// [`OwnedTrace::turned_round`].
+pub fn turned_round(trace: &OwnedTrace) -> OwnedTrace {
+    trace.turned_round(&orientations(trace, MahonyConfig::default(), true))
+}

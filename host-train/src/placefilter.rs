@@ -547,11 +547,47 @@ fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
     }
 }
 
-/// The survey's walks each located on a map of the others, as walked and
-/// played backwards facing the way walked
-/// ([`OwnedTrace::turned_round`]), from its true start: the mean error,
-/// metres, over a point a second, on the others' map or off it (None:
-/// fewer than two walks with ground truth).
+/// A survey walk is another's twin where its places cover at least this
+/// share of the other's.
+pub const TWIN_SHARE: f64 = 0.5;
+
+/// Each trace's twins ([`TWIN_SHARE`]), by the places of a map of them all
+/// (visits `spacing_m` apart, merged within twice that).
+///
+/// # Errors
+/// As [`Places::build_merging`].
+pub fn twins(
+    traces: &[OwnedTrace],
+    attitude: AttitudeSource,
+    spacing_m: f32,
+) -> Result<Vec<Vec<usize>>> {
+    let all = Places::build_merging(traces, attitude, spacing_m, 2.0 * spacing_m)?;
+    let mut of: Vec<std::collections::HashSet<u32>> = vec![Default::default(); traces.len()];
+    for &(t, _, k) in &all.walks {
+        if k != u32::MAX {
+            of[t as usize].insert(k);
+        }
+    }
+    Ok((0..traces.len())
+        .map(|k| {
+            (0..traces.len())
+                .filter(|&j| {
+                    j != k
+                        && !of[k].is_empty()
+                        && of[k].intersection(&of[j]).count() as f64
+                            >= TWIN_SHARE * of[k].len() as f64
+                })
+                .collect()
+        })
+        .collect())
+}
+
+/// The survey's walks each located, as walked and played backwards facing
+/// the way walked ([`crate::attitude::turned_round`]), from its true start, on
+/// a map of the others (a walk that repeats a route) and, with `routes`
+/// where it has twins ([`twins`]), on a map without them too (a route the
+/// survey did not make): the mean error, metres, over a point a second of
+/// both (None: fewer than two walks with ground truth).
 ///
 /// # Errors
 /// As [`PlaceFilter::build`] and [`PlaceFilter::locate`].
@@ -559,6 +595,7 @@ pub fn left_out_error(
     traces: &[OwnedTrace],
     attitude: AttitudeSource,
     cfg: PlaceConfig,
+    routes: bool,
 ) -> Result<Option<f64>> {
     let walks: Vec<usize> = (0..traces.len())
         .filter(|&i| traces[i].samples.iter().any(|s| s.position.is_some()))
@@ -566,31 +603,45 @@ pub fn left_out_error(
     if walks.len() < 2 {
         return Ok(None);
     }
+    let twins = if routes {
+        twins(traces, attitude, cfg.spacing_m)?
+    } else {
+        vec![Vec::new(); traces.len()]
+    };
     let (mut sum, mut n) = (0.0f64, 0usize);
     for &k in &walks {
-        let others: Vec<OwnedTrace> = walks
-            .iter()
-            .filter(|&&i| i != k)
-            .map(|&i| traces[i].clone())
-            .collect();
-        let map = PlaceFilter::build(&others, attitude, cfg)?;
-        for t in [
-            traces[k].clone(),
-            traces[k].played_backwards().turned_round(),
-        ] {
-            let Some(from) = t.samples.iter().position(|s| s.position.is_some()) else {
-                continue;
-            };
-            let every = (t.sample_rate_hz.round() as usize).max(1);
-            let at: Vec<usize> = (from..t.samples.len())
-                .step_by(every)
-                .filter(|&i| t.samples[i].position.is_some())
+        let mut maps = vec![vec![k]];
+        if !twins[k].is_empty() {
+            maps.push([vec![k], twins[k].clone()].concat());
+        }
+        for out in maps {
+            let others: Vec<OwnedTrace> = walks
+                .iter()
+                .filter(|i| !out.contains(i))
+                .map(|&i| traces[i].clone())
                 .collect();
-            let est = map.locate(&t, from, t.samples[from].position, &at)?;
-            for (&i, e) in at.iter().zip(est) {
-                let p = t.samples[i].position.expect("filtered");
-                sum += f64::from((e[0] - p[0]).hypot(e[1] - p[1]));
-                n += 1;
+            if others.is_empty() {
+                continue;
+            }
+            let map = PlaceFilter::build(&others, attitude, cfg)?;
+            for t in [
+                traces[k].clone(),
+                crate::attitude::turned_round(&traces[k].played_backwards()),
+            ] {
+                let Some(from) = t.samples.iter().position(|s| s.position.is_some()) else {
+                    continue;
+                };
+                let every = (t.sample_rate_hz.round() as usize).max(1);
+                let at: Vec<usize> = (from..t.samples.len())
+                    .step_by(every)
+                    .filter(|&i| t.samples[i].position.is_some())
+                    .collect();
+                let est = map.locate(&t, from, t.samples[from].position, &at)?;
+                for (&i, e) in at.iter().zip(est) {
+                    let p = t.samples[i].position.expect("filtered");
+                    sum += f64::from((e[0] - p[0]).hypot(e[1] - p[1]));
+                    n += 1;
+                }
             }
         }
     }
@@ -598,7 +649,8 @@ pub fn left_out_error(
 }
 
 /// Chooses the parameters not in `keep` on the survey: each in turn over
-/// a few values ([`CANDIDATES`]), twice round, by [`left_out_error`].
+/// a few values ([`CANDIDATES`]), twice round, by [`left_out_error`]
+/// (with `routes`, walks left out with their twins too).
 /// Returns the config and a line saying what was chosen (the config as
 /// given where the survey has fewer than two walks).
 ///
@@ -609,9 +661,10 @@ pub fn fit(
     attitude: AttitudeSource,
     base: PlaceConfig,
     keep: &[String],
+    routes: bool,
 ) -> Result<(PlaceConfig, String)> {
     base.validate()?;
-    let Some(mut best) = left_out_error(traces, attitude, base)? else {
+    let Some(mut best) = left_out_error(traces, attitude, base, routes)? else {
         return Ok((
             base,
             "fewer than two survey walks: the parameters as given".into(),
@@ -630,7 +683,7 @@ pub fn fit(
                 if c == cfg {
                     continue;
                 }
-                if let Some(e) = left_out_error(traces, attitude, c)? {
+                if let Some(e) = left_out_error(traces, attitude, c, routes)? {
                     if e < best {
                         best = e;
                         cfg = c;
@@ -642,7 +695,8 @@ pub fn fit(
     Ok((
         cfg,
         format!(
-            "chosen on the survey (each walk left out, as walked and backwards facing the way walked): {best:.2} m, the defaults' {first:.2} m: --no-fit{}",
+            "chosen on the survey (each walk left out{}, as walked and backwards facing the way walked): {best:.2} m, the defaults' {first:.2} m: --no-fit{}",
+            if routes { ", and with its twins" } else { "" },
             CANDIDATES
                 .iter()
                 .map(|(name, _)| format!(" --set {name}={}", get(&cfg, name)))

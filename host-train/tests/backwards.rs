@@ -78,7 +78,7 @@ fn a_walk_turned_round_reads_the_same_field_facing_the_other_way() {
     use magloc_train::dataset::{attitudes, AttitudeSource::Mahony};
     let tmp = tempfile::tempdir().unwrap();
     let a = OwnedTrace::read(&imported(tmp.path())).unwrap();
-    let b = a.turned_round();
+    let b = magloc_train::attitude::turned_round(&a);
     assert_eq!(b.recording, format!("{}-turned", a.recording));
     let norm = |v: [f32; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     for (x, y) in a.samples.iter().zip(&b.samples) {

@@ -163,7 +163,7 @@ fn the_place_filter_follows_the_survey_walked_the_other_way() {
     let passes = magloc_train::pathfilter::PathMap::build(&survey, Mahony, cfg).unwrap();
     let (mut p_sum, mut s_sum, mut p_fwd) = (0.0, 0.0, 0.0);
     for walk in &walks {
-        let back = walk.played_backwards().turned_round();
+        let back = magloc_train::attitude::turned_round(&walk.played_backwards());
         let by_places = |t: &magloc_train::import::OwnedTrace| {
             mean_error(t, |from, start, at| {
                 places.locate(t, from, Some(start), at).unwrap()

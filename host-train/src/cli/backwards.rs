@@ -34,7 +34,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for p in &args.input {
         let mut t = OwnedTrace::read(p)?.played_backwards();
         if args.turned {
-            t = t.turned_round();
+            t = magloc_train::attitude::turned_round(&t);
         }
         let dest = args.output.join(format!("{}.mlt", t.recording));
         if let Some((other, _, _)) = out.iter().find(|(_, d, _)| *d == dest) {

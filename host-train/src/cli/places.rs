@@ -40,6 +40,11 @@ pub struct Args {
     /// Also write predictions.csv, report.json/.md and plots here.
     #[arg(long, requires = "locate")]
     pub output: Option<PathBuf>,
+    /// Choose the parameters leaving each survey walk out with its twins
+    /// too (the walks that cover half its places or more), so that walks
+    /// off the map weigh in the choice.
+    #[arg(long, requires = "locate", conflicts_with = "no_fit")]
+    pub fit_routes: bool,
     /// Seed of the start noise's draws (default: the config's train.seed).
     #[arg(long, requires = "locate")]
     pub seed: Option<u64>,
@@ -121,7 +126,13 @@ fn locate(
         pc
     } else {
         let started = std::time::Instant::now();
-        let (pc, line) = magloc_train::placefilter::fit(train, cfg.features.attitude, pc, &keep)?;
+        let (pc, line) = magloc_train::placefilter::fit(
+            train,
+            cfg.features.attitude,
+            pc,
+            &keep,
+            args.fit_routes,
+        )?;
         println!("  ({:.0} s) {line}", started.elapsed().as_secs_f64());
         pc
     };
@@ -132,7 +143,7 @@ fn locate(
             .map(|t| {
                 let b = t.played_backwards();
                 if args.turned {
-                    b.turned_round()
+                    magloc_train::attitude::turned_round(&b)
                 } else {
                     b
                 }

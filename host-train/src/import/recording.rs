@@ -342,24 +342,22 @@ impl OwnedTrace {
     /// The walk with the device turned round about the vertical, as a
     /// walker who faces the other way holds it: each sample's specific
     /// force and field turned by 180 degrees about the device's up axis
-    /// (from the Mahony attitude of [`crate::attitude::orientations`]; the
-    /// world's `z` for a world-frame trace), the orientation turned about the world's vertical, the
+    /// (from `attitude`, one device-to-world quaternion a sample, as
+    /// [`crate::attitude::turned_round`] gives it; the world's `z` for a
+    /// world-frame trace), the orientation turned about the world's vertical, the
     /// angular rates as they were (a turned device turns alike), the ground
     /// truth as it was. With [`OwnedTrace::played_backwards`]: the same
     /// corridors walked the other way, facing the way walked, so that a
     /// compass says so. The name gets `-turned`.
-    pub fn turned_round(&self) -> OwnedTrace {
-        // The device's up axis from the attitude filter (the code the
-        // localisers use; a world-frame trace's is the world's z).
-        let att = crate::attitude::orientations(
-            self,
-            magloc_shared::pipeline::attitude::MahonyConfig::default(),
-            true,
-        );
+    pub fn turned_round(&self, attitude: &[[f32; 4]]) -> OwnedTrace {
         let samples = self
             .samples
             .iter()
-            .zip(&att)
+            .zip(
+                attitude
+                    .iter()
+                    .chain(std::iter::repeat(&[1.0, 0.0, 0.0, 0.0])),
+            )
             .map(|(s, q)| {
                 let g = if self.frame == Frame::World {
                     [0.0, 0.0, 1.0]
