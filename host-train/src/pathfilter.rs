@@ -26,13 +26,21 @@ pub(crate) fn blocks(
     attitude: AttitudeSource,
     block: usize,
 ) -> Result<Vec<(usize, Block)>> {
-    let att = attitudes(t, attitude)?;
+    blocks_of(t, &attitudes(t, attitude)?, block)
+}
+
+/// [`blocks`] with the trace's attitudes (one a sample) given.
+pub(crate) fn blocks_of(
+    t: &OwnedTrace,
+    att: &[[f32; 4]],
+    block: usize,
+) -> Result<Vec<(usize, Block)>> {
     let block = u16::try_from(block)
         .map_err(|_| anyhow::anyhow!("filter.block = {block}: at most {}", u16::MAX))?;
     let mut acc = BlockMean::new();
     Ok(t.samples
         .iter()
-        .zip(&att)
+        .zip(att)
         .enumerate()
         .filter_map(|(i, (s, q))| {
             let turn = shared::turn_rate(*q, s.gyro);
@@ -40,6 +48,24 @@ pub(crate) fn blocks(
                 .map(|f| (i, f))
         })
         .collect())
+}
+
+/// The mean and standard deviation (at least 1e-3) of each of the two
+/// field values over `field` (not empty): the map's standardisation.
+pub(crate) fn standardisation(field: &[[f32; 2]]) -> ([f32; 2], [f32; 2]) {
+    let n = field.len();
+    let (mut mean, mut std) = ([0.0f32; 2], [1.0f32; 2]);
+    for c in 0..2 {
+        let m = field.iter().map(|f| f64::from(f[c])).sum::<f64>() / n as f64;
+        let v = field
+            .iter()
+            .map(|f| (f64::from(f[c]) - m).powi(2))
+            .sum::<f64>()
+            / n as f64;
+        mean[c] = m as f32;
+        std[c] = (v.sqrt() as f32).max(1e-3);
+    }
+    (mean, std)
 }
 
 /// The first node of `i`'s run.
@@ -122,17 +148,7 @@ impl PathMap {
                 i as u32
             };
         }
-        let (mut mean, mut std) = ([0.0f32; 2], [1.0f32; 2]);
-        for c in 0..2 {
-            let m = field.iter().map(|f| f64::from(f[c])).sum::<f64>() / n as f64;
-            let v = field
-                .iter()
-                .map(|f| (f64::from(f[c]) - m).powi(2))
-                .sum::<f64>()
-                / n as f64;
-            mean[c] = m as f32;
-            std[c] = (v.sqrt() as f32).max(1e-3);
-        }
+        let (mean, std) = standardisation(&field);
         for f in &mut field {
             for c in 0..2 {
                 f[c] = (f[c] - mean[c]) / std[c];

@@ -204,7 +204,13 @@ impl PlaceFilter {
         cfg: PlaceConfig,
     ) -> Result<Self> {
         cfg.validate()?;
-        let places = Places::build_merging(traces, attitude, cfg.spacing_m, cfg.merge_m)?;
+        // Each reading's field and turn rate, once: the places and the
+        // states' turns come from them.
+        let levels = traces
+            .iter()
+            .map(|t| crate::pathfilter::blocks(t, attitude, 1))
+            .collect::<Result<Vec<_>>>()?;
+        let places = Places::from_levels(traces, &levels, cfg.spacing_m, cfg.merge_m)?;
         let n = places.places.len();
         if n + 1 >= usize::from(u16::MAX) {
             bail!(
@@ -241,15 +247,10 @@ impl PlaceFilter {
         // h the place it came from, the mean over the readings after it,
         // negated.
         let w = cfg.turn_blocks * cfg.block;
-        let rates: Vec<Vec<f32>> = traces
+        let rates: Vec<Vec<f32>> = levels
             .iter()
-            .map(|t| {
-                Ok(crate::pathfilter::blocks(t, attitude, 1)?
-                    .into_iter()
-                    .map(|(_, b)| b.turn)
-                    .collect())
-            })
-            .collect::<Result<_>>()?;
+            .map(|l| l.iter().map(|(_, b)| b.turn).collect())
+            .collect();
         let mut sums = vec![(0.0f64, 0u32); states];
         let walks = &places.walks;
         for (v, &(ti, at, k)) in walks.iter().enumerate() {
@@ -275,17 +276,7 @@ impl PlaceFilter {
             }
         }
         let field: Vec<[f32; 2]> = places.places.iter().map(|p| p.field).collect();
-        let (mut mean_f, mut std_f) = ([0.0f32; 2], [1.0f32; 2]);
-        for c in 0..2 {
-            let m = field.iter().map(|f| f64::from(f[c])).sum::<f64>() / n as f64;
-            let v = field
-                .iter()
-                .map(|f| (f64::from(f[c]) - m).powi(2))
-                .sum::<f64>()
-                / n as f64;
-            mean_f[c] = m as f32;
-            std_f[c] = (v.sqrt() as f32).max(1e-3);
-        }
+        let (mean_f, std_f) = crate::pathfilter::standardisation(&field);
         let hop_m = (places.corridor_m() / places.edges.len().max(1) as f32).max(0.05);
         let speed = if cfg.speed_mps > 0.0 {
             cfg.speed_mps
@@ -413,11 +404,11 @@ impl PlaceFilter {
         at: &[usize],
     ) -> Result<Vec<[f32; 2]>> {
         let view = self.view();
-        let blocks: Vec<(usize, Block)> =
-            crate::pathfilter::blocks(t, self.attitude, self.cfg.block)?
-                .into_iter()
-                .filter(|b| b.0 >= from)
-                .collect();
+        let att = crate::dataset::attitudes(t, self.attitude)?;
+        let blocks: Vec<(usize, Block)> = crate::pathfilter::blocks_of(t, &att, self.cfg.block)?
+            .into_iter()
+            .filter(|b| b.0 >= from)
+            .collect();
         let n = view.len();
         let (mut p, mut a, mut b) = (vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
         let mut bias = [0.0f32; 2];
@@ -425,7 +416,6 @@ impl PlaceFilter {
         view.start(&mut p, &mut bias, &mut off, start);
         let mut turns = TurnHistory::new();
         let mut progress = Progress::new();
-        let att = crate::dataset::attitudes(t, self.attitude)?;
         let rdt = 1.0 / t.sample_rate_hz;
         let dt = self.cfg.block as f32 * rdt;
         let mut next = 0usize;
@@ -583,79 +573,112 @@ pub fn twins(
 }
 
 /// The survey's walks each located, as walked and played backwards facing
-/// the way walked ([`crate::attitude::turned_round`]), from its true start, on
-/// a map of the others (a walk that repeats a route) and, with `routes`
+/// the way walked ([`crate::attitude::turned_round`]), from its true start,
+/// on a map of the others (a walk that repeats a route) and, with `routes`
 /// where it has twins ([`twins`]), on a map without them too (a route the
-/// survey did not make): the mean error, metres, over a point a second of
-/// both (None: fewer than two walks with ground truth).
-///
-/// # Errors
-/// As [`PlaceFilter::build`] and [`PlaceFilter::locate`].
-pub fn left_out_error(
-    traces: &[OwnedTrace],
+/// survey did not make). What does not depend on the parameters (the walks
+/// played backwards, the twins) is made once.
+pub struct LeftOut<'t> {
+    traces: &'t [OwnedTrace],
     attitude: AttitudeSource,
-    cfg: PlaceConfig,
-    routes: bool,
-) -> Result<Option<f64>> {
-    let walks: Vec<usize> = (0..traces.len())
-        .filter(|&i| traces[i].samples.iter().any(|s| s.position.is_some()))
-        .collect();
-    if walks.len() < 2 {
-        return Ok(None);
-    }
-    let twins = if routes {
-        twins(traces, attitude, cfg.spacing_m)?
-    } else {
-        vec![Vec::new(); traces.len()]
-    };
-    let (mut sum, mut n) = (0.0f64, 0usize);
-    for &k in &walks {
-        let mut maps = vec![vec![k]];
-        if !twins[k].is_empty() {
-            maps.push([vec![k], twins[k].clone()].concat());
+    /// Each walk with ground truth: its index, as walked and backwards, and
+    /// the walks left out with it (itself, then with its twins).
+    walks: Vec<(usize, [OwnedTrace; 2], Vec<Vec<usize>>)>,
+}
+
+impl<'t> LeftOut<'t> {
+    /// The survey's walks ready to be left out (None: fewer than two with
+    /// ground truth); twins found at `spacing_m` with `routes`.
+    ///
+    /// # Errors
+    /// As [`twins`].
+    pub fn new(
+        traces: &'t [OwnedTrace],
+        attitude: AttitudeSource,
+        spacing_m: f32,
+        routes: bool,
+    ) -> Result<Option<Self>> {
+        let with_truth: Vec<usize> = (0..traces.len())
+            .filter(|&i| traces[i].samples.iter().any(|s| s.position.is_some()))
+            .collect();
+        if with_truth.len() < 2 {
+            return Ok(None);
         }
-        for out in maps {
-            let others: Vec<OwnedTrace> = walks
-                .iter()
-                .filter(|i| !out.contains(i))
-                .map(|&i| traces[i].clone())
-                .collect();
-            if others.is_empty() {
-                continue;
-            }
-            let map = PlaceFilter::build(&others, attitude, cfg)?;
-            for t in [
-                traces[k].clone(),
-                crate::attitude::turned_round(&traces[k].played_backwards()),
-            ] {
-                let Some(from) = t.samples.iter().position(|s| s.position.is_some()) else {
-                    continue;
-                };
-                let every = (t.sample_rate_hz.round() as usize).max(1);
-                let at: Vec<usize> = (from..t.samples.len())
-                    .step_by(every)
-                    .filter(|&i| t.samples[i].position.is_some())
+        let twins = if routes {
+            twins(traces, attitude, spacing_m)?
+        } else {
+            vec![Vec::new(); traces.len()]
+        };
+        let walks = with_truth
+            .iter()
+            .map(|&k| {
+                let mut out = vec![vec![k]];
+                if !twins[k].is_empty() {
+                    out.push([vec![k], twins[k].clone()].concat());
+                }
+                let ways = [
+                    traces[k].clone(),
+                    crate::attitude::turned_round(&traces[k].played_backwards()),
+                ];
+                (k, ways, out)
+            })
+            .collect();
+        Ok(Some(LeftOut {
+            traces,
+            attitude,
+            walks,
+        }))
+    }
+
+    /// The mean error, metres, over a point a second of every walk located
+    /// every way with `cfg`.
+    ///
+    /// # Errors
+    /// As [`PlaceFilter::build`] and [`PlaceFilter::locate`].
+    pub fn error(&self, cfg: PlaceConfig) -> Result<Option<f64>> {
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for (_, ways, outs) in &self.walks {
+            for out in outs {
+                let others: Vec<OwnedTrace> = self
+                    .walks
+                    .iter()
+                    .filter(|(i, _, _)| !out.contains(i))
+                    .map(|(i, _, _)| self.traces[*i].clone())
                     .collect();
-                let est = map.locate(&t, from, t.samples[from].position, &at)?;
-                for (&i, e) in at.iter().zip(est) {
-                    let p = t.samples[i].position.expect("filtered");
-                    sum += f64::from((e[0] - p[0]).hypot(e[1] - p[1]));
-                    n += 1;
+                if others.is_empty() {
+                    continue;
+                }
+                let map = PlaceFilter::build(&others, self.attitude, cfg)?;
+                for t in ways {
+                    let Some(from) = t.samples.iter().position(|s| s.position.is_some()) else {
+                        continue;
+                    };
+                    let every = (t.sample_rate_hz.round() as usize).max(1);
+                    let at: Vec<usize> = (from..t.samples.len())
+                        .step_by(every)
+                        .filter(|&i| t.samples[i].position.is_some())
+                        .collect();
+                    let est = map.locate(t, from, t.samples[from].position, &at)?;
+                    for (&i, e) in at.iter().zip(est) {
+                        let p = t.samples[i].position.expect("filtered");
+                        sum += f64::from((e[0] - p[0]).hypot(e[1] - p[1]));
+                        n += 1;
+                    }
                 }
             }
         }
+        Ok((n > 0).then(|| sum / n as f64))
     }
-    Ok((n > 0).then(|| sum / n as f64))
 }
 
 /// Chooses the parameters not in `keep` on the survey: each in turn over
-/// a few values ([`CANDIDATES`]), twice round, by [`left_out_error`]
+/// a few values ([`CANDIDATES`]), twice round, by [`LeftOut::error`]
 /// (with `routes`, walks left out with their twins too).
 /// Returns the config and a line saying what was chosen (the config as
 /// given where the survey has fewer than two walks).
 ///
 /// # Errors
-/// As [`left_out_error`].
+/// As [`LeftOut`].
 pub fn fit(
     traces: &[OwnedTrace],
     attitude: AttitudeSource,
@@ -664,11 +687,17 @@ pub fn fit(
     routes: bool,
 ) -> Result<(PlaceConfig, String)> {
     base.validate()?;
-    let Some(mut best) = left_out_error(traces, attitude, base, routes)? else {
-        return Ok((
+    let as_given = || {
+        (
             base,
-            "fewer than two survey walks: the parameters as given".into(),
-        ));
+            "fewer than two survey walks: the parameters as given".to_string(),
+        )
+    };
+    let Some(survey) = LeftOut::new(traces, attitude, base.spacing_m, routes)? else {
+        return Ok(as_given());
+    };
+    let Some(mut best) = survey.error(base)? else {
+        return Ok(as_given());
     };
     let first = best;
     let mut cfg = base;
@@ -683,7 +712,7 @@ pub fn fit(
                 if c == cfg {
                     continue;
                 }
-                if let Some(e) = left_out_error(traces, attitude, c, routes)? {
+                if let Some(e) = survey.error(c)? {
                     if e < best {
                         best = e;
                         cfg = c;

@@ -1,6 +1,5 @@
 //! A map of places: the survey as the places it went through, not the
-//! passes it made (the first step of the one-localiser issue; no filter
-//! runs on it yet).
+//! passes it made (the place filter, [`crate::placefilter`], runs on it).
 //!
 //! Each survey walk is cut into visits by distance along its ground truth,
 //! one every `spacing` metres: the visit's position, its world-frame field
@@ -18,6 +17,8 @@
 use std::collections::{HashMap, HashSet};
 
 use anyhow::{bail, Result};
+
+use magloc_shared::pipeline::pathfilter::Block;
 
 use crate::dataset::AttitudeSource;
 use crate::import::OwnedTrace;
@@ -88,6 +89,21 @@ impl Places {
         spacing_m: f32,
         merge_m: f32,
     ) -> Result<Self> {
+        let levels = traces
+            .iter()
+            .map(|t| crate::pathfilter::blocks(t, attitude, 1))
+            .collect::<Result<Vec<_>>>()?;
+        Self::from_levels(traces, &levels, spacing_m, merge_m)
+    }
+
+    /// As [`Places::build_merging`], from each trace's readings' field and
+    /// turn rate (`crate::pathfilter::blocks` of one reading).
+    pub(crate) fn from_levels(
+        traces: &[OwnedTrace],
+        levels: &[Vec<(usize, Block)>],
+        spacing_m: f32,
+        merge_m: f32,
+    ) -> Result<Self> {
         if !(spacing_m.is_finite() && spacing_m >= 0.05) {
             bail!("places: a spacing of {spacing_m} m (at least 0.05 m)");
         }
@@ -105,14 +121,13 @@ impl Places {
         };
         let mut grid: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
         let mut edges = HashSet::new();
-        for (ti, t) in traces.iter().enumerate() {
-            let levels = crate::pathfilter::blocks(t, attitude, 1)?;
+        for (ti, (t, levels)) in traces.iter().zip(levels).enumerate() {
             let mut last: Option<([f32; 2], u32)> = None;
             let mut stretch = ([0.0f64; 2], 0.0f64, 0u32);
             let mut walked = 0.0f32;
             let mut prev: Option<[f32; 2]> = None;
             let mut own: Vec<u32> = Vec::new();
-            for (i, b) in levels {
+            for &(i, b) in levels {
                 let Some(p) = t.samples[i].position else {
                     // Off the ground truth: the walk's run of visits ends.
                     if last.is_some() {

@@ -56,7 +56,7 @@ pub struct Args {
 /// The config's, the recordings', the maps'.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = magloc_train::config::Config::read(&args.config)?;
-    let (train, _) = magloc_train::split::load_split(&cfg)?;
+    let (train, test) = magloc_train::split::load_split(&cfg)?;
     let map = magloc_train::places::Places::build(&train, cfg.features.attitude, args.spacing)?;
     let passes =
         magloc_train::pathfilter::PathMap::build(&train, cfg.features.attitude, cfg.filter)?;
@@ -95,7 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.filter.block
     );
     if args.locate {
-        locate(&cfg, &train, args)?;
+        locate(&cfg, &train, test, args)?;
     }
     Ok(())
 }
@@ -103,6 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 fn locate(
     cfg: &magloc_train::config::Config,
     train: &[magloc_train::import::OwnedTrace],
+    mut test: Vec<magloc_train::import::OwnedTrace>,
     args: Args,
 ) -> anyhow::Result<()> {
     use anyhow::Context as _;
@@ -112,16 +113,14 @@ fn locate(
         spacing_m: args.spacing,
         ..PlaceConfig::default()
     })?;
+    // The parameters set by hand are kept out of the fit.
+    let mut keep: Vec<String> = Vec::new();
     for s in &args.set {
         let (k, v) = magloc_train::config::parse_override(s)?;
+        keep.push(k.clone());
         table.insert(k, v);
     }
     let pc: PlaceConfig = table.try_into().context("--set")?;
-    let keep: Vec<String> = args
-        .set
-        .iter()
-        .filter_map(|s| s.split_once('=').map(|(k, _)| k.trim().to_string()))
-        .collect();
     let pc = if args.no_fit {
         pc
     } else {
@@ -136,7 +135,6 @@ fn locate(
         println!("  ({:.0} s) {line}", started.elapsed().as_secs_f64());
         pc
     };
-    let (_, mut test) = magloc_train::split::load_split(cfg)?;
     if args.backwards {
         test = test
             .iter()
@@ -185,12 +183,15 @@ fn locate(
         e.n
     );
     if let Some(dir) = &args.output {
-        let what = match (args.backwards, args.no_start) {
-            (true, true) => "place filter, backwards, no start",
-            (true, false) => "place filter, backwards",
-            (false, true) => "place filter, no start",
-            (false, false) => "place filter",
-        };
+        let what = format!(
+            "place filter{}{}",
+            match (args.backwards, args.turned) {
+                (true, true) => ", backwards facing the way walked",
+                (true, false) => ", backwards",
+                _ => "",
+            },
+            if args.no_start { ", no start" } else { "" }
+        );
         magloc_train::workflow::evaluate::write_evaluation(
             &mut std::io::stdout().lock(),
             dir,

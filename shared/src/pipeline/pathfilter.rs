@@ -195,6 +195,11 @@ pub(crate) fn positive(v: f32) -> bool {
     v.is_finite() && v > 0.0
 }
 
+/// The squared distance between two points.
+pub(crate) fn dist2(a: [f32; 2], b: [f32; 2]) -> f32 {
+    (a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1])
+}
+
 /// `raw` standardised by `mean` and `std`.
 pub(crate) fn standardised(raw: [f32; 2], mean: [f32; 2], std: [f32; 2]) -> [f32; 2] {
     [(raw[0] - mean[0]) / std[0], (raw[1] - mean[1]) / std[1]]
@@ -332,12 +337,7 @@ impl PathMap<'_> {
         let s2 = 2.0 * self.params.start_sigma_m * self.params.start_sigma_m;
         for (i, v) in p.iter_mut().enumerate().take(self.len()) {
             *v = match start {
-                Some(start) => {
-                    let q = self.pos(i);
-                    let d2 = (q[0] - start[0]) * (q[0] - start[0])
-                        + (q[1] - start[1]) * (q[1] - start[1]);
-                    libm::expf(-d2 / s2)
-                }
+                Some(start) => libm::expf(-dist2(self.pos(i), start) / s2),
                 None => 1.0,
             };
         }
@@ -425,9 +425,7 @@ impl PathMap<'_> {
         let w = 0.5 / (self.params.fix_sigma_m * self.params.fix_sigma_m);
         let p = &mut p[..self.len()];
         for (i, v) in p.iter_mut().enumerate() {
-            let q = self.pos(i);
-            let d2 = (q[0] - at[0]) * (q[0] - at[0]) + (q[1] - at[1]) * (q[1] - at[1]);
-            *v *= libm::expf(-w * d2) + 1e-6;
+            *v *= libm::expf(-w * dist2(self.pos(i), at)) + 1e-6;
         }
         normalise(p);
     }
@@ -447,7 +445,7 @@ impl PathMap<'_> {
         let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
         for (i, v) in p.iter().enumerate() {
             let q = self.pos(i);
-            if (q[0] - c[0]) * (q[0] - c[0]) + (q[1] - c[1]) * (q[1] - c[1]) <= r2 {
+            if dist2(q, c) <= r2 {
                 sx += v * q[0];
                 sy += v * q[1];
                 sw += v;

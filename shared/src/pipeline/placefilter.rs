@@ -22,14 +22,18 @@
 //! survey never walked takes the other direction's turn ahead of the place,
 //! negated, which is what walking it backwards gives).
 //!
+//! Beside the places, one more state: off the map ([`OffMap`]), carried by
+//! the steps' dead reckoning.
+//!
 //! The map is borrowed from a weight file (little-endian integers, checked
-//! by [`PlaceMap::check`]); the belief is two `f32` slices of one value per
-//! state that the caller owns. Nothing allocates, nothing panics.
+//! by [`PlaceMap::check`]); the belief is an `f32` slice of one value per
+//! state (with two more as scratch) and an [`OffMap`], all the caller's.
+//! Nothing allocates, nothing panics.
 
 use serde::{Deserialize, Serialize};
 
 use crate::pipeline::pathfilter::{
-    follow_offset, i16_at, normalise, positive, standardised, FIELD_SCALE, MAX_TURN_BLOCKS,
+    dist2, follow_offset, i16_at, normalise, positive, standardised, FIELD_SCALE, MAX_TURN_BLOCKS,
     POS_SCALE, TURN_SCALE,
 };
 pub use crate::pipeline::pathfilter::{Block, BlockMean, MapError, TurnHistory};
@@ -300,12 +304,7 @@ impl PlaceMap<'_> {
         let n = self.len();
         for (s, i) in self.each() {
             p[s] = match start {
-                Some(start) => {
-                    let q = self.pos(i);
-                    let d2 = (q[0] - start[0]) * (q[0] - start[0])
-                        + (q[1] - start[1]) * (q[1] - start[1]);
-                    libm::expf(-d2 / s2)
-                }
+                Some(start) => libm::expf(-dist2(self.pos(i), start) / s2),
                 None => 1.0,
             };
         }
@@ -319,20 +318,26 @@ impl PlaceMap<'_> {
         }
     }
 
-    /// How well state `s` (at place `i`) goes the way the steps' heading
-    /// says (1 where it says none).
-    fn heading_weight(&self, s: usize, i: usize, heading: [f32; 2], speed: f32) -> f32 {
-        let kappa = self.params.heading_kappa;
+    /// The length of the steps' smoothed heading vector where it is to be
+    /// weighed (the walker going, the steps agreeing, a concentration set).
+    fn heading_norm(&self, heading: [f32; 2], speed: f32) -> Option<f32> {
         let hn = libm::sqrtf(heading[0] * heading[0] + heading[1] * heading[1]);
-        if !(kappa > 0.0 && hn > HEADING_AGREEMENT && speed > HEADING_SPEED_MPS) {
+        (self.params.heading_kappa > 0.0 && hn > HEADING_AGREEMENT && speed > HEADING_SPEED_MPS)
+            .then_some(hn)
+    }
+
+    /// How well state `s` (at place `i`) goes the way the steps' heading
+    /// says, `hn` its length ([`PlaceMap::heading_norm`]; 1 where None).
+    fn heading_weight(&self, s: usize, i: usize, heading: [f32; 2], hn: Option<f32>) -> f32 {
+        let Some(hn) = hn else {
             return 1.0;
-        }
+        };
         let (a, c) = (self.pos(i), self.pos(u16_at(self.next, s)));
         let d = [c[0] - a[0], c[1] - a[1]];
         let l = libm::sqrtf(d[0] * d[0] + d[1] * d[1]);
         if l > 0.0 {
             let cos = (heading[0] * d[0] + heading[1] * d[1]) / (l * hn);
-            libm::expf(kappa * (cos - 1.0)) + 1e-2
+            libm::expf(self.params.heading_kappa * (cos - 1.0)) + 1e-2
         } else {
             1.0
         }
@@ -343,11 +348,22 @@ impl PlaceMap<'_> {
     /// own comes back onto the states near it going its way. (Where it is
     /// is dead reckoning from the last place the belief was sure of:
     /// [`PlaceMap::step`] puts it there.)
-    fn off_map(&self, p: &mut [f32], off: &mut OffMap, speed: f32, dt: f32, heading: [f32; 2]) {
+    /// `near` (one value a state) is scratch.
+    #[allow(clippy::too_many_arguments)]
+    fn off_map(
+        &self,
+        p: &mut [f32],
+        near: &mut [f32],
+        off: &mut OffMap,
+        speed: f32,
+        dt: f32,
+        heading: [f32; 2],
+        hn: Option<f32>,
+    ) {
         let par = &self.params;
-        let hn = libm::sqrtf(heading[0] * heading[0] + heading[1] * heading[1]);
-        if hn > 1e-6 {
-            let d = speed * dt / hn;
+        let norm = libm::sqrtf(heading[0] * heading[0] + heading[1] * heading[1]);
+        if norm > 1e-6 {
+            let d = speed * dt / norm;
             off.pos[0] += d * heading[0];
             off.pos[1] += d * heading[1];
             off.walked += speed * dt;
@@ -358,28 +374,25 @@ impl PlaceMap<'_> {
             p[s] -= m;
             out += m;
         }
-        let back = off.mass * par.p_enter;
+        // The mass coming back goes to the states near the off-map
+        // position that go its way.
         let w = 0.5 / (par.enter_sigma_m * par.enter_sigma_m);
-        let near = |s: usize, i: usize| {
-            let q = self.pos(i);
-            let d2 = (q[0] - off.pos[0]) * (q[0] - off.pos[0])
-                + (q[1] - off.pos[1]) * (q[1] - off.pos[1]);
-            libm::expf(-w * d2) * self.heading_weight(s, i, heading, speed)
-        };
-        let total: f32 = self.each().map(|(s, i)| near(s, i)).sum();
-        let back = if total > 1e-12 && back > 0.0 {
-            back
-        } else {
-            0.0
-        };
-        if back > 0.0 {
-            let k = back / total;
-            for (s, i) in self.each() {
-                p[s] += k * near(s, i);
-            }
+        let mut total = 0.0f32;
+        for (s, i) in self.each() {
+            near[s] = libm::expf(-w * dist2(self.pos(i), off.pos))
+                * self.heading_weight(s, i, heading, hn);
+            total += near[s];
         }
-        let mass = off.mass - back + out;
-        off.mass = mass;
+        let mut back = off.mass * par.p_enter;
+        if total > 1e-12 && back > 0.0 {
+            let k = back / total;
+            for (v, q) in p.iter_mut().zip(near.iter()) {
+                *v += k * q;
+            }
+        } else {
+            back = 0.0;
+        }
+        off.mass = off.mass - back + out;
     }
 
     /// The probabilities of moving on 0 to [`MAX_HOPS`] places in a block
@@ -447,8 +460,9 @@ impl PlaceMap<'_> {
         let (p, a, b) = (&mut p[..n], &mut a[..n], &mut b[..n]);
         let par = &self.params;
         let moves = self.moves(speed, dt);
+        let hn = self.heading_norm(heading, speed);
         if par.off_like > 0.0 {
-            self.off_map(p, off, speed, dt, heading);
+            self.off_map(p, a, off, speed, dt, heading, hn);
         }
         // Turning round where one is: from heading to one neighbour to
         // heading to the others (in a corridor, the one it came from).
@@ -496,7 +510,7 @@ impl PlaceMap<'_> {
                 p[s] = 0.0;
                 continue;
             }
-            let hw = self.heading_weight(s, i, heading, speed);
+            let hw = self.heading_weight(s, i, heading, hn);
             let f = self.field(i);
             let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
             let dr = block.turn - self.turn(s);
@@ -510,10 +524,7 @@ impl PlaceMap<'_> {
             let sd = par.track_sigma_m + TRACK_GROWTH * off.walked;
             let wk = 0.5 / (sd * sd);
             for (s, i) in self.each() {
-                let q = self.pos(i);
-                let d2 = (q[0] - off.pos[0]) * (q[0] - off.pos[0])
-                    + (q[1] - off.pos[1]) * (q[1] - off.pos[1]);
-                p[s] *= libm::expf(-wk * d2) + 1e-3;
+                p[s] *= libm::expf(-wk * dist2(self.pos(i), off.pos)) + 1e-3;
             }
         }
         // The off-map state matches any field and turn alike.
@@ -554,9 +565,7 @@ impl PlaceMap<'_> {
     pub fn fix(&self, p: &mut [f32], at: [f32; 2]) {
         let w = 0.5 / (self.params.fix_sigma_m * self.params.fix_sigma_m);
         for (s, i) in self.each() {
-            let q = self.pos(i);
-            let d2 = (q[0] - at[0]) * (q[0] - at[0]) + (q[1] - at[1]) * (q[1] - at[1]);
-            p[s] *= libm::expf(-w * d2) + 1e-6;
+            p[s] *= libm::expf(-w * dist2(self.pos(i), at)) + 1e-6;
         }
         normalise(&mut p[..self.len()]);
     }
@@ -585,7 +594,7 @@ impl PlaceMap<'_> {
         let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
         for (s, i) in self.each() {
             let q = self.pos(i);
-            if (q[0] - c[0]) * (q[0] - c[0]) + (q[1] - c[1]) * (q[1] - c[1]) <= r2 {
+            if dist2(q, c) <= r2 {
                 sx += p[s] * q[0];
                 sy += p[s] * q[1];
                 sw += p[s];
