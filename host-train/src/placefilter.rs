@@ -435,6 +435,11 @@ impl PlaceFilter {
                 let speed = progress.block(&self.params, dt);
                 let mut f = f;
                 f.turn = turns.push(f.turn, self.params.turn_blocks);
+                if progress.still(&self.params) {
+                    // Standing still: the belief holds.
+                    next += 1;
+                    continue;
+                }
                 view.step(
                     &mut p,
                     &mut a,
@@ -500,7 +505,7 @@ pub fn predict(
 }
 
 /// The values [`fit`] tries for each parameter it chooses.
-pub const CANDIDATES: [(&str, &[f32]); 7] = [
+pub const CANDIDATES: [(&str, &[f32]); 8] = [
     ("sigma", &[0.5, 0.7, 1.0]),
     ("turn_sigma", &[0.1, 0.15, 0.3]),
     ("merge_m", &[1.0, 1.5, 2.0]),
@@ -508,6 +513,7 @@ pub const CANDIDATES: [(&str, &[f32]); 7] = [
     ("heading_kappa", &[0.0, 1.0, 2.0, 4.0]),
     ("off_like", &[0.0, 0.05, 0.2]),
     ("track_sigma_m", &[0.0, 5.0, 10.0]),
+    ("speed_tau_s", &[0.05, 0.3, 1.0]),
 ];
 
 fn get(cfg: &PlaceConfig, name: &str) -> f32 {
@@ -519,6 +525,7 @@ fn get(cfg: &PlaceConfig, name: &str) -> f32 {
         "heading_kappa" => cfg.heading_kappa,
         "off_like" => cfg.off_like,
         "track_sigma_m" => cfg.track_sigma_m,
+        "speed_tau_s" => cfg.speed_tau_s,
         _ => unreachable!("a name of CANDIDATES"),
     }
 }
@@ -533,6 +540,7 @@ fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
         "heading_kappa" => cfg.heading_kappa = v,
         "off_like" => cfg.off_like = v,
         "track_sigma_m" => cfg.track_sigma_m = v,
+        "speed_tau_s" => cfg.speed_tau_s = v,
         _ => unreachable!("a name of CANDIDATES"),
     }
 }

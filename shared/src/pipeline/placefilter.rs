@@ -580,20 +580,29 @@ impl PlaceMap<'_> {
         self.mode(p).0
     }
 
-    /// The posterior mean of the places within `mode_radius_m` of the most
-    /// probable state's, and their mass.
+    /// Where state `s` (at place `i`) puts the walker: halfway to the
+    /// place it heads to, the mean of a walker who passed `i` and has not
+    /// reached the next (a state is the stretch between two places, not
+    /// the first of them).
+    pub fn state_pos(&self, s: usize, i: usize) -> [f32; 2] {
+        let (a, b) = (self.pos(i), self.pos(u16_at(self.next, s)));
+        [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]
+    }
+
+    /// The posterior mean of the states within `mode_radius_m` of the most
+    /// probable one ([`PlaceMap::state_pos`]), and their mass.
     fn mode(&self, p: &[f32]) -> ([f32; 2], f32) {
-        let mut best = (0usize, -1.0f32);
+        let mut best = (0usize, 0usize, -1.0f32);
         for (s, i) in self.each() {
-            if p[s] > best.1 {
-                best = (i, p[s]);
+            if p[s] > best.2 {
+                best = (s, i, p[s]);
             }
         }
-        let c = self.pos(best.0);
+        let c = self.state_pos(best.0, best.1);
         let r2 = self.params.mode_radius_m * self.params.mode_radius_m;
         let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
         for (s, i) in self.each() {
-            let q = self.pos(i);
+            let q = self.state_pos(s, i);
             if dist2(q, c) <= r2 {
                 sx += p[s] * q[0];
                 sy += p[s] * q[1];
@@ -607,6 +616,11 @@ impl PlaceMap<'_> {
         }
     }
 }
+
+/// Seconds without a step after which the walker stands still
+/// ([`Progress::still`]): two steps' time at a walking pace of two steps a
+/// second.
+pub const STILL_S: f32 = 1.0;
 
 /// The off-map state's share of the mass at the start (with a start).
 pub const OFF_AT_START: f32 = 0.1;
@@ -639,6 +653,8 @@ pub struct Progress {
     walked: f32,
     speed: f32,
     primed: bool,
+    /// Seconds since the last step.
+    since_step: f32,
     /// The steps' heading in the map frame, smoothed: the mean of
     /// `(sin, cos)` over the last steps (its length says how well they
     /// agree).
@@ -653,6 +669,7 @@ impl Progress {
             walked: 0.0,
             speed: 0.0,
             primed: false,
+            since_step: 0.0,
             heading: [0.0; 2],
         }
     }
@@ -667,7 +684,9 @@ impl Progress {
         dt: f32,
     ) {
         if par.pdr.step_m > 0.0 {
+            self.since_step += dt;
             if let Some(e) = self.detector.push(&par.pdr, acc, orientation, world, dt) {
+                self.since_step = 0.0;
                 self.walked += e.length;
                 let k = HEADING_SMOOTHING;
                 self.heading[0] += k * (libm::sinf(e.heading) - self.heading[0]);
@@ -693,6 +712,14 @@ impl Progress {
         self.speed
     }
 
+    /// Whether the steps say the walker stands still: a step model, and no
+    /// step for [`STILL_S`]. The belief then holds as it is: the field
+    /// and the turn of a walker standing still say the same thing block
+    /// after block, and are not new evidence each time.
+    pub fn still(&self, par: &PlaceParams) -> bool {
+        par.pdr.step_m > 0.0 && self.since_step >= STILL_S
+    }
+
     /// Forgets everything.
     pub fn clear(&mut self) {
         *self = Progress::new();
@@ -703,6 +730,7 @@ impl Progress {
 mod tests {
     extern crate std;
     use super::*;
+    use crate::pipeline::attitude::G;
     use std::vec::Vec;
 
     /// A corridor of `n` places 0.5 m apart along x, each with its own
@@ -902,6 +930,54 @@ mod tests {
             walking[1] > walking[0] && walking[1] > walking[3],
             "{walking:?}"
         );
+    }
+
+    #[test]
+    fn steps_stop_and_the_walker_stands_still() {
+        let par = PlaceParams {
+            pdr: PdrParams::DEFAULT,
+            ..params()
+        };
+        let dt = 0.02;
+        let q = [1.0, 0.0, 0.0, 0.0];
+        let mut p = Progress::new();
+        // Walking: a heel strike every 0.5 s (the magnitude 3 m/s^2 above
+        // gravity for 0.1 s), then standing for 2 s.
+        let (mut steps, mut still_at) = (0, None);
+        for k in 0..250 {
+            let t = k as f32 * dt;
+            let walking = t < 3.0;
+            let strike = walking && (t % 0.5) < 0.1;
+            let a = if strike { G + 3.0 } else { G };
+            p.push(&par, [0.0, 0.0, a], q, [20.0, 0.0, -40.0], dt);
+            if p.walked > 0.0 {
+                steps += 1;
+                p.walked = 0.0;
+            }
+            if walking {
+                assert!(t < 1.0 || !p.still(&par), "still while walking at {t} s");
+            } else if p.still(&par) && still_at.is_none() {
+                still_at = Some(t);
+            }
+        }
+        assert!(steps >= 5, "{steps} steps");
+        // Still one STILL_S after the last step (about 0.1 s after the
+        // last strike at 2.5 s), and not before.
+        let at = still_at.expect("still after 2 s standing");
+        assert!((3.4..3.8).contains(&at), "still from {at} s");
+        // Without a step model the speed is the map's: never still.
+        assert!(!Progress::new().still(&params()));
+    }
+
+    #[test]
+    fn a_state_is_the_stretch_to_the_next_place() {
+        let c = corridor(10);
+        let m = map(&c);
+        // Place 3's states, each halfway to its neighbour (0.5 m apart).
+        let xs: Vec<f32> = m.states_of(3).map(|s| m.state_pos(s, 3)[0]).collect();
+        assert_eq!(xs.len(), 2);
+        assert!(xs.iter().any(|x| (x - 1.25).abs() < 0.01), "{xs:?}");
+        assert!(xs.iter().any(|x| (x - 1.75).abs() < 0.01), "{xs:?}");
     }
 
     #[test]
