@@ -1,16 +1,17 @@
 #!/usr/bin/env bash
-# The protocols of the one-localiser issue, for both of today's localisers
-# (the path filter and the floor localiser), each from its config's default
-# weight file (`magloc export --config C`) in the deployable mode, five
-# start draws (`magloc eval --seed 1..5`):
+# The protocols of the one-localiser issue, for the three localisers (the
+# path filter, the floor localiser and the place filter), each from its
+# weight file (`magloc export --config C` with `[floor] localiser` set) in
+# the deployable mode, five start draws (`magloc eval --seed 1..5`):
 #   - IPIN floor 0, reps 1-2 -> 3, as walked and played backwards
 #     (`magloc backwards`: mirrored times, the gyroscope's rates negated),
 #     and backwards facing the way walked (`--turned`: the device turned
 #     half a turn about its up axis too);
+#   - IPIN floor 0 rep 3 without a start (`eval --no-start`);
 #   - IPIN floor 0, leave one route out: each trial's rep 3 with a map of
 #     the other four trials' reps 1-2.
-# The place filter (not yet in a weight file) runs from the same configs
-# with `magloc places --locate`, its parameters chosen on each survey.
+# The place filter's parameters are chosen on each survey when its weight
+# file is made.
 # Prints one line a protocol and localiser: the five means, their mean, and
 # the median and p90 of the first draw.
 #   tools/protocols.sh [MAGLOC] [OUTDIR]
@@ -61,28 +62,6 @@ five() {
     summary "$med" "$p90" "${means[@]}"
 }
 
-# The same for the place filter on a config: "m1 .. m5 | mean (median,
-# p90 of draw 1)"; extra arguments go to `magloc places`.
-five_places() {
-    local c=$1
-    shift
-    local means=() med p90 chosen=()
-    for s in 1 2 3 4 5; do
-        local out row
-        # The parameters are chosen on the survey once (they do not depend
-        # on the start's draw), then given to the other draws.
-        out=$("$M" places --config "$c" --locate --seed "$s" "$@" "${chosen[@]}" 2>/dev/null)
-        row=$(echo "$out" | tail -n 1)
-        if [ "$s" = 1 ]; then
-            read -r -a chosen <<<"$(echo "$out" | sed -n -E 's/.*chosen on the survey.*: (--no-fit.*)/\1/p')"
-            med=$(echo "$row" | sed -E 's/.*median ([0-9.]+) m.*/\1/')
-            p90=$(echo "$row" | sed -E 's/.*p90 ([0-9.]+) m.*/\1/')
-        fi
-        means+=("$(echo "$row" | sed -E 's/.*deployable mean ([0-9.]+) m.*/\1/')")
-    done
-    summary "$med" "$p90" "${means[@]}"
-}
-
 # The map's origin: every IPIN floor 0 trace of these protocols is imported
 # in the frame of the weight files (a file brings others into its own, but
 # the protocol should not depend on that).
@@ -92,19 +71,12 @@ ORIGIN=49.461,11.110
 "$M" backwards --turned --input "$OUT"/rep3/*.mlt --output "$OUT/rep3-turned" 2>/dev/null
 
 for loc in $LOCALISERS; do
-    if [ "$loc" = places ]; then
-        c=$(config floor0-places)
-        echo "ipin-floor0 reps 1-2 -> 3, places: $(five_places "$c")"
-        echo "ipin-floor0 reps 1-2 -> 3 played backwards, places: $(five_places "$c" --backwards)"
-        echo "ipin-floor0 reps 1-2 -> 3 played backwards facing the way walked, places: $(five_places "$c" --backwards --turned)"
-        echo "ipin-floor0 rep 3 without a start, places: $(five_places "$c" --no-start)"
-        continue
-    fi
     c=$(config "floor0-$loc" -e "s|^localiser = .*|localiser = \"$loc\"|")
     "$M" export --config "$c" --output "$OUT/floor0-$loc.mlw" >/dev/null 2>&1
     echo "ipin-floor0 reps 1-2 -> 3, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3/*.mlt)"
     echo "ipin-floor0 reps 1-2 -> 3 played backwards, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3-backwards/*.mlt)"
     echo "ipin-floor0 reps 1-2 -> 3 played backwards facing the way walked, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3-turned/*.mlt)"
+    echo "ipin-floor0 rep 3 without a start, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3/*.mlt --no-start)"
 done
 
 for t in 1 2 3 4 5; do
@@ -114,13 +86,6 @@ for t in 1 2 3 4 5; do
         fi
     done)
     for loc in $LOCALISERS; do
-        if [ "$loc" = places ]; then
-            c=$(config "lor$t-places" \
-                -e "s|^train = .*|train = [${others%, }]|" \
-                -e "s|^test = .*|test = [\"IPIN2023_T3_TrainingTrial0${t}_repetition03.txt\"]|")
-            echo "ipin-floor0 leave route $t out, places: $(five_places "$c")"
-            continue
-        fi
         c=$(config "lor$t-$loc" \
             -e "s|^train = .*|train = [${others%, }]|" \
             -e "s|^test = .*|test = [\"IPIN2023_T3_TrainingTrial0${t}_repetition03.txt\"]|" \

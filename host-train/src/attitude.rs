@@ -34,6 +34,28 @@ pub fn orientations(trace: &OwnedTrace, config: MahonyConfig, use_mag: bool) -> 
         .collect()
 }
 
+/// The attitude of every sample as the board's pipeline follows it
+/// (`magloc_shared::pipeline::locator`): the Mahony filter with the field
+/// at every reading, each reading one period of the trace's rate after the
+/// last (the board's clock), not its recorded time. What a filter that must
+/// give the board's positions bit for bit runs on.
+pub fn orientations_as_board(trace: &OwnedTrace, config: MahonyConfig) -> Vec<[f32; 4]> {
+    if trace.frame == Frame::World || !trace.has_imu {
+        return vec![[1.0, 0.0, 0.0, 0.0]; trace.samples.len()];
+    }
+    let mut f = Mahony::new(config);
+    let dt = 1.0 / trace.sample_rate_hz;
+    trace
+        .samples
+        .iter()
+        .map(|s| {
+            f.update(s.gyro, s.acc, Some(s.mag), dt);
+            let q = f.orientation();
+            [q.w, q.i, q.j, q.k]
+        })
+        .collect()
+}
+
 /// The field of every sample in the world frame (x east, y north, z up).
 pub fn world_field(trace: &OwnedTrace, config: MahonyConfig) -> Vec<[f32; 3]> {
     let qs = orientations(trace, config, config.kp_mag > 0.0);

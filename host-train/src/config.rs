@@ -41,6 +41,15 @@ pub struct Config {
     /// The floor localiser's map and filter (`magloc localise`).
     #[serde(default)]
     pub floor: crate::floor::FloorConfig,
+    /// The place filter's parameters set by hand (`[floor] localiser =
+    /// "places"`); the others are chosen on the survey when the weight file
+    /// is made (`placefilter::fit`). Optional: its defaults are what the
+    /// fit starts from.
+    #[serde(default)]
+    pub places: PlaceConfig,
+    /// The `[places]` fields the file sets (kept out of the fit).
+    #[serde(skip)]
+    pub places_set: Vec<String>,
 }
 
 fn default_model() -> crate::model::ModelConfig {
@@ -159,7 +168,11 @@ impl Config {
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         let table: toml::Table =
             toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
-        let cfg: Config = toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+        let mut cfg: Config =
+            toml::from_str(&text).with_context(|| format!("{}", path.display()))?;
+        if let Some(toml::Value::Table(t)) = table.get("places") {
+            cfg.places_set = t.keys().cloned().collect();
+        }
         for d in &cfg.defaults {
             if !SECTIONS.contains(&d.as_str()) {
                 bail!(
@@ -226,6 +239,7 @@ impl Config {
             );
         }
         self.filter.validate()?;
+        self.places.validate()?;
         self.floor.validate()?;
         let f = &self.features;
         if !(f.window_s > 0.0 && f.step_s > 0.0) {
@@ -640,6 +654,153 @@ pub fn floor_with_overrides(
         into.0.insert(into.1.to_string(), v);
     }
     table.try_into().with_context(|| format!("--set {set:?}"))
+}
+
+/// The place filter's parameters (`[places]` in a config).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlaceConfig {
+    /// Metres between places along a walk, and the radius that pools
+    /// visits into one place.
+    pub spacing_m: f32,
+    /// Visits this near a place another pass made join it, metres (at
+    /// least the spacing).
+    pub merge_m: f32,
+    /// Readings per update.
+    pub block: usize,
+    /// Blocks a turn rate is averaged over (1 to 8).
+    pub turn_blocks: usize,
+    /// The walker's speed, m/s (0: the survey's own, distance over time).
+    pub speed_mps: f32,
+    /// Spread of the distance gone in a block, as a share of it.
+    pub progress_spread: f32,
+    /// Probability per block of turning round.
+    pub p_turn_round: f32,
+    /// Steps move the belief (their model fitted on the survey); off: the
+    /// speed alone.
+    pub steps: bool,
+    /// Time constant of the speed followed from the steps, seconds.
+    pub speed_tau_s: f32,
+    /// Concentration of the steps' heading about a state's direction of
+    /// travel (0: not weighed; needs `steps`).
+    pub heading_kappa: f32,
+    /// The off-map state's likelihood against a place's perfect match (0:
+    /// none; needs `steps`).
+    pub off_like: f32,
+    /// Probability per block of leaving the map.
+    pub p_leave: f32,
+    /// Probability per block of coming back onto it.
+    pub p_enter: f32,
+    /// Spread of where the walker comes back about the off-map position,
+    /// metres.
+    pub enter_sigma_m: f32,
+    /// Spread of the places about the steps' track per block, metres (0:
+    /// not weighed).
+    pub track_sigma_m: f32,
+    /// Standard deviation of a place's standardised field.
+    pub sigma: f32,
+    /// Standard deviation of a block's averaged turn rate, rad/s.
+    pub turn_sigma: f32,
+    /// Standard deviation of the start position, metres.
+    pub start_sigma_m: f32,
+    /// Standard deviation of an external position fix, metres.
+    pub fix_sigma_m: f32,
+    /// The estimate averages the places this near the most probable one.
+    pub mode_radius_m: f32,
+    /// Time constant of the walk's field offset, seconds (0: none).
+    pub bias_tau_s: f32,
+    /// Largest offset followed, uT.
+    pub bias_max: f32,
+}
+
+impl Default for PlaceConfig {
+    fn default() -> Self {
+        PlaceConfig {
+            spacing_m: 0.5,
+            merge_m: 1.0,
+            block: 25,
+            turn_blocks: 3,
+            speed_mps: 0.0,
+            progress_spread: 0.5,
+            p_turn_round: 0.01,
+            steps: true,
+            speed_tau_s: 1.0,
+            heading_kappa: 2.0,
+            off_like: 0.0,
+            p_leave: 0.01,
+            p_enter: 0.05,
+            enter_sigma_m: 3.0,
+            track_sigma_m: 0.0,
+            sigma: 0.7,
+            turn_sigma: 0.15,
+            start_sigma_m: 3.0,
+            fix_sigma_m: 6.0,
+            mode_radius_m: 4.0,
+            bias_tau_s: 30.0,
+            bias_max: 8.0,
+        }
+    }
+}
+
+impl PlaceConfig {
+    /// Refuses parameters the filter cannot run with, naming the field.
+    ///
+    /// # Errors
+    /// The first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        if self.block == 0 || self.block > usize::from(u16::MAX) {
+            bail!(
+                "places.block: 1 to {} readings, is {}",
+                u16::MAX,
+                self.block
+            );
+        }
+        if !(1..=8).contains(&self.turn_blocks) {
+            bail!("places.turn_blocks: 1 to 8, is {}", self.turn_blocks);
+        }
+        for (name, v) in [
+            ("places.spacing_m", self.spacing_m),
+            ("places.progress_spread", self.progress_spread),
+            ("places.speed_tau_s", self.speed_tau_s),
+            ("places.sigma", self.sigma),
+            ("places.turn_sigma", self.turn_sigma),
+            ("places.start_sigma_m", self.start_sigma_m),
+            ("places.fix_sigma_m", self.fix_sigma_m),
+            ("places.mode_radius_m", self.mode_radius_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{name}: must be positive, is {v}");
+            }
+        }
+        for (name, v) in [
+            ("places.speed_mps", self.speed_mps),
+            ("places.bias_tau_s", self.bias_tau_s),
+            ("places.bias_max", self.bias_max),
+            ("places.heading_kappa", self.heading_kappa),
+            ("places.track_sigma_m", self.track_sigma_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("{name}: must be 0 or positive, is {v}");
+            }
+        }
+        for (name, v) in [
+            ("places.p_turn_round", self.p_turn_round),
+            ("places.off_like", self.off_like),
+            ("places.p_leave", self.p_leave),
+            ("places.p_enter", self.p_enter),
+        ] {
+            if !(v.is_finite() && (0.0..1.0).contains(&v)) {
+                bail!("{name}: 0 to 1 (not 1), is {v}");
+            }
+        }
+        if !(self.enter_sigma_m.is_finite() && self.enter_sigma_m > 0.0) {
+            bail!(
+                "places.enter_sigma_m: must be positive, is {}",
+                self.enter_sigma_m
+            );
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

@@ -53,6 +53,10 @@ pub enum Localiser {
     /// The path filter: walks that repeat the survey's paths (a museum's
     /// tour, a robot's rounds), where it is better.
     Path,
+    /// The place filter (`magloc places`): the survey as places walkable
+    /// both ways, with steps, its parameters chosen on the survey
+    /// (`[places]` sets any by hand).
+    Places,
 }
 
 /// The share of a held-out walk's places where the map (made without it)
@@ -240,6 +244,27 @@ pub fn fit_pdr(traces: &[OwnedTrace], attitude: AttitudeSource) -> Result<(PdrPa
     fit_pdr_on(traces, &frames)
 }
 
+/// [`fit_pdr`]'s error for a survey with fewer than 10 steps with ground
+/// truth (a robot's, a trolley's: no one walked it), which a caller that
+/// can do without steps tells from the others by `downcast_ref`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TooFewSteps {
+    /// The steps counted.
+    pub count: usize,
+}
+
+impl std::fmt::Display for TooFewSteps {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "floor map: only {} steps with ground truth in the survey; cannot fit the step model",
+            self.count
+        )
+    }
+}
+
+impl std::error::Error for TooFewSteps {}
+
 /// [`fit_pdr`] on the traces' world frames, computed once.
 fn fit_pdr_on(traces: &[OwnedTrace], frames: &[WorldFrame]) -> Result<(PdrParams, String)> {
     let base = PdrParams {
@@ -267,7 +292,7 @@ fn fit_pdr_on(traces: &[OwnedTrace], frames: &[WorldFrame]) -> Result<(PdrParams
         }
     }
     if count < 10 {
-        bail!("floor map: only {count} steps with ground truth in the survey; cannot fit the step model");
+        return Err(TooFewSteps { count }.into());
     }
     let step_m = (dist / count as f64) as f32;
     let heading_offset = s.atan2(c) as f32;

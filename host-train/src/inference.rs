@@ -375,6 +375,7 @@ impl AnyModel {
     pub fn mode(&self) -> &'static str {
         match self {
             AnyModel::Float(_) => "deployable, float (start position with noise, then the model's own predictions)",
+            AnyModel::Int8(q) if q.weights().place_map.is_some() => "deployable, the place filter via magloc-shared as on the board (places walkable both ways, steps; start position with noise)",
             AnyModel::Int8(q) if q.weights().floor_map.is_some() => "deployable, the floor localiser via magloc-shared as on the board (steps, walls and the field's map; from the first ground truth with noise)",
             AnyModel::Int8(q) if q.weights().path_map.is_some() && matches!(q.weights().head, magloc_shared::format::weights::Head::None) => "deployable, the path filter alone via magloc-shared as on the board (start position with noise)",
             AnyModel::Int8(q) if q.weights().path_map.is_some() => "deployable, int8 via magloc-shared as on the board, fused with the weight file's path filter map (start position with noise, then the fused estimates)",
@@ -665,7 +666,7 @@ impl StartPlan {
             start,
             unknown,
         };
-        if unknown && w.path_map.is_none() && w.floor_map.is_none() {
+        if unknown && w.path_map.is_none() && w.floor_map.is_none() && w.place_map.is_none() {
             bail!(
                 "--no-start: the weight file {} holds a network alone, with no path filter's map or floor map for a belief that begins everywhere; run it with a start (the default) or --start X,Y",
                 w.name
@@ -688,7 +689,7 @@ impl StartPlan {
             return Ok(plan(0, noisy(p)));
         }
         let windowed = matches!(w.head, Head::Gru { .. } | Head::GruCarried { .. })
-            || (matches!(w.head, Head::None) && w.path_map.is_some());
+            || (matches!(w.head, Head::None) && (w.path_map.is_some() || w.place_map.is_some()));
         let (wl, step) = (w.features.window_len, w.features.step);
         let n = t.samples.len();
         if !windowed || n < wl {

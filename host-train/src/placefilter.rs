@@ -4,163 +4,17 @@
 //! module for the method.
 
 use anyhow::{bail, Context, Result};
-use magloc_shared::pipeline::attitude::{quat, rotate};
+use magloc_shared::pipeline::attitude::{quat, rotate, MahonyConfig};
 use magloc_shared::pipeline::pathfilter::{FIELD_SCALE, POS_SCALE, TURN_SCALE};
 use magloc_shared::pipeline::placefilter::{
     self as shared, Block, PlaceParams, Progress, TurnHistory,
 };
-use serde::{Deserialize, Serialize};
 
 use crate::dataset::AttitudeSource;
 use crate::import::OwnedTrace;
 use crate::places::Places;
 
-/// The place filter's parameters (`[places]` in a config).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct PlaceConfig {
-    /// Metres between places along a walk, and the radius that pools
-    /// visits into one place.
-    pub spacing_m: f32,
-    /// Visits this near a place another pass made join it, metres (at
-    /// least the spacing).
-    pub merge_m: f32,
-    /// Readings per update.
-    pub block: usize,
-    /// Blocks a turn rate is averaged over (1 to 8).
-    pub turn_blocks: usize,
-    /// The walker's speed, m/s (0: the survey's own, distance over time).
-    pub speed_mps: f32,
-    /// Spread of the distance gone in a block, as a share of it.
-    pub progress_spread: f32,
-    /// Probability per block of turning round.
-    pub p_turn_round: f32,
-    /// Steps move the belief (their model fitted on the survey); off: the
-    /// speed alone.
-    pub steps: bool,
-    /// Time constant of the speed followed from the steps, seconds.
-    pub speed_tau_s: f32,
-    /// Concentration of the steps' heading about a state's direction of
-    /// travel (0: not weighed; needs `steps`).
-    pub heading_kappa: f32,
-    /// The off-map state's likelihood against a place's perfect match (0:
-    /// none; needs `steps`).
-    pub off_like: f32,
-    /// Probability per block of leaving the map.
-    pub p_leave: f32,
-    /// Probability per block of coming back onto it.
-    pub p_enter: f32,
-    /// Spread of where the walker comes back about the off-map position,
-    /// metres.
-    pub enter_sigma_m: f32,
-    /// Spread of the places about the steps' track per block, metres (0:
-    /// not weighed).
-    pub track_sigma_m: f32,
-    /// Standard deviation of a place's standardised field.
-    pub sigma: f32,
-    /// Standard deviation of a block's averaged turn rate, rad/s.
-    pub turn_sigma: f32,
-    /// Standard deviation of the start position, metres.
-    pub start_sigma_m: f32,
-    /// Standard deviation of an external position fix, metres.
-    pub fix_sigma_m: f32,
-    /// The estimate averages the places this near the most probable one.
-    pub mode_radius_m: f32,
-    /// Time constant of the walk's field offset, seconds (0: none).
-    pub bias_tau_s: f32,
-    /// Largest offset followed, uT.
-    pub bias_max: f32,
-}
-
-impl Default for PlaceConfig {
-    fn default() -> Self {
-        PlaceConfig {
-            spacing_m: 0.5,
-            merge_m: 1.0,
-            block: 25,
-            turn_blocks: 3,
-            speed_mps: 0.0,
-            progress_spread: 0.5,
-            p_turn_round: 0.01,
-            steps: true,
-            speed_tau_s: 1.0,
-            heading_kappa: 2.0,
-            off_like: 0.0,
-            p_leave: 0.01,
-            p_enter: 0.05,
-            enter_sigma_m: 3.0,
-            track_sigma_m: 0.0,
-            sigma: 0.7,
-            turn_sigma: 0.15,
-            start_sigma_m: 3.0,
-            fix_sigma_m: 6.0,
-            mode_radius_m: 4.0,
-            bias_tau_s: 30.0,
-            bias_max: 8.0,
-        }
-    }
-}
-
-impl PlaceConfig {
-    /// Refuses parameters the filter cannot run with, naming the field.
-    ///
-    /// # Errors
-    /// The first field out of range.
-    pub fn validate(&self) -> Result<()> {
-        if self.block == 0 || self.block > usize::from(u16::MAX) {
-            bail!(
-                "places.block: 1 to {} readings, is {}",
-                u16::MAX,
-                self.block
-            );
-        }
-        if !(1..=8).contains(&self.turn_blocks) {
-            bail!("places.turn_blocks: 1 to 8, is {}", self.turn_blocks);
-        }
-        for (name, v) in [
-            ("places.spacing_m", self.spacing_m),
-            ("places.progress_spread", self.progress_spread),
-            ("places.speed_tau_s", self.speed_tau_s),
-            ("places.sigma", self.sigma),
-            ("places.turn_sigma", self.turn_sigma),
-            ("places.start_sigma_m", self.start_sigma_m),
-            ("places.fix_sigma_m", self.fix_sigma_m),
-            ("places.mode_radius_m", self.mode_radius_m),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                bail!("{name}: must be positive, is {v}");
-            }
-        }
-        for (name, v) in [
-            ("places.speed_mps", self.speed_mps),
-            ("places.bias_tau_s", self.bias_tau_s),
-            ("places.bias_max", self.bias_max),
-            ("places.heading_kappa", self.heading_kappa),
-            ("places.track_sigma_m", self.track_sigma_m),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                bail!("{name}: must be 0 or positive, is {v}");
-            }
-        }
-        for (name, v) in [
-            ("places.p_turn_round", self.p_turn_round),
-            ("places.off_like", self.off_like),
-            ("places.p_leave", self.p_leave),
-            ("places.p_enter", self.p_enter),
-        ] {
-            if !(v.is_finite() && (0.0..1.0).contains(&v)) {
-                bail!("{name}: 0 to 1 (not 1), is {v}");
-            }
-        }
-        if !(self.enter_sigma_m.is_finite() && self.enter_sigma_m > 0.0) {
-            bail!(
-                "places.enter_sigma_m: must be positive, is {}",
-                self.enter_sigma_m
-            );
-        }
-        Ok(())
-    }
-}
+pub use crate::config::PlaceConfig;
 
 /// A map of places as the board stores it.
 #[derive(Debug, Clone)]
@@ -283,13 +137,20 @@ impl PlaceFilter {
         } else {
             survey_speed(traces)
         };
-        let pdr = if cfg.steps {
-            crate::floor::fit_pdr(traces, attitude)?.0
-        } else {
-            magloc_shared::pipeline::pdr::PdrParams {
-                step_m: 0.0,
-                ..magloc_shared::pipeline::pdr::PdrParams::DEFAULT
+        let no_steps = magloc_shared::pipeline::pdr::PdrParams {
+            step_m: 0.0,
+            ..magloc_shared::pipeline::pdr::PdrParams::DEFAULT
+        };
+        // A survey no one walked (a robot's) has no steps: the speed alone
+        // moves the belief, and the heading and the off-map state, which
+        // come from the steps, are off.
+        let (pdr, steps) = match cfg.steps.then(|| crate::floor::fit_pdr(traces, attitude)) {
+            None => (no_steps, false),
+            Some(Ok((p, _))) => (p, true),
+            Some(Err(e)) if e.downcast_ref::<crate::floor::TooFewSteps>().is_some() => {
+                (no_steps, false)
             }
+            Some(Err(e)) => return Err(e),
         };
         let mut m = PlaceFilter {
             cfg,
@@ -301,8 +162,8 @@ impl PlaceFilter {
                 speed_mps: speed,
                 pdr,
                 speed_tau_s: cfg.speed_tau_s,
-                heading_kappa: if cfg.steps { cfg.heading_kappa } else { 0.0 },
-                off_like: if cfg.steps { cfg.off_like } else { 0.0 },
+                heading_kappa: if steps { cfg.heading_kappa } else { 0.0 },
+                off_like: if steps { cfg.off_like } else { 0.0 },
                 p_leave: cfg.p_leave,
                 p_enter: cfg.p_enter,
                 enter_sigma_m: cfg.enter_sigma_m,
@@ -404,13 +265,20 @@ impl PlaceFilter {
         at: &[usize],
     ) -> Result<Vec<[f32; 2]>> {
         let view = self.view();
-        let att = crate::dataset::attitudes(t, self.attitude)?;
+        // The board's attitude (its clock, not the recorded times), so that
+        // these are the weight file's positions bit for bit.
+        let att = match self.attitude {
+            AttitudeSource::Mahony => {
+                crate::attitude::orientations_as_board(t, MahonyConfig::default())
+            }
+            AttitudeSource::Phone => crate::dataset::attitudes(t, self.attitude)?,
+        };
         let blocks: Vec<(usize, Block)> = crate::pathfilter::blocks_of(t, &att, self.cfg.block)?
             .into_iter()
             .filter(|b| b.0 >= from)
             .collect();
         let n = view.len();
-        let (mut p, mut a, mut b) = (vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
+        let (mut p, mut scratch) = (vec![0.0f32; n], vec![0.0f32; 2 * n]);
         let mut bias = [0.0f32; 2];
         let mut off = shared::OffMap::default();
         view.start(&mut p, &mut bias, &mut off, start);
@@ -432,24 +300,15 @@ impl PlaceFilter {
                     progress.push(&self.params, s.acc, att[read], world, rdt);
                     read += 1;
                 }
-                let speed = progress.block(&self.params, dt);
-                let mut f = f;
-                f.turn = turns.push(f.turn, self.params.turn_blocks);
-                if progress.still(&self.params) {
-                    // Standing still: the belief holds.
-                    next += 1;
-                    continue;
-                }
-                view.step(
+                view.take(
                     &mut p,
-                    &mut a,
-                    &mut b,
+                    &mut scratch,
                     &mut bias,
                     &mut off,
+                    &mut progress,
+                    &mut turns,
                     f,
-                    speed,
                     dt,
-                    progress.heading,
                 );
                 next += 1;
             }

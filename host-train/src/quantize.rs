@@ -361,6 +361,7 @@ pub fn export(
         floor_map: None,
         self_test: None,
         site: None,
+        place_map: None,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;
@@ -368,13 +369,13 @@ pub fn export(
     with_self_test(decoded)
 }
 
-/// A weight file with no network: the localiser alone (a path filter's map
-/// or a floor map), with the config's windows (their step is the fixes'
+/// A weight file with no network: the localiser alone (a path filter's map,
+/// a floor map or a place filter's map), with the config's windows (their step is the fixes'
 /// cadence), the Mahony attitude, and the survey positions' mean as the
 /// default start.
 ///
 /// # Errors
-/// A floor map and a path map both, or weights the decoder refuses.
+/// Two maps, or weights the decoder refuses.
 #[allow(clippy::too_many_arguments)]
 pub fn export_localiser(
     name: &str,
@@ -384,6 +385,7 @@ pub fn export_localiser(
     mean: [f32; 2],
     path_map: Option<magloc_shared::pipeline::pathfilter::PathMap<'_>>,
     floor_map: Option<magloc_shared::pipeline::floormap::FloorMap<'_>>,
+    place_map: Option<magloc_shared::pipeline::placefilter::PlaceMap<'_>>,
 ) -> Result<Vec<u8>> {
     let empty = magloc_shared::nn::quant::Matrix {
         inputs: 0,
@@ -412,6 +414,7 @@ pub fn export_localiser(
         floor_map,
         self_test: None,
         site: None,
+        place_map,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;

@@ -204,3 +204,70 @@ fn the_place_filter_follows_the_survey_walked_the_other_way() {
     assert!(places.len() < passes.len() / 2);
     assert!(places.stored_bytes() < 24 * places.places());
 }
+
+#[test]
+fn the_place_filter_in_a_weight_file_gives_the_host_filter_s_positions_bit_for_bit() {
+    // The place filter as `magloc export` stores it, run by the pipeline the
+    // board runs (`Locator`, here the host's build of it), on a real walk:
+    // the positions `magloc places --locate` computes, bit for bit, with
+    // and without a start.
+    use magloc_shared::pipeline::locator::{HostLocator, Reading};
+    use magloc_train::dataset::AttitudeSource::Mahony;
+    use magloc_train::placefilter::{PlaceConfig, PlaceFilter};
+    let (survey, walks) = split(
+        r#"["IPIN2023_T3_TrainingTrial0?_repetition01.txt", "IPIN2023_T3_TrainingTrial0?_repetition02.txt"]"#,
+        r#"["IPIN2023_T3_TrainingTrial02_repetition03.txt"]"#,
+    );
+    let map = PlaceFilter::build(&survey, Mahony, PlaceConfig::default()).unwrap();
+    let walk = &walks[0];
+    let rate = walk.sample_rate_hz;
+    // 7 s windows, one a second (the config's).
+    let features = magloc_shared::FeatureSpec::paper(1, 350, 50, 16).unwrap();
+    let bytes = magloc_train::quantize::export_localiser(
+        "places",
+        rate,
+        features,
+        walk.origin,
+        [0.0, 0.0],
+        None,
+        None,
+        Some(map.view()),
+    )
+    .unwrap();
+    let w = magloc_shared::format::weights::Weights::from_bytes(&bytes).unwrap();
+    assert_eq!(w.version, 7);
+    let start = walk.samples[349..]
+        .iter()
+        .find_map(|s| s.position)
+        .expect("ground truth");
+    for at in [Some(start), None] {
+        let mut loc = Box::new(HostLocator::new(w.clone()).unwrap());
+        match at {
+            Some(p) => loc.set_start(p),
+            None => loc.clear_start(),
+        }
+        let (mut ends, mut board) = (Vec::new(), Vec::new());
+        for s in &walk.samples {
+            let r = Reading {
+                acc: s.acc,
+                gyro: s.gyro,
+                mag: s.mag,
+            };
+            if let Some(f) = loc.push(r).unwrap() {
+                ends.push(f.index as usize);
+                board.push(f.position);
+            }
+        }
+        assert!(board.len() > 100, "{} fixes", board.len());
+        assert_eq!(ends[0], 349);
+        let host = map.locate(walk, ends[0] + 1, at, &ends).unwrap();
+        assert_eq!(host.len(), board.len());
+        for (k, (b, h)) in board.iter().zip(&host).enumerate() {
+            assert_eq!(
+                [b[0].to_bits(), b[1].to_bits()],
+                [h[0].to_bits(), h[1].to_bits()],
+                "fix {k} (start {at:?}): locator {b:?}, host {h:?}"
+            );
+        }
+    }
+}

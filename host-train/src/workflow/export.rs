@@ -159,18 +159,49 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
     ];
     let site =
         crate::site::SiteInfo::of_survey(&tr).with_context(|| format!("{}", config.display()))?;
-    let export = |pm, fm| {
-        crate::quantize::export_localiser(&cfg.name, rate, features.clone(), origin, mean, pm, fm)
-            .and_then(|b| crate::site::stamp(&b, &site))
+    let export = |pm, fm, place| {
+        crate::quantize::export_localiser(
+            &cfg.name,
+            rate,
+            features.clone(),
+            origin,
+            mean,
+            pm,
+            fm,
+            place,
+        )
+        .and_then(|b| crate::site::stamp(&b, &site))
     };
-    if path_filter || cfg.floor.localiser == crate::floor::Localiser::Path {
+    if !path_filter && cfg.floor.localiser == crate::floor::Localiser::Places {
+        let started = std::time::Instant::now();
+        let (pc, line) = crate::placefilter::fit(
+            &tr,
+            cfg.features.attitude,
+            cfg.places,
+            &cfg.places_set,
+            false,
+        )?;
+        eprintln!(
+            "place filter: ({:.0} s) {line}",
+            started.elapsed().as_secs_f64()
+        );
+        let pf = crate::placefilter::PlaceFilter::build(&tr, cfg.features.attitude, pc)?;
+        eprintln!(
+            "place filter: {} places, {} states, {} B from {} survey recordings",
+            pf.places(),
+            pf.len(),
+            pf.stored_bytes(),
+            tr.len()
+        );
+        export(None, None, Some(pf.view()))
+    } else if path_filter || cfg.floor.localiser == crate::floor::Localiser::Path {
         let pm = crate::pathfilter::PathMap::build(&tr, cfg.features.attitude, cfg.filter)?;
         eprintln!(
             "path filter: {} nodes from {} survey recordings",
             pm.len(),
             tr.len()
         );
-        export(Some(pm.view()), None)
+        export(Some(pm.view()), None, None)
     } else {
         let plan = cfg.floor_plan_dir();
         let fl =
@@ -180,7 +211,7 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
             tr.len(),
             fl.summary
         );
-        export(None, Some(fl.map()))
+        export(None, Some(fl.map()), None)
     }
 }
 

@@ -22,14 +22,15 @@ use crate::FeatureSpec;
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// The newest layout version this code reads and writes. A file is written
-/// at the oldest version that holds it ([`Weights::layout_version`]): 6 for
-/// a file that says which site it is for ([`Site`], stored after the
+/// at the oldest version that holds it ([`Weights::layout_version`]): 7 for
+/// a place filter's map ([`crate::pipeline::placefilter::PlaceMap`],
+/// stored after the site), 6 for a file that says which site it is for ([`Site`], stored after the
 /// turns), 5 for a path map with turns
 /// ([`crate::pipeline::pathfilter::Turn`], stored after the rest), 4 for a
 /// GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so that
 /// a build that reads an older version names a file it cannot run by its
 /// version.
-pub const VERSION: u16 = 6;
+pub const VERSION: u16 = 7;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -276,6 +277,12 @@ pub struct Weights<'a> {
     /// layout of versions 3 to 5.
     #[serde(skip)]
     pub site: Option<Site<'a>>,
+    /// The place filter's map (version 7): the survey as places walkable
+    /// both ways, with steps and an off-map state. Stored after the site;
+    /// at most one of `path_map`, `floor_map` and `place_map`, and no
+    /// network with it.
+    #[serde(skip)]
+    pub place_map: Option<crate::pipeline::placefilter::PlaceMap<'a>>,
 }
 
 /// Where a weight file's map was surveyed (version 6): what the host checks
@@ -367,6 +374,7 @@ impl<'a> From<WeightsV2<'a>> for Weights<'a> {
             floor_map: None,
             self_test: w.self_test,
             site: None,
+            place_map: None,
         }
     }
 }
@@ -529,6 +537,15 @@ impl<'a> Weights<'a> {
             left = l;
             w.site = site;
         }
+        if version >= 7 {
+            // The place filter's map follows the site.
+            let (map, l) = postcard::take_from_bytes::<
+                Option<crate::pipeline::placefilter::PlaceMap<'a>>,
+            >(left)
+            .map_err(|_| WeightError::Malformed)?;
+            left = l;
+            w.place_map = map;
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -542,10 +559,13 @@ impl<'a> Weights<'a> {
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: 6 for a file with a [`Site`], 5 for a path
-    /// map with turns, 4 for a [`Head::GruCarried`], 3 otherwise.
+    /// writer puts in `version`: 7 for a place filter's map, 6 for a file
+    /// with a [`Site`], 5 for a path map with turns, 4 for a
+    /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self.site.is_some() {
+        if self.place_map.is_some() {
+            7
+        } else if self.site.is_some() {
             6
         } else if self.path_map.is_some_and(|m| m.turn.is_some()) {
             5
@@ -581,6 +601,21 @@ impl<'a> Weights<'a> {
                 return Err(WeightError::BadValue("floor_map"));
             }
         }
+        if let Some(m) = &self.place_map {
+            m.check()?;
+            if self.path_map.is_some() || self.floor_map.is_some() {
+                return Err(WeightError::BadValue("place_map"));
+            }
+            if !matches!(self.head, Head::None) {
+                // The network weighing the place filter is not built.
+                return Err(WeightError::BadValue("place_map"));
+            }
+            // Window ends fall on block ends, also after a window restart.
+            let b = usize::from(m.params.block);
+            if self.features.step % b != 0 || self.features.window_len % b != 0 {
+                return Err(WeightError::BadValue("place_map.block"));
+            }
+        }
         if matches!(self.head, Head::None) {
             if self.images.is_some()
                 || self.levels.is_some()
@@ -589,7 +624,7 @@ impl<'a> Weights<'a> {
             {
                 return Err(WeightError::Shape("embedding"));
             }
-            if self.path_map.is_none() && self.floor_map.is_none() {
+            if self.path_map.is_none() && self.floor_map.is_none() && self.place_map.is_none() {
                 return Err(WeightError::BadValue("head"));
             }
         } else if self.floor_map.is_some() {
@@ -755,6 +790,9 @@ impl<'a> Weights<'a> {
         if let Some(f) = &self.floor_map {
             n += f.mean.len() + f.spread.len() + f.walkable.len();
         }
+        if let Some(p) = &self.place_map {
+            n += p.pos.len() + p.field.len() + p.first.len() + p.next.len() + p.turn.len();
+        }
         n
     }
 
@@ -771,6 +809,9 @@ impl<'a> Weights<'a> {
         }
         if self.version >= 6 {
             out.extend(postcard::to_stdvec(&self.site)?);
+        }
+        if self.version >= 7 {
+            out.extend(postcard::to_stdvec(&self.place_map)?);
         }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
@@ -900,6 +941,7 @@ pub(crate) mod tests {
             floor_map: None,
             self_test: None,
             site: None,
+            place_map: None,
         }
     }
 
@@ -1001,6 +1043,86 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_place_map_is_version_7_and_is_refused_beside_another_map_or_a_network() {
+        use crate::pipeline::placefilter::tests::{corridor, map};
+        let o = owned();
+        let net = weights(&o);
+        let c = corridor(12);
+        let empty = Matrix {
+            inputs: 0,
+            outputs: 0,
+            weights: &[],
+            bias: &[],
+            scales: &[],
+        };
+        let mut w = Weights {
+            images: None,
+            levels: None,
+            embedding: empty,
+            head: Head::None,
+            path_map: None,
+            place_map: Some(map(&c)),
+            ..net.clone()
+        };
+        w.features.step = 50;
+        w.features.window_len = 350;
+        assert_eq!(w.layout_version(), 7);
+        w.version = 7;
+        let v7 = w.to_bytes().unwrap();
+        let back = Weights::from_bytes(&v7).unwrap();
+        assert_eq!(back, w);
+        assert!(v7
+            .as_ptr_range()
+            .contains(&back.place_map.unwrap().next.as_ptr()));
+        // Its states fit the host's and the board's work areas.
+        crate::pipeline::locator::HostLocator::fits(&back).unwrap();
+        crate::pipeline::locator::BoardLocator::fits(&back).unwrap();
+        let refused = |w: &Weights<'_>, e: WeightError| {
+            assert_eq!(Weights::from_bytes(&w.to_bytes().unwrap()), Err(e));
+        };
+        // A block that does not divide the windows' step.
+        let mut bad = w.clone();
+        bad.features.step = 40;
+        refused(&bad, WeightError::BadValue("place_map.block"));
+        // Beside a network.
+        let beside = Weights {
+            place_map: Some(map(&c)),
+            ..net.clone()
+        };
+        refused(
+            &Weights {
+                version: 7,
+                ..beside
+            },
+            WeightError::BadValue("place_map"),
+        );
+        // A broken map, by name.
+        let mut next = c.next.clone();
+        next[0] = 9;
+        let broken = Weights {
+            place_map: Some(crate::pipeline::placefilter::PlaceMap {
+                next: &next,
+                ..map(&c)
+            }),
+            ..w.clone()
+        };
+        refused(&broken, WeightError::Shape("place_map"));
+        // In a version 6 file the same bytes are trailing.
+        let mut v6 = Weights {
+            version: 6,
+            ..w.clone()
+        };
+        v6.place_map = None;
+        v6.path_map = None;
+        let mut body = v6.to_bytes().unwrap();
+        body.truncate(body.len() - 4);
+        body.extend(postcard::to_stdvec(&Some(map(&c))).unwrap());
+        let crc = crate::format::crc::crc32(&body);
+        body.extend(crc.to_le_bytes());
+        assert_eq!(Weights::from_bytes(&body), Err(WeightError::TrailingBytes));
+    }
+
+    #[test]
     fn a_site_is_version_6_and_a_file_without_one_keeps_its_bytes() {
         let o = owned();
         let mut w = weights(&o);
@@ -1059,11 +1181,11 @@ pub(crate) mod tests {
     fn unknown_version_and_bad_shapes_are_named() {
         let o = owned();
         let mut w = weights(&o);
-        w.version = 7;
+        w.version = VERSION + 1;
         let bytes = w.to_bytes().unwrap();
         assert_eq!(
             Weights::from_bytes(&bytes),
-            Err(WeightError::UnsupportedVersion(7))
+            Err(WeightError::UnsupportedVersion(VERSION + 1))
         );
         // A consistent file (CRC right) whose embedding does not match its inputs.
         let mut w = weights(&o);

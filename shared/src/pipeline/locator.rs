@@ -36,6 +36,7 @@ use crate::pipeline::motion::{CueAccumulator, CUES};
 use crate::pipeline::particles::ParticleFilter;
 use crate::pipeline::pathfilter::{BlockMean, TurnHistory};
 use crate::pipeline::pdr::StepDetector;
+use crate::pipeline::placefilter::{OffMap, PlaceMap, Progress};
 use crate::transforms::levels::{self, COUNT as LEVEL_COUNT};
 use crate::{Error, SlidingWindow, MAX_IMAGE_SIZE};
 
@@ -95,6 +96,10 @@ struct Layout {
     nodes: usize,
     /// The floor localiser's scratch (resampling), from `base`.
     floor_scratch: usize,
+    /// Where the place filter's belief begins (it ends at `nodes`).
+    places: usize,
+    /// The place filter's scratch (two values a state), from `base`.
+    place_scratch: usize,
     base: usize,
     linear: usize,
     scratch: usize,
@@ -109,7 +114,9 @@ impl Layout {
         let f = &w.features;
         let s = f.image_size;
         let particles = w.floor_map.map_or(0, |m| usize::from(m.filter.particles));
-        let nodes = w.path_map.map_or(0, |m| m.len()) + ParticleFilter::state_words(particles);
+        let places = w.path_map.map_or(0, |m| m.len()) + ParticleFilter::state_words(particles);
+        let states = w.place_map.map_or(0, |m| m.len());
+        let nodes = places + states;
         let floor_scratch = ParticleFilter::scratch_words(particles);
         let carry = match &w.head {
             Head::GruCarried {
@@ -133,6 +140,8 @@ impl Layout {
         Layout {
             nodes,
             floor_scratch,
+            places,
+            place_scratch: 2 * states,
             base: nodes + carry,
             linear: 3 * f.window_len,
             scratch: f.scratch_len(),
@@ -147,7 +156,11 @@ impl Layout {
     fn total(&self) -> usize {
         let window =
             self.linear + self.scratch + self.planes + self.codes + self.act_a + self.act_b;
-        self.base + window.max(self.nodes).max(self.floor_scratch)
+        self.base
+            + window
+                .max(self.nodes)
+                .max(self.floor_scratch)
+                .max(self.place_scratch)
     }
 }
 
@@ -237,6 +250,10 @@ pub struct Locator<
     trial: u32,
     /// The particle filter's seed.
     seed: u32,
+    /// The place filter's off-map state.
+    off: OffMap,
+    /// The place filter's steps and speed.
+    progress: Progress,
 }
 
 /// The particle filter's seed unless [`Locator::set_seed`] gives another.
@@ -474,9 +491,15 @@ impl<
     /// [`Weights::from_bytes`]), starting at the weights' start position, or
     /// the training positions' mean without one.
     ///
+    /// Inlined, so that a caller that binds it (the board's boot) builds it
+    /// in place: returned from a call, the 54 KB pipeline was copied once
+    /// more on the board's stack (main's frame 100,968 bytes against 60,288
+    /// inlined, measured under QEMU with `magloc budget`).
+    ///
     /// # Errors
     /// [`WeightError::TooLarge`] when the weights need more than this build's
     /// buffers (naming the buffer); [`Weights::check`]'s errors.
+    #[inline(always)]
     pub fn new(weights: Weights<'w>) -> Result<Self, WeightError> {
         Self::fits(&weights)?;
         let start = Some(weights.start.unwrap_or(weights.output.mean));
@@ -514,6 +537,8 @@ impl<
             steps: StepDetector::new(),
             trial: 0,
             seed: DEFAULT_SEED,
+            off: OffMap::default(),
+            progress: Progress::new(),
         })
     }
 
@@ -716,6 +741,9 @@ impl<
         if let Some(fm) = self.w.floor_map {
             return Ok(self.floor_push(fm, r.acc, q, world, dt, index));
         }
+        if let Some(m) = self.w.place_map {
+            return Ok(self.place_push(m, r, q, world, dt, index));
+        }
         self.cues.push(q, r.acc);
         self.window.push(world);
         if let (true, Some(m)) = (self.filtering, self.w.path_map) {
@@ -770,6 +798,73 @@ impl<
         }
         self.last = Some(position);
         Ok(Some(Fix { index, position }))
+    }
+
+    /// One reading through the place filter: its blocks are taken in from
+    /// the first window's end (where the belief starts, as the path
+    /// filter's), and a fix comes at every window's end.
+    fn place_push(
+        &mut self,
+        m: PlaceMap<'w>,
+        r: Reading,
+        q: [f32; 4],
+        world: [f32; 3],
+        dt: f32,
+        index: u32,
+    ) -> Option<Fix> {
+        let k = self.filled - 1;
+        let wl = self.w.features.window_len as u32;
+        let step = self.w.features.step as u32;
+        let t0 = self.tick();
+        let (kept, rest) = self.work.split_at_mut(self.layout.base);
+        let belief = &mut kept[self.layout.places..self.layout.nodes];
+        if self.filtering {
+            self.progress.push(&m.params, r.acc, q, world, dt);
+            let turn = crate::pipeline::pathfilter::turn_rate(q, r.gyro);
+            if let Some(f) = self.block.push(world, turn, m.params.block) {
+                let bdt = f32::from(m.params.block) * dt;
+                m.take(
+                    belief,
+                    &mut rest[..self.layout.place_scratch],
+                    &mut self.bias,
+                    &mut self.off,
+                    &mut self.progress,
+                    &mut self.turns,
+                    f,
+                    bdt,
+                );
+            }
+        }
+        let fix = if k + 1 < wl || (k + 1 - wl) % step != 0 {
+            None
+        } else {
+            if !self.filtering {
+                m.start(
+                    belief,
+                    &mut self.bias,
+                    &mut self.off,
+                    self.last.or(self.start),
+                );
+                self.block.clear();
+                self.turns.clear();
+                self.progress.clear();
+                self.filtering = true;
+            }
+            Some(Fix {
+                index,
+                position: m.estimate(belief, &self.off),
+            })
+        };
+        let t = t0.wrapping_sub(self.tick()) & TICK_MASK;
+        self.filter_ticks = self.filter_ticks.wrapping_add(t);
+        if let Some(f) = &fix {
+            self.profile = Profile {
+                filter: core::mem::take(&mut self.filter_ticks),
+                ..Profile::default()
+            };
+            self.last = Some(f.position);
+        }
+        fix
     }
 
     /// One reading through the floor localiser: the particles start at the

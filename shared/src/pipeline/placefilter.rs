@@ -415,6 +415,7 @@ impl PlaceMap<'_> {
     /// Moves the mass of `from` on by one place into `to` (zeroed first):
     /// from the state at `i` heading to `j` to the states at `j` heading
     /// on to its other neighbours, evenly (back to `i` at a dead end).
+    #[inline(never)]
     fn hop(&self, from: &[f32], to: &mut [f32]) {
         to.iter_mut().for_each(|v| *v = 0.0);
         for (s, i) in self.each() {
@@ -561,6 +562,34 @@ impl PlaceMap<'_> {
         }
     }
 
+    /// A block's end, as the host and the board both take it: the speed
+    /// and the turn over the blocks so far from `progress` and `turns`,
+    /// then, unless the walker stands still ([`Progress::still`]), one
+    /// [`PlaceMap::step`] of the belief `p` (`scratch`: two values a
+    /// state).
+    #[allow(clippy::too_many_arguments)]
+    pub fn take(
+        &self,
+        p: &mut [f32],
+        scratch: &mut [f32],
+        bias: &mut [f32; 2],
+        off: &mut OffMap,
+        progress: &mut Progress,
+        turns: &mut TurnHistory,
+        mut block: Block,
+        dt: f32,
+    ) {
+        let speed = progress.block(&self.params, dt);
+        block.turn = turns.push(block.turn, self.params.turn_blocks);
+        if progress.still(&self.params) {
+            // Standing still: the belief holds.
+            return;
+        }
+        let n = self.len();
+        let (a, b) = scratch[..2 * n].split_at_mut(n);
+        self.step(p, a, b, bias, off, block, speed, dt, progress.heading);
+    }
+
     /// Weighs `p` by a position estimate (the network's).
     pub fn fix(&self, p: &mut [f32], at: [f32; 2]) {
         let w = 0.5 / (self.params.fix_sigma_m * self.params.fix_sigma_m);
@@ -591,6 +620,7 @@ impl PlaceMap<'_> {
 
     /// The posterior mean of the states within `mode_radius_m` of the most
     /// probable one ([`PlaceMap::state_pos`]), and their mass.
+    #[inline(never)]
     fn mode(&self, p: &[f32]) -> ([f32; 2], f32) {
         let mut best = (0usize, 0usize, -1.0f32);
         for (s, i) in self.each() {
@@ -727,7 +757,7 @@ impl Progress {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     extern crate std;
     use super::*;
     use crate::pipeline::attitude::G;
@@ -735,12 +765,12 @@ mod tests {
 
     /// A corridor of `n` places 0.5 m apart along x, each with its own
     /// field, joined in a line: its stored slices.
-    struct Corridor {
-        pos: Vec<u8>,
-        field: Vec<u8>,
-        first: Vec<u8>,
-        next: Vec<u8>,
-        turn: Vec<u8>,
+    pub(crate) struct Corridor {
+        pub(crate) pos: Vec<u8>,
+        pub(crate) field: Vec<u8>,
+        pub(crate) first: Vec<u8>,
+        pub(crate) next: Vec<u8>,
+        pub(crate) turn: Vec<u8>,
     }
 
     fn field_at(i: usize) -> [f32; 2] {
@@ -749,7 +779,7 @@ mod tests {
         [libm::sinf(0.7 * x) + 0.02 * x, libm::cosf(0.45 * x)]
     }
 
-    fn corridor(n: usize) -> Corridor {
+    pub(crate) fn corridor(n: usize) -> Corridor {
         let mut c = Corridor {
             pos: Vec::new(),
             field: Vec::new(),
@@ -809,7 +839,7 @@ mod tests {
         }
     }
 
-    fn map(c: &Corridor) -> PlaceMap<'_> {
+    pub(crate) fn map(c: &Corridor) -> PlaceMap<'_> {
         PlaceMap {
             params: params(),
             pos: &c.pos,
