@@ -387,13 +387,7 @@ pub fn export_localiser(
     floor_map: Option<magloc_shared::pipeline::floormap::FloorMap<'_>>,
     place_map: Option<magloc_shared::pipeline::placefilter::PlaceMap<'_>>,
 ) -> Result<Vec<u8>> {
-    let empty = magloc_shared::nn::quant::Matrix {
-        inputs: 0,
-        outputs: 0,
-        weights: &[],
-        bias: &[],
-        scales: &[],
-    };
+    let empty = magloc_shared::nn::quant::Matrix::EMPTY;
     let mut w = Weights {
         version: weights::VERSION,
         name,

@@ -214,13 +214,7 @@ fn floor_file() -> Vec<u8> {
     let mut floor = w.clone();
     floor.images = None;
     floor.levels = None;
-    floor.embedding = Matrix {
-        inputs: 0,
-        outputs: 0,
-        weights: &[],
-        bias: &[],
-        scales: &[],
-    };
+    floor.embedding = Matrix::EMPTY;
     floor.head = Head::None;
     floor.path_map = None;
     floor.self_test = None;

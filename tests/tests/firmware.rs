@@ -1320,7 +1320,7 @@ fn the_firmware_stays_within_its_pinned_sizes() {
     // The flash budget is the real board's: the NUCLEO-F401RE's code
     // region is 128 KiB (`memory-nucleo.x`; its linker refuses more). The
     // QEMU board's (640 KiB) also holds the trace replayer, which the real
-    // board does not: its code and constants (134,752 B with the place
+    // board does not: its code and constants (134,712 B with the place
     // filter) are pinned above, not held to 128 KiB.
     let nucleo = magloc_train::board::build_firmware_args(
         &repo_root(),

@@ -1048,13 +1048,7 @@ pub(crate) mod tests {
         let o = owned();
         let net = weights(&o);
         let c = corridor(12);
-        let empty = Matrix {
-            inputs: 0,
-            outputs: 0,
-            weights: &[],
-            bias: &[],
-            scales: &[],
-        };
+        let empty = Matrix::EMPTY;
         let mut w = Weights {
             images: None,
             levels: None,

@@ -136,6 +136,18 @@ pub struct Matrix<'a> {
     pub scales: &'a [u8],
 }
 
+impl Matrix<'static> {
+    /// No layer: the embedding of a weight file without a network (the
+    /// localiser alone).
+    pub const EMPTY: Matrix<'static> = Matrix {
+        inputs: 0,
+        outputs: 0,
+        weights: &[],
+        bias: &[],
+        scales: &[],
+    };
+}
+
 impl Matrix<'_> {
     /// True when every slice has the length its shape asks for.
     pub fn is_consistent(&self) -> bool {

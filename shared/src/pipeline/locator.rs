@@ -800,6 +800,23 @@ impl<
         Ok(Some(Fix { index, position }))
     }
 
+    /// The end of a reading through a localiser without a network (the
+    /// place filter's, the floor localiser's): its ticks since `t0` added
+    /// to the filter's, and with a fix, the profile of its update and the
+    /// position kept as the last.
+    fn localiser_done(&mut self, t0: u32, fix: Option<Fix>) -> Option<Fix> {
+        let t = t0.wrapping_sub(self.tick()) & TICK_MASK;
+        self.filter_ticks = self.filter_ticks.wrapping_add(t);
+        if let Some(f) = &fix {
+            self.profile = Profile {
+                filter: core::mem::take(&mut self.filter_ticks),
+                ..Profile::default()
+            };
+            self.last = Some(f.position);
+        }
+        fix
+    }
+
     /// One reading through the place filter: its blocks are taken in from
     /// the first window's end (where the belief starts, as the path
     /// filter's), and a fix comes at every window's end.
@@ -855,16 +872,7 @@ impl<
                 position: m.estimate(belief, &self.off),
             })
         };
-        let t = t0.wrapping_sub(self.tick()) & TICK_MASK;
-        self.filter_ticks = self.filter_ticks.wrapping_add(t);
-        if let Some(f) = &fix {
-            self.profile = Profile {
-                filter: core::mem::take(&mut self.filter_ticks),
-                ..Profile::default()
-            };
-            self.last = Some(f.position);
-        }
-        fix
+        self.localiser_done(t0, fix)
     }
 
     /// One reading through the floor localiser: the particles start at the
@@ -900,16 +908,7 @@ impl<
             index,
             position: pf.estimate(&fm, state),
         });
-        let t = t0.wrapping_sub(self.tick()) & TICK_MASK;
-        self.filter_ticks = self.filter_ticks.wrapping_add(t);
-        if let Some(f) = &fix {
-            self.profile = Profile {
-                filter: core::mem::take(&mut self.filter_ticks),
-                ..Profile::default()
-            };
-            self.last = Some(f.position);
-        }
-        fix
+        self.localiser_done(t0, fix)
     }
 
     /// The paper's GRU: this window into the history, then both layers from
@@ -1372,13 +1371,7 @@ mod tests {
         let mut w = weights(o);
         w.images = None;
         w.levels = None;
-        w.embedding = quant::Matrix {
-            inputs: 0,
-            outputs: 0,
-            weights: &[],
-            bias: &[],
-            scales: &[],
-        };
+        w.embedding = quant::Matrix::EMPTY;
         w.head = Head::None;
         w.floor_map = Some(crate::pipeline::floormap::tests::map(b));
         w

@@ -415,7 +415,6 @@ impl PlaceMap<'_> {
     /// Moves the mass of `from` on by one place into `to` (zeroed first):
     /// from the state at `i` heading to `j` to the states at `j` heading
     /// on to its other neighbours, evenly (back to `i` at a dead end).
-    #[inline(never)]
     fn hop(&self, from: &[f32], to: &mut [f32]) {
         to.iter_mut().for_each(|v| *v = 0.0);
         for (s, i) in self.each() {
@@ -620,7 +619,6 @@ impl PlaceMap<'_> {
 
     /// The posterior mean of the states within `mode_radius_m` of the most
     /// probable one ([`PlaceMap::state_pos`]), and their mass.
-    #[inline(never)]
     fn mode(&self, p: &[f32]) -> ([f32; 2], f32) {
         let mut best = (0usize, 0usize, -1.0f32);
         for (s, i) in self.each() {
