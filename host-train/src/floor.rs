@@ -222,13 +222,25 @@ fn steps(
     world: &[[f32; 3]],
     p: &PdrParams,
 ) -> Vec<(usize, magloc_shared::pipeline::pdr::StepEvent)> {
+    steps_and_handled(t, att, world, p).0
+}
+
+/// [`steps`], and how many the detector refused as handling.
+fn steps_and_handled(
+    t: &OwnedTrace,
+    att: &[[f32; 4]],
+    world: &[[f32; 3]],
+    p: &PdrParams,
+) -> (Vec<(usize, magloc_shared::pipeline::pdr::StepEvent)>, u32) {
     let dt = 1.0 / t.sample_rate_hz;
     let mut d = StepDetector::new();
-    t.samples
+    let ev = t
+        .samples
         .iter()
         .enumerate()
         .filter_map(|(i, s)| d.push(p, s.acc, att[i], world[i], dt).map(|e| (i, e)))
-        .collect()
+        .collect();
+    (ev, d.handled())
 }
 
 /// Fits the step length and the heading offset on the survey: the model and
@@ -265,16 +277,55 @@ impl std::fmt::Display for TooFewSteps {
 
 impl std::error::Error for TooFewSteps {}
 
-/// [`fit_pdr`] on the traces' world frames, computed once.
+/// A step's tilt limit is this many times the survey's 99.5th percentile
+/// of walking steps' tilt rates ([`tilt_limit`]).
+pub const TILT_MARGIN: f32 = 2.0;
+
+/// The step model's tilt limit from the survey's walking steps (those
+/// between two samples with ground truth): [`TILT_MARGIN`] times their
+/// 99.5th percentile of tilt rate; 0 (no limit) below 100 such steps.
+///
+/// Measured on the surveys here (`magloc localise`, first line): IPIN
+/// floor 0's walking steps 0.25 rad/s median, 0.51 at the 99.5th
+/// percentile, none above 1; its walkers' calibration figure before the
+/// first reference point 3.2 rad/s median, 90 % above 1. ILC site2/F4's
+/// walkers hold the phone looser: 0.50 median, 2.19 at the 99.5th.
+pub fn tilt_limit(rates: &mut [f32]) -> f32 {
+    if rates.len() < 100 {
+        return 0.0;
+    }
+    rates.sort_by(f32::total_cmp);
+    let k = ((rates.len() - 1) as f64 * 0.995).round() as usize;
+    TILT_MARGIN * rates[k]
+}
+
+/// [`fit_pdr`] on the traces' world frames, computed once: the tilt limit
+/// from every step the detector finds, then the step length and heading
+/// offset over the steps that limit keeps.
 fn fit_pdr_on(traces: &[OwnedTrace], frames: &[WorldFrame]) -> Result<(PdrParams, String)> {
-    let base = PdrParams {
+    let open = PdrParams {
         heading_offset: 0.0,
         ..PdrParams::DEFAULT
     };
-    let (mut dist, mut count) = (0.0f64, 0usize);
+    let mut rates = Vec::new();
+    for (t, (att, w)) in traces.iter().zip(frames) {
+        let ev = steps(t, att, w, &open);
+        for pair in ev.windows(2) {
+            if t.samples[pair[0].0].position.is_some() && t.samples[pair[1].0].position.is_some() {
+                rates.push(pair[1].1.tilt_rate);
+            }
+        }
+    }
+    let walking = rates.len();
+    let base = PdrParams {
+        max_tilt_rate: tilt_limit(&mut rates),
+        ..open
+    };
+    let (mut dist, mut count, mut handled) = (0.0f64, 0usize, 0u32);
     let (mut s, mut c) = (0.0f64, 0.0f64);
     for (t, (att, w)) in traces.iter().zip(frames) {
-        let ev = steps(t, att, w, &base);
+        let (ev, h) = steps_and_handled(t, att, w, &base);
+        handled += h;
         for pair in ev.windows(2) {
             let (a, b) = (pair[0].0, pair[1].0);
             let (Some(pa), Some(pb)) = (t.samples[a].position, t.samples[b].position) else {
@@ -308,8 +359,9 @@ fn fit_pdr_on(traces: &[OwnedTrace], frames: &[WorldFrame]) -> Result<(PdrParams
     Ok((
         p,
         format!(
-            "{count} survey steps, {step_m:.2} m a step, heading offset {:.1} deg (resultant {consistency:.2})",
-            heading_offset.to_degrees()
+            "{count} survey steps, {step_m:.2} m a step, heading offset {:.1} deg (resultant {consistency:.2}), tilt limit {:.2} rad/s (from {walking} walking steps; {handled} refused as handling)",
+            heading_offset.to_degrees(),
+            p.max_tilt_rate
         ),
     ))
 }

@@ -22,7 +22,10 @@ use crate::FeatureSpec;
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// The newest layout version this code reads and writes. A file is written
-/// at the oldest version that holds it ([`Weights::layout_version`]): 7 for
+/// at the oldest version that holds it ([`Weights::layout_version`]): 8 for
+/// a step model that refuses handling
+/// ([`crate::pipeline::pdr::PdrParams::max_tilt_rate`], an `f32` stored
+/// after the place map), 7 for
 /// a place filter's map ([`crate::pipeline::placefilter::PlaceMap`],
 /// stored after the site), 6 for a file that says which site it is for ([`Site`], stored after the
 /// turns), 5 for a path map with turns
@@ -30,7 +33,7 @@ pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so that
 /// a build that reads an older version names a file it cannot run by its
 /// version.
-pub const VERSION: u16 = 7;
+pub const VERSION: u16 = 8;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -546,6 +549,17 @@ impl<'a> Weights<'a> {
             left = l;
             w.place_map = map;
         }
+        if version >= 8 {
+            // The step model's tilt limit follows the place map.
+            let (rate, l) =
+                postcard::take_from_bytes::<f32>(left).map_err(|_| WeightError::Malformed)?;
+            left = l;
+            match w.pdr_mut() {
+                Some(p) => p.max_tilt_rate = rate,
+                None if rate == 0.0 => {}
+                None => return Err(WeightError::Shape("pdr.max_tilt_rate")),
+            }
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -559,11 +573,14 @@ impl<'a> Weights<'a> {
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: 7 for a place filter's map, 6 for a file
+    /// writer puts in `version`: 8 for a step model with a tilt limit, 7
+    /// for a place filter's map, 6 for a file
     /// with a [`Site`], 5 for a path map with turns, 4 for a
     /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self.place_map.is_some() {
+        if self.max_tilt_rate() != 0.0 {
+            8
+        } else if self.place_map.is_some() {
             7
         } else if self.site.is_some() {
             6
@@ -573,6 +590,26 @@ impl<'a> Weights<'a> {
             4
         } else {
             3
+        }
+    }
+
+    /// The step model's tilt limit
+    /// ([`crate::pipeline::pdr::PdrParams::max_tilt_rate`]) of the floor
+    /// or the place map; 0 without a step model.
+    pub fn max_tilt_rate(&self) -> f32 {
+        match (&self.floor_map, &self.place_map) {
+            (Some(m), _) => m.pdr.max_tilt_rate,
+            (None, Some(m)) => m.params.pdr.max_tilt_rate,
+            (None, None) => 0.0,
+        }
+    }
+
+    /// The step model the file's map holds, to set what is stored apart.
+    fn pdr_mut(&mut self) -> Option<&mut crate::pipeline::pdr::PdrParams> {
+        match (&mut self.floor_map, &mut self.place_map) {
+            (Some(m), _) => Some(&mut m.pdr),
+            (None, Some(m)) => Some(&mut m.params.pdr),
+            (None, None) => None,
         }
     }
 
@@ -812,6 +849,9 @@ impl<'a> Weights<'a> {
         }
         if self.version >= 7 {
             out.extend(postcard::to_stdvec(&self.place_map)?);
+        }
+        if self.version >= 8 {
+            out.extend(postcard::to_stdvec(&self.max_tilt_rate())?);
         }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
@@ -1114,6 +1154,38 @@ pub(crate) mod tests {
         let crc = crate::format::crc::crc32(&body);
         body.extend(crc.to_le_bytes());
         assert_eq!(Weights::from_bytes(&body), Err(WeightError::TrailingBytes));
+
+        // A step model with a tilt limit is version 8: the limit is stored
+        // after the place map and read back into it.
+        let mut gated = w.clone();
+        gated.place_map.as_mut().unwrap().params.pdr.max_tilt_rate = 1.25;
+        assert_eq!(gated.layout_version(), 8);
+        gated.version = 8;
+        let v8 = gated.to_bytes().unwrap();
+        assert_eq!(v8.len(), v7.len() + 4);
+        let back = Weights::from_bytes(&v8).unwrap();
+        assert_eq!(back.max_tilt_rate(), 1.25);
+        assert_eq!(back, gated);
+        // A bad limit is refused by name; a limit with no step model too.
+        let mut bad = gated.clone();
+        bad.place_map.as_mut().unwrap().params.pdr.max_tilt_rate = -1.0;
+        refused(&bad, WeightError::BadValue("place_map.pdr"));
+        let mut alone = v8[..v8.len() - 4].to_vec();
+        let mut no_map = Weights {
+            version: 8,
+            ..w.clone()
+        };
+        no_map.place_map = None;
+        alone.clear();
+        alone.extend(no_map.to_bytes().unwrap());
+        alone.truncate(alone.len() - 8);
+        alone.extend(postcard::to_stdvec(&1.25f32).unwrap());
+        let crc = crate::format::crc::crc32(&alone);
+        alone.extend(crc.to_le_bytes());
+        assert_eq!(
+            Weights::from_bytes(&alone),
+            Err(WeightError::Shape("pdr.max_tilt_rate"))
+        );
     }
 
     #[test]

@@ -408,6 +408,7 @@ mod tests {
             length: 0.5,
             field,
             dt: 0.5,
+            tilt_rate: 0.0,
         }
     }
 

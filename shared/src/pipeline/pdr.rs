@@ -17,6 +17,16 @@
 //!
 //! The field of the step (the mean world-frame `|m_h|, m_z` over its
 //! readings) comes with it: it is what the floor map weighs.
+//!
+//! A phone waved in the hand also bounces the specific force: IPIN's
+//! walkers turn theirs through a calibration figure for the first 30 s of
+//! every recording, and the detector counted ten metres of steps there. A
+//! walker turns about the vertical; a hand that handles the phone tilts
+//! it. So a step whose device tilted faster than
+//! [`PdrParams::max_tilt_rate`] on average (the angle its up direction, in
+//! the device frame, swept over the step, per second) is no step: it is
+//! counted as handling and its readings start the next step afresh. The
+//! limit is fitted on the survey's walking steps (`magloc_train::floor`).
 
 use serde::{Deserialize, Serialize};
 
@@ -40,11 +50,18 @@ pub struct PdrParams {
     /// Radians added to the device's compass heading to give the heading in
     /// the map's frame (the map's rotation to north, and the grip).
     pub heading_offset: f32,
+    /// The fastest mean tilt rate of a walking step, rad/s; a step whose
+    /// device tilted faster is handling, not walking. 0: no limit (every
+    /// file before version 8). Not in the serde layout: the weight file
+    /// carries it after the maps (`crate::format::weights`).
+    #[serde(skip)]
+    pub max_tilt_rate: f32,
 }
 
 impl PdrParams {
     /// The defaults before fitting: 0.1 s smoothing, a 1 s mean, 0.4 m/s^2
-    /// above it, 0.3 s between steps, 0.7 m a step, no rotation.
+    /// above it, 0.3 s between steps, 0.7 m a step, no rotation, no tilt
+    /// limit.
     pub const DEFAULT: PdrParams = PdrParams {
         smooth_s: 0.1,
         mean_s: 1.0,
@@ -52,6 +69,7 @@ impl PdrParams {
         min_step_s: 0.3,
         step_m: 0.7,
         heading_offset: 0.0,
+        max_tilt_rate: 0.0,
     };
 
     /// The name of the first parameter out of range, if any.
@@ -69,6 +87,8 @@ impl PdrParams {
             Some("pdr.step_m")
         } else if !self.heading_offset.is_finite() {
             Some("pdr.heading_offset")
+        } else if !(self.max_tilt_rate.is_finite() && self.max_tilt_rate >= 0.0) {
+            Some("pdr.max_tilt_rate")
         } else {
             None
         }
@@ -89,6 +109,8 @@ pub struct StepEvent {
     pub field: [f32; 2],
     /// Seconds since the previous step (or since the start).
     pub dt: f32,
+    /// The device's mean tilt rate over the step, rad/s.
+    pub tilt_rate: f32,
 }
 
 /// The step detector's state: a few words, updated per reading.
@@ -103,6 +125,13 @@ pub struct StepDetector {
     cos: f32,
     field: [f32; 2],
     n: u32,
+    /// The device's up direction (device frame) at the last reading; zero
+    /// before the first.
+    up: [f32; 3],
+    /// The angle it swept since the last step, radians (chords).
+    tilt: f32,
+    /// Steps refused as handling since the start.
+    handled: u32,
 }
 
 /// The compass heading of the device's `y` axis (radians, clockwise from
@@ -125,7 +154,16 @@ impl StepDetector {
             cos: 0.0,
             field: [0.0; 2],
             n: 0,
+            up: [0.0; 3],
+            tilt: 0.0,
+            handled: 0,
         }
+    }
+
+    /// Steps refused as handling (the device tilted faster than
+    /// [`PdrParams::max_tilt_rate`]) since the start.
+    pub fn handled(&self) -> u32 {
+        self.handled
     }
 
     /// Forgets everything.
@@ -156,6 +194,19 @@ impl StepDetector {
             self.primed = true;
         }
         self.since += dt;
+        // The world's up in the device frame: the rotation's third row.
+        let [w, x, yq, z] = orientation;
+        let up = [
+            2.0 * (x * z - w * yq),
+            2.0 * (yq * z + w * x),
+            1.0 - 2.0 * (x * x + yq * yq),
+        ];
+        // (Zero before the first reading: `up` is a unit vector.)
+        if self.up != [0.0; 3] {
+            let d = [up[0] - self.up[0], up[1] - self.up[1], up[2] - self.up[2]];
+            self.tilt += libm::sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        }
+        self.up = up;
         // The forward axis's horizontal direction, as a unit vector (its
         // mean is the circular mean of the headings, without a sine).
         let y = quat(orientation) * Vector3::y();
@@ -178,6 +229,13 @@ impl StepDetector {
         if self.since < p.min_step_s {
             return None;
         }
+        let tilt_rate = self.tilt / self.since.max(1e-6);
+        if p.max_tilt_rate > 0.0 && tilt_rate > p.max_tilt_rate {
+            self.handled = self.handled.saturating_add(1);
+
+            self.restart();
+            return None;
+        }
         let n = self.n as f32;
         let mut heading = libm::atan2f(self.sin, self.cos) + p.heading_offset;
         heading = wrap(heading);
@@ -186,13 +244,21 @@ impl StepDetector {
             length: p.step_m,
             field: [self.field[0] / n, self.field[1] / n],
             dt: self.since,
+            tilt_rate,
         };
+        self.restart();
+        Some(e)
+    }
+
+    /// The next step's sums from nothing (the magnitude's filters and the
+    /// last up direction kept).
+    fn restart(&mut self) {
         self.since = 0.0;
         self.sin = 0.0;
         self.cos = 0.0;
         self.field = [0.0; 2];
         self.n = 0;
-        Some(e)
+        self.tilt = 0.0;
     }
 }
 
@@ -250,6 +316,50 @@ mod tests {
             assert!((e.dt - 0.5).abs() < 0.05, "{e:?}");
             assert!((e.field[0] - 20.0).abs() < 1e-3 && (e.field[1] + 40.0).abs() < 1e-3);
         }
+    }
+
+    #[test]
+    fn a_phone_waved_in_the_hand_is_no_step_where_there_is_a_limit() {
+        // The same bounce, the device tumbling about its x axis at 3 rad/s
+        // (a calibration figure), then walking level at 1 rad/s about up.
+        let run = |max_tilt_rate: f32| {
+            let p = PdrParams {
+                max_tilt_rate,
+                ..PdrParams::DEFAULT
+            };
+            let mut d = StepDetector::new();
+            let mut walked = 0;
+            let mut waved = 0;
+            for (i, a) in walk(20.0, 50.0).into_iter().enumerate() {
+                let t = i as f32 / 50.0;
+                let (angle, axis) = if t < 10.0 {
+                    (3.0 * t, [1.0, 0.0, 0.0])
+                } else {
+                    (1.0 * t, [0.0, 0.0, 1.0])
+                };
+                let (s, c) = (libm::sinf(angle / 2.0), libm::cosf(angle / 2.0));
+                let q = [c, axis[0] * s, axis[1] * s, axis[2] * s];
+                if let Some(e) = d.push(&p, a, q, [20.0, 0.0, -40.0], 0.02) {
+                    // (The step that straddles t = 10 s is neither.)
+                    if t < 10.0 {
+                        waved += 1;
+                        assert!(e.tilt_rate > 2.5, "{e:?}");
+                    } else if t > 10.6 {
+                        walked += 1;
+                        assert!(e.tilt_rate < 0.01, "{e:?}");
+                    }
+                }
+            }
+            (waved, walked, d.handled())
+        };
+        let (waved, walked, handled) = run(0.0);
+        assert!(
+            waved >= 18 && walked >= 19 && handled == 0,
+            "{waved} {walked}"
+        );
+        let (waved, walked2, handled) = run(1.0);
+        assert_eq!((waved, walked2), (0, walked));
+        assert!(handled >= 18, "{handled}");
     }
 
     #[test]

@@ -243,7 +243,9 @@ impl PlaceMap<'_> {
         if !(p.mean[0].is_finite() && p.mean[1].is_finite()) {
             return Err(MapError::BadValue("place_map.mean"));
         }
-        if p.pdr.step_m != 0.0 && p.pdr.invalid().is_some() {
+        let tilt = p.pdr.max_tilt_rate;
+        if (p.pdr.step_m != 0.0 && p.pdr.invalid().is_some()) || !(tilt.is_finite() && tilt >= 0.0)
+        {
             return Err(MapError::BadValue("place_map.pdr"));
         }
         if !positive(p.speed_tau_s) {
