@@ -185,7 +185,10 @@ fn the_place_filter_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     let w = m.weights();
     assert!(w.place_map.is_some() && w.path_map.is_none() && w.floor_map.is_none());
     assert!(matches!(w.head, magloc_shared::format::weights::Head::None));
-    assert_eq!(w.version, 7);
+    // Version 8: the step model refuses the phone's handling (IPIN's
+    // calibration figure, before the walk), and the board does too.
+    assert_eq!(w.version, 8);
+    assert!(w.max_tilt_rate() > 0.0, "{}", w.max_tilt_rate());
     let traces = [walk(2, 60.0, &m)];
     let noisy = same_bits(&m, &traces, Start::Noisy);
     let nowhere = same_bits(&m, &traces, Start::Unknown);
