@@ -28,7 +28,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use magloc_shared::pipeline::attitude::{quat, rotate};
+use magloc_shared::pipeline::attitude::{quat, rotate, MahonyConfig};
 use magloc_shared::pipeline::floormap::{FloorMap, FIELD_RANGE};
 use magloc_shared::pipeline::particles::{FilterParams, ParticleFilter};
 use magloc_shared::pipeline::pdr::{wrap, PdrParams, StepDetector};
@@ -104,8 +104,10 @@ pub struct FloorConfig {
     pub max_field_bytes: usize,
     /// Use the dataset's floor plan when it has one.
     pub floor_plan: bool,
-    /// Choose the filter's heading drift and position noise by locating the
-    /// survey's own walks (see [`HEADING_DRIFTS`]); `false` keeps `filter`'s.
+    /// Choose the filter's heading drift and position noise, and the
+    /// attitude filter's magnetometer gain, by locating the survey's own
+    /// walks (see [`HEADING_DRIFTS`], [`KP_MAGS`]); `false` keeps
+    /// `filter`'s and the default gains.
     pub fit_motion: bool,
     /// The particle filter's parameters.
     pub filter: FilterParams,
@@ -188,6 +190,10 @@ pub struct Floor {
     pub pdr: PdrParams,
     /// The filter's parameters.
     pub filter: FilterParams,
+    /// The attitude filter's gains the steps' heading comes from (its
+    /// magnetometer gain chosen with the motion; the weight file carries
+    /// them to the board).
+    pub mahony: MahonyConfig,
     /// What the build measured, for the reports.
     pub summary: String,
 }
@@ -205,7 +211,20 @@ struct FieldSample {
 type WorldFrame = (Vec<[f32; 4]>, Vec<[f32; 3]>);
 
 fn world(t: &OwnedTrace, attitude: AttitudeSource) -> Result<WorldFrame> {
-    let att = attitudes(t, attitude)?;
+    world_with(t, attitude, MahonyConfig::default())
+}
+
+/// [`world`] with the Mahony filter's gains `mahony` (where the config's
+/// attitude is the Mahony filter's).
+fn world_with(
+    t: &OwnedTrace,
+    attitude: AttitudeSource,
+    mahony: MahonyConfig,
+) -> Result<WorldFrame> {
+    let att = match attitude {
+        AttitudeSource::Mahony => crate::attitude::orientations(t, mahony, true),
+        AttitudeSource::Phone => attitudes(t, attitude)?,
+    };
     let w = t
         .samples
         .iter()
@@ -770,6 +789,7 @@ impl Floor {
             walkable,
             pdr,
             filter,
+            mahony: MahonyConfig::default(),
             summary,
         };
         floor
@@ -777,10 +797,65 @@ impl Floor {
             .check()
             .map_err(|e| anyhow::anyhow!("floor map: {e}"))?;
         if cfg.fit_motion {
-            let (filter, line) = fit_motion(&floor.map(), traces, &frames);
-            floor.filter = filter;
-            floor.summary.push_str("; ");
-            floor.summary.push_str(&line);
+            // Each magnetometer gain with its own steps (their heading
+            // offset is the gain's) and motion; the least survey error wins.
+            let gains: &[f32] = match attitude {
+                AttitudeSource::Mahony => &KP_MAGS,
+                AttitudeSource::Phone => &KP_MAGS[..1],
+            };
+            let mut best: Option<(f64, f32, PdrParams, FilterParams, String)> = None;
+            let mut scores = Vec::new();
+            for &kp_mag in gains {
+                let mahony = MahonyConfig {
+                    kp_mag,
+                    ..MahonyConfig::default()
+                };
+                let own;
+                let fr: &[WorldFrame] = if mahony == MahonyConfig::default() {
+                    &frames
+                } else {
+                    own = traces
+                        .iter()
+                        .map(|t| world_with(t, attitude, mahony))
+                        .collect::<Result<Vec<_>>>()?;
+                    &own
+                };
+                let pdr = if mahony == MahonyConfig::default() {
+                    floor.pdr
+                } else {
+                    match fit_pdr_on(traces, fr) {
+                        Ok((p, _)) => p,
+                        Err(_) => continue,
+                    }
+                };
+                let trial = FloorMap { pdr, ..floor.map() };
+                let (filter, line, mean) = fit_motion(&trial, traces, fr);
+                scores.push(format!("{kp_mag}: {mean:.2} m"));
+                if best.as_ref().is_none_or(|b| mean < b.0) {
+                    best = Some((mean, kp_mag, pdr, filter, line));
+                }
+            }
+            if let Some((_, kp_mag, pdr, filter, line)) = best {
+                if kp_mag != floor.mahony.kp_mag {
+                    floor.summary.push_str(&format!(
+                        "; steps again with the gain chosen: {:.2} m a step, heading offset {:.1} deg, tilt limit {:.2} rad/s",
+                        pdr.step_m,
+                        pdr.heading_offset.to_degrees(),
+                        pdr.max_tilt_rate
+                    ));
+                }
+                floor.mahony.kp_mag = kp_mag;
+                floor.pdr = pdr;
+                floor.filter = filter;
+                floor.summary.push_str("; ");
+                floor.summary.push_str(&line);
+                if gains.len() > 1 {
+                    floor.summary.push_str(&format!(
+                        "; magnetometer gain kp_mag {kp_mag} (survey error by gain: {})",
+                        scores.join(", ")
+                    ));
+                }
+            }
         }
         Ok(floor)
     }
@@ -1048,7 +1123,7 @@ pub fn locate(
     seed: u32,
     every: usize,
 ) -> Result<Vec<(usize, [f32; 2])>> {
-    let frame = world(t, attitude)?;
+    let frame = world_with(t, attitude, floor.mahony)?;
     Ok(locate_on(&floor.map(), t, &frame, start, seed, every))
 }
 
@@ -1089,6 +1164,15 @@ pub const HEADING_DRIFTS: [f32; 4] = [0.005, 0.01, 0.02, 0.04];
 pub const POS_NOISES_M: [f32; 4] = [0.05, 0.1, 0.2, 0.4];
 /// Start draws per survey walk in the motion fit.
 const FIT_DRAWS: u32 = 3;
+/// The attitude filter's magnetometer gains (`MahonyConfig::kp_mag`) the
+/// motion fit tries, the default first: a building whose steel pulls the
+/// compass wants the gyroscope's heading (0: the heading set at the first
+/// reading, then the gyroscope's; the particles' own heading spread and
+/// the walls take up its offset), one whose compass holds wants it pulled
+/// back to north. Measured with the floor localiser (`magloc localise`,
+/// five draws, the motion fitted for each gain): ILC site2/F4 5.14 m at
+/// 0.2, 5.09 at 0.02, 4.67 at 0; IPIN floor 0 1.25, 2.25, 11.80 m.
+pub const KP_MAGS: [f32; 3] = [0.2, 0.02, 0.0];
 
 /// Chooses the filter's motion noise (heading drift, position noise per
 /// step) on the survey: each survey walk is located from its first ground
@@ -1104,7 +1188,7 @@ fn fit_motion(
     map: &FloorMap<'_>,
     traces: &[OwnedTrace],
     frames: &[WorldFrame],
-) -> (FilterParams, String) {
+) -> (FilterParams, String, f64) {
     let mut best: Option<(f64, FilterParams)> = None;
     let mut table = Vec::new();
     for hd in HEADING_DRIFTS {
@@ -1154,10 +1238,12 @@ fn fit_motion(
             filter.pos_noise_m,
             table.join(", ")
         ),
+        mean,
     )
 }
 
-/// Dead reckoning alone: the same steps from `start`, no field, no walls.
+/// Dead reckoning alone: the same steps from `start`, no field, no walls,
+/// the heading from the Mahony filter with `mahony` (a floor's own gains).
 ///
 /// # Errors
 /// The attitude's.
@@ -1165,10 +1251,11 @@ pub fn dead_reckoning(
     pdr: &PdrParams,
     t: &OwnedTrace,
     attitude: AttitudeSource,
+    mahony: MahonyConfig,
     start: [f32; 2],
     every: usize,
 ) -> Result<Vec<(usize, [f32; 2])>> {
-    let (att, w) = world(t, attitude)?;
+    let (att, w) = world_with(t, attitude, mahony)?;
     let mut d = StepDetector::new();
     let dt = 1.0 / t.sample_rate_hz;
     let mut p = start;
@@ -1201,7 +1288,7 @@ pub fn map_fit(
     let map = floor.map();
     let (mut se, mut s0, mut k, mut all) = ([0.0f64; 2], [0.0f64; 2], 0usize, 0usize);
     for t in traces {
-        let (att, w) = world(t, attitude)?;
+        let (att, w) = world_with(t, attitude, floor.mahony)?;
         let mut res: Vec<([f32; 2], [f32; 2])> = Vec::new();
         for (i, e) in steps(t, &att, &w, &map.pdr) {
             all += 1;
@@ -1271,7 +1358,7 @@ impl<'f> FloorTracker<'f> {
         seed: u32,
     ) -> Result<Self> {
         let map = floor.map();
-        let (att, world) = world(t, attitude)?;
+        let (att, world) = world_with(t, attitude, floor.mahony)?;
         let mut pf = ParticleFilter::new(&map, seed);
         let n = pf.len();
         let mut state = vec![0.0f32; ParticleFilter::state_words(n)];

@@ -371,8 +371,8 @@ pub fn export(
 
 /// A weight file with no network: the localiser alone (a path filter's map,
 /// a floor map or a place filter's map), with the config's windows (their step is the fixes'
-/// cadence), the Mahony attitude, and the survey positions' mean as the
-/// default start.
+/// cadence), the Mahony attitude with gains `mahony`, and the survey
+/// positions' mean as the default start.
 ///
 /// # Errors
 /// Two maps, or weights the decoder refuses.
@@ -386,6 +386,7 @@ pub fn export_localiser(
     path_map: Option<magloc_shared::pipeline::pathfilter::PathMap<'_>>,
     floor_map: Option<magloc_shared::pipeline::floormap::FloorMap<'_>>,
     place_map: Option<magloc_shared::pipeline::placefilter::PlaceMap<'_>>,
+    mahony: magloc_shared::pipeline::attitude::MahonyConfig,
 ) -> Result<Vec<u8>> {
     let empty = magloc_shared::nn::quant::Matrix::EMPTY;
     let mut w = Weights {
@@ -393,7 +394,7 @@ pub fn export_localiser(
         name,
         sample_rate_hz,
         features,
-        attitude: Attitude::Mahony(magloc_shared::pipeline::attitude::MahonyConfig::default()),
+        attitude: Attitude::Mahony(mahony),
         calibration: None,
         alignment: None,
         images: None,

@@ -26,7 +26,7 @@ fn errors(fl: &Floor, cfg: &Config, test: &[OwnedTrace], seeds: u32) -> (f64, f6
             let start = rng.around(first, noise);
             let att = cfg.features.attitude;
             let est = floor::locate(fl, t, att, Some(start), seed, rate).unwrap();
-            let dr = floor::dead_reckoning(&fl.pdr, t, att, start, rate).unwrap();
+            let dr = floor::dead_reckoning(&fl.pdr, t, att, fl.mahony, start, rate).unwrap();
             for ((i, p), (_, q)) in est.iter().zip(&dr) {
                 if let Some(g) = t.samples[*i].position {
                     d.push(f64::from((p[0] - g[0]).hypot(p[1] - g[1])));

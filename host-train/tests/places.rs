@@ -232,6 +232,7 @@ fn the_place_filter_in_a_weight_file_gives_the_host_filter_s_positions_bit_for_b
         None,
         None,
         Some(map.view()),
+        magloc_shared::pipeline::attitude::MahonyConfig::default(),
     )
     .unwrap();
     let w = magloc_shared::format::weights::Weights::from_bytes(&bytes).unwrap();

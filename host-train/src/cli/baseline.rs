@@ -94,9 +94,14 @@ fn run_baseline(config: &std::path::Path, attitude: &str, points: usize) -> anyh
                     };
                     let start = rng.around(first, cfg.train.start_noise_m);
                     let every = t.sample_rate_hz.round().max(1.0) as usize;
-                    for (i, p) in
-                        magloc_train::floor::dead_reckoning(&pdr, t, mahony, start, every)?
-                    {
+                    for (i, p) in magloc_train::floor::dead_reckoning(
+                        &pdr,
+                        t,
+                        mahony,
+                        magloc_shared::pipeline::attitude::MahonyConfig::default(),
+                        start,
+                        every,
+                    )? {
                         if let Some(g) = t.samples[i].position {
                             d.push(f64::from((p[0] - g[0]).hypot(p[1] - g[1])));
                         }

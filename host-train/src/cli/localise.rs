@@ -145,7 +145,8 @@ pub fn run(args: Args) -> Result<()> {
             let start = rng.around(first, noise);
             let from = (!args.no_start).then_some(start);
             let est = floor::locate(&fl, t, cfg.features.attitude, from, seed, rate)?;
-            let dr = floor::dead_reckoning(&fl.pdr, t, cfg.features.attitude, start, rate)?;
+            let dr =
+                floor::dead_reckoning(&fl.pdr, t, cfg.features.attitude, fl.mahony, start, rate)?;
             for ((i, p), (_, q)) in est.iter().zip(&dr) {
                 if let Some(g) = t.samples[*i].position {
                     if seed == 1 {

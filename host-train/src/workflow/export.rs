@@ -136,6 +136,7 @@ fn export_to(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<()
 /// # Errors
 /// The config's, the recordings', the map's.
 pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::Result<Vec<u8>> {
+    use magloc_shared::pipeline::attitude::MahonyConfig;
     let cfg = crate::config::Config::read(config)?;
     let (tr, _) = crate::split::load_split(&cfg)?;
     let features = cfg.feature_spec()?;
@@ -159,7 +160,7 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
     ];
     let site =
         crate::site::SiteInfo::of_survey(&tr).with_context(|| format!("{}", config.display()))?;
-    let export = |pm, fm, place| {
+    let export = |pm, fm, place, mahony| {
         crate::quantize::export_localiser(
             &cfg.name,
             rate,
@@ -169,6 +170,7 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
             pm,
             fm,
             place,
+            mahony,
         )
         .and_then(|b| crate::site::stamp(&b, &site))
     };
@@ -193,7 +195,7 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
             pf.stored_bytes(),
             tr.len()
         );
-        export(None, None, Some(pf.view()))
+        export(None, None, Some(pf.view()), MahonyConfig::default())
     } else if path_filter || cfg.floor.localiser == crate::floor::Localiser::Path {
         let pm = crate::pathfilter::PathMap::build(&tr, cfg.features.attitude, cfg.filter)?;
         eprintln!(
@@ -201,7 +203,7 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
             pm.len(),
             tr.len()
         );
-        export(Some(pm.view()), None, None)
+        export(Some(pm.view()), None, None, MahonyConfig::default())
     } else {
         let plan = cfg.floor_plan_dir();
         let fl =
@@ -211,7 +213,7 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
             tr.len(),
             fl.summary
         );
-        export(None, Some(fl.map()), None)
+        export(None, Some(fl.map()), None, fl.mahony)
     }
 }
 
