@@ -364,7 +364,8 @@ pub fn predict(
 }
 
 /// The values [`fit`] tries for each parameter it chooses.
-pub const CANDIDATES: [(&str, &[f32]); 8] = [
+pub const CANDIDATES: [(&str, &[f32]); 9] = [
+    ("spacing_m", &[0.3, 0.5, 0.75]),
     ("sigma", &[0.5, 0.7, 1.0]),
     ("turn_sigma", &[0.1, 0.15, 0.3]),
     ("merge_m", &[1.0, 1.5, 2.0]),
@@ -377,6 +378,7 @@ pub const CANDIDATES: [(&str, &[f32]); 8] = [
 
 fn get(cfg: &PlaceConfig, name: &str) -> f32 {
     match name {
+        "spacing_m" => cfg.spacing_m,
         "sigma" => cfg.sigma,
         "turn_sigma" => cfg.turn_sigma,
         "merge_m" => cfg.merge_m,
@@ -391,6 +393,12 @@ fn get(cfg: &PlaceConfig, name: &str) -> f32 {
 
 fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
     match name {
+        // The merge radius keeps its share of the spacing.
+        "spacing_m" => {
+            let merge = cfg.merge_m / cfg.spacing_m;
+            cfg.spacing_m = v;
+            cfg.merge_m = merge * v;
+        }
         "sigma" => cfg.sigma = v,
         "turn_sigma" => cfg.turn_sigma = v,
         // In spacings.

@@ -180,7 +180,8 @@ fn the_place_filter_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
         .unwrap()
         .replace("localiser = \"path\"", "localiser = \"places\"")
         + "\n[places]\nsigma = 0.7\nturn_sigma = 0.15\nmerge_m = 0.5\np_turn_round = 0.03\n\
-           heading_kappa = 4.0\noff_like = 0.0\ntrack_sigma_m = 0.0\nspeed_tau_s = 1.0\n";
+           heading_kappa = 4.0\noff_like = 0.0\ntrack_sigma_m = 0.0\nspeed_tau_s = 1.0\n\
+           spacing_m = 0.5\n";
     let m = localiser_of(text, "places.toml", dir.path());
     let w = m.weights();
     assert!(w.place_map.is_some() && w.path_map.is_none() && w.floor_map.is_none());

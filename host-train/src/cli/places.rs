@@ -7,15 +7,20 @@ use std::path::PathBuf;
 
 use super::args::f32_in;
 
+/// The visits' spacing without `--spacing`, metres.
+const DEFAULT_SPACING_M: f32 = 0.5;
+
 /// The arguments of `magloc places` (its help is the variant's in [`super::Command`]).
 #[derive(clap::Args)]
 pub struct Args {
     /// A config: its training recordings are the survey.
     #[arg(long)]
     pub config: PathBuf,
-    /// Metres between visits, and the radius that pools them.
-    #[arg(long, default_value_t = 0.5, value_parser = f32_in(0.05, 10.0))]
-    pub spacing: f32,
+    /// Metres between visits, and the radius that pools them (default 0.5;
+    /// with `--locate`, given here it is kept out of the fit, as a `--set
+    /// spacing_m`).
+    #[arg(long, value_parser = f32_in(0.05, 10.0))]
+    pub spacing: Option<f32>,
     /// Also locate the config's validation walks with the place filter on
     /// this map (deployable mode) and print the errors.
     #[arg(long)]
@@ -57,7 +62,8 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let cfg = magloc_train::config::Config::read(&args.config)?;
     let (train, test) = magloc_train::split::load_split(&cfg)?;
-    let map = magloc_train::places::Places::build(&train, cfg.features.attitude, args.spacing)?;
+    let spacing = args.spacing.unwrap_or(DEFAULT_SPACING_M);
+    let map = magloc_train::places::Places::build(&train, cfg.features.attitude, spacing)?;
     let passes =
         magloc_train::pathfilter::PathMap::build(&train, cfg.features.attitude, cfg.filter)?;
     let mut spread: Vec<[f32; 2]> = map
@@ -76,7 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.name,
         train.len(),
         map.visits,
-        args.spacing,
+        spacing,
         map.places.len(),
         map.visits as f64 / map.places.len() as f64,
         pooled,
@@ -110,11 +116,14 @@ fn locate(
     use magloc_train::dataset::{Dataset, WindowSpec};
     use magloc_train::placefilter::{PlaceConfig, PlaceFilter};
     let mut table = toml::Table::try_from(PlaceConfig {
-        spacing_m: args.spacing,
+        spacing_m: args.spacing.unwrap_or(DEFAULT_SPACING_M),
         ..PlaceConfig::default()
     })?;
     // The parameters set by hand are kept out of the fit.
     let mut keep: Vec<String> = Vec::new();
+    if args.spacing.is_some() {
+        keep.push("spacing_m".to_string());
+    }
     for s in &args.set {
         let (k, v) = magloc_train::config::parse_override(s)?;
         keep.push(k.clone());
