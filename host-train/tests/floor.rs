@@ -80,3 +80,57 @@ fn on_new_routes_the_motion_fitted_on_the_survey_beats_the_fixed_one_and_dead_re
         "fitted {with_fit:.2} m, dead reckoning {dr:.2} m"
     );
 }
+
+/// The magnetometer gain is one of the fit's, the weight file carries the
+/// gains the fit chose (the board runs them), and a config that keeps its
+/// motion keeps the default gains.
+#[test]
+fn the_weight_file_carries_the_magnetometer_gain_the_fit_chose() {
+    use magloc_shared::format::weights::{Attitude, Weights};
+    use magloc_shared::pipeline::attitude::MahonyConfig;
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let path = repo.join("configs/sim-new-routes.toml");
+    let cfg = Config::read(&path).unwrap();
+    let (survey, _) = magloc_train::split::load_split(&cfg).unwrap();
+    let fitted = Floor::build(&survey, cfg.features.attitude, &cfg.floor, None).unwrap();
+    assert!(floor::KP_MAGS.contains(&fitted.mahony.kp_mag));
+    assert!(
+        fitted.summary.contains("magnetometer gain kp_mag"),
+        "{}",
+        fitted.summary
+    );
+    assert_eq!(
+        MahonyConfig {
+            kp_mag: MahonyConfig::default().kp_mag,
+            ..fitted.mahony
+        },
+        MahonyConfig::default(),
+        "only the magnetometer gain is chosen"
+    );
+    // The config's default file is the place filter's: the same config
+    // with the floor localiser.
+    let dir = tempfile::tempdir().unwrap();
+    let local = dir.path().join("floor.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains("localiser = \"places\""));
+    std::fs::write(
+        &local,
+        text.replace("localiser = \"places\"", "localiser = \"floor\""),
+    )
+    .unwrap();
+    let bytes = magloc_train::workflow::export::export_localiser(&local, false).unwrap();
+    let w = Weights::from_bytes(&bytes).unwrap();
+    assert!(w.floor_map.is_some());
+    assert_eq!(w.attitude, Attitude::Mahony(fitted.mahony));
+    let fixed = Floor::build(
+        &survey,
+        cfg.features.attitude,
+        &FloorConfig {
+            fit_motion: false,
+            ..cfg.floor.clone()
+        },
+        None,
+    )
+    .unwrap();
+    assert_eq!(fixed.mahony, MahonyConfig::default());
+}
