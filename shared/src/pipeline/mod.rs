@@ -18,6 +18,7 @@ pub mod attitude;
 pub mod calibration;
 pub mod fastmath;
 pub mod floormap;
+pub mod heads;
 pub mod health;
 pub mod locator;
 pub mod motion;
