@@ -41,15 +41,12 @@ fn errors(fl: &Floor, cfg: &Config, test: &[OwnedTrace], seeds: u32) -> (f64, f6
     )
 }
 
-#[test]
-fn on_new_routes_the_motion_fitted_on_the_survey_beats_the_fixed_one_and_dead_reckoning() {
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let cfg = Config::read(&repo.join("configs/sim-new-routes.toml")).unwrap();
-    let (survey, test) = magloc_train::split::load_split(&cfg).unwrap();
-    assert!(cfg.floor.fit_motion, "the config fits its motion");
-    let fitted = Floor::build(&survey, cfg.features.attitude, &cfg.floor, None).unwrap();
+/// The config's floor map with its motion fitted on the survey, and with
+/// the filter's fixed defaults (`fit_motion = false`).
+fn fitted_and_fixed(cfg: &Config, survey: &[OwnedTrace]) -> (Floor, Floor) {
+    let fitted = Floor::build(survey, cfg.features.attitude, &cfg.floor, None).unwrap();
     let fixed = Floor::build(
-        &survey,
+        survey,
         cfg.features.attitude,
         &FloorConfig {
             fit_motion: false,
@@ -58,6 +55,16 @@ fn on_new_routes_the_motion_fitted_on_the_survey_beats_the_fixed_one_and_dead_re
         None,
     )
     .unwrap();
+    (fitted, fixed)
+}
+
+#[test]
+fn on_new_routes_the_motion_fitted_on_the_survey_beats_the_fixed_one_and_dead_reckoning() {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let cfg = Config::read(&repo.join("configs/sim-new-routes.toml")).unwrap();
+    let (survey, test) = magloc_train::split::load_split(&cfg).unwrap();
+    assert!(cfg.floor.fit_motion, "the config fits its motion");
+    let (fitted, fixed) = fitted_and_fixed(&cfg, &survey);
     // The fit chose from its grid, and said so.
     assert!(HEADING_DRIFTS.contains(&fitted.filter.heading_drift));
     assert!(POS_NOISES_M.contains(&fitted.filter.pos_noise_m));
@@ -92,7 +99,7 @@ fn the_weight_file_carries_the_magnetometer_gain_the_fit_chose() {
     let path = repo.join("configs/sim-new-routes.toml");
     let cfg = Config::read(&path).unwrap();
     let (survey, _) = magloc_train::split::load_split(&cfg).unwrap();
-    let fitted = Floor::build(&survey, cfg.features.attitude, &cfg.floor, None).unwrap();
+    let (fitted, fixed) = fitted_and_fixed(&cfg, &survey);
     assert!(floor::KP_MAGS.contains(&fitted.mahony.kp_mag));
     assert!(
         fitted.summary.contains("magnetometer gain kp_mag"),
@@ -122,15 +129,5 @@ fn the_weight_file_carries_the_magnetometer_gain_the_fit_chose() {
     let w = Weights::from_bytes(&bytes).unwrap();
     assert!(w.floor_map.is_some());
     assert_eq!(w.attitude, Attitude::Mahony(fitted.mahony));
-    let fixed = Floor::build(
-        &survey,
-        cfg.features.attitude,
-        &FloorConfig {
-            fit_motion: false,
-            ..cfg.floor.clone()
-        },
-        None,
-    )
-    .unwrap();
     assert_eq!(fixed.mahony, MahonyConfig::default());
 }
