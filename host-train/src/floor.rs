@@ -810,21 +810,17 @@ impl Floor {
                     kp_mag,
                     ..MahonyConfig::default()
                 };
+                // The default gain's frames and steps are the map's own.
                 let own;
-                let fr: &[WorldFrame] = if mahony == MahonyConfig::default() {
-                    &frames
+                let (fr, pdr): (&[WorldFrame], PdrParams) = if mahony == MahonyConfig::default() {
+                    (&frames, floor.pdr)
                 } else {
                     own = traces
                         .iter()
                         .map(|t| world_with(t, attitude, mahony))
                         .collect::<Result<Vec<_>>>()?;
-                    &own
-                };
-                let pdr = if mahony == MahonyConfig::default() {
-                    floor.pdr
-                } else {
-                    match fit_pdr_on(traces, fr) {
-                        Ok((p, _)) => p,
+                    match fit_pdr_on(traces, &own) {
+                        Ok((p, _)) => (&own, p),
                         Err(_) => continue,
                     }
                 };

@@ -597,14 +597,20 @@ impl<'a> Weights<'a> {
     /// ([`crate::pipeline::pdr::PdrParams::max_tilt_rate`]) of the floor
     /// or the place map; 0 without a step model.
     pub fn max_tilt_rate(&self) -> f32 {
+        self.pdr().map_or(0.0, |p| p.max_tilt_rate)
+    }
+
+    /// The step model the file's map holds (the floor map's or the place
+    /// map's).
+    fn pdr(&self) -> Option<&crate::pipeline::pdr::PdrParams> {
         match (&self.floor_map, &self.place_map) {
-            (Some(m), _) => m.pdr.max_tilt_rate,
-            (None, Some(m)) => m.params.pdr.max_tilt_rate,
-            (None, None) => 0.0,
+            (Some(m), _) => Some(&m.pdr),
+            (None, Some(m)) => Some(&m.params.pdr),
+            (None, None) => None,
         }
     }
 
-    /// The step model the file's map holds, to set what is stored apart.
+    /// [`Weights::pdr`], to set what is stored apart.
     fn pdr_mut(&mut self) -> Option<&mut crate::pipeline::pdr::PdrParams> {
         match (&mut self.floor_map, &mut self.place_map) {
             (Some(m), _) => Some(&mut m.pdr),
@@ -1170,14 +1176,12 @@ pub(crate) mod tests {
         let mut bad = gated.clone();
         bad.place_map.as_mut().unwrap().params.pdr.max_tilt_rate = -1.0;
         refused(&bad, WeightError::BadValue("place_map.pdr"));
-        let mut alone = v8[..v8.len() - 4].to_vec();
         let mut no_map = Weights {
             version: 8,
             ..w.clone()
         };
         no_map.place_map = None;
-        alone.clear();
-        alone.extend(no_map.to_bytes().unwrap());
+        let mut alone = no_map.to_bytes().unwrap();
         alone.truncate(alone.len() - 8);
         alone.extend(postcard::to_stdvec(&1.25f32).unwrap());
         let crc = crate::format::crc::crc32(&alone);

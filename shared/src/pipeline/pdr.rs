@@ -232,7 +232,6 @@ impl StepDetector {
         let tilt_rate = self.tilt / self.since.max(1e-6);
         if p.max_tilt_rate > 0.0 && tilt_rate > p.max_tilt_rate {
             self.handled = self.handled.saturating_add(1);
-
             self.restart();
             return None;
         }
