@@ -584,6 +584,11 @@ pub fn fit(
             for &v in values {
                 let mut c = cfg;
                 set(&mut c, name, v);
+                // A merge radius set by hand stays as set when the spacing
+                // moves (the fit scales its own with the spacing).
+                if keep.iter().any(|k| k == "merge_m") {
+                    c.merge_m = cfg.merge_m;
+                }
                 if c == cfg {
                     continue;
                 }

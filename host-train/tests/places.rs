@@ -276,3 +276,44 @@ fn the_place_filter_in_a_weight_file_gives_the_host_filter_s_positions_bit_for_b
         }
     }
 }
+
+/// A merge radius set by hand stays as set while the fit moves the places'
+/// spacing (the fit scales its own merge radius with the spacing).
+#[test]
+fn the_fit_keeps_a_merge_radius_set_by_hand_when_it_moves_the_spacing() {
+    use magloc_train::placefilter::{fit, PlaceConfig, CANDIDATES};
+    let survey = split(
+        r#"["IPIN2023_T3_TrainingTrial21_repetition01.txt", "IPIN2023_T3_TrainingTrial21_repetition02.txt"]"#,
+        r#"["IPIN2023_T3_TrainingTrial22_repetition03.txt"]"#,
+    )
+    .0;
+    let base = PlaceConfig {
+        merge_m: 0.8,
+        ..PlaceConfig::default()
+    };
+    // Everything but the spacing kept, the merge radius among them.
+    let keep: Vec<String> = CANDIDATES
+        .iter()
+        .map(|(name, _)| name.to_string())
+        .filter(|name| name != "spacing_m")
+        .collect();
+    assert!(keep.iter().any(|k| k == "merge_m"));
+    let (chosen, line) = fit(
+        &survey,
+        magloc_train::dataset::AttitudeSource::Mahony,
+        base,
+        &keep,
+        false,
+    )
+    .unwrap();
+    assert_eq!(chosen.merge_m, 0.8, "{line}");
+    assert!(CANDIDATES[0].1.contains(&chosen.spacing_m), "{line}");
+    assert_eq!(
+        PlaceConfig {
+            spacing_m: base.spacing_m,
+            ..chosen
+        },
+        base,
+        "only the spacing may move: {line}"
+    );
+}
