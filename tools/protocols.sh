@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # The protocols of the one-localiser issue, for the three localisers (the
 # path filter, the floor localiser and the place filter), each from its
-# weight file (`magloc export --config C` with `[floor] localiser` set) in
-# the deployable mode, five start draws (`magloc eval --seed 1..5`):
+# weight file (`magloc export --config C --localiser L`) in the deployable
+# mode, five start draws (`magloc eval --seed 1..5`), and which of the three
+# the default file (`magloc export --config C`, the localiser chosen on the
+# survey) holds, byte for byte:
 #   - IPIN floor 0, reps 1-2 -> 3, as walked and played backwards
 #     (`magloc backwards`: mirrored times, the gyroscope's rates negated),
 #     and backwards facing the way walked (`--turned`: the device turned
@@ -15,7 +17,8 @@
 # Prints one line a protocol and localiser: the five means, their mean, and
 # the median and p90 of the first draw.
 #   tools/protocols.sh [MAGLOC] [OUTDIR]
-# LOCALISERS="path floor places" (the default) picks which run.
+# LOCALISERS="path floor places" (the default) picks which run; DEFAULT=0
+# skips the default files.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 M=${1:-${CARGO_TARGET_DIR:-target}/release/magloc}
@@ -24,6 +27,21 @@ DATA=${MAGLOC_DATA:-../shared/data}
 IPIN="$DATA/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)"
 mkdir -p "$OUT"
 LOCALISERS=${LOCALISERS:-path floor places}
+DEFAULT=${DEFAULT:-1}
+
+# Which of the localisers' files the default file of config $1 is, written
+# as $2.mlw beside them.
+chosen() {
+    local c=$1 name=$2 loc
+    "$M" export --config "$c" --output "$OUT/$name.mlw" 2>/dev/null | grep '^localiser:' | sed 's/^/  /' >&2
+    for loc in $LOCALISERS; do
+        if cmp -s "$OUT/$name.mlw" "$OUT/${name%-default}-$loc.mlw"; then
+            echo "$loc"
+            return
+        fi
+    done
+    echo "none of: $LOCALISERS"
+}
 
 # A copy of configs/ipin-floor0.toml with the data root made absolute and
 # sed expressions applied.
@@ -71,13 +89,16 @@ ORIGIN=49.461,11.110
 "$M" backwards --turned --input "$OUT"/rep3/*.mlt --output "$OUT/rep3-turned" 2>/dev/null
 
 for loc in $LOCALISERS; do
-    c=$(config "floor0-$loc" -e "s|^localiser = .*|localiser = \"$loc\"|")
-    "$M" export --config "$c" --output "$OUT/floor0-$loc.mlw" >/dev/null 2>&1
+    c=$(config "floor0")
+    "$M" export --config "$c" --localiser "$loc" --output "$OUT/floor0-$loc.mlw" >/dev/null 2>&1
     echo "ipin-floor0 reps 1-2 -> 3, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3/*.mlt)"
     echo "ipin-floor0 reps 1-2 -> 3 played backwards, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3-backwards/*.mlt)"
     echo "ipin-floor0 reps 1-2 -> 3 played backwards facing the way walked, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3-turned/*.mlt)"
     echo "ipin-floor0 rep 3 without a start, $loc: $(five "$OUT/floor0-$loc.mlw" "$OUT"/rep3/*.mlt --no-start)"
 done
+if [ "$DEFAULT" = 1 ]; then
+    echo "ipin-floor0 default file: $(chosen "$(config floor0)" floor0-default)"
+fi
 
 for t in 1 2 3 4 5; do
     others=$(for o in 1 2 3 4 5; do
@@ -86,11 +107,13 @@ for t in 1 2 3 4 5; do
         fi
     done)
     for loc in $LOCALISERS; do
-        c=$(config "lor$t-$loc" \
+        c=$(config "lor$t" \
             -e "s|^train = .*|train = [${others%, }]|" \
-            -e "s|^test = .*|test = [\"IPIN2023_T3_TrainingTrial0${t}_repetition03.txt\"]|" \
-            -e "s|^localiser = .*|localiser = \"$loc\"|")
-        "$M" export --config "$c" --output "$OUT/lor$t-$loc.mlw" >/dev/null 2>&1
+            -e "s|^test = .*|test = [\"IPIN2023_T3_TrainingTrial0${t}_repetition03.txt\"]|")
+        "$M" export --config "$c" --localiser "$loc" --output "$OUT/lor$t-$loc.mlw" >/dev/null 2>&1
         echo "ipin-floor0 leave route $t out, $loc: $(five "$OUT/lor$t-$loc.mlw" "$OUT/rep3/IPIN2023_T3_TrainingTrial0${t}_repetition03.mlt")"
     done
+    if [ "$DEFAULT" = 1 ]; then
+        echo "ipin-floor0 leave route $t out, default file: $(chosen "$OUT/lor$t.toml" "lor$t-default")"
+    fi
 done

@@ -43,12 +43,16 @@ use crate::import::OwnedTrace;
 pub const MIN_SKILL: f64 = 0.2;
 
 /// Which localiser `magloc export --config C` makes for a config.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Localiser {
+    /// Chosen on the survey (the default): each of the others made from
+    /// the survey and its walks located on maps of the rest, as walked and
+    /// backwards; the least error wins ([`crate::choose`]).
+    #[default]
+    Auto,
     /// The floor localiser (steps, walls, the field's map): walks that go
     /// anywhere on the floor.
-    #[default]
     Floor,
     /// The path filter: walks that repeat the survey's paths (a museum's
     /// tour, a robot's rounds), where it is better.
@@ -82,7 +86,8 @@ pub enum FieldUse {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
 pub struct FloorConfig {
-    /// What `magloc export --config` makes by default.
+    /// What `magloc export --config` makes: `auto` (chosen on the survey),
+    /// or `places`, `path`, `floor` given by hand.
     pub localiser: Localiser,
     /// Whether the field weighs: `auto` (where held-out survey walks find
     /// the map informative, [`MIN_SKILL`] and [`MIN_COVERAGE`]), `on`, `off`.
@@ -153,7 +158,7 @@ impl FloorConfig {
 impl Default for FloorConfig {
     fn default() -> Self {
         FloorConfig {
-            localiser: Localiser::Floor,
+            localiser: Localiser::Auto,
             field: FieldUse::Auto,
             cell_m: 1.0,
             walk_cell_m: 0.5,
@@ -856,6 +861,42 @@ impl Floor {
         Ok(floor)
     }
 
+    /// The map of `traces` with `like`'s filter, attitude gains and field
+    /// use, no motion fit (the steps fitted on `traces` with `like`'s
+    /// gains): the map a survey's walks left out are located on when the
+    /// localisers are compared ([`crate::choose`]).
+    ///
+    /// # Errors
+    /// As [`Floor::build`].
+    pub fn build_like(
+        traces: &[OwnedTrace],
+        attitude: AttitudeSource,
+        cfg: &FloorConfig,
+        plan: Option<&Path>,
+        like: &Floor,
+    ) -> Result<Self> {
+        let cfg = FloorConfig {
+            fit_motion: false,
+            field: if like.filter.field_weight > 0.0 {
+                FieldUse::On
+            } else {
+                FieldUse::Off
+            },
+            filter: like.filter,
+            ..cfg.clone()
+        };
+        let mut floor = Floor::build(traces, attitude, &cfg, plan)?;
+        if like.mahony != floor.mahony {
+            let frames = traces
+                .iter()
+                .map(|t| world_with(t, attitude, like.mahony))
+                .collect::<Result<Vec<_>>>()?;
+            floor.pdr = fit_pdr_on(traces, &frames)?.0;
+            floor.mahony = like.mahony;
+        }
+        Ok(floor)
+    }
+
     /// The map as the board reads it.
     pub fn map(&self) -> FloorMap<'_> {
         FloorMap {
@@ -1121,6 +1162,52 @@ pub fn locate(
 ) -> Result<Vec<(usize, [f32; 2])>> {
     let frame = world_with(t, attitude, floor.mahony)?;
     Ok(locate_on(&floor.map(), t, &frame, start, seed, every))
+}
+
+/// The filter's estimates at the samples `at` (sorted) of `t`, its steps
+/// taken from sample `from` on (the detector runs from the first reading),
+/// from `start` (None: no start); a sample before the first step takes the
+/// start's estimate.
+///
+/// # Errors
+/// The attitude's.
+pub fn locate_at(
+    floor: &Floor,
+    t: &OwnedTrace,
+    attitude: AttitudeSource,
+    from: usize,
+    start: Option<[f32; 2]>,
+    seed: u32,
+    at: &[usize],
+) -> Result<Vec<[f32; 2]>> {
+    let (att, w) = world_with(t, attitude, floor.mahony)?;
+    let map = floor.map();
+    let mut f = ParticleFilter::new(&map, seed);
+    let n = f.len();
+    let mut state = vec![0.0f32; ParticleFilter::state_words(n)];
+    let mut scratch = vec![0.0f32; ParticleFilter::scratch_words(n)];
+    f.start(&map, &mut state, start);
+    let mut d = StepDetector::new();
+    let dt = 1.0 / t.sample_rate_hz;
+    let mut out = Vec::with_capacity(at.len());
+    let mut next = at.iter().peekable();
+    for (i, s) in t.samples.iter().enumerate() {
+        if next.peek().is_none() {
+            break;
+        }
+        if let Some(e) = d.push(&map.pdr, s.acc, att[i], w[i], dt) {
+            if i >= from {
+                f.step(&map, &mut state, &mut scratch, &e);
+            }
+        }
+        while next.next_if(|&&q| q <= i).is_some() {
+            out.push(f.estimate(&map, &state));
+        }
+    }
+    while out.len() < at.len() {
+        out.push(f.estimate(&map, &state));
+    }
+    Ok(out)
 }
 
 /// [`locate`] on a trace's world frame, computed once.

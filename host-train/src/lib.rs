@@ -10,6 +10,7 @@ pub mod attitude;
 pub mod board;
 pub mod calibrate;
 pub mod checkpoint;
+pub mod choose;
 pub mod config;
 pub mod dataset;
 pub mod eval;

@@ -92,6 +92,8 @@ fn ipin_weights(dir: &Path) -> PathBuf {
         "export",
         "--config",
         &s(&root().join("configs/ipin-floor0.toml")),
+        "--localiser",
+        "path",
         "--output",
         &s(&w),
     ]);
@@ -184,6 +186,8 @@ fn a_walk_in_another_frame_is_brought_into_the_maps_and_another_site_is_refused(
         "export",
         "--config",
         &s(&root().join("configs/aalto-invensense.toml")),
+        "--localiser",
+        "places",
         "--output",
         &s(&aalto),
     ]);
@@ -578,7 +582,7 @@ fn a_file_the_board_cannot_run_is_refused_before_it_runs() {
     let cp = d.join("big.toml");
     std::fs::write(&cp, cfg).unwrap();
     let w = d.join("big.mlw");
-    let o = magloc(&["export", "--config", &s(&cp), "--output", &s(&w)]);
+    let o = magloc(&["export", "--config", &s(&cp), "--localiser", "path", "--output", &s(&w)]);
     assert_refused(
         &o,
         &[
@@ -589,7 +593,16 @@ fn a_file_the_board_cannot_run_is_refused_before_it_runs() {
         ],
         &w,
     );
-    let o = magloc(&["export", "--config", &s(&cp), "--output", &s(&w), "--force"]);
+    let o = magloc(&[
+        "export",
+        "--config",
+        &s(&cp),
+        "--localiser",
+        "path",
+        "--output",
+        &s(&w),
+        "--force",
+    ]);
     assert!(o.status.success(), "{}", err(&o));
     assert!(
         out(&o).contains("does NOT fit the board (written with --force)"),
@@ -865,6 +878,8 @@ fn errors_name_their_path_and_reason() {
         "export",
         "--config",
         &s(&root().join("configs/ipin-floor0.toml")),
+        "--localiser",
+        "path",
         "--output",
         &s(&signed),
         "--sign",
@@ -955,6 +970,8 @@ fn mismatches_are_refused_by_name() {
         "pathfilter",
         "--config",
         &s(&root().join("configs/aalto-invensense.toml")),
+        "--localiser",
+        "places",
         "--model",
         &s(&m),
     ]);

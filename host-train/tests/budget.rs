@@ -34,6 +34,8 @@ fn budget_prints_every_row_measured_on_the_board() {
         "export",
         "--config",
         &s(&root.join("configs/sim.toml")),
+        "--localiser",
+        "path",
         "--output",
         &s(&w),
     ]);

@@ -114,18 +114,10 @@ fn the_weight_file_carries_the_magnetometer_gain_the_fit_chose() {
         MahonyConfig::default(),
         "only the magnetometer gain is chosen"
     );
-    // The config's default file is the place filter's: the same config
-    // with the floor localiser.
-    let dir = tempfile::tempdir().unwrap();
-    let local = dir.path().join("floor.toml");
-    let text = std::fs::read_to_string(&path).unwrap();
-    assert!(text.contains("localiser = \"places\""));
-    std::fs::write(
-        &local,
-        text.replace("localiser = \"places\"", "localiser = \"floor\""),
-    )
-    .unwrap();
-    let bytes = magloc_train::workflow::export::export_localiser(&local, false).unwrap();
+    // The floor localiser's file of the same config.
+    let bytes =
+        magloc_train::workflow::export::export_localiser(&path, Some(floor::Localiser::Floor))
+            .unwrap();
     let w = Weights::from_bytes(&bytes).unwrap();
     assert!(w.floor_map.is_some());
     assert_eq!(w.attitude, Attitude::Mahony(fitted.mahony));

@@ -89,6 +89,8 @@ fn keygen_sign_verify_and_flash_refusals_through_the_binary() {
         "export",
         "--config",
         &s(&cfg),
+        "--localiser",
+        "floor",
         "--output",
         &s(&signed),
         "--sign",

@@ -13,6 +13,7 @@ use std::time::Duration;
 use magloc_shared::board::contract::{board_argv, FaultSpan, FixLine};
 use magloc_shared::format::signature::KeyId;
 use magloc_tests::repo_root;
+use magloc_train::floor::Localiser;
 use magloc_train::flash::QEMU_BOARD;
 use magloc_train::import::{self, Format, OwnedTrace};
 use magloc_train::inference::{QuantModel, Start, DEFAULT_SEED, DEFAULT_START_NOISE_M};
@@ -75,20 +76,20 @@ fn walk(trial: u32, seconds: f32, m: &QuantModel) -> OwnedTrace {
     t
 }
 
-/// The localiser weight file `magloc export --config C` makes for a
+/// The weight file `magloc export --config C --localiser L` makes for a
 /// config, in a temporary directory.
-fn localiser(config: &str, dir: &Path) -> QuantModel {
+fn localiser(config: &str, l: Localiser, dir: &Path) -> QuantModel {
     let cfg = repo_root().join("configs").join(config);
-    localiser_of(std::fs::read_to_string(&cfg).unwrap(), config, dir)
+    localiser_of(std::fs::read_to_string(&cfg).unwrap(), config, l, dir)
 }
 
 /// [`localiser`] of a config's text, written as `config` in `dir`.
-fn localiser_of(mut text: String, config: &str, dir: &Path) -> QuantModel {
+fn localiser_of(mut text: String, config: &str, l: Localiser, dir: &Path) -> QuantModel {
     // The data root this test reads.
     text = text.replacen("[data]", &format!("[data]\nroot = {:?}", data()), 1);
     let local = dir.join(config);
     std::fs::write(&local, text).unwrap();
-    let bytes = magloc_train::workflow::export::export_localiser(&local, false).unwrap();
+    let bytes = magloc_train::workflow::export::export_localiser(&local, Some(l)).unwrap();
     let file = dir.join(config.replace(".toml", ".mlw"));
     std::fs::write(&file, bytes).unwrap();
     QuantModel::load(&file).unwrap()
@@ -125,7 +126,7 @@ fn same_bits(m: &QuantModel, traces: &[OwnedTrace], start: Start) -> Vec<[f32; 2
 #[test]
 fn the_floor_localiser_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     let dir = tempfile::tempdir().unwrap();
-    let m = localiser("ilc-site2-f4.toml", dir.path());
+    let m = localiser("ilc-site2-f4.toml", Localiser::Floor, dir.path());
     let w = m.weights();
     assert!(w.floor_map.is_some() && w.path_map.is_none());
     assert!(matches!(w.head, magloc_shared::format::weights::Head::None));
@@ -159,7 +160,7 @@ fn the_floor_localiser_runs_bit_for_bit_on_the_board_with_and_without_a_start() 
 #[test]
 fn the_path_filter_alone_runs_bit_for_bit_on_the_board_without_a_start() {
     let dir = tempfile::tempdir().unwrap();
-    let m = localiser("ipin-floor0.toml", dir.path());
+    let m = localiser("ipin-floor0.toml", Localiser::Path, dir.path());
     let w = m.weights();
     assert!(w.path_map.is_some() && matches!(w.head, magloc_shared::format::weights::Head::None));
     let traces = [walk(2, 60.0, &m)];
@@ -176,13 +177,11 @@ fn the_place_filter_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     // weight file (`magloc export --config C`).
     let dir = tempfile::tempdir().unwrap();
     let src = repo_root().join("configs/ipin-floor0.toml");
-    let text = std::fs::read_to_string(&src)
-        .unwrap()
-        .replace("localiser = \"path\"", "localiser = \"places\"")
+    let text = std::fs::read_to_string(&src).unwrap()
         + "\n[places]\nsigma = 0.7\nturn_sigma = 0.15\nmerge_m = 0.5\np_turn_round = 0.03\n\
            heading_kappa = 4.0\noff_like = 0.0\ntrack_sigma_m = 0.0\nspeed_tau_s = 1.0\n\
            spacing_m = 0.5\n";
-    let m = localiser_of(text, "places.toml", dir.path());
+    let m = localiser_of(text, "places.toml", Localiser::Places, dir.path());
     let w = m.weights();
     assert!(w.place_map.is_some() && w.path_map.is_none() && w.floor_map.is_none());
     assert!(matches!(w.head, magloc_shared::format::weights::Head::None));
@@ -224,7 +223,7 @@ fn no_reading_is_lost_on_whole_walks_and_a_board_too_slow_counts_what_it_lost() 
     // The default weight file for IPIN floor 0, on all five repetition-3
     // walks, whole: host and board bit for bit, and (`same_bits`) no
     // reading lost at 50 Hz on an 84 MHz board.
-    let m = localiser("ipin-floor0.toml", dir.path());
+    let m = localiser("ipin-floor0.toml", Localiser::Path, dir.path());
     let traces: Vec<OwnedTrace> = (1..=5).map(|k| walk(k, f32::INFINITY, &m)).collect();
     same_bits(&m, &traces, Start::Noisy);
     // The board's time is the recording's: each reading at its recorded

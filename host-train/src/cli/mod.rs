@@ -87,7 +87,8 @@ enum Command {
     Eval(eval::Args),
     /// Quantize a trained model to int8 (calibrated on its training windows)
     /// and write the weight file the board and `magloc predict` run; without
-    /// --model, the config's default localiser (`[floor] localiser`) alone.
+    /// --model, a localiser alone: the one the survey scores best (the place
+    /// filter, the path filter or the floor localiser), or `--localiser L`.
     Export(export::Args),
     /// Run the firmware under QEMU (netduinoplus2) with a weight file on
     /// traces: the board's own positions, in predict's CSV layout.

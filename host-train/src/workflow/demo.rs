@@ -120,6 +120,7 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
             windows: 2000,
             output: weights.clone(),
             path_filter: true,
+            localiser: None,
             sign: None,
             release: None,
             force: false,

@@ -1,6 +1,6 @@
 //! `magloc export`: a trained model -> calibration -> int8 -> a weight file;
-//! or, without a model, a config's default localiser (its `[floor]
-//! localiser`: the floor map, or the path filter's map) as a weight file
+//! or, without a model, a config's default localiser (chosen on the
+//! survey, or its `[floor] localiser`, or `--localiser`) as a weight file
 //! with no network.
 
 use std::io::Write;
@@ -15,7 +15,7 @@ use crate::inference::Model;
 #[derive(Debug, Clone, clap::Args)]
 pub struct ExportOptions {
     /// Model directory (from magloc train). Without one, the config's
-    /// default localiser alone (`[floor] localiser`).
+    /// default localiser alone (chosen on the survey; see `--localiser`).
     #[arg(long, required_unless_present = "config")]
     pub model: Option<PathBuf>,
     /// Training config to calibrate on (default: the one stored with the
@@ -33,6 +33,10 @@ pub struct ExportOptions {
     /// the network with it.
     #[arg(long)]
     pub path_filter: bool,
+    /// Without --model: the localiser to write, whatever the config's
+    /// `[floor] localiser` says (`auto`: chosen on the survey).
+    #[arg(long, value_enum, conflicts_with_all = ["model", "path_filter"])]
+    pub localiser: Option<crate::floor::Localiser>,
     /// Sign the file with this secret key (from magloc keygen): boards
     /// take only files signed by a key they trust.
     #[arg(long, requires = "release")]
@@ -70,7 +74,13 @@ fn export_to(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<()
             .config
             .as_deref()
             .ok_or_else(|| anyhow::anyhow!("give --model DIR or --config FILE"))?;
-        let bytes = export_localiser(config, opts.path_filter)?;
+        let which = if opts.path_filter {
+            Some(crate::floor::Localiser::Path)
+        } else {
+            opts.localiser
+        };
+        let (bytes, which) = localiser_file(config, which)?;
+        writeln!(summary, "{which}")?;
         return write_and_summarise(&bytes, &opts.output, signer, opts.force, summary);
     };
     let (config, windows, output, path_filter) = (
@@ -131,15 +141,40 @@ fn export_to(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<()
 }
 
 /// The default localiser of the config at `config` as a weight file with no
-/// network: its `[floor] localiser` (`path_filter` forces the path filter).
+/// network: `localiser`, or else its `[floor] localiser` (`auto`: chosen
+/// on the survey, [`crate::choose`]).
 ///
 /// # Errors
 /// The config's, the recordings', the map's.
-pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::Result<Vec<u8>> {
+pub fn export_localiser(
+    config: &std::path::Path,
+    localiser: Option<crate::floor::Localiser>,
+) -> anyhow::Result<Vec<u8>> {
+    Ok(localiser_file(config, localiser)?.0)
+}
+
+/// A localiser made from a survey, before it is written.
+enum Made {
+    Places(crate::placefilter::PlaceFilter),
+    Path(crate::pathfilter::PathMap),
+    Floor(crate::floor::Floor),
+}
+
+/// [`export_localiser`], with a line saying which localiser the file holds
+/// and, where the survey chose it, each candidate's survey error.
+///
+/// # Errors
+/// As [`export_localiser`].
+pub fn localiser_file(
+    config: &std::path::Path,
+    localiser: Option<crate::floor::Localiser>,
+) -> anyhow::Result<(Vec<u8>, String)> {
+    use crate::floor::Localiser;
     use magloc_shared::pipeline::attitude::MahonyConfig;
     let cfg = crate::config::Config::read(config)?;
     let (tr, _) = crate::split::load_split(&cfg)?;
     let features = cfg.feature_spec()?;
+    let attitude = cfg.features.attitude;
     let rate = tr
         .first()
         .map_or(cfg.data.rate as f32, |t| t.sample_rate_hz);
@@ -160,7 +195,53 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
     ];
     let site =
         crate::site::SiteInfo::of_survey(&tr).with_context(|| format!("{}", config.display()))?;
-    let export = |pm, fm, place, mahony| {
+    let plan = cfg.floor_plan_dir();
+    let make = |l: Localiser| -> anyhow::Result<Made> {
+        Ok(match l {
+            Localiser::Places => {
+                let started = std::time::Instant::now();
+                let (pc, line) =
+                    crate::placefilter::fit(&tr, attitude, cfg.places, &cfg.places_set, false)?;
+                eprintln!(
+                    "place filter: ({:.0} s) {line}",
+                    started.elapsed().as_secs_f64()
+                );
+                let pf = crate::placefilter::PlaceFilter::build(&tr, attitude, pc)?;
+                eprintln!(
+                    "place filter: {} places, {} states, {} B from {} survey recordings",
+                    pf.places(),
+                    pf.len(),
+                    pf.stored_bytes(),
+                    tr.len()
+                );
+                Made::Places(pf)
+            }
+            Localiser::Path => {
+                let pm = crate::pathfilter::PathMap::build(&tr, attitude, cfg.filter)?;
+                eprintln!(
+                    "path filter: {} nodes from {} survey recordings",
+                    pm.len(),
+                    tr.len()
+                );
+                Made::Path(pm)
+            }
+            Localiser::Floor | Localiser::Auto => {
+                let fl = crate::floor::Floor::build(&tr, attitude, &cfg.floor, plan.as_deref())?;
+                eprintln!(
+                    "floor map from {} survey recordings: {}",
+                    tr.len(),
+                    fl.summary
+                );
+                Made::Floor(fl)
+            }
+        })
+    };
+    let file = |m: &Made| -> anyhow::Result<Vec<u8>> {
+        let (pm, fm, place, mahony) = match m {
+            Made::Places(pf) => (None, None, Some(pf.view()), MahonyConfig::default()),
+            Made::Path(pm) => (Some(pm.view()), None, None, MahonyConfig::default()),
+            Made::Floor(fl) => (None, Some(fl.map()), None, fl.mahony),
+        };
         crate::quantize::export_localiser(
             &cfg.name,
             rate,
@@ -174,46 +255,115 @@ pub fn export_localiser(config: &std::path::Path, path_filter: bool) -> anyhow::
         )
         .and_then(|b| crate::site::stamp(&b, &site))
     };
-    if !path_filter && cfg.floor.localiser == crate::floor::Localiser::Places {
+    let which = localiser.unwrap_or(cfg.floor.localiser);
+    if which != Localiser::Auto {
+        let bytes = file(&make(which)?)?;
+        let how = if localiser.is_some() {
+            "as given"
+        } else {
+            "as the config says"
+        };
+        return Ok((bytes, format!("localiser: {} ({how})", name(which))));
+    }
+    // Chosen on the survey: every candidate that can be made and fits the
+    // board, scored on the same folds.
+    let folds = crate::choose::Folds::new(&tr, cfg.train.start_noise_m);
+    let mut scored: Vec<(Localiser, Vec<u8>, f64)> = Vec::new();
+    let mut lines = Vec::new();
+    for l in [Localiser::Places, Localiser::Path, Localiser::Floor] {
+        let made = match make(l) {
+            Ok(m) => m,
+            Err(e) => {
+                lines.push(format!("{}: not made ({e:#})", name(l)));
+                continue;
+            }
+        };
+        let bytes = file(&made)?;
+        let w = magloc_shared::format::weights::Weights::from_bytes(&bytes)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", name(l)))?;
+        if let Some(why) = crate::fit::board_misfit(&w, bytes.len()) {
+            lines.push(format!("{}: does not fit the board ({why})", name(l)));
+            continue;
+        }
+        let Some(folds) = &folds else {
+            scored.push((l, bytes, f64::NAN));
+            break;
+        };
         let started = std::time::Instant::now();
-        let (pc, line) = crate::placefilter::fit(
-            &tr,
-            cfg.features.attitude,
-            cfg.places,
-            &cfg.places_set,
-            false,
-        )?;
-        eprintln!(
-            "place filter: ({:.0} s) {line}",
-            started.elapsed().as_secs_f64()
-        );
-        let pf = crate::placefilter::PlaceFilter::build(&tr, cfg.features.attitude, pc)?;
-        eprintln!(
-            "place filter: {} places, {} states, {} B from {} survey recordings",
-            pf.places(),
-            pf.len(),
-            pf.stored_bytes(),
-            tr.len()
-        );
-        export(None, None, Some(pf.view()), MahonyConfig::default())
-    } else if path_filter || cfg.floor.localiser == crate::floor::Localiser::Path {
-        let pm = crate::pathfilter::PathMap::build(&tr, cfg.features.attitude, cfg.filter)?;
-        eprintln!(
-            "path filter: {} nodes from {} survey recordings",
-            pm.len(),
-            tr.len()
-        );
-        export(Some(pm.view()), None, None, MahonyConfig::default())
-    } else {
-        let plan = cfg.floor_plan_dir();
-        let fl =
-            crate::floor::Floor::build(&tr, cfg.features.attitude, &cfg.floor, plan.as_deref())?;
-        eprintln!(
-            "floor map from {} survey recordings: {}",
-            tr.len(),
-            fl.summary
-        );
-        export(None, Some(fl.map()), None, fl.mahony)
+        let error = match &made {
+            Made::Places(pf) => {
+                let pc = *pf.config();
+                folds.error(|others| {
+                    let m = crate::placefilter::PlaceFilter::build(others, attitude, pc)?;
+                    Ok(Box::new(move |t, from, start, at| m.locate(t, from, start, at)))
+                })
+            }
+            Made::Path(_) => folds.error(|others| {
+                let m = crate::pathfilter::PathMap::build(others, attitude, cfg.filter)?;
+                Ok(Box::new(move |t, from, start, at| {
+                    crate::pathfilter::locate(&m, t, from, start, at)
+                }))
+            }),
+            Made::Floor(fl) => folds.error(|others| {
+                let m = crate::floor::Floor::build_like(
+                    others,
+                    attitude,
+                    &cfg.floor,
+                    plan.as_deref(),
+                    fl,
+                )?;
+                Ok(Box::new(move |t, from, start, at| {
+                    crate::floor::locate_at(&m, t, attitude, from, start, 1, at)
+                }))
+            }),
+        };
+        match error {
+            Ok(e) => {
+                eprintln!(
+                    "{}: survey error {e} ({:.0} s)",
+                    name(l),
+                    started.elapsed().as_secs_f64()
+                );
+                lines.push(format!("{} {e}", name(l)));
+                scored.push((l, bytes, e.mean));
+            }
+            Err(e) => lines.push(format!("{}: not scored ({e:#})", name(l))),
+        }
+    }
+    // The first of the least (NaN, the one candidate of a survey too
+    // small to score, stands alone).
+    let best = scored
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1 .2.total_cmp(&b.1 .2).then(a.0.cmp(&b.0)))
+        .map(|(i, _)| i)
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: no localiser could be made from the survey: {}",
+                config.display(),
+                lines.join("; ")
+            )
+        })?;
+    let (l, bytes, _) = scored.swap_remove(best);
+    let how = match &folds {
+        Some(f) => format!(
+            "chosen on the survey ({} folds, each located on a map of the others, as walked and backwards facing the way walked): {}",
+            f.len(),
+            lines.join(", ")
+        ),
+        None => "fewer than two survey walks with ground truth: the first that could be made".to_string(),
+    };
+    Ok((bytes, format!("localiser: {} {how}", name(l))))
+}
+
+/// A localiser's name in the config and the reports.
+fn name(l: crate::floor::Localiser) -> &'static str {
+    use crate::floor::Localiser;
+    match l {
+        Localiser::Auto => "auto",
+        Localiser::Places => "places",
+        Localiser::Path => "path",
+        Localiser::Floor => "floor",
     }
 }
 
