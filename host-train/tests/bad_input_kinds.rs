@@ -582,7 +582,15 @@ fn a_file_the_board_cannot_run_is_refused_before_it_runs() {
     let cp = d.join("big.toml");
     std::fs::write(&cp, cfg).unwrap();
     let w = d.join("big.mlw");
-    let o = magloc(&["export", "--config", &s(&cp), "--localiser", "path", "--output", &s(&w)]);
+    let o = magloc(&[
+        "export",
+        "--config",
+        &s(&cp),
+        "--localiser",
+        "path",
+        "--output",
+        &s(&w),
+    ]);
     assert_refused(
         &o,
         &[

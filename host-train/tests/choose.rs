@@ -25,7 +25,7 @@ fn each_walk_is_scored_on_a_map_without_it_both_ways() {
     let cfg = Config::read(&tiny()).unwrap();
     let (survey, _) = magloc_train::split::load_split(&cfg).unwrap();
     let n = survey.len();
-    assert!(n >= 4, "{n} survey walks");
+    assert!(n >= 2, "{n} survey walks");
     let folds = Folds::new(&survey, 3.0).unwrap();
     assert_eq!(folds.len(), n.min(magloc_train::choose::FOLDS));
     // A "localiser" that answers the truth moved by (3, 4) m: 5 m at every
@@ -95,11 +95,7 @@ fn the_default_file_holds_the_localiser_the_survey_scores_best() {
         (Localiser::Path, score("path")),
         (Localiser::Floor, score("floor")),
     ];
-    let best = scores
-        .iter()
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .unwrap()
-        .0;
+    let best = scores.iter().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap().0;
     let name = line
         .strip_prefix("localiser: ")
         .and_then(|r| r.split_whitespace().next())

@@ -13,8 +13,8 @@ use std::time::Duration;
 use magloc_shared::board::contract::{board_argv, FaultSpan, FixLine};
 use magloc_shared::format::signature::KeyId;
 use magloc_tests::repo_root;
-use magloc_train::floor::Localiser;
 use magloc_train::flash::QEMU_BOARD;
+use magloc_train::floor::Localiser;
 use magloc_train::import::{self, Format, OwnedTrace};
 use magloc_train::inference::{QuantModel, Start, DEFAULT_SEED, DEFAULT_START_NOISE_M};
 

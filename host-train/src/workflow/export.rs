@@ -295,7 +295,9 @@ pub fn localiser_file(
                 let pc = *pf.config();
                 folds.error(|others| {
                     let m = crate::placefilter::PlaceFilter::build(others, attitude, pc)?;
-                    Ok(Box::new(move |t, from, start, at| m.locate(t, from, start, at)))
+                    Ok(Box::new(move |t, from, start, at| {
+                        m.locate(t, from, start, at)
+                    }))
                 })
             }
             Made::Path(_) => folds.error(|others| {
