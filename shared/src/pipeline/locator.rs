@@ -38,7 +38,8 @@ use crate::pipeline::particles::ParticleFilter;
 use crate::pipeline::pathfilter::{BlockMean, TurnHistory};
 use crate::pipeline::pdr::StepDetector;
 use crate::pipeline::placefilter::{OffMap, PlaceMap, Progress};
-use crate::transforms::levels::{self, COUNT as LEVEL_COUNT};
+use crate::pipeline::window;
+use crate::transforms::levels::COUNT as LEVEL_COUNT;
 use crate::{Error, SlidingWindow, MAX_IMAGE_SIZE};
 
 /// The widest embedding (and FC hidden layer) a build runs.
@@ -101,18 +102,12 @@ struct Layout {
     /// The place filter's scratch (two values a state), from `base`.
     place_scratch: usize,
     base: usize,
-    linear: usize,
-    scratch: usize,
-    planes: usize,
-    codes: usize,
-    act_a: usize,
-    act_b: usize,
+    /// The window's buffers, from `base`.
+    window: window::Sizes,
 }
 
 impl Layout {
     fn of(w: &Weights<'_>) -> Self {
-        let f = &w.features;
-        let s = f.image_size;
         let particles = w.floor_map.map_or(0, |m| usize::from(m.filter.particles));
         let places = w.path_map.map_or(0, |m| m.len()) + ParticleFilter::state_words(particles);
         let states = w.place_map.map_or(0, |m| m.len());
@@ -127,37 +122,22 @@ impl Layout {
             }
             _ => 0,
         };
-        let (mut planes, mut codes, mut act_a, mut act_b) = (0, 0, 0, 0);
-        if let Some(im) = &w.images {
-            let [c1, c2] = [im.conv[0].out_channels(), im.conv[1].out_channels()];
-            planes = s * s;
-            codes = quant::padded_len(f.channels(), s).div_ceil(4);
-            act_a = (c1 * s * s).max(c2 * (s / 2) * (s / 2)).div_ceil(4);
-            act_b = quant::padded_len(c1, s / 2)
-                .max(c2 * (s / 4) * (s / 4))
-                .div_ceil(4);
-        }
         Layout {
             nodes,
             floor_scratch,
             places,
             place_scratch: 2 * states,
             base: nodes + carry,
-            linear: 3 * f.window_len,
-            scratch: f.scratch_len(),
-            planes,
-            codes,
-            act_a,
-            act_b,
+            window: window::Sizes::of(w),
         }
     }
 
     /// Words the whole area must have.
     fn total(&self) -> usize {
-        let window =
-            self.linear + self.scratch + self.planes + self.codes + self.act_a + self.act_b;
         self.base
-            + window
+            + self
+                .window
+                .total()
                 .max(self.nodes)
                 .max(self.floor_scratch)
                 .max(self.place_scratch)
@@ -578,13 +558,8 @@ impl<
         let step = self.w.features.step as u32;
         let k = self.filled;
         self.filled += 1;
-        let mag = self.device_field(r.mag);
         let dt = 1.0 / self.w.sample_rate_hz;
-        if let Some(f) = &mut self.ahrs {
-            f.update(r.gyro, r.acc, Some(mag), dt);
-        }
-        let q = self.attitude();
-        let world = self.world_field(q, mag);
+        let (q, world) = self.attitude_stage(&r, dt);
         // The cues cover the `step` readings that end at a window's end.
         if (k + step - wl % step) % step == 0 {
             self.cues.clear();
@@ -597,58 +572,87 @@ impl<
         }
         self.cues.push(q, r.acc);
         self.window.push(world);
-        if let (true, Some(m)) = (self.filtering, self.w.path_map) {
-            // The turn only where the map weighs it.
-            let turn = match m.turn {
-                Some(_) => crate::pipeline::pathfilter::turn_rate(q, r.gyro),
-                None => 0.0,
-            };
-            if let Some(mut f) = self.block.push(world, turn, m.params.block) {
-                if let Some(t) = m.turn {
-                    f.turn = self.turns.push(f.turn, t.blocks);
-                }
-                let t0 = self.tick();
-                let dt = f32::from(m.params.block) * dt;
-                let (kept, rest) = self.work.split_at_mut(self.layout.base);
-                m.step(&mut kept[..self.layout.nodes], rest, &mut self.bias, f, dt);
-                let t = t0.wrapping_sub(self.tick()) & TICK_MASK;
-                self.filter_ticks = self.filter_ticks.wrapping_add(t);
-            }
-        }
+        self.path_take(world, q, r.gyro, dt);
         if k + 1 < wl || (k + 1 - wl) % step != 0 {
             return Ok(None);
         }
         let cues = self.cues.finish();
         let network = !matches!(self.w.head, Head::None);
-        let mut position = if network {
+        let position = if network {
             self.window_done(cues)?
         } else {
             self.last.or(self.start).unwrap_or(self.w.output.mean)
         };
         self.profile.filter = core::mem::take(&mut self.filter_ticks);
-        if let Some(m) = self.w.path_map {
-            // The head's output weighs the belief; the belief's estimate is
-            // the answer, and the previous position of the next window.
-            let t0 = self.tick();
-            if !self.filtering {
-                let at = self.last.or(self.start);
-                m.start(&mut self.work[..self.layout.nodes], &mut self.bias, at);
-                self.block.clear();
-                self.turns.clear();
-                self.filtering = true;
-            }
-            let belief = &mut self.work[..self.layout.nodes];
-            if network {
-                m.fix(belief, position);
-            }
-            position = m.estimate(belief);
-            self.profile.filter = self
-                .profile
-                .filter
-                .wrapping_add(t0.wrapping_sub(self.tick()) & TICK_MASK);
-        }
+        let position = self.path_fix(network, position);
         self.last = Some(position);
         Ok(Some(Fix { index, position }))
+    }
+
+    /// The attitude stage of a reading: the calibrated field, the attitude
+    /// filter's update, and the attitude with the field in the world frame.
+    #[inline(always)]
+    fn attitude_stage(&mut self, r: &Reading, dt: f32) -> ([f32; 4], [f32; 3]) {
+        let mag = self.device_field(r.mag);
+        if let Some(f) = &mut self.ahrs {
+            f.update(r.gyro, r.acc, Some(mag), dt);
+        }
+        let q = self.attitude();
+        (q, self.world_field(q, mag))
+    }
+
+    /// The path filter's stage of a reading (once its belief has started):
+    /// the reading into the block, and a finished block into the belief.
+    #[inline(always)]
+    fn path_take(&mut self, world: [f32; 3], q: [f32; 4], gyro: [f32; 3], dt: f32) {
+        let (true, Some(m)) = (self.filtering, self.w.path_map) else {
+            return;
+        };
+        // The turn only where the map weighs it.
+        let turn = match m.turn {
+            Some(_) => crate::pipeline::pathfilter::turn_rate(q, gyro),
+            None => 0.0,
+        };
+        if let Some(mut f) = self.block.push(world, turn, m.params.block) {
+            if let Some(t) = m.turn {
+                f.turn = self.turns.push(f.turn, t.blocks);
+            }
+            let t0 = self.tick();
+            let dt = f32::from(m.params.block) * dt;
+            let (kept, rest) = self.work.split_at_mut(self.layout.base);
+            m.step(&mut kept[..self.layout.nodes], rest, &mut self.bias, f, dt);
+            let t = t0.wrapping_sub(self.tick()) & TICK_MASK;
+            self.filter_ticks = self.filter_ticks.wrapping_add(t);
+        }
+    }
+
+    /// The path filter's stage at a window's end: the belief starts (at
+    /// the first), the head's output (with a network) weighs it, and its
+    /// estimate is the answer and the previous position of the next
+    /// window. `position` as it is without a path map.
+    #[inline(always)]
+    fn path_fix(&mut self, network: bool, position: [f32; 2]) -> [f32; 2] {
+        let Some(m) = self.w.path_map else {
+            return position;
+        };
+        let t0 = self.tick();
+        if !self.filtering {
+            let at = self.last.or(self.start);
+            m.start(&mut self.work[..self.layout.nodes], &mut self.bias, at);
+            self.block.clear();
+            self.turns.clear();
+            self.filtering = true;
+        }
+        let belief = &mut self.work[..self.layout.nodes];
+        if network {
+            m.fix(belief, position);
+        }
+        let position = m.estimate(belief);
+        self.profile.filter = self
+            .profile
+            .filter
+            .wrapping_add(t0.wrapping_sub(self.tick()) & TICK_MASK);
+        position
     }
 
     /// The end of a reading through a localiser without a network (the
@@ -894,8 +898,8 @@ impl<
         instance_step(layers, state, instance, &input, &mut GruPair::new());
     }
 
-    /// Quantized images and levels of the window just completed, the
-    /// embedding, the head.
+    /// The network's stages at a window's end: the window's images (the
+    /// CNN over them) and levels, quantized, the embedding, the head.
     fn window_done(&mut self, cues: [f32; CUES]) -> Result<[f32; 2], Error> {
         let f = &self.w.features;
         let wl = f.window_len;
@@ -904,73 +908,37 @@ impl<
         let tick = || clock.map_or(0, |c| c());
         // The window's buffers, from the work area past the belief.
         let lay = self.layout;
-        let rest = &mut self.work[lay.base..];
-        let (linear, rest) = rest.split_at_mut(lay.linear);
-        let (scratch, rest) = rest.split_at_mut(lay.scratch);
-        let (planes, rest) = rest.split_at_mut(lay.planes);
-        let (codes, rest) = rest.split_at_mut(lay.codes);
-        let (act_a, rest) = rest.split_at_mut(lay.act_a);
-        let act_b = &mut rest[..lay.act_b];
-        let linear: &mut [[f32; 3]] = bytemuck::cast_slice_mut(linear);
-        let codes: &mut [i8] = bytemuck::cast_slice_mut(codes);
-        let act_a: &mut [i8] = bytemuck::cast_slice_mut(act_a);
-        let act_b: &mut [i8] = bytemuck::cast_slice_mut(act_b);
+        let (linear, mut b) = window::Buffers::of(&mut self.work[lay.base..], lay.window);
         let skip = self.window.len() - wl;
         for (d, m) in linear.iter_mut().zip(self.window.iter().skip(skip)) {
             *d = *m;
         }
         let t0 = tick();
-        let mut t_cnn = 0u32; // ticks inside the convolutions
         let window = &linear[..wl];
-        let mut flat_len = 0;
-        if let Some(im) = &self.w.images {
-            let s2 = s * s;
-            let n_proj = f.projections.len();
-            for pi in 0..n_proj {
-                for ti in 0..f.transforms.len() {
-                    let plane = &mut planes[..s2];
-                    f.compute_channel(pi, ti, window, scratch, plane)?;
-                    // Padded planes: the first convolution's input.
-                    let at = (ti * n_proj + pi) * (s + 2) * (s + 2);
-                    for (y, row) in plane.chunks_exact(s).enumerate() {
-                        let r = at + (y + 1) * (s + 2) + 1;
-                        for (c, v) in codes[r..r + s].iter_mut().zip(row.iter()) {
-                            *c = im.input.quantize(*v);
-                        }
-                    }
-                }
-            }
-            let tc = tick();
-            let (c1, c2) = (&im.conv[0], &im.conv[1]);
-            let (n1, n2) = (c1.out_channels(), c2.out_channels());
-            quant::pad_border(codes, f.channels(), s, im.input.zero);
-            quant::conv3x3_relu(c1, im.input, s, codes, act_a);
-            quant::maxpool2(n1, s, act_a, act_b, true);
-            quant::pad_border(act_b, n1, s / 2, c1.out.zero);
-            quant::conv3x3_relu(c2, c1.out, s / 2, act_b, act_a);
-            quant::maxpool2(n2, s / 2, act_a, act_b, false);
-            flat_len = n2 * (s / 4) * (s / 4);
-            t_cnn = tc.wrapping_sub(tick()) & TICK_MASK;
-        }
+        let (flat_len, t_cnn) = match &self.w.images {
+            Some(im) => window::images(f, im, window, &mut b, tick)?,
+            None => (0, 0),
+        };
+        let t_cnn = t_cnn & TICK_MASK;
         let mut segments: heapless::Vec<Segment<'_>, 2> = heapless::Vec::new();
         if let Some(im) = &self.w.images {
             let _ = segments.push(Segment {
-                codes: &act_b[..flat_len],
+                codes: &b.act_b[..flat_len],
                 q: im.conv[1].out,
             });
         }
         if let Some(l) = &self.w.levels {
             let n = LEVEL_COUNT * s;
-            let series = &mut scratch[..wl];
-            levels::levels(window, s, series, &mut self.levels[..n])?;
-            l.norm.apply(&mut self.levels[..n], s);
-            for (c, v) in self.levels_q[..n].iter_mut().zip(&self.levels[..n]) {
-                *c = l.q.quantize(*v);
-            }
-            let _ = segments.push(Segment {
-                codes: &self.levels_q[..n],
-                q: l.q,
-            });
+            let codes = &mut self.levels_q[..n];
+            window::levels(
+                l,
+                window,
+                s,
+                &mut b.scratch[..wl],
+                &mut self.levels[..n],
+                codes,
+            )?;
+            let _ = segments.push(Segment { codes, q: l.q });
         }
         let t1 = tick();
         let e = self.w.embedding.outputs as usize;
@@ -985,12 +953,29 @@ impl<
         // area again).
         drop(segments);
         let t2 = tick();
+        let position = self.head_stage(cues);
+        let t3 = tick();
+        let d = |a: u32, b: u32| a.wrapping_sub(b) & TICK_MASK;
+        self.profile = Profile {
+            transforms: d(t0, t1).wrapping_sub(t_cnn),
+            cnn: t_cnn + d(t1, t2),
+            head: d(t2, t3),
+            filter: 0,
+        };
+        Ok(position)
+    }
+
+    /// The head's stage: the position from the window's embedding (and,
+    /// for the GRU, the history and the cues).
+    #[inline(always)]
+    fn head_stage(&mut self, cues: [f32; CUES]) -> [f32; 2] {
+        let e = self.w.embedding.outputs as usize;
         let emb = Segment {
             codes: &self.embedding[..e],
             q: self.w.embedding_q,
         };
         let out = &self.w.output;
-        let position = match &self.w.head {
+        match &self.w.head {
             Head::Fc {
                 hidden,
                 hidden_q,
@@ -1035,16 +1020,7 @@ impl<
             Head::GruCarried { .. } => self.carried_gru(cues, &mut GruPair::new()),
             // Not called without a network; the last position stands.
             Head::None => self.last.or(self.start).unwrap_or(out.mean),
-        };
-        let t3 = tick();
-        let d = |a: u32, b: u32| a.wrapping_sub(b) & TICK_MASK;
-        self.profile = Profile {
-            transforms: d(t0, t1).wrapping_sub(t_cnn),
-            cnn: t_cnn + d(t1, t2),
-            head: d(t2, t3),
-            filter: 0,
-        };
-        Ok(position)
+        }
     }
 }
 

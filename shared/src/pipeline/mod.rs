@@ -2,8 +2,10 @@
 //! [`reading`] (what comes in), [`health`] (what is dropped), [`calibration`],
 //! [`attitude`] (the field in the world frame), [`alignment`] (onto the map's
 //! sensor), [`motion`] (the IMU's cues), then [`locator`], which holds the
-//! window, computes the images and runs the int8 network and the heads at
-//! every step, and fuses them with the [`pathfilter`]. [`selftest`] runs a
+//! window and calls the stages: at every step the images and levels
+//! ([`window`]), the int8 network and the heads ([`heads`]), fused with the
+//! [`pathfilter`]; or, without a network, the [`placefilter`] or the floor
+//! localiser. [`selftest`] runs a
 //! weight file's stored check through the same pipeline.
 //!
 //! Beside the windows, for walks off the survey's paths: [`pdr`] (steps and
@@ -28,3 +30,4 @@ pub mod pdr;
 pub mod placefilter;
 pub mod reading;
 pub mod selftest;
+pub mod window;
