@@ -1180,45 +1180,33 @@ pub fn locate_at(
     seed: u32,
     at: &[usize],
 ) -> Result<Vec<[f32; 2]>> {
-    let (att, w) = world_with(t, attitude, floor.mahony)?;
-    let map = floor.map();
-    let mut f = ParticleFilter::new(&map, seed);
-    let n = f.len();
-    let mut state = vec![0.0f32; ParticleFilter::state_words(n)];
-    let mut scratch = vec![0.0f32; ParticleFilter::scratch_words(n)];
-    f.start(&map, &mut state, start);
-    let mut d = StepDetector::new();
-    let dt = 1.0 / t.sample_rate_hz;
+    let frame = world_with(t, attitude, floor.mahony)?;
     let mut out = Vec::with_capacity(at.len());
     let mut next = at.iter().peekable();
-    for (i, s) in t.samples.iter().enumerate() {
-        if next.peek().is_none() {
-            break;
-        }
-        if let Some(e) = d.push(&map.pdr, s.acc, att[i], w[i], dt) {
-            if i >= from {
-                f.step(&map, &mut state, &mut scratch, &e);
-            }
-        }
+    let last = run_on(&floor.map(), t, &frame, start, seed, from, |i, estimate| {
         while next.next_if(|&&q| q <= i).is_some() {
-            out.push(f.estimate(&map, &state));
+            out.push(estimate());
         }
-    }
-    while out.len() < at.len() {
-        out.push(f.estimate(&map, &state));
-    }
+        next.peek().is_some()
+    });
+    out.resize(at.len(), last);
     Ok(out)
 }
 
-/// [`locate`] on a trace's world frame, computed once.
-fn locate_on(
+/// The particle filter over `t`'s readings with the world frame `(att,
+/// w)`, from `start`, its steps taken from sample `from` on (the detector
+/// runs from the first reading); after each reading, `after(index,
+/// estimate)`, and the run stops when it says false. Returns the estimate
+/// where it stopped.
+fn run_on(
     map: &FloorMap<'_>,
     t: &OwnedTrace,
     (att, w): &WorldFrame,
     start: Option<[f32; 2]>,
     seed: u32,
-    every: usize,
-) -> Vec<(usize, [f32; 2])> {
+    from: usize,
+    mut after: impl FnMut(usize, &dyn Fn() -> [f32; 2]) -> bool,
+) -> [f32; 2] {
     let map = *map;
     let mut f = ParticleFilter::new(&map, seed);
     let n = f.len();
@@ -1227,15 +1215,35 @@ fn locate_on(
     f.start(&map, &mut state, start);
     let mut d = StepDetector::new();
     let dt = 1.0 / t.sample_rate_hz;
-    let mut out = Vec::new();
     for (i, s) in t.samples.iter().enumerate() {
         if let Some(e) = d.push(&map.pdr, s.acc, att[i], w[i], dt) {
-            f.step(&map, &mut state, &mut scratch, &e);
+            if i >= from {
+                f.step(&map, &mut state, &mut scratch, &e);
+            }
         }
-        if (i + 1) % every.max(1) == 0 {
-            out.push((i, f.estimate(&map, &state)));
+        if !after(i, &|| f.estimate(&map, &state)) {
+            break;
         }
     }
+    f.estimate(&map, &state)
+}
+
+/// [`locate`] on a trace's world frame, computed once.
+fn locate_on(
+    map: &FloorMap<'_>,
+    t: &OwnedTrace,
+    frame: &WorldFrame,
+    start: Option<[f32; 2]>,
+    seed: u32,
+    every: usize,
+) -> Vec<(usize, [f32; 2])> {
+    let mut out = Vec::new();
+    run_on(map, t, frame, start, seed, 0, |i, estimate| {
+        if (i + 1) % every.max(1) == 0 {
+            out.push((i, estimate()));
+        }
+        true
+    });
     out
 }
 

@@ -582,15 +582,17 @@ fn a_file_the_board_cannot_run_is_refused_before_it_runs() {
     let cp = d.join("big.toml");
     std::fs::write(&cp, cfg).unwrap();
     let w = d.join("big.mlw");
-    let o = magloc(&[
+    let (cp, ws) = (s(&cp), s(&w));
+    let export = [
         "export",
         "--config",
-        &s(&cp),
+        &cp,
         "--localiser",
         "path",
         "--output",
-        &s(&w),
-    ]);
+        &ws,
+    ];
+    let o = magloc(&export);
     assert_refused(
         &o,
         &[
@@ -601,16 +603,7 @@ fn a_file_the_board_cannot_run_is_refused_before_it_runs() {
         ],
         &w,
     );
-    let o = magloc(&[
-        "export",
-        "--config",
-        &s(&cp),
-        "--localiser",
-        "path",
-        "--output",
-        &s(&w),
-        "--force",
-    ]);
+    let o = magloc(&[&export[..], &["--force"]].concat());
     assert!(o.status.success(), "{}", err(&o));
     assert!(
         out(&o).contains("does NOT fit the board (written with --force)"),
@@ -978,8 +971,6 @@ fn mismatches_are_refused_by_name() {
         "pathfilter",
         "--config",
         &s(&root().join("configs/aalto-invensense.toml")),
-        "--localiser",
-        "places",
         "--model",
         &s(&m),
     ]);
