@@ -41,9 +41,8 @@ pub struct Config {
     /// The floor localiser's map and filter (`magloc localise`).
     #[serde(default)]
     pub floor: crate::floor::FloorConfig,
-    /// The place filter's parameters set by hand (`[floor] localiser =
-    /// "places"`); the others are chosen on the survey when the weight file
-    /// is made (`placefilter::fit`). Optional: its defaults are what the
+    /// The place filter's parameters set by hand; the others are chosen on
+    /// the survey when its weight file is made (`placefilter::fit`). Optional: its defaults are what the
     /// fit starts from.
     #[serde(default)]
     pub places: PlaceConfig,

@@ -341,7 +341,7 @@ pub fn localiser_file(
         .map(|(i, _)| i)
         .ok_or_else(|| {
             anyhow::anyhow!(
-                "{}: no localiser could be made from the survey: {}",
+                "{}: no localiser could be made from the survey for the board: {} (--localiser L --force writes one for the host alone)",
                 config.display(),
                 lines.join("; ")
             )
