@@ -13,6 +13,8 @@ cargo fmt --all --check
 
 step "clippy (host workspace, firmware), warnings denied"
 cargo clippy --workspace --all-targets --locked -- -D warnings
+# magloc flash's debug probe (probe-rs), off in the default build.
+cargo clippy -p magloc-train --all-targets --features probe --locked -- -D warnings
 (cd firmware && cargo clippy --release --locked -- -D warnings)
 (cd firmware && cargo clippy --release --locked --bin nucleo --features nucleo -- -D warnings)
 

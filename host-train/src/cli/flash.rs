@@ -160,5 +160,5 @@ fn flash_probe(
 
 #[cfg(not(feature = "probe"))]
 fn flash_probe(_: &magloc_train::flash::Layout, _: &str, _: &[u8], _: bool) -> anyhow::Result<()> {
-    anyhow::bail!("this magloc was built without the `probe` feature (probe-rs): use --qemu-image, or rebuild with default features")
+    anyhow::bail!("this magloc was built without the `probe` feature (probe-rs, for a board behind a debug probe): use --qemu-image, or run it as `cargo run --release --features probe --bin magloc -- flash ...`")
 }
