@@ -99,16 +99,7 @@ impl<'t> Folds<'t> {
             let locate = build(&others)?;
             for w in fold {
                 for ((t, from, start), way) in w.ways.iter().zip(&mut sum) {
-                    let every = (t.sample_rate_hz.round() as usize).max(1);
-                    let at: Vec<usize> = (*from..t.samples.len())
-                        .step_by(every)
-                        .filter(|&i| t.samples[i].position.is_some())
-                        .collect();
-                    for (&i, e) in at.iter().zip(locate(t, *from, Some(*start), &at)?) {
-                        let p = t.samples[i].position.expect("filtered");
-                        way.0 += f64::from((e[0] - p[0]).hypot(e[1] - p[1]));
-                        way.1 += 1;
-                    }
+                    add_walk_error(t, *from, |at| locate(t, *from, Some(*start), at), way)?;
                 }
             }
         }
@@ -119,6 +110,32 @@ impl<'t> Folds<'t> {
             backwards: mean(sum[1]),
         })
     }
+}
+
+/// A walk's error as a localiser's fit and choice score it: `locate` gives
+/// the estimates at a sample a second with ground truth from `from`; their
+/// distances to the truth, metres, are added to `sum.0`, their count to
+/// `sum.1`.
+///
+/// # Errors
+/// `locate`'s.
+pub fn add_walk_error(
+    t: &OwnedTrace,
+    from: usize,
+    locate: impl FnOnce(&[usize]) -> Result<Vec<[f32; 2]>>,
+    sum: &mut (f64, usize),
+) -> Result<()> {
+    let every = (t.sample_rate_hz.round() as usize).max(1);
+    let at: Vec<usize> = (from..t.samples.len())
+        .step_by(every)
+        .filter(|&i| t.samples[i].position.is_some())
+        .collect();
+    for (&i, e) in at.iter().zip(locate(&at)?) {
+        let p = t.samples[i].position.expect("filtered");
+        sum.0 += f64::from((e[0] - p[0]).hypot(e[1] - p[1]));
+        sum.1 += 1;
+    }
+    Ok(())
 }
 
 /// A localiser's survey error, metres: the mean over every point, and over

@@ -63,6 +63,16 @@ pub enum Localiser {
     Places,
 }
 
+impl std::fmt::Display for Localiser {
+    /// Its name in the config and on the command line.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match clap::ValueEnum::to_possible_value(self) {
+            Some(v) => f.write_str(v.get_name()),
+            None => write!(f, "{self:?}"),
+        }
+    }
+}
+
 /// The share of a held-out walk's places where the map (made without it)
 /// must know the field for the field to weigh at all: below it the walks
 /// mostly go where the survey did not, and the field's few matches there

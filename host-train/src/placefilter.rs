@@ -511,7 +511,7 @@ impl<'t> LeftOut<'t> {
     /// # Errors
     /// As [`PlaceFilter::build`] and [`PlaceFilter::locate`].
     pub fn error(&self, cfg: PlaceConfig) -> Result<Option<f64>> {
-        let (mut sum, mut n) = (0.0f64, 0usize);
+        let mut sum = (0.0f64, 0usize);
         for (_, ways, outs) in &self.walks {
             for out in outs {
                 let others: Vec<OwnedTrace> = self
@@ -528,21 +528,13 @@ impl<'t> LeftOut<'t> {
                     let Some(from) = t.samples.iter().position(|s| s.position.is_some()) else {
                         continue;
                     };
-                    let every = (t.sample_rate_hz.round() as usize).max(1);
-                    let at: Vec<usize> = (from..t.samples.len())
-                        .step_by(every)
-                        .filter(|&i| t.samples[i].position.is_some())
-                        .collect();
-                    let est = map.locate(t, from, t.samples[from].position, &at)?;
-                    for (&i, e) in at.iter().zip(est) {
-                        let p = t.samples[i].position.expect("filtered");
-                        sum += f64::from((e[0] - p[0]).hypot(e[1] - p[1]));
-                        n += 1;
-                    }
+                    let start = t.samples[from].position;
+                    let locate = |at: &[usize]| map.locate(t, from, start, at);
+                    crate::choose::add_walk_error(t, from, locate, &mut sum)?;
                 }
             }
         }
-        Ok((n > 0).then(|| sum / n as f64))
+        Ok((sum.1 > 0).then(|| sum.0 / sum.1 as f64))
     }
 }
 

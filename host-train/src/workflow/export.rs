@@ -225,7 +225,8 @@ pub fn localiser_file(
                 );
                 Made::Path(pm)
             }
-            Localiser::Floor | Localiser::Auto => {
+            Localiser::Auto => anyhow::bail!("auto chooses a localiser; it is not one"),
+            Localiser::Floor => {
                 let fl = crate::floor::Floor::build(&tr, attitude, &cfg.floor, plan.as_deref())?;
                 eprintln!(
                     "floor map from {} survey recordings: {}",
@@ -263,7 +264,7 @@ pub fn localiser_file(
         } else {
             "as the config says"
         };
-        return Ok((bytes, format!("localiser: {} ({how})", name(which))));
+        return Ok((bytes, format!("localiser: {which} ({how})")));
     }
     // Chosen on the survey: every candidate that can be made and fits the
     // board, scored on the same folds.
@@ -274,15 +275,15 @@ pub fn localiser_file(
         let made = match make(l) {
             Ok(m) => m,
             Err(e) => {
-                lines.push(format!("{}: not made ({e:#})", name(l)));
+                lines.push(format!("{l}: not made ({e:#})"));
                 continue;
             }
         };
         let bytes = file(&made)?;
         let w = magloc_shared::format::weights::Weights::from_bytes(&bytes)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", name(l)))?;
+            .map_err(|e| anyhow::anyhow!("{l}: {e}"))?;
         if let Some(why) = crate::fit::board_misfit(&w, bytes.len()) {
-            lines.push(format!("{}: does not fit the board ({why})", name(l)));
+            lines.push(format!("{l}: does not fit the board ({why})"));
             continue;
         }
         let Some(folds) = &folds else {
@@ -322,14 +323,13 @@ pub fn localiser_file(
         match error {
             Ok(e) => {
                 eprintln!(
-                    "{}: survey error {e} ({:.0} s)",
-                    name(l),
+                    "{l}: survey error {e} ({:.0} s)",
                     started.elapsed().as_secs_f64()
                 );
-                lines.push(format!("{} {e}", name(l)));
+                lines.push(format!("{l} {e}"));
                 scored.push((l, bytes, e.mean));
             }
-            Err(e) => lines.push(format!("{}: not scored ({e:#})", name(l))),
+            Err(e) => lines.push(format!("{l}: not scored ({e:#})")),
         }
     }
     // The first of the least (NaN, the one candidate of a survey too
@@ -355,18 +355,7 @@ pub fn localiser_file(
         ),
         None => "fewer than two survey walks with ground truth: the first that could be made".to_string(),
     };
-    Ok((bytes, format!("localiser: {} {how}", name(l))))
-}
-
-/// A localiser's name in the config and the reports.
-fn name(l: crate::floor::Localiser) -> &'static str {
-    use crate::floor::Localiser;
-    match l {
-        Localiser::Auto => "auto",
-        Localiser::Places => "places",
-        Localiser::Path => "path",
-        Localiser::Floor => "floor",
-    }
+    Ok((bytes, format!("localiser: {l} {how}")))
 }
 
 /// Writes `bytes` to `output` (atomically; signed by `signer` for its
