@@ -3,7 +3,8 @@
 //!
 //! Each survey walk is cut into visits by distance along its ground truth,
 //! one every `spacing` metres: the visit's position, its world-frame field
-//! (`|m_h|`, `m_z`, the mean over the stretch) and its turn rate (the
+//! (`|m_h|`, `m_z`, the mean over the readings within half a spacing of
+//! it either way, centred on it) and its turn rate (the
 //! world-frame gyroscope's vertical axis), and its direction of travel. A
 //! visit within `spacing` of a place already made joins it, whichever walk
 //! or direction it comes from: the place pools the field over every visit
@@ -22,6 +23,55 @@ use magloc_shared::pipeline::pathfilter::Block;
 
 use crate::dataset::AttitudeSource;
 use crate::import::OwnedTrace;
+
+/// Each reading's distance along its run of ground truth, metres (None:
+/// no ground truth there; a run starts again at 0 after one).
+fn along_truth(t: &OwnedTrace, levels: &[(usize, Block)]) -> Vec<Option<f32>> {
+    let mut prev: Option<[f32; 2]> = None;
+    let mut d = 0.0f32;
+    levels
+        .iter()
+        .map(|&(i, _)| {
+            let Some(p) = t.samples[i].position else {
+                prev = None;
+                d = 0.0;
+                return None;
+            };
+            if let Some(q) = prev {
+                d += (p[0] - q[0]).hypot(p[1] - q[1]);
+            }
+            prev = Some(p);
+            Some(d)
+        })
+        .collect()
+}
+
+/// The mean field of the readings of `v`'s run within `half` metres of it
+/// along the walk, either side: the field of the place the walk is at,
+/// centred on it.
+fn centred_field(
+    levels: &[(usize, Block)],
+    along: &[Option<f32>],
+    v: usize,
+    half: f32,
+) -> [f32; 2] {
+    let Some(at) = along[v] else {
+        return levels[v].1.field;
+    };
+    let near = |u: &usize| along[*u].is_some_and(|d| (d - at).abs() <= half);
+    let lo = (0..v).rev().take_while(|u| near(u)).last().unwrap_or(v);
+    let hi = (v + 1..levels.len())
+        .take_while(|u| near(u))
+        .last()
+        .unwrap_or(v);
+    let mut sum = [0.0f64; 2];
+    for (_, b) in &levels[lo..=hi] {
+        sum[0] += f64::from(b.field[0]);
+        sum[1] += f64::from(b.field[1]);
+    }
+    let n = (hi - lo + 1) as f64;
+    [(sum[0] / n) as f32, (sum[1] / n) as f32]
+}
 
 /// One place.
 #[derive(Debug, Clone, PartialEq)]
@@ -122,12 +172,13 @@ impl Places {
         let mut grid: HashMap<(i32, i32), Vec<u32>> = HashMap::new();
         let mut edges = HashSet::new();
         for (ti, (t, levels)) in traces.iter().zip(levels).enumerate() {
+            let along = along_truth(t, levels);
             let mut last: Option<([f32; 2], u32)> = None;
-            let mut stretch = ([0.0f64; 2], 0.0f64, 0u32);
+            let mut stretch = (0.0f64, 0u32);
             let mut walked = 0.0f32;
             let mut prev: Option<[f32; 2]> = None;
             let mut own: Vec<u32> = Vec::new();
-            for &(i, b) in levels {
+            for (v, &(i, b)) in levels.iter().enumerate() {
                 let Some(p) = t.samples[i].position else {
                     // Off the ground truth: the walk's run of visits ends.
                     if last.is_some() {
@@ -136,14 +187,12 @@ impl Places {
                     last = None;
                     own.clear();
                     prev = None;
-                    stretch = ([0.0; 2], 0.0, 0);
+                    stretch = (0.0, 0);
                     walked = 0.0;
                     continue;
                 };
-                stretch.0[0] += f64::from(b.field[0]);
-                stretch.0[1] += f64::from(b.field[1]);
-                stretch.1 += f64::from(b.turn);
-                stretch.2 += 1;
+                stretch.0 += f64::from(b.turn);
+                stretch.1 += 1;
                 if let Some(q) = prev {
                     walked += (p[0] - q[0]).hypot(p[1] - q[1]);
                 }
@@ -152,10 +201,10 @@ impl Places {
                 if !first && walked < spacing_m {
                     continue;
                 }
-                let n = f64::from(stretch.2);
-                let field = [(stretch.0[0] / n) as f32, (stretch.0[1] / n) as f32];
-                let turn = (stretch.1 / n) as f32;
-                stretch = ([0.0; 2], 0.0, 0);
+                let n = f64::from(stretch.1);
+                let field = centred_field(levels, &along, v, 0.5 * spacing_m);
+                let turn = (stretch.0 / n) as f32;
+                stretch = (0.0, 0);
                 walked = 0.0;
                 let dir = last.and_then(|(q, _)| {
                     let d = [p[0] - q[0], p[1] - q[1]];

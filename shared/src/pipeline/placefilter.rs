@@ -610,33 +610,48 @@ impl PlaceMap<'_> {
         self.mode(p).0
     }
 
-    /// Where state `s` (at place `i`) puts the walker: halfway to the
-    /// place it heads to, the mean of a walker who passed `i` and has not
-    /// reached the next (a state is the stretch between two places, not
-    /// the first of them).
-    pub fn state_pos(&self, s: usize, i: usize) -> [f32; 2] {
-        let (a, b) = (self.pos(i), self.pos(u16_at(self.next, s)));
-        [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]
+    /// Where state `s` puts the walker: at the place it heads to. (A state
+    /// is the stretch from its place to that one; the field that picks it
+    /// is a block's mean, from half a block back, matched against places'
+    /// fields centred on them. Put halfway along the stretch, as it was
+    /// first, the estimate lagged the walker: 0.26 m median along the way
+    /// on IPIN floor 0, and the survey's own walks, each left out, located
+    /// worse on every survey but Aalto's; see the README.)
+    pub fn state_pos(&self, s: usize) -> [f32; 2] {
+        self.pos(u16_at(self.next, s))
+    }
+
+    /// The mass of place `i`'s states.
+    fn place_mass(&self, p: &[f32], i: usize) -> f32 {
+        p[self.states_of(i)].iter().sum()
     }
 
     /// The posterior mean of the states within `mode_radius_m` of the most
-    /// probable one ([`PlaceMap::state_pos`]), and their mass.
+    /// probable place ([`PlaceMap::state_pos`]), and their mass. The most
+    /// probable place is the one whose mass and its neighbours' is the
+    /// largest, not the largest single state: a belief spread over the
+    /// states of one stretch of corridor outweighs a sharper peak
+    /// elsewhere (without a start on IPIN floor 0, 1.75 -> 1.46 m).
     fn mode(&self, p: &[f32]) -> ([f32; 2], f32) {
-        let mut best = (0usize, 0usize, -1.0f32);
-        for (s, i) in self.each() {
-            if p[s] > best.2 {
-                best = (s, i, p[s]);
+        let mut best = (0usize, -1.0f32);
+        for i in 0..self.places() {
+            let mut m = self.place_mass(p, i);
+            for s in self.states_of(i) {
+                m += self.place_mass(p, u16_at(self.next, s));
+            }
+            if m > best.1 {
+                best = (i, m);
             }
         }
-        let c = self.state_pos(best.0, best.1);
+        let c = self.pos(best.0);
         let r2 = self.params.mode_radius_m * self.params.mode_radius_m;
         let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
-        for (s, i) in self.each() {
-            let q = self.state_pos(s, i);
+        for (s, &m) in p[..self.len()].iter().enumerate() {
+            let q = self.state_pos(s);
             if dist2(q, c) <= r2 {
-                sx += p[s] * q[0];
-                sy += p[s] * q[1];
-                sw += p[s];
+                sx += m * q[0];
+                sy += m * q[1];
+                sw += m;
             }
         }
         if sw > 0.0 {
@@ -1000,14 +1015,15 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn a_state_is_the_stretch_to_the_next_place() {
+    fn a_state_puts_the_walker_at_the_place_it_heads_to() {
         let c = corridor(10);
         let m = map(&c);
-        // Place 3's states, each halfway to its neighbour (0.5 m apart).
-        let xs: Vec<f32> = m.states_of(3).map(|s| m.state_pos(s, 3)[0]).collect();
+        // Place 3 (at 1.5 m, places 0.5 m apart): its two states, one
+        // heading to each neighbour.
+        let xs: Vec<f32> = m.states_of(3).map(|s| m.state_pos(s)[0]).collect();
         assert_eq!(xs.len(), 2);
-        assert!(xs.iter().any(|x| (x - 1.25).abs() < 0.01), "{xs:?}");
-        assert!(xs.iter().any(|x| (x - 1.75).abs() < 0.01), "{xs:?}");
+        assert!(xs.iter().any(|x| (x - 1.0).abs() < 0.01), "{xs:?}");
+        assert!(xs.iter().any(|x| (x - 2.0).abs() < 0.01), "{xs:?}");
     }
 
     #[test]
