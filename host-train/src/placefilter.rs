@@ -364,8 +364,9 @@ pub fn predict(
 }
 
 /// The values [`fit`] tries for each parameter it chooses.
-pub const CANDIDATES: [(&str, &[f32]); 9] = [
+pub const CANDIDATES: [(&str, &[f32]); 10] = [
     ("spacing_m", &[0.3, 0.5, 0.75]),
+    ("turn_blocks", &[2.0, 3.0, 5.0, 8.0]),
     ("sigma", &[0.5, 0.7, 1.0]),
     ("turn_sigma", &[0.1, 0.15, 0.3]),
     ("merge_m", &[1.0, 1.5, 2.0]),
@@ -379,6 +380,7 @@ pub const CANDIDATES: [(&str, &[f32]); 9] = [
 fn get(cfg: &PlaceConfig, name: &str) -> f32 {
     match name {
         "spacing_m" => cfg.spacing_m,
+        "turn_blocks" => cfg.turn_blocks as f32,
         "sigma" => cfg.sigma,
         "turn_sigma" => cfg.turn_sigma,
         "merge_m" => cfg.merge_m,
@@ -399,6 +401,7 @@ fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
             cfg.spacing_m = v;
             cfg.merge_m = merge * v;
         }
+        "turn_blocks" => cfg.turn_blocks = v as usize,
         "sigma" => cfg.sigma = v,
         "turn_sigma" => cfg.turn_sigma = v,
         // In spacings.
