@@ -706,6 +706,9 @@ pub struct PlaceConfig {
     pub fix_sigma_m: f32,
     /// The estimate averages the places this near the most probable one.
     pub mode_radius_m: f32,
+    /// Where a state puts the walker on the way from its place to the next,
+    /// 0 to 1 (0.5 halfway, 1 at the next place).
+    pub state_at: f32,
     /// Time constant of the walk's field offset, seconds (0: none).
     pub bias_tau_s: f32,
     /// Largest offset followed, uT.
@@ -735,6 +738,7 @@ impl Default for PlaceConfig {
             start_sigma_m: 3.0,
             fix_sigma_m: 6.0,
             mode_radius_m: 4.0,
+            state_at: 0.5,
             bias_tau_s: 30.0,
             bias_max: 8.0,
         }
@@ -797,6 +801,9 @@ impl PlaceConfig {
                 "places.enter_sigma_m: must be positive, is {}",
                 self.enter_sigma_m
             );
+        }
+        if !(self.state_at.is_finite() && (0.0..=1.0).contains(&self.state_at)) {
+            bail!("places.state_at: 0 to 1, is {}", self.state_at);
         }
         Ok(())
     }

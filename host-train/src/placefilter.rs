@@ -175,6 +175,7 @@ impl PlaceFilter {
                 start_sigma_m: cfg.start_sigma_m,
                 fix_sigma_m: cfg.fix_sigma_m,
                 mode_radius_m: cfg.mode_radius_m,
+                state_at: cfg.state_at,
                 bias_tau_s: cfg.bias_tau_s,
                 bias_max: cfg.bias_max,
                 mean: mean_f,
@@ -364,7 +365,7 @@ pub fn predict(
 }
 
 /// The values [`fit`] tries for each parameter it chooses.
-pub const CANDIDATES: [(&str, &[f32]); 10] = [
+pub const CANDIDATES: [(&str, &[f32]); 11] = [
     ("spacing_m", &[0.3, 0.5, 0.75]),
     ("turn_blocks", &[2.0, 3.0, 5.0, 8.0]),
     ("sigma", &[0.5, 0.7, 1.0]),
@@ -375,6 +376,7 @@ pub const CANDIDATES: [(&str, &[f32]); 10] = [
     ("off_like", &[0.0, 0.05, 0.2, 0.5]),
     ("track_sigma_m", &[0.0, 5.0, 10.0]),
     ("speed_tau_s", &[0.05, 0.3, 1.0]),
+    ("state_at", &[0.5, 0.75, 1.0]),
 ];
 
 fn get(cfg: &PlaceConfig, name: &str) -> f32 {
@@ -389,6 +391,7 @@ fn get(cfg: &PlaceConfig, name: &str) -> f32 {
         "off_like" => cfg.off_like,
         "track_sigma_m" => cfg.track_sigma_m,
         "speed_tau_s" => cfg.speed_tau_s,
+        "state_at" => cfg.state_at,
         _ => unreachable!("a name of CANDIDATES"),
     }
 }
@@ -411,6 +414,7 @@ fn set(cfg: &mut PlaceConfig, name: &str, v: f32) {
         "off_like" => cfg.off_like = v,
         "track_sigma_m" => cfg.track_sigma_m = v,
         "speed_tau_s" => cfg.speed_tau_s = v,
+        "state_at" => cfg.state_at = v,
         _ => unreachable!("a name of CANDIDATES"),
     }
 }
@@ -541,20 +545,28 @@ impl<'t> LeftOut<'t> {
     }
 }
 
+/// Why the board cannot hold a map (None: it can), as
+/// [`crate::workflow::export::place_misfit`] says.
+pub type Misfit<'a> = dyn Fn(&PlaceFilter) -> Result<Option<String>> + 'a;
+
 /// Chooses the parameters not in `keep` on the survey: each in turn over
 /// a few values ([`CANDIDATES`]), twice round, by [`LeftOut::error`]
-/// (with `routes`, walks left out with their twins too).
+/// (with `routes`, walks left out with their twins too), among the maps
+/// of the whole survey that the board holds (`misfit`: the places' spacing
+/// and merge radius make the map; a map the board cannot hold is not
+/// tried).
 /// Returns the config and a line saying what was chosen (the config as
 /// given where the survey has fewer than two walks).
 ///
 /// # Errors
-/// As [`LeftOut`].
+/// As [`LeftOut`] and `misfit`.
 pub fn fit(
     traces: &[OwnedTrace],
     attitude: AttitudeSource,
     base: PlaceConfig,
     keep: &[String],
     routes: bool,
+    misfit: &Misfit<'_>,
 ) -> Result<(PlaceConfig, String)> {
     base.validate()?;
     let as_given = || {
@@ -571,6 +583,8 @@ pub fn fit(
     };
     let first = best;
     let mut cfg = base;
+    // The values not tried, each with the first reason.
+    let mut skipped: Vec<(String, String)> = Vec::new();
     for _ in 0..2 {
         for (name, values) in CANDIDATES {
             if keep.iter().any(|k| k == name) {
@@ -587,6 +601,15 @@ pub fn fit(
                 if c == cfg {
                     continue;
                 }
+                if (c.spacing_m, c.merge_m) != (cfg.spacing_m, cfg.merge_m) {
+                    if let Some(why) = misfit(&PlaceFilter::build(traces, attitude, c)?)? {
+                        let key = format!("{name}={v}");
+                        if !skipped.iter().any(|(k, _)| *k == key) {
+                            skipped.push((key, why));
+                        }
+                        continue;
+                    }
+                }
                 if let Some(e) = survey.error(c)? {
                     if e < best {
                         best = e;
@@ -599,12 +622,24 @@ pub fn fit(
     Ok((
         cfg,
         format!(
-            "chosen on the survey (each walk left out{}, as walked and backwards facing the way walked): {best:.2} m, the defaults' {first:.2} m: --no-fit{}",
+            "chosen on the survey (each walk left out{}, as walked and backwards facing the way walked): {best:.2} m, the defaults' {first:.2} m{}: --no-fit{}",
             if routes { ", and with its twins" } else { "" },
+            if skipped.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " (not tried, the board cannot hold the map: {})",
+                    skipped
+                        .iter()
+                        .map(|(k, why)| format!("{k} ({why})"))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                )
+            },
             CANDIDATES
                 .iter()
                 .map(|(name, _)| format!(" --set {name}={}", get(&cfg, name)))
-                .collect::<String>()
+                .collect::<String>(),
         ),
     ))
 }

@@ -304,6 +304,7 @@ fn the_fit_keeps_a_merge_radius_set_by_hand_when_it_moves_the_spacing() {
         base,
         &keep,
         false,
+        &|_| Ok(None),
     )
     .unwrap();
     assert_eq!(chosen.merge_m, 0.8, "{line}");
@@ -315,5 +316,60 @@ fn the_fit_keeps_a_merge_radius_set_by_hand_when_it_moves_the_spacing() {
         },
         base,
         "only the spacing may move: {line}"
+    );
+}
+
+/// The fit tries no map the board cannot hold: with a board that holds
+/// fewer states than the finest spacing's map has, that spacing is not
+/// chosen, and the line says it was not tried and why.
+#[test]
+fn the_fit_tries_no_map_the_board_cannot_hold() {
+    use magloc_train::placefilter::{fit, PlaceConfig, PlaceFilter, CANDIDATES};
+    let survey = split(
+        r#"["IPIN2023_T3_TrainingTrial21_repetition01.txt", "IPIN2023_T3_TrainingTrial21_repetition02.txt"]"#,
+        r#"["IPIN2023_T3_TrainingTrial22_repetition03.txt"]"#,
+    )
+    .0;
+    let attitude = magloc_train::dataset::AttitudeSource::Mahony;
+    let finest = CANDIDATES[0].1[0];
+    // The fit's maps: its merge radius keeps its share of the spacing.
+    let d = PlaceConfig::default();
+    let at = |spacing_m: f32| {
+        let c = PlaceConfig {
+            spacing_m,
+            merge_m: spacing_m * d.merge_m / d.spacing_m,
+            ..d
+        };
+        PlaceFilter::build(&survey, attitude, c).unwrap().len()
+    };
+    let (fine, default) = (at(finest), at(d.spacing_m));
+    assert!(
+        fine > default,
+        "{fine} states at {finest} m, {default} at the default"
+    );
+    // Everything but the spacing kept.
+    let keep: Vec<String> = CANDIDATES
+        .iter()
+        .map(|(name, _)| name.to_string())
+        .filter(|name| name != "spacing_m")
+        .collect();
+    let misfit = |pf: &PlaceFilter| {
+        Ok((pf.len() >= fine).then(|| format!("{} states, the board holds fewer", pf.len())))
+    };
+    let (chosen, line) = fit(
+        &survey,
+        attitude,
+        PlaceConfig::default(),
+        &keep,
+        false,
+        &misfit,
+    )
+    .unwrap();
+    assert_ne!(chosen.spacing_m, finest, "{line}");
+    assert!(
+        line.contains(&format!(
+            "not tried, the board cannot hold the map: spacing_m={finest}"
+        )),
+        "{line}"
     );
 }

@@ -134,12 +134,16 @@ fn locate(
         pc
     } else {
         let started = std::time::Instant::now();
+        // The maps the board holds, as `magloc export` asks.
+        let misfit =
+            |pf: &PlaceFilter| magloc_train::workflow::export::place_misfit(cfg, train, pf);
         let (pc, line) = magloc_train::placefilter::fit(
             train,
             cfg.features.attitude,
             pc,
             &keep,
             args.fit_routes,
+            &misfit,
         )?;
         println!("  ({:.0} s) {line}", started.elapsed().as_secs_f64());
         pc

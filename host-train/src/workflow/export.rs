@@ -9,6 +9,7 @@ use std::path::PathBuf;
 use anyhow::Context as _;
 
 use crate::dataset::{Dataset, WindowSpec};
+use crate::import::OwnedTrace;
 use crate::inference::Model;
 
 /// What to export (`magloc export`'s arguments).
@@ -160,6 +161,101 @@ enum Made {
     Floor(crate::floor::Floor),
 }
 
+/// What a localiser's file takes from its survey besides the map: the
+/// features, the rate, the origin, the mean position and the site.
+struct Survey<'c> {
+    cfg: &'c crate::config::Config,
+    features: magloc_shared::FeatureSpec,
+    rate: f32,
+    origin: Option<magloc_shared::format::trace::Geodetic>,
+    mean: [f32; 2],
+    site: crate::site::SiteInfo,
+}
+
+impl<'c> Survey<'c> {
+    /// The facts of `cfg`'s survey `tr`.
+    ///
+    /// # Errors
+    /// The config's features, a survey without ground truth, its site.
+    fn of(cfg: &'c crate::config::Config, tr: &[OwnedTrace]) -> anyhow::Result<Self> {
+        let rate = tr
+            .first()
+            .map_or(cfg.data.rate as f32, |t| t.sample_rate_hz);
+        let origin = tr.iter().find_map(|t| t.origin);
+        let positions: Vec<[f32; 2]> = tr
+            .iter()
+            .flat_map(|t| t.samples.iter().filter_map(|s| s.position))
+            .collect();
+        anyhow::ensure!(
+            !positions.is_empty(),
+            "the survey has no ground truth to build a map from"
+        );
+        let n = positions.len() as f32;
+        let mean = [
+            positions.iter().map(|p| p[0]).sum::<f32>() / n,
+            positions.iter().map(|p| p[1]).sum::<f32>() / n,
+        ];
+        Ok(Survey {
+            cfg,
+            features: cfg.feature_spec()?,
+            rate,
+            origin,
+            mean,
+            site: crate::site::SiteInfo::of_survey(tr)?,
+        })
+    }
+
+    /// The weight file of `m`.
+    ///
+    /// # Errors
+    /// As [`crate::quantize::export_localiser`].
+    fn file(&self, m: &Made) -> anyhow::Result<Vec<u8>> {
+        use magloc_shared::pipeline::attitude::MahonyConfig;
+        let (pm, fm, place, mahony) = match m {
+            Made::Places(pf) => (None, None, Some(pf.view()), MahonyConfig::default()),
+            Made::Path(pm) => (Some(pm.view()), None, None, MahonyConfig::default()),
+            Made::Floor(fl) => (None, Some(fl.map()), None, fl.mahony),
+        };
+        crate::quantize::export_localiser(
+            &self.cfg.name,
+            self.rate,
+            self.features.clone(),
+            self.origin,
+            self.mean,
+            pm,
+            fm,
+            place,
+            mahony,
+        )
+        .and_then(|b| crate::site::stamp(&b, &self.site))
+    }
+
+    /// Why the board cannot hold the file of `m` (None: it can).
+    ///
+    /// # Errors
+    /// As [`Survey::file`].
+    fn misfit(&self, m: &Made) -> anyhow::Result<Option<String>> {
+        let bytes = self.file(m)?;
+        let w = magloc_shared::format::weights::Weights::from_bytes(&bytes)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(crate::fit::board_misfit(&w, bytes.len()))
+    }
+}
+
+/// Why the board cannot hold the place filter `pf` made from `cfg`'s
+/// survey `tr`, in the file `magloc export` would write (None: it can):
+/// what [`crate::placefilter::fit`] asks of each map it tries.
+///
+/// # Errors
+/// As [`localiser_file`].
+pub fn place_misfit(
+    cfg: &crate::config::Config,
+    tr: &[OwnedTrace],
+    pf: &crate::placefilter::PlaceFilter,
+) -> anyhow::Result<Option<String>> {
+    Survey::of(cfg, tr)?.misfit(&Made::Places(pf.clone()))
+}
+
 /// [`export_localiser`], with a line saying which localiser the file holds
 /// and, where the survey chose it, each candidate's survey error.
 ///
@@ -170,38 +266,25 @@ pub fn localiser_file(
     localiser: Option<crate::floor::Localiser>,
 ) -> anyhow::Result<(Vec<u8>, String)> {
     use crate::floor::Localiser;
-    use magloc_shared::pipeline::attitude::MahonyConfig;
     let cfg = crate::config::Config::read(config)?;
     let (tr, _) = crate::split::load_split(&cfg)?;
-    let features = cfg.feature_spec()?;
     let attitude = cfg.features.attitude;
-    let rate = tr
-        .first()
-        .map_or(cfg.data.rate as f32, |t| t.sample_rate_hz);
-    let origin = tr.iter().find_map(|t| t.origin);
-    let positions: Vec<[f32; 2]> = tr
-        .iter()
-        .flat_map(|t| t.samples.iter().filter_map(|s| s.position))
-        .collect();
-    anyhow::ensure!(
-        !positions.is_empty(),
-        "{}: the survey has no ground truth to build a map from",
-        config.display()
-    );
-    let n = positions.len() as f32;
-    let mean = [
-        positions.iter().map(|p| p[0]).sum::<f32>() / n,
-        positions.iter().map(|p| p[1]).sum::<f32>() / n,
-    ];
-    let site =
-        crate::site::SiteInfo::of_survey(&tr).with_context(|| format!("{}", config.display()))?;
+    let survey = Survey::of(&cfg, &tr).with_context(|| format!("{}", config.display()))?;
     let plan = cfg.floor_plan_dir();
     let make = |l: Localiser| -> anyhow::Result<Made> {
         Ok(match l {
             Localiser::Places => {
                 let started = std::time::Instant::now();
-                let (pc, line) =
-                    crate::placefilter::fit(&tr, attitude, cfg.places, &cfg.places_set, false)?;
+                let fits =
+                    |pf: &crate::placefilter::PlaceFilter| survey.misfit(&Made::Places(pf.clone()));
+                let (pc, line) = crate::placefilter::fit(
+                    &tr,
+                    attitude,
+                    cfg.places,
+                    &cfg.places_set,
+                    false,
+                    &fits,
+                )?;
                 eprintln!(
                     "place filter: ({:.0} s) {line}",
                     started.elapsed().as_secs_f64()
@@ -237,25 +320,7 @@ pub fn localiser_file(
             }
         })
     };
-    let file = |m: &Made| -> anyhow::Result<Vec<u8>> {
-        let (pm, fm, place, mahony) = match m {
-            Made::Places(pf) => (None, None, Some(pf.view()), MahonyConfig::default()),
-            Made::Path(pm) => (Some(pm.view()), None, None, MahonyConfig::default()),
-            Made::Floor(fl) => (None, Some(fl.map()), None, fl.mahony),
-        };
-        crate::quantize::export_localiser(
-            &cfg.name,
-            rate,
-            features.clone(),
-            origin,
-            mean,
-            pm,
-            fm,
-            place,
-            mahony,
-        )
-        .and_then(|b| crate::site::stamp(&b, &site))
-    };
+    let file = |m: &Made| survey.file(m);
     let which = localiser.unwrap_or(cfg.floor.localiser);
     if which != Localiser::Auto {
         let bytes = file(&make(which)?)?;

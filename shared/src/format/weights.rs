@@ -22,7 +22,10 @@ use crate::FeatureSpec;
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// The newest layout version this code reads and writes. A file is written
-/// at the oldest version that holds it ([`Weights::layout_version`]): 8 for
+/// at the oldest version that holds it ([`Weights::layout_version`]): 9 for
+/// a place map whose states put the walker elsewhere than halfway to the
+/// next place ([`crate::pipeline::placefilter::PlaceParams::state_at`], an
+/// `f32` stored after the tilt limit), 8 for
 /// a step model that refuses handling
 /// ([`crate::pipeline::pdr::PdrParams::max_tilt_rate`], an `f32` stored
 /// after the place map), 7 for
@@ -33,7 +36,7 @@ pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so that
 /// a build that reads an older version names a file it cannot run by its
 /// version.
-pub const VERSION: u16 = 8;
+pub const VERSION: u16 = 9;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -560,6 +563,18 @@ impl<'a> Weights<'a> {
                 None => return Err(WeightError::Shape("pdr.max_tilt_rate")),
             }
         }
+        if version >= 9 {
+            // Where the place map's states put the walker follows the
+            // tilt limit.
+            let (at, l) =
+                postcard::take_from_bytes::<f32>(left).map_err(|_| WeightError::Malformed)?;
+            left = l;
+            match &mut w.place_map {
+                Some(m) => m.params.state_at = at,
+                None if at == 0.0 => {}
+                None => return Err(WeightError::Shape("place_map.state_at")),
+            }
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -573,12 +588,18 @@ impl<'a> Weights<'a> {
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: 8 for a step model with a tilt limit, 7
+    /// writer puts in `version`: 9 for a place map whose states are not
+    /// halfway, 8 for a step model with a tilt limit, 7
     /// for a place filter's map, 6 for a file
     /// with a [`Site`], 5 for a path map with turns, 4 for a
     /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self.max_tilt_rate() != 0.0 {
+        if self
+            .place_map
+            .is_some_and(|m| m.params.state_at != crate::pipeline::placefilter::HALFWAY)
+        {
+            9
+        } else if self.max_tilt_rate() != 0.0 {
             8
         } else if self.place_map.is_some() {
             7
@@ -858,6 +879,10 @@ impl<'a> Weights<'a> {
         }
         if self.version >= 8 {
             out.extend(postcard::to_stdvec(&self.max_tilt_rate())?);
+        }
+        if self.version >= 9 {
+            let at = self.place_map.map_or(0.0, |m| m.params.state_at);
+            out.extend(postcard::to_stdvec(&at)?);
         }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
@@ -1189,6 +1214,43 @@ pub(crate) mod tests {
         assert_eq!(
             Weights::from_bytes(&alone),
             Err(WeightError::Shape("pdr.max_tilt_rate"))
+        );
+
+        // States that put the walker at the next place are version 9: the
+        // share is stored after the tilt limit and read back into the map;
+        // a version 8 file's map puts it halfway.
+        let mut ahead = gated.clone();
+        ahead.place_map.as_mut().unwrap().params.state_at = 1.0;
+        assert_eq!(gated.layout_version(), 8);
+        assert_eq!(ahead.layout_version(), 9);
+        ahead.version = 9;
+        let v9 = ahead.to_bytes().unwrap();
+        assert_eq!(v9.len(), v8.len() + 4);
+        let back = Weights::from_bytes(&v9).unwrap();
+        assert_eq!(back.place_map.unwrap().params.state_at, 1.0);
+        assert_eq!(back, ahead);
+        let old = Weights::from_bytes(&v8).unwrap();
+        assert_eq!(
+            old.place_map.unwrap().params.state_at,
+            crate::pipeline::placefilter::HALFWAY
+        );
+        // Out of range, by name; a share with no place map too.
+        let mut bad = ahead.clone();
+        bad.place_map.as_mut().unwrap().params.state_at = 1.5;
+        refused(&bad, WeightError::BadValue("place_map.state_at"));
+        let mut no_map = Weights {
+            version: 9,
+            ..w.clone()
+        };
+        no_map.place_map = None;
+        let mut alone = no_map.to_bytes().unwrap();
+        alone.truncate(alone.len() - 8);
+        alone.extend(postcard::to_stdvec(&1.0f32).unwrap());
+        let crc = crate::format::crc::crc32(&alone);
+        alone.extend(crc.to_le_bytes());
+        assert_eq!(
+            Weights::from_bytes(&alone),
+            Err(WeightError::Shape("place_map.state_at"))
         );
     }
 

@@ -90,6 +90,13 @@ pub struct PlaceParams {
     pub fix_sigma_m: f32,
     /// The estimate averages the places this near the most probable one.
     pub mode_radius_m: f32,
+    /// Where a state puts the walker along the stretch from its place to
+    /// the one it heads to: 0.5 halfway (every file before version 9), 1
+    /// at that place ([`PlaceMap::state_pos`]). Not in the serde layout:
+    /// the weight file carries it after the maps
+    /// (`crate::format::weights`).
+    #[serde(skip, default = "halfway")]
+    pub state_at: f32,
     /// Time constant of the walk's field offset, seconds (0: off).
     pub bias_tau_s: f32,
     /// Largest offset followed, in the field's own unit.
@@ -98,6 +105,13 @@ pub struct PlaceParams {
     pub mean: [f32; 2],
     /// Their standard deviations.
     pub std: [f32; 2],
+}
+
+/// [`PlaceParams::state_at`] of a file before version 9: halfway.
+pub const HALFWAY: f32 = 0.5;
+
+fn halfway() -> f32 {
+    HALFWAY
 }
 
 /// A map of places, borrowed from a weight file.
@@ -277,6 +291,9 @@ impl PlaceMap<'_> {
         }
         if !(p.bias_max.is_finite() && p.bias_max >= 0.0) {
             return Err(MapError::BadValue("place_map.bias_max"));
+        }
+        if !(p.state_at.is_finite() && (0.0..=1.0).contains(&p.state_at)) {
+            return Err(MapError::BadValue("place_map.state_at"));
         }
         Ok(())
     }
@@ -610,15 +627,18 @@ impl PlaceMap<'_> {
         self.mode(p).0
     }
 
-    /// Where state `s` puts the walker: at the place it heads to. (A state
-    /// is the stretch from its place to that one; the field that picks it
-    /// is a block's mean, from half a block back, matched against places'
-    /// fields centred on them. Put halfway along the stretch, as it was
-    /// first, the estimate lagged the walker: 0.26 m median along the way
-    /// on IPIN floor 0, and the survey's own walks, each left out, located
-    /// worse on every survey but Aalto's; see the README.)
-    pub fn state_pos(&self, s: usize) -> [f32; 2] {
-        self.pos(u16_at(self.next, s))
+    /// Where state `s` (at place `i`) puts the walker: `state_at` of the
+    /// way from `i` to the place it heads to ([`PlaceParams::state_at`],
+    /// chosen on the survey). The field that picks a state is a block's
+    /// mean, from half a block back, matched against places' fields
+    /// centred on them; how far past its place that leaves the walker
+    /// depends on the walker (on IPIN floor 0 halfway lagged by 0.26 m
+    /// median along the way, and the survey chooses the next place; a
+    /// robot at its survey's speed is better halfway).
+    pub fn state_pos(&self, s: usize, i: usize) -> [f32; 2] {
+        let (a, b) = (self.pos(i), self.pos(u16_at(self.next, s)));
+        let f = self.params.state_at;
+        [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]
     }
 
     /// The mass of place `i`'s states.
@@ -646,12 +666,12 @@ impl PlaceMap<'_> {
         let c = self.pos(best.0);
         let r2 = self.params.mode_radius_m * self.params.mode_radius_m;
         let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
-        for (s, &m) in p[..self.len()].iter().enumerate() {
-            let q = self.state_pos(s);
+        for (s, i) in self.each() {
+            let q = self.state_pos(s, i);
             if dist2(q, c) <= r2 {
-                sx += m * q[0];
-                sy += m * q[1];
-                sw += m;
+                sx += p[s] * q[0];
+                sy += p[s] * q[1];
+                sw += p[s];
             }
         }
         if sw > 0.0 {
@@ -847,6 +867,7 @@ pub(crate) mod tests {
             start_sigma_m: 3.0,
             fix_sigma_m: 6.0,
             mode_radius_m: 2.0,
+            state_at: HALFWAY,
             bias_tau_s: 0.0,
             bias_max: 0.0,
             mean: [0.0; 2],
@@ -1015,15 +1036,19 @@ pub(crate) mod tests {
     }
 
     #[test]
-    fn a_state_puts_the_walker_at_the_place_it_heads_to() {
+    fn a_state_puts_the_walker_its_share_of_the_way_to_the_place_it_heads_to() {
         let c = corridor(10);
-        let m = map(&c);
         // Place 3 (at 1.5 m, places 0.5 m apart): its two states, one
         // heading to each neighbour.
-        let xs: Vec<f32> = m.states_of(3).map(|s| m.state_pos(s)[0]).collect();
-        assert_eq!(xs.len(), 2);
-        assert!(xs.iter().any(|x| (x - 1.0).abs() < 0.01), "{xs:?}");
-        assert!(xs.iter().any(|x| (x - 2.0).abs() < 0.01), "{xs:?}");
+        let mut m = map(&c);
+        for (at, want) in [(HALFWAY, [1.25, 1.75]), (1.0, [1.0, 2.0])] {
+            m.params.state_at = at;
+            let xs: Vec<f32> = m.states_of(3).map(|s| m.state_pos(s, 3)[0]).collect();
+            assert_eq!(xs.len(), 2);
+            for w in want {
+                assert!(xs.iter().any(|x| (x - w).abs() < 0.01), "{at}: {xs:?}");
+            }
+        }
     }
 
     #[test]
