@@ -277,16 +277,21 @@ fn the_place_filter_in_a_weight_file_gives_the_host_filter_s_positions_bit_for_b
     }
 }
 
+/// A small survey for the fit's tests: IPIN floor -2's trial 21, reps 1-2.
+fn fit_survey() -> Vec<magloc_train::import::OwnedTrace> {
+    split(
+        r#"["IPIN2023_T3_TrainingTrial21_repetition01.txt", "IPIN2023_T3_TrainingTrial21_repetition02.txt"]"#,
+        r#"["IPIN2023_T3_TrainingTrial22_repetition03.txt"]"#,
+    )
+    .0
+}
+
 /// A merge radius set by hand stays as set while the fit moves the places'
 /// spacing (the fit scales its own merge radius with the spacing).
 #[test]
 fn the_fit_keeps_a_merge_radius_set_by_hand_when_it_moves_the_spacing() {
     use magloc_train::placefilter::{fit, PlaceConfig, CANDIDATES};
-    let survey = split(
-        r#"["IPIN2023_T3_TrainingTrial21_repetition01.txt", "IPIN2023_T3_TrainingTrial21_repetition02.txt"]"#,
-        r#"["IPIN2023_T3_TrainingTrial22_repetition03.txt"]"#,
-    )
-    .0;
+    let survey = fit_survey();
     let base = PlaceConfig {
         merge_m: 0.8,
         ..PlaceConfig::default()
@@ -325,11 +330,7 @@ fn the_fit_keeps_a_merge_radius_set_by_hand_when_it_moves_the_spacing() {
 #[test]
 fn the_fit_tries_no_map_the_board_cannot_hold() {
     use magloc_train::placefilter::{fit, PlaceConfig, PlaceFilter, CANDIDATES};
-    let survey = split(
-        r#"["IPIN2023_T3_TrainingTrial21_repetition01.txt", "IPIN2023_T3_TrainingTrial21_repetition02.txt"]"#,
-        r#"["IPIN2023_T3_TrainingTrial22_repetition03.txt"]"#,
-    )
-    .0;
+    let survey = fit_survey();
     let attitude = magloc_train::dataset::AttitudeSource::Mahony;
     let finest = CANDIDATES[0].1[0];
     // The fit's maps: its merge radius keeps its share of the spacing.

@@ -180,15 +180,17 @@ fn the_place_filter_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     let text = std::fs::read_to_string(&src).unwrap()
         + "\n[places]\nsigma = 0.7\nturn_sigma = 0.15\nmerge_m = 0.5\np_turn_round = 0.03\n\
            heading_kappa = 4.0\noff_like = 0.0\ntrack_sigma_m = 0.0\nspeed_tau_s = 1.0\n\
-           spacing_m = 0.5\n";
+           spacing_m = 0.5\nturn_blocks = 3\nstate_at = 1.0\n";
     let m = localiser_of(text, "places.toml", Localiser::Places, dir.path());
     let w = m.weights();
     assert!(w.place_map.is_some() && w.path_map.is_none() && w.floor_map.is_none());
     assert!(matches!(w.head, magloc_shared::format::weights::Head::None));
-    // Version 8: the step model refuses the phone's handling (IPIN's
-    // calibration figure, before the walk), and the board does too.
-    assert_eq!(w.version, 8);
+    // Version 9: the step model refuses the phone's handling (IPIN's
+    // calibration figure, before the walk), and the board does too (version
+    // 8), and the states put the walker at the next place.
+    assert_eq!(w.version, 9);
     assert!(w.max_tilt_rate() > 0.0, "{}", w.max_tilt_rate());
+    assert_eq!(w.place_map.unwrap().params.state_at, 1.0);
     let traces = [walk(2, 60.0, &m)];
     let noisy = same_bits(&m, &traces, Start::Noisy);
     let nowhere = same_bits(&m, &traces, Start::Unknown);
@@ -717,8 +719,12 @@ fn a_bad_slot_b_leaves_the_board_on_slot_a_and_says_why() {
     let sign = |b: &[u8]| signed(b, 1);
     let mut flipped = good.clone();
     flipped[good.len() / 2] ^= 0x04;
+    // The version varint right after the magic: the one after the newest
+    // this build reads.
+    let future = magloc_shared::format::weights::VERSION + 1;
     let mut version = good.clone();
-    version[8] = 9; // the version varint right after the magic
+    version[8] = u8::try_from(future).unwrap();
+    let unsupported = format!("Refused(UnsupportedVersion({future}))");
     let cut = good[..good.len() / 3].to_vec();
     // Shapes beyond the board's buffers: a window of 1000 readings.
     let big = {
@@ -757,7 +763,7 @@ fn a_bad_slot_b_leaves_the_board_on_slot_a_and_says_why() {
         (
             "a future version",
             image_with_b(&sign(&good), &sign(&version), none),
-            "Refused(UnsupportedVersion(9))",
+            unsupported.as_str(),
         ),
         (
             "a model too large for the build",

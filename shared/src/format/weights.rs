@@ -1201,18 +1201,8 @@ pub(crate) mod tests {
         let mut bad = gated.clone();
         bad.place_map.as_mut().unwrap().params.pdr.max_tilt_rate = -1.0;
         refused(&bad, WeightError::BadValue("place_map.pdr"));
-        let mut no_map = Weights {
-            version: 8,
-            ..w.clone()
-        };
-        no_map.place_map = None;
-        let mut alone = no_map.to_bytes().unwrap();
-        alone.truncate(alone.len() - 8);
-        alone.extend(postcard::to_stdvec(&1.25f32).unwrap());
-        let crc = crate::format::crc::crc32(&alone);
-        alone.extend(crc.to_le_bytes());
         assert_eq!(
-            Weights::from_bytes(&alone),
+            Weights::from_bytes(&last_field_without_a_map(&w, 8, 1.25)),
             Err(WeightError::Shape("pdr.max_tilt_rate"))
         );
 
@@ -1238,20 +1228,27 @@ pub(crate) mod tests {
         let mut bad = ahead.clone();
         bad.place_map.as_mut().unwrap().params.state_at = 1.5;
         refused(&bad, WeightError::BadValue("place_map.state_at"));
+        assert_eq!(
+            Weights::from_bytes(&last_field_without_a_map(&w, 9, 1.0)),
+            Err(WeightError::Shape("place_map.state_at"))
+        );
+    }
+
+    /// `w` without its place map as a file of `version`, its last field
+    /// before the CRC (that version's own) set to `value`, the CRC made
+    /// again: a value that belongs to a map the file does not hold.
+    fn last_field_without_a_map(w: &Weights<'_>, version: u16, value: f32) -> Vec<u8> {
         let mut no_map = Weights {
-            version: 9,
+            version,
             ..w.clone()
         };
         no_map.place_map = None;
-        let mut alone = no_map.to_bytes().unwrap();
-        alone.truncate(alone.len() - 8);
-        alone.extend(postcard::to_stdvec(&1.0f32).unwrap());
-        let crc = crate::format::crc::crc32(&alone);
-        alone.extend(crc.to_le_bytes());
-        assert_eq!(
-            Weights::from_bytes(&alone),
-            Err(WeightError::Shape("place_map.state_at"))
-        );
+        let mut bytes = no_map.to_bytes().unwrap();
+        bytes.truncate(bytes.len() - 8);
+        bytes.extend(postcard::to_stdvec(&value).unwrap());
+        let crc = crate::format::crc::crc32(&bytes);
+        bytes.extend(crc.to_le_bytes());
+        bytes
     }
 
     #[test]
