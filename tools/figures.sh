@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Regenerates a README table from its own commands and prints it; with
-# --check, compares it with the README's copy of the table (between
-# `<!-- figures:NAME -->` and `<!-- /figures:NAME -->`) and fails on any
-# difference beyond the printed precision.
+# Regenerates a table of the README or of docs/ from its own commands and
+# prints it; with --check, compares it with the page's copy of the table
+# (between `<!-- figures:NAME -->` and `<!-- /figures:NAME -->`, on exactly
+# one page of README.md and docs/*.md) and fails on any difference beyond
+# the printed precision.
 #
 #   tools/figures.sh aalto [--ci] [--check] [--data DIR] [--out DIR]
 #
@@ -118,17 +119,19 @@ case $table in
 esac
 
 if $check; then
-    python3 - "$table" "$out/$table.md" README.md <<'PY'
+    python3 - "$table" "$out/$table.md" README.md docs/*.md <<'PY'
 import re, sys
-name, fresh, readme = sys.argv[1:4]
-text = open(readme).read()
-m = re.search(rf"<!-- figures:{name} -->\n(.*?)<!-- /figures:{name} -->", text, re.S)
-assert m, f"README.md has no figures:{name} block"
+name, fresh, pages = sys.argv[1], sys.argv[2], sys.argv[3:]
+found = [(p, m) for p in pages
+         for m in [re.search(rf"<!-- figures:{name} -->\n(.*?)<!-- /figures:{name} -->", open(p).read(), re.S)]
+         if m]
+assert len(found) == 1, f"{len(found)} pages of {pages} have a figures:{name} block (one must)"
+readme, m = found[0]
 want = [l for l in m.group(1).splitlines() if l.startswith("|")]
 got = [l for l in open(fresh).read().splitlines() if l.startswith("|")]
 num = re.compile(r"-?[0-9]+\.[0-9]+")
 bad = []
-assert len(want) == len(got), f"{len(got)} table lines, the README has {len(want)}"
+assert len(want) == len(got), f"{len(got)} table lines, {readme} has {len(want)}"
 def same(a, b):
     na, nb = [float(v) for v in num.findall(a)], [float(v) for v in num.findall(b)]
     return num.sub("#", a) == num.sub("#", b) and all(abs(x - y) <= 0.0051 for x, y in zip(na, nb))
@@ -139,7 +142,7 @@ for w, g in zip(want, got):
         for x, y in zip(a.split(" / "), b.split(" / ")):
             if y.strip() != "-" and not same(x.strip(), y.strip()):
                 bad.append((w, g))
-assert not bad, "figures differ from the README:\n" + "\n".join(f"  README {a!r}\n  now    {b!r}" for a, b in bad)
-print(f"figures:{name}: the README's table is reproduced ({len(got)} lines)")
+assert not bad, f"figures differ from {readme}:\n" + "\n".join(f"  page {a!r}\n  now  {b!r}" for a, b in bad)
+print(f"figures:{name}: {readme}'s table is reproduced ({len(got)} lines)")
 PY
 fi

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The floor localiser's README table (section "Localising any walk"): each
+# The floor localiser's table (docs/localisers.md, "Localising any walk"): each
 # protocol with the field as the survey decides (auto), off and on, five
 # start draws each; dead reckoning alone beside it; then the same with the
 # filter's fixed motion noise (fit_motion = false). Prints the lines the

@@ -1,6 +1,6 @@
 //! The shared attitude filter against the phones' own orientation on slices
-//! of real recordings. The bounds are loose (the full figures are in the
-//! README, from `magloc attitude`), but a wrong frame convention, an inverted
+//! of real recordings. The bounds are loose (the full figures are in
+//! docs/traces.md, from `magloc attitude`), but a wrong frame convention, an inverted
 //! quaternion or a sign error in the corrections breaks them by far.
 
 mod common;

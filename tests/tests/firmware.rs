@@ -544,7 +544,7 @@ fn a_recording_without_an_imu_runs_alike_on_the_host_and_the_board() {
     // A 7 s window every second.
     assert!(board.len() >= 50, "{} positions", board.len());
     let e = magloc_train::eval::Errors::of(&board, &truth);
-    // The whole of sequence 5 gives 0.88 m (README); predicting the
+    // The whole of sequence 5 gives 0.88 m (docs/alignment.md); predicting the
     // training mean gives 1.1 m on this square.
     assert!(e.mean < 1.5, "mean error {:.2} m", e.mean);
 }
@@ -569,7 +569,7 @@ fn a_sensor_in_its_own_unit_is_aligned_alike_on_the_host_and_the_board() {
         Method::Linear,
     )
     .unwrap();
-    // The README's residual: 56.14 -> 8.12 held out.
+    // docs/alignment.md's residual: 56.14 -> 8.12 held out.
     assert!(
         a.before.1 > 40.0 && a.after.1 < 10.0,
         "{:?} -> {:?}",

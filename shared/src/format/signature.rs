@@ -20,7 +20,7 @@
 //!
 //! Verification is ed25519-compact's (built with `opt_size`): the smallest
 //! code of the maintained Ed25519 crates measured on the Cortex-M4F
-//! (README, "Signed weights").
+//! (`docs/security.md`, "Signed weights").
 
 /// The trailer's first 8 bytes.
 pub const MAGIC: [u8; 8] = *b"MLWSIG01";
