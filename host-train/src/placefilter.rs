@@ -313,7 +313,7 @@ impl PlaceFilter {
                 );
                 next += 1;
             }
-            out.push(view.estimate(&p, &off));
+            out.push(view.estimate(&p, &mut scratch, &off));
         }
         Ok(out)
     }

@@ -135,8 +135,7 @@ fn locate(
     } else {
         let started = std::time::Instant::now();
         // The maps the board holds, as `magloc export` asks.
-        let misfit =
-            |pf: &PlaceFilter| magloc_train::workflow::export::place_misfit(cfg, train, pf);
+        let misfit = magloc_train::workflow::export::place_misfit(cfg, train)?;
         let (pc, line) = magloc_train::placefilter::fit(
             train,
             cfg.features.attitude,

@@ -242,18 +242,20 @@ impl<'c> Survey<'c> {
     }
 }
 
-/// Why the board cannot hold the place filter `pf` made from `cfg`'s
-/// survey `tr`, in the file `magloc export` would write (None: it can):
-/// what [`crate::placefilter::fit`] asks of each map it tries.
+/// Why the board cannot hold a place filter made from `cfg`'s survey `tr`,
+/// in the file `magloc export` would write (None: it can): what
+/// [`crate::placefilter::fit`] asks of each map it tries. The survey's
+/// facts are taken once, for every map asked about.
 ///
 /// # Errors
-/// As [`localiser_file`].
-pub fn place_misfit(
-    cfg: &crate::config::Config,
+/// As [`localiser_file`], when the survey's facts are taken.
+pub fn place_misfit<'c>(
+    cfg: &'c crate::config::Config,
     tr: &[OwnedTrace],
-    pf: &crate::placefilter::PlaceFilter,
-) -> anyhow::Result<Option<String>> {
-    Survey::of(cfg, tr)?.misfit(&Made::Places(pf.clone()))
+) -> anyhow::Result<impl Fn(&crate::placefilter::PlaceFilter) -> anyhow::Result<Option<String>> + 'c>
+{
+    let survey = Survey::of(cfg, tr)?;
+    Ok(move |pf: &crate::placefilter::PlaceFilter| survey.misfit(&Made::Places(pf.clone())))
 }
 
 /// [`export_localiser`], with a line saying which localiser the file holds

@@ -724,7 +724,7 @@ impl<
             }
             Some(Fix {
                 index,
-                position: m.estimate(belief, &self.off),
+                position: m.estimate(belief, &mut rest[..self.layout.place_scratch], &self.off),
             })
         };
         self.localiser_done(t0, fix)

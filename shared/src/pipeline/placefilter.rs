@@ -572,7 +572,7 @@ impl PlaceMap<'_> {
             follow_offset(bias, z, expected, dt, par.bias_tau_s, par.bias_max, par.std);
         }
         if par.off_like > 0.0 && off.mass < ANCHOR_OFF {
-            let (at, sure) = self.mode(p);
+            let (at, sure) = self.mode(p, a);
             if sure >= ANCHOR_SURE * (1.0 - off.mass) {
                 off.pos = at;
                 off.walked = 0.0;
@@ -619,12 +619,13 @@ impl PlaceMap<'_> {
 
     /// The estimate: the off-map position where most of the mass is off
     /// the map, else the posterior mean of the places within
-    /// `mode_radius_m` of the most probable state's.
-    pub fn estimate(&self, p: &[f32], off: &OffMap) -> [f32; 2] {
+    /// `mode_radius_m` of the most probable place's (`scratch`: at least
+    /// [`PlaceMap::places`] values, the places' masses).
+    pub fn estimate(&self, p: &[f32], scratch: &mut [f32], off: &OffMap) -> [f32; 2] {
         if off.mass > 0.5 {
             return off.pos;
         }
-        self.mode(p).0
+        self.mode(p, scratch).0
     }
 
     /// Where state `s` (at place `i`) puts the walker: `state_at` of the
@@ -641,23 +642,24 @@ impl PlaceMap<'_> {
         [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]
     }
 
-    /// The mass of place `i`'s states.
-    fn place_mass(&self, p: &[f32], i: usize) -> f32 {
-        p[self.states_of(i)].iter().sum()
-    }
-
     /// The posterior mean of the states within `mode_radius_m` of the most
     /// probable place ([`PlaceMap::state_pos`]), and their mass. The most
     /// probable place is the one whose mass and its neighbours' is the
     /// largest, not the largest single state: a belief spread over the
     /// states of one stretch of corridor outweighs a sharper peak
-    /// elsewhere (without a start on IPIN floor 0, 1.75 -> 1.46 m).
-    fn mode(&self, p: &[f32]) -> ([f32; 2], f32) {
+    /// elsewhere (without a start on IPIN floor 0, 1.75 -> 1.46 m). Each
+    /// place's mass is added up once, into `mass` (at least
+    /// [`PlaceMap::places`] values).
+    fn mode(&self, p: &[f32], mass: &mut [f32]) -> ([f32; 2], f32) {
+        let mass = &mut mass[..self.places()];
+        for (i, m) in mass.iter_mut().enumerate() {
+            *m = p[self.states_of(i)].iter().sum();
+        }
         let mut best = (0usize, -1.0f32);
-        for i in 0..self.places() {
-            let mut m = self.place_mass(p, i);
+        for (i, &own) in mass.iter().enumerate() {
+            let mut m = own;
             for s in self.states_of(i) {
-                m += self.place_mass(p, u16_at(self.next, s));
+                m += mass[u16_at(self.next, s)];
             }
             if m > best.1 {
                 best = (i, m);
@@ -910,7 +912,7 @@ pub(crate) mod tests {
             m.step(
                 &mut p, &mut x, &mut y, &mut bias, &mut off, block, 1.0, 0.5, [0.0; 2],
             );
-            let e = m.estimate(&p, &off);
+            let e = m.estimate(&p, &mut x, &off);
             let t = m.pos(i);
             if k >= 8 {
                 worst = worst.max((e[0] - t[0]).hypot(e[1] - t[1]));
@@ -964,7 +966,7 @@ pub(crate) mod tests {
                 m.step(
                     &mut p, &mut x, &mut y, &mut bias, &mut off, block, 1.0, 0.5, *dir,
                 );
-                let e = m.estimate(&p, &off);
+                let e = m.estimate(&p, &mut x, &off);
                 let err = (e[0] - at[0]).hypot(e[1] - at[1]);
                 if k == 1 && at[1] > 3.0 {
                     worst_off = worst_off.max(err);
@@ -975,7 +977,7 @@ pub(crate) mod tests {
         assert!(worst_off < 1.0, "{worst_off} m off the map");
         // Back on the corridor and along it: the map has the walker again.
         assert!(off.mass < 0.5, "{}", off.mass);
-        let e = m.estimate(&p, &off);
+        let e = m.estimate(&p, &mut x, &off);
         assert!(
             (e[0] - at[0]).hypot(e[1] - at[1]) < 1.0,
             "{e:?} against {at:?}"
