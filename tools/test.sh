@@ -12,9 +12,9 @@ cargo fmt --all --check
 (cd firmware && cargo fmt --check)
 
 step "clippy (host workspace, firmware), warnings denied"
-cargo clippy --workspace --all-targets --locked -- -D warnings
-# magloc flash's debug probe (probe-rs), off in the default build.
-cargo clippy -p magloc-train --all-targets --features probe --locked -- -D warnings
+# With magloc flash's debug probe (probe-rs, off in the default build), so
+# that one run lints it too; the default build is compiled by the tests.
+cargo clippy --workspace --all-targets --features magloc-train/probe --locked -- -D warnings
 (cd firmware && cargo clippy --release --locked -- -D warnings)
 (cd firmware && cargo clippy --release --locked --bin nucleo --features nucleo -- -D warnings)
 

@@ -436,15 +436,34 @@ pub fn hypotheses(
     })
 }
 
-/// Predicted (red) against true (black) paths of every trace, over the
-/// floor's walkable cells (grey) when a floor map is given.
+/// An estimate farther than this from the truth is marked on the paths.
+pub const FAR_M: f64 = 2.0;
+
+/// What [`predicted_paths`] draws the paths over.
+#[derive(Clone, Copy)]
+pub enum Backdrop<'a> {
+    /// A blank grid.
+    Blank,
+    /// A floor map's walkable cells (the floor localiser's).
+    Floor(&'a magloc_shared::pipeline::floormap::FloorMap<'a>),
+    /// A simulated building's corridors.
+    Building(&'a Building),
+}
+
+/// The simulator's corridors drawn this wide (its walkers keep within a
+/// metre of a corridor's centre line).
+const CORRIDOR_M: f64 = 2.0;
+
+/// Estimated (red) against true (black) paths of every trace, each walk's
+/// start (a green dot) and the estimates more than [`FAR_M`] off (orange
+/// crosses), with a legend, over `backdrop` (grey).
 ///
 /// # Errors
 /// A drawing/encoding error naming the file.
 pub fn predicted_paths(
     ds: &crate::dataset::Dataset,
     pred: &[[f32; 2]],
-    floor: Option<&magloc_shared::pipeline::floormap::FloorMap<'_>>,
+    backdrop: Backdrop<'_>,
     path: &Path,
 ) -> Result<()> {
     atomic_png(path, |file| {
@@ -461,34 +480,90 @@ pub fn predicted_paths(
         root.fill(&WHITE).map_err(&e)?;
         let mut chart = framed(
             &root,
-            "true (black) and predicted (red) paths",
+            "true and estimated paths",
             ("x (m)", "y (m)"),
             lo[0]..hi[0],
             lo[1]..hi[1],
             true,
         )
         .map_err(&e)?;
-        if let Some(f) = floor {
-            chart.draw_series(walkable_cells(f, lo, hi)).map_err(&e)?;
+        let grey = RGBColor(225, 225, 225);
+        match backdrop {
+            Backdrop::Blank => {}
+            Backdrop::Floor(f) => {
+                chart.draw_series(walkable_cells(f, lo, hi)).map_err(&e)?;
+            }
+            Backdrop::Building(b) => {
+                // The plot is square and about 760 pixels across its data.
+                let px = (CORRIDOR_M * 760.0 / (hi[0] - lo[0])).round().max(2.0) as u32;
+                chart
+                    .draw_series(b.edges.iter().map(|&(i, k)| {
+                        let (p, q) = (b.nodes[i], b.nodes[k]);
+                        PathElement::new([(p[0], p[1]), (q[0], q[1])], grey.stroke_width(px))
+                    }))
+                    .map_err(&e)?;
+            }
         }
-        for tw in &ds.traces {
-            let truth: Vec<(f64, f64)> = tw
+        let far = RGBColor(230, 130, 0);
+        let start = RGBColor(0, 150, 60);
+        for (k, tw) in ds.traces.iter().enumerate() {
+            let pairs: Vec<((f64, f64), (f64, f64))> = tw
                 .windows
                 .iter()
-                .map(|&i| ds.windows[i].target)
-                .filter(|p| p[0].is_finite())
-                .map(|p| (p[0] as f64, p[1] as f64))
+                .map(|&i| (ds.windows[i].target, pred[i]))
+                .filter(|(t, _)| t[0].is_finite())
+                .map(|(t, p)| ((t[0] as f64, t[1] as f64), (p[0] as f64, p[1] as f64)))
                 .collect();
-            let guess: Vec<(f64, f64)> = tw
-                .windows
+            let truth = pairs.iter().map(|&(t, _)| t);
+            let guess = pairs.iter().map(|&(_, p)| p).filter(|p| p.0.is_finite());
+            let off = pairs
                 .iter()
-                .map(|&i| (pred[i][0] as f64, pred[i][1] as f64))
-                .collect();
-            chart
+                .filter(|(t, p)| (t.0 - p.0).hypot(t.1 - p.1) > FAR_M)
+                .map(|&(_, p)| p);
+            // One legend entry a kind: the first walk's series carry the labels.
+            let first = k == 0;
+            let s = chart
                 .draw_series(LineSeries::new(truth, BLACK.stroke_width(2)))
                 .map_err(&e)?;
-            chart
+            if first {
+                s.label("true path").legend(|(x, y)| {
+                    PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(2))
+                });
+            }
+            let s = chart
                 .draw_series(LineSeries::new(guess, RED.mix(0.6).stroke_width(1)))
+                .map_err(&e)?;
+            if first {
+                s.label("estimate")
+                    .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], RED.stroke_width(2)));
+            }
+            let s = chart
+                .draw_series(off.map(|p| Cross::new(p, 3, far.stroke_width(1))))
+                .map_err(&e)?;
+            if first {
+                s.label("estimate more than 2 m off")
+                    .legend(move |(x, y)| Cross::new((x + 9, y), 3, far.stroke_width(1)));
+            }
+            let s = chart
+                .draw_series(
+                    pairs
+                        .first()
+                        .map(|&(t, _)| Circle::new(t, 5, start.filled())),
+                )
+                .map_err(&e)?;
+            if first {
+                s.label("start")
+                    .legend(move |(x, y)| Circle::new((x + 9, y), 5, start.filled()));
+            }
+        }
+        if font() {
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .draw()
                 .map_err(&e)?;
         }
         root.present().map_err(&e)?;

@@ -96,16 +96,40 @@ pub fn end_all() {
 }
 
 /// `cmd`'s output as [`Command::output`] gives it, with stdout captured and
-/// stderr passed through to ours (so that cargo's progress shows), the
-/// child held while it runs.
+/// stderr passed through to ours line by line (so that cargo's progress
+/// shows), the child held while it runs. While the child is quiet for
+/// [`QUIET`] or longer, a line says so every [`QUIET`]: how long, and the
+/// last thing cargo said it was compiling (cargo names a crate when it
+/// starts it, and is silent while a crate or the firmware's link takes long).
 ///
 /// # Errors
 /// The OS's, starting or waiting for it.
 pub fn output_showing_stderr(cmd: &mut Command) -> std::io::Result<Output> {
+    output_with_quiet_notes(cmd, QUIET, &mut std::io::stderr())
+}
+
+/// How long a child may be quiet before [`output_showing_stderr`] says so.
+pub const QUIET: Duration = Duration::from_secs(10);
+
+/// What the child last printed, and when, shared with the thread that
+/// passes its stderr through.
+struct Heard {
+    at: Instant,
+    compiling: Option<String>,
+}
+
+/// [`output_showing_stderr`], with the quiet interval and where the lines go.
+fn output_with_quiet_notes(
+    cmd: &mut Command,
+    quiet: Duration,
+    out: &mut (dyn std::io::Write + Send),
+) -> std::io::Result<Output> {
+    use std::io::BufRead as _;
+    use std::sync::Arc;
     let mut child = cmd
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
+        .stderr(Stdio::piped())
         .spawn()?;
     let reader = child.stdout.take().map(|mut o| {
         std::thread::spawn(move || {
@@ -114,10 +138,67 @@ pub fn output_showing_stderr(cmd: &mut Command) -> std::io::Result<Output> {
             buf
         })
     });
+    let start = Instant::now();
+    let heard = Arc::new(Mutex::new(Heard {
+        at: start,
+        compiling: None,
+    }));
+    let (lines_tx, lines_rx) = std::sync::mpsc::channel::<String>();
+    let passer = child.stderr.take().map(|e| {
+        let heard = Arc::clone(&heard);
+        std::thread::spawn(move || {
+            for line in std::io::BufReader::new(e).lines() {
+                let Ok(line) = line else { break };
+                {
+                    let mut h = heard.lock().unwrap_or_else(|p| p.into_inner());
+                    h.at = Instant::now();
+                    if let Some(rest) = line.trim_start().strip_prefix("Compiling ") {
+                        h.compiling = Some(rest.to_string());
+                    }
+                }
+                if lines_tx.send(line).is_err() {
+                    break;
+                }
+            }
+        })
+    });
     let held = Held::new(child);
-    let status = held
-        .wait_for(None)?
-        .ok_or_else(|| std::io::Error::other("the child was killed"))?;
+    let mut noted = start;
+    let status = loop {
+        // The child's lines are written here, on this thread, between the notes.
+        while let Ok(line) = lines_rx.try_recv() {
+            let _ = writeln!(out, "{line}");
+        }
+        if let Some(s) = held.try_wait()? {
+            break s;
+        }
+        let (since, compiling) = {
+            let h = heard.lock().unwrap_or_else(|p| p.into_inner());
+            (h.at.max(noted).elapsed(), h.compiling.clone())
+        };
+        if since >= quiet {
+            let quiet_for = heard.lock().unwrap_or_else(|p| p.into_inner()).at.elapsed();
+            let _ = writeln!(
+                out,
+                "  ... {:.0} s in, quiet for {:.0} s; still at: {}",
+                start.elapsed().as_secs_f64(),
+                quiet_for.as_secs_f64(),
+                compiling
+                    .as_deref()
+                    .map_or("(nothing said yet)".to_string(), |c| format!(
+                        "Compiling {c}"
+                    )),
+            );
+            noted = Instant::now();
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    if let Some(t) = passer {
+        let _ = t.join();
+    }
+    while let Ok(line) = lines_rx.try_recv() {
+        let _ = writeln!(out, "{line}");
+    }
     let stdout = reader.and_then(|t| t.join().ok()).unwrap_or_default();
     Ok(Output {
         status,
@@ -136,6 +217,31 @@ mod tests {
         let o = output_showing_stderr(Command::new("sh").args(["-c", "echo out; exit 3"])).unwrap();
         assert_eq!(o.stdout, b"out\n");
         assert_eq!(o.status.code(), Some(3));
+        // A quiet child: its lines passed through in order, and notes of
+        // the quiet between them naming what it last said it compiled.
+        let mut said = Vec::new();
+        let o = output_with_quiet_notes(
+            Command::new("sh").args([
+                "-c",
+                "echo '   Compiling foo v1.0' >&2; sleep 0.6; echo done >&2; echo out",
+            ]),
+            Duration::from_millis(100),
+            &mut said,
+        )
+        .unwrap();
+        assert_eq!(o.stdout, b"out\n");
+        let said = String::from_utf8(said).unwrap();
+        let lines: Vec<&str> = said.lines().collect();
+        assert_eq!(lines.first(), Some(&"   Compiling foo v1.0"), "{said}");
+        assert_eq!(lines.last(), Some(&"done"), "{said}");
+        let notes = &lines[1..lines.len() - 1];
+        assert!(notes.len() >= 2, "{said}");
+        assert!(
+            notes
+                .iter()
+                .all(|l| l.starts_with("  ... ") && l.ends_with("still at: Compiling foo v1.0")),
+            "{said}"
+        );
         let child = Command::new("sleep").arg("30").spawn().unwrap();
         let pid = child.id();
         let held = Held::new(child);

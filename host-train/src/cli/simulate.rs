@@ -76,5 +76,5 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         earth: [intensity, inclination, declination],
         ..Default::default()
     };
-    magloc_train::workflow::simulate::simulate(&cfg, &output, plot)
+    magloc_train::workflow::simulate::simulate(&cfg, &output, plot).map(drop)
 }

@@ -73,16 +73,18 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
         "the simulator"
     };
     step(1, &format!("data: {cfg_name}"));
-    if data.is_none() {
-        super::simulate::simulate(
+    let building = if data.is_none() {
+        Some(super::simulate::simulate(
             &crate::sim::Config {
                 seed: cfg.data.seed.unwrap_or(1),
                 ..Default::default()
             },
             &output.join("sim"),
             true,
-        )?;
-    }
+        )?)
+    } else {
+        None
+    };
     let (_, test) = crate::split::load_split(&cfg)?;
     eprintln!(
         "validation: {} (never trained on)",
@@ -183,7 +185,12 @@ pub fn demo(opts: &DemoOptions, summary: &mut dyn Write) -> anyhow::Result<()> {
     };
     let same = bits(&bpred) == bits(&hpred);
     let png = output.join("board-paths.png");
-    crate::plot::predicted_paths(&bds, &bpred, None, &png)?;
+    // The simulator's corridors; IPIN gives no floor plan.
+    let backdrop = building.as_ref().map_or(
+        crate::plot::Backdrop::Blank,
+        crate::plot::Backdrop::Building,
+    );
+    crate::plot::predicted_paths(&bds, &bpred, backdrop, &png)?;
     write_predictions(&output.join("host.csv"), &test, &hds, &hpred)?;
     writeln!(
         summary,

@@ -111,7 +111,8 @@ pub fn write_evaluation(
     let md = report.markdown();
     crate::atomic::write_atomically(&dir.join("report.md"), |w| Ok(w.write_all(md.as_bytes())?))?;
     crate::plot::error_cdf(ds, pred, &dir.join("cdf.png"))?;
-    crate::plot::predicted_paths(ds, pred, floor, &dir.join("paths.png"))?;
+    let backdrop = floor.map_or(crate::plot::Backdrop::Blank, crate::plot::Backdrop::Floor);
+    crate::plot::predicted_paths(ds, pred, backdrop, &dir.join("paths.png"))?;
     write!(summary, "{md}")?;
     Ok(())
 }

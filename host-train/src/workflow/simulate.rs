@@ -1,7 +1,8 @@
 //! `magloc simulate`: a building, its walks, their traces and plots.
 
 /// Simulates a building and its walks into `output` (traces, and plots
-/// with `plot`); the summary goes to stderr.
+/// with `plot`); the summary goes to stderr. Returns the building, for
+/// pictures drawn over its corridors.
 ///
 /// # Errors
 /// The writes'.
@@ -9,7 +10,7 @@ pub fn simulate(
     cfg: &crate::sim::Config,
     output: &std::path::Path,
     plot: bool,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<crate::sim::building::Building> {
     let start = std::time::Instant::now();
     let sim = crate::sim::simulate(cfg);
     let paths = crate::sim::write(&sim, output)?;
@@ -38,5 +39,5 @@ pub fn simulate(
             eprintln!("  {}", png.display());
         }
     }
-    Ok(())
+    Ok(sim.building)
 }
