@@ -35,11 +35,13 @@ t0=$SECONDS
 } &
 build=$!
 
-# A crate is done when cargo reported an artifact of its that is not a build script.
+# A crate is done when cargo reported an artifact of its that is not a
+# build script (a build script's run is a message of its own, not an artifact).
 still_compiling() {
     local crate
     while IFS= read -r crate; do
-        if ! grep -F "#$crate\"" "$finished" | grep -vq '"custom-build"'; then
+        if ! grep -F "#$crate\"" "$finished" | grep -F '"reason":"compiler-artifact"' |
+            grep -vq '"custom-build"'; then
             printf '%s ' "${crate%@*}"
         fi
     done <"$started"
