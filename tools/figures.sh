@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -17,6 +17,15 @@
 #   --ci skips the training and uses that committed weight file, and runs
 #   the board on three of the seven files (InvenSense, Nexus linear,
 #   Trivisio linear): this is what .ci/run checks on every change.
+#
+# survey: the surveying advice of docs/your-building.md, measured: the
+#   default weight file (`magloc export --config C`, the localiser the
+#   survey chooses) against the number of passes over each route and the
+#   share of the routes surveyed, located on walks kept back (`magloc eval
+#   --seed K`, K = 1..5: the mean over the draws, the first draw's median
+#   and p90): the simulator (seed 4, four routes walked four times,
+#   every route's fourth pass the test) and IPIN floor 0 (repetition 3 of
+#   all five trials the test). The release checklist runs it.
 #
 # MAGLOC (default target/release/magloc, or $CARGO_TARGET_DIR's) is the
 # binary; build it first.
@@ -112,10 +121,87 @@ PY
     cat "$o/weights.txt"
 }
 
+# One survey's row: a config made from $4 with the train patterns $5, its
+# default file, and that file's errors on the test walks (the rest: eval's
+# --input and --format).
+survey_row() {
+    local o=$1 label=$2 what=$3 base=$4 train=$5
+    shift 5
+    local name chose
+    name=$(printf '%s-%s' "$label" "$what" | tr -c 'a-zA-Z0-9' '-')
+    python3 - "$base" "$train" "$o/$name.toml" <<'PY'
+import re, sys
+base, train, out = sys.argv[1:4]
+text = open(base).read()
+text, n = re.subn(r"(?m)^train = .*$", lambda _: f"train = {train}", text)
+assert n == 1, f"{base}: one train line expected"
+open(out, "w").write(text)
+PY
+    "$magloc" export --config "$o/$name.toml" --output "$o/$name.mlw" > "$o/$name-export.log" 2>&1
+    chose=$(grep -o '^localiser: [a-z]*' "$o/$name-export.log" | head -1 | cut -d' ' -f2)
+    case $chose in
+        places) chose="place filter" ;; path) chose="path filter" ;; floor) chose="floor localiser" ;;
+    esac
+    local seed
+    for seed in 1 2 3 4 5; do
+        "$magloc" eval --model "$o/$name.mlw" "$@" --output "$o/ev-$name-$seed" --seed $seed > "$o/ev-$name-$seed.log" 2>&1
+    done
+    # The mean over the five start draws, the first draw's median and p90.
+    python3 - "$o/ev-$name" "$label" "$what" "$chose" <<'PY'
+import json, sys
+ev, label, what, chose = sys.argv[1:5]
+r = [json.load(open(f"{ev}-{k}/report.json"))["overall"] for k in range(1, 6)]
+mean = sum(x["mean"] for x in r) / len(r)
+print(f"| {label} | {what} | {chose.strip()} | {mean:.2f} m ({r[0]['median']:.2f}, {r[0]['p90']:.2f}) |")
+PY
+}
+
+survey() {
+    local o=$out/survey
+    mkdir -p "$o"
+    # The simulator's walks, read as a user's recordings are (format mlt).
+    "$magloc" simulate --seed 4 --walkers 4 --robots 0 --repeats 4 --output "$o/sim" > "$o/simulate.log" 2>&1
+    printf '%s\n' 'name = "survey-sim"' \
+        'defaults = ["features", "model", "train", "filter", "floor"]' '[data]' 'format = "mlt"' \
+        "root = \"$(cd "$o" && pwd)\"" 'dir = "sim"' 'train = []' 'test = ["walk0?-rep04.mlt"]' \
+        'rate = 50.0' > "$o/sim-base.toml"
+    local simtest=("$o"/sim/walk0?-rep04.mlt)
+    local ipin_dir="$data/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)"
+    local ipintest=("$ipin_dir"/IPIN2023_T3_TrainingTrial0?_repetition03.txt)
+    local root
+    root=$(cd "$data" && pwd)
+    python3 - configs/ipin-floor0.toml "$root" "$o/ipin-base.toml" <<'PY'
+import sys
+src, root, out = sys.argv[1:4]
+text = open(src).read().replace("[data]\n", f"[data]\nroot = {root!r}\n".replace("'", '"'), 1)
+open(out, "w").write(text)
+PY
+    echo "| survey | what it covers | default file | walks kept back: mean (median, p90) |"
+    echo "|---|---|---|---:|"
+    # A TOML list of the file-name patterns given (the config's `*` and `?`).
+    list() { printf '"%s", ' "$@" | sed 's/, $//; s/^/[/; s/$/]/'; }
+    # Repetitions $2.. of routes (or trials) $1 (digits): walk0R-repNN.mlt.
+    sim() { local r k out=(); for r in $(fold -w1 <<<"$1"); do for k in "${@:2}"; do out+=("walk0$r-rep0$k.mlt"); done; done; list "${out[@]}"; }
+    ipin() { local r k out=(); for r in $(fold -w1 <<<"$1"); do for k in "${@:2}"; do out+=("IPIN2023_T3_TrainingTrial0${r}_repetition0$k.txt"); done; done; list "${out[@]}"; }
+    local s="simulator, 4 routes" c="simulator, 2 passes"
+    survey_row "$o" "$s" "1 pass" "$o/sim-base.toml" "$(sim 0123 1)" --input "${simtest[@]}"
+    survey_row "$o" "$s" "2 passes" "$o/sim-base.toml" "$(sim 0123 1 2)" --input "${simtest[@]}"
+    survey_row "$o" "$s" "3 passes" "$o/sim-base.toml" "$(sim 0123 1 2 3)" --input "${simtest[@]}"
+    survey_row "$o" "$c" "1 route of 4" "$o/sim-base.toml" "$(sim 0 1 2)" --input "${simtest[@]}"
+    survey_row "$o" "$c" "2 routes of 4" "$o/sim-base.toml" "$(sim 01 1 2)" --input "${simtest[@]}"
+    survey_row "$o" "$c" "3 routes of 4" "$o/sim-base.toml" "$(sim 012 1 2)" --input "${simtest[@]}"
+    local i="IPIN floor 0, 5 trials" j="IPIN floor 0, 2 passes"
+    survey_row "$o" "$i" "1 pass (repetition 1)" "$o/ipin-base.toml" "$(ipin 12345 1)" --format ipin --input "${ipintest[@]}"
+    survey_row "$o" "$i" "2 passes (repetitions 1-2)" "$o/ipin-base.toml" "$(ipin 12345 1 2)" --format ipin --input "${ipintest[@]}"
+    survey_row "$o" "$j" "trials 1-3 of 5" "$o/ipin-base.toml" "$(ipin 123 1 2)" --format ipin --input "${ipintest[@]}"
+    survey_row "$o" "$j" "trials 1-4 of 5" "$o/ipin-base.toml" "$(ipin 1234 1 2)" --format ipin --input "${ipintest[@]}"
+}
+
 mkdir -p "$out"
 case $table in
     aalto) aalto | tee "$out/aalto.md" ;;
-    *) echo "usage: tools/figures.sh aalto [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    survey) survey | tee "$out/survey.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then

@@ -2,7 +2,7 @@
 # The protocols of the one-localiser issue, for the three localisers (the
 # path filter, the floor localiser and the place filter), each from its
 # weight file (`magloc export --config C --localiser L`) in the deployable
-# mode, five start draws (`magloc eval --seed 1..5`), and which of the three
+# mode, five start draws (`magloc eval --seed K` for K = 1..5), and which of the three
 # the default file (`magloc export --config C`, the localiser chosen on the
 # survey) holds, byte for byte:
 #   - IPIN floor 0, reps 1-2 -> 3, as walked and played backwards
