@@ -178,11 +178,18 @@ open(out, "w").write(text)
 PY
     echo "| survey | what it covers | default file | walks kept back: mean (median, p90) |"
     echo "|---|---|---|---:|"
-    # A TOML list of the file-name patterns given (the config's `*` and `?`).
-    list() { printf '"%s", ' "$@" | sed 's/, $//; s/^/[/; s/$/]/'; }
-    # Repetitions $2.. of routes (or trials) $1 (digits): walk0R-repNN.mlt.
-    sim() { local r k out=(); for r in $(fold -w1 <<<"$1"); do for k in "${@:2}"; do out+=("walk0$r-rep0$k.mlt"); done; done; list "${out[@]}"; }
-    ipin() { local r k out=(); for r in $(fold -w1 <<<"$1"); do for k in "${@:2}"; do out+=("IPIN2023_T3_TrainingTrial0${r}_repetition0$k.txt"); done; done; list "${out[@]}"; }
+    # The TOML list of the file names NAME (a printf format of the route or
+    # trial and the repetition) gives for each route R (a digit of ROUTES)
+    # and each repetition K: `files NAME ROUTES K...`.
+    files() {
+        local name=$1 r k out=()
+        for r in $(fold -w1 <<<"$2"); do
+            for k in "${@:3}"; do out+=("$(printf "$name" "$r" "$k")"); done
+        done
+        printf '"%s", ' "${out[@]}" | sed 's/, $//; s/^/[/; s/$/]/'
+    }
+    sim() { files 'walk0%s-rep0%s.mlt' "$@"; }
+    ipin() { files 'IPIN2023_T3_TrainingTrial0%s_repetition0%s.txt' "$@"; }
     local s="simulator, 4 routes" c="simulator, 2 passes"
     survey_row "$o" "$s" "1 pass" "$o/sim-base.toml" "$(sim 0123 1)" --input "${simtest[@]}"
     survey_row "$o" "$s" "2 passes" "$o/sim-base.toml" "$(sim 0123 1 2)" --input "${simtest[@]}"

@@ -541,7 +541,7 @@ pub fn predicted_paths(
                 .draw_series(off.map(|p| Cross::new(p, 3, far.stroke_width(1))))
                 .map_err(&e)?;
             if first {
-                s.label("estimate more than 2 m off")
+                s.label(format!("estimate more than {FAR_M} m off"))
                     .legend(move |(x, y)| Cross::new((x + 9, y), 3, far.stroke_width(1)));
             }
             let s = chart

@@ -108,20 +108,7 @@ fn eval_mean(model: &Path, traces: &[PathBuf], dir: &Path) -> (f64, String) {
     args.extend(["--output".into(), s(dir)]);
     let o = magloc(&args);
     assert!(o.status.success(), "{}", err(&o));
-    let text = out(&o);
-    let all = text
-        .lines()
-        .find(|l| l.starts_with("| all |"))
-        .unwrap_or_else(|| panic!("no summary row in {text}"));
-    let mean: f64 = all
-        .split('|')
-        .nth(3)
-        .unwrap()
-        .trim()
-        .trim_end_matches(" m")
-        .parse()
-        .unwrap();
-    (mean, err(&o))
+    (common::eval_mean(&out(&o)), err(&o))
 }
 
 /// Frames: a walk imported on its own gets its own grid origin (trial 2's

@@ -5,6 +5,8 @@
 use std::path::Path;
 use std::process::Command;
 
+mod common;
+
 fn magloc(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_magloc"))
         .args(args)
@@ -72,10 +74,7 @@ fn budget_prints_every_row_measured_on_the_board() {
         "| awake (measured: time out of WFI, sampling task included) | 100% |",
         "| mean current of the microcontroller (10 mA run, 4 mA sleep, as given) |",
     ] {
-        let line = out
-            .lines()
-            .find(|l| l.starts_with(row))
-            .unwrap_or_else(|| panic!("no row {row:?}:\n{out}"));
+        let line = common::table_row(&out, row);
         assert!(
             line.ends_with("| met |") || row.contains("signature") || row.contains("current"),
             "{line}"
@@ -94,7 +93,7 @@ fn budget_prints_every_row_measured_on_the_board() {
         let m = line.split("% at ").next().unwrap();
         m.rsplit(' ').next().unwrap().parse().unwrap()
     };
-    let awake = pct(out.lines().find(|l| l.starts_with("| awake")).unwrap());
+    let awake = pct(common::table_row(&out, "| awake"));
     assert!(awake > 0.0 && awake < 100.0, "{out}");
     let ma: f64 = out
         .lines()

@@ -7,6 +7,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
+mod common;
+
 fn magloc(args: &[&str]) -> Output {
     std::process::Command::new(env!("CARGO_BIN_EXE_magloc"))
         .args(args)
@@ -83,18 +85,9 @@ fn the_guide_runs_end_to_end_on_the_simulator() {
     args.extend(["--seed", "1", "--input"]);
     args.extend(tests.iter().map(|p| s(p)));
     let out = ok(&magloc(&args));
-    let all = out
-        .lines()
-        .find(|l| l.starts_with("| all |"))
-        .unwrap_or_else(|| panic!("no | all | row:\n{out}"));
-    let mean: f64 = all
-        .split('|')
-        .nth(3)
-        .and_then(|m| m.trim().strip_suffix(" m"))
-        .and_then(|m| m.parse().ok())
-        .unwrap_or_else(|| panic!("no mean in {all:?}"));
+    let all = common::table_row(&out, "| all |");
     eprintln!("the withheld walks: {all}");
-    assert!(mean < 2.0, "{all}");
+    assert!(common::eval_mean(&out) < 2.0, "{all}");
     assert!(ev.join("paths.png").is_file());
     // 5. Signed with the owner's key, and checked as a board checks it.
     let keys = d.join("keys");
@@ -141,10 +134,7 @@ fn the_guide_runs_end_to_end_on_the_simulator() {
         "| instructions per update",
         "| readings lost",
     ] {
-        let line = out
-            .lines()
-            .find(|l| l.starts_with(row))
-            .unwrap_or_else(|| panic!("no row {row:?}:\n{out}"));
+        let line = common::table_row(&out, row);
         assert!(line.ends_with("| met |"), "{line}");
     }
     // 7. The board under QEMU says what the host says, bit for bit.

@@ -166,29 +166,30 @@ fn output_with_quiet_notes(
     let mut noted = start;
     let status = loop {
         // The child's lines are written here, on this thread, between the notes.
-        while let Ok(line) = lines_rx.try_recv() {
+        for line in lines_rx.try_iter() {
             let _ = writeln!(out, "{line}");
         }
         if let Some(s) = held.try_wait()? {
             break s;
         }
-        let (since, compiling) = {
+        // The note is made under the lock and written after it.
+        let note = {
             let h = heard.lock().unwrap_or_else(|p| p.into_inner());
-            (h.at.max(noted).elapsed(), h.compiling.clone())
+            (h.at.max(noted).elapsed() >= quiet).then(|| {
+                format!(
+                    "  ... {:.0} s in, quiet for {:.0} s; still at: {}",
+                    start.elapsed().as_secs_f64(),
+                    h.at.elapsed().as_secs_f64(),
+                    h.compiling
+                        .as_deref()
+                        .map_or("(nothing said yet)".to_string(), |c| format!(
+                            "Compiling {c}"
+                        )),
+                )
+            })
         };
-        if since >= quiet {
-            let quiet_for = heard.lock().unwrap_or_else(|p| p.into_inner()).at.elapsed();
-            let _ = writeln!(
-                out,
-                "  ... {:.0} s in, quiet for {:.0} s; still at: {}",
-                start.elapsed().as_secs_f64(),
-                quiet_for.as_secs_f64(),
-                compiling
-                    .as_deref()
-                    .map_or("(nothing said yet)".to_string(), |c| format!(
-                        "Compiling {c}"
-                    )),
-            );
+        if let Some(note) = note {
+            let _ = writeln!(out, "{note}");
             noted = Instant::now();
         }
         std::thread::sleep(Duration::from_millis(20));
@@ -196,7 +197,7 @@ fn output_with_quiet_notes(
     if let Some(t) = passer {
         let _ = t.join();
     }
-    while let Ok(line) = lines_rx.try_recv() {
+    for line in lines_rx.try_iter() {
         let _ = writeln!(out, "{line}");
     }
     let stdout = reader.and_then(|t| t.join().ok()).unwrap_or_default();

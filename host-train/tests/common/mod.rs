@@ -52,3 +52,21 @@ impl Rng {
         (self.next() >> 11) as f64 / (1u64 << 53) as f64
     }
 }
+
+/// The line of a Markdown table in `text` that starts with `start` (a
+/// command's printed table); the test fails, showing `text`, without it.
+pub fn table_row<'a>(text: &'a str, start: &str) -> &'a str {
+    text.lines()
+        .find(|l| l.starts_with(start))
+        .unwrap_or_else(|| panic!("no row {start:?} in:\n{text}"))
+}
+
+/// The mean error of `magloc eval`'s summary row (`| all | n | mean m | ...`).
+pub fn eval_mean(text: &str) -> f64 {
+    let all = table_row(text, "| all |");
+    all.split('|')
+        .nth(3)
+        .and_then(|m| m.trim().strip_suffix(" m"))
+        .and_then(|m| m.parse().ok())
+        .unwrap_or_else(|| panic!("no mean in {all:?}"))
+}
