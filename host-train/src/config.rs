@@ -683,9 +683,13 @@ pub struct PlaceConfig {
     /// Concentration of the steps' heading about a state's direction of
     /// travel (0: not weighed; needs `steps`).
     pub heading_kappa: f32,
-    /// The off-map state's likelihood against a place's perfect match (0:
-    /// none; needs `steps`).
+    /// The off-map state's likelihood, a constant against a place's perfect
+    /// match, added to `off_rel`'s share (both 0: no off-map state; needs
+    /// `steps`).
     pub off_like: f32,
+    /// The off-map state's likelihood as a share of the mean state's in
+    /// each block (needs `steps`).
+    pub off_rel: f32,
     /// Probability per block of leaving the map.
     pub p_leave: f32,
     /// Probability per block of coming back onto it.
@@ -729,6 +733,7 @@ impl Default for PlaceConfig {
             speed_tau_s: 1.0,
             heading_kappa: 2.0,
             off_like: 0.0,
+            off_rel: 1.0,
             p_leave: 0.01,
             p_enter: 0.05,
             enter_sigma_m: 3.0,
@@ -781,6 +786,7 @@ impl PlaceConfig {
             ("places.bias_max", self.bias_max),
             ("places.heading_kappa", self.heading_kappa),
             ("places.track_sigma_m", self.track_sigma_m),
+            ("places.off_rel", self.off_rel),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 bail!("{name}: must be 0 or positive, is {v}");
@@ -801,6 +807,10 @@ impl PlaceConfig {
                 "places.enter_sigma_m: must be positive, is {}",
                 self.enter_sigma_m
             );
+        }
+        let most = magloc_shared::pipeline::placefilter::MAX_OFF_REL;
+        if self.off_rel > most {
+            bail!("places.off_rel: at most {most}, is {}", self.off_rel);
         }
         if !(self.state_at.is_finite() && (0.0..=1.0).contains(&self.state_at)) {
             bail!("places.state_at: 0 to 1, is {}", self.state_at);

@@ -164,6 +164,7 @@ impl PlaceFilter {
                 speed_tau_s: cfg.speed_tau_s,
                 heading_kappa: if steps { cfg.heading_kappa } else { 0.0 },
                 off_like: if steps { cfg.off_like } else { 0.0 },
+                off_rel: if steps { cfg.off_rel } else { 0.0 },
                 p_leave: cfg.p_leave,
                 p_enter: cfg.p_enter,
                 enter_sigma_m: cfg.enter_sigma_m,

@@ -179,18 +179,20 @@ fn the_place_filter_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     let src = repo_root().join("configs/ipin-floor0.toml");
     let text = std::fs::read_to_string(&src).unwrap()
         + "\n[places]\nsigma = 0.7\nturn_sigma = 0.15\nmerge_m = 0.5\np_turn_round = 0.03\n\
-           heading_kappa = 4.0\noff_like = 0.0\ntrack_sigma_m = 0.0\nspeed_tau_s = 1.0\n\
+           heading_kappa = 4.0\noff_like = 0.0\ntrack_sigma_m = 5.0\nspeed_tau_s = 1.0\n\
            spacing_m = 0.5\nturn_blocks = 3\nstate_at = 1.0\n";
     let m = localiser_of(text, "places.toml", Localiser::Places, dir.path());
     let w = m.weights();
     assert!(w.place_map.is_some() && w.path_map.is_none() && w.floor_map.is_none());
     assert!(matches!(w.head, magloc_shared::format::weights::Head::None));
-    // Version 9: the step model refuses the phone's handling (IPIN's
+    // Version 10: the step model refuses the phone's handling (IPIN's
     // calibration figure, before the walk), and the board does too (version
-    // 8), and the states put the walker at the next place.
-    assert_eq!(w.version, 9);
+    // 8), the states put the walker at the next place (9), and the off-map
+    // state is as likely as the mean state (10, the default).
+    assert_eq!(w.version, 10);
     assert!(w.max_tilt_rate() > 0.0, "{}", w.max_tilt_rate());
     assert_eq!(w.place_map.unwrap().params.state_at, 1.0);
+    assert_eq!(w.place_map.unwrap().params.off_rel, 1.0);
     let traces = [walk(2, 60.0, &m)];
     let noisy = same_bits(&m, &traces, Start::Noisy);
     let nowhere = same_bits(&m, &traces, Start::Unknown);

@@ -22,7 +22,10 @@ use crate::FeatureSpec;
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// The newest layout version this code reads and writes. A file is written
-/// at the oldest version that holds it ([`Weights::layout_version`]): 9 for
+/// at the oldest version that holds it ([`Weights::layout_version`]): 10
+/// for a place map whose off-map state weighs a share of the mean state's
+/// likelihood ([`crate::pipeline::placefilter::PlaceParams::off_rel`], an
+/// `f32` stored after `state_at`), 9 for
 /// a place map whose states put the walker elsewhere than halfway to the
 /// next place ([`crate::pipeline::placefilter::PlaceParams::state_at`], an
 /// `f32` stored after the tilt limit), 8 for
@@ -36,7 +39,7 @@ pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so that
 /// a build that reads an older version names a file it cannot run by its
 /// version.
-pub const VERSION: u16 = 9;
+pub const VERSION: u16 = 10;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -575,6 +578,18 @@ impl<'a> Weights<'a> {
                 None => return Err(WeightError::Shape("place_map.state_at")),
             }
         }
+        if version >= 10 {
+            // The off-map state's share of the mean state follows where
+            // the states put the walker.
+            let (rel, l) =
+                postcard::take_from_bytes::<f32>(left).map_err(|_| WeightError::Malformed)?;
+            left = l;
+            match &mut w.place_map {
+                Some(m) => m.params.off_rel = rel,
+                None if rel == 0.0 => {}
+                None => return Err(WeightError::Shape("place_map.off_rel")),
+            }
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -588,13 +603,15 @@ impl<'a> Weights<'a> {
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: 9 for a place map whose states are not
-    /// halfway, 8 for a step model with a tilt limit, 7
+    /// writer puts in `version`: 10 for a place map with an `off_rel`, 9
+    /// for a place map whose states are not halfway, 8 for a step model with a tilt limit, 7
     /// for a place filter's map, 6 for a file
     /// with a [`Site`], 5 for a path map with turns, 4 for a
     /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self
+        if self.place_map.is_some_and(|m| m.params.off_rel != 0.0) {
+            10
+        } else if self
             .place_map
             .is_some_and(|m| m.params.state_at != crate::pipeline::placefilter::HALFWAY)
         {
@@ -883,6 +900,10 @@ impl<'a> Weights<'a> {
         if self.version >= 9 {
             let at = self.place_map.map_or(0.0, |m| m.params.state_at);
             out.extend(postcard::to_stdvec(&at)?);
+        }
+        if self.version >= 10 {
+            let rel = self.place_map.map_or(0.0, |m| m.params.off_rel);
+            out.extend(postcard::to_stdvec(&rel)?);
         }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
@@ -1231,6 +1252,36 @@ pub(crate) mod tests {
         assert_eq!(
             Weights::from_bytes(&last_field_without_a_map(&w, 9, 1.0)),
             Err(WeightError::Shape("place_map.state_at"))
+        );
+
+        // An off-map state weighed against the mean state is version 10:
+        // the share is stored after `state_at`; a version 9 file's has none.
+        let mut rel = ahead.clone();
+        rel.place_map.as_mut().unwrap().params.off_rel = 2.0;
+        assert_eq!(rel.layout_version(), 10);
+        rel.version = 10;
+        let v10 = rel.to_bytes().unwrap();
+        assert_eq!(v10.len(), v9.len() + 4);
+        let back = Weights::from_bytes(&v10).unwrap();
+        assert_eq!(back.place_map.unwrap().params.off_rel, 2.0);
+        assert_eq!(back, rel);
+        assert_eq!(
+            Weights::from_bytes(&v9)
+                .unwrap()
+                .place_map
+                .unwrap()
+                .params
+                .off_rel,
+            0.0
+        );
+        for v in [-1.0, f32::NAN, 1000.0] {
+            let mut bad = rel.clone();
+            bad.place_map.as_mut().unwrap().params.off_rel = v;
+            refused(&bad, WeightError::BadValue("place_map.off_rel"));
+        }
+        assert_eq!(
+            Weights::from_bytes(&last_field_without_a_map(&w, 10, 2.0)),
+            Err(WeightError::Shape("place_map.off_rel"))
         );
     }
 

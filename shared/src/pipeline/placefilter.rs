@@ -60,9 +60,18 @@ pub struct PlaceParams {
     /// Concentration of the steps' heading about a state's direction of
     /// travel (0: the heading is not weighed).
     pub heading_kappa: f32,
-    /// The off-map state's likelihood, against a place's 1 for a perfect
-    /// match (0: no off-map state).
+    /// The off-map state's likelihood, a constant against a place's 1 for
+    /// a perfect match; it adds to `off_rel`'s share (both 0: no off-map
+    /// state, [`PlaceParams::off_map`]).
     pub off_like: f32,
+    /// The off-map state's likelihood as a share of the mean of every
+    /// state's likelihood in the block: a walker off the map matches the
+    /// field and the turns as well as a state drawn at random does (0:
+    /// `off_like` alone, every file before version 10). Not in the serde
+    /// layout: the weight file carries it after the maps
+    /// (`crate::format::weights`).
+    #[serde(skip)]
+    pub off_rel: f32,
     /// Probability per block of leaving the map, and of coming back.
     pub p_leave: f32,
     /// (see `p_leave`)
@@ -112,6 +121,13 @@ pub const HALFWAY: f32 = 0.5;
 
 fn halfway() -> f32 {
     HALFWAY
+}
+
+impl PlaceParams {
+    /// Whether the filter has an off-map state ([`OffMap`]).
+    pub fn off_map(&self) -> bool {
+        self.off_like > 0.0 || self.off_rel > 0.0
+    }
 }
 
 /// A map of places, borrowed from a weight file.
@@ -283,6 +299,9 @@ impl PlaceMap<'_> {
         if !(p.track_sigma_m.is_finite() && p.track_sigma_m >= 0.0) {
             return Err(MapError::BadValue("place_map.track_sigma_m"));
         }
+        if !(p.off_rel.is_finite() && (0.0..=MAX_OFF_REL).contains(&p.off_rel)) {
+            return Err(MapError::BadValue("place_map.off_rel"));
+        }
         if !(p.p_turn_round.is_finite() && (0.0..1.0).contains(&p.p_turn_round)) {
             return Err(MapError::BadValue("place_map.p_turn_round"));
         }
@@ -330,9 +349,10 @@ impl PlaceMap<'_> {
         normalise(&mut p[..n]);
         *bias = [0.0; 2];
         *off = OffMap::default();
-        if let (Some(at), true) = (start, self.params.off_like > 0.0) {
+        if let (Some(at), true) = (start, self.params.off_map()) {
             off.mass = OFF_AT_START;
             off.pos = at;
+            off.placed = true;
             p[..n].iter_mut().for_each(|v| *v *= 1.0 - OFF_AT_START);
         }
     }
@@ -386,6 +406,9 @@ impl PlaceMap<'_> {
             off.pos[0] += d * heading[0];
             off.pos[1] += d * heading[1];
             off.walked += speed * dt;
+        }
+        if !off.placed {
+            return;
         }
         let mut out = 0.0f32;
         for (s, _) in self.each() {
@@ -480,7 +503,7 @@ impl PlaceMap<'_> {
         let par = &self.params;
         let moves = self.moves(speed, dt);
         let hn = self.heading_norm(heading, speed);
-        if par.off_like > 0.0 {
+        if par.off_map() {
             self.off_map(p, a, off, speed, dt, heading, hn);
         }
         // Turning round where one is: from heading to one neighbour to
@@ -523,9 +546,11 @@ impl PlaceMap<'_> {
         // that agree), weighs too: a von Mises weight about each state's
         // direction of travel, with a floor (a compass indoors can be far
         // off).
+        let rel = par.off_rel > 0.0;
+        let mut like_sum = 0.0f32;
         for (s, i) in self.each() {
             let q = b[s];
-            if q == 0.0 {
+            if q == 0.0 && !rel {
                 p[s] = 0.0;
                 continue;
             }
@@ -533,22 +558,25 @@ impl PlaceMap<'_> {
             let f = self.field(i);
             let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
             let dr = block.turn - self.turn(s);
-            p[s] = q * (libm::expf(-w * d2) + 1e-3) * (libm::expf(-wt * dr * dr) + 1e-3) * hw;
+            let l = (libm::expf(-w * d2) + 1e-3) * (libm::expf(-wt * dr * dr) + 1e-3) * hw;
+            like_sum += l;
+            p[s] = q * l;
         }
         // The places far from where the steps have gone since the belief
         // was last sure weigh less (a Gaussian widening with the distance
         // walked, per block as a share of it): the belief does not jump
         // across the building.
-        if par.off_like > 0.0 && par.track_sigma_m > 0.0 {
+        if par.off_map() && off.placed && par.track_sigma_m > 0.0 {
             let sd = par.track_sigma_m + TRACK_GROWTH * off.walked;
             let wk = 0.5 / (sd * sd);
             for (s, i) in self.each() {
                 p[s] *= libm::expf(-wk * dist2(self.pos(i), off.pos)) + 1e-3;
             }
         }
-        // The off-map state matches any field and turn alike.
-        if par.off_like > 0.0 {
-            off.mass *= par.off_like;
+        // The off-map state matches any field and turn alike: a constant,
+        // and a share of what a state drawn at random matches.
+        if par.off_map() {
+            off.mass *= par.off_like + par.off_rel * like_sum / n as f32;
             let total = p.iter().sum::<f32>() + off.mass;
             if total > 0.0 && total.is_finite() {
                 let k = 1.0 / total;
@@ -571,9 +599,17 @@ impl PlaceMap<'_> {
             }
             follow_offset(bias, z, expected, dt, par.bias_tau_s, par.bias_max, par.std);
         }
-        if par.off_like > 0.0 && off.mass < ANCHOR_OFF {
+        if par.off_map() && off.mass < ANCHOR_OFF {
             let (at, sure) = self.mode(p, a);
-            if sure >= ANCHOR_SURE * (1.0 - off.mass) {
+            // The position is put where the belief is sure of only near
+            // where the steps have taken it since it was last put: a
+            // belief that jumps to another corridor does not drag the
+            // steps' track with it.
+            let r = ANCHOR_GATE_M + ANCHOR_GATE_GROWTH * off.walked;
+            let near = !off.anchored || dist2(at, off.pos) <= r * r;
+            if sure >= ANCHOR_SURE * (1.0 - off.mass) && near {
+                off.placed = true;
+                off.anchored = true;
                 off.pos = at;
                 off.walked = 0.0;
             }
@@ -617,15 +653,23 @@ impl PlaceMap<'_> {
         normalise(&mut p[..self.len()]);
     }
 
-    /// The estimate: the off-map position where most of the mass is off
-    /// the map, else the posterior mean of the places within
-    /// `mode_radius_m` of the most probable place's (`scratch`: at least
-    /// [`PlaceMap::places`] values, the places' masses).
+    /// The estimate: the posterior mean of the places within
+    /// `mode_radius_m` of the most probable place's, and the off-map
+    /// position, weighed by the off-map state's mass (once it has a
+    /// place; `scratch`: at least [`PlaceMap::places`] values, the places'
+    /// masses).
     pub fn estimate(&self, p: &[f32], scratch: &mut [f32], off: &OffMap) -> [f32; 2] {
-        if off.mass > 0.5 {
-            return off.pos;
+        let on = self.mode(p, scratch).0;
+        if off.mass <= 0.0 || !off.placed {
+            return on;
         }
-        self.mode(p, scratch).0
+        // The mean of the two: on the map about its most probable place,
+        // and off it.
+        let m = off.mass.min(1.0);
+        [
+            on[0] + m * (off.pos[0] - on[0]),
+            on[1] + m * (off.pos[1] - on[1]),
+        ]
     }
 
     /// Where state `s` (at place `i`) puts the walker: `state_at` of the
@@ -689,6 +733,11 @@ impl PlaceMap<'_> {
 /// second.
 pub const STILL_S: f32 = 1.0;
 
+/// The largest [`PlaceParams::off_rel`] a map may have: the off-map state
+/// a hundred times as likely as the mean state (more would take every
+/// walker off the map).
+pub const MAX_OFF_REL: f32 = 100.0;
+
 /// The off-map state's share of the mass at the start (with a start).
 pub const OFF_AT_START: f32 = 0.1;
 /// The off-map position is put where the belief is sure of (the mass
@@ -697,6 +746,12 @@ pub const OFF_AT_START: f32 = 0.1;
 pub const ANCHOR_SURE: f32 = 0.7;
 /// ... while the off-map state holds less than this.
 pub const ANCHOR_OFF: f32 = 0.2;
+/// The off-map position is put where the belief is sure of only within
+/// this many metres of where the steps have taken it since it was last
+/// put (once it has been put there: from the start, anywhere) ...
+pub const ANCHOR_GATE_M: f32 = 2.0;
+/// ... and this share of the distance walked since.
+pub const ANCHOR_GATE_GROWTH: f32 = 0.2;
 /// The steps' track's spread grows by this share of the distance walked.
 pub const TRACK_GROWTH: f32 = 0.1;
 
@@ -710,6 +765,13 @@ pub struct OffMap {
     pub pos: [f32; 2],
     /// Metres walked since it was last put where the belief was sure of.
     pub walked: f32,
+    /// Whether it has a place: the start, or once the belief was sure of
+    /// one (without a start, until then no mass leaves the map).
+    pub placed: bool,
+    /// Whether it has been put where the belief was sure of (until then,
+    /// at the start, it is as unsure as the start and goes wherever the
+    /// belief is first sure of).
+    pub anchored: bool,
 }
 
 /// The walker's speed, from steps where the map has a step model, else the
@@ -858,6 +920,7 @@ pub(crate) mod tests {
             speed_tau_s: 1.0,
             heading_kappa: 0.0,
             off_like: 0.0,
+            off_rel: 0.0,
             p_leave: 0.01,
             p_enter: 0.05,
             enter_sigma_m: 3.0,
@@ -934,9 +997,28 @@ pub(crate) mod tests {
 
     #[test]
     fn a_walker_who_leaves_the_map_is_carried_by_the_steps_and_comes_back() {
+        // The off-map state as a constant likelihood, and as the mean
+        // state's.
+        // Off the map the walker reads a field no place has, or (for the
+        // second, whose off-map state is as likely as a state drawn at
+        // random) fields that places elsewhere on the map have, as in a
+        // real building, in an order no walk through the map gives (where
+        // no place matches, every state matches alike, as the mean state
+        // does, and nothing would say the walker left). The second lets go
+        // of the map later: the off-map position stays where the map's
+        // belief is until the off-map state holds a fifth of the mass
+        // ([`ANCHOR_OFF`]), so its estimate lags the walker by up to 3.5 m
+        // as it leaves, against 1 m.
+        for (like, rel, elsewhere, within_m) in [(0.2, 0.0, false, 1.0), (0.0, 1.0, true, 3.5)] {
+            leaves_and_comes_back(like, rel, elsewhere, within_m);
+        }
+    }
+
+    fn leaves_and_comes_back(off_like: f32, off_rel: f32, elsewhere: bool, within_m: f32) {
         let c = corridor(60);
         let mut m = map(&c);
-        m.params.off_like = 0.2;
+        m.params.off_like = off_like;
+        m.params.off_rel = off_rel;
         m.params.heading_kappa = 1.0;
         let n = m.len();
         let (mut p, mut x, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
@@ -956,7 +1038,10 @@ pub(crate) mod tests {
         for (k, (dir, blocks)) in legs.iter().enumerate() {
             for _ in 0..*blocks {
                 at = [at[0] + 0.5 * dir[0], at[1] + 0.5 * dir[1]];
-                let field = if at[1] > 0.25 {
+                let field = if at[1] > 0.25 && elsewhere {
+                    // Each block another place's, in no order the map has.
+                    field_at((at[1] * 14.0) as usize % 60)
+                } else if at[1] > 0.25 {
                     [5.0, -5.0]
                 } else {
                     field_at((at[0] / 0.5).round() as usize)
@@ -974,7 +1059,7 @@ pub(crate) mod tests {
                 }
             }
         }
-        assert!(worst_off < 1.0, "{worst_off} m off the map");
+        assert!(worst_off < within_m, "{worst_off} m off the map");
         // Back on the corridor and along it: the map has the walker again.
         assert!(off.mass < 0.5, "{}", off.mass);
         let e = m.estimate(&p, &mut x, &off);
@@ -982,6 +1067,54 @@ pub(crate) mod tests {
             (e[0] - at[0]).hypot(e[1] - at[1]) < 1.0,
             "{e:?} against {at:?}"
         );
+    }
+
+    #[test]
+    fn a_belief_that_jumps_does_not_drag_the_steps_track() {
+        // A corridor of 60 places (0 to 29.5 m along x); the walker starts
+        // at place 10 and walks along it, and from place 16 to 26 the
+        // field it reads is that of the places 20 further on (a stretch
+        // of like field): the belief jumps 10 m ahead, sure of it. The
+        // off-map position is not put there: it stays with the steps.
+        let c = corridor(60);
+        let mut m = map(&c);
+        m.params.off_rel = 1.0;
+        m.params.heading_kappa = 1.0;
+        let n = m.len();
+        let (mut p, mut x, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let (mut bias, mut off) = ([0.0; 2], OffMap::default());
+        let start = m.pos(10);
+        m.start(&mut p, &mut bias, &mut off, Some(start));
+        let mut at = start;
+        let mut jumped = false;
+        for _ in 0..30 {
+            at[0] += 0.5;
+            let i = (at[0] / 0.5).round() as usize;
+            let read = if (16..=26).contains(&i) { i + 20 } else { i };
+            let block = Block {
+                field: field_at(read),
+                turn: 0.0,
+            };
+            m.step(
+                &mut p,
+                &mut x,
+                &mut y,
+                &mut bias,
+                &mut off,
+                block,
+                1.0,
+                0.5,
+                [1.0, 0.0],
+            );
+            let (mode, _) = m.mode(&p, &mut x);
+            jumped |= mode[0] - at[0] > 5.0;
+            assert!(
+                (off.pos[0] - at[0]).hypot(off.pos[1] - at[1]) < 2.0,
+                "the off-map position {:?} with the walker at {at:?}",
+                off.pos
+            );
+        }
+        assert!(jumped, "the belief never jumped: the test tests nothing");
     }
 
     #[test]
