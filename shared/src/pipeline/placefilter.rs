@@ -421,8 +421,15 @@ impl PlaceMap<'_> {
         let w = 0.5 / (par.enter_sigma_m * par.enter_sigma_m);
         let mut total = 0.0f32;
         for (s, i) in self.each() {
-            near[s] = libm::expf(-w * dist2(self.pos(i), off.pos))
-                * self.heading_weight(s, i, heading, hn);
+            let x = -w * dist2(self.pos(i), off.pos);
+            // Six spreads and more away, a state takes no mass back (its
+            // share would be under 2e-8 of the nearest's) and its heading
+            // is not weighed: the board's time.
+            near[s] = if x < ENTER_CUT {
+                0.0
+            } else {
+                libm::expf(x) * self.heading_weight(s, i, heading, hn)
+            };
             total += near[s];
         }
         let mut back = off.mass * par.p_enter;
@@ -546,21 +553,30 @@ impl PlaceMap<'_> {
         // that agree), weighs too: a von Mises weight about each state's
         // direction of travel, with a floor (a compass indoors can be far
         // off).
+        // With `off_rel`, every state's likelihood is summed (the mean
+        // state's is the off-map state's), else a state without mass is
+        // skipped. A place's field is weighed once for its states.
         let rel = par.off_rel > 0.0;
         let mut like_sum = 0.0f32;
-        for (s, i) in self.each() {
-            let q = b[s];
-            if q == 0.0 && !rel {
-                p[s] = 0.0;
-                continue;
+        for i in 0..self.places() {
+            let mut fw: Option<f32> = None;
+            for s in self.states_of(i) {
+                let q = b[s];
+                if q == 0.0 && !rel {
+                    p[s] = 0.0;
+                    continue;
+                }
+                let hw = self.heading_weight(s, i, heading, hn);
+                let fl = *fw.get_or_insert_with(|| {
+                    let f = self.field(i);
+                    let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
+                    libm::expf(-w * d2) + 1e-3
+                });
+                let dr = block.turn - self.turn(s);
+                let l = fl * (libm::expf(-wt * dr * dr) + 1e-3) * hw;
+                like_sum += l;
+                p[s] = q * l;
             }
-            let hw = self.heading_weight(s, i, heading, hn);
-            let f = self.field(i);
-            let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
-            let dr = block.turn - self.turn(s);
-            let l = (libm::expf(-w * d2) + 1e-3) * (libm::expf(-wt * dr * dr) + 1e-3) * hw;
-            like_sum += l;
-            p[s] = q * l;
         }
         // The places far from where the steps have gone since the belief
         // was last sure weigh less (a Gaussian widening with the distance
@@ -570,7 +586,9 @@ impl PlaceMap<'_> {
             let sd = par.track_sigma_m + TRACK_GROWTH * off.walked;
             let wk = 0.5 / (sd * sd);
             for (s, i) in self.each() {
-                p[s] *= libm::expf(-wk * dist2(self.pos(i), off.pos)) + 1e-3;
+                if p[s] != 0.0 {
+                    p[s] *= libm::expf(-wk * dist2(self.pos(i), off.pos)) + 1e-3;
+                }
             }
         }
         // The off-map state matches any field and turn alike: a constant,
@@ -732,6 +750,11 @@ impl PlaceMap<'_> {
 /// ([`Progress::still`]): two steps' time at a walking pace of two steps a
 /// second.
 pub const STILL_S: f32 = 1.0;
+
+/// The mass coming back onto the map goes to no state further from the
+/// off-map position than six `enter_sigma_m` (`-x` of the Gaussian's
+/// exponent).
+const ENTER_CUT: f32 = -18.0;
 
 /// The largest [`PlaceParams::off_rel`] a map may have: the off-map state
 /// a hundred times as likely as the mean state (more would take every
