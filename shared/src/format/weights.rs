@@ -400,6 +400,23 @@ pub struct SelfTest {
     pub expect: [u32; 2],
 }
 
+/// Takes a trailing `f32` of the place map's parameters from `left` into
+/// `map` with `set`: a non-zero value without a map is `Shape(name)`.
+fn take_place_f32<'b>(
+    left: &'b [u8],
+    map: &mut Option<crate::pipeline::placefilter::PlaceMap<'_>>,
+    name: &'static str,
+    set: fn(&mut crate::pipeline::placefilter::PlaceParams, f32),
+) -> Result<&'b [u8], WeightError> {
+    let (v, left) = postcard::take_from_bytes::<f32>(left).map_err(|_| WeightError::Malformed)?;
+    match map {
+        Some(m) => set(&mut m.params, v),
+        None if v == 0.0 => {}
+        None => return Err(WeightError::Shape(name)),
+    }
+    Ok(left)
+}
+
 /// Why a weight file was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -569,26 +586,16 @@ impl<'a> Weights<'a> {
         if version >= 9 {
             // Where the place map's states put the walker follows the
             // tilt limit.
-            let (at, l) =
-                postcard::take_from_bytes::<f32>(left).map_err(|_| WeightError::Malformed)?;
-            left = l;
-            match &mut w.place_map {
-                Some(m) => m.params.state_at = at,
-                None if at == 0.0 => {}
-                None => return Err(WeightError::Shape("place_map.state_at")),
-            }
+            left = take_place_f32(left, &mut w.place_map, "place_map.state_at", |p, v| {
+                p.state_at = v
+            })?;
         }
         if version >= 10 {
             // The off-map state's share of the mean state follows where
             // the states put the walker.
-            let (rel, l) =
-                postcard::take_from_bytes::<f32>(left).map_err(|_| WeightError::Malformed)?;
-            left = l;
-            match &mut w.place_map {
-                Some(m) => m.params.off_rel = rel,
-                None if rel == 0.0 => {}
-                None => return Err(WeightError::Shape("place_map.off_rel")),
-            }
+            left = take_place_f32(left, &mut w.place_map, "place_map.off_rel", |p, v| {
+                p.off_rel = v
+            })?;
         }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);

@@ -1037,19 +1037,30 @@ pub(crate) mod tests {
         }
     }
 
+    /// A belief on `m` started at place `i`, with its two scratch values,
+    /// the walk's offset, the off-map state, and the start.
+    #[allow(clippy::type_complexity)]
+    fn started(
+        m: &PlaceMap<'_>,
+        i: usize,
+    ) -> (Vec<f32>, Vec<f32>, Vec<f32>, [f32; 2], OffMap, [f32; 2]) {
+        let n = m.len();
+        let (mut p, x, y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        let (mut bias, mut off) = ([0.0; 2], OffMap::default());
+        let start = m.pos(i);
+        m.start(&mut p, &mut bias, &mut off, Some(start));
+        (p, x, y, bias, off, start)
+    }
+
     fn leaves_and_comes_back(off_like: f32, off_rel: f32, elsewhere: bool, within_m: f32) {
         let c = corridor(60);
         let mut m = map(&c);
         m.params.off_like = off_like;
         m.params.off_rel = off_rel;
         m.params.heading_kappa = 1.0;
-        let n = m.len();
-        let (mut p, mut x, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        let (mut bias, mut off) = ([0.0; 2], OffMap::default());
         // From place 10 along the corridor (x), 10 m out at right angles
         // (y) where no place is and the field matches none, and back.
-        let start = m.pos(10);
-        m.start(&mut p, &mut bias, &mut off, Some(start));
+        let (mut p, mut x, mut y, mut bias, mut off, start) = started(&m, 10);
         let mut at = start;
         let mut worst_off: f32 = 0.0;
         let legs: [([f32; 2], usize); 4] = [
@@ -1103,11 +1114,7 @@ pub(crate) mod tests {
         let mut m = map(&c);
         m.params.off_rel = 1.0;
         m.params.heading_kappa = 1.0;
-        let n = m.len();
-        let (mut p, mut x, mut y) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        let (mut bias, mut off) = ([0.0; 2], OffMap::default());
-        let start = m.pos(10);
-        m.start(&mut p, &mut bias, &mut off, Some(start));
+        let (mut p, mut x, mut y, mut bias, mut off, start) = started(&m, 10);
         let mut at = start;
         let mut jumped = false;
         for _ in 0..30 {
