@@ -640,6 +640,7 @@ pub fn fit(
             CANDIDATES
                 .iter()
                 .map(|(name, _)| format!(" --set {name}={}", get(&cfg, name)))
+                .chain(std::iter::once(format!(" --set off_rel={}", cfg.off_rel)))
                 .collect::<String>(),
         ),
     ))
