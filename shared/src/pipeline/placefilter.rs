@@ -62,7 +62,7 @@ pub struct PlaceParams {
     pub heading_kappa: f32,
     /// The off-map state's likelihood, a constant against a place's 1 for
     /// a perfect match; it adds to `off_rel`'s share (both 0: no off-map
-    /// state, [`PlaceParams::off_map`]).
+    /// state, [`PlaceParams::has_off_map`]).
     pub off_like: f32,
     /// The off-map state's likelihood as a share of the mean of every
     /// state's likelihood in the block: a walker off the map matches the
@@ -125,7 +125,7 @@ fn halfway() -> f32 {
 
 impl PlaceParams {
     /// Whether the filter has an off-map state ([`OffMap`]).
-    pub fn off_map(&self) -> bool {
+    pub fn has_off_map(&self) -> bool {
         self.off_like > 0.0 || self.off_rel > 0.0
     }
 }
@@ -349,7 +349,7 @@ impl PlaceMap<'_> {
         normalise(&mut p[..n]);
         *bias = [0.0; 2];
         *off = OffMap::default();
-        if let (Some(at), true) = (start, self.params.off_map()) {
+        if let (Some(at), true) = (start, self.params.has_off_map()) {
             off.mass = OFF_AT_START;
             off.pos = at;
             off.placed = true;
@@ -510,7 +510,7 @@ impl PlaceMap<'_> {
         let par = &self.params;
         let moves = self.moves(speed, dt);
         let hn = self.heading_norm(heading, speed);
-        if par.off_map() {
+        if par.has_off_map() {
             self.off_map(p, a, off, speed, dt, heading, hn);
         }
         // Turning round where one is: from heading to one neighbour to
@@ -582,7 +582,7 @@ impl PlaceMap<'_> {
         // was last sure weigh less (a Gaussian widening with the distance
         // walked, per block as a share of it): the belief does not jump
         // across the building.
-        if par.off_map() && off.placed && par.track_sigma_m > 0.0 {
+        if par.has_off_map() && off.placed && par.track_sigma_m > 0.0 {
             let sd = par.track_sigma_m + TRACK_GROWTH * off.walked;
             let wk = 0.5 / (sd * sd);
             for (s, i) in self.each() {
@@ -593,7 +593,7 @@ impl PlaceMap<'_> {
         }
         // The off-map state matches any field and turn alike: a constant,
         // and a share of what a state drawn at random matches.
-        if par.off_map() {
+        if par.has_off_map() {
             off.mass *= par.off_like + par.off_rel * like_sum / n as f32;
             let total = p.iter().sum::<f32>() + off.mass;
             if total > 0.0 && total.is_finite() {
@@ -617,7 +617,7 @@ impl PlaceMap<'_> {
             }
             follow_offset(bias, z, expected, dt, par.bias_tau_s, par.bias_max, par.std);
         }
-        if par.off_map() && off.mass < ANCHOR_OFF {
+        if par.has_off_map() && off.mass < ANCHOR_OFF {
             let (at, sure) = self.mode(p, a);
             // The position is put where the belief is sure of only near
             // where the steps have taken it since it was last put: a
@@ -752,8 +752,8 @@ impl PlaceMap<'_> {
 pub const STILL_S: f32 = 1.0;
 
 /// The mass coming back onto the map goes to no state further from the
-/// off-map position than six `enter_sigma_m` (`-x` of the Gaussian's
-/// exponent).
+/// off-map position than six `enter_sigma_m`: where the re-entry
+/// Gaussian's exponent, `-d^2 / (2 enter_sigma_m^2)`, is below this.
 const ENTER_CUT: f32 = -18.0;
 
 /// The largest [`PlaceParams::off_rel`] a map may have: the off-map state
