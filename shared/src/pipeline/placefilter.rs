@@ -365,13 +365,14 @@ impl PlaceMap<'_> {
             .then_some(hn)
     }
 
-    /// How well state `s` (at place `i`) goes the way the steps' heading
-    /// says, `hn` its length ([`PlaceMap::heading_norm`]; 1 where None).
-    fn heading_weight(&self, s: usize, i: usize, heading: [f32; 2], hn: Option<f32>) -> f32 {
+    /// How well state `s` (at a place at `a`) goes the way the steps'
+    /// heading says, `hn` its length ([`PlaceMap::heading_norm`]; 1 where
+    /// None).
+    fn heading_weight(&self, s: usize, a: [f32; 2], heading: [f32; 2], hn: Option<f32>) -> f32 {
         let Some(hn) = hn else {
             return 1.0;
         };
-        let (a, c) = (self.pos(i), self.pos(u16_at(self.next, s)));
+        let c = self.pos(u16_at(self.next, s));
         let d = [c[0] - a[0], c[1] - a[1]];
         let l = libm::sqrtf(d[0] * d[0] + d[1] * d[1]);
         if l > 0.0 {
@@ -411,26 +412,31 @@ impl PlaceMap<'_> {
             return;
         }
         let mut out = 0.0f32;
-        for (s, _) in self.each() {
-            let m = p[s] * par.p_leave;
-            p[s] -= m;
+        for v in p[..self.len()].iter_mut() {
+            let m = *v * par.p_leave;
+            *v -= m;
             out += m;
         }
         // The mass coming back goes to the states near the off-map
         // position that go its way.
         let w = 0.5 / (par.enter_sigma_m * par.enter_sigma_m);
         let mut total = 0.0f32;
-        for (s, i) in self.each() {
-            let x = -w * dist2(self.pos(i), off.pos);
+        for i in 0..self.places() {
+            // A place's position and its Gaussian read once for its
+            // states (the board's time).
+            let a = self.pos(i);
+            let x = -w * dist2(a, off.pos);
             // Six spreads and more away, a state takes no mass back (its
             // share would be under 2e-8 of the nearest's) and its heading
             // is not weighed: the board's time.
-            near[s] = if x < ENTER_CUT {
-                0.0
-            } else {
-                libm::expf(x) * self.heading_weight(s, i, heading, hn)
-            };
-            total += near[s];
+            let g = (x >= ENTER_CUT).then(|| libm::expf(x));
+            for s in self.states_of(i) {
+                near[s] = match g {
+                    None => 0.0,
+                    Some(g) => g * self.heading_weight(s, a, heading, hn),
+                };
+                total += near[s];
+            }
         }
         let mut back = off.mass * par.p_enter;
         if total > 1e-12 && back > 0.0 {
@@ -466,21 +472,23 @@ impl PlaceMap<'_> {
     /// on to its other neighbours, evenly (back to `i` at a dead end).
     fn hop(&self, from: &[f32], to: &mut [f32]) {
         to.iter_mut().for_each(|v| *v = 0.0);
-        for (s, i) in self.each() {
-            let m = from[s];
-            if m < 1e-12 {
-                continue;
-            }
-            let on = self.states_of(u16_at(self.next, s));
-            if on.len() <= 1 {
-                // A dead end: the walker turns round.
-                to[on.start] += m;
-                continue;
-            }
-            let share = m / (on.len() - 1) as f32;
-            for t in on {
-                if u16_at(self.next, t) != i {
-                    to[t] += share;
+        for i in 0..self.places() {
+            for s in self.states_of(i) {
+                let m = from[s];
+                if m < 1e-12 {
+                    continue;
+                }
+                let on = self.states_of(u16_at(self.next, s));
+                if on.len() <= 1 {
+                    // A dead end: the walker turns round.
+                    to[on.start] += m;
+                    continue;
+                }
+                let share = m / (on.len() - 1) as f32;
+                for t in on {
+                    if u16_at(self.next, t) != i {
+                        to[t] += share;
+                    }
                 }
             }
         }
@@ -560,13 +568,14 @@ impl PlaceMap<'_> {
         let mut like_sum = 0.0f32;
         for i in 0..self.places() {
             let mut fw: Option<f32> = None;
+            let at = self.pos(i);
             for s in self.states_of(i) {
                 let q = b[s];
                 if q == 0.0 && !rel {
                     p[s] = 0.0;
                     continue;
                 }
-                let hw = self.heading_weight(s, i, heading, hn);
+                let hw = self.heading_weight(s, at, heading, hn);
                 let fl = *fw.get_or_insert_with(|| {
                     let f = self.field(i);
                     let d2 = (o[0] - f[0]) * (o[0] - f[0]) + (o[1] - f[1]) * (o[1] - f[1]);
@@ -585,9 +594,15 @@ impl PlaceMap<'_> {
         if par.has_off_map() && off.placed && par.track_sigma_m > 0.0 {
             let sd = par.track_sigma_m + TRACK_GROWTH * off.walked;
             let wk = 0.5 / (sd * sd);
-            for (s, i) in self.each() {
-                if p[s] != 0.0 {
-                    p[s] *= libm::expf(-wk * dist2(self.pos(i), off.pos)) + 1e-3;
+            for i in 0..self.places() {
+                // A place's weight once for its states (the board's time).
+                let mut g = None;
+                for s in self.states_of(i) {
+                    if p[s] != 0.0 {
+                        p[s] *= *g.get_or_insert_with(|| {
+                            libm::expf(-wk * dist2(self.pos(i), off.pos)) + 1e-3
+                        });
+                    }
                 }
             }
         }
@@ -610,10 +625,12 @@ impl PlaceMap<'_> {
         if par.bias_tau_s > 0.0 {
             let mut expected = [0.0f32; 2];
             let on = (1.0 - off.mass).max(1e-6);
-            for (s, i) in self.each() {
+            for i in 0..self.places() {
                 let f = self.field(i);
-                expected[0] += p[s] * f[0] / on;
-                expected[1] += p[s] * f[1] / on;
+                for s in self.states_of(i) {
+                    expected[0] += p[s] * f[0] / on;
+                    expected[1] += p[s] * f[1] / on;
+                }
             }
             follow_offset(bias, z, expected, dt, par.bias_tau_s, par.bias_max, par.std);
         }
@@ -730,12 +747,22 @@ impl PlaceMap<'_> {
         let c = self.pos(best.0);
         let r2 = self.params.mode_radius_m * self.params.mode_radius_m;
         let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
-        for (s, i) in self.each() {
-            let q = self.state_pos(s, i);
-            if dist2(q, c) <= r2 {
-                sx += p[s] * q[0];
-                sy += p[s] * q[1];
-                sw += p[s];
+        let f = self.params.state_at;
+        for (i, &own) in mass.iter().enumerate() {
+            // A place without mass adds nothing (the board's time).
+            if own == 0.0 {
+                continue;
+            }
+            let a = self.pos(i);
+            for s in self.states_of(i) {
+                // [`PlaceMap::state_pos`], the place's position read once.
+                let b = self.pos(u16_at(self.next, s));
+                let q = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])];
+                if dist2(q, c) <= r2 {
+                    sx += p[s] * q[0];
+                    sy += p[s] * q[1];
+                    sw += p[s];
+                }
             }
         }
         if sw > 0.0 {
