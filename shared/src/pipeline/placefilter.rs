@@ -423,12 +423,11 @@ impl PlaceMap<'_> {
         let mut total = 0.0f32;
         for i in 0..self.places() {
             // A place's position and its Gaussian read once for its
-            // states (the board's time).
+            // states. Six spreads and more away, a state takes no mass
+            // back (its share would be under 2e-8 of the nearest's) and
+            // its heading is not weighed: the board's time.
             let a = self.pos(i);
             let x = -w * dist2(a, off.pos);
-            // Six spreads and more away, a state takes no mass back (its
-            // share would be under 2e-8 of the nearest's) and its heading
-            // is not weighed: the board's time.
             let g = (x >= ENTER_CUT).then(|| libm::expf(x));
             for s in self.states_of(i) {
                 near[s] = match g {
@@ -716,7 +715,13 @@ impl PlaceMap<'_> {
     /// median along the way, and the survey chooses the next place; a
     /// robot at its survey's speed is better halfway).
     pub fn state_pos(&self, s: usize, i: usize) -> [f32; 2] {
-        let (a, b) = (self.pos(i), self.pos(u16_at(self.next, s)));
+        self.state_pos_from(s, self.pos(i))
+    }
+
+    /// [`PlaceMap::state_pos`] of state `s` at a place at `a` (its
+    /// position read once by a caller that goes through its states).
+    fn state_pos_from(&self, s: usize, a: [f32; 2]) -> [f32; 2] {
+        let b = self.pos(u16_at(self.next, s));
         let f = self.params.state_at;
         [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])]
     }
@@ -747,7 +752,6 @@ impl PlaceMap<'_> {
         let c = self.pos(best.0);
         let r2 = self.params.mode_radius_m * self.params.mode_radius_m;
         let (mut sx, mut sy, mut sw) = (0.0f32, 0.0f32, 0.0f32);
-        let f = self.params.state_at;
         for (i, &own) in mass.iter().enumerate() {
             // A place without mass adds nothing (the board's time).
             if own == 0.0 {
@@ -755,9 +759,7 @@ impl PlaceMap<'_> {
             }
             let a = self.pos(i);
             for s in self.states_of(i) {
-                // [`PlaceMap::state_pos`], the place's position read once.
-                let b = self.pos(u16_at(self.next, s));
-                let q = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])];
+                let q = self.state_pos_from(s, a);
                 if dist2(q, c) <= r2 {
                     sx += p[s] * q[0];
                     sy += p[s] * q[1];
