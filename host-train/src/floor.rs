@@ -287,7 +287,7 @@ pub fn fit_pdr(traces: &[OwnedTrace], attitude: AttitudeSource) -> Result<(PdrPa
         .iter()
         .map(|t| world(t, attitude))
         .collect::<Result<Vec<_>>>()?;
-    fit_pdr_on(traces, &frames)
+    fit_pdr_on(traces, &frames, |t| world(t, attitude))
 }
 
 /// [`fit_pdr`]'s error for a survey with fewer than 10 steps with ground
@@ -333,10 +333,84 @@ pub fn tilt_limit(rates: &mut [f32]) -> f32 {
     TILT_MARGIN * rates[k]
 }
 
+/// The fewest groups of walking steps ([`magloc_shared::pipeline::pdr::FACING_STEPS`]
+/// each) of either facing from which [`facing_fit`] fits a gain.
+pub const FACING_MIN_GROUPS: usize = 20;
+
+/// The facing filter's gain and midpoint from the gait correlations of
+/// the survey's groups of walking steps as walked (its walkers faced the
+/// way they walked) and played backwards (the same device facing against
+/// the way its walk now goes). With `r` normal of mean `mu_f` facing
+/// forward and `mu_b` facing back, of one pooled spread `sigma`, a group's
+/// log-likelihood ratio is `(mu_f - mu_b) / sigma^2 * (r - (mu_f + mu_b) /
+/// 2)`. `(0, 0)` (the heading is never turned) where the survey's gait
+/// does not tell the two apart: fewer than [`FACING_MIN_GROUPS`] groups of
+/// either, or means within two standard errors of each other (or the
+/// wrong way round).
+///
+/// Measured here (`magloc export`'s floor map line): IPIN's walkers'
+/// gait flips (floor 0: 0.36 as walked, about -0.36 backwards); the
+/// simulator's, whose gait has no surge, does not (0.35 both ways: what
+/// correlation there is comes from the attitude filter's lag, which time
+/// does not turn round).
+pub fn facing_fit(fwd: &[f32], back: &[f32]) -> FacingFit {
+    let stats = |r: &[f32]| {
+        let n = r.len() as f64;
+        let mean = r.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+        let var = r
+            .iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / (n - 1.0).max(1.0);
+        (n, mean, var)
+    };
+    let (nf, mf, vf) = stats(fwd);
+    let (nb, mb, vb) = stats(back);
+    let mut fit = FacingFit {
+        gain: 0.0,
+        mid: 0.0,
+        fwd: mf as f32,
+        back: mb as f32,
+        sd: 0.0,
+    };
+    if fwd.len() < FACING_MIN_GROUPS || back.len() < FACING_MIN_GROUPS {
+        return fit;
+    }
+    let pooled = (((nf - 1.0) * vf + (nb - 1.0) * vb) / (nf + nb - 2.0)).max(1e-6);
+    fit.sd = pooled.sqrt() as f32;
+    let se = (vf / nf + vb / nb).sqrt();
+    if mf - mb > 2.0 * se {
+        fit.gain = ((mf - mb) / pooled)
+            .min(f64::from(magloc_shared::pipeline::pdr::FACING_GAIN_MAX))
+            as f32;
+        fit.mid = ((mf + mb) / 2.0) as f32;
+    }
+    fit
+}
+
+/// What [`facing_fit`] found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FacingFit {
+    /// [`PdrParams::facing_gain`].
+    pub gain: f32,
+    /// [`PdrParams::facing_mid`].
+    pub mid: f32,
+    /// The mean correlation as walked, and played backwards.
+    pub fwd: f32,
+    /// (See `fwd`.)
+    pub back: f32,
+    /// Their pooled spread.
+    pub sd: f32,
+}
+
 /// [`fit_pdr`] on the traces' world frames, computed once: the tilt limit
 /// from every step the detector finds, then the step length and heading
 /// offset over the steps that limit keeps.
-fn fit_pdr_on(traces: &[OwnedTrace], frames: &[WorldFrame]) -> Result<(PdrParams, String)> {
+fn fit_pdr_on(
+    traces: &[OwnedTrace],
+    frames: &[WorldFrame],
+    frame_of: impl Fn(&OwnedTrace) -> Result<WorldFrame>,
+) -> Result<(PdrParams, String)> {
     let open = PdrParams {
         heading_offset: 0.0,
         ..PdrParams::DEFAULT
@@ -357,6 +431,7 @@ fn fit_pdr_on(traces: &[OwnedTrace], frames: &[WorldFrame]) -> Result<(PdrParams
     };
     let (mut dist, mut count, mut handled) = (0.0f64, 0usize, 0u32);
     let (mut s, mut c) = (0.0f64, 0.0f64);
+    let mut gait = Vec::new();
     for (t, (att, w)) in traces.iter().zip(frames) {
         let (ev, h) = steps_and_handled(t, att, w, &base);
         handled += h;
@@ -365,6 +440,7 @@ fn fit_pdr_on(traces: &[OwnedTrace], frames: &[WorldFrame]) -> Result<(PdrParams
             let (Some(pa), Some(pb)) = (t.samples[a].position, t.samples[b].position) else {
                 continue;
             };
+            gait.extend(pair[1].1.gait);
             let (dx, dy) = (pb[0] - pa[0], pb[1] - pa[1]);
             let d = dx.hypot(dy);
             dist += f64::from(d);
@@ -382,20 +458,87 @@ fn fit_pdr_on(traces: &[OwnedTrace], frames: &[WorldFrame]) -> Result<(PdrParams
     let step_m = (dist / count as f64) as f32;
     let heading_offset = s.atan2(c) as f32;
     let consistency = s.hypot(c) / dist.max(1e-9);
+    // The survey played backwards: the same devices facing against the
+    // way their walks now go.
+    let backwards = traces
+        .iter()
+        .map(OwnedTrace::played_backwards)
+        .collect::<Vec<_>>();
+    let back_frames = backwards
+        .iter()
+        .map(&frame_of)
+        .collect::<Result<Vec<_>>>()?;
+    let mut gait_back = Vec::new();
+    for (t, (att, w)) in backwards.iter().zip(&back_frames) {
+        for pair in steps(t, att, w, &base).windows(2) {
+            if t.samples[pair[0].0].position.is_some() && t.samples[pair[1].0].position.is_some() {
+                gait_back.extend(pair[1].1.gait);
+            }
+        }
+    }
+    let fit = facing_fit(&gait, &gait_back);
     let p = PdrParams {
         step_m,
         heading_offset,
+        facing_gain: fit.gain,
+        facing_mid: fit.mid,
         ..base
     };
     if let Some(name) = p.invalid() {
         bail!("floor map: fitted {name} out of range ({p:?})");
     }
+    // The survey's walkers faced the way they walked: a step the fitted
+    // facing filter turns round is a false alarm, and a gait that raises
+    // one on the survey does not say which way the device faces well
+    // enough to turn a walk's steps by (a wrong turn costs a walk its
+    // way; a device held backwards is rare). Played backwards, every step
+    // after the first groups should be turned.
+    let turned_of = |set: &[OwnedTrace], fr: &[WorldFrame]| {
+        let (mut turned, mut all) = (0usize, 0usize);
+        for (t, (att, w)) in set.iter().zip(fr) {
+            let ev = steps(t, att, w, &p);
+            all += ev.len();
+            turned += ev.iter().filter(|(_, e)| e.turned).count();
+        }
+        (turned, all)
+    };
+    let facing = if p.facing_gain > 0.0 {
+        let (false_alarms, all) = turned_of(traces, frames);
+        let (found, all_back) = turned_of(&backwards, &back_frames);
+        if false_alarms == 0 {
+            format!(
+                "facing gain {:.1} about {:.2} ({found} of {all_back} steps of the survey played backwards turned round, none as walked)",
+                p.facing_gain, p.facing_mid
+            )
+        } else {
+            format!(
+                "facing gain 0 (the fitted {:.1} turned {false_alarms} of {all} survey steps round)",
+                p.facing_gain
+            )
+        }
+    } else {
+        "facing gain 0 (the gait does not tell the two facings apart)".to_string()
+    };
+    let p = if facing.starts_with("facing gain 0") {
+        PdrParams {
+            facing_gain: 0.0,
+            facing_mid: 0.0,
+            ..p
+        }
+    } else {
+        p
+    };
     Ok((
         p,
         format!(
-            "{count} survey steps, {step_m:.2} m a step, heading offset {:.1} deg (resultant {consistency:.2}), tilt limit {:.2} rad/s (from {walking} walking steps; {handled} refused as handling)",
+            "{count} survey steps, {step_m:.2} m a step, heading offset {:.1} deg (resultant {consistency:.2}), tilt limit {:.2} rad/s (from {walking} walking steps; {handled} refused as handling), {facing}; gait correlation {:.2} as walked, {:.2} backwards, +- {:.2} ({} and {} groups)",
             heading_offset.to_degrees(),
-            p.max_tilt_rate
+            p.max_tilt_rate,
+            fit.fwd,
+            fit.back,
+            fit.sd,
+            gait.len(),
+            gait_back.len()
         ),
     ))
 }
@@ -600,7 +743,7 @@ impl Floor {
             .iter()
             .map(|t| world(t, attitude))
             .collect::<Result<Vec<_>>>()?;
-        let (pdr, pdr_summary) = fit_pdr_on(traces, &frames)?;
+        let (pdr, pdr_summary) = fit_pdr_on(traces, &frames, |t| world(t, attitude))?;
         let samples = field_samples(traces, &frames, cfg.block)?;
         // The extents: the survey's, and the plan's.
         let mut lo = [f32::INFINITY; 2];
@@ -834,7 +977,7 @@ impl Floor {
                         .iter()
                         .map(|t| world_with(t, attitude, mahony))
                         .collect::<Result<Vec<_>>>()?;
-                    match fit_pdr_on(traces, &own) {
+                    match fit_pdr_on(traces, &own, |t| world_with(t, attitude, mahony)) {
                         Ok((p, _)) => (&own, p),
                         Err(_) => continue,
                     }
@@ -901,7 +1044,7 @@ impl Floor {
                 .iter()
                 .map(|t| world_with(t, attitude, like.mahony))
                 .collect::<Result<Vec<_>>>()?;
-            floor.pdr = fit_pdr_on(traces, &frames)?.0;
+            floor.pdr = fit_pdr_on(traces, &frames, |t| world_with(t, attitude, like.mahony))?.0;
             floor.mahony = like.mahony;
         }
         Ok(floor)

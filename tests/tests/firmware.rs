@@ -185,12 +185,14 @@ fn the_place_filter_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     let w = m.weights();
     assert!(w.place_map.is_some() && w.path_map.is_none() && w.floor_map.is_none());
     assert!(matches!(w.head, magloc_shared::format::weights::Head::None));
-    // Version 10: the step model refuses the phone's handling (IPIN's
+    // Version 11: the step model refuses the phone's handling (IPIN's
     // calibration figure, before the walk), and the board does too (version
-    // 8), the states put the walker at the next place (9), and the off-map
-    // state is as likely as the mean state (10, the default).
-    assert_eq!(w.version, 10);
+    // 8), the states put the walker at the next place (9), the off-map
+    // state is as likely as the mean state (10, the default), and the gait
+    // says which way the device faces (11: IPIN's walkers' gait does).
+    assert_eq!(w.version, 11);
     assert!(w.max_tilt_rate() > 0.0, "{}", w.max_tilt_rate());
+    assert!(w.facing_gain() > 0.0, "{}", w.facing_gain());
     assert_eq!(w.place_map.unwrap().params.state_at, 1.0);
     assert_eq!(w.place_map.unwrap().params.off_rel, 1.0);
     let traces = [walk(2, 60.0, &m)];
@@ -198,26 +200,31 @@ fn the_place_filter_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     let nowhere = same_bits(&m, &traces, Start::Unknown);
     assert_eq!(noisy.len(), nowhere.len());
     assert_ne!(noisy, nowhere);
-    // Near the truth with a start: within 3 m at every window of this
-    // repeated route (the place filter's mean there is well under 1 m).
-    let ds = magloc_train::dataset::Dataset::build(
-        &traces,
-        &magloc_train::dataset::WindowSpec {
-            features: w.features.clone(),
-            attitude: magloc_train::dataset::AttitudeSource::Mahony,
-        },
-    )
-    .unwrap();
-    let far = noisy
-        .iter()
-        .zip(&ds.windows)
-        .filter(|(p, win)| (p[0] - win.target[0]).hypot(p[1] - win.target[1]) > 3.0)
-        .count();
-    assert!(
-        far * 10 < noisy.len(),
-        "{far} of {} windows over 3 m",
-        noisy.len()
-    );
+    // Near the truth with a start: within 3 m at nine windows in ten of
+    // this repeated route (the place filter's mean there is well under
+    // 1 m); played backwards (the device still facing the survey's way)
+    // too, which takes the gait turning the steps round (without it the
+    // steps' heading points the wrong way: 32 m on floor 0's walks), on
+    // the board as on the host, bit for bit.
+    let far = |traces: &[OwnedTrace], got: &[[f32; 2]]| {
+        let ds = magloc_train::dataset::Dataset::build(
+            traces,
+            &magloc_train::dataset::WindowSpec {
+                features: w.features.clone(),
+                attitude: magloc_train::dataset::AttitudeSource::Mahony,
+            },
+        )
+        .unwrap();
+        let n = got
+            .iter()
+            .zip(&ds.windows)
+            .filter(|(p, win)| (p[0] - win.target[0]).hypot(p[1] - win.target[1]) > 3.0)
+            .count();
+        assert!(n * 10 < got.len(), "{n} of {} windows over 3 m", got.len());
+    };
+    far(&traces, &noisy);
+    let back = [traces[0].played_backwards()];
+    far(&back, &same_bits(&m, &back, Start::Noisy));
 }
 
 #[test]

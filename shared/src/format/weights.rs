@@ -22,7 +22,10 @@ use crate::FeatureSpec;
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// The newest layout version this code reads and writes. A file is written
-/// at the oldest version that holds it ([`Weights::layout_version`]): 10
+/// at the oldest version that holds it ([`Weights::layout_version`]): 11
+/// for a step model that turns a step's heading round when the gait says
+/// the device faces back ([`crate::pipeline::pdr::PdrParams::facing_gain`]
+/// and `facing_mid`, two `f32` stored after `off_rel`), 10
 /// for a place map whose off-map state weighs a share of the mean state's
 /// likelihood ([`crate::pipeline::placefilter::PlaceParams::off_rel`], an
 /// `f32` stored after `state_at`), 9 for
@@ -39,7 +42,7 @@ pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so that
 /// a build that reads an older version names a file it cannot run by its
 /// version.
-pub const VERSION: u16 = 10;
+pub const VERSION: u16 = 11;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -597,6 +600,23 @@ impl<'a> Weights<'a> {
                 p.off_rel = v
             })?;
         }
+        if version >= 11 {
+            // The step model's facing gain and midpoint follow the
+            // off-map share.
+            let (gain, l) =
+                postcard::take_from_bytes::<f32>(left).map_err(|_| WeightError::Malformed)?;
+            let (mid, l) =
+                postcard::take_from_bytes::<f32>(l).map_err(|_| WeightError::Malformed)?;
+            left = l;
+            match w.pdr_mut() {
+                Some(p) => {
+                    p.facing_gain = gain;
+                    p.facing_mid = mid;
+                }
+                None if gain == 0.0 && mid == 0.0 => {}
+                None => return Err(WeightError::Shape("pdr.facing_gain")),
+            }
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -610,13 +630,16 @@ impl<'a> Weights<'a> {
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: 10 for a place map with an `off_rel`, 9
+    /// writer puts in `version`: 11 for a step model with a facing gain,
+    /// 10 for a place map with an `off_rel`, 9
     /// for a place map whose states are not halfway, 8 for a step model with a tilt limit, 7
     /// for a place filter's map, 6 for a file
     /// with a [`Site`], 5 for a path map with turns, 4 for a
     /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self.place_map.is_some_and(|m| m.params.off_rel != 0.0) {
+        if self.facing_gain() != 0.0 {
+            11
+        } else if self.place_map.is_some_and(|m| m.params.off_rel != 0.0) {
             10
         } else if self
             .place_map
@@ -643,6 +666,13 @@ impl<'a> Weights<'a> {
     /// or the place map; 0 without a step model.
     pub fn max_tilt_rate(&self) -> f32 {
         self.pdr().map_or(0.0, |p| p.max_tilt_rate)
+    }
+
+    /// The step model's facing gain
+    /// ([`crate::pipeline::pdr::PdrParams::facing_gain`]) of the floor or
+    /// the place map; 0 without a step model.
+    pub fn facing_gain(&self) -> f32 {
+        self.pdr().map_or(0.0, |p| p.facing_gain)
     }
 
     /// The step model the file's map holds (the floor map's or the place
@@ -911,6 +941,11 @@ impl<'a> Weights<'a> {
         if self.version >= 10 {
             let rel = self.place_map.map_or(0.0, |m| m.params.off_rel);
             out.extend(postcard::to_stdvec(&rel)?);
+        }
+        if self.version >= 11 {
+            let mid = self.pdr().map_or(0.0, |p| p.facing_mid);
+            out.extend(postcard::to_stdvec(&self.facing_gain())?);
+            out.extend(postcard::to_stdvec(&mid)?);
         }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
@@ -1289,6 +1324,54 @@ pub(crate) mod tests {
         assert_eq!(
             Weights::from_bytes(&last_field_without_a_map(&w, 10, 2.0)),
             Err(WeightError::Shape("place_map.off_rel"))
+        );
+
+        // A step model that turns steps round by the gait is version 11:
+        // the gain is stored after `off_rel` and read back into the step
+        // model; a version 10 file's gain is 0.
+        let mut facing = rel.clone();
+        let pdr = &mut facing.place_map.as_mut().unwrap().params.pdr;
+        pdr.facing_gain = 55.5;
+        pdr.facing_mid = -0.25;
+        assert_eq!(rel.layout_version(), 10);
+        assert_eq!(facing.layout_version(), 11);
+        facing.version = 11;
+        let v11 = facing.to_bytes().unwrap();
+        assert_eq!(v11.len(), v10.len() + 8);
+        let back = Weights::from_bytes(&v11).unwrap();
+        assert_eq!(back.facing_gain(), 55.5);
+        assert_eq!(back.place_map.unwrap().params.pdr.facing_mid, -0.25);
+        assert_eq!(back, facing);
+        assert_eq!(Weights::from_bytes(&v10).unwrap().facing_gain(), 0.0);
+        for (gain, mid) in [
+            (-1.0, 0.0),
+            (f32::NAN, 0.0),
+            (2000.0, 0.0),
+            (1.0, 1.5),
+            (1.0, f32::NAN),
+        ] {
+            let mut bad = facing.clone();
+            let pdr = &mut bad.place_map.as_mut().unwrap().params.pdr;
+            pdr.facing_gain = gain;
+            pdr.facing_mid = mid;
+            refused(&bad, WeightError::BadValue("place_map.pdr"));
+        }
+        // A gain with no step model: the file's last field is the
+        // midpoint, the gain before it.
+        let mut no_map = Weights {
+            version: 11,
+            ..w.clone()
+        };
+        no_map.place_map = None;
+        let mut bytes = no_map.to_bytes().unwrap();
+        bytes.truncate(bytes.len() - 12);
+        bytes.extend(postcard::to_stdvec(&55.5f32).unwrap());
+        bytes.extend(postcard::to_stdvec(&0.0f32).unwrap());
+        let crc = crate::format::crc::crc32(&bytes);
+        bytes.extend(crc.to_le_bytes());
+        assert_eq!(
+            Weights::from_bytes(&bytes),
+            Err(WeightError::Shape("pdr.facing_gain"))
         );
     }
 

@@ -409,6 +409,8 @@ mod tests {
             field,
             dt: 0.5,
             tilt_rate: 0.0,
+            gait: None,
+            turned: false,
         }
     }
 

@@ -27,6 +27,25 @@
 //! the device frame, swept over the step, per second) is no step: it is
 //! counted as handling and its readings start the next step afresh. The
 //! limit is fitted on the survey's walking steps (`magloc_train::floor`).
+//!
+//! The device need not face the way its carrier walks: a phone held the
+//! other way round, a board mounted backwards, a walk played backwards.
+//! The gait says which way is forward. Walking, the body speeds up along
+//! its way while it rises and slows while it falls, so the acceleration
+//! along the way walked goes with the rate of change of the vertical one:
+//! over the device's forward axis (its `y` projected on the horizontal),
+//! their correlation is positive when the device faces the way walked and
+//! negative when it faces back (time's arrow turns it round: the vertical
+//! acceleration's rate changes sign, the forward acceleration does not).
+//! Over each [`FACING_STEPS`] walking steps the correlation `r` is one
+//! piece of evidence, `facing_gain * (r - facing_mid)` (the
+//! log-likelihood ratio of facing forward against back, fitted on the
+//! survey, whose walkers faced the way they walked, as walked and played
+//! backwards: [`PdrParams::facing_gain`]), in a
+//! two-state filter whose facing may turn round with chance
+//! [`FACING_SWITCH`] a group. A step's heading is turned half round while
+//! the filter says the device faces back. A gain of 0 (a survey whose
+//! gait does not say, every file before version 11) never turns it.
 
 use serde::{Deserialize, Serialize};
 
@@ -56,7 +75,35 @@ pub struct PdrParams {
     /// carries it after the maps (`crate::format::weights`).
     #[serde(skip)]
     pub max_tilt_rate: f32,
+    /// The log-likelihood ratio of facing the way walked against facing
+    /// back, per unit of one group's gait correlation (module docs). 0:
+    /// the heading is never turned round (every file before version 11).
+    /// Not in the serde layout: the weight file carries it after the
+    /// place map's `off_rel` (`crate::format::weights`).
+    #[serde(skip)]
+    pub facing_gain: f32,
+    /// The correlation halfway between facing forward and back: a group's
+    /// evidence is `facing_gain * (r - facing_mid)`. Stored after
+    /// `facing_gain`.
+    #[serde(skip)]
+    pub facing_mid: f32,
 }
+
+/// Walking steps whose readings make one piece of the facing's evidence.
+pub const FACING_STEPS: u8 = 4;
+
+/// The chance that the device's facing turns round between two groups of
+/// [`FACING_STEPS`] steps (about 2 s of walking): a hand that turns the
+/// phone round now and then, not every few seconds.
+pub const FACING_SWITCH: f32 = 1e-3;
+
+/// The log-odds of facing the way walked at the start: 0.99 (`ln 99`).
+/// Devices are carried facing forward; a walker who holds one back is
+/// found from the gait within a few groups.
+pub const FACING_START: f32 = 4.59512;
+
+/// The largest [`PdrParams::facing_gain`] a file may hold.
+pub const FACING_GAIN_MAX: f32 = 1000.0;
 
 impl PdrParams {
     /// The defaults before fitting: 0.1 s smoothing, a 1 s mean, 0.4 m/s^2
@@ -70,6 +117,8 @@ impl PdrParams {
         step_m: 0.7,
         heading_offset: 0.0,
         max_tilt_rate: 0.0,
+        facing_gain: 0.0,
+        facing_mid: 0.0,
     };
 
     /// The name of the first parameter out of range, if any.
@@ -89,6 +138,12 @@ impl PdrParams {
             Some("pdr.heading_offset")
         } else if !(self.max_tilt_rate.is_finite() && self.max_tilt_rate >= 0.0) {
             Some("pdr.max_tilt_rate")
+        } else if !(self.facing_gain.is_finite()
+            && (0.0..=FACING_GAIN_MAX).contains(&self.facing_gain))
+        {
+            Some("pdr.facing_gain")
+        } else if !(self.facing_mid.is_finite() && (-1.0..=1.0).contains(&self.facing_mid)) {
+            Some("pdr.facing_mid")
         } else {
             None
         }
@@ -111,10 +166,72 @@ pub struct StepEvent {
     pub dt: f32,
     /// The device's mean tilt rate over the step, rad/s.
     pub tilt_rate: f32,
+    /// The gait correlation of the group of [`FACING_STEPS`] steps this
+    /// step ends (positive: the device faces the way walked), if it ends
+    /// one.
+    pub gait: Option<f32>,
+    /// Whether the heading was turned half round (the facing filter says
+    /// the device faces back).
+    pub turned: bool,
+}
+
+/// The sums of a group's gait correlation: the forward acceleration `x`,
+/// the vertical acceleration's change `d`, over the group's readings.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct GaitSums {
+    n: f32,
+    x: f32,
+    d: f32,
+    xx: f32,
+    dd: f32,
+    xd: f32,
+}
+
+impl GaitSums {
+    const ZERO: GaitSums = GaitSums {
+        n: 0.0,
+        x: 0.0,
+        d: 0.0,
+        xx: 0.0,
+        dd: 0.0,
+        xd: 0.0,
+    };
+
+    fn add(&mut self, x: f32, d: f32) {
+        self.n += 1.0;
+        self.x += x;
+        self.d += d;
+        self.xx += x * x;
+        self.dd += d * d;
+        self.xd += x * d;
+    }
+
+    /// Their correlation, if both vary.
+    fn correlation(&self) -> Option<f32> {
+        if self.n < 3.0 {
+            return None;
+        }
+        let cxx = self.xx - self.x * self.x / self.n;
+        let cdd = self.dd - self.d * self.d / self.n;
+        let cxd = self.xd - self.x * self.d / self.n;
+        let v = cxx * cdd;
+        (v > 1e-12 && v.is_finite()).then(|| (cxd / libm::sqrtf(v)).clamp(-1.0, 1.0))
+    }
+}
+
+/// The facing filter's step: log-odds `l` of facing forward, after the
+/// chance [`FACING_SWITCH`] of turning round, then the evidence `e`.
+/// Computed on `-|l|`'s exponential, which cannot overflow.
+fn facing_update(l: f32, e: f32) -> f32 {
+    let q = FACING_SWITCH;
+    let x = libm::expf(-libm::fabsf(l));
+    let held = libm::logf(((1.0 - q) + q * x) / (q + (1.0 - q) * x));
+    let held = if l >= 0.0 { held } else { -held };
+    held + e
 }
 
 /// The step detector's state: a few words, updated per reading.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepDetector {
     smooth: f32,
     mean: f32,
@@ -132,6 +249,23 @@ pub struct StepDetector {
     tilt: f32,
     /// Steps refused as handling since the start.
     handled: u32,
+    /// The vertical specific force of the last two readings (older
+    /// first), and the forward one of the last.
+    vertical: [f32; 2],
+    forward: f32,
+    /// Readings seen (up to 3: the central difference needs two before).
+    seen: u8,
+    /// The current group's sums and its walking steps.
+    gait: GaitSums,
+    group: u8,
+    /// Log-odds that the device faces the way walked.
+    facing: f32,
+}
+
+impl Default for StepDetector {
+    fn default() -> Self {
+        StepDetector::new()
+    }
 }
 
 /// The compass heading of the device's `y` axis (radians, clockwise from
@@ -157,7 +291,19 @@ impl StepDetector {
             up: [0.0; 3],
             tilt: 0.0,
             handled: 0,
+            vertical: [0.0; 2],
+            forward: 0.0,
+            seen: 0,
+            gait: GaitSums::ZERO,
+            group: 0,
+            facing: FACING_START,
         }
+    }
+
+    /// Whether the facing filter says the device faces against the way
+    /// walked (steps' headings are turned half round).
+    pub fn faces_back(&self) -> bool {
+        self.facing < 0.0
     }
 
     /// Steps refused as handling (the device tilted faster than
@@ -207,6 +353,20 @@ impl StepDetector {
             self.tilt += libm::sqrtf(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         }
         self.up = up;
+        // The gait: the specific force along up, and along the device's
+        // y axis projected on the horizontal (not normalised: the
+        // correlation does not need it, and a phone held upright has no
+        // such axis); the vertical's central difference goes with the
+        // forward value of the reading before.
+        let vertical = acc[0] * up[0] + acc[1] * up[1] + acc[2] * up[2];
+        let forward = acc[1] - up[1] * vertical;
+        if self.seen >= 2 {
+            self.gait.add(self.forward, vertical - self.vertical[0]);
+        } else {
+            self.seen += 1;
+        }
+        self.vertical = [self.vertical[1], vertical];
+        self.forward = forward;
         // The forward axis's horizontal direction, as a unit vector (its
         // mean is the circular mean of the headings, without a sine).
         let y = quat(orientation) * Vector3::y();
@@ -233,10 +393,30 @@ impl StepDetector {
         if p.max_tilt_rate > 0.0 && tilt_rate > p.max_tilt_rate {
             self.handled = self.handled.saturating_add(1);
             self.restart();
+            // Handling is no gait: the group starts again.
+            self.gait = GaitSums::ZERO;
+            self.group = 0;
             return None;
         }
+        self.group += 1;
+        let mut gait = None;
+        if self.group >= FACING_STEPS {
+            gait = self.gait.correlation();
+            if let Some(r) = gait {
+                if p.facing_gain > 0.0 {
+                    let e = p.facing_gain * (r - p.facing_mid);
+                    self.facing = facing_update(self.facing, e);
+                }
+            }
+            self.gait = GaitSums::ZERO;
+            self.group = 0;
+        }
         let n = self.n as f32;
+        let turned = p.facing_gain > 0.0 && self.faces_back();
         let mut heading = libm::atan2f(self.sin, self.cos) + p.heading_offset;
+        if turned {
+            heading += core::f32::consts::PI;
+        }
         heading = wrap(heading);
         let e = StepEvent {
             heading,
@@ -244,6 +424,8 @@ impl StepDetector {
             field: [self.field[0] / n, self.field[1] / n],
             dt: self.since,
             tilt_rate,
+            gait,
+            turned,
         };
         self.restart();
         Some(e)
@@ -359,6 +541,81 @@ mod tests {
         let (waved, walked2, handled) = run(1.0);
         assert_eq!((waved, walked2), (0, walked));
         assert!(handled >= 18, "{handled}");
+    }
+
+    /// A level walk facing north with the gait's surge: the vertical
+    /// specific force bounces as [`walk`]'s, the forward one leads it by a
+    /// quarter of a step (the body speeds up as it rises); `back` plays it
+    /// backwards (the device still facing north, its walker going south).
+    fn surging_walk(seconds: f32, back: bool) -> Vec<[f32; 3]> {
+        let rate = 50.0;
+        let n = (seconds * rate) as usize;
+        let mut v: Vec<[f32; 3]> = (0..n)
+            .map(|i| {
+                let w = 2.0 * core::f32::consts::PI * 2.0 * i as f32 / rate;
+                [0.0, 1.5 * libm::cosf(w), G + 3.0 * libm::sinf(w)]
+            })
+            .collect();
+        if back {
+            v.reverse();
+        }
+        v
+    }
+
+    #[test]
+    fn the_gait_says_which_way_the_device_faces() {
+        let run = |facing_gain: f32, back: bool| {
+            let p = PdrParams {
+                facing_gain,
+                ..PdrParams::DEFAULT
+            };
+            let mut d = StepDetector::new();
+            surging_walk(30.0, back)
+                .into_iter()
+                .filter_map(|a| d.push(&p, a, [1.0, 0.0, 0.0, 0.0], [20.0, 0.0, -40.0], 0.02))
+                .collect::<Vec<_>>()
+        };
+        for back in [false, true] {
+            let steps = run(10.0, back);
+            assert!(steps.len() >= 55, "{}", steps.len());
+            let groups: Vec<f32> = steps.iter().filter_map(|e| e.gait).collect();
+            assert!(groups.len() >= 13, "{groups:?}");
+            for r in &groups {
+                // Forward: the surge goes with the bounce's rise.
+                assert!(if back { *r < -0.9 } else { *r > 0.9 }, "{r}");
+            }
+            // Walking forward nothing is turned; backwards the second
+            // group turns the heading round, and it stays turned.
+            let first = steps.iter().position(|e| e.turned);
+            if back {
+                let k = first.expect("never turned");
+                assert!(k <= 2 * FACING_STEPS as usize, "{k}");
+                for e in &steps[k..] {
+                    assert!(e.turned && (e.heading.abs() - core::f32::consts::PI).abs() < 1e-3);
+                }
+            } else {
+                assert_eq!(first, None);
+                assert!(steps.iter().all(|e| e.heading.abs() < 1e-3));
+            }
+            // Without a gain the evidence is there, and nothing is turned.
+            let off = run(0.0, back);
+            assert!(off.iter().any(|e| e.gait.is_some()) && off.iter().all(|e| !e.turned));
+        }
+    }
+
+    #[test]
+    fn the_facing_filter_holds_against_one_odd_group_and_cannot_overflow() {
+        // Sure of forward, one group of strong contrary evidence does not
+        // turn it; the update stays finite from any log-odds.
+        let mut l = FACING_START;
+        for _ in 0..20 {
+            l = facing_update(l, 5.0);
+        }
+        assert!(facing_update(l, -5.0) > 0.0, "{l}");
+        for l in [-1e30, -50.0, 0.0, 50.0, 1e30] {
+            let v = facing_update(l, 0.0);
+            assert!(v.is_finite() && v.abs() <= 7.0, "{l} -> {v}");
+        }
     }
 
     #[test]
