@@ -1650,3 +1650,52 @@ impl<'f> FloorTracker<'f> {
         self.pf.estimate(&self.map, &self.state)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `n` correlations about `mean`, spread evenly over `mean +- w`.
+    fn spread(n: usize, mean: f32, w: f32) -> Vec<f32> {
+        (0..n)
+            .map(|i| mean + w * (2.0 * i as f32 / (n - 1) as f32 - 1.0))
+            .collect()
+    }
+
+    #[test]
+    fn the_facing_fit_weighs_a_gait_that_turns_round_and_nothing_else() {
+        // A gait that flips with the facing: the gain is the two classes'
+        // separation over their variance, the midpoint halfway.
+        let fit = facing_fit(&spread(100, 0.4, 0.2), &spread(100, -0.3, 0.2));
+        let var = spread(100, 0.0, 0.2)
+            .iter()
+            .map(|v| f64::from(*v).powi(2))
+            .sum::<f64>()
+            / 99.0;
+        assert!(
+            (f64::from(fit.gain) - 0.7 / var).abs() < 1e-3 * fit.gain as f64,
+            "{fit:?}"
+        );
+        assert!((fit.mid - 0.05).abs() < 1e-6, "{fit:?}");
+        // One that does not (the same both ways, as the simulator's
+        // filter lag), or the wrong way round: no gain.
+        let same = facing_fit(&spread(100, 0.35, 0.2), &spread(100, 0.34, 0.2));
+        assert_eq!((same.gain, same.mid), (0.0, 0.0));
+        let wrong = facing_fit(&spread(100, -0.3, 0.2), &spread(100, 0.3, 0.2));
+        assert_eq!(wrong.gain, 0.0);
+        // Too few groups of either facing: no gain.
+        let few = facing_fit(
+            &spread(FACING_MIN_GROUPS - 1, 0.4, 0.1),
+            &spread(100, -0.4, 0.1),
+        );
+        assert_eq!(few.gain, 0.0);
+        assert!(
+            facing_fit(
+                &spread(100, 0.4, 0.1),
+                &spread(FACING_MIN_GROUPS, -0.4, 0.1)
+            )
+            .gain
+                > 0.0
+        );
+    }
+}

@@ -236,13 +236,19 @@ fn the_place_filter_in_a_weight_file_gives_the_host_filter_s_positions_bit_for_b
     )
     .unwrap();
     let w = magloc_shared::format::weights::Weights::from_bytes(&bytes).unwrap();
-    // Version 10: the step model's tilt limit, fitted on the survey, is
-    // carried to the file's filter (version 8), and so is the off-map
-    // state's share of the mean state (10, the default's 1).
-    assert_eq!(w.version, 10);
+    // Version 11: the step model's tilt limit, fitted on the survey, is
+    // carried to the file's filter (version 8), and so are the off-map
+    // state's share of the mean state (10, the default's 1) and the
+    // gait's facing gain and midpoint (11: IPIN's gait tells the facings
+    // apart).
+    assert_eq!(w.version, 11);
     assert_eq!(w.place_map.unwrap().params.off_rel, 1.0);
     assert_eq!(w.max_tilt_rate(), map.view().params.pdr.max_tilt_rate);
     assert!(w.max_tilt_rate() > 0.0);
+    let pdr = map.view().params.pdr;
+    assert!(w.facing_gain() > 0.0);
+    assert_eq!(w.facing_gain(), pdr.facing_gain);
+    assert_eq!(w.place_map.unwrap().params.pdr.facing_mid, pdr.facing_mid);
     let start = walk.samples[349..]
         .iter()
         .find_map(|s| s.position)
