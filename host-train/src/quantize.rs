@@ -417,6 +417,25 @@ pub fn export_localiser(
     with_self_test(decoded)
 }
 
+/// Whether a board built from this code takes `w`: the self-test it runs
+/// before it uses a slot (`magloc_shared::pipeline::selftest::check`),
+/// run here on the shared pipeline, which computes what the board does bit
+/// for bit. A file exported by another build whose pipeline computes
+/// otherwise fails it, and the board passes over its slot and waits for
+/// weights.
+///
+/// # Errors
+/// Weights the pipeline refuses, or whose self-test fails (what it got
+/// against what the file expects).
+pub fn board_takes(w: &Weights<'_>) -> Result<()> {
+    use magloc_shared::pipeline::selftest;
+    let mut loc = Box::new(
+        magloc_shared::pipeline::locator::HostLocator::new(w.clone())
+            .context("the pipeline refuses the weights")?,
+    );
+    selftest::check(&mut loc).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
 /// The weights with their self-test (see `magloc_shared::pipeline::selftest`)
 /// computed by the shared pipeline, re-encoded.
 ///

@@ -108,3 +108,51 @@ fn budget_prints_every_row_measured_on_the_board() {
         "{ma} mA, {expect} mA expected:\n{out}"
     );
 }
+
+#[test]
+fn a_file_the_boards_self_test_refuses_is_named_before_any_board_runs() {
+    // The fixture's weight file as this build exports it passes; the same
+    // file with another position stored for its self-test (as a file
+    // exported by a build whose pipeline computes otherwise) is refused by
+    // `budget` and `qemu` before the firmware is built or run, naming the
+    // file, instead of a board that passes over its slot and waits.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let bytes = std::fs::read(root.join("tests/fixtures/ipin-floor0.mlw")).unwrap();
+    let w = magloc_shared::format::weights::Weights::from_bytes(&bytes).unwrap();
+    magloc_train::quantize::board_takes(&w).unwrap();
+    let mut other = w.clone();
+    let mut t = other.self_test.unwrap();
+    t.expect[0] ^= 1;
+    other.self_test = Some(t);
+    let err = magloc_train::quantize::board_takes(&other).unwrap_err();
+    assert!(err.to_string().contains("self-test"), "{err}");
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("other-build.mlw");
+    std::fs::write(&file, other.to_bytes().unwrap()).unwrap();
+    let f = file.to_str().unwrap();
+    let missing = dir.path().join("no-such-trace.mlt");
+    let m = missing.to_str().unwrap();
+    let out = dir.path().join("out");
+    for args in [
+        vec!["budget", "--weights", f, "--trace", m],
+        vec![
+            "qemu",
+            "--weights",
+            f,
+            "--trace",
+            m,
+            "--output",
+            out.to_str().unwrap(),
+        ],
+    ] {
+        let o = magloc(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(
+            err.contains(f) && err.contains("self-test") && err.contains("export it again"),
+            "{args:?}: {err}"
+        );
+        assert!(!err.contains("building the firmware"), "{err}");
+    }
+    assert!(!out.exists());
+}

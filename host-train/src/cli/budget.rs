@@ -111,6 +111,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let q = QuantModel::load(&args.weights)?;
     let w = q.weights();
+    magloc_train::quantize::board_takes(&w).with_context(|| {
+        format!(
+            "{}: a board built from this code would refuse it (it passes over a slot whose self-test fails, and waits for weights): export it again with this build",
+            args.weights.display()
+        )
+    })?;
     let traces = read_inputs(
         std::slice::from_ref(&args.trace),
         args.format,

@@ -77,6 +77,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let w = m.weights();
+    if elf.is_none() {
+        // The firmware is built from this code: a file its self-test
+        // refuses would leave the board waiting for weights.
+        anyhow::Context::with_context(magloc_train::quantize::board_takes(&w), || {
+            format!(
+                "{}: a board built from this code would refuse it (it passes over a slot whose self-test fails, and waits for weights): export it again with this build; nothing run, nothing written",
+                weights.display()
+            )
+        })?;
+    }
     let frame = m.frame();
     magloc_train::site::check_start(start_xy, &frame)?;
     let traces = super::args::read_for_frame(
