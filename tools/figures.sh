@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -26,6 +26,12 @@
 #   and p90): the simulator (seed 4, four routes walked four times,
 #   every route's fourth pass the test) and IPIN floor 0 (repetition 3 of
 #   all five trials the test). The release checklist runs it.
+#
+# protocols: the place filter on IPIN floor 0's protocols of the
+#   one-localiser issue (`tools/protocols.sh` with LOCALISERS=places
+#   DEFAULT=0: its weight file, five start draws; as walked, played
+#   backwards, backwards facing the way walked, no start, each route left
+#   out of the survey), about 4 minutes here. The release checklist runs it.
 #
 # MAGLOC (default target/release/magloc, or $CARGO_TARGET_DIR's) is the
 # binary; build it first.
@@ -204,11 +210,36 @@ PY
     survey_row "$o" "$j" "trials 1-4 of 5" "$o/ipin-base.toml" "$(ipin 1234 1 2)" --format ipin --input "${ipintest[@]}"
 }
 
+protocols() {
+    local o=$out/protocols
+    mkdir -p "$o"
+    LOCALISERS=places DEFAULT=0 MAGLOC_DATA=$data tools/protocols.sh "$magloc" "$o" > "$o/protocols.log"
+    echo "| IPIN floor 0, the place filter's weight file | five start draws | mean (median, p90 of draw 1) |"
+    echo "|---|---|---:|"
+    python3 - "$o/protocols.log" <<'PY'
+import re, sys
+names = [
+    ("reps 1-2 -> 3, places:", "reps 1-2 -> 3"),
+    ("reps 1-2 -> 3 played backwards, places:", "the same played backwards (the phone facing the survey's way)"),
+    ("reps 1-2 -> 3 played backwards facing the way walked, places:", "the same played backwards facing the way walked"),
+    ("rep 3 without a start, places:", "rep 3 without a start"),
+] + [(f"leave route {r} out, places:", f"route {r} left out of the survey") for r in range(1, 6)]
+lines = open(sys.argv[1]).read().splitlines()
+for key, label in names:
+    line = next(l for l in lines if l.startswith("ipin-floor0 " + key))
+    draws, rest = line.split(key, 1)[1].split("|")
+    m = re.search(r"mean ([0-9.]+) m \(median ([0-9.]+), p90 ([0-9.]+)\)", rest)
+    d = " ".join(f"{float(v):.2f}" for v in draws.split())
+    print(f"| {label} | {d} | {m.group(1)} m ({m.group(2)}, {m.group(3)}) |")
+PY
+}
+
 mkdir -p "$out"
 case $table in
     aalto) aalto | tee "$out/aalto.md" ;;
     survey) survey | tee "$out/survey.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    protocols) protocols | tee "$out/protocols.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then
