@@ -249,6 +249,19 @@ fn world_with(
     Ok((att, w))
 }
 
+/// The walking steps of `ev` (a trace's steps): those that end a step
+/// which began at a sample with ground truth and ends at one.
+fn walking_steps<'e>(
+    t: &'e OwnedTrace,
+    ev: &'e [(usize, magloc_shared::pipeline::pdr::StepEvent)],
+) -> impl Iterator<Item = &'e magloc_shared::pipeline::pdr::StepEvent> + 'e {
+    ev.windows(2)
+        .filter(|pair| {
+            t.samples[pair[0].0].position.is_some() && t.samples[pair[1].0].position.is_some()
+        })
+        .map(|pair| &pair[1].1)
+}
+
 /// The steps of a trace: `(sample index, event)`.
 fn steps(
     t: &OwnedTrace,
@@ -417,12 +430,7 @@ fn fit_pdr_on(
     };
     let mut rates = Vec::new();
     for (t, (att, w)) in traces.iter().zip(frames) {
-        let ev = steps(t, att, w, &open);
-        for pair in ev.windows(2) {
-            if t.samples[pair[0].0].position.is_some() && t.samples[pair[1].0].position.is_some() {
-                rates.push(pair[1].1.tilt_rate);
-            }
-        }
+        rates.extend(walking_steps(t, &steps(t, att, w, &open)).map(|e| e.tilt_rate));
     }
     let walking = rates.len();
     let base = PdrParams {
@@ -470,11 +478,7 @@ fn fit_pdr_on(
         .collect::<Result<Vec<_>>>()?;
     let mut gait_back = Vec::new();
     for (t, (att, w)) in backwards.iter().zip(&back_frames) {
-        for pair in steps(t, att, w, &base).windows(2) {
-            if t.samples[pair[0].0].position.is_some() && t.samples[pair[1].0].position.is_some() {
-                gait_back.extend(pair[1].1.gait);
-            }
-        }
+        gait_back.extend(walking_steps(t, &steps(t, att, w, &base)).filter_map(|e| e.gait));
     }
     let fit = facing_fit(&gait, &gait_back);
     let p = PdrParams {
@@ -502,31 +506,40 @@ fn fit_pdr_on(
         }
         (turned, all)
     };
-    let facing = if p.facing_gain > 0.0 {
+    let (keep, facing) = if p.facing_gain > 0.0 {
         let (false_alarms, all) = turned_of(traces, frames);
         let (found, all_back) = turned_of(&backwards, &back_frames);
         if false_alarms == 0 {
-            format!(
-                "facing gain {:.1} about {:.2} ({found} of {all_back} steps of the survey played backwards turned round, none as walked)",
-                p.facing_gain, p.facing_mid
+            (
+                true,
+                format!(
+                    "facing gain {:.1} about {:.2} ({found} of {all_back} steps of the survey played backwards turned round, none as walked)",
+                    p.facing_gain, p.facing_mid
+                ),
             )
         } else {
-            format!(
-                "facing gain 0 (the fitted {:.1} turned {false_alarms} of {all} survey steps round)",
-                p.facing_gain
+            (
+                false,
+                format!(
+                    "facing gain 0 (the fitted {:.1} turned {false_alarms} of {all} survey steps round)",
+                    p.facing_gain
+                ),
             )
         }
     } else {
-        "facing gain 0 (the gait does not tell the two facings apart)".to_string()
+        (
+            false,
+            "facing gain 0 (the gait does not tell the two facings apart)".to_string(),
+        )
     };
-    let p = if facing.starts_with("facing gain 0") {
+    let p = if keep {
+        p
+    } else {
         PdrParams {
             facing_gain: 0.0,
             facing_mid: 0.0,
             ..p
         }
-    } else {
-        p
     };
     Ok((
         p,

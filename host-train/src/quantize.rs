@@ -417,6 +417,10 @@ pub fn export_localiser(
     with_self_test(decoded)
 }
 
+/// What `magloc budget` and `magloc qemu` say of a file [`board_takes`]
+/// refuses, after its path.
+pub const BOARD_REFUSES: &str = "a board built from this code would refuse it (it passes over a slot whose self-test fails, and waits for weights): export it again with this build";
+
 /// Whether a board built from this code takes `w`: the self-test it runs
 /// before it uses a slot (`magloc_shared::pipeline::selftest::check`),
 /// run here on the shared pipeline, which computes what the board does bit

@@ -113,8 +113,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let w = q.weights();
     magloc_train::quantize::board_takes(&w).with_context(|| {
         format!(
-            "{}: a board built from this code would refuse it (it passes over a slot whose self-test fails, and waits for weights): export it again with this build",
-            args.weights.display()
+            "{}: {}",
+            args.weights.display(),
+            magloc_train::quantize::BOARD_REFUSES
         )
     })?;
     let traces = read_inputs(

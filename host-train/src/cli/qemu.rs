@@ -80,10 +80,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if elf.is_none() {
         // The firmware is built from this code: a file its self-test
         // refuses would leave the board waiting for weights.
-        anyhow::Context::with_context(magloc_train::quantize::board_takes(&w), || {
+        use anyhow::Context as _;
+        magloc_train::quantize::board_takes(&w).with_context(|| {
             format!(
-                "{}: a board built from this code would refuse it (it passes over a slot whose self-test fails, and waits for weights): export it again with this build; nothing run, nothing written",
-                weights.display()
+                "{}: {}; nothing run, nothing written",
+                weights.display(),
+                magloc_train::quantize::BOARD_REFUSES
             )
         })?;
     }

@@ -136,7 +136,17 @@ impl PdrParams {
             Some("pdr.step_m")
         } else if !self.heading_offset.is_finite() {
             Some("pdr.heading_offset")
-        } else if !(self.max_tilt_rate.is_finite() && self.max_tilt_rate >= 0.0) {
+        } else {
+            self.invalid_stored_apart()
+        }
+    }
+
+    /// The name of the first parameter the weight file stores apart from
+    /// the serde layout (the tilt limit, the facing gain and midpoint) out
+    /// of range, if any: checked even where there is no step model (a map
+    /// without steps holds them as 0).
+    pub fn invalid_stored_apart(&self) -> Option<&'static str> {
+        if !(self.max_tilt_rate.is_finite() && self.max_tilt_rate >= 0.0) {
             Some("pdr.max_tilt_rate")
         } else if !(self.facing_gain.is_finite()
             && (0.0..=FACING_GAIN_MAX).contains(&self.facing_gain))

@@ -273,11 +273,8 @@ impl PlaceMap<'_> {
         if !(p.mean[0].is_finite() && p.mean[1].is_finite()) {
             return Err(MapError::BadValue("place_map.mean"));
         }
-        let (tilt, gain, mid) = (p.pdr.max_tilt_rate, p.pdr.facing_gain, p.pdr.facing_mid);
         if (p.pdr.step_m != 0.0 && p.pdr.invalid().is_some())
-            || !(tilt.is_finite() && tilt >= 0.0)
-            || !(gain.is_finite() && (0.0..=crate::pipeline::pdr::FACING_GAIN_MAX).contains(&gain))
-            || !(mid.is_finite() && (-1.0..=1.0).contains(&mid))
+            || p.pdr.invalid_stored_apart().is_some()
         {
             return Err(MapError::BadValue("place_map.pdr"));
         }
