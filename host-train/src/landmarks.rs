@@ -150,6 +150,7 @@ mod tests {
             has_imu: false,
             has_orientation: false,
             has_position: true,
+            has_pressure: false,
             origin: None,
             floor: None,
             samples,

@@ -33,6 +33,34 @@ pub fn trace_summary(t: &OwnedTrace) -> String {
     if let Some(f) = t.floor {
         out.push_str(&format!(", floor {f}"));
     }
+    let hpa: Vec<f32> = t.samples.iter().filter_map(|s| s.pressure).collect();
+    if !hpa.is_empty() {
+        let (lo, hi) = hpa
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &p| {
+                (l.min(p), h.max(p))
+            });
+        out.push_str(&format!(
+            "\n  pressure: {} of {n} samples, {lo:.3} to {hi:.3} hPa",
+            hpa.len()
+        ));
+    }
+    // The floors a sample, in the order walked, with their seconds.
+    let mut floors: Vec<(i16, usize)> = Vec::new();
+    for f in t.samples.iter().filter_map(|s| s.floor) {
+        match floors.last_mut() {
+            Some((g, k)) if *g == f => *k += 1,
+            _ => floors.push((f, 1)),
+        }
+    }
+    if floors.len() > 1 {
+        let rate = f64::from(t.sample_rate_hz);
+        let walked: Vec<String> = floors
+            .iter()
+            .map(|(f, k)| format!("{f} ({:.0} s)", *k as f64 / rate))
+            .collect();
+        out.push_str(&format!("\n  floors walked: {}", walked.join(", ")));
+    }
     if bad.any() {
         out.push_str(&format!(
             "\n  unphysical readings (not a number, infinite, or outside magloc_shared::limits), which the board drops: {bad} (the mean |m| is over the rest)"

@@ -137,6 +137,8 @@ mod tests {
                 mag: [20.0, 0.0, -40.0],
                 orientation: None,
                 position: Some([k as f32 * 0.02, 0.0]),
+                pressure: None,
+                floor: None,
             })
             .collect();
         crate::sim::sim_trace(name.into(), "test", f64::from(rate), samples)

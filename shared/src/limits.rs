@@ -119,6 +119,15 @@ pub const FORCE_G: Range = Range {
     hi: 3.9,
 };
 
+/// Air pressure: the range of the board's barometer (the LPS22HB's 260 to
+/// 1260 hPa), from about 10 km up to below the Dead Sea's shore.
+pub const PRESSURE_HPA: Range = Range {
+    name: "an air pressure",
+    unit: "hPa",
+    lo: 260.0,
+    hi: 1_260.0,
+};
+
 /// A sample rate.
 pub const RATE_HZ: Range = Range {
     name: "a sample rate",
@@ -170,6 +179,7 @@ mod tests {
             MAG_AXIS_UT,
             FIELD_UT,
             FORCE_G,
+            PRESSURE_HPA,
             RATE_HZ,
             TRACE_TIME_S,
         ] {

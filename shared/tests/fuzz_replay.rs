@@ -353,6 +353,7 @@ fn mutated_traces_never_panic_and_both_readers_agree() {
         has_imu: true,
         has_orientation: true,
         has_position: true,
+        has_pressure: true,
         origin: None,
         floor: Some(0),
         n_samples: 0,
@@ -365,6 +366,8 @@ fn mutated_traces_never_panic_and_both_readers_agree() {
             mag: [20.0, -4.0, -40.0 + k as f32 * 0.01],
             orientation: (k % 2 == 0).then_some([1.0, 0.0, 0.0, 0.0]),
             position: (k % 5 == 0).then_some([k as f32, 0.0]),
+            pressure: (k % 3 != 0).then_some(976.0 + k as f32 * 1e-3),
+            floor: (k % 7 != 0).then_some(k as i16 / 50 - 2),
         })
         .collect();
     let bytes = encode(&h, &samples).unwrap();

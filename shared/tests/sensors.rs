@@ -102,3 +102,67 @@ fn both_drivers_on_the_replayer_match_the_round_trip() {
         }
     }
 }
+
+const P: u8 = magloc_shared::board::sensors::lps22hb::ADDRESS_SA0_HIGH;
+
+/// Register values from the LPS22HB datasheet (DocID027083 rev 6):
+/// `WHO_AM_I` 0xB1; `CTRL_REG2` `IF_ADD_INC` (bit 4); `CTRL_REG1` `ODR` in
+/// bits 6:4 (010 = 10 Hz) and `BDU` (bit 1); `STATUS` `P_DA` (bit 0) and
+/// `P_OR` (bit 4); the pressure in `PRESS_OUT_XL`..`_H`, 24-bit two's
+/// complement.
+#[test]
+fn lps22hb_init_starts_continuous_conversions_and_reads_a_burst() {
+    use magloc_shared::board::sensors::lps22hb::{DataRate, Lps22hb, Status};
+    let expectations = [
+        Transaction::write_read(P, vec![0x0F], vec![0xB1]),
+        Transaction::write(P, vec![0x11, 0x10]),
+        Transaction::write(P, vec![0x10, 0b0010_0010]),
+        Transaction::write_read(P, vec![0x27], vec![0x11]),
+        // 976.8699 hPa: 4,001,259 counts = 0x3D0DEB.
+        Transaction::write_read(P, vec![0x28], vec![0xEB, 0x0D, 0x3D]),
+        Transaction::write_read(P, vec![0x27], vec![0x00]),
+    ];
+    let mut i2c = Mock::new(&expectations);
+    let mut baro = Lps22hb::new(&mut i2c, P);
+    baro.init(DataRate::Hz10).unwrap();
+    assert_eq!(
+        baro.status().unwrap(),
+        Status {
+            ready: true,
+            overrun: true
+        }
+    );
+    assert_eq!(baro.read_raw().unwrap(), 0x3D_0DEB);
+    assert_eq!(
+        baro.status().unwrap(),
+        Status {
+            ready: false,
+            overrun: false
+        }
+    );
+    i2c.done();
+    assert!((0x3D_0DEB as f32 / 4096.0 - 976.8699).abs() < 1.5e-4);
+}
+
+#[test]
+fn lps22hb_refuses_another_device_and_carries_the_bus_error() {
+    use magloc_shared::board::sensors::lps22hb::{self, DataRate, Lps22hb};
+    // An LPS25HB answers 0xBD.
+    let expectations = [Transaction::write_read(P, vec![0x0F], vec![0xBD])];
+    let mut i2c = Mock::new(&expectations);
+    let mut baro = Lps22hb::new(&mut i2c, P);
+    assert_eq!(
+        baro.init(DataRate::Hz10),
+        Err(lps22hb::Error::WrongDevice(0xBD))
+    );
+    i2c.done();
+    let expectations = [Transaction::write_read(P, vec![0x28], vec![0, 0, 0])
+        .with_error(embedded_hal::i2c::ErrorKind::Bus)];
+    let mut i2c = Mock::new(&expectations);
+    let mut baro = Lps22hb::new(&mut i2c, P);
+    assert_eq!(
+        baro.read_hpa(),
+        Err(lps22hb::Error::Bus(embedded_hal::i2c::ErrorKind::Bus))
+    );
+    i2c.done();
+}

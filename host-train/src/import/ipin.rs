@@ -4,7 +4,8 @@
 //! (AppTimestamp, pitch, roll, yaw, then the rotation vector's x, y, z: the
 //! quaternion's `w` is `sqrt(1 - x^2 - y^2 - z^2)`), and `POSI` (timestamp,
 //! counter, latitude, longitude, floor, building): the ground-truth reference
-//! points. AppTimestamp is the common time base of all sensors (the
+//! points and their floors; `PRES` (AppTimestamp, SensorTimestamp, mbar =
+//! hPa): the barometer. AppTimestamp is the common time base of all sensors (the
 //! per-sensor SensorTimestamp is not), so the clock is built on it.
 
 use std::path::Path;
@@ -69,6 +70,14 @@ pub fn parse(path: &Path, opts: &Options) -> Result<Recording> {
                 }
                 Ok(())
             }),
+            // PRES;AppTimestamp;SensorTimestamp;pressure(mbar);accuracy
+            "PRES" => numbers::<3>(&fields, 1).and_then(|v| {
+                within(&v[2..3], limits::PRESSURE_HPA, 3)?;
+                if !rec.pressure.push(v[0], [v[2]]) {
+                    rec.issues.out_of_order += 1;
+                }
+                Ok(())
+            }),
             "POSI" => numbers::<5>(&fields, 1).and_then(|v| {
                 // v: timestamp, counter, lat, lon, floor
                 within(&v[2..3], limits::LATITUDE_DEG, 3)?;
@@ -77,7 +86,9 @@ pub fn parse(path: &Path, opts: &Options) -> Result<Recording> {
                     return Err(format!("field 6 is {}, not a floor number", v[4]));
                 }
                 rec.floor.get_or_insert(v[4] as i16);
-                if !rec.geo_positions.push(v[0], [v[2], v[3]]) {
+                if rec.geo_positions.push(v[0], [v[2], v[3]]) {
+                    rec.floors.push(v[0], [v[4]]);
+                } else {
                     rec.issues.out_of_order += 1;
                 }
                 Ok(())

@@ -101,6 +101,11 @@ pub struct Recording {
     pub positions: Stream<2>,
     /// Ground truth as `[lat, lon]` degrees (converted with the origin).
     pub geo_positions: Stream<2>,
+    /// The floor of each reference point, where the recording names it,
+    /// at the reference points' times.
+    pub floors: Stream<1>,
+    /// The barometer, hPa.
+    pub pressure: Stream<1>,
     /// What the parser skipped.
     pub issues: Issues,
 }
@@ -121,6 +126,8 @@ impl Recording {
             orientation: Stream::default(),
             positions: Stream::default(),
             geo_positions: Stream::default(),
+            floors: Stream::default(),
+            pressure: Stream::default(),
             issues: Issues::default(),
         }
     }
@@ -183,6 +190,8 @@ impl Recording {
         );
         let mut ori = Cursor::new(&self.orientation);
         let mut pos = Cursor::new(&positions);
+        let mut pressure = Cursor::new(&self.pressure);
+        let mut floor = Cursor::new(&self.floors);
         let f = |v: [f64; 3]| v.map(|x| x as f32);
         let mut samples = Vec::with_capacity(n);
         for k in 0..n {
@@ -200,6 +209,8 @@ impl Recording {
                 mag: f(m),
                 orientation: ori.quat_at(t).map(|q| q.map(|x| x as f32)),
                 position: pos.at(t).map(|p| p.map(|x| x as f32)),
+                pressure: pressure.at(t).map(|p| p[0] as f32),
+                floor: floor.nearest(t).map(|f| f[0] as i16),
             });
         }
         Ok(OwnedTrace {
@@ -213,6 +224,7 @@ impl Recording {
             has_imu,
             has_orientation: !self.orientation.is_empty(),
             has_position: !positions.is_empty(),
+            has_pressure: !self.pressure.is_empty(),
             origin,
             floor: self.floor,
             samples,
@@ -244,6 +256,8 @@ pub struct OwnedTrace {
     pub has_orientation: bool,
     /// See [`TraceHeader::has_position`].
     pub has_position: bool,
+    /// See [`TraceHeader::has_pressure`].
+    pub has_pressure: bool,
     /// See [`TraceHeader::origin`].
     pub origin: Option<Geodetic>,
     /// See [`TraceHeader::floor`].
@@ -420,6 +434,7 @@ impl OwnedTrace {
             has_imu: self.has_imu,
             has_orientation: self.has_orientation,
             has_position: self.has_position,
+            has_pressure: self.has_pressure,
             origin: self.origin,
             floor: self.floor,
             n_samples: self.samples.len() as u32,
@@ -462,6 +477,7 @@ impl OwnedTrace {
             has_imu: h.has_imu,
             has_orientation: h.has_orientation,
             has_position: h.has_position,
+            has_pressure: h.has_pressure,
             origin: h.origin,
             floor: h.floor,
             samples,
@@ -490,7 +506,7 @@ impl OwnedTrace {
             let e = || format!("writing {}", path.display());
             writeln!(
                 w,
-                "t,acc_x,acc_y,acc_z,gyro_x,gyro_y,gyro_z,mag_x,mag_y,mag_z,q_w,q_x,q_y,q_z,x,y"
+                "t,acc_x,acc_y,acc_z,gyro_x,gyro_y,gyro_z,mag_x,mag_y,mag_z,q_w,q_x,q_y,q_z,x,y,pressure_hpa,floor"
             )
             .with_context(e)?;
             for s in &self.samples {
@@ -506,6 +522,14 @@ impl OwnedTrace {
                 match s.position {
                     Some(p) => line.push_str(&format!(",{},{}", p[0], p[1])),
                     None => line.push_str(",,"),
+                }
+                line.push(',');
+                if let Some(p) = s.pressure {
+                    line.push_str(&p.to_string());
+                }
+                line.push(',');
+                if let Some(f) = s.floor {
+                    line.push_str(&f.to_string());
                 }
                 writeln!(w, "{line}").with_context(e)?;
             }

@@ -103,6 +103,13 @@ impl<'a, const N: usize> Cursor<'a, N> {
         Some(core::array::from_fn(|k| va[k] + (vb[k] - va[k]) * w))
     }
 
+    /// The reading nearer in time to `t` (the earlier at a tie); `None`
+    /// outside the stream's span.
+    pub fn nearest(&mut self, t: f64) -> Option<[f64; N]> {
+        let (a, b, w) = self.bracket(t)?;
+        Some(self.s.v[if w > 0.5 { b } else { a }])
+    }
+
     /// Normalised linear interpolation of unit quaternions `[w, x, y, z]` at `t`.
     pub fn quat_at(&mut self, t: f64) -> Option<[f64; N]> {
         let (a, b, w) = self.bracket(t)?;

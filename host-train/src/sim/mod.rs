@@ -212,6 +212,7 @@ pub(crate) fn sim_trace(name: String, device: &str, rate: f64, samples: Vec<Samp
         has_imu: true,
         has_orientation: true,
         has_position: true,
+        has_pressure: true,
         origin: None,
         floor: Some(0),
         samples,

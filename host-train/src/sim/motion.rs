@@ -73,6 +73,14 @@ pub struct Noise {
     pub acc_lsb: f64,
     /// Gyroscope resolution, rad/s.
     pub gyro_lsb: f64,
+    /// Barometer white noise, hPa.
+    pub pressure: f64,
+    /// The weather's pressure at sea level when a trace starts: uniform
+    /// within this of 1013.25 hPa (traces are recorded on different days).
+    pub weather_hpa: f64,
+    /// The weather's drift within a trace (standard deviation of a
+    /// constant rate), hPa an hour.
+    pub weather_drift_hpa_h: f64,
 }
 
 impl Default for Noise {
@@ -87,6 +95,11 @@ impl Default for Noise {
             mag_lsb: 0.15,
             acc_lsb: 0.0024,
             gyro_lsb: 0.001,
+            // The LPS22HB's 0.0075 hPa RMS with its low-pass filter on,
+            // rounded up for a phone's barometer.
+            pressure: 0.01,
+            weather_hpa: 15.0,
+            weather_drift_hpa_h: 1.0,
         }
     }
 }
@@ -276,6 +289,14 @@ pub fn traverse(
     };
     let curve = Curve::new(path, turn_radius);
     let duration = curve.len() / speed;
+    // The barometer draws from its own stream, taken from the walk's state
+    // without drawing from it: the other sensors read as they did before
+    // it existed.
+    let mut baro_rng = Rng::from_state(rng.state() ^ 0xBA20_0E7E_5EED_0001);
+    let weather = Weather {
+        ground_hpa: 1013.25 + baro_rng.range(-noise.weather_hpa, noise.weather_hpa),
+        drift_hpa_s: baro_rng.normal() * noise.weather_drift_hpa_h / 3600.0,
+    };
     // Gait and holding: step frequency, and a phone pitch that changes now and then.
     let step_hz = speed / rng.range(0.65, 0.8);
     let phase = rng.range(0.0, std::f64::consts::TAU);
@@ -357,6 +378,7 @@ pub fn traverse(
         let acc = specific + acc_bias + bias(rng, noise.acc);
         let gyro = omega + gyro_bias + bias(rng, noise.gyro);
         let mag = m + bias(rng, noise.mag);
+        let hpa = weather.at(t, p.z) + baro_rng.normal() * noise.pressure;
         let q = nalgebra::UnitQuaternion::from_rotation_matrix(&r);
         out.push(Sample {
             t: t as f32,
@@ -365,9 +387,34 @@ pub fn traverse(
             mag: [0, 1, 2].map(|i| quant(mag[i], noise.mag_lsb) as f32),
             orientation: Some([q.w as f32, q.i as f32, q.j as f32, q.k as f32]),
             position: Some([p.x as f32, p.y as f32]),
+            pressure: Some(quant(hpa, PRESSURE_LSB_HPA) as f32),
+            floor: Some(0),
         });
     }
     out
+}
+
+/// The LPS22HB's resolution: 4096 counts an hPa.
+const PRESSURE_LSB_HPA: f64 = 1.0 / 4096.0;
+
+/// The air's scale height at 15 degrees C (`R T / (g M)`, the standard
+/// atmosphere's sea-level temperature): pressure falls by `1/e` over it, so
+/// 0.12 hPa a metre near the ground.
+pub const SCALE_HEIGHT_M: f64 = 8434.5;
+
+/// The weather of one trace: the pressure at the building's ground level
+/// (height 0), changing at a constant rate.
+#[derive(Debug, Clone, Copy)]
+struct Weather {
+    ground_hpa: f64,
+    drift_hpa_s: f64,
+}
+
+impl Weather {
+    /// The pressure at height `z` metres above ground level at time `t`.
+    fn at(&self, t: f64, z: f64) -> f64 {
+        (self.ground_hpa + self.drift_hpa_s * t) * (-z / SCALE_HEIGHT_M).exp()
+    }
 }
 
 #[cfg(test)]

@@ -1,12 +1,15 @@
 //! A recorded trace as an I2C bus: an `embedded_hal::i2c::I2c` that answers
-//! the LSM6DSL's and the LSM303AGR's register reads from trace samples, so
-//! that the real drivers and the real pipeline run on recorded data (the
-//! QEMU board has no sensors). Each [`Replayer::load`] turns one sample into
-//! register counts ([`crate::board::sensors::Counts`]) and raises the data-ready
-//! flags; reading the output registers lowers them.
+//! the LSM6DSL's, the LSM303AGR's and the LPS22HB's register reads from
+//! trace samples, so that the real drivers and the real pipeline run on
+//! recorded data (the QEMU board has no sensors). Each [`Replayer::load`]
+//! turns one sample into register counts
+//! ([`crate::board::sensors::Counts`]) and raises the data-ready flags;
+//! [`Replayer::load_pressure`] does the same for the barometer at the rate
+//! its driver configured; reading the output registers lowers them.
 
 use embedded_hal::i2c::{ErrorKind, ErrorType, NoAcknowledgeSource, Operation};
 
+use crate::board::sensors::lps22hb;
 use crate::board::sensors::lsm6dsl::{self, reg, AccelRange, GyroRange};
 use crate::board::sensors::{Counts, Settings};
 
@@ -84,6 +87,10 @@ pub struct Replayer {
     imu: [u8; 128],
     mag: [u8; 128],
     acc_agr: [u8; 128],
+    baro: [u8; 128],
+    /// The barometer does not answer (a board without one, or one that
+    /// failed): its address is not acknowledged.
+    pub baro_absent: bool,
     fail: u32,
     /// Samples loaded.
     pub loaded: u32,
@@ -106,10 +113,15 @@ impl Replayer {
         mag[mag_reg::CFG_REG_A as usize] = 0x03; // idle
         let mut acc_agr = [0u8; 128];
         acc_agr[0x0F] = 0x33;
+        let mut baro = [0u8; 128];
+        baro[lps22hb::reg::WHO_AM_I as usize] = lps22hb::DEVICE_ID;
+        baro[lps22hb::reg::CTRL_REG2 as usize] = lps22hb::CTRL2_IF_ADD_INC;
         Replayer {
             imu,
             mag,
             acc_agr,
+            baro,
+            baro_absent: false,
             fail: 0,
             loaded: 0,
         }
@@ -165,6 +177,35 @@ impl Replayer {
         self.raise();
     }
 
+    /// The barometer's rate as its driver configured it (`CTRL_REG1`);
+    /// `None` while it is powered down.
+    pub fn barometer_rate(&self) -> Option<lps22hb::DataRate> {
+        lps22hb::DataRate::from_bits(self.baro[lps22hb::reg::CTRL_REG1 as usize] >> 4)
+    }
+
+    /// Reading `k` of a trace at `rate_hz` with pressure `hpa`: where the
+    /// barometer, at its configured rate, has a new conversion by then
+    /// ([`crate::board::sensors::barometer_due`]), `hpa` goes into its
+    /// output registers as counts and `P_DA` rises (with `P_OR` when the
+    /// last was not read). Whether it did.
+    pub fn load_pressure(&mut self, k: u32, rate_hz: f32, hpa: f32) -> bool {
+        let Some(odr) = self.barometer_rate() else {
+            return false;
+        };
+        if !crate::board::sensors::barometer_due(k, rate_hz, odr.hz()) {
+            return false;
+        }
+        let b = lps22hb::counts_from_hpa(hpa).to_le_bytes();
+        let at = lps22hb::reg::PRESS_OUT_XL as usize;
+        self.baro[at..at + 3].copy_from_slice(&b[..3]);
+        let status = &mut self.baro[lps22hb::reg::STATUS as usize];
+        if *status & lps22hb::STATUS_P_DA != 0 {
+            *status |= lps22hb::STATUS_P_OR;
+        }
+        *status |= lps22hb::STATUS_P_DA;
+        true
+    }
+
     fn raise(&mut self) {
         self.imu[reg::STATUS_REG as usize] |= lsm6dsl::STATUS_XLDA | lsm6dsl::STATUS_GDA;
         self.mag[mag_reg::STATUS as usize] |= mag_reg::ZYXDA;
@@ -181,6 +222,7 @@ impl Replayer {
             lsm6dsl::ADDRESS_SA0_HIGH => Ok(&mut self.imu),
             LSM303AGR_MAG => Ok(&mut self.mag),
             LSM303AGR_ACC => Ok(&mut self.acc_agr),
+            lps22hb::ADDRESS_SA0_HIGH if !self.baro_absent => Ok(&mut self.baro),
             a => Err(ReplayError::NoDevice(a)),
         }
     }
@@ -202,6 +244,7 @@ impl embedded_hal::i2c::I2c for Replayer {
         }
         let is_imu = address == lsm6dsl::ADDRESS_SA0_HIGH;
         let is_mag = address == LSM303AGR_MAG;
+        let is_baro = address == lps22hb::ADDRESS_SA0_HIGH;
         let regs = self.chip(address)?;
         let mut pointer: Option<u8> = None;
         for op in operations.iter_mut() {
@@ -215,7 +258,11 @@ impl embedded_hal::i2c::I2c for Replayer {
                     for &d in data {
                         // Read-only registers keep their value.
                         let ro = (is_imu && (at == reg::WHO_AM_I || at >= reg::STATUS_REG))
-                            || (is_mag && (at == mag_reg::WHO_AM_I || at >= mag_reg::STATUS));
+                            || (is_mag && (at == mag_reg::WHO_AM_I || at >= mag_reg::STATUS))
+                            || (is_baro
+                                && (at == lps22hb::reg::WHO_AM_I
+                                    || (lps22hb::reg::INT_SOURCE..=lps22hb::reg::TEMP_OUT_H)
+                                        .contains(&at)));
                         if !ro {
                             regs[at as usize] = d;
                         }
@@ -241,6 +288,11 @@ impl embedded_hal::i2c::I2c for Replayer {
                         }
                     } else if is_mag && covers(mag_reg::OUTX_L, mag_reg::OUTX_L + 5) {
                         regs[mag_reg::STATUS as usize] &= !mag_reg::ZYXDA;
+                    } else if is_baro
+                        && covers(lps22hb::reg::PRESS_OUT_H, lps22hb::reg::PRESS_OUT_H)
+                    {
+                        regs[lps22hb::reg::STATUS as usize] &=
+                            !(lps22hb::STATUS_P_DA | lps22hb::STATUS_P_OR);
                     }
                     pointer = Some(at);
                 }
@@ -284,6 +336,49 @@ mod tests {
             assert!((a[k] - r.acc[k]).abs() <= AccelRange::G4.ms2_per_count() / 2.0 + 1e-6);
             assert!((g[k] - r.gyro[k]).abs() <= GyroRange::Dps1000.rads_per_count() / 2.0 + 1e-6);
         }
+    }
+
+    #[test]
+    fn the_barometer_reads_back_at_its_own_rate() {
+        use crate::board::sensors::lps22hb::{self, DataRate, Lps22hb};
+        let mut bus = Replayer::new();
+        // Powered down until the driver starts it: nothing loads.
+        assert!(!bus.load_pressure(0, 50.0, 976.87));
+        Lps22hb::new(&mut bus, lps22hb::ADDRESS_SA0_HIGH)
+            .init(DataRate::Hz10)
+            .unwrap();
+        assert_eq!(bus.barometer_rate(), Some(DataRate::Hz10));
+        let mut got = std::vec::Vec::new();
+        for k in 0..20u32 {
+            let hpa = 976.87 + 0.01 * k as f32;
+            let loaded = bus.load_pressure(k, 50.0, hpa);
+            let mut baro = Lps22hb::new(&mut bus, lps22hb::ADDRESS_SA0_HIGH);
+            let s = baro.status().unwrap();
+            assert_eq!(s.ready, loaded, "reading {k}");
+            if s.ready {
+                got.push((k, baro.read_hpa().unwrap()));
+                assert!(!baro.status().unwrap().ready);
+                assert_eq!(got.last().unwrap().1, lps22hb::round_trip(hpa));
+            }
+        }
+        let at: std::vec::Vec<u32> = got.iter().map(|g| g.0).collect();
+        assert_eq!(at, [0, 5, 10, 15]);
+        // Two conversions unread: the second overwrote the first.
+        bus.load_pressure(20, 50.0, 977.0);
+        bus.load_pressure(25, 50.0, 977.5);
+        let mut baro = Lps22hb::new(&mut bus, lps22hb::ADDRESS_SA0_HIGH);
+        let s = baro.status().unwrap();
+        assert!(s.ready && s.overrun);
+        assert_eq!(baro.read_hpa().unwrap(), lps22hb::round_trip(977.5));
+        // A board without one: its address is not acknowledged.
+        bus.baro_absent = true;
+        let mut baro = Lps22hb::new(&mut bus, lps22hb::ADDRESS_SA0_HIGH);
+        assert_eq!(
+            baro.init(DataRate::Hz10),
+            Err(lps22hb::Error::Bus(ReplayError::NoDevice(
+                lps22hb::ADDRESS_SA0_HIGH
+            )))
+        );
     }
 
     #[test]

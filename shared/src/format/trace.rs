@@ -18,8 +18,12 @@ use crate::format::crc::Crc32;
 
 /// The first 8 bytes of every trace file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCTR";
-/// The layout version this code reads and writes.
-pub const VERSION: u16 = 1;
+/// The layout version this code writes.
+pub const VERSION: u16 = 2;
+/// The oldest layout version this code reads: version 1 has no pressure
+/// and no floor a sample ([`Sample::pressure`], [`Sample::floor`] read
+/// `None`, [`TraceHeader::has_pressure`] false).
+pub const OLDEST_VERSION: u16 = 1;
 
 /// The frame the three-axis readings are in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -80,13 +84,119 @@ pub struct TraceHeader<'a> {
     pub has_orientation: bool,
     /// Whether samples carry ground-truth positions.
     pub has_position: bool,
+    /// Whether samples may carry the barometer's pressure (version 2).
+    pub has_pressure: bool,
     /// Geodetic origin of the local east-north frame, where the recording's
     /// ground truth was in latitude/longitude.
     pub origin: Option<Geodetic>,
-    /// Floor number, where known.
+    /// Floor number, where known: the floor of the walk's first reference
+    /// point (a walk that changes floors says so a sample, [`Sample::floor`]).
     pub floor: Option<i16>,
     /// Number of samples that follow.
     pub n_samples: u32,
+}
+
+/// Version 1's header: version 2's without `has_pressure`.
+#[derive(Deserialize)]
+struct HeaderV1<'a> {
+    version: u16,
+    source: &'a str,
+    recording: &'a str,
+    device: &'a str,
+    sample_rate_hz: f32,
+    t0: f64,
+    frame: Frame,
+    mag_unit: MagUnit,
+    has_imu: bool,
+    has_orientation: bool,
+    has_position: bool,
+    origin: Option<Geodetic>,
+    floor: Option<i16>,
+    n_samples: u32,
+}
+
+impl<'a> From<HeaderV1<'a>> for TraceHeader<'a> {
+    fn from(h: HeaderV1<'a>) -> Self {
+        TraceHeader {
+            version: h.version,
+            source: h.source,
+            recording: h.recording,
+            device: h.device,
+            sample_rate_hz: h.sample_rate_hz,
+            t0: h.t0,
+            frame: h.frame,
+            mag_unit: h.mag_unit,
+            has_imu: h.has_imu,
+            has_orientation: h.has_orientation,
+            has_position: h.has_position,
+            has_pressure: false,
+            origin: h.origin,
+            floor: h.floor,
+            n_samples: h.n_samples,
+        }
+    }
+}
+
+/// Version 1's sample: version 2's without `pressure` and `floor`.
+#[derive(Deserialize)]
+struct SampleV1 {
+    t: f32,
+    acc: [f32; 3],
+    gyro: [f32; 3],
+    mag: [f32; 3],
+    orientation: Option<[f32; 4]>,
+    position: Option<[f32; 2]>,
+}
+
+impl From<SampleV1> for Sample {
+    fn from(s: SampleV1) -> Self {
+        Sample {
+            t: s.t,
+            acc: s.acc,
+            gyro: s.gyro,
+            mag: s.mag,
+            orientation: s.orientation,
+            position: s.position,
+            pressure: None,
+            floor: None,
+        }
+    }
+}
+
+/// Decodes a header of any version this code reads from the bytes after
+/// the magic, with the bytes that follow it.
+///
+/// # Errors
+/// [`TraceError::UnsupportedVersion`] (the version comes first, so an
+/// unknown layout is named as such), [`TraceError::BadHeader`]; with
+/// `Ok(Err(..))`, postcard's (the stream reads more on an unexpected end).
+pub(crate) fn take_header(
+    bytes: &[u8],
+) -> Result<Result<(TraceHeader<'_>, &[u8]), postcard::Error>, TraceError> {
+    let v = match postcard::take_from_bytes::<u16>(bytes) {
+        Ok((v, _)) => v,
+        Err(e) => return Ok(Err(e)),
+    };
+    if !(OLDEST_VERSION..=VERSION).contains(&v) {
+        return Err(TraceError::UnsupportedVersion(v));
+    }
+    Ok(if v == 1 {
+        postcard::take_from_bytes::<HeaderV1<'_>>(bytes).map(|(h, rest)| (h.into(), rest))
+    } else {
+        postcard::take_from_bytes::<TraceHeader<'_>>(bytes)
+    })
+}
+
+/// Decodes one sample of layout `version`, with the bytes that follow it.
+///
+/// # Errors
+/// postcard's.
+pub(crate) fn take_sample(version: u16, bytes: &[u8]) -> postcard::Result<(Sample, &[u8])> {
+    if version == 1 {
+        postcard::take_from_bytes::<SampleV1>(bytes).map(|(s, rest)| (s.into(), rest))
+    } else {
+        postcard::take_from_bytes::<Sample>(bytes)
+    }
 }
 
 impl TraceHeader<'_> {
@@ -124,6 +234,13 @@ pub struct Sample {
     pub orientation: Option<[f32; 4]>,
     /// Ground-truth position `[x, y]` in metres in the trace's local frame.
     pub position: Option<[f32; 2]>,
+    /// The barometer's pressure, hPa (version 2): the newest reading,
+    /// interpolated onto the sample's time; `None` without a barometer.
+    pub pressure: Option<f32>,
+    /// The ground-truth floor at the sample (version 2), where the
+    /// recording's reference points name floors: the floor of the
+    /// reference point nearer in time.
+    pub floor: Option<i16>,
 }
 
 /// Why a trace was refused.
@@ -163,7 +280,7 @@ impl core::fmt::Display for TraceError {
             TraceError::UnsupportedVersion(v) => {
                 write!(
                     f,
-                    "trace layout version {v} is not supported (this build reads {VERSION})"
+                    "trace layout version {v} is not supported (this build reads {OLDEST_VERSION} to {VERSION})"
                 )
             }
             TraceError::BadHeader => write!(f, "trace header is malformed"),
@@ -216,14 +333,7 @@ impl<'a> TraceReader<'a> {
             return Err(TraceError::BadCrc { stored, computed });
         }
         let after_magic = &body[MAGIC.len()..];
-        // The version comes first, so an unknown layout is named as such.
-        let (version, _) =
-            postcard::take_from_bytes::<u16>(after_magic).map_err(|_| TraceError::BadHeader)?;
-        if version != VERSION {
-            return Err(TraceError::UnsupportedVersion(version));
-        }
-        let (header, rest) = postcard::take_from_bytes::<TraceHeader<'a>>(after_magic)
-            .map_err(|_| TraceError::BadHeader)?;
+        let (header, rest) = take_header(after_magic)?.map_err(|_| TraceError::BadHeader)?;
         header.check_fields()?;
         Ok(TraceReader {
             header,
@@ -251,7 +361,7 @@ impl<'a> TraceReader<'a> {
             return Some(Err(TraceError::TrailingBytes));
         }
         let index = self.next;
-        match postcard::take_from_bytes::<Sample>(self.rest) {
+        match take_sample(self.header.version, self.rest) {
             Ok((s, rest)) => {
                 self.rest = rest;
                 self.next += 1;
@@ -297,6 +407,59 @@ pub fn encode(
     Ok(out)
 }
 
+/// A version 1 file, laid out as `docs/trace-format.md` gave it before
+/// version 2 (no `has_pressure`; no `pressure` and `floor` a sample): what
+/// the readers' tests read.
+#[cfg(test)]
+pub(crate) fn encode_v1(h: &TraceHeader<'_>, samples: &[Sample]) -> std::vec::Vec<u8> {
+    #[derive(Serialize)]
+    #[allow(clippy::type_complexity)]
+    struct V1<'a>(
+        u16,
+        &'a str,
+        &'a str,
+        &'a str,
+        f32,
+        f64,
+        Frame,
+        MagUnit,
+        bool,
+        bool,
+        bool,
+        Option<Geodetic>,
+        Option<i16>,
+        u32,
+    );
+    let mut out = MAGIC.to_vec();
+    out.extend(
+        postcard::to_allocvec(&V1(
+            1,
+            h.source,
+            h.recording,
+            h.device,
+            h.sample_rate_hz,
+            h.t0,
+            h.frame,
+            h.mag_unit,
+            h.has_imu,
+            h.has_orientation,
+            h.has_position,
+            h.origin,
+            h.floor,
+            samples.len() as u32,
+        ))
+        .unwrap(),
+    );
+    for s in samples {
+        out.extend(
+            postcard::to_allocvec(&(s.t, s.acc, s.gyro, s.mag, s.orientation, s.position)).unwrap(),
+        );
+    }
+    let crc = crate::format::crc::crc32(&out);
+    out.extend(crc.to_le_bytes());
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -314,6 +477,7 @@ mod tests {
             has_imu: true,
             has_orientation: false,
             has_position: true,
+            has_pressure: true,
             origin: Some(Geodetic {
                 lat: 49.46,
                 lon: 11.11,
@@ -332,6 +496,8 @@ mod tests {
                 mag: [20.0, -3.0, -40.0 + k as f32],
                 orientation: None,
                 position: Some([k as f32, 2.0]),
+                pressure: (k != 2).then_some(976.87 - 0.01 * k as f32),
+                floor: Some(-(k as i16 / 3)),
             })
             .collect()
     }
@@ -364,6 +530,39 @@ mod tests {
         }
     }
 
+    /// A version 1 file ([`encode_v1`]) reads with `has_pressure` false and every sample's pressure and
+    /// floor `None`, the rest as written.
+    #[test]
+    fn version_1_files_still_read() {
+        let want = samples();
+        let out = encode_v1(&header(), &want);
+        let mut r = TraceReader::new(&out).unwrap();
+        let got_h = r.header().clone();
+        assert_eq!(got_h.version, 1);
+        assert!(!got_h.has_pressure);
+        assert_eq!(
+            TraceHeader {
+                version: VERSION,
+                has_pressure: true,
+                ..got_h
+            },
+            TraceHeader {
+                n_samples: 5,
+                ..header()
+            }
+        );
+        let got: std::vec::Vec<Sample> = r.by_ref().map(|s| s.unwrap()).collect();
+        let v1: std::vec::Vec<Sample> = want
+            .iter()
+            .map(|s| Sample {
+                pressure: None,
+                floor: None,
+                ..*s
+            })
+            .collect();
+        assert_eq!(got, v1);
+    }
+
     #[test]
     fn unknown_version_is_named() {
         let mut h = header();
@@ -376,6 +575,15 @@ mod tests {
         assert_eq!(
             TraceReader::new(&out).unwrap_err(),
             TraceError::UnsupportedVersion(7)
+        );
+        h.version = 0;
+        let mut out = MAGIC.to_vec();
+        out.extend(postcard::to_allocvec(&h).unwrap());
+        let crc = crate::format::crc::crc32(&out);
+        out.extend(crc.to_le_bytes());
+        assert_eq!(
+            TraceReader::new(&out).unwrap_err(),
+            TraceError::UnsupportedVersion(0)
         );
     }
 }

@@ -5,12 +5,14 @@
 //! the last sample has been read.
 
 use crate::format::crc::Crc32;
-use crate::format::trace::{Frame, MagUnit, Sample, TraceError, TraceHeader, MAGIC, VERSION};
+use crate::format::trace::{take_header, take_sample, Frame, MagUnit, Sample, TraceError, MAGIC};
 
 /// What a stream needs of the header (its strings stay behind).
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct StreamHeader {
+    /// Layout version.
+    pub version: u16,
     /// Samples per second.
     pub sample_rate_hz: f32,
     /// Samples that follow.
@@ -23,6 +25,8 @@ pub struct StreamHeader {
     pub has_imu: bool,
     /// Whether samples carry positions.
     pub has_position: bool,
+    /// Whether samples may carry the barometer's pressure.
+    pub has_pressure: bool,
 }
 
 /// Why a stream stopped.
@@ -132,35 +136,33 @@ impl<const N: usize> TraceStream<N> {
         self.consume(MAGIC.len());
         loop {
             let avail = &self.buf[self.start..self.end];
-            if let Ok((v, _)) = postcard::take_from_bytes::<u16>(avail) {
-                if v != VERSION {
-                    return bad(TraceError::UnsupportedVersion(v));
-                }
-            }
-            match postcard::take_from_bytes::<TraceHeader<'_>>(avail) {
-                Ok((h, rest)) => {
+            match take_header(avail) {
+                Err(e) => return bad(e),
+                Ok(Ok((h, rest))) => {
                     if let Err(e) = h.check_fields() {
                         return bad(e);
                     }
                     let info = StreamHeader {
+                        version: h.version,
                         sample_rate_hz: h.sample_rate_hz,
                         n_samples: h.n_samples,
                         frame: h.frame,
                         mag_unit: h.mag_unit,
                         has_imu: h.has_imu,
                         has_position: h.has_position,
+                        has_pressure: h.has_pressure,
                     };
                     let used = avail.len() - rest.len();
                     self.consume(used);
                     self.header = Some(info);
                     return Ok(info);
                 }
-                Err(postcard::Error::DeserializeUnexpectedEnd) => {
+                Ok(Err(postcard::Error::DeserializeUnexpectedEnd)) => {
                     if !self.fill(&mut read)? {
                         return bad(TraceError::BadHeader);
                     }
                 }
-                Err(_) => return bad(TraceError::BadHeader),
+                Ok(Err(_)) => return bad(TraceError::BadHeader),
             }
         }
     }
@@ -200,7 +202,7 @@ impl<const N: usize> TraceStream<N> {
         }
         loop {
             let avail = &self.buf[self.start..self.end];
-            match postcard::take_from_bytes::<Sample>(avail) {
+            match take_sample(h.version, avail) {
                 Ok((s, rest)) => {
                     let used = avail.len() - rest.len();
                     self.consume(used);
@@ -227,7 +229,7 @@ impl<const N: usize> TraceStream<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::format::trace::{encode, TraceReader};
+    use crate::format::trace::{encode, TraceHeader, TraceReader, VERSION};
     use std::vec::Vec;
 
     fn trace() -> Vec<u8> {
@@ -243,6 +245,7 @@ mod tests {
             has_imu: true,
             has_orientation: false,
             has_position: true,
+            has_pressure: true,
             origin: None,
             floor: None,
             n_samples: 0,
@@ -255,6 +258,8 @@ mod tests {
                 mag: [20.0, -3.0, k as f32],
                 orientation: None,
                 position: (k % 3 == 0).then_some([k as f32, -1.0]),
+                pressure: (k % 5 != 0).then_some(1013.25 - k as f32 * 0.001),
+                floor: (k > 100).then_some(-1),
             })
             .collect();
         encode(&h, &samples).unwrap()
@@ -287,6 +292,32 @@ mod tests {
             }
             assert_eq!(got, want, "chunks of {size}");
         }
+    }
+
+    #[test]
+    fn streams_a_version_1_file() {
+        let bytes = trace();
+        let r = TraceReader::new(&bytes).unwrap();
+        let h = r.header().clone();
+        let samples: Vec<Sample> = r.map(|s| s.unwrap()).collect();
+        let v1 = crate::format::trace::encode_v1(&h, &samples);
+        let mut s: TraceStream<256> = TraceStream::new();
+        let mut read = chunks(&v1, 13);
+        let got_h = s.header(&mut read).unwrap();
+        assert_eq!((got_h.version, got_h.has_pressure), (1, false));
+        let mut got = Vec::new();
+        while let Some(x) = s.next_sample(&mut read).unwrap() {
+            got.push(x);
+        }
+        let want: Vec<Sample> = samples
+            .iter()
+            .map(|s| Sample {
+                pressure: None,
+                floor: None,
+                ..*s
+            })
+            .collect();
+        assert_eq!(got, want);
     }
 
     #[test]

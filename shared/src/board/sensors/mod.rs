@@ -1,13 +1,34 @@
 //! The sensors of the reference board (ST's X-NUCLEO-IKS01A2 on a Nucleo):
-//! the LSM6DSL accelerometer + gyroscope ([`lsm6dsl`], our driver) and the
-//! LSM303AGR magnetometer (eldruin's `lsm303agr` crate on the board).
+//! the LSM6DSL accelerometer + gyroscope ([`lsm6dsl`], our driver), the
+//! LSM303AGR magnetometer (eldruin's `lsm303agr` crate on the board) and
+//! the LPS22HB barometer ([`lps22hb`], our driver).
 //!
 //! Counts to units, and units to counts for the trace replayer, are here
 //! once: the board's drivers turn counts into units with these functions,
 //! and `magloc predict` runs a trace through [`round_trip`] so that the host
 //! sees exactly the readings the board sees.
 
+pub mod lps22hb;
 pub mod lsm6dsl;
+
+/// The board's barometer rate: 10 Hz, as IPIN's phones log `PRES`; the
+/// pipeline smooths over seconds, and a floor takes several to climb.
+pub const BAROMETER_RATE: lps22hb::DataRate = lps22hb::DataRate::Hz10;
+
+/// Whether a barometer converting at `baro_hz` has a new pressure by
+/// reading `k` of a stream at `rate_hz` that it had not by reading
+/// `k - 1` (both started together, conversion `j` at `j / baro_hz`
+/// seconds, reading `k` at `k / rate_hz`): the readings the replayer
+/// loads a pressure with, and the host takes one at. In milli-hertz
+/// integers, so that host and board agree exactly.
+pub fn barometer_due(k: u32, rate_hz: f32, baro_hz: u32) -> bool {
+    let rate = (rate_hz * 1000.0) as u64;
+    if rate == 0 || baro_hz == 0 {
+        return false;
+    }
+    let done = |k: u64| k * u64::from(baro_hz) * 1000 / rate;
+    k == 0 || done(u64::from(k)) > done(u64::from(k) - 1)
+}
 
 use crate::pipeline::reading::Reading;
 
@@ -111,5 +132,27 @@ pub fn replayed(raw: &Reading, sensors: crate::pipeline::health::Sensors, s: Set
         *raw
     } else {
         round_trip(raw, s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_barometer_is_due_at_its_own_rate() {
+        let due = |rate: f32, hz: u32| -> std::vec::Vec<u32> {
+            (0..20).filter(|&k| barometer_due(k, rate, hz)).collect()
+        };
+        assert_eq!(due(50.0, 10), [0, 5, 10, 15]);
+        assert_eq!(
+            due(50.0, 25),
+            (0..20).step_by(2).collect::<std::vec::Vec<_>>()
+        );
+        // Faster than the readings: a new pressure at every one.
+        assert_eq!(due(50.0, 75), (0..20).collect::<std::vec::Vec<_>>());
+        // 10 Hz against 30 Hz: every third reading.
+        assert_eq!(due(30.0, 10), [0, 3, 6, 9, 12, 15, 18]);
+        assert!(due(0.0, 10).is_empty() && due(50.0, 0).is_empty());
     }
 }
