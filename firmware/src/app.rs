@@ -46,6 +46,8 @@ pub enum Event {
         k: u32,
         /// Its values.
         reading: Reading,
+        /// The barometer's pressure that came with it, hPa.
+        pressure: Option<f32>,
     },
     /// The sensors did not give reading `k` (the source has said why).
     Failed {
@@ -62,8 +64,9 @@ pub enum Event {
 /// What a board's sensors give at one tick of the sampling task.
 #[derive(Clone, Copy, Debug)]
 pub enum Sample {
-    /// A new reading.
-    Reading(Reading),
+    /// A new reading, with the barometer's pressure (hPa) when it had a
+    /// new one.
+    Reading(Reading, Option<f32>),
     /// The sensors failed for this reading.
     Failed,
     /// No reading arrived since the last tick.
@@ -150,7 +153,11 @@ impl<'q, S: Source> Sampler<'q, S> {
         self.ticks += 1;
         let (k, sample) = self.source.sample();
         let event = match sample {
-            Sample::Reading(reading) => Event::Reading { k, reading },
+            Sample::Reading(reading, pressure) => Event::Reading {
+                k,
+                reading,
+                pressure,
+            },
             Sample::Failed => Event::Failed { k },
             Sample::Nothing => {
                 self.empty_ticks += 1;
@@ -357,7 +364,18 @@ impl Pipeline {
                 self.health.missed(loc);
                 return None;
             }
-            Event::Reading { k, reading } => (k, reading),
+            Event::Reading {
+                k,
+                reading,
+                pressure,
+            } => {
+                // Before the reading and its health check, as the host
+                // replays it (`magloc predict`).
+                if let Some(p) = pressure {
+                    loc.push_pressure(p);
+                }
+                (k, reading)
+            }
         };
         self.catch_up(k, loc);
         if !self.health.admit(&reading, loc) {

@@ -31,23 +31,38 @@ pub use stm32f4::stm32f401 as pac;
 /// Position updates are logged with their raw IEEE-754 bits, so that the
 /// host compares them exactly (`magloc qemu` parses this line); a position
 /// from a window that restarted after a gap in the readings is marked
-/// `degraded`. `reading` counts every reading the sensors were asked for
+/// `degraded`; with a barometer, the height above the walk's start follows
+/// the position. `reading` counts every reading the sensors were asked for
 /// (the pipeline's own index skips those it was not given).
 pub fn report_fix(reading: u32, fix: &magloc_shared::pipeline::locator::Fix, degraded: bool) {
     // The line `magloc_shared::board::contract::FixLine::parse` reads on the host.
     let line = magloc_shared::board::contract::FixLine {
         reading,
         position: fix.position,
+        height_m: fix.height_m,
         degraded,
     };
     let [x, y] = line.bits();
-    defmt::println!(
-        "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}{=str}",
-        line.reading,
-        line.position[0],
-        line.position[1],
-        x,
-        y,
-        line.suffix()
-    );
+    match line.height_m {
+        None => defmt::println!(
+            "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}{=str}",
+            line.reading,
+            line.position[0],
+            line.position[1],
+            x,
+            y,
+            line.suffix()
+        ),
+        Some(h) => defmt::println!(
+            "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x} height {=f32} {=u32:08x}{=str}",
+            line.reading,
+            line.position[0],
+            line.position[1],
+            x,
+            y,
+            h,
+            h.to_bits(),
+            line.suffix()
+        ),
+    }
 }

@@ -193,6 +193,8 @@ pub struct Replay {
     bus: &'static Mutex<RefCell<Replayer>>,
     sensors: Sensors<'static, Replayer>,
     kind: health::Sensors,
+    /// The trace's sample rate (the barometer's conversions are placed by it).
+    rate_hz: f32,
     faults: heapless::Vec<FaultSpan, 8>,
     /// Ticks of TIM2 between two readings.
     period: u64,
@@ -266,15 +268,23 @@ impl Source for Replay {
             gyro: sample.gyro,
             mag: sample.mag,
         };
-        critical_section::with(|cs| self.bus.borrow_ref_mut(cs).load_with(&recorded, fault));
+        critical_section::with(|cs| {
+            let mut bus = self.bus.borrow_ref_mut(cs);
+            bus.load_with(&recorded, fault);
+            if let Some(p) = sample.pressure {
+                bus.load_pressure(k, self.rate_hz, p);
+            }
+        });
         // What the trace says of its sensors: a field in another sensor's
         // own unit, or a sample with a NaN or an unphysical axis, cannot
         // pass through the LSM303AGR's registers; the board takes such
         // samples as they are (and the health checks drop the second kind),
         // as `magloc predict` does.
         match self.sensors.read() {
-            Ok(_) if taken_as_recorded(&recorded, self.kind) => (k, Sample::Reading(recorded)),
-            Ok(r) => (k, Sample::Reading(r)),
+            Ok(r) if taken_as_recorded(&recorded, self.kind) => {
+                (k, Sample::Reading(recorded, r.pressure))
+            }
+            Ok(r) => (k, Sample::Reading(r.reading, r.pressure)),
             Err(e) => {
                 self.failures += 1;
                 if self.failures <= 3 {
@@ -449,6 +459,7 @@ mod app {
             bus,
             sensors,
             kind,
+            rate_hz: header.sample_rate_hz,
             faults: args.faults.clone(),
             period: period.max(1),
             elapsed: 0,

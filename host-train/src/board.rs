@@ -24,6 +24,9 @@ pub struct BoardRun {
     /// Positions: (index of the reading that ended the window, counted from
     /// the first reading fed, position).
     pub fixes: Vec<(u32, [f32; 2])>,
+    /// The barometer's height at each fix, metres above the walk's start
+    /// (`None` without a barometer's pressure).
+    pub heights: Vec<Option<f32>>,
     /// The firmware's summary line.
     pub summary: String,
     /// Warnings and errors the firmware logged.
@@ -285,6 +288,7 @@ pub fn run(
     let out = qemu.run(elf)?;
     let mut run = BoardRun {
         fixes: Vec::new(),
+        heights: Vec::new(),
         summary: String::new(),
         problems: Vec::new(),
         notes: Vec::new(),
@@ -296,6 +300,7 @@ pub fn run(
     for line in &out.lines {
         if let Some(f) = FixLine::parse(&line.message) {
             run.fixes.push((f.reading, f.position));
+            run.heights.push(f.height_m);
         } else if let Some(r) = Realtime::parse(&line.message) {
             run.realtime = Some(r);
             run.notes.push(line.message.clone());
@@ -406,7 +411,7 @@ pub fn as_dataset(traces: &[OwnedTrace], runs: &[BoardRun]) -> (Dataset, Vec<[f3
             origin: t.origin,
             windows: Vec::new(),
         };
-        for &(index, p) in &r.fixes {
+        for (i, &(index, p)) in r.fixes.iter().enumerate() {
             let end = r.offset + index as usize;
             let Some(s) = t.samples.get(end) else {
                 continue;
@@ -420,6 +425,7 @@ pub fn as_dataset(traces: &[OwnedTrace], runs: &[BoardRun]) -> (Dataset, Vec<[f3
                 images: Vec::new(),
                 levels: Vec::new(),
                 cues: [0.0; magloc_shared::pipeline::motion::CUES],
+                height_m: r.heights.get(i).copied().flatten(),
             });
             pred.push(p);
         }

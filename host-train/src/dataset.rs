@@ -48,6 +48,9 @@ pub struct Window {
     pub levels: Vec<f32>,
     /// Motion cues of the last step ([`magloc_shared::pipeline::motion::cues`]).
     pub cues: [f32; magloc_shared::pipeline::motion::CUES],
+    /// The barometer's height at its end above the walk's start, metres,
+    /// where a run computed one (`magloc predict`, a board's run).
+    pub height_m: Option<f32>,
 }
 
 /// A trace's windows, in time order.
@@ -261,6 +264,7 @@ impl Dataset {
                             &att[end + 1 - f.step.min(end + 1)..=end],
                             &acc[end + 1 - f.step.min(end + 1)..=end],
                         ),
+                        height_m: None,
                     });
                 }
                 end += f.step;

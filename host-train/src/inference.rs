@@ -501,7 +501,8 @@ impl QuantModel {
         seed: u64,
         gaps: &[Vec<magloc_shared::board::contract::GapLine>],
     ) -> Result<(Dataset, Vec<[f32; 2]>)> {
-        use magloc_shared::board::sensors::{replayed, Settings};
+        use magloc_shared::board::sensors::BAROMETER_RATE;
+        use magloc_shared::board::sensors::{barometer_due, lps22hb, replayed, Settings};
         use magloc_shared::pipeline::locator::{HostLocator, Reading};
         let w = self.weights();
         let mut rng = crate::sim::rng::Rng::new(seed ^ 0x5eed);
@@ -542,6 +543,14 @@ impl QuantModel {
                     health.missed(&mut loc);
                     continue;
                 }
+                // The barometer's pressure where the board's converts one
+                // (at its rate, counted from the first reading fed), as its
+                // driver reads it, before the reading.
+                if let Some(p) = s.pressure {
+                    if barometer_due(k as u32, t.sample_rate_hz, BAROMETER_RATE.hz()) {
+                        loc.push_pressure(lps22hb::round_trip(p));
+                    }
+                }
                 // What the board's drivers read for this sample (a trace in
                 // another sensor's own unit, Aalto's Trivisio, is taken as it is).
                 let raw = Reading {
@@ -566,6 +575,7 @@ impl QuantModel {
                             images: Vec::new(),
                             levels: Vec::new(),
                             cues: [0.0; magloc_shared::pipeline::motion::CUES],
+                            height_m: fix.height_m,
                         });
                         pred.push(fix.position);
                     }
@@ -743,7 +753,9 @@ pub fn read_inputs(
         .collect()
 }
 
-/// Writes `trace,t,x,y` (and `lat,lon` where the trace has an origin) for every window.
+/// Writes `trace,t,x,y` (and `lat,lon` where the trace has an origin, and
+/// `height_m`, the barometer's height above the walk's start, where a
+/// window has one) for every window.
 ///
 /// # Errors
 /// I/O errors with the path.
@@ -755,14 +767,16 @@ pub fn write_predictions(
 ) -> Result<()> {
     crate::atomic::write_atomically(path, |w| {
         let geo = traces.iter().any(|t| t.origin.is_some());
+        let height = ds.windows.iter().any(|w| w.height_m.is_some());
         writeln!(
             w,
-            "{}",
+            "{}{}",
             if geo {
                 "trace,t,x,y,lat,lon"
             } else {
                 "trace,t,x,y"
-            }
+            },
+            if height { ",height_m" } else { "" }
         )?;
         for (win, p) in ds.windows.iter().zip(pred) {
             let t = &traces[win.trace];
@@ -774,6 +788,12 @@ pub fn write_predictions(
                         line.push_str(&format!(",{:.9},{:.9}", g.lat, g.lon));
                     }
                     None => line.push_str(",,"),
+                }
+            }
+            if height {
+                line.push(',');
+                if let Some(h) = win.height_m {
+                    line.push_str(&format!("{h:.3}"));
                 }
             }
             writeln!(w, "{line}")?;

@@ -95,7 +95,8 @@ fn localiser_of(mut text: String, config: &str, l: Localiser, dir: &Path) -> Qua
     QuantModel::load(&file).unwrap()
 }
 
-/// Host and board on `traces` from `start`: every run clean, the same bits.
+/// Host and board on `traces` from `start`: every run clean, the same bits
+/// (positions, and the barometer's heights where the traces have pressure).
 fn same_bits(m: &QuantModel, traces: &[OwnedTrace], start: Start) -> Vec<[f32; 2]> {
     let (hds, host) = m
         .predict(traces, start, DEFAULT_START_NOISE_M, DEFAULT_SEED)
@@ -119,8 +120,49 @@ fn same_bits(m: &QuantModel, traces: &[OwnedTrace], start: Start) -> Vec<[f32; 2
             "position {k}: board {b:?}, host {h:?}"
         );
         assert_eq!(bds.windows[k].end, hds.windows[k].end);
+        assert_eq!(
+            bds.windows[k].height_m.map(f32::to_bits),
+            hds.windows[k].height_m.map(f32::to_bits),
+            "height {k}"
+        );
     }
     board
+}
+
+/// The multi-floor IPIN walk (trial 51 repetition 2: floor 0 down through
+/// -1 to -2 and back up, twice): the board reads the trace's pressure
+/// through the replayed LPS22HB at its own 10 Hz, and its heights are the
+/// host's bit for bit; they follow the recording's own floors (its `POSI`
+/// reference points): floor -1 2 to 5 m below floor 0, floor -2 5 to 9 m
+/// below (a floor is about 3 m in this museum).
+#[test]
+fn the_barometer_is_read_on_the_board_and_its_height_follows_the_floors() {
+    let m = model();
+    let path =
+        data().join("ipin2023-track3/multi-floor/IPIN2023_T3_TrainingTrial51_repetition02.txt");
+    let t = recording(Format::Ipin, &path, &m);
+    assert!(t.has_pressure);
+    let traces = [t];
+    same_bits(&m, &traces, Start::Noisy);
+    let (ds, _) = m
+        .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    let mut by_floor: std::collections::BTreeMap<i16, Vec<f32>> = Default::default();
+    for w in &ds.windows {
+        let (Some(h), Some(f)) = (w.height_m, traces[0].samples[w.end].floor) else {
+            continue;
+        };
+        by_floor.entry(f).or_default().push(h);
+    }
+    let median = |f: i16| {
+        let mut v = by_floor[&f].clone();
+        assert!(v.len() > 20, "floor {f}: {} fixes", v.len());
+        v.sort_by(f32::total_cmp);
+        v[v.len() / 2]
+    };
+    let (f0, f1, f2) = (median(0), median(-1), median(-2));
+    assert!((2.0..5.0).contains(&(f0 - f1)), "{f0} {f1}");
+    assert!((5.0..9.0).contains(&(f0 - f2)), "{f0} {f2}");
 }
 
 #[test]

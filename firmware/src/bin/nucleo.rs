@@ -71,7 +71,7 @@ impl Source for Live {
                 }
                 let k = self.next;
                 self.next += 1;
-                (k, Sample::Reading(r))
+                (k, Sample::Reading(r.reading, r.pressure))
             }
             Err(e) => {
                 self.failures += 1;

@@ -11,18 +11,24 @@ use crate::board::replay::Fault;
 pub const PROGRAM: &str = "magloc-firmware";
 
 /// One position as the board logs it:
-/// `fix READING X Y bits XXXXXXXX YYYYYYYY[ degraded]`, READING the index of
-/// the reading that ended the window (counted from the first reading fed),
-/// X Y the position in metres for people, and the two hexadecimal words its
-/// exact bits (what the host compares). The firmware's defmt format string
-/// is `"fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}{=str}"` with
-/// [`FixLine::bits`] and [`FixLine::suffix`].
+/// `fix READING X Y bits XXXXXXXX YYYYYYYY[ height H HHHHHHHH][ degraded]`,
+/// READING the index of the reading that ended the window (counted from
+/// the first reading fed), X Y the position in metres for people, and the
+/// two hexadecimal words its exact bits (what the host compares); with a
+/// barometer, H the height above the walk's start in metres and its bits.
+/// The firmware's defmt format strings are
+/// `"fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}{=str}"` and, with
+/// a height, `"fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x} height
+/// {=f32} {=u32:08x}{=str}"`, with [`FixLine::bits`] and
+/// [`FixLine::suffix`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FixLine {
     /// Index of the reading that ended the window.
     pub reading: u32,
     /// The position, metres.
     pub position: [f32; 2],
+    /// The barometer's height above the walk's start, metres.
+    pub height_m: Option<f32>,
     /// Its window has a hole where readings were dropped
     /// ([`crate::pipeline::health::Health::fix`]).
     pub degraded: bool,
@@ -58,9 +64,16 @@ impl FixLine {
         if f.next()? != "bits" {
             return None;
         }
-        let mut bits = || u32::from_str_radix(f.next()?, 16).ok().map(f32::from_bits);
-        let position = [bits()?, bits()?];
-        let degraded = match f.next() {
+        let bits = |w: Option<&str>| u32::from_str_radix(w?, 16).ok().map(f32::from_bits);
+        let position = [bits(f.next())?, bits(f.next())?];
+        let mut next = f.next();
+        let mut height_m = None;
+        if next == Some("height") {
+            let _h = f.next()?;
+            height_m = Some(bits(f.next())?);
+            next = f.next();
+        }
+        let degraded = match next {
             None => false,
             Some("degraded") => true,
             Some(_) => return None,
@@ -71,6 +84,7 @@ impl FixLine {
         Some(FixLine {
             reading,
             position,
+            height_m,
             degraded,
         })
     }
@@ -289,7 +303,17 @@ mod tests {
         assert!(d.degraded);
         assert_eq!(d.position, [1.0, 2.0]);
         assert_eq!(d.suffix(), FixLine::DEGRADED);
+        assert_eq!(d.height_m, None);
+        let h = FixLine::parse("fix 3 1 2 bits 3f800000 40000000 height -3.5 c0600000").unwrap();
+        assert_eq!((h.height_m, h.degraded), (Some(-3.5), false));
+        let hd =
+            FixLine::parse("fix 3 1 2 bits 3f800000 40000000 height 1 3f800000 degraded").unwrap();
+        assert_eq!((hd.height_m, hd.degraded), (Some(1.0), true));
         for bad in [
+            "fix 1 2 3 bits 3f800000 40000000 height",
+            "fix 1 2 3 bits 3f800000 40000000 height 1",
+            "fix 1 2 3 bits 3f800000 40000000 height 1 zz",
+            "fix 1 2 3 bits 3f800000 40000000 degraded height 1 3f800000",
             "fix 1 2 3",
             "done: 3 readings",
             "fix 1 2 3 bits 3f800000",

@@ -31,6 +31,7 @@ pub use crate::pipeline::reading::Reading;
 use crate::format::weights::{Attitude, Head, WeightError, Weights};
 use crate::nn::quant::{self, f32_at, Segment};
 use crate::pipeline::attitude::{rotate, Mahony};
+use crate::pipeline::baro::Barometer;
 use crate::pipeline::floormap::FloorMap;
 use crate::pipeline::heads::{carried_step, fc_scores, instance_step, GruPair};
 use crate::pipeline::motion::{CueAccumulator, CUES};
@@ -158,6 +159,9 @@ pub struct Fix {
     pub index: u32,
     /// Metres in the model's local east-north frame.
     pub position: [f32; 2],
+    /// Metres above where the walk began, from the barometer
+    /// ([`Locator::push_pressure`]); `None` without one.
+    pub height_m: Option<f32>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -234,6 +238,8 @@ pub struct Locator<
     off: OffMap,
     /// The place filter's steps and speed.
     progress: Progress,
+    /// The barometer's height since the walk began.
+    baro: Barometer,
 }
 
 /// The particle filter's seed unless [`Locator::set_seed`] gives another.
@@ -370,6 +376,7 @@ impl<
             seed: DEFAULT_SEED,
             off: OffMap::default(),
             progress: Progress::new(),
+            baro: Barometer::new(),
         })
     }
 
@@ -462,6 +469,7 @@ impl<
         self.block.clear();
         self.turns.clear();
         self.particles = None;
+        self.baro = Barometer::new();
     }
 
     /// Forgets the GRU's steps: its history, and a carried GRU's state
@@ -546,6 +554,27 @@ impl<
     /// positions so far are kept). A transform's error (none is expected
     /// with checked weights) drops that window.
     pub fn push(&mut self, r: Reading) -> Result<Option<Fix>, Error> {
+        let fix = self.push_reading(r)?;
+        Ok(fix.map(|f| Fix {
+            height_m: self.baro.height_m(),
+            ..f
+        }))
+    }
+
+    /// One pressure from the barometer, hPa, given before the reading it
+    /// came with ([`crate::pipeline::baro`]); false (and counted) when it
+    /// is refused.
+    pub fn push_pressure(&mut self, hpa: f32) -> bool {
+        self.baro.push(hpa)
+    }
+
+    /// The barometer's counts so far.
+    pub fn barometer(&self) -> &Barometer {
+        &self.baro
+    }
+
+    /// [`Locator::push`] before the barometer's height is added.
+    fn push_reading(&mut self, r: Reading) -> Result<Option<Fix>, Error> {
         self.deferred_step();
         let index = self.index;
         self.index = self.index.wrapping_add(1);
@@ -586,7 +615,11 @@ impl<
         self.profile.filter = core::mem::take(&mut self.filter_ticks);
         let position = self.path_fix(network, position);
         self.last = Some(position);
-        Ok(Some(Fix { index, position }))
+        Ok(Some(Fix {
+            index,
+            position,
+            height_m: None,
+        }))
     }
 
     /// The attitude stage of a reading: the calibrated field, the attitude
@@ -725,6 +758,7 @@ impl<
             Some(Fix {
                 index,
                 position: m.estimate(belief, &mut rest[..self.layout.place_scratch], &self.off),
+                height_m: None,
             })
         };
         self.localiser_done(t0, fix)
@@ -762,6 +796,7 @@ impl<
         let fix = (self.trial % step == 0).then(|| Fix {
             index,
             position: pf.estimate(&fm, state),
+            height_m: None,
         });
         self.localiser_done(t0, fix)
     }

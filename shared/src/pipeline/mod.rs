@@ -11,12 +11,13 @@
 //! Beside the windows, for walks off the survey's paths: [`pdr`] (steps and
 //! their heading), [`floormap`] (the field over the floor with its
 //! uncertainty, and where one can walk) and [`particles`] (the filter over
-//! them).
+//! them); [`baro`], the barometer's height since the walk began.
 //!
 //! [`locator::Locator`] is where a firmware author starts.
 
 pub mod alignment;
 pub mod attitude;
+pub mod baro;
 pub mod calibration;
 pub mod fastmath;
 pub mod floormap;
