@@ -79,7 +79,7 @@ enum Command {
     /// config's validation recordings in the deployable mode.
     Train(train::Args),
     /// Positions for traces (.mlt, or raw recordings with --format), in the
-    /// deployable mode: CSV `trace,t,x,y[,lat,lon]`.
+    /// deployable mode: CSV `trace,t,x,y[,lat,lon][,height_m]`.
     Predict(predict::Args),
     /// Evaluate a model on traces with ground truth: report.json, report.md,
     /// predictions.csv, cdf.png, paths.png (and, for a floor map's weight

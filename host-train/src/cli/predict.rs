@@ -1,5 +1,5 @@
 //! `magloc predict`: Positions for traces (.mlt, or raw recordings with
-//! --format), in the deployable mode: CSV `trace,t,x,y[,lat,lon]`.
+//! --format), in the deployable mode: CSV `trace,t,x,y[,lat,lon][,height_m]`.
 
 use std::path::PathBuf;
 

@@ -6,11 +6,15 @@
 //! the height is relative to the walk's own first second. Each pressure is
 //! smoothed ([`TAU_S`]) and the height is `H ln(p0 / p)`, `H` the air's
 //! scale height ([`SCALE_HEIGHT_M`]). The board's barometer gives a
-//! pressure at [`crate::board::sensors::BAROMETER_RATE`]; the host replays
-//! a trace's at the same readings, so both compute the same heights.
+//! pressure at [`RATE_HZ`] (the board's driver is set to it); the host
+//! replays a trace's at the same readings, so both compute the same
+//! heights.
 
-use crate::board::sensors::BAROMETER_RATE;
 use crate::limits::PRESSURE_HPA;
+
+/// Pressures a second: 10, as IPIN's phones log `PRES`; a floor takes
+/// several seconds to climb.
+pub const RATE_HZ: u32 = 10;
 
 /// The air's scale height at 15 degrees C (`R T / (g M)`, the standard
 /// atmosphere's sea-level temperature), metres: pressure falls by `1/e`
@@ -24,7 +28,7 @@ pub const SCALE_HEIGHT_M: f32 = 8434.5;
 pub const TAU_S: f32 = 1.0;
 
 /// Pressures averaged for the walk's reference: its first second.
-pub const REFERENCE_READINGS: u32 = BAROMETER_RATE.hz();
+pub const REFERENCE_READINGS: u32 = RATE_HZ;
 
 /// The height tracker.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -65,7 +69,7 @@ impl Barometer {
             return false;
         }
         self.readings += 1;
-        let alpha = 1.0 / (1.0 + TAU_S * BAROMETER_RATE.hz() as f32);
+        let alpha = 1.0 / (1.0 + TAU_S * RATE_HZ as f32);
         self.smooth = Some(match self.smooth {
             None => hpa,
             Some(s) => s + alpha * (hpa - s),
@@ -100,7 +104,7 @@ mod tests {
     #[test]
     fn a_climb_reads_as_its_height_after_the_smoothing() {
         let mut b = Barometer::new();
-        let hz = BAROMETER_RATE.hz() as f32;
+        let hz = RATE_HZ as f32;
         // 2 s standing, 6 m up over 10 s, 5 s standing.
         let z = |t: f32| (0.6 * (t - 2.0)).clamp(0.0, 6.0);
         let mut k = 0;

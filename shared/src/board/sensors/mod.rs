@@ -11,9 +11,9 @@
 pub mod lps22hb;
 pub mod lsm6dsl;
 
-/// The board's barometer rate: 10 Hz, as IPIN's phones log `PRES`; the
-/// pipeline smooths over seconds, and a floor takes several to climb.
+/// The board's barometer rate: the pipeline's ([`crate::pipeline::baro::RATE_HZ`]).
 pub const BAROMETER_RATE: lps22hb::DataRate = lps22hb::DataRate::Hz10;
+const _: () = assert!(BAROMETER_RATE.hz() == crate::pipeline::baro::RATE_HZ);
 
 /// Whether a barometer converting at `baro_hz` has a new pressure by
 /// reading `k` of a stream at `rate_hz` that it had not by reading
