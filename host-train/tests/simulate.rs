@@ -136,3 +136,78 @@ fn writes_traces_building_and_plots() {
     magloc_train::plot::trace_path(&back, &tp).unwrap();
     assert!(std::fs::metadata(&tp).unwrap().len() > 1000);
 }
+
+/// Three floors joined by a lift: each walker's route rides it once, so
+/// its trace says two floors in turn (the first in the header), stands
+/// still in the cabin through the ride, and its pressure, through the
+/// pipeline's barometer at the board's rate, rises or falls by the floors'
+/// height; each floor's steel is its own, the ground floor the one-floor
+/// building's.
+#[test]
+fn a_building_of_floors_joined_by_a_lift() {
+    use magloc_shared::pipeline::baro::{Barometer, RATE_HZ};
+    let cfg = Config {
+        floors: 3,
+        walkers: 3,
+        robots: 0,
+        repeats: 1,
+        legs: 6,
+        ..Default::default()
+    };
+    let s = sim::simulate(&cfg);
+    assert_eq!(s.floors.len(), 3);
+    assert_eq!(
+        serde_json::to_string(&s.floors[0]).unwrap(),
+        serde_json::to_string(&sim::simulate(&small()).building).unwrap()
+    );
+    // The same corridor point on each floor: three fields.
+    let p = [s.building.nodes[1][0], s.building.nodes[1][1], 1.2];
+    let (b0, b1, b2) = (
+        s.floors[0].field(p),
+        s.floors[1].field(p),
+        s.floors[2].field(p),
+    );
+    let d = |a: [f64; 3], b: [f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    assert!(d(b0, b1) > 1.0 && d(b1, b2) > 1.0, "{b0:?} {b1:?} {b2:?}");
+    assert_eq!(s.traces.len(), 3);
+    for t in &s.traces {
+        let floors: Vec<i16> = t.samples.iter().map(|s| s.floor.unwrap()).collect();
+        let changes = floors.windows(2).filter(|w| w[0] != w[1]).count();
+        assert_eq!(changes, 1, "{}", t.recording);
+        let (first, last) = (floors[0], *floors.last().unwrap());
+        assert_ne!(first, last);
+        assert!((0..3).contains(&first) && (0..3).contains(&last));
+        assert_eq!(t.floor, Some(first));
+        // Still in the cabin: the same position through the ride (at least
+        // 4 s) and the dwell after it (2 s; in the one before, the walker
+        // turns round to face the door).
+        let mut still = 0;
+        let mut run = 0;
+        for w in t.samples.windows(2) {
+            run = if w[0].position == w[1].position {
+                run + 1
+            } else {
+                0
+            };
+            still = still.max(run);
+        }
+        assert!(
+            still as f32 / t.sample_rate_hz >= 6.0,
+            "{}: {still}",
+            t.recording
+        );
+        // The barometer, as the board reads it: the height walked.
+        let every = (t.sample_rate_hz as u32 / RATE_HZ) as usize;
+        let mut b = Barometer::new();
+        for s in t.samples.iter().step_by(every) {
+            assert!(b.push(s.pressure.unwrap()));
+        }
+        let want = f32::from(last - first) * cfg.floor_height_m as f32;
+        let h = b.height_m().unwrap();
+        assert!(
+            (h - want).abs() < 0.75,
+            "{}: {h} m, want {want}",
+            t.recording
+        );
+    }
+}

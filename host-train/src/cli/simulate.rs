@@ -38,6 +38,13 @@ pub struct Args {
     /// Declination, degrees.
     #[arg(long, default_value_t = 3.0, value_parser = f64_in(-180.0, 180.0))]
     pub declination: f64,
+    /// Floors (1: the ground floor alone); above one, each walker rides the
+    /// lift once to another floor, and the traces say the floor a sample.
+    #[arg(long, default_value_t = 1, value_parser = usize_in(1, 20))]
+    pub floors: usize,
+    /// Floor to floor, metres.
+    #[arg(long, default_value_t = 3.5, value_parser = f64_in(2.0, 10.0))]
+    pub floor_height: f64,
     /// Also draw the field map and each trace (PNG).
     #[arg(long)]
     pub plot: bool,
@@ -59,6 +66,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         intensity,
         inclination,
         declination,
+        floors,
+        floor_height,
         plot,
     } = args;
     if walkers + robots == 0 {
@@ -74,6 +83,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         repeats,
         legs,
         earth: [intensity, inclination, declination],
+        floors,
+        floor_height_m: floor_height,
         ..Default::default()
     };
     magloc_train::workflow::simulate::simulate(&cfg, &output, plot).map(drop)

@@ -43,6 +43,13 @@ pub struct Config {
     pub rate: f64,
     /// Sensor errors.
     pub noise: Noise,
+    /// Floors (1: the ground floor alone). Above one, each floor has its
+    /// own steel (the same corridors), a lift joins them off the central
+    /// junction, and each walker's route rides it once to another floor;
+    /// robots stay on the ground floor.
+    pub floors: usize,
+    /// Floor to floor, metres.
+    pub floor_height_m: f64,
 }
 
 impl Default for Config {
@@ -58,6 +65,8 @@ impl Default for Config {
             legs: 8,
             rate: 50.0,
             noise: Noise::default(),
+            floors: 1,
+            floor_height_m: 3.5,
         }
     }
 }
@@ -65,8 +74,12 @@ impl Default for Config {
 /// A simulation's output.
 #[derive(Debug, Clone)]
 pub struct Simulation {
-    /// The building.
+    /// The building (its ground floor).
     pub building: Building,
+    /// Every floor, the ground floor first, where there are several.
+    pub floors: Vec<Building>,
+    /// Floor to floor, metres.
+    pub floor_height_m: f64,
     /// The robots' footprints, by robot.
     pub footprints: Vec<Footprint>,
     /// The traces.
@@ -84,24 +97,75 @@ pub fn simulate(cfg: &Config) -> Simulation {
     let mut traces = Vec::new();
     let mut footprints = Vec::new();
     let make = |name: String, device: &str, samples| sim_trace(name, device, cfg.rate, samples);
+    // Floors above the ground floor: their own steel from their own seeds.
+    let floors: Vec<Building> = if cfg.floors > 1 {
+        (0..cfg.floors)
+            .map(|f| {
+                if f == 0 {
+                    building.clone()
+                } else {
+                    Building::generate(
+                        cfg.seed ^ (f as u64).wrapping_mul(0xF1_00F1_00F1),
+                        cfg.size,
+                        building.earth,
+                    )
+                }
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     for w in 0..cfg.walkers {
         let mut r = rng.fork(100 + w as u64);
-        let path = motion::route(&building, &mut r, cfg.legs);
+        let (path, levels_of) = if floors.is_empty() {
+            (motion::route(&building, &mut r, cfg.legs), None)
+        } else {
+            let first = r.below(floors.len());
+            let (path, to) =
+                motion::route_with_lift(&building, &mut r, cfg.legs, first, floors.len());
+            (path, Some((first, to)))
+        };
         for k in 0..cfg.repeats {
             let mut rr = r.fork(k as u64);
             let speed = rr.range(1.0, 1.5);
             let lateral = rr.range(-0.3, 0.3);
-            let s = motion::traverse(
-                &building,
-                &path,
-                Carrier::Pedestrian,
-                speed,
-                lateral,
-                cfg.rate,
-                &cfg.noise,
-                &mut rr,
-            );
-            traces.push(make(format!("walk{w:02}-rep{:02}", k + 1), "sim-phone", s));
+            let s = match levels_of {
+                None => motion::traverse(
+                    &building,
+                    &path,
+                    Carrier::Pedestrian,
+                    speed,
+                    lateral,
+                    cfg.rate,
+                    &cfg.noise,
+                    &mut rr,
+                ),
+                Some((first, to)) => {
+                    let rides = [motion::Ride {
+                        at: motion::lift(&building).1,
+                        to,
+                    }];
+                    let levels = motion::Levels {
+                        floors: &floors,
+                        height_m: cfg.floor_height_m,
+                        first,
+                        rides: &rides,
+                    };
+                    motion::traverse_levels(
+                        &levels,
+                        &path,
+                        Carrier::Pedestrian,
+                        speed,
+                        lateral,
+                        cfg.rate,
+                        &cfg.noise,
+                        &mut rr,
+                    )
+                }
+            };
+            let mut t = make(format!("walk{w:02}-rep{:02}", k + 1), "sim-phone", s);
+            t.floor = t.samples.first().and_then(|s| s.floor);
+            traces.push(t);
         }
     }
     let mut first_route = None;
@@ -136,6 +200,8 @@ pub fn simulate(cfg: &Config) -> Simulation {
     }
     Simulation {
         building,
+        floors,
+        floor_height_m: cfg.floor_height_m,
         footprints,
         traces,
     }
@@ -232,7 +298,16 @@ pub fn write(sim: &Simulation, dir: &Path) -> Result<Vec<PathBuf>> {
         t.write(&p)?;
         out.push(p);
     }
-    let meta = serde_json::json!({ "building": sim.building, "footprints": sim.footprints });
+    let meta = if sim.floors.is_empty() {
+        serde_json::json!({ "building": sim.building, "footprints": sim.footprints })
+    } else {
+        serde_json::json!({
+            "building": sim.building,
+            "footprints": sim.footprints,
+            "floors": sim.floors,
+            "floor_height_m": sim.floor_height_m,
+        })
+    };
     let p = dir.join("building.json");
     let text = serde_json::to_string(&meta)?;
     crate::atomic::write_atomically(&p, |w| Ok(w.write_all(text.as_bytes())?))?;

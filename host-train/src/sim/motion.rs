@@ -107,7 +107,18 @@ impl Default for Noise {
 /// A random route: `legs` corridor segments from a random junction, never
 /// turning straight back unless at a dead end.
 pub fn route(b: &Building, rng: &mut Rng, legs: usize) -> Vec<[f64; 2]> {
-    let mut at = rng.below(b.nodes.len());
+    let at = rng.below(b.nodes.len());
+    route_from(b, rng, at, legs).0
+}
+
+/// [`route`] from junction `at`, with the junction it ends at and the one
+/// before.
+fn route_from(
+    b: &Building,
+    rng: &mut Rng,
+    mut at: usize,
+    legs: usize,
+) -> (Vec<[f64; 2]>, usize, usize) {
     let mut prev = usize::MAX;
     let mut out = vec![b.nodes[at]];
     for _ in 0..legs {
@@ -134,7 +145,85 @@ pub fn route(b: &Building, rng: &mut Rng, legs: usize) -> Vec<[f64; 2]> {
         at = pick;
         out.push(b.nodes[at]);
     }
-    out
+    (out, at, prev)
+}
+
+/// The junction beside the lift shaft ([`Building::generate`]'s, off the
+/// central junction) and the cabin's centre.
+pub fn lift(b: &Building) -> (usize, [f64; 2]) {
+    let c = b.nodes[4];
+    (4, [c[0] + 2.8, c[1] + 2.8])
+}
+
+/// A route through floors: `legs` corridor segments on the first floor
+/// (half of them, rounded down) and on the floor the lift takes the walker
+/// to, joined by the shortest way to the lift's junction, into the cabin
+/// and out. Floors `0..floors`; the ride's floor is another than `first`.
+pub fn route_with_lift(
+    b: &Building,
+    rng: &mut Rng,
+    legs: usize,
+    first: usize,
+    floors: usize,
+) -> (Vec<[f64; 2]>, usize) {
+    let start = rng.below(b.nodes.len());
+    let (mut out, end, came_from) = route_from(b, rng, start, legs / 2);
+    let (junction, cabin) = lift(b);
+    out.extend(
+        shortest_way(b, end, junction, came_from)
+            .into_iter()
+            .skip(1)
+            .map(|n| b.nodes[n]),
+    );
+    out.push(cabin);
+    out.push(b.nodes[junction]);
+    let (rest, _, _) = route_from(b, rng, junction, legs - legs / 2);
+    out.extend(rest.into_iter().skip(1));
+    let to = (first + 1 + rng.below(floors.max(2) - 1)) % floors.max(2);
+    (out, to)
+}
+
+/// The junctions of the shortest way from `from` to `to` along the
+/// corridors that does not turn straight back to `behind` (the junction
+/// the walker came from: a walker does not turn about mid-stride), breadth
+/// first; both ends included.
+fn shortest_way(b: &Building, from: usize, to: usize, behind: usize) -> Vec<usize> {
+    let n = b.nodes.len();
+    let mut prev = vec![usize::MAX; n];
+    let mut queue = std::collections::VecDeque::from([from]);
+    prev[from] = from;
+    if behind < n && behind != from {
+        // Reached only through another way.
+        prev[behind] = usize::MAX - 1;
+    }
+    while let Some(at) = queue.pop_front() {
+        if at == to {
+            break;
+        }
+        for &(i, j) in &b.edges {
+            let next = if i == at {
+                j
+            } else if j == at {
+                i
+            } else {
+                continue;
+            };
+            if prev[next] == usize::MAX || (prev[next] == usize::MAX - 1 && at != from) {
+                prev[next] = at;
+                queue.push_back(next);
+            }
+        }
+    }
+    let mut way = vec![to];
+    while *way.last().unwrap() != from {
+        let p = prev[*way.last().unwrap()];
+        if p >= usize::MAX - 1 {
+            return vec![from];
+        }
+        way.push(p);
+    }
+    way.reverse();
+    way
 }
 
 /// A route as a smooth curve: straight corridor segments joined by circular
@@ -283,12 +372,219 @@ pub fn traverse(
     noise: &Noise,
     rng: &mut Rng,
 ) -> Vec<Sample> {
+    let levels = Levels {
+        floors: std::slice::from_ref(b),
+        height_m: 0.0,
+        first: 0,
+        rides: &[],
+    };
+    traverse_levels(&levels, path, carrier, speed, lateral, rate, noise, rng)
+}
+
+/// The floors a pass goes through: each floor's building (floor `f` its
+/// ground at `f * height_m`), the floor it starts on, and its lift rides.
+#[derive(Debug, Clone, Copy)]
+pub struct Levels<'a> {
+    /// The floors, from the ground floor (0) up.
+    pub floors: &'a [Building],
+    /// Floor to floor, metres.
+    pub height_m: f64,
+    /// The floor the pass starts on.
+    pub first: usize,
+    /// The rides, in the order of the route.
+    pub rides: &'a [Ride],
+}
+
+/// A ride in a lift: the walker slows to a stop where the route comes
+/// nearest `at` (the cabin; the route's next ride after the last), turns
+/// round to face the door, rides to floor `to`, and walks out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ride {
+    /// The cabin, metres.
+    pub at: [f64; 2],
+    /// The floor it goes to.
+    pub to: usize,
+}
+
+/// Seconds to slow to a stop, and to walk off again (a constant
+/// deceleration, 1.2 m/s^2 at 1.2 m/s).
+const RAMP_S: f64 = 1.0;
+/// Seconds standing in the cabin before the ride (turning round) and after.
+const DWELL_S: f64 = 2.0;
+
+/// A ride's seconds for `dz` metres: a cosine profile (the cabin's speed
+/// peaks at about 1.05 m/s a 3.5 m floor) of at least 4 s.
+fn ride_s(dz: f64) -> f64 {
+    (1.5 * dz.abs()).max(4.0)
+}
+
+/// Where a pass is at a time: the arclength, the speed as a share of the
+/// walking speed, the floor level's height and, in a lift, the ride.
+#[derive(Debug, Clone, Copy)]
+struct Where {
+    s: f64,
+    pace: f64,
+    /// Metres above the ground floor's ground.
+    level: f64,
+    /// The floors whose fields blend (from, to, the share of `to`).
+    blend: (usize, usize, f64),
+    /// In the cabin: the ride, and seconds since the walker stopped.
+    stopped: Option<(usize, f64)>,
+}
+
+/// The times of a pass with lift rides: between rides the walker walks
+/// at `speed`, slowing to a stop before each and walking off after.
+#[derive(Debug, Clone)]
+struct Timeline {
+    speed: f64,
+    /// Per ride: when the walker starts slowing, stops, walks off, is back
+    /// at speed; the floors before and after.
+    stops: Vec<([f64; 4], usize, usize, f64)>,
+    height_m: f64,
+    first: usize,
+    length: f64,
+}
+
+impl Timeline {
+    /// The timeline of `levels`' rides, stopping at arclengths `at`.
+    fn new(levels: &Levels<'_>, at: &[f64], length: f64, speed: f64) -> Self {
+        let mut stops = Vec::new();
+        let (mut t, mut s, mut floor) = (0.0, 0.0, levels.first);
+        let ramp = speed * RAMP_S / 2.0;
+        for (r, &s_ride) in levels.rides.iter().zip(at) {
+            let s_slow = (s_ride - ramp).max(s);
+            let t_slow = t + (s_slow - s) / speed;
+            let t_stop = t_slow + RAMP_S;
+            let dz = (r.to as f64 - floor as f64) * levels.height_m;
+            let t_go = t_stop + 2.0 * DWELL_S + ride_s(dz);
+            stops.push(([t_slow, t_stop, t_go, t_go + RAMP_S], floor, r.to, s_ride));
+            t = t_go + RAMP_S;
+            s = s_ride + ramp;
+            floor = r.to;
+        }
+        Timeline {
+            speed,
+            stops,
+            height_m: levels.height_m,
+            first: levels.first,
+            length,
+        }
+    }
+
+    /// Seconds for the whole pass.
+    fn duration(&self) -> f64 {
+        let (t, s) = self.stops.last().map_or((0.0, 0.0), |(ts, _, _, s)| {
+            (ts[3], s + self.speed * RAMP_S / 2.0)
+        });
+        t + (self.length - s).max(0.0) / self.speed
+    }
+
+    fn at(&self, t: f64) -> Where {
+        let v = self.speed;
+        let ramp = v * RAMP_S / 2.0;
+        let (mut t0, mut s0, mut floor) = (0.0, 0.0, self.first);
+        let level = |f: usize| f as f64 * self.height_m;
+        for (k, &([slow, stop, go, back], from, to, s_ride)) in self.stops.iter().enumerate() {
+            let walk = |t: f64| Where {
+                s: s0 + v * (t - t0),
+                pace: 1.0,
+                level: level(from),
+                blend: (from, from, 0.0),
+                stopped: None,
+            };
+            if t < slow {
+                return walk(t);
+            }
+            let s_slow = s0 + v * (slow - t0);
+            if t < stop {
+                let u = t - slow;
+                return Where {
+                    s: s_slow + v * u - v * u * u / (2.0 * RAMP_S),
+                    pace: 1.0 - u / RAMP_S,
+                    ..walk(t)
+                };
+            }
+            if t < go {
+                let u = t - stop;
+                let ride = go - stop - 2.0 * DWELL_S;
+                let a = ((u - DWELL_S) / ride).clamp(0.0, 1.0);
+                let a = 0.5 - 0.5 * (std::f64::consts::PI * a).cos();
+                return Where {
+                    s: s_ride,
+                    pace: 0.0,
+                    level: level(from) + a * (level(to) - level(from)),
+                    blend: (from, to, a),
+                    stopped: Some((k, u)),
+                };
+            }
+            if t < back {
+                let u = t - go;
+                return Where {
+                    s: s_ride + v * u * u / (2.0 * RAMP_S),
+                    pace: u / RAMP_S,
+                    level: level(to),
+                    blend: (to, to, 0.0),
+                    stopped: None,
+                };
+            }
+            (t0, s0, floor) = (back, s_ride + ramp, to);
+        }
+        Where {
+            s: s0 + v * (t - t0),
+            pace: 1.0,
+            level: level(floor),
+            blend: (floor, floor, 0.0),
+            stopped: None,
+        }
+    }
+}
+
+/// [`traverse`] through several floors: the pass's lift rides
+/// ([`Levels::rides`]) raise or lower the walker to another floor, whose
+/// building gives the field; a sample's floor is the one nearer in height.
+#[allow(clippy::too_many_arguments)]
+pub fn traverse_levels(
+    levels: &Levels<'_>,
+    path: &[[f64; 2]],
+    carrier: Carrier,
+    speed: f64,
+    lateral: f64,
+    rate: f64,
+    noise: &Noise,
+    rng: &mut Rng,
+) -> Vec<Sample> {
     let (height, pedestrian, turn_radius) = match carrier {
         Carrier::Pedestrian => (1.2, true, 0.8),
         Carrier::Robot(_) => (0.3, false, 0.4),
     };
     let curve = Curve::new(path, turn_radius);
-    let duration = curve.len() / speed;
+    // Each ride's arclength: where the route comes nearest its cabin, after
+    // the ride before (a centimetre's scan).
+    let mut ride_at = Vec::new();
+    let mut from = 0.0;
+    for r in levels.rides {
+        let d = |s: f64| {
+            let (p, _) = curve.at(s);
+            (p[0] - r.at[0]).hypot(p[1] - r.at[1])
+        };
+        let n = ((curve.len() - from) / 0.01).ceil() as usize;
+        let best = (0..=n)
+            .map(|k| (from + k as f64 * 0.01).min(curve.len()))
+            .min_by(|a, b| d(*a).total_cmp(&d(*b)))
+            .unwrap_or(from);
+        // At the piece's end, the turn's apex: walking there the heading is
+        // the way in, walking off the way out.
+        let apex = curve
+            .cum
+            .iter()
+            .copied()
+            .min_by(|a, b| (a - best).abs().total_cmp(&(b - best).abs()))
+            .unwrap_or(best);
+        ride_at.push(apex);
+        from = apex;
+    }
+    let timeline = Timeline::new(levels, &ride_at, curve.len(), speed);
+    let duration = timeline.duration();
     // The barometer draws from its own stream, taken from the walk's state
     // without drawing from it: the other sensors read as they did before
     // it existed.
@@ -320,32 +616,74 @@ pub fn traverse(
         }
         p
     };
+    // Facing into the cabin when a ride stops the walker, facing out when
+    // it walks off: the walker turns round while standing.
+    let turns: Vec<([f64; 2], f64)> = ride_at
+        .iter()
+        .map(|&s| {
+            let (_, a) = curve.at(s - 0.05);
+            let (_, b) = curve.at(s + 0.05);
+            let mut angle = (a[0] * b[1] - a[1] * b[0]).atan2(a[0] * b[0] + a[1] * b[1]);
+            if angle.abs() > std::f64::consts::PI - 1e-6 {
+                angle = std::f64::consts::PI;
+            }
+            (a, angle)
+        })
+        .collect();
     // Pose at time t: position (with bounce) and attitude (device to world).
     let pose = |t: f64| -> (Vector3<f64>, Rotation3<f64>) {
-        let (p, f) = curve.at(speed * t);
+        let at = timeline.at(t);
+        let (p, mut f) = curve.at(at.s);
+        if let Some((k, u)) = at.stopped {
+            let (a, angle) = turns[k];
+            let x = (u / DWELL_S).clamp(0.0, 1.0);
+            let th = angle * x * x * (3.0 - 2.0 * x);
+            let (c, sn) = (th.cos(), th.sin());
+            f = [a[0] * c - a[1] * sn, a[0] * sn + a[1] * c];
+        }
         let normal = [-f[1], f[0]];
         let mut pos = Vector3::new(
             p[0] + normal[0] * lateral,
             p[1] + normal[1] * lateral,
-            height,
+            height + at.level,
         );
         let w = std::f64::consts::TAU * step_hz * t + phase;
         if pedestrian {
-            pos.z += 0.03 * w.sin();
+            pos.z += 0.03 * w.sin() * at.pace;
         }
         // Device axes in the world: x right, y forward, z up; then tilt.
         let right = Vector3::new(f[1], -f[0], 0.0);
         let fwd = Vector3::new(f[0], f[1], 0.0);
         let basis = Rotation3::from_basis_unchecked(&[right, fwd, Vector3::z()]);
         let r = if pedestrian {
-            let pitch = pitch_at(t) + 2.0f64.to_radians() * w.sin();
-            let roll = 3.0f64.to_radians() * (0.5 * w).sin();
-            let yaw = 2.0f64.to_radians() * (0.5 * w + 1.0).sin();
+            let pitch = pitch_at(t) + 2.0f64.to_radians() * w.sin() * at.pace;
+            let roll = 3.0f64.to_radians() * (0.5 * w).sin() * at.pace;
+            let yaw = 2.0f64.to_radians() * (0.5 * w + 1.0).sin() * at.pace;
             basis * Rotation3::from_euler_angles(pitch, roll, yaw)
         } else {
             basis
         };
         (pos, r)
+    };
+    // The field where the walker is: its floor's building, in the floor's
+    // own heights; in a moving lift, the two floors' blended.
+    let field_at = |t: f64, p: &Vector3<f64>| -> Vector3<f64> {
+        let (from, to, a) = timeline.at(t).blend;
+        let level = |f: usize| f as f64 * levels.height_m;
+        let one = |f: usize| Vector3::from(levels.floors[f].field([p.x, p.y, p.z - level(f)]));
+        if from == to {
+            one(from)
+        } else {
+            one(from) * (1.0 - a) + one(to) * a
+        }
+    };
+    let floor_at = |t: f64| -> usize {
+        let (from, to, a) = timeline.at(t).blend;
+        if a > 0.5 {
+            to
+        } else {
+            from
+        }
     };
     let bias =
         |rng: &mut Rng, s: f64| Vector3::new(rng.normal() * s, rng.normal() * s, rng.normal() * s);
@@ -370,7 +708,7 @@ pub fn traverse(
         let accel = if t < h { Vector3::zeros() } else { accel };
         let specific = r.inverse() * (accel + Vector3::new(0.0, 0.0, G as f64));
         let omega = (rm.inverse() * rp).scaled_axis() / dt;
-        let field = Vector3::from(b.field([p.x, p.y, p.z]));
+        let field = field_at(t, &p);
         let mut m = r.inverse() * field;
         if let Carrier::Robot(fp) = carrier {
             m = fp.apply(m, speed);
@@ -388,7 +726,7 @@ pub fn traverse(
             orientation: Some([q.w as f32, q.i as f32, q.j as f32, q.k as f32]),
             position: Some([p.x as f32, p.y as f32]),
             pressure: Some(quant(hpa, PRESSURE_LSB_HPA) as f32),
-            floor: Some(0),
+            floor: Some(floor_at(t) as i16),
         });
     }
     out

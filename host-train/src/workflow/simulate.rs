@@ -26,6 +26,13 @@ pub fn simulate(
         n as f64 / cfg.rate,
         start.elapsed().as_secs_f64()
     );
+    if !sim.floors.is_empty() {
+        eprintln!(
+            "  {} floors {:.1} m apart, each its own steel; a lift off the central junction; each walker rides it once",
+            sim.floors.len(),
+            sim.floor_height_m
+        );
+    }
     for p in &paths {
         eprintln!("  {}", p.display());
     }
