@@ -32,7 +32,7 @@ pub use stm32f4::stm32f401 as pac;
 /// host compares them exactly (`magloc qemu` parses this line); a position
 /// from a window that restarted after a gap in the readings is marked
 /// `degraded`; with a barometer, the height above the walk's start follows
-/// the position. `reading` counts every reading the sensors were asked for
+/// the position, and the floor where the weights name the building's. `reading` counts every reading the sensors were asked for
 /// (the pipeline's own index skips those it was not given).
 pub fn report_fix(reading: u32, fix: &magloc_shared::pipeline::locator::Fix, degraded: bool) {
     // The line `magloc_shared::board::contract::FixLine::parse` reads on the host.
@@ -40,29 +40,53 @@ pub fn report_fix(reading: u32, fix: &magloc_shared::pipeline::locator::Fix, deg
         reading,
         position: fix.position,
         height_m: fix.height_m,
+        floor: fix.floor,
         degraded,
     };
     let [x, y] = line.bits();
-    match line.height_m {
-        None => defmt::println!(
+    let (k, [px, py], end) = (line.reading, line.position, line.suffix());
+    match (line.height_m, line.floor) {
+        (None, None) => defmt::println!(
             "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}{=str}",
-            line.reading,
-            line.position[0],
-            line.position[1],
+            k,
+            px,
+            py,
             x,
             y,
-            line.suffix()
+            end
         ),
-        Some(h) => defmt::println!(
+        (Some(h), None) => defmt::println!(
             "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x} height {=f32} {=u32:08x}{=str}",
-            line.reading,
-            line.position[0],
-            line.position[1],
+            k,
+            px,
+            py,
             x,
             y,
             h,
             h.to_bits(),
-            line.suffix()
+            end
+        ),
+        (None, Some(f)) => defmt::println!(
+            "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x} floor {=i16}{=str}",
+            k,
+            px,
+            py,
+            x,
+            y,
+            f,
+            end
+        ),
+        (Some(h), Some(f)) => defmt::println!(
+            "fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x} height {=f32} {=u32:08x} floor {=i16}{=str}",
+            k,
+            px,
+            py,
+            x,
+            y,
+            h,
+            h.to_bits(),
+            f,
+            end
         ),
     }
 }

@@ -27,6 +27,8 @@ pub struct BoardRun {
     /// The barometer's height at each fix, metres above the walk's start
     /// (`None` without a barometer's pressure).
     pub heights: Vec<Option<f32>>,
+    /// The floor at each fix, where the weights name floors.
+    pub floors: Vec<Option<i16>>,
     /// The firmware's summary line.
     pub summary: String,
     /// Warnings and errors the firmware logged.
@@ -289,6 +291,7 @@ pub fn run(
     let mut run = BoardRun {
         fixes: Vec::new(),
         heights: Vec::new(),
+        floors: Vec::new(),
         summary: String::new(),
         problems: Vec::new(),
         notes: Vec::new(),
@@ -301,6 +304,7 @@ pub fn run(
         if let Some(f) = FixLine::parse(&line.message) {
             run.fixes.push((f.reading, f.position));
             run.heights.push(f.height_m);
+            run.floors.push(f.floor);
         } else if let Some(r) = Realtime::parse(&line.message) {
             run.realtime = Some(r);
             run.notes.push(line.message.clone());
@@ -426,6 +430,8 @@ pub fn as_dataset(traces: &[OwnedTrace], runs: &[BoardRun]) -> (Dataset, Vec<[f3
                 levels: Vec::new(),
                 cues: [0.0; magloc_shared::pipeline::motion::CUES],
                 height_m: r.heights.get(i).copied().flatten(),
+                floor: r.floors.get(i).copied().flatten(),
+                true_floor: s.floor,
             });
             pred.push(p);
         }

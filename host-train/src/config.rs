@@ -49,6 +49,91 @@ pub struct Config {
     /// The `[places]` fields the file sets (kept out of the fit).
     #[serde(skip)]
     pub places_set: Vec<String>,
+    /// The building's floors (`[building]`, optional): written into the
+    /// weight file (version 12), so that the barometer says the floor.
+    #[serde(default)]
+    pub building: Option<BuildingConfig>,
+}
+
+/// The building a survey's floor is in (`[building]` in a config): its
+/// floors by number, and their levels: `levels_m`, one a floor, or
+/// `floor_height_m` between any two (floor `f` at `f * floor_height_m`).
+/// The survey's floor (its traces') must be among them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BuildingConfig {
+    /// The floors, by number upwards (a basement negative).
+    pub floors: Vec<i16>,
+    /// Floor to floor, metres (without `levels_m`).
+    pub floor_height_m: Option<f32>,
+    /// Each floor's level, metres, in the order of `floors`.
+    pub levels_m: Option<Vec<f32>>,
+}
+
+impl BuildingConfig {
+    /// Each floor with its level.
+    ///
+    /// # Errors
+    /// Naming the field: both or neither of `levels_m` and
+    /// `floor_height_m`, levels not one a floor, or floors the weight file
+    /// refuses (`magloc_shared::pipeline::baro::Floors::is_valid`: 1 to 16,
+    /// numbers rising, levels finite and rising at least 1.5 m a floor).
+    pub fn levels(&self) -> Result<Vec<(i16, f32)>> {
+        use magloc_shared::pipeline::baro::{Floors, MAX_FLOORS, MIN_FLOOR_M};
+        let levels: Vec<f32> = match (&self.levels_m, self.floor_height_m) {
+            (Some(l), None) => {
+                if l.len() != self.floors.len() {
+                    bail!(
+                        "building.levels_m: {} levels for {} floors, one a floor",
+                        l.len(),
+                        self.floors.len()
+                    );
+                }
+                l.clone()
+            }
+            (None, Some(h)) => {
+                if !(h.is_finite() && (MIN_FLOOR_M..=50.0).contains(&h)) {
+                    bail!("building.floor_height_m: {h} m, not from {MIN_FLOOR_M} to 50");
+                }
+                self.floors.iter().map(|&f| f32::from(f) * h).collect()
+            }
+            (Some(_), Some(_)) => {
+                bail!("building: levels_m and floor_height_m both given: one or the other")
+            }
+            (None, None) => bail!("building: give levels_m (one a floor) or floor_height_m"),
+        };
+        let out: Vec<(i16, f32)> = self.floors.iter().copied().zip(levels).collect();
+        if out.is_empty() || out.len() > MAX_FLOORS {
+            bail!(
+                "building.floors: {} floors, not 1 to {MAX_FLOORS}",
+                out.len()
+            );
+        }
+        for w in out.windows(2) {
+            if w[1].0 <= w[0].0 {
+                bail!(
+                    "building.floors: {} after {}: by number upwards",
+                    w[1].0,
+                    w[0].0
+                );
+            }
+            let rise = w[1].1 - w[0].1;
+            if rise.is_nan() || rise < MIN_FLOOR_M {
+                bail!(
+                    "building.levels_m: floor {} at {} m, floor {} at {} m: levels rise at least {MIN_FLOOR_M} m a floor",
+                    w[0].0,
+                    w[0].1,
+                    w[1].0,
+                    w[1].1
+                );
+            }
+        }
+        let rec = Floors::encode(&out);
+        if !(Floors { records: &rec }).is_valid(out[0].0) {
+            bail!("building.levels_m: a level not finite or beyond 1 km");
+        }
+        Ok(out)
+    }
 }
 
 fn default_model() -> crate::model::ModelConfig {
@@ -196,6 +281,9 @@ impl Config {
             }
         }
         cfg.check().with_context(|| format!("{}", path.display()))?;
+        if let Some(b) = &cfg.building {
+            b.levels().with_context(|| format!("{}", path.display()))?;
+        }
         Ok(cfg)
     }
 
@@ -1021,5 +1109,50 @@ mod tests {
         assert!(glob_match("Trial0?_rep*.txt", "Trial01_rep03.txt"));
         assert!(!glob_match("Trial0?_rep*.txt", "Trial21_rep03.txt"));
         assert!(glob_match("*", ""));
+    }
+}
+
+#[cfg(test)]
+mod building_tests {
+    use super::*;
+
+    fn building(text: &str) -> Result<Vec<(i16, f32)>> {
+        let b: BuildingConfig = toml::from_str(text)?;
+        b.levels()
+    }
+
+    #[test]
+    fn a_building_s_levels_come_from_its_height_or_its_list() {
+        assert_eq!(
+            building("floors = [-2, -1, 0]\nfloor_height_m = 3.5").unwrap(),
+            [(-2, -7.0), (-1, -3.5), (0, 0.0)]
+        );
+        assert_eq!(
+            building("floors = [0, 1]\nlevels_m = [0.0, 5.5]").unwrap(),
+            [(0, 0.0), (1, 5.5)]
+        );
+        for (text, says) in [
+            ("floors = [0, 1]", "give levels_m"),
+            (
+                "floors = [0, 1]\nfloor_height_m = 3.0\nlevels_m = [0.0, 3.0]",
+                "both given",
+            ),
+            ("floors = [0, 1]\nlevels_m = [0.0]", "1 levels for 2 floors"),
+            ("floors = [1, 0]\nfloor_height_m = 3.0", "by number upwards"),
+            (
+                "floors = [0, 1]\nlevels_m = [0.0, 1.0]",
+                "rise at least 1.5 m",
+            ),
+            (
+                "floors = [0, 1]\nfloor_height_m = 0.5",
+                "floor_height_m: 0.5 m",
+            ),
+            ("floors = []\nfloor_height_m = 3.0", "0 floors"),
+            ("floors = [0, 1]\nlevels_m = [0.0, 5000.0]", "beyond 1 km"),
+        ] {
+            let e = format!("{:#}", building(text).unwrap_err());
+            assert!(e.contains(says), "{text}: {e}");
+        }
+        assert!(toml::from_str::<BuildingConfig>("floors = [0]\nheight = 3.0").is_err());
     }
 }

@@ -51,6 +51,10 @@ pub struct Window {
     /// The barometer's height at its end above the walk's start, metres,
     /// where a run computed one (`magloc predict`, a board's run).
     pub height_m: Option<f32>,
+    /// The floor a run said at its end, where the weights name floors.
+    pub floor: Option<i16>,
+    /// The ground-truth floor at its end, where the trace names one a sample.
+    pub true_floor: Option<i16>,
 }
 
 /// A trace's windows, in time order.
@@ -265,6 +269,8 @@ impl Dataset {
                             &acc[end + 1 - f.step.min(end + 1)..=end],
                         ),
                         height_m: None,
+                        floor: None,
+                        true_floor: t.samples[end].floor,
                     });
                 }
                 end += f.step;

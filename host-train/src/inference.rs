@@ -576,6 +576,8 @@ impl QuantModel {
                             levels: Vec::new(),
                             cues: [0.0; magloc_shared::pipeline::motion::CUES],
                             height_m: fix.height_m,
+                            floor: fix.floor,
+                            true_floor: t.samples[end].floor,
                         });
                         pred.push(fix.position);
                     }
@@ -754,8 +756,8 @@ pub fn read_inputs(
 }
 
 /// Writes `trace,t,x,y` (and `lat,lon` where the trace has an origin, and
-/// `height_m`, the barometer's height above the walk's start, where a
-/// window has one) for every window.
+/// `height_m`, the barometer's height above the walk's start, and
+/// `floor`, where a window has one) for every window.
 ///
 /// # Errors
 /// I/O errors with the path.
@@ -768,15 +770,17 @@ pub fn write_predictions(
     crate::atomic::write_atomically(path, |w| {
         let geo = traces.iter().any(|t| t.origin.is_some());
         let height = ds.windows.iter().any(|w| w.height_m.is_some());
+        let floor = ds.windows.iter().any(|w| w.floor.is_some());
         writeln!(
             w,
-            "{}{}",
+            "{}{}{}",
             if geo {
                 "trace,t,x,y,lat,lon"
             } else {
                 "trace,t,x,y"
             },
-            if height { ",height_m" } else { "" }
+            if height { ",height_m" } else { "" },
+            if floor { ",floor" } else { "" }
         )?;
         for (win, p) in ds.windows.iter().zip(pred) {
             let t = &traces[win.trace];
@@ -796,6 +800,12 @@ pub fn write_predictions(
                     line.push_str(&format!("{h:.3}"));
                 }
             }
+            if floor {
+                line.push(',');
+                if let Some(f) = win.floor {
+                    line.push_str(&f.to_string());
+                }
+            }
             writeln!(w, "{line}")?;
         }
         Ok(())
@@ -813,6 +823,27 @@ pub struct Report {
     pub overall: Errors,
     /// By trace name.
     pub per_trace: Vec<(String, Errors)>,
+    /// The floors said against the ground truth's, where both are known.
+    pub floors: Option<FloorShare>,
+}
+
+/// How often a run said the right floor, and its error there.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct FloorShare {
+    /// Windows with a floor said and a ground-truth floor.
+    pub scored: usize,
+    /// Of those, on the right floor.
+    pub right: usize,
+    /// The mean position error over those on the right floor (with
+    /// ground-truth positions), metres.
+    pub error_on_right_m: f64,
+}
+
+impl FloorShare {
+    /// The share on the right floor.
+    pub fn share(&self) -> f64 {
+        self.right as f64 / self.scored.max(1) as f64
+    }
 }
 
 impl Report {
@@ -833,11 +864,30 @@ impl Report {
             all.extend(d.iter().copied());
             per_trace.push((tw.name.clone(), Errors::of_distances(&d)));
         }
+        let (mut scored, mut right, mut on_right) = (0, 0, Vec::new());
+        for (w, p) in ds.windows.iter().zip(pred) {
+            let (Some(f), Some(t)) = (w.floor, w.true_floor) else {
+                continue;
+            };
+            scored += 1;
+            if f == t {
+                right += 1;
+                if !w.target[0].is_nan() {
+                    on_right.push(((p[0] - w.target[0]) as f64).hypot((p[1] - w.target[1]) as f64));
+                }
+            }
+        }
+        let floors = (scored > 0).then(|| FloorShare {
+            scored,
+            right,
+            error_on_right_m: on_right.iter().sum::<f64>() / on_right.len().max(1) as f64,
+        });
         Report {
             model: model.into(),
             mode: "deployable (start position with noise, then the model's own predictions)".into(),
             overall: Errors::of_distances(&all),
             per_trace,
+            floors,
         }
     }
 
@@ -853,6 +903,15 @@ impl Report {
             s.push_str(&format!(
                 "| {name} | {} | {:.2} m | {:.2} m | {:.2} m | {:.2} m |\n",
                 e.n, e.mean, e.median, e.p75, e.p90
+            ));
+        }
+        if let Some(f) = &self.floors {
+            s.push_str(&format!(
+                "\nRight floor at {} of {} windows ({:.1}%); on it, a mean error of {:.2} m.\n",
+                f.right,
+                f.scored,
+                100.0 * f.share(),
+                f.error_on_right_m
             ));
         }
         s

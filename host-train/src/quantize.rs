@@ -362,6 +362,7 @@ pub fn export(
         self_test: None,
         site: None,
         place_map: None,
+        floors: None,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;
@@ -410,6 +411,7 @@ pub fn export_localiser(
         self_test: None,
         site: None,
         place_map,
+        floors: None,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;

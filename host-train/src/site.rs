@@ -31,6 +31,10 @@ pub struct SiteInfo {
     pub floor: Option<i16>,
     /// `[min x, min y, max x, max y]` of their ground truth, metres.
     pub area: [f32; 4],
+    /// The building's floors and their levels (the config's `[building]`;
+    /// empty without one), written beside the site (version 12).
+    #[serde(default)]
+    pub floors: Vec<(i16, f32)>,
 }
 
 impl SiteInfo {
@@ -74,6 +78,7 @@ impl SiteInfo {
             source: first.source.clone(),
             floor: first.floor,
             area,
+            floors: Vec::new(),
         })
     }
 
@@ -92,7 +97,33 @@ impl SiteInfo {
             source: s.source.to_string(),
             floor: s.floor,
             area: s.area,
+            floors: Vec::new(),
         }
+    }
+
+    /// With the building's floors of `cfg` (its `[building]`), which must
+    /// name the survey's floor.
+    ///
+    /// # Errors
+    /// The building's levels', or a survey floor the building does not
+    /// name (or a survey that names none).
+    pub fn in_building(mut self, cfg: &crate::config::Config) -> Result<SiteInfo> {
+        let Some(b) = &cfg.building else {
+            return Ok(self);
+        };
+        let floors = b.levels()?;
+        match self.floor {
+            Some(f) if floors.iter().any(|(g, _)| *g == f) => {}
+            Some(f) => bail!(
+                "building.floors: {:?} does not name the survey's floor {f}",
+                b.floors
+            ),
+            None => bail!(
+                "building: the survey's recordings name no floor, so the weight file cannot say which of the building's it maps"
+            ),
+        }
+        self.floors = floors;
+        Ok(self)
     }
 
     /// The area, as messages give it.
@@ -109,13 +140,17 @@ impl SiteInfo {
     }
 }
 
-/// `bytes`, a weight file, re-encoded to say it is for `site` (version 6).
+/// `bytes`, a weight file, re-encoded to say it is for `site` (version 6),
+/// and, where `site` names them, its building's floors (version 12).
 ///
 /// # Errors
 /// A file that does not decode, or a site out of range.
 pub fn stamp(bytes: &[u8], site: &SiteInfo) -> Result<Vec<u8>> {
     let mut w = Weights::from_bytes(bytes).map_err(|e| anyhow::anyhow!("{e}"))?;
     w.site = Some(site.view());
+    let records = magloc_shared::pipeline::baro::Floors::encode(&site.floors);
+    w.floors = (!site.floors.is_empty())
+        .then_some(magloc_shared::pipeline::baro::Floors { records: &records });
     w.version = w.layout_version();
     let out = w.to_bytes().context("encoding the weight file")?;
     Weights::from_bytes(&out)

@@ -125,6 +125,7 @@ fn same_bits(m: &QuantModel, traces: &[OwnedTrace], start: Start) -> Vec<[f32; 2
             hds.windows[k].height_m.map(f32::to_bits),
             "height {k}"
         );
+        assert_eq!(bds.windows[k].floor, hds.windows[k].floor, "floor {k}");
     }
     board
 }
@@ -134,7 +135,12 @@ fn same_bits(m: &QuantModel, traces: &[OwnedTrace], start: Start) -> Vec<[f32; 2
 /// through the replayed LPS22HB at its own 10 Hz, and its heights are the
 /// host's bit for bit; they follow the recording's own floors (its `POSI`
 /// reference points): floor -1 2 to 5 m below floor 0, floor -2 5 to 9 m
-/// below (a floor is about 3 m in this museum).
+/// below (a floor is about 3 m in this museum). With the building's floors
+/// in the weight file (version 12; a generic 3.5 m a floor, not this
+/// museum's, which no source gives), the board says the floor, the host's
+/// bit for bit, and the right one (the nearer reference point's) at more
+/// than 85% of the positions (89.5% measured: the misses are on the
+/// stairs, between reference points on two floors).
 #[test]
 fn the_barometer_is_read_on_the_board_and_its_height_follows_the_floors() {
     let m = model();
@@ -163,6 +169,32 @@ fn the_barometer_is_read_on_the_board_and_its_height_follows_the_floors() {
     let (f0, f1, f2) = (median(0), median(-1), median(-2));
     assert!((2.0..5.0).contains(&(f0 - f1)), "{f0} {f1}");
     assert!((5.0..9.0).contains(&(f0 - f2)), "{f0} {f2}");
+    // No floor without the building's floors in the file.
+    assert!(ds.windows.iter().all(|w| w.floor.is_none()));
+
+    let dir = tempfile::tempdir().unwrap();
+    // The fixture predates sites (version 6): this walk's own, on the
+    // survey's floor 0.
+    assert!(m.frame().site.is_none());
+    let mut site = magloc_train::site::SiteInfo::of_survey(&traces).unwrap();
+    site.floor = Some(0);
+    site.floors = vec![(-2, -7.0), (-1, -3.5), (0, 0.0)];
+    let bytes = std::fs::read(repo_root().join("tests/fixtures/ipin-floor0.mlw")).unwrap();
+    let stamped = magloc_train::site::stamp(&bytes, &site).unwrap();
+    let file = dir.path().join("building.mlw");
+    std::fs::write(&file, stamped).unwrap();
+    let b = QuantModel::load(&file).unwrap();
+    assert_eq!(b.weights().version, 12);
+    same_bits(&b, &traces, Start::Noisy);
+    let (ds, pred) = b
+        .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    let r = magloc_train::inference::Report::of("building", &ds, &pred);
+    let f = r.floors.expect("floors said and known");
+    assert!(f.scored > 200, "{f:?}");
+    assert!(f.share() > 0.85, "{f:?}");
+    let said: std::collections::BTreeSet<i16> = ds.windows.iter().filter_map(|w| w.floor).collect();
+    assert_eq!(said, [-2, -1, 0].into());
 }
 
 #[test]

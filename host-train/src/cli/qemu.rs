@@ -156,6 +156,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "board (QEMU): mean error {:.2} m, median {:.2} m over {} positions",
             r.overall.mean, r.overall.median, r.overall.n
         );
+        if let Some(f) = r.floors {
+            println!(
+                "board (QEMU): right floor at {} of {} positions ({:.1}%), a mean error of {:.2} m on it",
+                f.right,
+                f.scored,
+                100.0 * f.share(),
+                f.error_on_right_m
+            );
+        }
     }
     Ok(())
 }

@@ -137,7 +137,8 @@ fn export_to(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<()
         None
     };
     let bytes = crate::quantize::export(&m, &ranges, map.as_ref().map(|p| p.view()))?;
-    let bytes = crate::site::stamp(&bytes, &crate::site::SiteInfo::of_survey(&tr)?)?;
+    let site = crate::site::SiteInfo::of_survey(&tr)?.in_building(&cfg)?;
+    let bytes = crate::site::stamp(&bytes, &site)?;
     write_and_summarise(&bytes, output, signer, opts.force, summary)
 }
 
@@ -201,7 +202,7 @@ impl<'c> Survey<'c> {
             rate,
             origin,
             mean,
-            site: crate::site::SiteInfo::of_survey(tr)?,
+            site: crate::site::SiteInfo::of_survey(tr)?.in_building(cfg)?,
         })
     }
 

@@ -11,16 +11,16 @@ use crate::board::replay::Fault;
 pub const PROGRAM: &str = "magloc-firmware";
 
 /// One position as the board logs it:
-/// `fix READING X Y bits XXXXXXXX YYYYYYYY[ height H HHHHHHHH][ degraded]`,
+/// `fix READING X Y bits XXXXXXXX YYYYYYYY[ height H HHHHHHHH][ floor F][ degraded]`,
 /// READING the index of the reading that ended the window (counted from
 /// the first reading fed), X Y the position in metres for people, and the
 /// two hexadecimal words its exact bits (what the host compares); with a
-/// barometer, H the height above the walk's start in metres and its bits.
+/// barometer, H the height above the walk's start in metres and its bits;
+/// where the weights name the building's floors, F the floor.
 /// The firmware's defmt format strings are
-/// `"fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}{=str}"` and, with
-/// a height, `"fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x} height
-/// {=f32} {=u32:08x}{=str}"`, with [`FixLine::bits`] and
-/// [`FixLine::suffix`].
+/// `"fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}{=str}"` and the
+/// same with ` height {=f32} {=u32:08x}`, ` floor {=i16}` or both before
+/// the suffix, with [`FixLine::bits`] and [`FixLine::suffix`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FixLine {
     /// Index of the reading that ended the window.
@@ -29,6 +29,8 @@ pub struct FixLine {
     pub position: [f32; 2],
     /// The barometer's height above the walk's start, metres.
     pub height_m: Option<f32>,
+    /// The floor.
+    pub floor: Option<i16>,
     /// Its window has a hole where readings were dropped
     /// ([`crate::pipeline::health::Health::fix`]).
     pub degraded: bool,
@@ -73,6 +75,11 @@ impl FixLine {
             height_m = Some(bits(f.next())?);
             next = f.next();
         }
+        let mut floor = None;
+        if next == Some("floor") {
+            floor = Some(f.next()?.parse().ok()?);
+            next = f.next();
+        }
         let degraded = match next {
             None => false,
             Some("degraded") => true,
@@ -85,6 +92,7 @@ impl FixLine {
             reading,
             position,
             height_m,
+            floor,
             degraded,
         })
     }
@@ -309,11 +317,22 @@ mod tests {
         let hd =
             FixLine::parse("fix 3 1 2 bits 3f800000 40000000 height 1 3f800000 degraded").unwrap();
         assert_eq!((hd.height_m, hd.degraded), (Some(1.0), true));
+        let f =
+            FixLine::parse("fix 3 1 2 bits 3f800000 40000000 height 1 3f800000 floor -2").unwrap();
+        assert_eq!(
+            (f.height_m, f.floor, f.degraded),
+            (Some(1.0), Some(-2), false)
+        );
+        let f = FixLine::parse("fix 3 1 2 bits 3f800000 40000000 floor 0 degraded").unwrap();
+        assert_eq!((f.height_m, f.floor, f.degraded), (None, Some(0), true));
         for bad in [
             "fix 1 2 3 bits 3f800000 40000000 height",
             "fix 1 2 3 bits 3f800000 40000000 height 1",
             "fix 1 2 3 bits 3f800000 40000000 height 1 zz",
             "fix 1 2 3 bits 3f800000 40000000 degraded height 1 3f800000",
+            "fix 1 2 3 bits 3f800000 40000000 floor",
+            "fix 1 2 3 bits 3f800000 40000000 floor x",
+            "fix 1 2 3 bits 3f800000 40000000 floor 1 height 1 3f800000",
             "fix 1 2 3",
             "done: 3 readings",
             "fix 1 2 3 bits 3f800000",

@@ -22,7 +22,9 @@ use crate::FeatureSpec;
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// The newest layout version this code reads and writes. A file is written
-/// at the oldest version that holds it ([`Weights::layout_version`]): 11
+/// at the oldest version that holds it ([`Weights::layout_version`]): 12
+/// for a file that names its building's floors
+/// ([`crate::pipeline::baro::Floors`], stored after the facing values), 11
 /// for a step model that turns a step's heading round when the gait says
 /// the device faces back ([`crate::pipeline::pdr::PdrParams::facing_gain`]
 /// and `facing_mid`, two `f32` stored after `off_rel`), 10
@@ -42,7 +44,7 @@ pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so that
 /// a build that reads an older version names a file it cannot run by its
 /// version.
-pub const VERSION: u16 = 11;
+pub const VERSION: u16 = 12;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -295,6 +297,12 @@ pub struct Weights<'a> {
     /// network with it.
     #[serde(skip)]
     pub place_map: Option<crate::pipeline::placefilter::PlaceMap<'a>>,
+    /// The building's floors (version 12): each floor's number and level,
+    /// so that the barometer's height says which floor the walker is on
+    /// ([`crate::pipeline::baro::FloorTracker`]); the file's own floor, its
+    /// site's, among them. Stored after the facing values.
+    #[serde(skip)]
+    pub floors: Option<crate::pipeline::baro::Floors<'a>>,
 }
 
 /// Where a weight file's map was surveyed (version 6): what the host checks
@@ -387,6 +395,7 @@ impl<'a> From<WeightsV2<'a>> for Weights<'a> {
             self_test: w.self_test,
             site: None,
             place_map: None,
+            floors: None,
         }
     }
 }
@@ -617,6 +626,14 @@ impl<'a> Weights<'a> {
                 None => return Err(WeightError::Shape("pdr.facing_gain")),
             }
         }
+        if version >= 12 {
+            // The building's floors follow the facing values.
+            let (floors, l) =
+                postcard::take_from_bytes::<Option<crate::pipeline::baro::Floors<'a>>>(left)
+                    .map_err(|_| WeightError::Malformed)?;
+            left = l;
+            w.floors = floors;
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -630,14 +647,17 @@ impl<'a> Weights<'a> {
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: 11 for a step model with a facing gain,
+    /// writer puts in `version`: 12 for a file that names its building's
+    /// floors, 11 for a step model with a facing gain,
     /// 10 for a place map with an `off_rel`, 9
     /// for a place map whose states are not halfway, 8 for a step model with a tilt limit, 7
     /// for a place filter's map, 6 for a file
     /// with a [`Site`], 5 for a path map with turns, 4 for a
     /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self.facing_gain() != 0.0 {
+        if self.floors.is_some() {
+            12
+        } else if self.facing_gain() != 0.0 {
             11
         } else if self.place_map.is_some_and(|m| m.params.off_rel != 0.0) {
             10
@@ -708,6 +728,13 @@ impl<'a> Weights<'a> {
         if let Some(a) = &self.alignment {
             if !a.map.is_valid() {
                 return Err(WeightError::Shape("alignment"));
+            }
+        }
+        if let Some(f) = &self.floors {
+            // The file's own floor is its survey's: it must be among them.
+            let own = self.site.and_then(|s| s.floor);
+            if !own.is_some_and(|own| f.is_valid(own)) {
+                return Err(WeightError::Shape("floors"));
             }
         }
         if self.site.is_some_and(|s| !s.is_valid()) {
@@ -947,6 +974,9 @@ impl<'a> Weights<'a> {
             out.extend(postcard::to_stdvec(&self.facing_gain())?);
             out.extend(postcard::to_stdvec(&mid)?);
         }
+        if self.version >= 12 {
+            out.extend(postcard::to_stdvec(&self.floors)?);
+        }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
         Ok(out)
@@ -1076,6 +1106,7 @@ pub(crate) mod tests {
             self_test: None,
             site: None,
             place_map: None,
+            floors: None,
         }
     }
 
@@ -1390,6 +1421,72 @@ pub(crate) mod tests {
         let crc = crate::format::crc::crc32(&bytes);
         bytes.extend(crc.to_le_bytes());
         bytes
+    }
+
+    /// A file that names its building's floors is version 12: the floors
+    /// are stored after the facing values, borrowed from the file; a
+    /// version 11 file names none; floors that are not a building's, or
+    /// that do not name the site's floor, are refused by name.
+    #[test]
+    fn a_building_s_floors_are_version_12() {
+        use crate::pipeline::baro::Floors;
+        let o = owned();
+        let mut w = weights(&o);
+        let source = std::string::String::from("ipin2023-track3");
+        w.site = Some(Site {
+            source: &source,
+            floor: Some(0),
+            area: [0.0, 0.0, 10.0, 10.0],
+        });
+        w.version = w.layout_version();
+        assert_eq!(w.version, 6);
+        let plain = w.to_bytes().unwrap();
+        let rec = Floors::encode(&[(-2, -7.0), (-1, -3.5), (0, 0.0)]);
+        let mut b = w.clone();
+        b.floors = Some(Floors { records: &rec });
+        assert_eq!(b.layout_version(), 12);
+        b.version = 12;
+        let v12 = b.to_bytes().unwrap();
+        let back = Weights::from_bytes(&v12).unwrap();
+        assert_eq!(back, b);
+        assert!(v12
+            .as_ptr_range()
+            .contains(&back.floors.unwrap().records.as_ptr()));
+        // The same file at version 11 names no floors.
+        let mut v11 = w.clone();
+        v11.version = 11;
+        assert_eq!(
+            Weights::from_bytes(&v11.to_bytes().unwrap())
+                .unwrap()
+                .floors,
+            None
+        );
+        assert!(v12.len() > plain.len());
+        for bad in [
+            Floors::encode(&[(0, 0.0), (-1, -3.5)]),
+            Floors::encode(&[(-1, -1.0), (0, 0.0)]),
+            Floors::encode(&[(-2, -7.0), (-1, f32::NAN), (0, 0.0)]),
+            Floors::encode(&[(1, 3.5), (2, 7.0)]),
+            rec[..7].to_vec(),
+        ] {
+            let mut f = b.clone();
+            f.floors = Some(Floors { records: &bad });
+            assert_eq!(
+                Weights::from_bytes(&f.to_bytes().unwrap()),
+                Err(WeightError::Shape("floors")),
+                "{bad:?}"
+            );
+        }
+        // A site that names no floor cannot say which floor the file maps.
+        let mut f = b.clone();
+        f.site = Some(Site {
+            floor: None,
+            ..f.site.unwrap()
+        });
+        assert_eq!(
+            Weights::from_bytes(&f.to_bytes().unwrap()),
+            Err(WeightError::Shape("floors"))
+        );
     }
 
     #[test]

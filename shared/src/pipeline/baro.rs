@@ -10,6 +10,8 @@
 //! replays a trace's at the same readings, so both compute the same
 //! heights.
 
+use serde::{Deserialize, Serialize};
+
 use crate::limits::PRESSURE_HPA;
 
 /// Pressures a second: 10, as IPIN's phones log `PRES`; a floor takes
@@ -92,6 +94,133 @@ impl Barometer {
     }
 }
 
+/// The most floors a weight file names.
+pub const MAX_FLOORS: usize = 16;
+
+/// How much nearer another floor's level must be than the current
+/// floor's before the walker is taken to be on it, metres: five times the
+/// smoothed height's noise (about 0.05 m standing, IPIN's phones), well
+/// under half a floor.
+pub const HYSTERESIS_M: f32 = 0.25;
+
+/// A building's floors (weight file version 12): each floor's number and
+/// its level, metres (any datum; only differences count), by number
+/// upwards with levels rising at least [`MIN_FLOOR_M`] a floor. Six bytes
+/// a floor, read in place: the number (`i16`, little-endian), the level
+/// (`f32`, little-endian).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Floors<'a> {
+    /// The records.
+    #[serde(borrow)]
+    pub records: &'a [u8],
+}
+
+/// The least rise from one floor to the next, metres.
+pub const MIN_FLOOR_M: f32 = 1.5;
+
+impl Floors<'_> {
+    /// Floors named.
+    pub fn len(&self) -> usize {
+        self.records.len() / 6
+    }
+
+    /// Whether it names none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Floor `k`: its number and level.
+    pub fn get(&self, k: usize) -> Option<(i16, f32)> {
+        let r = self.records.get(6 * k..6 * k + 6)?;
+        Some((
+            i16::from_le_bytes([r[0], r[1]]),
+            f32::from_le_bytes([r[2], r[3], r[4], r[5]]),
+        ))
+    }
+
+    /// The level of floor `floor`.
+    pub fn level_of(&self, floor: i16) -> Option<f32> {
+        (0..self.len())
+            .filter_map(|k| self.get(k))
+            .find(|(f, _)| *f == floor)
+            .map(|(_, l)| l)
+    }
+
+    /// Whether the records are whole, 1 to [`MAX_FLOORS`] floors, by number
+    /// upwards, levels finite (within 1 km) and rising at least
+    /// [`MIN_FLOOR_M`] a floor, and `own` among them.
+    pub fn is_valid(&self, own: i16) -> bool {
+        if self.records.len() % 6 != 0 || self.is_empty() || self.len() > MAX_FLOORS {
+            return false;
+        }
+        let mut prev: Option<(i16, f32)> = None;
+        for k in 0..self.len() {
+            let Some((f, l)) = self.get(k) else {
+                return false;
+            };
+            if !(l.is_finite() && l.abs() <= 1000.0) {
+                return false;
+            }
+            if let Some((pf, pl)) = prev {
+                if f <= pf || l - pl < MIN_FLOOR_M {
+                    return false;
+                }
+            }
+            prev = Some((f, l));
+        }
+        self.level_of(own).is_some()
+    }
+
+    /// The records of `floors` (number, level), as the host writes them.
+    #[cfg(feature = "std")]
+    pub fn encode(floors: &[(i16, f32)]) -> std::vec::Vec<u8> {
+        floors
+            .iter()
+            .flat_map(|(f, l)| f.to_le_bytes().into_iter().chain(l.to_le_bytes()))
+            .collect()
+    }
+}
+
+/// Which floor the walker is on: the floor it started on, then the floor
+/// whose level is nearest the start's level plus the barometer's height,
+/// once nearer than the current floor's by [`HYSTERESIS_M`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct FloorTracker {
+    /// The floor now.
+    pub floor: i16,
+    start_level: f32,
+}
+
+impl FloorTracker {
+    /// On `floor` of `floors`; `None` where `floors` does not name it.
+    pub fn new(floors: &Floors<'_>, floor: i16) -> Option<Self> {
+        Some(FloorTracker {
+            floor,
+            start_level: floors.level_of(floor)?,
+        })
+    }
+
+    /// The floor at `height_m` above where the walk began.
+    pub fn update(&mut self, floors: &Floors<'_>, height_m: f32) -> i16 {
+        let level = self.start_level + height_m;
+        let Some(here) = floors.level_of(self.floor) else {
+            return self.floor;
+        };
+        let mut best = (self.floor, (level - here).abs());
+        for (f, l) in (0..floors.len()).filter_map(|k| floors.get(k)) {
+            let d = (level - l).abs();
+            if d < best.1 {
+                best = (f, d);
+            }
+        }
+        if best.0 != self.floor && (level - here).abs() - best.1 > HYSTERESIS_M {
+            self.floor = best.0;
+        }
+        self.floor
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,6 +262,58 @@ mod tests {
         }
         let (ha, hb) = (a.height_m().unwrap(), b.height_m().unwrap());
         assert!((ha - hb).abs() < 0.01, "{ha} {hb}");
+    }
+
+    fn floors(v: &[(i16, f32)]) -> std::vec::Vec<u8> {
+        Floors::encode(v)
+    }
+
+    #[test]
+    fn floors_are_checked() {
+        let ok = floors(&[(-2, -7.0), (-1, -3.5), (0, 0.0)]);
+        let f = Floors { records: &ok };
+        assert_eq!(
+            (f.len(), f.get(1), f.level_of(0)),
+            (3, Some((-1, -3.5)), Some(0.0))
+        );
+        assert!(f.is_valid(0) && f.is_valid(-2));
+        assert!(!f.is_valid(1), "its own floor not among them");
+        for bad in [
+            floors(&[(0, 0.0), (-1, -3.5)]),
+            floors(&[(0, 0.0), (1, 1.0)]),
+            floors(&[(0, 0.0), (0, 3.5)]),
+            floors(&[(0, f32::NAN)]),
+            floors(&[(0, 2000.0)]),
+            std::vec::Vec::new(),
+        ] {
+            assert!(!Floors { records: &bad }.is_valid(0), "{bad:?}");
+        }
+        assert!(!Floors { records: &ok[..5] }.is_valid(0));
+        let many: std::vec::Vec<(i16, f32)> = (0..17).map(|k| (k, 3.0 * k as f32)).collect();
+        assert!(!Floors {
+            records: &floors(&many)
+        }
+        .is_valid(0));
+    }
+
+    #[test]
+    fn the_tracker_follows_the_height_between_floors_with_hysteresis() {
+        let rec = floors(&[(-2, -6.0), (-1, -3.0), (0, 0.0), (1, 4.0)]);
+        let f = Floors { records: &rec };
+        let mut t = FloorTracker::new(&f, 0).unwrap();
+        assert!(FloorTracker::new(&f, 5).is_none());
+        assert_eq!(t.update(&f, -1.2), 0);
+        // Nearer -1 (-3) than 0 by less than the hysteresis: still 0.
+        assert_eq!(t.update(&f, -1.6), 0);
+        assert_eq!(t.update(&f, -1.8), -1);
+        // Back up a little: still -1.
+        assert_eq!(t.update(&f, -1.4), -1);
+        assert_eq!(t.update(&f, -5.9), -2);
+        // A floor's height at once (a lift): the nearest floor.
+        assert_eq!(t.update(&f, 0.1), 0);
+        // Levels need not be evenly spaced: 1 is 4 m up.
+        assert_eq!(t.update(&f, 2.1), 0);
+        assert_eq!(t.update(&f, 2.3), 1);
     }
 
     #[test]

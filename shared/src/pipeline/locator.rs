@@ -31,7 +31,7 @@ pub use crate::pipeline::reading::Reading;
 use crate::format::weights::{Attitude, Head, WeightError, Weights};
 use crate::nn::quant::{self, f32_at, Segment};
 use crate::pipeline::attitude::{rotate, Mahony};
-use crate::pipeline::baro::Barometer;
+use crate::pipeline::baro::{Barometer, FloorTracker};
 use crate::pipeline::floormap::FloorMap;
 use crate::pipeline::heads::{carried_step, fc_scores, instance_step, GruPair};
 use crate::pipeline::motion::{CueAccumulator, CUES};
@@ -162,6 +162,11 @@ pub struct Fix {
     /// Metres above where the walk began, from the barometer
     /// ([`Locator::push_pressure`]); `None` without one.
     pub height_m: Option<f32>,
+    /// The floor, where the weights name the building's floors: the
+    /// walk's first floor ([`Locator::set_start_floor`], the survey's
+    /// unless set), then the one the barometer's height says
+    /// ([`crate::pipeline::baro::FloorTracker`]).
+    pub floor: Option<i16>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -240,6 +245,18 @@ pub struct Locator<
     progress: Progress,
     /// The barometer's height since the walk began.
     baro: Barometer,
+    /// The floor the walk is on, where the weights name floors.
+    floor: Option<FloorTracker>,
+    /// The floor the walk starts on ([`Locator::set_start_floor`]; None:
+    /// the survey's).
+    start_floor: Option<i16>,
+}
+
+/// The floor tracker of `w`'s floors from `start` (or the survey's floor);
+/// `None` where `w` names no floors.
+fn floor_tracker(w: &Weights<'_>, start: Option<i16>) -> Option<FloorTracker> {
+    let start = start.or(w.site.and_then(|s| s.floor))?;
+    FloorTracker::new(&w.floors?, start)
 }
 
 /// The particle filter's seed unless [`Locator::set_seed`] gives another.
@@ -341,6 +358,7 @@ impl<
         Self::fits(&weights)?;
         let start = Some(weights.start.unwrap_or(weights.output.mean));
         let layout = Layout::of(&weights);
+        let floor = floor_tracker(&weights, None);
         Ok(Locator {
             ahrs: match weights.attitude {
                 Attitude::World => None,
@@ -377,6 +395,8 @@ impl<
             off: OffMap::default(),
             progress: Progress::new(),
             baro: Barometer::new(),
+            floor,
+            start_floor: None,
         })
     }
 
@@ -470,6 +490,7 @@ impl<
         self.turns.clear();
         self.particles = None;
         self.baro = Barometer::new();
+        self.floor = floor_tracker(&self.w, self.start_floor);
     }
 
     /// Forgets the GRU's steps: its history, and a carried GRU's state
@@ -555,10 +576,35 @@ impl<
     /// with checked weights) drops that window.
     pub fn push(&mut self, r: Reading) -> Result<Option<Fix>, Error> {
         let fix = self.push_reading(r)?;
-        Ok(fix.map(|f| Fix {
-            height_m: self.baro.height_m(),
-            ..f
+        Ok(fix.map(|f| {
+            let height_m = self.baro.height_m();
+            let floor = match (&mut self.floor, self.w.floors) {
+                (Some(t), Some(floors)) => Some(match height_m {
+                    Some(h) => t.update(&floors, h),
+                    None => t.floor,
+                }),
+                _ => None,
+            };
+            Fix {
+                height_m,
+                floor,
+                ..f
+            }
         }))
+    }
+
+    /// The floor the walk starts on, where the weights name the building's
+    /// floors (the survey's floor until this is called); false, and
+    /// nothing changed, for a floor they do not name.
+    pub fn set_start_floor(&mut self, floor: i16) -> bool {
+        match self.w.floors.and_then(|f| FloorTracker::new(&f, floor)) {
+            Some(t) => {
+                self.start_floor = Some(floor);
+                self.floor = Some(t);
+                true
+            }
+            None => false,
+        }
     }
 
     /// One pressure from the barometer, hPa, given before the reading it
@@ -619,6 +665,7 @@ impl<
             index,
             position,
             height_m: None,
+            floor: None,
         }))
     }
 
@@ -759,6 +806,7 @@ impl<
                 index,
                 position: m.estimate(belief, &mut rest[..self.layout.place_scratch], &self.off),
                 height_m: None,
+                floor: None,
             })
         };
         self.localiser_done(t0, fix)
@@ -797,6 +845,7 @@ impl<
             index,
             position: pf.estimate(&fm, state),
             height_m: None,
+            floor: None,
         });
         self.localiser_done(t0, fix)
     }
