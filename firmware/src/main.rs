@@ -18,11 +18,12 @@
 //!
 //! Arguments (semihosting command line, `magloc_shared::board::contract`):
 //! `TRACE [skip=N] [start=XBITS:YBITS] [faults=KIND@FIRST+COUNT;...]
-//! [store=PATH] [cut=N] [clock=HZ]` — the trace file, readings to skip
-//! before the first, the start position as hexadecimal IEEE-754 bits (what
-//! `magloc qemu` passes so that the board starts exactly where `magloc
-//! predict` does), sensor faults to inject, the release store's file, a
-//! power cut in it, and the board's clock.
+//! [store=PATH] [cut=N] [clock=HZ] [floor=F]` — the trace file, readings to
+//! skip before the first, the start position as hexadecimal IEEE-754 bits
+//! (what `magloc qemu` passes so that the board starts exactly where
+//! `magloc predict` does), sensor faults to inject, the release store's
+//! file, a power cut in it, the board's clock, and the floor the walk
+//! starts on.
 //!
 //! Logs every position (`fix ...`, with its bits), a summary with the
 //! instructions per update and the lost readings, and exits through
@@ -60,6 +61,7 @@ struct Args {
     store: heapless::String<120>,
     cut: Option<u32>,
     clock_hz: u32,
+    floor: Option<i16>,
 }
 
 /// The command line, as `magloc_shared::board::contract::board_argv` writes it.
@@ -76,6 +78,7 @@ fn args() -> Option<Args> {
         store: heapless::String::new(),
         cut: None,
         clock_hz: DEFAULT_CLOCK_HZ,
+        floor: None,
     };
     for a in it {
         match BoardArg::parse(a)? {
@@ -90,6 +93,7 @@ fn args() -> Option<Args> {
             BoardArg::Store(p) => out.store.push_str(p).ok()?,
             BoardArg::Cut(n) => out.cut = Some(n),
             BoardArg::Clock(hz) => out.clock_hz = hz,
+            BoardArg::Floor(f) => out.floor = Some(f),
             BoardArg::Trace(t) => out.trace.push_str(t).ok()?,
         }
     }
@@ -373,7 +377,7 @@ mod app {
         let rate = *cx.local.rate;
         let Some(args) = args() else {
             defmt::error!(
-                "usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS|start=none] [faults=KIND@FIRST+COUNT;...] [store=PATH] [cut=N] [clock=HZ]"
+                "usage: magloc-firmware TRACE [skip=N] [start=XBITS:YBITS|start=none] [faults=KIND@FIRST+COUNT;...] [store=PATH] [cut=N] [clock=HZ] [floor=F]"
             );
             finish(2)
         };
@@ -389,6 +393,14 @@ mod app {
         }
         if args.no_start {
             loc.clear_start();
+        }
+        if let Some(f) = args.floor {
+            if !loc.set_start_floor(f) {
+                defmt::warn!(
+                    "floor={=i16}: the weights name no such floor (or no floors); starting on the survey's",
+                    f
+                );
+            }
         }
         defmt::println!(
             "pipeline state (BoardLocator: window, images, activations, GRU history): {=usize} bytes",

@@ -281,6 +281,11 @@ pub fn run(
             &[],
         )
         .into_iter()
+        .chain(
+            model
+                .start_floor
+                .map(magloc_shared::board::contract::floor_arg),
+        )
         .chain([store])
         .chain(firmware_args.iter().cloned())
         .collect(),

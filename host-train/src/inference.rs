@@ -286,6 +286,9 @@ pub struct QuantModel {
     /// The signed release and key, when signed (not verified here:
     /// `magloc verify` and the board verify).
     pub signed: Option<(u32, magloc_shared::format::signature::KeyId)>,
+    /// The floor walks start on, where the file names the building's
+    /// floors (None: the survey's); `--start-floor`.
+    pub start_floor: Option<i16>,
 }
 
 /// Either kind of model `magloc predict` and `magloc eval` take.
@@ -440,6 +443,7 @@ impl QuantModel {
             bytes,
             file,
             signed,
+            start_floor: None,
         })
     }
 
@@ -527,6 +531,23 @@ impl QuantModel {
             }
             if plan.unknown {
                 loc.clear_start();
+            }
+            if let Some(f) = self.start_floor {
+                anyhow::ensure!(
+                    loc.set_start_floor(f),
+                    "--start-floor {f}: the weight file {} names no floor {f}{}",
+                    w.name,
+                    match w.floors {
+                        None => " (it names no floors: its config has no [building])".to_string(),
+                        Some(fl) => format!(
+                            " (its floors: {:?})",
+                            (0..fl.len())
+                                .filter_map(|k| fl.get(k))
+                                .map(|g| g.0)
+                                .collect::<Vec<_>>()
+                        ),
+                    }
+                );
             }
             let mut refused = 0usize;
             // The board's checks: readings it would drop are dropped here too.

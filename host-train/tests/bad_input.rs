@@ -484,6 +484,60 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
                 "--model",
                 &w,
                 "--input",
+                &raw,
+                "--format",
+                "ipin",
+                "--start-floor",
+                "0",
+                "--output",
+                &o,
+            ]),
+            "names no floors (its config has no [building])",
+        ),
+        (
+            a(&[
+                "predict",
+                "--model",
+                &w,
+                "--input",
+                &t,
+                "--start-floor",
+                "-x",
+                "--output",
+                &o,
+            ]),
+            "--start-floor",
+        ),
+        (
+            a(&[
+                "export",
+                "--config",
+                &config(&s, "building-no-levels", |t| {
+                    t + "\n[building]\nfloors = [0, 1]\n"
+                }),
+                "--output",
+                &o,
+            ]),
+            "building: give levels_m (one a floor) or floor_height_m",
+        ),
+        (
+            a(&[
+                "export",
+                "--config",
+                &config(&s, "building-not-its-floor", |t| {
+                    t + "\n[building]\nfloors = [1, 2]\nfloor_height_m = 3.0\n"
+                }),
+                "--output",
+                &o,
+            ]),
+            "does not name the survey's floor 0",
+        ),
+        (
+            a(&[
+                "predict",
+                "--model",
+                &w,
+                "--input",
                 &slow.display().to_string(),
                 "--output",
                 &o,

@@ -195,6 +195,15 @@ fn the_barometer_is_read_on_the_board_and_its_height_follows_the_floors() {
     assert!(f.share() > 0.85, "{f:?}");
     let said: std::collections::BTreeSet<i16> = ds.windows.iter().filter_map(|w| w.floor).collect();
     assert_eq!(said, [-2, -1, 0].into());
+    // Told the walk starts on floor -1 (`--start-floor`, the board's
+    // `floor=`), both start there.
+    let mut b = b;
+    b.start_floor = Some(-1);
+    same_bits(&b, &traces, Start::Noisy);
+    let (ds, _) = b
+        .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    assert_eq!(ds.windows[0].floor, Some(-1));
 }
 
 #[test]

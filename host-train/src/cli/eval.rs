@@ -28,6 +28,10 @@ pub struct Args {
     /// file: the belief begins everywhere).
     #[arg(long)]
     pub no_start: bool,
+    /// The floor walks start on (a weight file that names its building's
+    /// floors; default: its survey's).
+    #[arg(long, allow_hyphen_values = true)]
+    pub start_floor: Option<i16>,
 }
 
 /// Runs the command.
@@ -35,7 +39,8 @@ pub struct Args {
 /// # Errors
 /// The command's.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let (m, traces) = args.recordings.read_for(&args.model)?;
+    let (mut m, traces) = args.recordings.read_for(&args.model)?;
+    super::args::set_start_floor(&mut m, args.start_floor)?;
     let without: Vec<String> = args
         .recordings
         .input

@@ -46,6 +46,10 @@ pub struct Args {
     /// [default: 84000000, the NUCLEO-F401RE's].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1_000_000..=1_000_000_000))]
     pub clock: Option<u32>,
+    /// The floor walks start on (a weight file that names its building's
+    /// floors; default: its survey's).
+    #[arg(long, allow_hyphen_values = true)]
+    pub start_floor: Option<i16>,
 }
 
 /// Runs the command.
@@ -64,12 +68,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         timeout,
         clock,
         any_site,
+        start_floor,
     } = args;
     let start_xy = start;
     let start = magloc_train::inference::Start::of_args(start, no_start);
     let (weights, output, elf) = (weights.as_path(), output.as_path(), elf.as_deref());
     use magloc_train::inference::{write_predictions, QuantModel, Report};
-    let m = QuantModel::load(weights)?;
+    let mut m = QuantModel::load(weights)?;
+    super::args::set_start_floor_of(&mut m, start_floor)?;
     if let Some(why) = m.board_misfit() {
         anyhow::bail!(
             "{}: the board cannot run this file ({why}); nothing run, nothing written",

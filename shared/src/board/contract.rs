@@ -160,8 +160,17 @@ pub enum BoardArg<'a> {
     /// for (one instruction a cycle; [`DEFAULT_CLOCK_HZ`] without it):
     /// readings arrive at their recorded times on that clock; [`clock_arg`].
     Clock(u32),
+    /// `floor=F`: the floor the walk starts on, where the weights name the
+    /// building's floors ([`floor_arg`]).
+    Floor(i16),
     /// Anything else: the trace's path.
     Trace(&'a str),
+}
+
+/// The `floor=` argument: the walk starts on floor `f`.
+#[cfg(any(test, feature = "std"))]
+pub fn floor_arg(f: i16) -> std::string::String {
+    std::format!("floor={f}")
 }
 
 /// The `store=` argument for `path`.
@@ -201,6 +210,8 @@ impl<'a> BoardArg<'a> {
             BoardArg::Cut(v.parse().ok()?)
         } else if let Some(v) = a.strip_prefix("clock=") {
             BoardArg::Clock(v.parse().ok().filter(|&hz| hz > 0)?)
+        } else if let Some(v) = a.strip_prefix("floor=") {
+            BoardArg::Floor(v.parse().ok()?)
         } else if a == "start=none" {
             BoardArg::NoStart
         } else if let Some(v) = a.strip_prefix("start=") {
@@ -388,6 +399,8 @@ mod tests {
             Some(BoardArg::Clock(84_000_000))
         );
         assert!(BoardArg::parse("clock=0").is_none());
+        assert_eq!(BoardArg::parse(&floor_arg(-2)), Some(BoardArg::Floor(-2)));
+        assert!(BoardArg::parse("floor=x").is_none() && BoardArg::parse("floor=40000").is_none());
         let g = GapLine::parse("lost 120+3 (the board fell behind, or read too late)").unwrap();
         assert_eq!(
             g,
