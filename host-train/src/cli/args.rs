@@ -183,32 +183,6 @@ pub(crate) fn usize_in(
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn ranged_parsers_refuse_nan_infinity_and_out_of_range() {
-        let f = f64_in(0.0, 10.0);
-        assert_eq!(f("2.5"), Ok(2.5));
-        for bad in [
-            "nan", "NaN", "inf", "-inf", "1e309", "-0.5", "10.5", "x", "",
-        ] {
-            let e = f(bad).unwrap_err();
-            assert!(
-                e.contains("0 to 10") || e.contains("0 to 10)"),
-                "{bad}: {e}"
-            );
-        }
-        let u = usize_in(1, 64);
-        assert_eq!(u("64"), Ok(64));
-        for bad in ["0", "65", "-1", "1.5", "18446744073709551616"] {
-            assert!(u(bad).unwrap_err().contains("1 to 64"), "{bad}");
-        }
-        assert_eq!(f32_in(-1.0, 1.0)("0.25"), Ok(0.25));
-    }
-}
-
 /// `--start-floor F` on `m`: a weight file that names its building's
 /// floors, one of them `F`.
 ///
@@ -261,4 +235,30 @@ pub fn set_start_floor_of(
     );
     q.start_floor = Some(f);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranged_parsers_refuse_nan_infinity_and_out_of_range() {
+        let f = f64_in(0.0, 10.0);
+        assert_eq!(f("2.5"), Ok(2.5));
+        for bad in [
+            "nan", "NaN", "inf", "-inf", "1e309", "-0.5", "10.5", "x", "",
+        ] {
+            let e = f(bad).unwrap_err();
+            assert!(
+                e.contains("0 to 10") || e.contains("0 to 10)"),
+                "{bad}: {e}"
+            );
+        }
+        let u = usize_in(1, 64);
+        assert_eq!(u("64"), Ok(64));
+        for bad in ["0", "65", "-1", "1.5", "18446744073709551616"] {
+            assert!(u(bad).unwrap_err().contains("1 to 64"), "{bad}");
+        }
+        assert_eq!(f32_in(-1.0, 1.0)("0.25"), Ok(0.25));
+    }
 }
