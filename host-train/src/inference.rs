@@ -844,7 +844,9 @@ pub struct Report {
     pub overall: Errors,
     /// By trace name.
     pub per_trace: Vec<(String, Errors)>,
-    /// The floors said against the ground truth's, where both are known.
+    /// The floors said against the ground truth's, where both are known
+    /// (left out of the JSON where none are).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub floors: Option<FloorShare>,
 }
 

@@ -456,7 +456,9 @@ const CORRIDOR_M: f64 = 2.0;
 
 /// Estimated (red) against true (black) paths of every trace, each walk's
 /// start (a green dot) and the estimates more than [`FAR_M`] off (orange
-/// crosses), with a legend, over `backdrop` (grey).
+/// crosses), with a legend, over `backdrop` (grey). Where the windows say
+/// floors (the ground truth's, else the estimate's), one panel a floor,
+/// side by side, each with that floor's windows.
 ///
 /// # Errors
 /// A drawing/encoding error naming the file.
@@ -466,107 +468,207 @@ pub fn predicted_paths(
     backdrop: Backdrop<'_>,
     path: &Path,
 ) -> Result<()> {
+    let floor_of = |i: usize| ds.windows[i].true_floor.or(ds.windows[i].floor);
+    let mut floors: Vec<i16> = (0..ds.windows.len()).filter_map(floor_of).collect();
+    floors.sort_unstable();
+    floors.dedup();
+    floors.reverse();
     atomic_png(path, |file| {
-        let pts = ds
-            .windows
-            .iter()
-            .map(|w| w.target)
-            .chain(pred.iter().copied())
-            .filter(|p| p[0].is_finite())
-            .map(|p| [p[0] as f64, p[1] as f64]);
-        let (lo, hi) = bounds(pts).ok_or_else(|| anyhow!("nothing to draw"))?;
         let e = err(path);
-        let root = BitMapBackend::new(file, (820, 820)).into_drawing_area();
+        if floors.len() < 2 {
+            let root = BitMapBackend::new(file, (820, 820)).into_drawing_area();
+            root.fill(&WHITE).map_err(&e)?;
+            paths_panel(
+                &root,
+                ds,
+                pred,
+                backdrop,
+                "true and estimated paths",
+                &|_| true,
+                path,
+            )?;
+            root.present().map_err(&e)?;
+            return Ok(());
+        }
+        let n = floors.len() as u32;
+        let root = BitMapBackend::new(file, (820 * n, 820)).into_drawing_area();
         root.fill(&WHITE).map_err(&e)?;
-        let mut chart = framed(
-            &root,
-            "true and estimated paths",
-            ("x (m)", "y (m)"),
-            lo[0]..hi[0],
-            lo[1]..hi[1],
-            true,
-        )
-        .map_err(&e)?;
-        let grey = RGBColor(225, 225, 225);
-        match backdrop {
-            Backdrop::Blank => {}
-            Backdrop::Floor(f) => {
-                chart.draw_series(walkable_cells(f, lo, hi)).map_err(&e)?;
-            }
-            Backdrop::Building(b) => {
-                // The plot is square and about 760 pixels across its data.
-                let px = (CORRIDOR_M * 760.0 / (hi[0] - lo[0])).round().max(2.0) as u32;
-                chart
-                    .draw_series(b.edges.iter().map(|&(i, k)| {
-                        let (p, q) = (b.nodes[i], b.nodes[k]);
-                        PathElement::new([(p[0], p[1]), (q[0], q[1])], grey.stroke_width(px))
-                    }))
-                    .map_err(&e)?;
-            }
-        }
-        let far = RGBColor(230, 130, 0);
-        let start = RGBColor(0, 150, 60);
-        for (k, tw) in ds.traces.iter().enumerate() {
-            let pairs: Vec<((f64, f64), (f64, f64))> = tw
-                .windows
-                .iter()
-                .map(|&i| (ds.windows[i].target, pred[i]))
-                .filter(|(t, _)| t[0].is_finite())
-                .map(|(t, p)| ((t[0] as f64, t[1] as f64), (p[0] as f64, p[1] as f64)))
-                .collect();
-            let truth = pairs.iter().map(|&(t, _)| t);
-            let guess = pairs.iter().map(|&(_, p)| p).filter(|p| p.0.is_finite());
-            let off = pairs
-                .iter()
-                .filter(|(t, p)| (t.0 - p.0).hypot(t.1 - p.1) > FAR_M)
-                .map(|&(_, p)| p);
-            // One legend entry a kind: the first walk's series carry the labels.
-            let first = k == 0;
-            let s = chart
-                .draw_series(LineSeries::new(truth, BLACK.stroke_width(2)))
-                .map_err(&e)?;
-            if first {
-                s.label("true path").legend(|(x, y)| {
-                    PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(2))
-                });
-            }
-            let s = chart
-                .draw_series(LineSeries::new(guess, RED.mix(0.6).stroke_width(1)))
-                .map_err(&e)?;
-            if first {
-                s.label("estimate")
-                    .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], RED.stroke_width(2)));
-            }
-            let s = chart
-                .draw_series(off.map(|p| Cross::new(p, 3, far.stroke_width(1))))
-                .map_err(&e)?;
-            if first {
-                s.label(format!("estimate more than {FAR_M} m off"))
-                    .legend(move |(x, y)| Cross::new((x + 9, y), 3, far.stroke_width(1)));
-            }
-            let s = chart
-                .draw_series(
-                    pairs
-                        .first()
-                        .map(|&(t, _)| Circle::new(t, 5, start.filled())),
-                )
-                .map_err(&e)?;
-            if first {
-                s.label("start")
-                    .legend(move |(x, y)| Circle::new((x + 9, y), 5, start.filled()));
-            }
-        }
-        if font() {
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .draw()
-                .map_err(&e)?;
+        for (panel, &f) in root.split_evenly((1, n as usize)).iter().zip(&floors) {
+            let caption = format!("floor {f}: true and estimated paths");
+            let keep = |i: usize| floor_of(i) == Some(f);
+            paths_panel(panel, ds, pred, backdrop, &caption, &keep, path)?;
         }
         root.present().map_err(&e)?;
         Ok(())
     })
+}
+
+/// One panel of [`predicted_paths`]: the windows `keep` takes.
+fn paths_panel(
+    root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    ds: &crate::dataset::Dataset,
+    pred: &[[f32; 2]],
+    backdrop: Backdrop<'_>,
+    caption: &str,
+    keep: &dyn Fn(usize) -> bool,
+    path: &Path,
+) -> Result<()> {
+    let e = err(path);
+    let pts = ds
+        .windows
+        .iter()
+        .zip(pred)
+        .enumerate()
+        .filter(|(i, _)| keep(*i))
+        .flat_map(|(_, (w, p))| [w.target, *p])
+        .filter(|p| p[0].is_finite())
+        .map(|p| [p[0] as f64, p[1] as f64]);
+    let (lo, hi) = bounds(pts).ok_or_else(|| anyhow!("nothing to draw"))?;
+    let mut chart = framed(
+        root,
+        caption,
+        ("x (m)", "y (m)"),
+        lo[0]..hi[0],
+        lo[1]..hi[1],
+        true,
+    )
+    .map_err(&e)?;
+    let grey = RGBColor(225, 225, 225);
+    match backdrop {
+        Backdrop::Blank => {}
+        Backdrop::Floor(f) => {
+            chart.draw_series(walkable_cells(f, lo, hi)).map_err(&e)?;
+        }
+        Backdrop::Building(b) => {
+            // The plot is square and about 760 pixels across its data.
+            let px = (CORRIDOR_M * 760.0 / (hi[0] - lo[0])).round().max(2.0) as u32;
+            chart
+                .draw_series(b.edges.iter().map(|&(i, k)| {
+                    let (p, q) = (b.nodes[i], b.nodes[k]);
+                    PathElement::new([(p[0], p[1]), (q[0], q[1])], grey.stroke_width(px))
+                }))
+                .map_err(&e)?;
+        }
+    }
+    let far = RGBColor(230, 130, 0);
+    let start = RGBColor(0, 150, 60);
+    for (k, tw) in ds.traces.iter().enumerate() {
+        let pairs: Vec<((f64, f64), (f64, f64))> = tw
+            .windows
+            .iter()
+            .filter(|&&i| keep(i))
+            .map(|&i| (ds.windows[i].target, pred[i]))
+            .filter(|(t, _)| t[0].is_finite())
+            .map(|(t, p)| ((t[0] as f64, t[1] as f64), (p[0] as f64, p[1] as f64)))
+            .collect();
+        let truth = pairs.iter().map(|&(t, _)| t);
+        let guess = pairs.iter().map(|&(_, p)| p).filter(|p| p.0.is_finite());
+        let off = pairs
+            .iter()
+            .filter(|(t, p)| (t.0 - p.0).hypot(t.1 - p.1) > FAR_M)
+            .map(|&(_, p)| p);
+        // One legend entry a kind: the first walk's series carry the labels.
+        let first = k == 0;
+        let s = chart
+            .draw_series(LineSeries::new(truth, BLACK.stroke_width(2)))
+            .map_err(&e)?;
+        if first {
+            s.label("true path")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(2)));
+        }
+        let s = chart
+            .draw_series(LineSeries::new(guess, RED.mix(0.6).stroke_width(1)))
+            .map_err(&e)?;
+        if first {
+            s.label("estimate")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], RED.stroke_width(2)));
+        }
+        let s = chart
+            .draw_series(off.map(|p| Cross::new(p, 3, far.stroke_width(1))))
+            .map_err(&e)?;
+        if first {
+            s.label(format!("estimate more than {FAR_M} m off"))
+                .legend(move |(x, y)| Cross::new((x + 9, y), 3, far.stroke_width(1)));
+        }
+        let s = chart
+            .draw_series(
+                pairs
+                    .first()
+                    .map(|&(t, _)| Circle::new(t, 5, start.filled())),
+            )
+            .map_err(&e)?;
+        if first {
+            s.label("start")
+                .legend(move |(x, y)| Circle::new((x + 9, y), 5, start.filled()));
+        }
+    }
+    if font() {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(&e)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod panel_tests {
+    use super::*;
+    use crate::dataset::{Dataset, TraceWindows, Window};
+
+    fn window(k: usize, floor: Option<i16>) -> Window {
+        Window {
+            trace: 0,
+            end: k,
+            t: k as f64,
+            target: [k as f32, 0.5 * k as f32],
+            images: Vec::new(),
+            levels: Vec::new(),
+            cues: [0.0; magloc_shared::pipeline::motion::CUES],
+            height_m: None,
+            floor,
+            true_floor: floor,
+        }
+    }
+
+    /// The windows' floors give one panel each, side by side; without
+    /// floors, one square picture.
+    #[test]
+    fn paths_are_drawn_one_panel_a_floor() {
+        let dir = tempfile::tempdir().unwrap();
+        for (floors, width) in [
+            (vec![None; 6], 820),
+            (
+                vec![Some(0), Some(0), Some(-1), Some(-1), Some(-2), Some(0)],
+                3 * 820,
+            ),
+        ] {
+            let windows: Vec<Window> = floors
+                .iter()
+                .enumerate()
+                .map(|(k, f)| window(k, *f))
+                .collect();
+            let pred: Vec<[f32; 2]> = windows
+                .iter()
+                .map(|w| [w.target[0] + 0.5, w.target[1]])
+                .collect();
+            let ds = Dataset {
+                traces: vec![TraceWindows {
+                    name: "walk".into(),
+                    t0: 0.0,
+                    origin: None,
+                    windows: (0..windows.len()).collect(),
+                }],
+                windows,
+            };
+            let p = dir.path().join(format!("paths{width}.png"));
+            predicted_paths(&ds, &pred, Backdrop::Blank, &p).unwrap();
+            let img = image::open(&p).unwrap();
+            assert_eq!((img.width(), img.height()), (width, 820));
+        }
+    }
 }
