@@ -129,40 +129,29 @@ pub fn simulate(cfg: &Config) -> Simulation {
             let mut rr = r.fork(k as u64);
             let speed = rr.range(1.0, 1.5);
             let lateral = rr.range(-0.3, 0.3);
-            let s = match levels_of {
-                None => motion::traverse(
-                    &building,
-                    &path,
-                    Carrier::Pedestrian,
-                    speed,
-                    lateral,
-                    cfg.rate,
-                    &cfg.noise,
-                    &mut rr,
-                ),
-                Some((first, to)) => {
-                    let rides = [motion::Ride {
-                        at: motion::lift(&building).1,
-                        to,
-                    }];
-                    let levels = motion::Levels {
-                        floors: &floors,
-                        height_m: cfg.floor_height_m,
-                        first,
-                        rides: &rides,
-                    };
-                    motion::traverse_levels(
-                        &levels,
-                        &path,
-                        Carrier::Pedestrian,
-                        speed,
-                        lateral,
-                        cfg.rate,
-                        &cfg.noise,
-                        &mut rr,
-                    )
-                }
+            let rides = levels_of.map(|(_, to)| motion::Ride {
+                at: motion::lift(&building).1,
+                to,
+            });
+            let levels = match levels_of {
+                None => motion::Levels::one(&building),
+                Some((first, _)) => motion::Levels {
+                    floors: &floors,
+                    height_m: cfg.floor_height_m,
+                    first,
+                    rides: rides.as_slice(),
+                },
             };
+            let s = motion::traverse(
+                &levels,
+                &path,
+                Carrier::Pedestrian,
+                speed,
+                lateral,
+                cfg.rate,
+                &cfg.noise,
+                &mut rr,
+            );
             let mut t = make(format!("walk{w:02}-rep{:02}", k + 1), "sim-phone", s);
             t.floor = t.samples.first().and_then(|s| s.floor);
             traces.push(t);
@@ -186,7 +175,7 @@ pub fn simulate(cfg: &Config) -> Simulation {
             let speed = rr.range(0.4, 0.6);
             let lateral = rr.range(-0.1, 0.1);
             let s = motion::traverse(
-                &building,
+                &motion::Levels::one(&building),
                 &path,
                 Carrier::Robot(fp),
                 speed,
@@ -226,7 +215,7 @@ pub fn new_routes(seed: u64) -> (Vec<OwnedTrace>, Vec<OwnedTrace>) {
         let speed = rng.range(1.0, 1.5);
         let lateral = rng.range(-0.3, 0.3);
         let s = motion::traverse(
-            &building,
+            &motion::Levels::one(&building),
             path,
             Carrier::Pedestrian,
             speed,

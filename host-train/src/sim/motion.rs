@@ -360,27 +360,6 @@ impl Curve {
     }
 }
 
-/// One pass along `path`: samples at `rate` Hz with ground truth.
-#[allow(clippy::too_many_arguments)]
-pub fn traverse(
-    b: &Building,
-    path: &[[f64; 2]],
-    carrier: Carrier,
-    speed: f64,
-    lateral: f64,
-    rate: f64,
-    noise: &Noise,
-    rng: &mut Rng,
-) -> Vec<Sample> {
-    let levels = Levels {
-        floors: std::slice::from_ref(b),
-        height_m: 0.0,
-        first: 0,
-        rides: &[],
-    };
-    traverse_levels(&levels, path, carrier, speed, lateral, rate, noise, rng)
-}
-
 /// The floors a pass goes through: each floor's building (floor `f` its
 /// ground at `f * height_m`), the floor it starts on, and its lift rides.
 #[derive(Debug, Clone, Copy)]
@@ -393,6 +372,18 @@ pub struct Levels<'a> {
     pub first: usize,
     /// The rides, in the order of the route.
     pub rides: &'a [Ride],
+}
+
+impl<'a> Levels<'a> {
+    /// The one floor of `b`: no ride.
+    pub fn one(b: &'a Building) -> Self {
+        Levels {
+            floors: std::slice::from_ref(b),
+            height_m: 0.0,
+            first: 0,
+            rides: &[],
+        }
+    }
 }
 
 /// A ride in a lift: the walker slows to a stop where the route comes
@@ -539,11 +530,12 @@ impl Timeline {
     }
 }
 
-/// [`traverse`] through several floors: the pass's lift rides
-/// ([`Levels::rides`]) raise or lower the walker to another floor, whose
-/// building gives the field; a sample's floor is the one nearer in height.
+/// One pass along `path`: samples at `rate` Hz with ground truth. Through
+/// several floors the pass's lift rides ([`Levels::rides`]) raise or lower
+/// the walker to another floor, whose building gives the field; a
+/// sample's floor is the one nearer in height.
 #[allow(clippy::too_many_arguments)]
-pub fn traverse_levels(
+pub fn traverse(
     levels: &Levels<'_>,
     path: &[[f64; 2]],
     carrier: Carrier,

@@ -410,6 +410,19 @@ pub fn encode(
 /// A version 1 file, laid out as `docs/trace-format.md` gave it before
 /// version 2 (no `has_pressure`; no `pressure` and `floor` a sample): what
 /// the readers' tests read.
+/// `samples` as a version 1 file reads them back: no pressure, no floor.
+#[cfg(test)]
+pub(crate) fn as_v1(samples: &[Sample]) -> std::vec::Vec<Sample> {
+    samples
+        .iter()
+        .map(|s| Sample {
+            pressure: None,
+            floor: None,
+            ..*s
+        })
+        .collect()
+}
+
 #[cfg(test)]
 pub(crate) fn encode_v1(h: &TraceHeader<'_>, samples: &[Sample]) -> std::vec::Vec<u8> {
     #[derive(Serialize)]
@@ -552,38 +565,24 @@ mod tests {
             }
         );
         let got: std::vec::Vec<Sample> = r.by_ref().map(|s| s.unwrap()).collect();
-        let v1: std::vec::Vec<Sample> = want
-            .iter()
-            .map(|s| Sample {
-                pressure: None,
-                floor: None,
-                ..*s
-            })
-            .collect();
+        let v1 = as_v1(&want);
         assert_eq!(got, v1);
     }
 
     #[test]
     fn unknown_version_is_named() {
         let mut h = header();
-        h.version = 7;
-        // Build by hand: encode() always writes VERSION.
-        let mut out = MAGIC.to_vec();
-        out.extend(postcard::to_allocvec(&h).unwrap());
-        let crc = crate::format::crc::crc32(&out);
-        out.extend(crc.to_le_bytes());
-        assert_eq!(
-            TraceReader::new(&out).unwrap_err(),
-            TraceError::UnsupportedVersion(7)
-        );
-        h.version = 0;
-        let mut out = MAGIC.to_vec();
-        out.extend(postcard::to_allocvec(&h).unwrap());
-        let crc = crate::format::crc::crc32(&out);
-        out.extend(crc.to_le_bytes());
-        assert_eq!(
-            TraceReader::new(&out).unwrap_err(),
-            TraceError::UnsupportedVersion(0)
-        );
+        for v in [7, 0] {
+            h.version = v;
+            // Build by hand: encode() always writes VERSION.
+            let mut out = MAGIC.to_vec();
+            out.extend(postcard::to_allocvec(&h).unwrap());
+            let crc = crate::format::crc::crc32(&out);
+            out.extend(crc.to_le_bytes());
+            assert_eq!(
+                TraceReader::new(&out).unwrap_err(),
+                TraceError::UnsupportedVersion(v)
+            );
+        }
     }
 }

@@ -309,14 +309,7 @@ mod tests {
         while let Some(x) = s.next_sample(&mut read).unwrap() {
             got.push(x);
         }
-        let want: Vec<Sample> = samples
-            .iter()
-            .map(|s| Sample {
-                pressure: None,
-                floor: None,
-                ..*s
-            })
-            .collect();
+        let want = crate::format::trace::as_v1(&samples);
         assert_eq!(got, want);
     }
 

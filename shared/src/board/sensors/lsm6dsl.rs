@@ -325,13 +325,10 @@ impl<I2C: I2c> Lsm6dsl<I2C> {
     }
 
     fn read_register(&mut self, r: u8) -> Result<u8, Error<I2C::Error>> {
-        let mut b = [0u8];
-        self.i2c.write_read(self.address, &[r], &mut b)?;
-        Ok(b[0])
+        Ok(super::read_register(&mut self.i2c, self.address, r)?)
     }
 
     fn write_register(&mut self, r: u8, v: u8) -> Result<(), Error<I2C::Error>> {
-        self.i2c.write(self.address, &[r, v])?;
-        Ok(())
+        Ok(super::write_register(&mut self.i2c, self.address, r, v)?)
     }
 }
