@@ -242,11 +242,16 @@ impl<I2C: I2c> Lps22hb<I2C> {
     }
 
     fn read_register(&mut self, r: u8) -> Result<u8, Error<I2C::Error>> {
-        Ok(super::read_register(&mut self.i2c, self.address, r)?)
+        Ok(super::bus::read_register(&mut self.i2c, self.address, r)?)
     }
 
     fn write_register(&mut self, r: u8, v: u8) -> Result<(), Error<I2C::Error>> {
-        Ok(super::write_register(&mut self.i2c, self.address, r, v)?)
+        Ok(super::bus::write_register(
+            &mut self.i2c,
+            self.address,
+            r,
+            v,
+        )?)
     }
 }
 

@@ -8,35 +8,9 @@
 //! and `magloc predict` runs a trace through [`round_trip`] so that the host
 //! sees exactly the readings the board sees.
 
+pub mod bus;
 pub mod lps22hb;
 pub mod lsm6dsl;
-
-/// One register of the chip at `address`: the drivers' read.
-///
-/// # Errors
-/// The bus's.
-pub(crate) fn read_register<I: embedded_hal::i2c::I2c>(
-    i2c: &mut I,
-    address: u8,
-    r: u8,
-) -> Result<u8, I::Error> {
-    let mut b = [0u8];
-    i2c.write_read(address, &[r], &mut b)?;
-    Ok(b[0])
-}
-
-/// `v` into register `r` of the chip at `address`: the drivers' write.
-///
-/// # Errors
-/// The bus's.
-pub(crate) fn write_register<I: embedded_hal::i2c::I2c>(
-    i2c: &mut I,
-    address: u8,
-    r: u8,
-    v: u8,
-) -> Result<(), I::Error> {
-    i2c.write(address, &[r, v])
-}
 
 /// The board's barometer rate: the pipeline's ([`crate::pipeline::baro::RATE_HZ`]).
 pub const BAROMETER_RATE: lps22hb::DataRate = lps22hb::DataRate::Hz10;
