@@ -21,6 +21,38 @@ use crate::{Error, Real, MAX_BINS, MAX_IMAGE_SIZE};
 
 /// The `q - 1` quantile bin edges of `sorted` (ascending), numpy's
 /// `percentile(..., method='linear')`, into `edges[..q - 1]`.
+/// Sorts `v` ascending in place: a heapsort, no recursion and no
+/// allocation, a few hundred bytes of code where the core slice sort
+/// takes 2.7 KB of the board's flash. The values are finite (checked
+/// before), so the only values that compare equal with other bits are
+/// -0 and +0, whose order the quantiles' comparisons do not see.
+fn heapsort<F: Real>(v: &mut [F]) {
+    fn sift<F: Real>(v: &mut [F], mut root: usize, end: usize) {
+        loop {
+            let mut child = 2 * root + 1;
+            if child >= end {
+                return;
+            }
+            if child + 1 < end && v[child] < v[child + 1] {
+                child += 1;
+            }
+            if v[root] >= v[child] {
+                return;
+            }
+            v.swap(root, child);
+            root = child;
+        }
+    }
+    let n = v.len();
+    for start in (0..n / 2).rev() {
+        sift(v, start, n);
+    }
+    for end in (1..n).rev() {
+        v.swap(0, end);
+        sift(v, 0, end);
+    }
+}
+
 fn quantile_edges<F: Real>(sorted: &[F], q: usize, edges: &mut [F; MAX_BINS]) {
     let n = sorted.len();
     let step = 100.0 / q as f64; // numpy.linspace(0, 100, q + 1): k * step
@@ -85,7 +117,7 @@ pub fn markov_transition_field<F: Real>(
     // 1. Quantile edges, and pyts' removal of (nearly) repeated edges.
     let sorted = &mut scratch[..n];
     sorted.copy_from_slice(series);
-    sorted.sort_unstable_by(|a, b| a.partial_cmp(b).unwrap_or(core::cmp::Ordering::Equal));
+    heapsort(sorted);
     let mut raw = [F::ZERO; MAX_BINS];
     quantile_edges(sorted, bins, &mut raw);
     let mut edges = [F::ZERO; MAX_BINS];
@@ -165,6 +197,26 @@ pub fn markov_transition_field<F: Real>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn heapsort_sorts_as_the_slice_sort_does() {
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        for n in [0usize, 1, 2, 3, 7, 64, 351] {
+            let mut v: std::vec::Vec<f32> = (0..n)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    // Repeats too: a few hundred distinct values.
+                    ((state % 300) as f32 - 150.0) * 0.25
+                })
+                .collect();
+            let mut want = v.clone();
+            want.sort_by(f32::total_cmp);
+            heapsort(&mut v);
+            assert_eq!(v, want, "n = {n}");
+        }
+    }
 
     #[test]
     fn constant_window_is_all_ones() {
