@@ -428,11 +428,12 @@ impl Pipeline {
         None
     }
 
-    /// The end-of-run report: memory, health, instructions per update,
-    /// and (with the sampling side's `lost` and `duty`, whose sampling
-    /// total it brings up to date) time: lost readings, the queue, time
-    /// awake at `clock_hz` (ticks a second of the board being modelled).
-    pub fn report(&self, lost: &Lost, duty: &mut Duty, clock_hz: u32) {
+    /// The end-of-run report: memory, health, `loc`'s pressures,
+    /// instructions per update, and (with the sampling side's `lost` and
+    /// `duty`, whose sampling total it brings up to date) time: lost
+    /// readings, the queue, time awake at `clock_hz` (ticks a second of the
+    /// board being modelled).
+    pub fn report(&self, loc: &BoardLocator<'_>, lost: &Lost, duty: &mut Duty, clock_hz: u32) {
         duty.update_sampling();
         let per = |v: u64| {
             if self.fixes > 0 {
@@ -451,6 +452,12 @@ impl Pipeline {
             self.inference_stack.unwrap_or(0)
         );
         defmt::println!("health: {}", self.health.counters);
+        let b = loc.barometer();
+        defmt::println!(
+            "pressure: {=u32} taken, {=u32} refused (not a number, or outside the barometer's 260 to 1260 hPa)",
+            b.readings,
+            b.refused
+        );
         defmt::println!(
             "done: {=u32} readings, {=u32} fixes, {=u32} errors; instructions per update: mean {=u64}, max {=u64} (transforms {=u64}, CNN {=u64}, head {=u64}, path filter {=u64}); the readings between two updates {=u64}",
             self.readings,

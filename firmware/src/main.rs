@@ -530,7 +530,7 @@ mod app {
             .shared
             .sampler
             .lock(|s| s.as_ref().map(|s| s.lost()).unwrap_or_default());
-        pipeline.report(&lost, &mut duty, args.clock_hz);
+        pipeline.report(&loc, &lost, &mut duty, args.clock_hz);
         finish(status)
     }
 

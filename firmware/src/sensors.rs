@@ -50,9 +50,7 @@ pub struct Sensors<'a, B: I2c> {
     mag: Agr<'a, B>,
     baro: Option<Lps22hb<CriticalSectionDevice<'a, B>>>,
     /// Barometer reads that failed (the reading went on without pressure).
-    pub baro_failures: u32,
-    /// Pressures the barometer overwrote before they were read.
-    pub baro_overruns: u32,
+    baro_failures: u32,
 }
 
 /// One reading, with the barometer's pressure (hPa) when it had a new one.
@@ -108,13 +106,7 @@ impl<'a, B: I2c> Sensors<'a, B> {
             mag,
             baro,
             baro_failures: 0,
-            baro_overruns: 0,
         })
-    }
-
-    /// Whether the barometer answered at start.
-    pub fn has_barometer(&self) -> bool {
-        self.baro.is_some()
     }
 
     /// Waits for new data from both chips and reads one reading.
@@ -138,8 +130,8 @@ impl<'a, B: I2c> Sensors<'a, B> {
     /// data (with whether the magnetometer says it overwrote a reading
     /// nobody read), `None` when one has not. With the reading, the
     /// barometer's pressure when it has a new one; a barometer that fails
-    /// is counted ([`Sensors::baro_failures`], the first few reported)
-    /// and the reading goes on without it.
+    /// is counted (the first three failures reported) and the reading goes
+    /// on without it.
     ///
     /// # Errors
     /// The IMU's and the magnetometer's.
@@ -170,9 +162,6 @@ impl<'a, B: I2c> Sensors<'a, B> {
     fn pressure(&mut self) -> Option<f32> {
         let baro = self.baro.as_mut()?;
         let read = baro.status().and_then(|s| {
-            if s.overrun {
-                self.baro_overruns += 1;
-            }
             if s.ready {
                 baro.read_hpa().map(Some)
             } else {

@@ -283,7 +283,7 @@ pub fn run(
         .into_iter()
         .chain(
             model
-                .start_floor
+                .start_floor()
                 .map(magloc_shared::board::contract::floor_arg),
         )
         .chain([store])
@@ -321,6 +321,7 @@ pub fn run(
         } else if [
             "memory:",
             "health:",
+            "pressure:",
             "using slot",
             "pipeline state",
             "signature:",

@@ -79,7 +79,7 @@ impl BuildingConfig {
     /// refuses (`magloc_shared::pipeline::baro::Floors::is_valid`: 1 to 16,
     /// numbers rising, levels finite and rising at least 1.5 m a floor).
     pub fn levels(&self) -> Result<Vec<(i16, f32)>> {
-        use magloc_shared::pipeline::baro::{Floors, MAX_FLOORS, MIN_FLOOR_M};
+        use magloc_shared::pipeline::baro::{Floors, FloorsFault, MAX_FLOORS, MIN_FLOOR_M};
         let levels: Vec<f32> = match (&self.levels_m, self.floor_height_m) {
             (Some(l), None) => {
                 if l.len() != self.floors.len() {
@@ -103,34 +103,31 @@ impl BuildingConfig {
             (None, None) => bail!("building: give levels_m (one a floor) or floor_height_m"),
         };
         let out: Vec<(i16, f32)> = self.floors.iter().copied().zip(levels).collect();
-        if out.is_empty() || out.len() > MAX_FLOORS {
-            bail!(
-                "building.floors: {} floors, not 1 to {MAX_FLOORS}",
-                out.len()
-            );
-        }
-        for w in out.windows(2) {
-            if w[1].0 <= w[0].0 {
-                bail!(
-                    "building.floors: {} after {}: by number upwards",
-                    w[1].0,
-                    w[0].0
-                );
-            }
-            let rise = w[1].1 - w[0].1;
-            if rise.is_nan() || rise < MIN_FLOOR_M {
-                bail!(
-                    "building.levels_m: floor {} at {} m, floor {} at {} m: levels rise at least {MIN_FLOOR_M} m a floor",
-                    w[0].0,
-                    w[0].1,
-                    w[1].0,
-                    w[1].1
-                );
-            }
-        }
         let rec = Floors::encode(&out);
-        if !(Floors { records: &rec }).is_valid(out[0].0) {
-            bail!("building.levels_m: a level not finite or beyond 1 km");
+        match (Floors { records: &rec }).fault(None) {
+            None => {}
+            Some(FloorsFault::Count(n)) => {
+                bail!("building.floors: {n} floors, not 1 to {MAX_FLOORS}")
+            }
+            Some(FloorsFault::Order(k)) => bail!(
+                "building.floors: {} after {}: by number upwards",
+                out[k].0,
+                out[k - 1].0
+            ),
+            Some(FloorsFault::Rise(k)) => bail!(
+                "building.levels_m: floor {} at {} m, floor {} at {} m: levels rise at least {MIN_FLOOR_M} m a floor",
+                out[k - 1].0,
+                out[k - 1].1,
+                out[k].0,
+                out[k].1
+            ),
+            Some(FloorsFault::Level(k)) => bail!(
+                "building.levels_m: floor {} at {} m: a level not finite or beyond 1 km",
+                out[k].0,
+                out[k].1
+            ),
+            // Whole records, and no own floor asked for: not found here.
+            Some(f @ (FloorsFault::Partial | FloorsFault::Own(_))) => bail!("building: {f:?}"),
         }
         Ok(out)
     }

@@ -287,8 +287,8 @@ pub struct QuantModel {
     /// `magloc verify` and the board verify).
     pub signed: Option<(u32, magloc_shared::format::signature::KeyId)>,
     /// The floor walks start on, where the file names the building's
-    /// floors (None: the survey's); `--start-floor`.
-    pub start_floor: Option<i16>,
+    /// floors (None: the survey's); [`QuantModel::set_start_floor`].
+    start_floor: Option<i16>,
 }
 
 /// Either kind of model `magloc predict` and `magloc eval` take.
@@ -447,6 +447,35 @@ impl QuantModel {
         })
     }
 
+    /// Walks start on floor `f` (`--start-floor`), one the file names.
+    ///
+    /// # Errors
+    /// A file that names no floor `f`, saying which it names.
+    pub fn set_start_floor(&mut self, f: i16) -> Result<()> {
+        let named: Vec<i16> = self
+            .weights()
+            .floors
+            .map(|fl| fl.iter().map(|(g, _)| g).collect())
+            .unwrap_or_default();
+        anyhow::ensure!(
+            named.contains(&f),
+            "--start-floor {f}: the weight file {} names {}; nothing run, nothing written",
+            self.path.display(),
+            if named.is_empty() {
+                "no floors (its config has no [building])".to_string()
+            } else {
+                format!("the floors {named:?}")
+            }
+        );
+        self.start_floor = Some(f);
+        Ok(())
+    }
+
+    /// The floor walks start on, where set ([`QuantModel::set_start_floor`]).
+    pub fn start_floor(&self) -> Option<i16> {
+        self.start_floor
+    }
+
     /// The decoded weights.
     pub fn weights(&self) -> magloc_shared::format::weights::Weights<'_> {
         magloc_shared::format::weights::Weights::from_bytes(&self.bytes).expect("checked by load")
@@ -533,21 +562,8 @@ impl QuantModel {
                 loc.clear_start();
             }
             if let Some(f) = self.start_floor {
-                anyhow::ensure!(
-                    loc.set_start_floor(f),
-                    "--start-floor {f}: the weight file {} names no floor {f}{}",
-                    w.name,
-                    match w.floors {
-                        None => " (it names no floors: its config has no [building])".to_string(),
-                        Some(fl) => format!(
-                            " (its floors: {:?})",
-                            (0..fl.len())
-                                .filter_map(|k| fl.get(k))
-                                .map(|g| g.0)
-                                .collect::<Vec<_>>()
-                        ),
-                    }
-                );
+                // Checked by set_start_floor against these weights.
+                anyhow::ensure!(loc.set_start_floor(f), "the weights name no floor {f}");
             }
             let mut refused = 0usize;
             // The board's checks: readings it would drop are dropped here too.
@@ -610,6 +626,15 @@ impl QuantModel {
                 eprintln!(
                     "warning: {}: {refused} readings refused (NaN or infinite); each restarted the window",
                     t.recording
+                );
+            }
+            let b = loc.barometer();
+            if b.refused > 0 {
+                eprintln!(
+                    "warning: {}: {} of {} pressures refused (not a number, or outside the barometer's 260 to 1260 hPa); the height goes on from the others",
+                    t.recording,
+                    b.refused,
+                    b.refused + b.readings
                 );
             }
             let c = health.counters;

@@ -198,7 +198,7 @@ fn the_barometer_is_read_on_the_board_and_its_height_follows_the_floors() {
     // Told the walk starts on floor -1 (`--start-floor`, the board's
     // `floor=`), both start there.
     let mut b = b;
-    b.start_floor = Some(-1);
+    b.set_start_floor(-1).unwrap();
     same_bits(&b, &traces, Start::Noisy);
     let (ds, _) = b
         .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)

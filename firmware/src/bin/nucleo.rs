@@ -262,7 +262,7 @@ mod app {
                 .shared
                 .sampler
                 .lock(|s| s.as_ref().map(|s| s.lost()).unwrap_or_default());
-            pipeline.report(&lost, &mut duty, SYSCLK_HZ);
+            pipeline.report(&loc, &lost, &mut duty, SYSCLK_HZ);
         }
     }
 }

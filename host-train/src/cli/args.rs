@@ -184,57 +184,22 @@ pub(crate) fn usize_in(
 }
 
 /// `--start-floor F` on `m`: a weight file that names its building's
-/// floors, one of them `F`.
+/// floors, one of them `F` ([`magloc_train::inference::QuantModel::set_start_floor`]).
 ///
 /// # Errors
 /// A model directory (a network alone says no floor), or a file that
-/// names no floor `F` ([`set_start_floor_of`]).
+/// names no floor `F`.
 pub fn set_start_floor(
     m: &mut magloc_train::inference::AnyModel,
     floor: Option<i16>,
 ) -> anyhow::Result<()> {
     match (m, floor) {
         (_, None) => Ok(()),
-        (magloc_train::inference::AnyModel::Int8(q), f) => set_start_floor_of(q, f),
+        (magloc_train::inference::AnyModel::Int8(q), Some(f)) => q.set_start_floor(f),
         (magloc_train::inference::AnyModel::Float(_), Some(f)) => anyhow::bail!(
             "--start-floor {f}: a model directory says no floor; give a weight file whose config names its building's floors"
         ),
     }
-}
-
-/// `--start-floor F` on the weight file `q`.
-///
-/// # Errors
-/// A file that names no floor `F`, saying which it names.
-pub fn set_start_floor_of(
-    q: &mut magloc_train::inference::QuantModel,
-    floor: Option<i16>,
-) -> anyhow::Result<()> {
-    let Some(f) = floor else {
-        return Ok(());
-    };
-    let w = q.weights();
-    let named: Vec<i16> = w
-        .floors
-        .map(|fl| {
-            (0..fl.len())
-                .filter_map(|k| fl.get(k))
-                .map(|g| g.0)
-                .collect()
-        })
-        .unwrap_or_default();
-    anyhow::ensure!(
-        named.contains(&f),
-        "--start-floor {f}: the weight file {} names {}; nothing run, nothing written",
-        q.path.display(),
-        if named.is_empty() {
-            "no floors (its config has no [building])".to_string()
-        } else {
-            format!("the floors {named:?}")
-        }
-    );
-    q.start_floor = Some(f);
-    Ok(())
 }
 
 #[cfg(test)]

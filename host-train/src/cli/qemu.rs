@@ -75,7 +75,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (weights, output, elf) = (weights.as_path(), output.as_path(), elf.as_deref());
     use magloc_train::inference::{write_predictions, QuantModel, Report};
     let mut m = QuantModel::load(weights)?;
-    super::args::set_start_floor_of(&mut m, start_floor)?;
+    if let Some(f) = start_floor {
+        m.set_start_floor(f)?;
+    }
     if let Some(why) = m.board_misfit() {
         anyhow::bail!(
             "{}: the board cannot run this file ({why}); nothing run, nothing written",

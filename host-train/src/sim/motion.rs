@@ -658,23 +658,15 @@ pub fn traverse(
         (pos, r)
     };
     // The field where the walker is: its floor's building, in the floor's
-    // own heights; in a moving lift, the two floors' blended.
-    let field_at = |t: f64, p: &Vector3<f64>| -> Vector3<f64> {
-        let (from, to, a) = timeline.at(t).blend;
+    // own heights; in a moving lift, the two floors' blended (`blend`,
+    // [`Where::blend`]).
+    let field_at = |(from, to, a): (usize, usize, f64), p: &Vector3<f64>| -> Vector3<f64> {
         let level = |f: usize| f as f64 * levels.height_m;
         let one = |f: usize| Vector3::from(levels.floors[f].field([p.x, p.y, p.z - level(f)]));
         if from == to {
             one(from)
         } else {
             one(from) * (1.0 - a) + one(to) * a
-        }
-    };
-    let floor_at = |t: f64| -> usize {
-        let (from, to, a) = timeline.at(t).blend;
-        if a > 0.5 {
-            to
-        } else {
-            from
         }
     };
     let bias =
@@ -700,7 +692,8 @@ pub fn traverse(
         let accel = if t < h { Vector3::zeros() } else { accel };
         let specific = r.inverse() * (accel + Vector3::new(0.0, 0.0, G as f64));
         let omega = (rm.inverse() * rp).scaled_axis() / dt;
-        let field = field_at(t, &p);
+        let blend = timeline.at(t).blend;
+        let field = field_at(blend, &p);
         let mut m = r.inverse() * field;
         if let Carrier::Robot(fp) = carrier {
             m = fp.apply(m, speed);
@@ -718,7 +711,8 @@ pub fn traverse(
             orientation: Some([q.w as f32, q.i as f32, q.j as f32, q.k as f32]),
             position: Some([p.x as f32, p.y as f32]),
             pressure: Some(quant(hpa, PRESSURE_LSB_HPA) as f32),
-            floor: Some(floor_at(t) as i16),
+            // The floor nearer in height.
+            floor: Some(if blend.2 > 0.5 { blend.1 } else { blend.0 } as i16),
         });
     }
     out

@@ -118,6 +118,24 @@ pub struct Floors<'a> {
 /// The least rise from one floor to the next, metres.
 pub const MIN_FLOOR_M: f32 = 1.5;
 
+/// What [`Floors::fault`] found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum FloorsFault {
+    /// The bytes end inside a record.
+    Partial,
+    /// Not 1 to [`MAX_FLOORS`] floors: how many.
+    Count(usize),
+    /// Floor `k`'s level is not finite, or beyond 1 km.
+    Level(usize),
+    /// Floor `k`'s number is not above floor `k - 1`'s.
+    Order(usize),
+    /// Floor `k` is less than [`MIN_FLOOR_M`] above floor `k - 1`.
+    Rise(usize),
+    /// The file's own floor is not among them.
+    Own(i16),
+}
+
 impl Floors<'_> {
     /// Floors named.
     pub fn len(&self) -> usize {
@@ -138,37 +156,51 @@ impl Floors<'_> {
         ))
     }
 
-    /// The level of floor `floor`.
-    pub fn level_of(&self, floor: i16) -> Option<f32> {
-        (0..self.len())
-            .filter_map(|k| self.get(k))
-            .find(|(f, _)| *f == floor)
-            .map(|(_, l)| l)
+    /// Every floor in turn: its number and level.
+    pub fn iter(&self) -> impl Iterator<Item = (i16, f32)> + '_ {
+        (0..self.len()).filter_map(|k| self.get(k))
     }
 
-    /// Whether the records are whole, 1 to [`MAX_FLOORS`] floors, by number
-    /// upwards, levels finite (within 1 km) and rising at least
-    /// [`MIN_FLOOR_M`] a floor, and `own` among them.
-    pub fn is_valid(&self, own: i16) -> bool {
-        if self.records.len() % 6 != 0 || self.is_empty() || self.len() > MAX_FLOORS {
-            return false;
+    /// The level of floor `floor`.
+    pub fn level_of(&self, floor: i16) -> Option<f32> {
+        self.iter().find(|(f, _)| *f == floor).map(|(_, l)| l)
+    }
+
+    /// What is wrong with the records, if anything: whole records, 1 to
+    /// [`MAX_FLOORS`] floors, by number upwards, levels finite (within
+    /// 1 km) and rising at least [`MIN_FLOOR_M`] a floor, and `own`, where
+    /// given, among them.
+    pub fn fault(&self, own: Option<i16>) -> Option<FloorsFault> {
+        if self.records.len() % 6 != 0 {
+            return Some(FloorsFault::Partial);
+        }
+        if self.is_empty() || self.len() > MAX_FLOORS {
+            return Some(FloorsFault::Count(self.len()));
         }
         let mut prev: Option<(i16, f32)> = None;
-        for k in 0..self.len() {
-            let Some((f, l)) = self.get(k) else {
-                return false;
-            };
+        for (k, (f, l)) in self.iter().enumerate() {
             if !(l.is_finite() && l.abs() <= 1000.0) {
-                return false;
+                return Some(FloorsFault::Level(k));
             }
             if let Some((pf, pl)) = prev {
-                if f <= pf || l - pl < MIN_FLOOR_M {
-                    return false;
+                if f <= pf {
+                    return Some(FloorsFault::Order(k));
+                }
+                if l - pl < MIN_FLOOR_M {
+                    return Some(FloorsFault::Rise(k));
                 }
             }
             prev = Some((f, l));
         }
-        self.level_of(own).is_some()
+        match own {
+            Some(own) if self.level_of(own).is_none() => Some(FloorsFault::Own(own)),
+            _ => None,
+        }
+    }
+
+    /// Whether [`Floors::fault`] finds nothing, `own` among the floors.
+    pub fn is_valid(&self, own: i16) -> bool {
+        self.fault(Some(own)).is_none()
     }
 
     /// The records of `floors` (number, level), as the host writes them.
@@ -208,7 +240,7 @@ impl FloorTracker {
             return self.floor;
         };
         let mut best = (self.floor, (level - here).abs());
-        for (f, l) in (0..floors.len()).filter_map(|k| floors.get(k)) {
+        for (f, l) in floors.iter() {
             let d = (level - l).abs();
             if d < best.1 {
                 best = (f, d);
@@ -289,6 +321,23 @@ mod tests {
             assert!(!Floors { records: &bad }.is_valid(0), "{bad:?}");
         }
         assert!(!Floors { records: &ok[..5] }.is_valid(0));
+        // What each refusal is.
+        let fault = |v: &[(i16, f32)]| {
+            Floors {
+                records: &floors(v),
+            }
+            .fault(None)
+        };
+        assert_eq!(fault(&[(0, 0.0), (-1, -3.5)]), Some(FloorsFault::Order(1)));
+        assert_eq!(fault(&[(0, 0.0), (1, 1.0)]), Some(FloorsFault::Rise(1)));
+        assert_eq!(fault(&[(0, f32::NAN)]), Some(FloorsFault::Level(0)));
+        assert_eq!(fault(&[]), Some(FloorsFault::Count(0)));
+        assert_eq!(
+            Floors { records: &ok[..5] }.fault(None),
+            Some(FloorsFault::Partial)
+        );
+        assert_eq!(f.fault(Some(1)), Some(FloorsFault::Own(1)));
+        assert_eq!(f.fault(None), None);
         let many: std::vec::Vec<(i16, f32)> = (0..17).map(|k| (k, 3.0 * k as f32)).collect();
         assert!(!Floors {
             records: &floors(&many)

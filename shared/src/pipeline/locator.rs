@@ -597,7 +597,7 @@ impl<
     /// floors (the survey's floor until this is called); false, and
     /// nothing changed, for a floor they do not name.
     pub fn set_start_floor(&mut self, floor: i16) -> bool {
-        match self.w.floors.and_then(|f| FloorTracker::new(&f, floor)) {
+        match floor_tracker(&self.w, Some(floor)) {
             Some(t) => {
                 self.start_floor = Some(floor);
                 self.floor = Some(t);
