@@ -41,6 +41,7 @@ pub fn report_fix(reading: u32, fix: &magloc_shared::pipeline::locator::Fix, deg
         position: fix.position,
         height_m: fix.height_m,
         floor: fix.floor,
+        unmapped: fix.unmapped,
         degraded,
     };
     let [x, y] = line.bits();

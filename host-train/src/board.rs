@@ -29,6 +29,8 @@ pub struct BoardRun {
     pub heights: Vec<Option<f32>>,
     /// The floor at each fix, where the weights name floors.
     pub floors: Vec<Option<i16>>,
+    /// Whether each fix's floor has no map (the steps alone).
+    pub unmapped: Vec<bool>,
     /// The firmware's summary line.
     pub summary: String,
     /// Warnings and errors the firmware logged.
@@ -297,6 +299,7 @@ pub fn run(
         fixes: Vec::new(),
         heights: Vec::new(),
         floors: Vec::new(),
+        unmapped: Vec::new(),
         summary: String::new(),
         problems: Vec::new(),
         notes: Vec::new(),
@@ -310,6 +313,7 @@ pub fn run(
             run.fixes.push((f.reading, f.position));
             run.heights.push(f.height_m);
             run.floors.push(f.floor);
+            run.unmapped.push(f.unmapped);
         } else if let Some(r) = Realtime::parse(&line.message) {
             run.realtime = Some(r);
             run.notes.push(line.message.clone());
@@ -438,6 +442,7 @@ pub fn as_dataset(traces: &[OwnedTrace], runs: &[BoardRun]) -> (Dataset, Vec<[f3
                 height_m: r.heights.get(i).copied().flatten(),
                 floor: r.floors.get(i).copied().flatten(),
                 true_floor: s.floor,
+                unmapped: r.unmapped.get(i).copied().unwrap_or(false),
             });
             pred.push(p);
         }

@@ -68,6 +68,14 @@ pub struct BuildingConfig {
     pub floor_height_m: Option<f32>,
     /// Each floor's level, metres, in the order of `floors`.
     pub levels_m: Option<Vec<f32>>,
+    /// The building's other floors that have a survey: each floor's own
+    /// config (relative to this one's folder), whose default localiser's
+    /// map goes into this config's weight file beside its own (version
+    /// 13, [`magloc_shared::format::weights::Storeys`]). A floor of
+    /// `floors` with no config here has no map: the board carries the
+    /// walker there by steps.
+    #[serde(default)]
+    pub maps: Vec<PathBuf>,
 }
 
 impl BuildingConfig {

@@ -55,6 +55,9 @@ pub struct Window {
     pub floor: Option<i16>,
     /// The ground-truth floor at its end, where the trace names one a sample.
     pub true_floor: Option<i16>,
+    /// Whether the run's floor has no map in the weights (the position is
+    /// dead reckoning by steps).
+    pub unmapped: bool,
 }
 
 /// A trace's windows, in time order.
@@ -271,6 +274,7 @@ impl Dataset {
                         height_m: None,
                         floor: None,
                         true_floor: t.samples[end].floor,
+                        unmapped: false,
                     });
                 }
                 end += f.step;

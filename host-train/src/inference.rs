@@ -615,6 +615,7 @@ impl QuantModel {
                             height_m: fix.height_m,
                             floor: fix.floor,
                             true_floor: t.samples[end].floor,
+                            unmapped: fix.unmapped,
                         });
                         pred.push(fix.position);
                     }
@@ -803,7 +804,9 @@ pub fn read_inputs(
 
 /// Writes `trace,t,x,y` (and `lat,lon` where the trace has an origin, and
 /// `height_m`, the barometer's height above the walk's start, and
-/// `floor`, where a window has one) for every window.
+/// `floor` and `unmapped` (1 where the floor has no map and the position
+/// is the steps' alone, else 0), where a window has a floor) for every
+/// window.
 ///
 /// # Errors
 /// I/O errors with the path.
@@ -819,14 +822,15 @@ pub fn write_predictions(
         let floor = ds.windows.iter().any(|w| w.floor.is_some());
         writeln!(
             w,
-            "{}{}{}",
+            "{}{}{}{}",
             if geo {
                 "trace,t,x,y,lat,lon"
             } else {
                 "trace,t,x,y"
             },
             if height { ",height_m" } else { "" },
-            if floor { ",floor" } else { "" }
+            if floor { ",floor" } else { "" },
+            if floor { ",unmapped" } else { "" }
         )?;
         for (win, p) in ds.windows.iter().zip(pred) {
             let t = &traces[win.trace];
@@ -851,6 +855,7 @@ pub fn write_predictions(
                 if let Some(f) = win.floor {
                     line.push_str(&f.to_string());
                 }
+                line.push_str(if win.unmapped { ",1" } else { ",0" });
             }
             writeln!(w, "{line}")?;
         }
@@ -885,6 +890,14 @@ pub struct FloorShare {
     /// The mean position error over those on the right floor (with
     /// ground-truth positions), metres.
     pub error_on_right_m: f64,
+    /// Of those on the right floor, where the weights have no map of it
+    /// (the steps alone), and their mean error (0 where there are none).
+    pub unmapped: usize,
+    /// The mean error on the right floor where it has a map (as
+    /// `error_on_right_m` where every floor has one), metres.
+    pub error_on_mapped_m: f64,
+    /// The mean error on the right floor where it has none, metres.
+    pub error_on_unmapped_m: f64,
 }
 
 impl FloorShare {
@@ -892,6 +905,33 @@ impl FloorShare {
     pub fn share(&self) -> f64 {
         self.right as f64 / self.scored.max(1) as f64
     }
+
+    /// The sentence the reports give: the share, the error on the right
+    /// floor, and where some floors have no map, the error on each kind.
+    pub fn sentence(&self, of: &str) -> String {
+        let mut s = format!(
+            "right floor at {} of {} {of} ({:.1}%); on it, a mean error of {:.2} m",
+            self.right,
+            self.scored,
+            100.0 * self.share(),
+            self.error_on_right_m
+        );
+        if self.unmapped > 0 {
+            s.push_str(&format!(
+                " ({:.2} m at {} on floors with a map, {:.2} m at {} on floors without one, by steps alone)",
+                self.error_on_mapped_m,
+                self.right - self.unmapped,
+                self.error_on_unmapped_m,
+                self.unmapped
+            ));
+        }
+        s
+    }
+}
+
+/// The mean of `v` (0 for none).
+fn mean_of(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 impl Report {
@@ -912,7 +952,8 @@ impl Report {
             all.extend(d.iter().copied());
             per_trace.push((tw.name.clone(), Errors::of_distances(&d)));
         }
-        let (mut scored, mut right, mut on_right) = (0, 0, Vec::new());
+        let (mut scored, mut right, mut unmapped) = (0, 0, 0);
+        let (mut on_right, mut mapped, mut steps) = (Vec::new(), Vec::new(), Vec::new());
         for (w, p) in ds.windows.iter().zip(pred) {
             let (Some(f), Some(t)) = (w.floor, w.true_floor) else {
                 continue;
@@ -920,15 +961,21 @@ impl Report {
             scored += 1;
             if f == t {
                 right += 1;
+                unmapped += usize::from(w.unmapped);
                 if !w.target[0].is_nan() {
-                    on_right.push(((p[0] - w.target[0]) as f64).hypot((p[1] - w.target[1]) as f64));
+                    let e = ((p[0] - w.target[0]) as f64).hypot((p[1] - w.target[1]) as f64);
+                    on_right.push(e);
+                    if w.unmapped { &mut steps } else { &mut mapped }.push(e);
                 }
             }
         }
         let floors = (scored > 0).then(|| FloorShare {
             scored,
             right,
-            error_on_right_m: on_right.iter().sum::<f64>() / on_right.len().max(1) as f64,
+            error_on_right_m: mean_of(&on_right),
+            unmapped,
+            error_on_mapped_m: mean_of(&mapped),
+            error_on_unmapped_m: mean_of(&steps),
         });
         Report {
             model: model.into(),
@@ -954,13 +1001,8 @@ impl Report {
             ));
         }
         if let Some(f) = &self.floors {
-            s.push_str(&format!(
-                "\nRight floor at {} of {} windows ({:.1}%); on it, a mean error of {:.2} m.\n",
-                f.right,
-                f.scored,
-                100.0 * f.share(),
-                f.error_on_right_m
-            ));
+            let line = f.sentence("windows");
+            s.push_str(&format!("\nR{}.\n", &line[1..]));
         }
         s
     }

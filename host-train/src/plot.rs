@@ -632,6 +632,7 @@ mod panel_tests {
             height_m: None,
             floor,
             true_floor: floor,
+            unmapped: false,
         }
     }
 

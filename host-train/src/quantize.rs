@@ -363,6 +363,8 @@ pub fn export(
         site: None,
         place_map: None,
         floors: None,
+        storeys: None,
+        climb: None,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;
@@ -412,6 +414,8 @@ pub fn export_localiser(
         site: None,
         place_map,
         floors: None,
+        storeys: None,
+        climb: None,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;

@@ -35,6 +35,37 @@ pub struct SiteInfo {
     /// empty without one), written beside the site (version 12).
     #[serde(default)]
     pub floors: Vec<(i16, f32)>,
+    /// The spread of the barometer's climb rate on the survey's walks, all
+    /// on their floor (m/s; [`flat_climb_sigma`]), where the building's
+    /// floors are named and the survey has pressure: steps on stairs
+    /// (version 13).
+    #[serde(default)]
+    pub climb_sigma_mps: Option<f32>,
+}
+
+/// The spread (root mean square) of the barometer's climb rate over
+/// walks `tr`, as the board computes it
+/// ([`magloc_shared::pipeline::baro::Barometer::climb_mps`], each walk's
+/// pressures taken at the board's rate as the host replays them); `None`
+/// where no walk has a second of pressures to give one.
+pub fn flat_climb_sigma(tr: &[OwnedTrace]) -> Option<f32> {
+    use magloc_shared::board::sensors::{barometer_due, lps22hb, BAROMETER_RATE};
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for t in tr {
+        let mut b = magloc_shared::pipeline::baro::Barometer::new();
+        for (k, s) in t.samples.iter().enumerate() {
+            let Some(p) = s.pressure else { continue };
+            if barometer_due(k as u32, t.sample_rate_hz, BAROMETER_RATE.hz())
+                && b.push(lps22hb::round_trip(p))
+            {
+                if let Some(v) = b.climb_mps() {
+                    sum += f64::from(v) * f64::from(v);
+                    n += 1;
+                }
+            }
+        }
+    }
+    (n > 0).then(|| (sum / n as f64).sqrt() as f32)
 }
 
 impl SiteInfo {
@@ -79,6 +110,7 @@ impl SiteInfo {
             floor: first.floor,
             area,
             floors: Vec::new(),
+            climb_sigma_mps: None,
         })
     }
 
@@ -98,6 +130,7 @@ impl SiteInfo {
             floor: s.floor,
             area: s.area,
             floors: Vec::new(),
+            climb_sigma_mps: None,
         }
     }
 
@@ -107,7 +140,11 @@ impl SiteInfo {
     /// # Errors
     /// The building's levels', or a survey floor the building does not
     /// name (or a survey that names none).
-    pub fn in_building(mut self, cfg: &crate::config::Config) -> Result<SiteInfo> {
+    pub fn in_building(
+        mut self,
+        cfg: &crate::config::Config,
+        tr: &[OwnedTrace],
+    ) -> Result<SiteInfo> {
         let Some(b) = &cfg.building else {
             return Ok(self);
         };
@@ -123,6 +160,7 @@ impl SiteInfo {
             ),
         }
         self.floors = floors;
+        self.climb_sigma_mps = flat_climb_sigma(tr);
         Ok(self)
     }
 
@@ -151,6 +189,12 @@ pub fn stamp(bytes: &[u8], site: &SiteInfo) -> Result<Vec<u8>> {
     let records = magloc_shared::pipeline::baro::Floors::encode(&site.floors);
     w.floors = (!site.floors.is_empty())
         .then_some(magloc_shared::pipeline::baro::Floors { records: &records });
+    w.climb = site
+        .climb_sigma_mps
+        .filter(|_| w.floors.is_some())
+        .map(|s| magloc_shared::pipeline::baro::Climb {
+            flat_sigma_mps: s.clamp(0.001, 1.0),
+        });
     w.version = w.layout_version();
     let out = w.to_bytes().context("encoding the weight file")?;
     Weights::from_bytes(&out)
@@ -286,7 +330,9 @@ pub fn check_start(start: Option<[f32; 2]>, frame: &Frame) -> Result<()> {
 
 /// Moves every position of `t` from the frame at `from` into the frame at
 /// `to` (through latitude and longitude), and makes `to` its origin.
-fn reproject(t: &mut OwnedTrace, from: Geodetic, to: Geodetic) {
+/// Brings `t`'s positions and reference points from the frame of origin
+/// `from` into the frame of origin `to` (and says `to` is its origin).
+pub fn reproject(t: &mut OwnedTrace, from: Geodetic, to: Geodetic) {
     let map = |p: [f64; 2]| {
         let g = crate::geo::to_geodetic(from, p[0], p[1]);
         crate::geo::to_local(to, g.lat, g.lon)

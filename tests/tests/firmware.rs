@@ -206,6 +206,66 @@ fn the_barometer_is_read_on_the_board_and_its_height_follows_the_floors() {
     assert_eq!(ds.windows[0].floor, Some(-1));
 }
 
+/// The building's weight file (`configs/ipin-building.toml`, version 13):
+/// floor 0's and floor -2's place maps in one file, floor -1 with none.
+/// On the multi-floor walk, board and host move to the other floor's map
+/// when the barometer says the floor changed, and on floor -1 carry the
+/// walker by steps alone, each fix saying `unmapped` there and nowhere
+/// else (from the fix after the one that says the new floor: the map
+/// changes from the next reading on); both bit for bit (positions, heights, floors, the flag). The
+/// error on the right floor, measured: 3.5 m (1.9 m on floor 0, 1.6 m on
+/// floor -2, 5.2 m by steps on floor -1); without steps on stairs the
+/// steps overshoot the flights two to one (13.9 m).
+#[test]
+fn a_building_s_floors_are_followed_on_the_board_from_map_to_map() {
+    let dir = tempfile::tempdir().unwrap();
+    // Floor -2's config beside the building's, as the building names it.
+    let minus2 = std::fs::read_to_string(repo_root().join("configs/ipin-floor-2.toml")).unwrap();
+    let minus2 = minus2.replacen("[data]", &format!("[data]\nroot = {:?}", data()), 1);
+    std::fs::write(dir.path().join("ipin-floor-2.toml"), minus2).unwrap();
+    let b = localiser("ipin-building.toml", Localiser::Places, dir.path());
+    let w = b.weights();
+    assert_eq!(w.version, 13);
+    assert!(w.place_map.is_some());
+    let storeys = w.storeys.expect("floor -2's map");
+    assert_eq!(storeys.len(), 1);
+    assert!(storeys.find(-2).unwrap().place_map.is_some());
+    let climb = w.climb.expect("the survey has pressure");
+    assert!(
+        climb.flat_sigma_mps > 0.01 && climb.flat_sigma_mps < 0.2,
+        "{climb:?}"
+    );
+    let path =
+        data().join("ipin2023-track3/multi-floor/IPIN2023_T3_TrainingTrial51_repetition02.txt");
+    let traces = [recording(Format::Ipin, &path, &b)];
+    let (bds, _, runs) =
+        magloc_train::board::predict(&b, elf(), &traces, Start::Noisy, Duration::from_secs(300))
+            .unwrap();
+    same_bits(&b, &traces, Start::Noisy);
+    let (ds, pred) = b
+        .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    for (k, (h, bw)) in ds.windows.iter().zip(&bds.windows).enumerate() {
+        assert_eq!(h.unmapped, bw.unmapped, "fix {k}");
+        // Steps alone exactly where the floor has no map: from the fix
+        // after the one that first says the floor (the map changes from
+        // the next reading on).
+        let changed = k > 0 && ds.windows[k - 1].floor != h.floor;
+        if !changed {
+            assert_eq!(h.unmapped, h.floor == Some(-1), "fix {k}: {:?}", h.floor);
+        }
+    }
+    assert!(runs[0].unmapped.iter().any(|u| *u));
+    let r = magloc_train::inference::Report::of("building", &ds, &pred);
+    let f = r.floors.expect("floors said and known");
+    assert!(f.share() > 0.85, "{f:?}");
+    assert!(f.unmapped > 50, "{f:?}");
+    // The maps hold the walker where it has them; steps on stairs carry it
+    // between them.
+    assert!(f.error_on_mapped_m < 3.0, "{f:?}");
+    assert!(f.error_on_right_m < 5.0, "{f:?}");
+}
+
 #[test]
 fn the_floor_localiser_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     let dir = tempfile::tempdir().unwrap();

@@ -165,13 +165,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             r.overall.mean, r.overall.median, r.overall.n
         );
         if let Some(f) = r.floors {
-            println!(
-                "board (QEMU): right floor at {} of {} positions ({:.1}%), a mean error of {:.2} m on it",
-                f.right,
-                f.scored,
-                100.0 * f.share(),
-                f.error_on_right_m
-            );
+            println!("board (QEMU): {}", f.sentence("positions"));
         }
     }
     Ok(())

@@ -137,7 +137,7 @@ fn export_to(opts: &ExportOptions, summary: &mut dyn Write) -> anyhow::Result<()
         None
     };
     let bytes = crate::quantize::export(&m, &ranges, map.as_ref().map(|p| p.view()))?;
-    let site = crate::site::SiteInfo::of_survey(&tr)?.in_building(&cfg)?;
+    let site = crate::site::SiteInfo::of_survey(&tr)?.in_building(&cfg, &tr)?;
     let bytes = crate::site::stamp(&bytes, &site)?;
     write_and_summarise(&bytes, output, signer, opts.force, summary)
 }
@@ -202,7 +202,7 @@ impl<'c> Survey<'c> {
             rate,
             origin,
             mean,
-            site: crate::site::SiteInfo::of_survey(tr)?.in_building(cfg)?,
+            site: crate::site::SiteInfo::of_survey(tr)?.in_building(cfg, tr)?,
         })
     }
 
@@ -268,11 +268,103 @@ pub fn localiser_file(
     config: &std::path::Path,
     localiser: Option<crate::floor::Localiser>,
 ) -> anyhow::Result<(Vec<u8>, String)> {
-    use crate::floor::Localiser;
     let cfg = crate::config::Config::read(config)?;
-    let (tr, _) = crate::split::load_split(&cfg)?;
+    let (home, line) = floor_file(config, &cfg, localiser, None)?;
+    let maps = cfg.building.as_ref().map_or(&[][..], |b| &b.maps[..]);
+    if maps.is_empty() {
+        return Ok((home, line));
+    }
+    let mut lines = vec![line];
+    let mut files = Vec::new();
+    // Every floor's map in the frame of this one's.
+    let origin = magloc_shared::format::weights::Weights::from_bytes(&home)
+        .map_err(|e| anyhow::anyhow!("{e}"))?
+        .origin;
+    let dir = config.parent().unwrap_or(std::path::Path::new(""));
+    for m in maps {
+        let path = dir.join(m);
+        let other = crate::config::Config::read(&path)
+            .with_context(|| format!("{}: building.maps", config.display()))?;
+        anyhow::ensure!(
+            other.building.as_ref().is_none_or(|b| b.maps.is_empty()),
+            "{}: building.maps: {} names maps of its own; one config holds the building",
+            config.display(),
+            path.display()
+        );
+        let (bytes, line) = floor_file(&path, &other, localiser, origin)?;
+        let mut w = magloc_shared::format::weights::Weights::from_bytes(&bytes)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        let floor = w.site.and_then(|s| s.floor);
+        // The building's floors are the enclosing file's.
+        w.floors = None;
+        w.version = w.layout_version();
+        files.push(w.to_bytes().context("encoding a floor's map")?);
+        lines.push(format!(
+            "floor {}: {line}",
+            floor.map_or("?".to_string(), |f| f.to_string())
+        ));
+    }
+    let mut w = magloc_shared::format::weights::Weights::from_bytes(&home)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let packed = magloc_shared::format::weights::Storeys::encode(&files);
+    w.storeys = Some(magloc_shared::format::weights::Storeys { files: &packed });
+    w.version = w.layout_version();
+    let out = w
+        .to_bytes()
+        .context("encoding the building's weight file")?;
+    magloc_shared::format::weights::Weights::from_bytes(&out).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: the building's floors do not go into one file: {e} (each floor's config must share this one's features, attitude and site)",
+            config.display()
+        )
+    })?;
+    let floors: Vec<String> = std::iter::once(&home)
+        .chain(&files)
+        .map(|b| {
+            let w = magloc_shared::format::weights::Weights::from_bytes(b);
+            let f = w.ok().and_then(|w| w.site.and_then(|s| s.floor));
+            format!(
+                "{} ({} B)",
+                f.map_or("?".to_string(), |f| f.to_string()),
+                b.len()
+            )
+        })
+        .collect();
+    lines.push(format!(
+        "building: the maps of floors {} in one file; {}",
+        floors.join(", "),
+        match w.climb {
+            Some(c) => format!(
+                "steps on stairs from the barometer (the survey's climb rate on its floor: {:.3} m/s spread)",
+                c.flat_sigma_mps
+            ),
+            None => "no steps on stairs (the survey has no pressure)".to_string(),
+        }
+    ));
+    Ok((out, lines.join("\n")))
+}
+
+/// One floor's default localiser: [`localiser_file`] without the
+/// building's other floors; its survey brought into the frame of
+/// `origin` where given (another floor's, whose file this one's map
+/// joins).
+fn floor_file(
+    config: &std::path::Path,
+    cfg: &crate::config::Config,
+    localiser: Option<crate::floor::Localiser>,
+    origin: Option<magloc_shared::format::trace::Geodetic>,
+) -> anyhow::Result<(Vec<u8>, String)> {
+    use crate::floor::Localiser;
+    let (mut tr, _) = crate::split::load_split(cfg)?;
+    if let Some(to) = origin {
+        for t in &mut tr {
+            if let Some(from) = t.origin.filter(|o| *o != to) {
+                crate::site::reproject(t, from, to);
+            }
+        }
+    }
     let attitude = cfg.features.attitude;
-    let survey = Survey::of(&cfg, &tr).with_context(|| format!("{}", config.display()))?;
+    let survey = Survey::of(cfg, &tr).with_context(|| format!("{}", config.display()))?;
     let plan = cfg.floor_plan_dir();
     let make = |l: Localiser| -> anyhow::Result<Made> {
         Ok(match l {

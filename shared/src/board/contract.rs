@@ -11,12 +11,14 @@ use crate::board::replay::Fault;
 pub const PROGRAM: &str = "magloc-firmware";
 
 /// One position as the board logs it:
-/// `fix READING X Y bits XXXXXXXX YYYYYYYY[ height H HHHHHHHH][ floor F][ degraded]`,
+/// `fix READING X Y bits XXXXXXXX YYYYYYYY[ height H HHHHHHHH][ floor F][ unmapped][ degraded]`,
 /// READING the index of the reading that ended the window (counted from
 /// the first reading fed), X Y the position in metres for people, and the
 /// two hexadecimal words its exact bits (what the host compares); with a
 /// barometer, H the height above the walk's start in metres and its bits;
-/// where the weights name the building's floors, F the floor.
+/// where the weights name the building's floors, F the floor, and
+/// `unmapped` where the weights hold no map of it (the position is the
+/// steps' alone).
 /// The firmware's defmt format strings are
 /// `"fix {=u32} {=f32} {=f32} bits {=u32:08x} {=u32:08x}{=str}"` and the
 /// same with ` height {=f32} {=u32:08x}`, ` floor {=i16}` or both before
@@ -31,6 +33,8 @@ pub struct FixLine {
     pub height_m: Option<f32>,
     /// The floor.
     pub floor: Option<i16>,
+    /// The floor has no map: the position is dead reckoning by steps.
+    pub unmapped: bool,
     /// Its window has a hole where readings were dropped
     /// ([`crate::pipeline::health::Health::fix`]).
     pub degraded: bool,
@@ -41,18 +45,23 @@ impl FixLine {
     pub const PREFIX: &'static str = "fix ";
     /// What ends a degraded fix's line.
     pub const DEGRADED: &'static str = " degraded";
+    /// What says a fix is on a floor without a map.
+    pub const UNMAPPED: &'static str = " unmapped";
+    /// Both.
+    const UNMAPPED_DEGRADED: &'static str = " unmapped degraded";
 
     /// The position's bits, x then y.
     pub fn bits(&self) -> [u32; 2] {
         [self.position[0].to_bits(), self.position[1].to_bits()]
     }
 
-    /// [`FixLine::DEGRADED`] or nothing.
+    /// [`FixLine::UNMAPPED`], [`FixLine::DEGRADED`], both, or nothing.
     pub fn suffix(&self) -> &'static str {
-        if self.degraded {
-            Self::DEGRADED
-        } else {
-            ""
+        match (self.unmapped, self.degraded) {
+            (false, false) => "",
+            (false, true) => Self::DEGRADED,
+            (true, false) => Self::UNMAPPED,
+            (true, true) => Self::UNMAPPED_DEGRADED,
         }
     }
 
@@ -80,6 +89,10 @@ impl FixLine {
             floor = Some(f.next()?.parse().ok()?);
             next = f.next();
         }
+        let unmapped = next == Some("unmapped");
+        if unmapped {
+            next = f.next();
+        }
         let degraded = match next {
             None => false,
             Some("degraded") => true,
@@ -93,6 +106,7 @@ impl FixLine {
             position,
             height_m,
             floor,
+            unmapped,
             degraded,
         })
     }
@@ -320,6 +334,20 @@ mod tests {
         assert!(!p.degraded);
         let d = FixLine::parse("fix 3 1 2 bits 3f800000 40000000 degraded").unwrap();
         assert!(d.degraded);
+        assert!(!d.unmapped);
+        let u = FixLine::parse("fix 3 1 2 bits 3f800000 40000000 floor -1 unmapped").unwrap();
+        assert_eq!((u.floor, u.unmapped, u.degraded), (Some(-1), true, false));
+        let ud =
+            FixLine::parse("fix 3 1 2 bits 3f800000 40000000 floor -1 unmapped degraded").unwrap();
+        assert_eq!((ud.unmapped, ud.degraded), (true, true));
+        assert_eq!(ud.suffix(), " unmapped degraded");
+        // The order is the contract's: unmapped before degraded, once.
+        for bad in [
+            "fix 3 1 2 bits 3f800000 40000000 degraded unmapped",
+            "fix 3 1 2 bits 3f800000 40000000 unmapped unmapped",
+        ] {
+            assert_eq!(FixLine::parse(bad), None, "{bad}");
+        }
         assert_eq!(d.position, [1.0, 2.0]);
         assert_eq!(d.suffix(), FixLine::DEGRADED);
         assert_eq!(d.height_m, None);

@@ -22,7 +22,10 @@ use crate::FeatureSpec;
 /// The first 8 bytes of every weight file.
 pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// The newest layout version this code reads and writes. A file is written
-/// at the oldest version that holds it ([`Weights::layout_version`]): 12
+/// at the oldest version that holds it ([`Weights::layout_version`]): 13
+/// for a building's file with steps on stairs
+/// ([`crate::pipeline::baro::Climb`]) or its other floors' maps
+/// ([`Storeys`]), both stored after the floors, 12
 /// for a file that names its building's floors
 /// ([`crate::pipeline::baro::Floors`], stored after the facing values), 11
 /// for a step model that turns a step's heading round when the gait says
@@ -44,7 +47,7 @@ pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so that
 /// a build that reads an older version names a file it cannot run by its
 /// version.
-pub const VERSION: u16 = 12;
+pub const VERSION: u16 = 13;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -303,6 +306,97 @@ pub struct Weights<'a> {
     /// site's, among them. Stored after the facing values.
     #[serde(skip)]
     pub floors: Option<crate::pipeline::baro::Floors<'a>>,
+    /// The building's other floors' maps (version 13): each a weight file
+    /// of its own for one floor, in this file's frame and with its
+    /// features, which the locator moves to when the barometer says the
+    /// walker is on that floor ([`crate::pipeline::locator::Locator`]).
+    /// Stored after the climb.
+    #[serde(skip)]
+    pub storeys: Option<Storeys<'a>>,
+    /// Steps on stairs (version 13): how the barometer's climb rate says a
+    /// step is on stairs, for dead reckoning on a floor without a map.
+    /// Stored after the floors; only with them.
+    #[serde(skip)]
+    pub climb: Option<crate::pipeline::baro::Climb>,
+}
+
+/// A building's other floors (version 13): weight files, one a floor,
+/// each `u32` length (little-endian) then the file, one after another.
+/// Each is a whole weight file (magic, version, CRC) that names its floor
+/// ([`Site::floor`]) and holds a map (a place map or a floor map) and no
+/// network and no storeys of its own; it shares the enclosing file's
+/// sample rate, features, attitude, calibration, alignment and origin, so
+/// that the pipeline's attitude, steps and field go on unchanged when the
+/// walker changes floor and only the map is another.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Storeys<'a> {
+    /// The files, each after its length.
+    #[serde(borrow)]
+    pub files: &'a [u8],
+}
+
+impl<'a> Storeys<'a> {
+    /// Each floor's file's bytes in turn; a length that runs past the end
+    /// ends the walk with `Err(())` in its place.
+    fn raw(&self) -> impl Iterator<Item = Result<&'a [u8], ()>> + 'a {
+        let mut rest = self.files;
+        core::iter::from_fn(move || {
+            if rest.is_empty() {
+                return None;
+            }
+            let Some((len, tail)) = rest.split_first_chunk::<4>() else {
+                rest = &[];
+                return Some(Err(()));
+            };
+            let n = u32::from_le_bytes(*len) as usize;
+            if n > tail.len() {
+                rest = &[];
+                return Some(Err(()));
+            }
+            let (file, tail) = tail.split_at(n);
+            rest = tail;
+            Some(Ok(file))
+        })
+    }
+
+    /// Each floor's weights in turn, decoded and checked
+    /// ([`Weights::from_bytes`]).
+    pub fn iter(&self) -> impl Iterator<Item = Result<Weights<'a>, WeightError>> + 'a {
+        self.raw().map(|f| match f {
+            Ok(bytes) => Weights::from_bytes(bytes),
+            Err(()) => Err(WeightError::Shape("storeys")),
+        })
+    }
+
+    /// Floors held.
+    pub fn len(&self) -> usize {
+        self.raw().count()
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.files.is_empty()
+    }
+
+    /// Floor `floor`'s weights, where it holds them (the files were
+    /// checked with the enclosing file: [`Weights::check`]).
+    pub fn find(&self, floor: i16) -> Option<Weights<'a>> {
+        self.iter()
+            .filter_map(Result::ok)
+            .find(|w| w.site.and_then(|s| s.floor) == Some(floor))
+    }
+
+    /// The bytes of `files` laid out as storeys: each file after its
+    /// length.
+    #[cfg(feature = "std")]
+    pub fn encode(files: &[std::vec::Vec<u8>]) -> std::vec::Vec<u8> {
+        let mut out = std::vec::Vec::new();
+        for f in files {
+            out.extend_from_slice(&(f.len() as u32).to_le_bytes());
+            out.extend_from_slice(f);
+        }
+        out
+    }
 }
 
 /// Where a weight file's map was surveyed (version 6): what the host checks
@@ -396,6 +490,8 @@ impl<'a> From<WeightsV2<'a>> for Weights<'a> {
             site: None,
             place_map: None,
             floors: None,
+            storeys: None,
+            climb: None,
         }
     }
 }
@@ -634,6 +730,18 @@ impl<'a> Weights<'a> {
             left = l;
             w.floors = floors;
         }
+        if version >= 13 {
+            // Steps on stairs follow the floors, then the other floors.
+            let (climb, l) =
+                postcard::take_from_bytes::<Option<crate::pipeline::baro::Climb>>(left)
+                    .map_err(|_| WeightError::Malformed)?;
+            left = l;
+            w.climb = climb;
+            let (storeys, l) = postcard::take_from_bytes::<Option<Storeys<'a>>>(left)
+                .map_err(|_| WeightError::Malformed)?;
+            left = l;
+            w.storeys = storeys;
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -647,7 +755,8 @@ impl<'a> Weights<'a> {
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: 12 for a file that names its building's
+    /// writer puts in `version`: 13 for a building's file with its other
+    /// floors' maps, 12 for a file that names its building's
     /// floors, 11 for a step model with a facing gain,
     /// 10 for a place map with an `off_rel`, 9
     /// for a place map whose states are not halfway, 8 for a step model with a tilt limit, 7
@@ -655,7 +764,9 @@ impl<'a> Weights<'a> {
     /// with a [`Site`], 5 for a path map with turns, 4 for a
     /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self.floors.is_some() {
+        if self.storeys.is_some() || self.climb.is_some() {
+            13
+        } else if self.floors.is_some() {
             12
         } else if self.facing_gain() != 0.0 {
             11
@@ -697,7 +808,7 @@ impl<'a> Weights<'a> {
 
     /// The step model the file's map holds (the floor map's or the place
     /// map's).
-    fn pdr(&self) -> Option<&crate::pipeline::pdr::PdrParams> {
+    pub fn pdr(&self) -> Option<&crate::pipeline::pdr::PdrParams> {
         match (&self.floor_map, &self.place_map) {
             (Some(m), _) => Some(&m.pdr),
             (None, Some(m)) => Some(&m.params.pdr),
@@ -739,6 +850,17 @@ impl<'a> Weights<'a> {
         }
         if self.site.is_some_and(|s| !s.is_valid()) {
             return Err(WeightError::BadValue("site.area"));
+        }
+        if let Some(s) = &self.storeys {
+            self.check_storeys(s)?;
+        }
+        if let Some(c) = &self.climb {
+            if self.floors.is_none() {
+                return Err(WeightError::Shape("climb"));
+            }
+            if !c.is_valid() {
+                return Err(WeightError::BadValue("climb.flat_sigma_mps"));
+            }
         }
         if let Some(m) = &self.floor_map {
             m.check()?;
@@ -908,6 +1030,52 @@ impl<'a> Weights<'a> {
         Ok(())
     }
 
+    /// The building's other floors against this file: each decodes, names
+    /// a floor of [`Weights::floors`] that no other file (this one
+    /// included) names, holds a map and no network or storeys, and
+    /// shares this file's frame and features.
+    fn check_storeys(&self, storeys: &Storeys<'_>) -> Result<(), WeightError> {
+        let (Some(floors), Some(own)) = (&self.floors, self.site.and_then(|s| s.floor)) else {
+            return Err(WeightError::Shape("storeys"));
+        };
+        if storeys.is_empty() {
+            return Err(WeightError::Shape("storeys"));
+        }
+        let mut seen = [own; crate::pipeline::baro::MAX_FLOORS];
+        for (n, w) in (1..).zip(storeys.iter()) {
+            let w = w?;
+            let floor = w.site.and_then(|s| s.floor);
+            let Some(floor) = floor.filter(|f| floors.level_of(*f).is_some()) else {
+                return Err(WeightError::BadValue("storeys.floor"));
+            };
+            if seen[..n].contains(&floor) || n == seen.len() {
+                return Err(WeightError::BadValue("storeys.floor"));
+            }
+            seen[n] = floor;
+            if w.storeys.is_some()
+                || !matches!(w.head, Head::None)
+                || (w.place_map.is_none() && w.floor_map.is_none())
+            {
+                return Err(WeightError::Shape("storeys.map"));
+            }
+            let differs = [
+                (
+                    w.sample_rate_hz != self.sample_rate_hz,
+                    "storeys.sample_rate_hz",
+                ),
+                (w.features != self.features, "storeys.features"),
+                (w.attitude != self.attitude, "storeys.attitude"),
+                (w.calibration != self.calibration, "storeys.calibration"),
+                (w.alignment != self.alignment, "storeys.alignment"),
+                (w.origin != self.origin, "storeys.origin"),
+            ];
+            if let Some((_, name)) = differs.iter().find(|(d, _)| *d) {
+                return Err(WeightError::BadValue(name));
+            }
+        }
+        Ok(())
+    }
+
     /// Bytes of weights, biases and scales (what the budget counts).
     pub fn parameter_bytes(&self) -> usize {
         let m = |m: &Matrix<'_>| m.weights.len() + m.bias.len() + m.scales.len();
@@ -937,6 +1105,13 @@ impl<'a> Weights<'a> {
         }
         if let Some(p) = &self.place_map {
             n += p.pos.len() + p.field.len() + p.first.len() + p.next.len() + p.turn.len();
+        }
+        if let Some(s) = &self.storeys {
+            n += s
+                .iter()
+                .filter_map(Result::ok)
+                .map(|w| w.parameter_bytes())
+                .sum::<usize>();
         }
         n
     }
@@ -976,6 +1151,10 @@ impl<'a> Weights<'a> {
         }
         if self.version >= 12 {
             out.extend(postcard::to_stdvec(&self.floors)?);
+        }
+        if self.version >= 13 {
+            out.extend(postcard::to_stdvec(&self.climb)?);
+            out.extend(postcard::to_stdvec(&self.storeys)?);
         }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
@@ -1107,6 +1286,8 @@ pub(crate) mod tests {
             site: None,
             place_map: None,
             floors: None,
+            storeys: None,
+            climb: None,
         }
     }
 
@@ -1487,6 +1668,162 @@ pub(crate) mod tests {
             Weights::from_bytes(&f.to_bytes().unwrap()),
             Err(WeightError::Shape("floors"))
         );
+    }
+
+    /// A building's file is version 13: steps on stairs and the other
+    /// floors' maps, each a weight file of its own, are stored after the
+    /// floors and borrowed from the file; a floor's file that is not of
+    /// the building, of another frame, with a network or storeys of its
+    /// own, or cut short is refused by name.
+    #[test]
+    fn a_building_s_other_floors_and_stairs_are_version_13() {
+        use crate::pipeline::baro::{Climb, Floors};
+        use crate::pipeline::placefilter::tests::{corridor, map};
+        let o = owned();
+        let net = weights(&o);
+        let (c0, c2) = (corridor(12), corridor(7));
+        let source = std::string::String::from("ipin2023-track3");
+        let site = |floor| Site {
+            source: &source,
+            floor: Some(floor),
+            area: [0.0, 0.0, 10.0, 10.0],
+        };
+        let mut home = Weights {
+            images: None,
+            levels: None,
+            embedding: Matrix::EMPTY,
+            head: Head::None,
+            path_map: None,
+            place_map: Some(map(&c0)),
+            site: Some(site(0)),
+            ..net.clone()
+        };
+        home.features.step = 50;
+        home.features.window_len = 350;
+        let mut other = home.clone();
+        other.place_map = Some(map(&c2));
+        other.site = Some(site(-2));
+        other.version = other.layout_version();
+        let file = |w: &Weights<'_>| w.to_bytes().unwrap();
+        let f2 = file(&other);
+        let rec = Floors::encode(&[(-2, -7.0), (-1, -3.5), (0, 0.0)]);
+        home.floors = Some(Floors { records: &rec });
+        assert_eq!(home.layout_version(), 12);
+        home.climb = Some(Climb {
+            flat_sigma_mps: 0.05,
+        });
+        assert_eq!(home.layout_version(), 13);
+        let packed = Storeys::encode(std::slice::from_ref(&f2));
+        home.storeys = Some(Storeys { files: &packed });
+        home.version = home.layout_version();
+        assert_eq!(home.version, 13);
+        let v13 = file(&home);
+        let back = Weights::from_bytes(&v13).unwrap();
+        assert_eq!(back, home);
+        let s = back.storeys.unwrap();
+        assert_eq!(s.len(), 1);
+        let floor2 = s.find(-2).unwrap();
+        assert_eq!(floor2.place_map, other.place_map);
+        assert!(v13
+            .as_ptr_range()
+            .contains(&floor2.place_map.unwrap().next.as_ptr()));
+        assert_eq!(s.find(-1), None);
+        assert_eq!(s.find(0), None);
+        // Both floors fit the board's work area.
+        crate::pipeline::locator::BoardLocator::fits(&back).unwrap();
+        // A version 12 file holds neither.
+        let mut v12 = home.clone();
+        (v12.storeys, v12.climb, v12.version) = (None, None, 12);
+        let v12 = file(&v12);
+        let v12 = Weights::from_bytes(&v12).unwrap();
+        assert_eq!((v12.storeys, v12.climb), (None, None));
+
+        let refused = |w: &Weights<'_>, e: WeightError| {
+            assert_eq!(Weights::from_bytes(&file(w)), Err(e));
+        };
+        let with = |files: &[Vec<u8>], check: &dyn Fn(&Weights<'_>)| {
+            let packed = Storeys::encode(files);
+            let mut w = home.clone();
+            w.storeys = Some(Storeys { files: &packed });
+            check(&w);
+        };
+        // A floor the building does not name, its own floor again, twice
+        // the same floor.
+        for floor in [1, 0] {
+            let mut o = other.clone();
+            o.site = Some(site(floor));
+            with(&[file(&o)], &|w| {
+                refused(w, WeightError::BadValue("storeys.floor"))
+            });
+        }
+        with(&[f2.clone(), f2.clone()], &|w| {
+            refused(w, WeightError::BadValue("storeys.floor"))
+        });
+        // Another frame.
+        let mut o = other.clone();
+        o.origin = Some(Geodetic { lat: 1.0, lon: 2.0 });
+        with(&[file(&o)], &|w| {
+            refused(w, WeightError::BadValue("storeys.origin"))
+        });
+        let mut o = other.clone();
+        o.features.step = 25;
+        with(&[file(&o)], &|w| {
+            refused(w, WeightError::BadValue("storeys.features"))
+        });
+        // A network's file, with no map.
+        let mut o = net.clone();
+        o.site = Some(site(-2));
+        o.version = o.layout_version();
+        with(&[file(&o)], &|w| {
+            refused(w, WeightError::Shape("storeys.map"))
+        });
+        // A floor's file with storeys of its own.
+        let mut plain0 = home.clone();
+        (plain0.floors, plain0.climb, plain0.storeys) = (None, None, None);
+        plain0.version = plain0.layout_version();
+        let inner = Storeys::encode(&[file(&plain0)]);
+        let mut o = other.clone();
+        (o.floors, o.storeys) = (
+            Some(Floors { records: &rec }),
+            Some(Storeys { files: &inner }),
+        );
+        o.version = 13;
+        with(&[file(&o)], &|w| {
+            refused(w, WeightError::Shape("storeys.map"))
+        });
+        // Cut short: a length past the end, a flipped byte (its own CRC).
+        let mut cut = Storeys::encode(std::slice::from_ref(&f2));
+        cut.truncate(cut.len() - 3);
+        let mut w = home.clone();
+        w.storeys = Some(Storeys { files: &cut });
+        refused(&w, WeightError::Shape("storeys"));
+        let mut flipped = f2.clone();
+        flipped[20] ^= 1;
+        with(&[flipped], &|w| {
+            assert!(matches!(
+                Weights::from_bytes(&file(w)),
+                Err(WeightError::BadCrc { .. })
+            ))
+        });
+        // No storeys without the building's floors, nor an empty list;
+        // steps on stairs only with floors, and a spread in range.
+        let mut w = home.clone();
+        w.floors = None;
+        w.climb = None;
+        refused(&w, WeightError::Shape("storeys"));
+        let mut w = home.clone();
+        w.storeys = Some(Storeys { files: &[] });
+        refused(&w, WeightError::Shape("storeys"));
+        let mut w = home.clone();
+        (w.floors, w.storeys) = (None, None);
+        refused(&w, WeightError::Shape("climb"));
+        for bad in [0.0, -0.1, 2.0, f32::NAN] {
+            let mut w = home.clone();
+            w.climb = Some(Climb {
+                flat_sigma_mps: bad,
+            });
+            refused(&w, WeightError::BadValue("climb.flat_sigma_mps"));
+        }
     }
 
     #[test]

@@ -32,6 +32,13 @@ pub const TAU_S: f32 = 1.0;
 /// Pressures averaged for the walk's reference: its first second.
 pub const REFERENCE_READINGS: u32 = RATE_HZ;
 
+/// Pressures the climb rate is taken over ([`Barometer::climb_mps`]): 2 s.
+/// A flight of stairs lasts longer; over a shorter span the smoothed
+/// height's noise is as large as a stair walker's climb (IPIN's survey
+/// walks, all on one floor: 0.16 m/s at the 95th percentile over a step's
+/// 0.55 s, 0.11 m/s over 2 s).
+pub const CLIMB_SPAN: usize = 2 * RATE_HZ as usize;
+
 /// The height tracker.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -49,6 +56,11 @@ pub struct Barometer {
     /// Pressures refused: not a number, or outside the barometer's range
     /// ([`PRESSURE_HPA`]).
     pub refused: u32,
+    /// The last heights, a ring ([`Barometer::climb_mps`]): where the
+    /// next goes, and how many have been put in it.
+    heights: [f32; CLIMB_SPAN + 1],
+    next: u8,
+    taken: u32,
 }
 
 impl Barometer {
@@ -61,6 +73,9 @@ impl Barometer {
             reference: None,
             readings: 0,
             refused: 0,
+            heights: [0.0; CLIMB_SPAN + 1],
+            next: 0,
+            taken: 0,
         }
     }
 
@@ -83,7 +98,26 @@ impl Barometer {
                 self.reference = Some(self.sum / self.n as f32);
             }
         }
+        if let Some(h) = self.height_m() {
+            self.heights[usize::from(self.next)] = h;
+            self.next = ((usize::from(self.next) + 1) % self.heights.len()) as u8;
+            self.taken = self.taken.saturating_add(1);
+        }
         true
+    }
+
+    /// How fast the walker climbs, m/s (negative going down): the height's
+    /// change over the last [`CLIMB_SPAN`] pressures, at [`RATE_HZ`];
+    /// `None` until that many heights have come.
+    pub fn climb_mps(&self) -> Option<f32> {
+        let n = self.heights.len();
+        if (self.taken as usize) < n {
+            return None;
+        }
+        // The ring is full: the oldest is where the next goes.
+        let i = usize::from(self.next);
+        let (now, then) = (self.heights[(i + n - 1) % n], self.heights[i]);
+        Some((now - then) * RATE_HZ as f32 / CLIMB_SPAN as f32)
     }
 
     /// Metres above where the walk began (negative below); `None` until
@@ -102,6 +136,62 @@ pub const MAX_FLOORS: usize = 16;
 /// smoothed height's noise (about 0.05 m standing, IPIN's phones), well
 /// under half a floor.
 pub const HYSTERESIS_M: f32 = 0.25;
+
+/// A stair walker's climb, m/s: a riser of 0.17 m (building codes: 0.15
+/// to 0.19) at about 1.6 steps a second.
+pub const STAIR_CLIMB_MPS: f32 = 0.27;
+/// Its spread, m/s: risers and cadences from 0.15 m at 1.2 steps a second
+/// to 0.19 m at 2.
+pub const STAIR_CLIMB_SIGMA_MPS: f32 = 0.08;
+/// How far a step on stairs goes across, metres: a stair's going (building
+/// codes: 0.25 to 0.32; `2 rise + going` about 0.63 m with a 0.17 m rise).
+pub const STAIR_GOING_M: f32 = 0.28;
+
+/// Steps on stairs (weight file version 13): where the barometer says the
+/// walker climbs as one does on stairs, a step goes a stair's going across
+/// ([`STAIR_GOING_M`]), not a stride. The climb rate of walking on one
+/// floor (`flat_sigma_mps`, the spread of [`Barometer::climb_mps`] on the
+/// survey's walks, all on their floor) against a stair walker's
+/// ([`STAIR_CLIMB_MPS`] and [`STAIR_CLIMB_SIGMA_MPS`]) gives each step's
+/// odds of being on stairs; the step's length is the mean of the two
+/// lengths by them, so that no threshold decides.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Climb {
+    /// The spread of the climb rate walking on one floor, m/s.
+    pub flat_sigma_mps: f32,
+}
+
+impl Climb {
+    /// Whether the spread is in range: 1 mm/s to 1 m/s.
+    pub fn is_valid(&self) -> bool {
+        (0.001..=1.0).contains(&self.flat_sigma_mps)
+    }
+
+    /// The odds, 0 to 1, that a step taken climbing at `rate` m/s (either
+    /// way) is on stairs, even odds before the rate is seen.
+    pub fn stairs(&self, rate: f32) -> f32 {
+        let v = libm::fabsf(rate);
+        let sf = self.flat_sigma_mps;
+        let z = v / sf;
+        let flat = libm::expf(-0.5 * z * z) / sf;
+        let d = (v - STAIR_CLIMB_MPS) / STAIR_CLIMB_SIGMA_MPS;
+        let stairs = libm::expf(-0.5 * d * d) / STAIR_CLIMB_SIGMA_MPS;
+        let total = flat + stairs;
+        if total > 0.0 {
+            stairs / total
+        } else {
+            // Far beyond both (a lift, say): not a walker's steps on stairs.
+            0.0
+        }
+    }
+
+    /// How far across a step of `step_m` goes, climbing at `rate` m/s.
+    pub fn across(&self, step_m: f32, rate: f32) -> f32 {
+        let p = self.stairs(rate);
+        step_m + p * (STAIR_GOING_M - step_m)
+    }
+}
 
 /// A building's floors (weight file version 12): each floor's number and
 /// its level, metres (any datum; only differences count), by number
@@ -282,6 +372,69 @@ mod tests {
         }
         let h = b.height_m().unwrap();
         assert!((h - 6.0).abs() < 0.02, "{h}");
+    }
+
+    /// The climb rate is the height's change over the last 2 s: none
+    /// before the ring is full, the stairs' rate on a steady climb (either
+    /// way), about nothing standing; a refused pressure leaves it as it was.
+    #[test]
+    fn the_climb_rate_is_the_height_s_change_over_two_seconds() {
+        let hz = RATE_HZ as f32;
+        for rate in [0.3f32, -0.3] {
+            let mut b = Barometer::new();
+            // 3 s standing, then 10 s climbing at `rate`.
+            let z = |t: f32| rate * (t - 3.0).max(0.0);
+            let mut k = 0u32;
+            let mut seen = 0;
+            while (k as f32) < 13.0 * hz {
+                let t = k as f32 / hz;
+                b.push(at(1013.0, z(t)));
+                match b.climb_mps() {
+                    None => assert!(k < REFERENCE_READINGS + CLIMB_SPAN as u32, "{k}"),
+                    Some(v) if t < 2.9 => assert!(v.abs() < 1e-3, "{t} {v}"),
+                    // The smoothing's lag (1 s) is behind, the climb steady.
+                    Some(v) if t > 9.0 => {
+                        assert!((v - rate).abs() < 0.01, "{t} {v}");
+                        seen += 1;
+                    }
+                    Some(_) => {}
+                }
+                k += 1;
+            }
+            assert!(seen > 30);
+            let before = b.climb_mps();
+            assert!(!b.push(f32::NAN));
+            assert_eq!(b.climb_mps(), before);
+        }
+    }
+
+    /// Steps on stairs: a climb of a stair walker's rate is stairs, a
+    /// flat walk's noise is not, and a step goes its stride or the going
+    /// by the odds; a climb far beyond a walker's (a lift) is no stairs.
+    #[test]
+    fn a_stair_walker_s_climb_makes_steps_of_a_going() {
+        let c = Climb {
+            flat_sigma_mps: 0.05,
+        };
+        assert!(c.is_valid());
+        assert!(c.stairs(0.0) < 0.01);
+        assert!(c.stairs(0.05) < 0.05);
+        for v in [0.25f32, -0.27, 0.35] {
+            assert!(c.stairs(v) > 0.99, "{v}");
+        }
+        let mid = c.stairs(0.15);
+        assert!(mid > 0.0 && mid < 1.0);
+        assert!((c.across(0.6, 0.0) - 0.6).abs() < 1e-3);
+        assert!((c.across(0.6, 0.3) - STAIR_GOING_M).abs() < 1e-3);
+        let a = c.across(0.6, 0.15);
+        assert!(a > STAIR_GOING_M && a < 0.6);
+        assert_eq!(c.stairs(50.0), 0.0);
+        for bad in [0.0, 2.0, f32::NAN] {
+            assert!(!Climb {
+                flat_sigma_mps: bad
+            }
+            .is_valid());
+        }
     }
 
     #[test]

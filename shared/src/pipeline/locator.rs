@@ -167,6 +167,36 @@ pub struct Fix {
     /// unless set), then the one the barometer's height says
     /// ([`crate::pipeline::baro::FloorTracker`]).
     pub floor: Option<i16>,
+    /// Whether the floor has no map in the weights: the position is dead
+    /// reckoning by steps from where the walker left the last mapped
+    /// floor.
+    pub unmapped: bool,
+}
+
+/// The maps of one floor: what the locator swaps when the walker changes
+/// floor ([`crate::format::weights::Storeys`]); the rest of the weights
+/// is the same on every floor.
+#[derive(Debug, Clone, Copy)]
+struct Maps<'w> {
+    place: Option<PlaceMap<'w>>,
+    floor: Option<FloorMap<'w>>,
+    site: Option<crate::format::weights::Site<'w>>,
+}
+
+impl<'w> Maps<'w> {
+    fn of(w: &Weights<'w>) -> Self {
+        Maps {
+            place: w.place_map,
+            floor: w.floor_map,
+            site: w.site,
+        }
+    }
+
+    fn put(self, w: &mut Weights<'w>) {
+        w.place_map = self.place;
+        w.floor_map = self.floor;
+        w.site = self.site;
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -250,6 +280,15 @@ pub struct Locator<
     /// The floor the walk starts on ([`Locator::set_start_floor`]; None:
     /// the survey's).
     start_floor: Option<i16>,
+    /// The weights' own floor's maps (the building's other floors' are in
+    /// [`Weights::storeys`]).
+    home: Maps<'w>,
+    /// The floor whose maps the localiser runs on (None: no floors).
+    on: Option<i16>,
+    /// Whether the walker is on a floor without a map (steps alone).
+    unmapped: bool,
+    /// Where the steps have taken the walker on a floor without a map.
+    reckoned: [f32; 2],
 }
 
 /// The floor tracker of `w`'s floors from `start` (or the survey's floor);
@@ -322,6 +361,14 @@ impl<
             MAX_EMBEDDING,
         )?;
         too_large("work area (f32 words)", Layout::of(weights).total(), WORK)?;
+        if let Some(s) = &weights.storeys {
+            // Every floor's map runs in the same work area.
+            for floor in s.iter() {
+                let mut w = weights.clone();
+                Maps::of(&floor?).put(&mut w);
+                too_large("work area (f32 words)", Layout::of(&w).total(), WORK)?;
+            }
+        }
         match &weights.head {
             Head::Fc { hidden, .. } => {
                 too_large("head.hidden", hidden.outputs as usize, MAX_EMBEDDING)?
@@ -359,6 +406,8 @@ impl<
         let start = Some(weights.start.unwrap_or(weights.output.mean));
         let layout = Layout::of(&weights);
         let floor = floor_tracker(&weights, None);
+        let home = Maps::of(&weights);
+        let on = floor.map(|t| t.floor);
         Ok(Locator {
             ahrs: match weights.attitude {
                 Attitude::World => None,
@@ -397,6 +446,10 @@ impl<
             baro: Barometer::new(),
             floor,
             start_floor: None,
+            home,
+            on,
+            unmapped: false,
+            reckoned: [0.0; 2],
         })
     }
 
@@ -468,6 +521,7 @@ impl<
         };
         self.start = Some(weights.start.unwrap_or(weights.output.mean));
         self.layout = Layout::of(&weights);
+        self.home = Maps::of(&weights);
         self.w = weights;
         self.reset();
         Ok(())
@@ -490,7 +544,52 @@ impl<
         self.turns.clear();
         self.particles = None;
         self.baro = Barometer::new();
+        self.home.put(&mut self.w);
         self.floor = floor_tracker(&self.w, self.start_floor);
+        self.on = self.floor.map(|t| t.floor);
+        self.unmapped = false;
+        self.layout = Layout::of(&self.w);
+        if let Some(f) = self.on {
+            self.enter_floor(f);
+        }
+    }
+
+    /// The localiser moves to floor `floor`'s maps: the weights' own, a
+    /// storey's ([`Weights::storeys`]), or none (the walker then goes by
+    /// steps alone until a floor with a map). It starts again from the
+    /// last position (its start spread about it), as after a gap.
+    fn enter_floor(&mut self, floor: i16) {
+        self.on = Some(floor);
+        let home = self.home.site.and_then(|s| s.floor);
+        let maps = if home == Some(floor) {
+            Some(self.home)
+        } else {
+            self.w
+                .storeys
+                .and_then(|s| s.find(floor))
+                .map(|w| Maps::of(&w))
+        };
+        let was = self.unmapped;
+        match maps {
+            Some(m) => {
+                m.put(&mut self.w);
+                self.unmapped = false;
+            }
+            None => {
+                // The last floor's step model carries the walker.
+                self.unmapped = true;
+                self.reckoned = self.last.or(self.start).unwrap_or(self.w.output.mean);
+            }
+        }
+        if home == Some(floor) && !was && self.last.is_none() {
+            // Where the walk starts on the weights' own floor: as without floors.
+            return;
+        }
+        self.layout = Layout::of(&self.w);
+        self.filtering = false;
+        self.particles = None;
+        self.steps.clear();
+        self.trial = 0;
     }
 
     /// Forgets the GRU's steps: its history, and a carried GRU's state
@@ -578,6 +677,7 @@ impl<
         let fix = self.push_reading(r)?;
         Ok(fix.map(|f| {
             let height_m = self.baro.height_m();
+            let unmapped = self.unmapped;
             let floor = match (&mut self.floor, self.w.floors) {
                 (Some(t), Some(floors)) => Some(match height_m {
                     Some(h) => t.update(&floors, h),
@@ -585,9 +685,14 @@ impl<
                 }),
                 _ => None,
             };
+            if let Some(f) = floor.filter(|f| Some(*f) != self.on) {
+                // From the next reading on, the other floor's map.
+                self.enter_floor(f);
+            }
             Fix {
                 height_m,
                 floor,
+                unmapped,
                 ..f
             }
         }))
@@ -597,10 +702,13 @@ impl<
     /// floors (the survey's floor until this is called); false, and
     /// nothing changed, for a floor they do not name.
     pub fn set_start_floor(&mut self, floor: i16) -> bool {
-        match floor_tracker(&self.w, Some(floor)) {
+        let mut home = self.w.clone();
+        self.home.put(&mut home);
+        match floor_tracker(&home, Some(floor)) {
             Some(t) => {
                 self.start_floor = Some(floor);
                 self.floor = Some(t);
+                self.enter_floor(floor);
                 true
             }
             None => false,
@@ -639,6 +747,9 @@ impl<
         if (k + step - wl % step) % step == 0 {
             self.cues.clear();
         }
+        if self.unmapped {
+            return Ok(self.reckon_push(r.acc, q, world, dt, index));
+        }
         if let Some(fm) = self.w.floor_map {
             return Ok(self.floor_push(fm, r.acc, q, world, dt, index));
         }
@@ -666,6 +777,7 @@ impl<
             position,
             height_m: None,
             floor: None,
+            unmapped: false,
         }))
     }
 
@@ -807,6 +919,7 @@ impl<
                 position: m.estimate(belief, &mut rest[..self.layout.place_scratch], &self.off),
                 height_m: None,
                 floor: None,
+                unmapped: false,
             })
         };
         self.localiser_done(t0, fix)
@@ -846,6 +959,42 @@ impl<
             position: pf.estimate(&fm, state),
             height_m: None,
             floor: None,
+            unmapped: false,
+        });
+        self.localiser_done(t0, fix)
+    }
+
+    /// One reading on a floor without a map: the last floor's step model
+    /// carries the position, step by step along each step's heading, and
+    /// a fix comes every `step` readings.
+    fn reckon_push(
+        &mut self,
+        acc: [f32; 3],
+        q: [f32; 4],
+        world: [f32; 3],
+        dt: f32,
+        index: u32,
+    ) -> Option<Fix> {
+        let t0 = self.tick();
+        if let Some(p) = self.w.pdr() {
+            if let Some(e) = self.steps.push(p, acc, q, world, dt) {
+                // On stairs, a step goes a stair's going across.
+                let length = match (self.w.climb, self.baro.climb_mps()) {
+                    (Some(c), Some(rate)) => c.across(e.length, rate),
+                    _ => e.length,
+                };
+                self.reckoned[0] += length * libm::sinf(e.heading);
+                self.reckoned[1] += length * libm::cosf(e.heading);
+            }
+        }
+        self.trial = self.trial.wrapping_add(1);
+        let step = (self.w.features.step as u32).max(1);
+        let fix = (self.trial % step == 0).then_some(Fix {
+            index,
+            position: self.reckoned,
+            height_m: None,
+            floor: None,
+            unmapped: true,
         });
         self.localiser_done(t0, fix)
     }
