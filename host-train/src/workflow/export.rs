@@ -295,6 +295,23 @@ pub fn localiser_file(
         let mut w = magloc_shared::format::weights::Weights::from_bytes(&bytes)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let floor = w.site.and_then(|s| s.floor);
+        // What the board takes from the building's file on every floor
+        // (it does not compare them: their comparison is 1.5 KB of its
+        // code).
+        let home_w = magloc_shared::format::weights::Weights::from_bytes(&home)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        for (differs, what) in [
+            (w.attitude != home_w.attitude, "the attitude filter's gains"),
+            (w.calibration != home_w.calibration, "the calibration"),
+            (w.alignment != home_w.alignment, "the alignment"),
+        ] {
+            anyhow::ensure!(
+                !differs,
+                "{}: building.maps: {} makes a file with other {what} than this config's; one building, one sensor's pipeline",
+                config.display(),
+                path.display()
+            );
+        }
         // The building's floors are the enclosing file's.
         w.floors = None;
         w.version = w.layout_version();

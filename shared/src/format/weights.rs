@@ -325,9 +325,12 @@ pub struct Weights<'a> {
 /// Each is a whole weight file (magic, version, CRC) that names its floor
 /// ([`Site::floor`]) and holds a map (a place map or a floor map) and no
 /// network and no storeys of its own; it shares the enclosing file's
-/// sample rate, features, attitude, calibration, alignment and origin, so
-/// that the pipeline's attitude, steps and field go on unchanged when the
-/// walker changes floor and only the map is another.
+/// sample rate, features and origin (checked), and its attitude,
+/// calibration and alignment are not used (the enclosing file's apply on
+/// every floor; `magloc export` writes them the same), so that the
+/// pipeline's attitude, steps and field go on unchanged when the walker
+/// changes floor and only the map is another. The enclosing file holds
+/// no network either.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Storeys<'a> {
     /// The files, each after its length.
@@ -1033,12 +1036,15 @@ impl<'a> Weights<'a> {
     /// The building's other floors against this file: each decodes, names
     /// a floor of [`Weights::floors`] that no other file (this one
     /// included) names, holds a map and no network or storeys, and
-    /// shares this file's frame and features.
+    /// shares this file's rate, features and origin; this file holds no
+    /// network.
     fn check_storeys(&self, storeys: &Storeys<'_>) -> Result<(), WeightError> {
         let (Some(floors), Some(own)) = (&self.floors, self.site.and_then(|s| s.floor)) else {
             return Err(WeightError::Shape("storeys"));
         };
-        if storeys.is_empty() {
+        // A building of localisers: every floor's file, this one's too,
+        // a map without a network.
+        if storeys.is_empty() || !matches!(self.head, Head::None) {
             return Err(WeightError::Shape("storeys"));
         }
         let mut seen = [own; crate::pipeline::baro::MAX_FLOORS];
@@ -1064,9 +1070,6 @@ impl<'a> Weights<'a> {
                     "storeys.sample_rate_hz",
                 ),
                 (w.features != self.features, "storeys.features"),
-                (w.attitude != self.attitude, "storeys.attitude"),
-                (w.calibration != self.calibration, "storeys.calibration"),
-                (w.alignment != self.alignment, "storeys.alignment"),
                 (w.origin != self.origin, "storeys.origin"),
             ];
             if let Some((_, name)) = differs.iter().find(|(d, _)| *d) {
@@ -1805,6 +1808,12 @@ pub(crate) mod tests {
                 Err(WeightError::BadCrc { .. })
             ))
         });
+        // Beside a network (a building of localisers).
+        let mut w = home.clone();
+        (w.head, w.embedding, w.images, w.levels) =
+            (net.head, net.embedding, net.images, net.levels);
+        (w.place_map, w.features) = (None, net.features.clone());
+        refused(&w, WeightError::Shape("storeys"));
         // No storeys without the building's floors, nor an empty list;
         // steps on stairs only with floors, and a spread in range.
         let mut w = home.clone();

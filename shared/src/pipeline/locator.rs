@@ -108,6 +108,7 @@ struct Layout {
 }
 
 impl Layout {
+    #[inline(never)]
     fn of(w: &Weights<'_>) -> Self {
         let particles = w.floor_map.map_or(0, |m| usize::from(m.filter.particles));
         let places = w.path_map.map_or(0, |m| m.len()) + ParticleFilter::state_words(particles);
@@ -362,11 +363,10 @@ impl<
         )?;
         too_large("work area (f32 words)", Layout::of(weights).total(), WORK)?;
         if let Some(s) = &weights.storeys {
-            // Every floor's map runs in the same work area.
+            // Every floor's map runs in the same work area (each floor's
+            // file has this one's features and, as this one, no network).
             for floor in s.iter() {
-                let mut w = weights.clone();
-                Maps::of(&floor?).put(&mut w);
-                too_large("work area (f32 words)", Layout::of(&w).total(), WORK)?;
+                too_large("work area (f32 words)", Layout::of(&floor?).total(), WORK)?;
             }
         }
         match &weights.head {
