@@ -27,8 +27,12 @@ cargo build -p magloc-shared --no-default-features --features defmt --target thu
 cargo build -p magloc-shared --no-default-features --features defmt,board --target thumbv7em-none-eabihf --locked
 
 step "firmware release builds: the QEMU board, and the real board (NUCLEO-F401RE + X-NUCLEO-IKS01A2)"
-(cd firmware && cargo build --release --locked)
-(cd firmware && cargo build --release --locked --bin nucleo --features nucleo)
+# The checkout's and cargo's home's paths in the binary's panic locations
+# remapped, as magloc_train::board::firmware_path_remap does for every
+# firmware build: the same code and constants wherever it is built.
+remap="target.thumbv7em-none-eabihf.rustflags=[\"--remap-path-prefix=$(pwd -P)=/magloc\", \"--remap-path-prefix=${CARGO_HOME:-$HOME/.cargo}=/cargo\"]"
+(cd firmware && cargo build --release --locked --config "$remap")
+(cd firmware && cargo build --release --locked --bin nucleo --features nucleo --config "$remap")
 
 step "host tests, golden vectors, CLI, and the firmware under QEMU"
 cargo test --workspace --locked --no-fail-fast

@@ -192,6 +192,25 @@ pub fn build_firmware_with(
     build_firmware_args(repo_root, bin, release, envs, &[])
 }
 
+/// The `--config` value every firmware build takes (`tools/test.sh`'s
+/// too): the checkout's and cargo's home's paths in the panic locations
+/// the binary holds remapped to `/magloc` and `/cargo` (appended to the
+/// firmware's own rustflags), so that its code and constants are the same
+/// size wherever it is built; the board's flash budget is measured on
+/// them.
+pub fn firmware_path_remap(repo_root: &Path) -> String {
+    let root = std::fs::canonicalize(repo_root).unwrap_or_else(|_| repo_root.to_path_buf());
+    let cargo_home = std::env::var_os("CARGO_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cargo")))
+        .unwrap_or_default();
+    format!(
+        "target.thumbv7em-none-eabihf.rustflags=[\"--remap-path-prefix={}=/magloc\", \"--remap-path-prefix={}=/cargo\"]",
+        root.display(),
+        cargo_home.display()
+    )
+}
+
 /// [`build_firmware_with`] with more arguments for cargo (`--features
 /// nucleo` for the real board's binary).
 ///
@@ -215,6 +234,7 @@ pub fn build_firmware_args(
     if release {
         cmd.arg("--release");
     }
+    cmd.args(["--config", &firmware_path_remap(repo_root)]);
     cmd.args(args);
     // The outer cargo's target selection must not leak into the firmware build.
     for var in ["CARGO_BUILD_TARGET", "RUSTFLAGS", "CARGO_ENCODED_RUSTFLAGS"] {

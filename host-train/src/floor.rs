@@ -1080,6 +1080,7 @@ impl Floor {
             walkable: &self.walkable,
             pdr: self.pdr,
             filter: self.filter,
+            packed: None,
         }
     }
 

@@ -236,6 +236,7 @@ fn floor_file() -> Vec<u8> {
             particles: 64,
             ..FilterParams::DEFAULT
         },
+        packed: None,
     });
     let b = floor.to_bytes().unwrap();
     Weights::from_bytes(&b).unwrap();

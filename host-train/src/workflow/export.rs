@@ -212,10 +212,22 @@ impl<'c> Survey<'c> {
     /// As [`crate::quantize::export_localiser`].
     fn file(&self, m: &Made) -> anyhow::Result<Vec<u8>> {
         use magloc_shared::pipeline::attitude::MahonyConfig;
+        use magloc_shared::pipeline::floormap::PackedGrids;
+        // A floor map's grids packed (version 13: the same lookups).
+        let packed = match m {
+            Made::Floor(fl) => PackedGrids::of(&fl.map()),
+            _ => None,
+        };
         let (pm, fm, place, mahony) = match m {
             Made::Places(pf) => (None, None, Some(pf.view()), MahonyConfig::default()),
             Made::Path(pm) => (Some(pm.view()), None, None, MahonyConfig::default()),
-            Made::Floor(fl) => (None, Some(fl.map()), None, fl.mahony),
+            Made::Floor(fl) => {
+                let fm = match &packed {
+                    Some(p) => p.view(fl.map()),
+                    None => fl.map(),
+                };
+                (None, Some(fm), None, fl.mahony)
+            }
         };
         crate::quantize::export_localiser(
             &self.cfg.name,

@@ -25,7 +25,8 @@ pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// at the oldest version that holds it ([`Weights::layout_version`]): 13
 /// for a building's file with steps on stairs
 /// ([`crate::pipeline::baro::Climb`]) or its other floors' maps
-/// ([`Storeys`]), both stored after the floors, 12
+/// ([`Storeys`]), both stored after the floors, or a floor map with packed
+/// grids ([`crate::pipeline::floormap::Packed`], stored after them), 12
 /// for a file that names its building's floors
 /// ([`crate::pipeline::baro::Floors`], stored after the facing values), 11
 /// for a step model that turns a step's heading round when the gait says
@@ -738,12 +739,19 @@ impl<'a> Weights<'a> {
             let (climb, l) =
                 postcard::take_from_bytes::<Option<crate::pipeline::baro::Climb>>(left)
                     .map_err(|_| WeightError::Malformed)?;
-            left = l;
-            w.climb = climb;
-            let (storeys, l) = postcard::take_from_bytes::<Option<Storeys<'a>>>(left)
+            let (storeys, l) = postcard::take_from_bytes::<Option<Storeys<'a>>>(l)
                 .map_err(|_| WeightError::Malformed)?;
+            // The floor map's packed grids follow the storeys.
+            let (packed, l) =
+                postcard::take_from_bytes::<Option<crate::pipeline::floormap::Packed<'a>>>(l)
+                    .map_err(|_| WeightError::Malformed)?;
             left = l;
-            w.storeys = storeys;
+            (w.climb, w.storeys) = (climb, storeys);
+            match (&mut w.floor_map, packed) {
+                (Some(m), p) => m.packed = p,
+                (None, Some(_)) => return Err(WeightError::Shape("floor_map.packed")),
+                (None, None) => {}
+            }
         }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
@@ -767,7 +775,10 @@ impl<'a> Weights<'a> {
     /// with a [`Site`], 5 for a path map with turns, 4 for a
     /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self.storeys.is_some() || self.climb.is_some() {
+        if self.storeys.is_some()
+            || self.climb.is_some()
+            || self.floor_map.is_some_and(|m| m.packed.is_some())
+        {
             13
         } else if self.floors.is_some() {
             12
@@ -1105,16 +1116,16 @@ impl<'a> Weights<'a> {
         };
         if let Some(f) = &self.floor_map {
             n += f.mean.len() + f.spread.len() + f.walkable.len();
+            if let Some(p) = &f.packed {
+                n += p.known.len() + p.rank.len() + p.rows.len() + p.runs.len();
+            }
         }
         if let Some(p) = &self.place_map {
             n += p.pos.len() + p.field.len() + p.first.len() + p.next.len() + p.turn.len();
         }
         if let Some(s) = &self.storeys {
-            n += s
-                .iter()
-                .filter_map(Result::ok)
-                .map(|w| w.parameter_bytes())
-                .sum::<usize>();
+            // The other floors' files whole.
+            n += s.files.len();
         }
         n
     }
@@ -1158,6 +1169,7 @@ impl<'a> Weights<'a> {
         if self.version >= 13 {
             out.extend(postcard::to_stdvec(&self.climb)?);
             out.extend(postcard::to_stdvec(&self.storeys)?);
+            out.extend(postcard::to_stdvec(&self.floor_map.and_then(|m| m.packed))?);
         }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
@@ -1833,6 +1845,73 @@ pub(crate) mod tests {
             });
             refused(&w, WeightError::BadValue("climb.flat_sigma_mps"));
         }
+    }
+
+    /// A floor map with packed grids is version 13: the packed grids
+    /// stored after the storeys, borrowed; a file without a floor map
+    /// that stores some is refused by name.
+    #[test]
+    fn a_floor_map_s_packed_grids_are_version_13() {
+        use crate::pipeline::floormap::{tests as fm, PackedGrids};
+        let o = owned();
+        let net = weights(&o);
+        let b = fm::bytes();
+        let dense = fm::map(&b);
+        let grids = PackedGrids::of(&dense).unwrap();
+        let mut w = Weights {
+            images: None,
+            levels: None,
+            embedding: Matrix::EMPTY,
+            head: Head::None,
+            path_map: None,
+            floor_map: Some(dense),
+            ..net.clone()
+        };
+        w.version = w.layout_version();
+        assert!(w.version < 13);
+        Weights::from_bytes(&w.to_bytes().unwrap()).unwrap();
+        w.floor_map = Some(grids.view(dense));
+        assert_eq!(w.layout_version(), 13);
+        w.version = 13;
+        let v13 = w.to_bytes().unwrap();
+        let back = Weights::from_bytes(&v13).unwrap();
+        assert_eq!(back, w);
+        let p = back.floor_map.unwrap().packed.unwrap();
+        assert!(v13.as_ptr_range().contains(&p.runs.as_ptr()));
+        // Packed grids with no floor map to hold them.
+        let mut bytes = Vec::new();
+        let mut none = w.clone();
+        none.floor_map = None;
+        let c = crate::pipeline::placefilter::tests::corridor(4);
+        none.place_map = Some(crate::pipeline::placefilter::tests::map(&c));
+        none.features.step = 50;
+        none.features.window_len = 350;
+        // Version 13 with a climb, so that the packed grids' place is
+        // written (None) last.
+        let rec = crate::pipeline::baro::Floors::encode(&[(0, 0.0)]);
+        let source = std::string::String::from("x");
+        none.site = Some(Site {
+            source: &source,
+            floor: Some(0),
+            area: [0.0, 0.0, 1.0, 1.0],
+        });
+        none.floors = Some(crate::pipeline::baro::Floors { records: &rec });
+        none.climb = Some(crate::pipeline::baro::Climb {
+            flat_sigma_mps: 0.05,
+        });
+        none.version = none.layout_version();
+        assert_eq!(none.version, 13);
+        Weights::from_bytes(&none.to_bytes().unwrap()).unwrap();
+        let plain = none.to_bytes().unwrap();
+        // Its last field (None) swapped for the packed grids' bytes.
+        bytes.extend_from_slice(&plain[..plain.len() - 5]);
+        bytes.extend(postcard::to_stdvec(&Some(p)).unwrap());
+        let crc = crate::format::crc::crc32(&bytes);
+        bytes.extend(crc.to_le_bytes());
+        assert_eq!(
+            Weights::from_bytes(&bytes),
+            Err(WeightError::Shape("floor_map.packed"))
+        );
     }
 
     #[test]

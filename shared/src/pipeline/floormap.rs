@@ -63,6 +63,215 @@ pub struct FloorMap<'a> {
     pub pdr: PdrParams,
     /// The particle filter's parameters.
     pub filter: FilterParams,
+    /// The grids packed (weight file version 13, stored apart): `mean`
+    /// and `spread` then hold the known cells' values alone, and
+    /// `walkable` is empty.
+    #[serde(skip)]
+    pub packed: Option<Packed<'a>>,
+}
+
+/// A floor map's grids packed (weight file version 13), lossless: the
+/// field's cells that are the prior's exactly (code 0, spread 255: most
+/// of a floor, far from the survey) are not stored, and the walkable grid
+/// is its rows' runs. ILC site2/F4's map: 82,912 B as grids.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Packed<'a> {
+    /// One bit per field cell (LSB first, row after row): the cells whose
+    /// values are stored in `mean` and `spread`, in cell order.
+    #[serde(borrow)]
+    pub known: &'a [u8],
+    /// Per 64 field cells, `u32` little-endian: the known cells before
+    /// them.
+    #[serde(borrow)]
+    pub rank: &'a [u8],
+    /// Per walkable row, and one more, `u16` little-endian: the index in
+    /// `runs` of its first run.
+    #[serde(borrow)]
+    pub rows: &'a [u8],
+    /// The walkable runs, row by row and along x: `u16` little-endian
+    /// pairs, the first cell and one past the last.
+    #[serde(borrow)]
+    pub runs: &'a [u8],
+}
+
+/// A floor map's grids packed ([`Packed`]), owned: what the host writes.
+#[cfg(feature = "std")]
+#[derive(Debug, Clone, PartialEq)]
+pub struct PackedGrids {
+    known: std::vec::Vec<u8>,
+    rank: std::vec::Vec<u8>,
+    rows: std::vec::Vec<u8>,
+    runs: std::vec::Vec<u8>,
+    mean: std::vec::Vec<u8>,
+    spread: std::vec::Vec<u8>,
+}
+
+#[cfg(feature = "std")]
+impl PackedGrids {
+    /// `map`'s grids packed: the field's cells that are not the prior's
+    /// exactly, the walkable rows' runs; `None` where `map` is packed
+    /// already, or its runs are too many for `u16` indices (then its
+    /// grids stay as they are).
+    pub fn of(map: &FloorMap<'_>) -> Option<PackedGrids> {
+        use std::vec::Vec;
+        if map.packed.is_some() {
+            return None;
+        }
+        let cells = map.cells();
+        let mut known = std::vec![0u8; cells.div_ceil(8)];
+        let (mut rank, mut mean, mut spread) = (Vec::new(), Vec::new(), Vec::new());
+        let mut n = 0u32;
+        for i in 0..cells {
+            if i % 64 == 0 {
+                rank.extend(n.to_le_bytes());
+            }
+            let (a, b, s) = (map.mean[2 * i], map.mean[2 * i + 1], map.spread[i]);
+            if (a, b, s) != (0, 0, 255) {
+                known[i / 8] |= 1 << (i % 8);
+                mean.extend([a, b]);
+                spread.push(s);
+                n += 1;
+            }
+        }
+        let (nx, ny) = (usize::from(map.walk_size[0]), usize::from(map.walk_size[1]));
+        let (mut rows, mut runs) = (Vec::new(), Vec::new());
+        let mut count = 0usize;
+        for y in 0..ny {
+            rows.extend(u16::try_from(count).ok()?.to_le_bytes());
+            let mut x = 0;
+            while x < nx {
+                if map.walkable_cell(y * nx + x) {
+                    let start = x;
+                    while x < nx && map.walkable_cell(y * nx + x) {
+                        x += 1;
+                    }
+                    runs.extend((start as u16).to_le_bytes());
+                    runs.extend((x as u16).to_le_bytes());
+                    count += 1;
+                } else {
+                    x += 1;
+                }
+            }
+        }
+        rows.extend(u16::try_from(count).ok()?.to_le_bytes());
+        Some(PackedGrids {
+            known,
+            rank,
+            rows,
+            runs,
+            mean,
+            spread,
+        })
+    }
+
+    /// `base` with these grids in place of its own.
+    pub fn view<'a>(&'a self, base: FloorMap<'a>) -> FloorMap<'a> {
+        FloorMap {
+            mean: &self.mean,
+            spread: &self.spread,
+            walkable: &[],
+            packed: Some(Packed {
+                known: &self.known,
+                rank: &self.rank,
+                rows: &self.rows,
+                runs: &self.runs,
+            }),
+            ..base
+        }
+    }
+}
+
+fn u16_at(b: &[u8], k: usize) -> usize {
+    b.get(2 * k..2 * k + 2)
+        .map_or(0, |v| usize::from(u16::from_le_bytes([v[0], v[1]])))
+}
+
+fn u32_at(b: &[u8], k: usize) -> usize {
+    b.get(4 * k..4 * k + 4)
+        .map_or(0, |v| u32::from_le_bytes([v[0], v[1], v[2], v[3]]) as usize)
+}
+
+impl Packed<'_> {
+    /// The index of field cell `i`'s values, where they are stored.
+    fn value_index(&self, i: usize) -> Option<usize> {
+        let byte = *self.known.get(i / 8)?;
+        if byte & (1 << (i % 8)) == 0 {
+            return None;
+        }
+        // The known cells before `i`: its block's count, then the bits of
+        // its block before it.
+        let block = i / 64;
+        let mut n = u32_at(self.rank, block);
+        for b in &self.known[8 * block..i / 8] {
+            n += b.count_ones() as usize;
+        }
+        n += (byte & ((1u8 << (i % 8)) - 1)).count_ones() as usize;
+        Some(n)
+    }
+
+    /// Whether cell `x` of walkable row `y` is in one of its runs.
+    fn walkable(&self, x: usize, y: usize) -> bool {
+        let (mut lo, mut hi) = (u16_at(self.rows, y), u16_at(self.rows, y + 1));
+        // The last run that starts at `x` or before.
+        while lo < hi {
+            let mid = (lo + hi) / 2;
+            if u16_at(self.runs, 2 * mid) <= x {
+                lo = mid + 1;
+            } else {
+                hi = mid;
+            }
+        }
+        lo > 0 && lo > u16_at(self.rows, y) && x < u16_at(self.runs, 2 * (lo - 1) + 1)
+    }
+
+    /// What is wrong with it for a map of `cells` field cells and `ny`
+    /// walkable rows, if anything: the lengths that the lookups index
+    /// (a lookup past the values or the runs reads the prior or no wall,
+    /// never out of bounds). That the counts agree with the bits and the
+    /// runs are in order is the host's ([`PackedGrids::of`], checked on
+    /// the host by [`Packed::consistent`]); the file's CRC and signature
+    /// keep them.
+    fn fault(&self, cells: usize, ny: usize) -> Option<&'static str> {
+        if self.known.len() != cells.div_ceil(8) || self.rank.len() != 4 * cells.div_ceil(64) {
+            return Some("floor_map.packed.known");
+        }
+        if self.rows.len() != 2 * (ny + 1) || self.runs.len() % 4 != 0 || self.runs.is_empty() {
+            return Some("floor_map.packed.rows");
+        }
+        None
+    }
+
+    /// Whether the counts agree with the bits, the values with the known
+    /// cells, and the runs are in order, inside their rows (what
+    /// [`PackedGrids::of`] writes; `nx` walkable cells a row).
+    #[cfg(feature = "std")]
+    pub fn consistent(&self, nx: usize, values: (usize, usize)) -> bool {
+        let mut n = 0usize;
+        for (block, bytes) in self.known.chunks(8).enumerate() {
+            if u32_at(self.rank, block) != n {
+                return false;
+            }
+            n += bytes.iter().map(|b| b.count_ones() as usize).sum::<usize>();
+        }
+        let ny = (self.rows.len() / 2).saturating_sub(1);
+        if values != (2 * n, n)
+            || u16_at(self.rows, 0) != 0
+            || u16_at(self.rows, ny) != self.runs.len() / 4
+        {
+            return false;
+        }
+        (0..ny).all(|y| {
+            let (a, b) = (u16_at(self.rows, y), u16_at(self.rows, y + 1));
+            let mut end = 0;
+            a <= b
+                && (a..b).all(|r| {
+                    let (x0, x1) = (u16_at(self.runs, 2 * r), u16_at(self.runs, 2 * r + 1));
+                    let ok = x0 < x1 && x1 <= nx && (r == a || x0 > end);
+                    end = x1;
+                    ok
+                })
+        })
+    }
 }
 
 /// The particle filter's parameters ([`crate::pipeline::particles`]), as
@@ -238,11 +447,27 @@ impl FloorMap<'_> {
         if self.cells() == 0 || self.walk_cells() == 0 {
             return Err(MapError::Shape("floor_map"));
         }
-        if self.mean.len() != 2 * self.cells()
-            || self.spread.len() != self.cells()
-            || self.walkable.len() != self.walk_cells().div_ceil(8)
-        {
-            return Err(MapError::Shape("floor_map"));
+        match &self.packed {
+            None => {
+                if self.mean.len() != 2 * self.cells()
+                    || self.spread.len() != self.cells()
+                    || self.walkable.len() != self.walk_cells().div_ceil(8)
+                {
+                    return Err(MapError::Shape("floor_map"));
+                }
+                if !self.walkable.iter().any(|b| *b != 0) {
+                    return Err(MapError::BadValue("floor_map.walkable"));
+                }
+            }
+            Some(p) => {
+                let ny = usize::from(self.walk_size[1]);
+                if !self.walkable.is_empty() {
+                    return Err(MapError::Shape("floor_map"));
+                }
+                if let Some(name) = p.fault(self.cells(), ny) {
+                    return Err(MapError::Shape(name));
+                }
+            }
         }
         for (name, v) in [
             ("floor_map.prior_mean", self.prior_mean[0]),
@@ -262,9 +487,6 @@ impl FloorMap<'_> {
                 return Err(MapError::BadValue(name));
             }
         }
-        if !self.walkable.iter().any(|b| *b != 0) {
-            return Err(MapError::BadValue("floor_map.walkable"));
-        }
         if let Some(name) = self.pdr.invalid() {
             return Err(MapError::BadValue(name));
         }
@@ -277,10 +499,7 @@ impl FloorMap<'_> {
     /// Whether one can stand at `p` (false off the grid).
     pub fn walkable_at(&self, p: [f32; 2]) -> bool {
         match cell_of(self.origin, self.walk_cell_m, self.walk_size, p) {
-            Some(i) => self
-                .walkable
-                .get(i / 8)
-                .is_some_and(|b| b & (1 << (i % 8)) != 0),
+            Some(i) => self.walkable_cell(i),
             None => false,
         }
     }
@@ -296,9 +515,16 @@ impl FloorMap<'_> {
 
     /// Whether walkable cell `i` is walkable.
     pub fn walkable_cell(&self, i: usize) -> bool {
-        self.walkable
-            .get(i / 8)
-            .is_some_and(|b| b & (1 << (i % 8)) != 0)
+        match &self.packed {
+            None => self
+                .walkable
+                .get(i / 8)
+                .is_some_and(|b| b & (1 << (i % 8)) != 0),
+            Some(p) => {
+                let nx = usize::from(self.walk_size[0]).max(1);
+                i < self.walk_cells() && p.walkable(i % nx, i / nx)
+            }
+        }
     }
 
     /// The field at `p`: the cell's estimate, or the prior off the grid.
@@ -309,14 +535,21 @@ impl FloorMap<'_> {
                 spread: 1.0,
             };
         };
-        let code = |k: usize| f32::from(self.mean.get(k).map_or(0, |b| *b as i8));
+        // Where the values are: the cell's own, or none where a packed
+        // map holds the prior's (code 0, spread 255, as the grid would).
+        let at = match &self.packed {
+            None => Some(i),
+            Some(p) => p.value_index(i),
+        };
+        let code =
+            |k: Option<usize>| f32::from(k.and_then(|k| self.mean.get(k)).map_or(0, |b| *b as i8));
         let step = FIELD_RANGE / 127.0;
         CellField {
             mean: [
-                self.prior_mean[0] + code(2 * i) * step * self.prior_std[0],
-                self.prior_mean[1] + code(2 * i + 1) * step * self.prior_std[1],
+                self.prior_mean[0] + code(at.map(|j| 2 * j)) * step * self.prior_std[0],
+                self.prior_mean[1] + code(at.map(|j| 2 * j + 1)) * step * self.prior_std[1],
             ],
-            spread: f32::from(self.spread.get(i).copied().unwrap_or(255)) / 255.0,
+            spread: f32::from(at.and_then(|j| self.spread.get(j)).copied().unwrap_or(255)) / 255.0,
         }
     }
 
@@ -403,7 +636,122 @@ pub(crate) mod tests {
             walkable: &b.walkable,
             pdr: PdrParams::DEFAULT,
             filter: FilterParams::DEFAULT,
+            packed: None,
         }
+    }
+
+    /// Packed grids give every lookup of the grids bit for bit: the field
+    /// at every cell's centre, corner and off the grid, and every walkable
+    /// cell, on a map of odd sizes (blocks of 64 cells cut short, rows of
+    /// many runs, empty rows, runs at both edges).
+    #[test]
+    fn packed_grids_look_up_as_the_grids_do() {
+        let (fx, fy, wx, wy) = (37usize, 23usize, 45usize, 31usize);
+        let mut rng = 0x1234_5678u32;
+        let mut next = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 17;
+            rng ^= rng << 5;
+            rng
+        };
+        let (mut mean, mut spread) = (Vec::new(), Vec::new());
+        for _ in 0..fx * fy {
+            // About a third known, some with a zero code or a full spread.
+            let k = next() % 6;
+            let (a, b, s) = match k {
+                0 => (next() as u8, next() as u8, (next() % 255) as u8),
+                1 => (0, 0, 200),
+                2 => (5, 0, 255),
+                _ => (0, 0, 255),
+            };
+            mean.extend([a, b]);
+            spread.push(s);
+        }
+        let mut walkable = std::vec![0u8; (wx * wy).div_ceil(8)];
+        for y in 0..wy {
+            for x in 0..wx {
+                let on = y % 7 != 3 && (x == 0 || x == wx - 1 || next() % 3 != 0);
+                if on {
+                    let i = y * wx + x;
+                    walkable[i / 8] |= 1 << (i % 8);
+                }
+            }
+        }
+        let base = bytes();
+        let dense = FloorMap {
+            size: [fx as u16, fy as u16],
+            walk_size: [wx as u16, wy as u16],
+            origin: [-3.0, -2.0],
+            field_origin: [-1.0, 0.5],
+            mean: &mean,
+            spread: &spread,
+            walkable: &walkable,
+            ..map(&base)
+        };
+        dense.check().unwrap();
+        let grids = PackedGrids::of(&dense).unwrap();
+        let packed = grids.view(dense);
+        packed.check().unwrap();
+        assert!(packed.mean.len() < dense.mean.len() / 2);
+        assert!(PackedGrids::of(&packed).is_none());
+        for i in 0..wx * wy {
+            assert_eq!(packed.walkable_cell(i), dense.walkable_cell(i), "cell {i}");
+        }
+        assert!(!packed.walkable_cell(wx * wy));
+        let bits = |c: CellField| (c.mean.map(f32::to_bits), c.spread.to_bits());
+        for iy in -2..(fy as i32 + 2) {
+            for ix in -2..(fx as i32 + 2) {
+                for d in [0.0, 0.5, 0.999] {
+                    let p = [-1.0 + ix as f32 + d, 0.5 + iy as f32 + d];
+                    assert_eq!(bits(packed.field_at(p)), bits(dense.field_at(p)), "{p:?}");
+                    assert_eq!(packed.walkable_at(p), dense.walkable_at(p), "{p:?}");
+                }
+            }
+        }
+        // Faults, by name: the lengths the lookups index.
+        let mut short = grids.clone();
+        short.rank.pop();
+        let mut runs = grids.clone();
+        runs.runs.truncate(runs.runs.len() - 2);
+        let mut rows = grids.clone();
+        rows.rows.pop();
+        for (g, name) in [
+            (short, "floor_map.packed.known"),
+            (runs, "floor_map.packed.rows"),
+            (rows, "floor_map.packed.rows"),
+        ] {
+            assert_eq!(g.view(dense).check(), Err(MapError::Shape(name)));
+        }
+        // The counts and the runs' order: what the host writes.
+        let p = packed.packed.unwrap();
+        assert!(p.consistent(wx, (packed.mean.len(), packed.spread.len())));
+        let mut bad_rank = grids.clone();
+        bad_rank.rank[4] ^= 1;
+        let mut overlap = grids.clone();
+        // The second run of the first row starts where the first ends.
+        let end = [overlap.runs[2], overlap.runs[3]];
+        overlap.runs[4..6].copy_from_slice(&end);
+        let mut values = grids.clone();
+        values.spread.pop();
+        for g in [bad_rank, overlap, values] {
+            let v = g.view(dense);
+            let p = v.packed.unwrap();
+            assert!(!p.consistent(wx, (v.mean.len(), v.spread.len())));
+            // Never out of bounds: every lookup answers.
+            for i in 0..wx * wy {
+                let _ = v.walkable_cell(i);
+            }
+            for i in 0..fx * fy {
+                let c = v.field_at([-1.0 + (i % fx) as f32, 0.5 + (i / fx) as f32]);
+                assert!(c.spread <= 1.0);
+            }
+        }
+        // Packed grids beside a grid of walkable cells.
+        let both = FloorMap {
+            walkable: &walkable,
+            ..packed
+        };
+        assert_eq!(both.check(), Err(MapError::Shape("floor_map")));
     }
 
     #[test]

@@ -702,9 +702,8 @@ impl<
     /// floors (the survey's floor until this is called); false, and
     /// nothing changed, for a floor they do not name.
     pub fn set_start_floor(&mut self, floor: i16) -> bool {
-        let mut home = self.w.clone();
-        self.home.put(&mut home);
-        match floor_tracker(&home, Some(floor)) {
+        // The floors are the building's, whichever floor's map runs.
+        match floor_tracker(&self.w, Some(floor)) {
             Some(t) => {
                 self.start_floor = Some(floor);
                 self.floor = Some(t);
