@@ -214,6 +214,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         kib(file.len() as u64),
         verdict(file.len() as u64 <= slot_room)
     );
+    if let Some(floors) = floor_sizes(&w, file.len()) {
+        let largest = floors.iter().map(|(_, b)| *b).max().unwrap_or(1).max(1);
+        let room = slot_room.saturating_sub(file.len() as u64) as usize;
+        println!(
+            "| - the building's floors | | {}: {} more floors the size of the largest would fit the slot | |",
+            floors
+                .iter()
+                .map(|(f, b)| match f {
+                    Some(f) => format!("floor {f} {b} B"),
+                    None => format!("{b} B"),
+                })
+                .collect::<Vec<_>>()
+                .join(", "),
+            room / largest
+        );
+    }
     println!(
         "| code + read-only data + initialised data | {} | {} (code {}, rodata {}) | {} |",
         kib(limits.code_region),
@@ -288,6 +304,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The building's floors in `w` (a file of `len` bytes unsigned), each
+/// with the bytes its map takes: the file's own floor the file less its
+/// storeys, each storey its own file; None for a file that names no
+/// building's floors.
+fn floor_sizes(
+    w: &magloc_shared::format::weights::Weights<'_>,
+    len: usize,
+) -> Option<Vec<(Option<i16>, usize)>> {
+    w.floors?;
+    let own = w.site.and_then(|s| s.floor);
+    let mut out = Vec::new();
+    let mut others = 0;
+    if let Some(s) = &w.storeys {
+        let mut rest = s.files;
+        while let Some((n, tail)) = rest.split_first_chunk::<4>() {
+            let n = (u32::from_le_bytes(*n) as usize).min(tail.len());
+            let floor = magloc_shared::format::weights::Weights::from_bytes(&tail[..n])
+                .ok()
+                .and_then(|f| f.site.and_then(|s| s.floor));
+            out.push((floor, n));
+            others += 4 + n;
+            rest = &tail[n..];
+        }
+    }
+    out.insert(0, (own, len.saturating_sub(others)));
+    Some(out)
 }
 
 /// Section sizes of an ELF, bytes.
