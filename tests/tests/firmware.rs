@@ -266,6 +266,43 @@ fn a_building_s_floors_are_followed_on_the_board_from_map_to_map() {
     assert!(f.error_on_right_m < 5.0, "{f:?}");
 }
 
+/// ILC site2's F4 and F5 in one file (`configs/ilc-site2-building.toml`,
+/// the floor localiser's maps packed: 48,039 B, where the two floors' grids
+/// took 173,730 B): a walk of F5 started on floor 5 (`--start-floor 5`,
+/// the board's `floor=5`) runs on F5's map and F5's own attitude gains,
+/// the positions F5's file alone gives, bit for bit, on the board too.
+#[test]
+fn a_building_of_two_mall_floors_runs_each_floor_as_its_own_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let f5 = std::fs::read_to_string(repo_root().join("configs/ilc-site2-f5.toml")).unwrap();
+    let f5 = f5.replacen("[data]", &format!("[data]\nroot = {:?}", data()), 1);
+    std::fs::write(dir.path().join("ilc-site2-f5.toml"), f5).unwrap();
+    let mut b = localiser("ilc-site2-building.toml", Localiser::Floor, dir.path());
+    let alone = localiser("ilc-site2-f5.toml", Localiser::Floor, dir.path());
+    let w = b.weights();
+    assert_eq!(w.version, 13);
+    assert!(w.floor_map.unwrap().packed.is_some());
+    assert!(w.storeys.unwrap().find(5).unwrap().floor_map.is_some());
+    assert!(magloc_train::board::board_file(&b).unwrap().len() < 60_000);
+    let root = data().join("indoor-location-competition-20-sample/data/site2/F5/path_data_files");
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&root)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "txt"))
+        .collect();
+    names.sort();
+    let traces = [recording(Format::Ilc, &names[3], &b)];
+    b.set_start_floor(5).unwrap();
+    let board = same_bits(&b, &traces, Start::Noisy);
+    let (_, own) = alone
+        .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    assert_eq!(board.len(), own.len());
+    for (k, (p, q)) in board.iter().zip(&own).enumerate() {
+        assert_eq!(p.map(f32::to_bits), q.map(f32::to_bits), "position {k}");
+    }
+}
+
 #[test]
 fn the_floor_localiser_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     let dir = tempfile::tempdir().unwrap();

@@ -309,11 +309,14 @@ pub fn localiser_file(
         let floor = w.site.and_then(|s| s.floor);
         // What the board takes from the building's file on every floor
         // (it does not compare them: their comparison is 1.5 KB of its
-        // code).
+        // code); each floor's attitude filter's gains are its own.
         let home_w = magloc_shared::format::weights::Weights::from_bytes(&home)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
         for (differs, what) in [
-            (w.attitude != home_w.attitude, "the attitude filter's gains"),
+            (
+                std::mem::discriminant(&w.attitude) != std::mem::discriminant(&home_w.attitude),
+                "an attitude filter",
+            ),
             (w.calibration != home_w.calibration, "the calibration"),
             (w.alignment != home_w.alignment, "the alignment"),
         ] {

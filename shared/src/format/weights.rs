@@ -326,12 +326,14 @@ pub struct Weights<'a> {
 /// Each is a whole weight file (magic, version, CRC) that names its floor
 /// ([`Site::floor`]) and holds a map (a place map or a floor map) and no
 /// network and no storeys of its own; it shares the enclosing file's
-/// sample rate, features and origin (checked), and its attitude,
-/// calibration and alignment are not used (the enclosing file's apply on
-/// every floor; `magloc export` writes them the same), so that the
-/// pipeline's attitude, steps and field go on unchanged when the walker
-/// changes floor and only the map is another. The enclosing file holds
-/// no network either.
+/// sample rate, features, origin and kind of attitude filter (checked);
+/// its attitude filter's gains apply on its floor (each floor's survey
+/// chooses its own: a floor's steel pulls the compass more or less), and
+/// its calibration and alignment are not used (the enclosing file's apply
+/// on every floor; `magloc export` writes them the same), so that the
+/// pipeline's attitude, steps and field go on when the walker changes
+/// floor and only the map and the gains are another. The enclosing file
+/// holds no network either.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Storeys<'a> {
     /// The files, each after its length.
@@ -1082,6 +1084,13 @@ impl<'a> Weights<'a> {
                 ),
                 (w.features != self.features, "storeys.features"),
                 (w.origin != self.origin, "storeys.origin"),
+                // The floor's own gains apply there, of the same filter;
+                // its calibration and alignment are the enclosing file's
+                // (`magloc export` writes them the same).
+                (
+                    core::mem::discriminant(&w.attitude) != core::mem::discriminant(&self.attitude),
+                    "storeys.attitude",
+                ),
             ];
             if let Some((_, name)) = differs.iter().find(|(d, _)| *d) {
                 return Err(WeightError::BadValue(name));

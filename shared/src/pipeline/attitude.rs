@@ -87,6 +87,12 @@ impl Mahony {
         *self = Mahony::new(self.config);
     }
 
+    /// Other gains from the next reading on, the attitude and the
+    /// integral kept (a building's floor with gains of its own).
+    pub fn set_config(&mut self, config: MahonyConfig) {
+        self.config = config;
+    }
+
     /// The attitude that puts `acc` up and the horizontal part of `mag`
     /// north (TRIAD); `None` when either is degenerate.
     pub fn from_gravity_and_field(acc: [f32; 3], mag: [f32; 3]) -> Option<UnitQuaternion<f32>> {

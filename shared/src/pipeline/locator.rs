@@ -182,6 +182,8 @@ struct Maps<'w> {
     place: Option<PlaceMap<'w>>,
     floor: Option<FloorMap<'w>>,
     site: Option<crate::format::weights::Site<'w>>,
+    /// The attitude filter's gains the floor's survey chose.
+    attitude: Attitude,
 }
 
 impl<'w> Maps<'w> {
@@ -190,6 +192,7 @@ impl<'w> Maps<'w> {
             place: w.place_map,
             floor: w.floor_map,
             site: w.site,
+            attitude: w.attitude,
         }
     }
 
@@ -197,6 +200,7 @@ impl<'w> Maps<'w> {
         w.place_map = self.place;
         w.floor_map = self.floor;
         w.site = self.site;
+        w.attitude = self.attitude;
     }
 }
 
@@ -530,7 +534,11 @@ impl<
     /// Back to the state of [`Locator::new`]: attitude, window, cues and
     /// positions forgotten, index 0, the start position kept.
     pub fn reset(&mut self) {
-        if let Some(f) = &mut self.ahrs {
+        // The weights' own floor's maps and gains until the walk's floor
+        // says another's.
+        self.home.put(&mut self.w);
+        if let (Some(f), Attitude::Mahony(c)) = (&mut self.ahrs, self.w.attitude) {
+            f.set_config(c);
             f.reset();
         }
         self.window.clear();
@@ -544,7 +552,6 @@ impl<
         self.turns.clear();
         self.particles = None;
         self.baro = Barometer::new();
-        self.home.put(&mut self.w);
         self.floor = floor_tracker(&self.w, self.start_floor);
         self.on = self.floor.map(|t| t.floor);
         self.unmapped = false;
@@ -574,6 +581,10 @@ impl<
             Some(m) => {
                 m.put(&mut self.w);
                 self.unmapped = false;
+                // The floor's own gains from the next reading on.
+                if let (Some(f), Attitude::Mahony(c)) = (&mut self.ahrs, m.attitude) {
+                    f.set_config(c);
+                }
             }
             None => {
                 // The last floor's step model carries the walker.
