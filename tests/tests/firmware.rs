@@ -83,6 +83,14 @@ fn localiser(config: &str, l: Localiser, dir: &Path) -> QuantModel {
     localiser_of(std::fs::read_to_string(&cfg).unwrap(), config, l, dir)
 }
 
+/// The checked-in `config` written into `dir`, reading this test's data
+/// root: a building's other floor's config beside the building's.
+fn beside(config: &str, dir: &Path) {
+    let text = std::fs::read_to_string(repo_root().join("configs").join(config)).unwrap();
+    let text = text.replacen("[data]", &format!("[data]\nroot = {:?}", data()), 1);
+    std::fs::write(dir.join(config), text).unwrap();
+}
+
 /// [`localiser`] of a config's text, written as `config` in `dir`.
 fn localiser_of(mut text: String, config: &str, l: Localiser, dir: &Path) -> QuantModel {
     // The data root this test reads.
@@ -220,9 +228,7 @@ fn the_barometer_is_read_on_the_board_and_its_height_follows_the_floors() {
 fn a_building_s_floors_are_followed_on_the_board_from_map_to_map() {
     let dir = tempfile::tempdir().unwrap();
     // Floor -2's config beside the building's, as the building names it.
-    let minus2 = std::fs::read_to_string(repo_root().join("configs/ipin-floor-2.toml")).unwrap();
-    let minus2 = minus2.replacen("[data]", &format!("[data]\nroot = {:?}", data()), 1);
-    std::fs::write(dir.path().join("ipin-floor-2.toml"), minus2).unwrap();
+    beside("ipin-floor-2.toml", dir.path());
     let b = localiser("ipin-building.toml", Localiser::Places, dir.path());
     let w = b.weights();
     assert_eq!(w.version, 13);
@@ -274,9 +280,7 @@ fn a_building_s_floors_are_followed_on_the_board_from_map_to_map() {
 #[test]
 fn a_building_of_two_mall_floors_runs_each_floor_as_its_own_file() {
     let dir = tempfile::tempdir().unwrap();
-    let f5 = std::fs::read_to_string(repo_root().join("configs/ilc-site2-f5.toml")).unwrap();
-    let f5 = f5.replacen("[data]", &format!("[data]\nroot = {:?}", data()), 1);
-    std::fs::write(dir.path().join("ilc-site2-f5.toml"), f5).unwrap();
+    beside("ilc-site2-f5.toml", dir.path());
     let mut b = localiser("ilc-site2-building.toml", Localiser::Floor, dir.path());
     let alone = localiser("ilc-site2-f5.toml", Localiser::Floor, dir.path());
     let w = b.weights();

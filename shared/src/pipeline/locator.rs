@@ -174,6 +174,27 @@ pub struct Fix {
     pub unmapped: bool,
 }
 
+impl Fix {
+    /// A fix of reading `index` at `position`, before the barometer's
+    /// height and floor are added ([`Locator::push`]).
+    fn at(index: u32, position: [f32; 2], unmapped: bool) -> Fix {
+        Fix {
+            index,
+            position,
+            height_m: None,
+            floor: None,
+            unmapped,
+        }
+    }
+}
+
+/// One more reading of the trial (`trial`); whether it ends a fix, one
+/// every `step` readings (the floor localiser's, and the steps' alone).
+fn trial_due(trial: &mut u32, step: usize) -> bool {
+    *trial = trial.wrapping_add(1);
+    *trial % (step as u32).max(1) == 0
+}
+
 /// The maps of one floor: what the locator swaps when the walker changes
 /// floor ([`crate::format::weights::Storeys`]); the rest of the weights
 /// is the same on every floor.
@@ -782,13 +803,7 @@ impl<
         self.profile.filter = core::mem::take(&mut self.filter_ticks);
         let position = self.path_fix(network, position);
         self.last = Some(position);
-        Ok(Some(Fix {
-            index,
-            position,
-            height_m: None,
-            floor: None,
-            unmapped: false,
-        }))
+        Ok(Some(Fix::at(index, position, false)))
     }
 
     /// The attitude stage of a reading: the calibrated field, the attitude
@@ -924,13 +939,11 @@ impl<
                 self.progress.clear();
                 self.filtering = true;
             }
-            Some(Fix {
+            Some(Fix::at(
                 index,
-                position: m.estimate(belief, &mut rest[..self.layout.place_scratch], &self.off),
-                height_m: None,
-                floor: None,
-                unmapped: false,
-            })
+                m.estimate(belief, &mut rest[..self.layout.place_scratch], &self.off),
+                false,
+            ))
         };
         self.localiser_done(t0, fix)
     }
@@ -962,15 +975,8 @@ impl<
         if let Some(e) = self.steps.push(&fm.pdr, acc, q, world, dt) {
             pf.step(&fm, state, &mut rest[..self.layout.floor_scratch], &e);
         }
-        self.trial = self.trial.wrapping_add(1);
-        let step = (self.w.features.step as u32).max(1);
-        let fix = (self.trial % step == 0).then(|| Fix {
-            index,
-            position: pf.estimate(&fm, state),
-            height_m: None,
-            floor: None,
-            unmapped: false,
-        });
+        let fix = trial_due(&mut self.trial, self.w.features.step)
+            .then(|| Fix::at(index, pf.estimate(&fm, state), false));
         self.localiser_done(t0, fix)
     }
 
@@ -997,15 +1003,11 @@ impl<
                 self.reckoned[1] += length * libm::cosf(e.heading);
             }
         }
-        self.trial = self.trial.wrapping_add(1);
-        let step = (self.w.features.step as u32).max(1);
-        let fix = (self.trial % step == 0).then_some(Fix {
+        let fix = trial_due(&mut self.trial, self.w.features.step).then_some(Fix::at(
             index,
-            position: self.reckoned,
-            height_m: None,
-            floor: None,
-            unmapped: true,
-        });
+            self.reckoned,
+            true,
+        ));
         self.localiser_done(t0, fix)
     }
 
