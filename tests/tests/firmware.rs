@@ -83,6 +83,22 @@ fn localiser(config: &str, l: Localiser, dir: &Path) -> QuantModel {
     localiser_of(std::fs::read_to_string(&cfg).unwrap(), config, l, dir)
 }
 
+/// ILC site2 `floor`'s recordings, by name (every 4th of them, from the
+/// 4th, is a config's test walk).
+fn ilc_walks(floor: &str) -> Vec<PathBuf> {
+    let root = data()
+        .join("indoor-location-competition-20-sample/data/site2")
+        .join(floor)
+        .join("path_data_files");
+    let mut names: Vec<PathBuf> = std::fs::read_dir(&root)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "txt"))
+        .collect();
+    names.sort();
+    names
+}
+
 /// The checked-in `config` written into `dir`, reading this test's data
 /// root: a building's other floor's config beside the building's.
 fn beside(config: &str, dir: &Path) {
@@ -288,13 +304,7 @@ fn a_building_of_two_mall_floors_runs_each_floor_as_its_own_file() {
     assert!(w.floor_map.unwrap().packed.is_some());
     assert!(w.storeys.unwrap().find(5).unwrap().floor_map.is_some());
     assert!(magloc_train::board::board_file(&b).unwrap().len() < 60_000);
-    let root = data().join("indoor-location-competition-20-sample/data/site2/F5/path_data_files");
-    let mut names: Vec<PathBuf> = std::fs::read_dir(&root)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "txt"))
-        .collect();
-    names.sort();
+    let names = ilc_walks("F5");
     let traces = [recording(Format::Ilc, &names[3], &b)];
     b.set_start_floor(5).unwrap();
     let board = same_bits(&b, &traces, Start::Noisy);
@@ -315,13 +325,7 @@ fn the_floor_localiser_runs_bit_for_bit_on_the_board_with_and_without_a_start() 
     assert!(w.floor_map.is_some() && w.path_map.is_none());
     assert!(matches!(w.head, magloc_shared::format::weights::Head::None));
     // An ILC test walk (every 4th trace by name), in the map's frame.
-    let root = data().join("indoor-location-competition-20-sample/data/site2/F4/path_data_files");
-    let mut names: Vec<PathBuf> = std::fs::read_dir(&root)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "txt"))
-        .collect();
-    names.sort();
+    let names = ilc_walks("F4");
     let t = recording(Format::Ilc, &names[3], &m);
     let traces = [t];
     let noisy = same_bits(&m, &traces, Start::Noisy);

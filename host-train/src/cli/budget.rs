@@ -318,17 +318,13 @@ fn floor_sizes(
     let own = w.site.and_then(|s| s.floor);
     let mut out = Vec::new();
     let mut others = 0;
-    if let Some(s) = &w.storeys {
-        let mut rest = s.files;
-        while let Some((n, tail)) = rest.split_first_chunk::<4>() {
-            let n = (u32::from_le_bytes(*n) as usize).min(tail.len());
-            let floor = magloc_shared::format::weights::Weights::from_bytes(&tail[..n])
-                .ok()
-                .and_then(|f| f.site.and_then(|s| s.floor));
-            out.push((floor, n));
-            others += 4 + n;
-            rest = &tail[n..];
-        }
+    // (The file was checked when it was loaded: every length holds.)
+    for bytes in w.storeys.iter().flat_map(|s| s.raw()).flatten() {
+        let floor = magloc_shared::format::weights::Weights::from_bytes(bytes)
+            .ok()
+            .and_then(|f| f.site.and_then(|s| s.floor));
+        out.push((floor, bytes.len()));
+        others += 4 + bytes.len();
     }
     out.insert(0, (own, len.saturating_sub(others)));
     Some(out)

@@ -288,10 +288,15 @@ pub fn localiser_file(
     }
     let mut lines = vec![line];
     let mut files = Vec::new();
-    // Every floor's map in the frame of this one's.
-    let origin = magloc_shared::format::weights::Weights::from_bytes(&home)
-        .map_err(|e| anyhow::anyhow!("{e}"))?
-        .origin;
+    let home_w = magloc_shared::format::weights::Weights::from_bytes(&home)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let floor_text = |f: Option<i16>| f.map_or("?".to_string(), |f| f.to_string());
+    // Each floor and its bytes, for the summary.
+    let mut floors = vec![format!(
+        "{} ({} B)",
+        floor_text(home_w.site.and_then(|s| s.floor)),
+        home.len()
+    )];
     let dir = config.parent().unwrap_or(std::path::Path::new(""));
     for m in maps {
         let path = dir.join(m);
@@ -303,15 +308,14 @@ pub fn localiser_file(
             config.display(),
             path.display()
         );
-        let (bytes, line) = floor_file(&path, &other, localiser, origin)?;
+        // Every floor's map in the frame of this one's.
+        let (bytes, line) = floor_file(&path, &other, localiser, home_w.origin)?;
         let mut w = magloc_shared::format::weights::Weights::from_bytes(&bytes)
             .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         let floor = w.site.and_then(|s| s.floor);
         // What the board takes from the building's file on every floor
         // (it does not compare them: their comparison is 1.5 KB of its
         // code); each floor's attitude filter's gains are its own.
-        let home_w = magloc_shared::format::weights::Weights::from_bytes(&home)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
         for (differs, what) in [
             (
                 std::mem::discriminant(&w.attitude) != std::mem::discriminant(&home_w.attitude),
@@ -330,14 +334,12 @@ pub fn localiser_file(
         // The building's floors are the enclosing file's.
         w.floors = None;
         w.version = w.layout_version();
-        files.push(w.to_bytes().context("encoding a floor's map")?);
-        lines.push(format!(
-            "floor {}: {line}",
-            floor.map_or("?".to_string(), |f| f.to_string())
-        ));
+        let file = w.to_bytes().context("encoding a floor's map")?;
+        floors.push(format!("{} ({} B)", floor_text(floor), file.len()));
+        files.push(file);
+        lines.push(format!("floor {}: {line}", floor_text(floor)));
     }
-    let mut w = magloc_shared::format::weights::Weights::from_bytes(&home)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut w = home_w;
     let packed = magloc_shared::format::weights::Storeys::encode(&files);
     w.storeys = Some(magloc_shared::format::weights::Storeys { files: &packed });
     w.version = w.layout_version();
@@ -346,22 +348,10 @@ pub fn localiser_file(
         .context("encoding the building's weight file")?;
     magloc_shared::format::weights::Weights::from_bytes(&out).map_err(|e| {
         anyhow::anyhow!(
-            "{}: the building's floors do not go into one file: {e} (each floor's config must share this one's features, attitude and site)",
+            "{}: the building's floors do not go into one file: {e} (each floor's config must share this one's rate, features, kind of attitude filter and site)",
             config.display()
         )
     })?;
-    let floors: Vec<String> = std::iter::once(&home)
-        .chain(&files)
-        .map(|b| {
-            let w = magloc_shared::format::weights::Weights::from_bytes(b);
-            let f = w.ok().and_then(|w| w.site.and_then(|s| s.floor));
-            format!(
-                "{} ({} B)",
-                f.map_or("?".to_string(), |f| f.to_string()),
-                b.len()
-            )
-        })
-        .collect();
     lines.push(format!(
         "building: the maps of floors {} in one file; {}",
         floors.join(", "),

@@ -342,9 +342,10 @@ pub struct Storeys<'a> {
 }
 
 impl<'a> Storeys<'a> {
-    /// Each floor's file's bytes in turn; a length that runs past the end
-    /// ends the walk with `Err(())` in its place.
-    fn raw(&self) -> impl Iterator<Item = Result<&'a [u8], ()>> + 'a {
+    /// Each floor's file's bytes in turn, as stored (each after its
+    /// length); a length that runs past the end ends the walk with
+    /// `Shape("storeys")` in its place.
+    pub fn raw(&self) -> impl Iterator<Item = Result<&'a [u8], WeightError>> + 'a {
         let mut rest = self.files;
         core::iter::from_fn(move || {
             if rest.is_empty() {
@@ -352,12 +353,12 @@ impl<'a> Storeys<'a> {
             }
             let Some((len, tail)) = rest.split_first_chunk::<4>() else {
                 rest = &[];
-                return Some(Err(()));
+                return Some(Err(WeightError::Shape("storeys")));
             };
             let n = u32::from_le_bytes(*len) as usize;
             if n > tail.len() {
                 rest = &[];
-                return Some(Err(()));
+                return Some(Err(WeightError::Shape("storeys")));
             }
             let (file, tail) = tail.split_at(n);
             rest = tail;
@@ -368,10 +369,7 @@ impl<'a> Storeys<'a> {
     /// Each floor's weights in turn, decoded and checked
     /// ([`Weights::from_bytes`]).
     pub fn iter(&self) -> impl Iterator<Item = Result<Weights<'a>, WeightError>> + 'a {
-        self.raw().map(|f| match f {
-            Ok(bytes) => Weights::from_bytes(bytes),
-            Err(()) => Err(WeightError::Shape("storeys")),
-        })
+        self.raw().map(|f| f.and_then(Weights::from_bytes))
     }
 
     /// Floors held.

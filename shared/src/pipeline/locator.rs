@@ -607,6 +607,10 @@ impl<
                     f.set_config(c);
                 }
             }
+            None if was => {
+                // From a floor without a map to another: the steps go on.
+                return;
+            }
             None => {
                 // The last floor's step model carries the walker.
                 self.unmapped = true;
