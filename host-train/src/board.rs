@@ -306,6 +306,7 @@ pub fn run(
         .chain(
             model
                 .start_floor()
+                .or(plan.floor)
                 .map(magloc_shared::board::contract::floor_arg),
         )
         .chain([store])

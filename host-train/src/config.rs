@@ -187,9 +187,15 @@ pub struct Data {
     /// route; robot 0's passes 1-2 train, robot 1's pass 3 tests: a map made
     /// by one robot, used by another) or `new-routes` (four walkers survey
     /// their own routes twice; the test walks take new routes through the
-    /// same corridors, and one survey route backwards).
+    /// same corridors, and one survey route backwards) or `building`
+    /// (three floors, each surveyed by its own four walkers, twice; the
+    /// test walks ride the lift between floors: [`crate::sim::building`]).
     #[serde(default)]
     pub sim: Option<String>,
+    /// The floor whose survey a `building` simulation's config maps (0, 1
+    /// or 2; 0 by default).
+    #[serde(default)]
+    pub sim_floor: Option<usize>,
     /// Play the validation recordings backwards
     /// ([`crate::import::OwnedTrace::played_backwards`]): the survey's
     /// corridors walked the other way, a protocol of its own.

@@ -561,8 +561,9 @@ impl QuantModel {
             if plan.unknown {
                 loc.clear_start();
             }
-            if let Some(f) = self.start_floor {
-                // Checked by set_start_floor against these weights.
+            if let Some(f) = self.start_floor.or(plan.floor) {
+                // Checked by set_start_floor, or by the plan, against these
+                // weights.
                 anyhow::ensure!(loc.set_start_floor(f), "the weights name no floor {f}");
             }
             let mut refused = 0usize;
@@ -700,6 +701,11 @@ pub struct StartPlan {
     pub start: Option<[f32; 2]>,
     /// No start at all: the pipeline's start is cleared.
     pub unknown: bool,
+    /// The floor the walk starts on, with a start drawn about the ground
+    /// truth's: the truth's floor there, where the weights name the
+    /// building's floors and it is one of them (a start is a place and
+    /// its floor; `--start-floor` sets it for every walk instead).
+    pub floor: Option<i16>,
 }
 
 impl StartPlan {
@@ -715,6 +721,24 @@ impl StartPlan {
         rng: &mut crate::sim::rng::Rng,
         start_noise_m: f64,
     ) -> Result<Self> {
+        let mut plan = Self::of_place(t, w, start, rng, start_noise_m)?;
+        if start == Start::Noisy && plan.start.is_some() {
+            let named = |f: &i16| w.floors.is_some_and(|fl| fl.level_of(*f).is_some());
+            plan.floor = t.samples[plan.offset..]
+                .iter()
+                .find_map(|s| s.floor)
+                .filter(named);
+        }
+        Ok(plan)
+    }
+
+    fn of_place(
+        t: &OwnedTrace,
+        w: &magloc_shared::format::weights::Weights<'_>,
+        start: Start,
+        rng: &mut crate::sim::rng::Rng,
+        start_noise_m: f64,
+    ) -> Result<Self> {
         use magloc_shared::format::weights::Head;
         // No start runs the same stretch of the walk as a noisy one, from
         // nowhere: the walk, not what the recording holds before it (IPIN's
@@ -724,6 +748,7 @@ impl StartPlan {
             offset,
             start,
             unknown,
+            floor: None,
         };
         if unknown && w.path_map.is_none() && w.floor_map.is_none() && w.place_map.is_none() {
             bail!(
@@ -898,6 +923,10 @@ pub struct FloorShare {
     pub error_on_mapped_m: f64,
     /// The mean error on the right floor where it has none, metres.
     pub error_on_unmapped_m: f64,
+    /// Walks with a floor said and a ground-truth floor.
+    pub walks: usize,
+    /// Of those, the ones whose last such window is on the right floor.
+    pub walks_right_at_end: usize,
 }
 
 impl FloorShare {
@@ -923,6 +952,12 @@ impl FloorShare {
                 self.right - self.unmapped,
                 self.error_on_unmapped_m,
                 self.unmapped
+            ));
+        }
+        if self.walks > 1 {
+            s.push_str(&format!(
+                "; the right floor at the walk's end in {} of {} walks",
+                self.walks_right_at_end, self.walks
             ));
         }
         s
@@ -969,7 +1004,20 @@ impl Report {
                 }
             }
         }
+        let (mut walks, mut walks_right_at_end) = (0, 0);
+        for tw in &ds.traces {
+            let last = tw.windows.iter().rev().find_map(|&i| {
+                let w = &ds.windows[i];
+                Some(w.floor? == w.true_floor?)
+            });
+            if let Some(right) = last {
+                walks += 1;
+                walks_right_at_end += usize::from(right);
+            }
+        }
         let floors = (scored > 0).then(|| FloorShare {
+            walks,
+            walks_right_at_end,
             scored,
             right,
             error_on_right_m: mean_of(&on_right),

@@ -43,6 +43,15 @@ fn load_split_as_recorded(cfg: &Config) -> Result<(Vec<OwnedTrace>, Vec<OwnedTra
     if cfg.data.format == "sim" && cfg.data.sim.as_deref() == Some("new-routes") {
         return Ok(crate::sim::new_routes(cfg.data.seed.unwrap_or(1)));
     }
+    if cfg.data.format == "sim" && cfg.data.sim.as_deref() == Some("building") {
+        let floor = cfg.data.sim_floor.unwrap_or(0);
+        anyhow::ensure!(
+            floor < crate::sim::BUILDING_FLOORS,
+            "data.sim_floor: {floor}, the simulator's building has floors 0 to {}",
+            crate::sim::BUILDING_FLOORS - 1
+        );
+        return Ok(crate::sim::building(cfg.data.seed.unwrap_or(1), floor));
+    }
     if cfg.data.format == "sim" {
         let sim = crate::sim::simulate(&crate::sim::Config {
             seed: cfg.data.seed.unwrap_or(1),

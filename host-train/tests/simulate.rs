@@ -211,3 +211,44 @@ fn a_building_of_floors_joined_by_a_lift() {
         );
     }
 }
+
+/// The building protocol (`sim = "building"`): each floor's survey stays on
+/// its floor, walks its own routes (another floor's surveyors walk others),
+/// twice each; the visitors are the same for every floor's config, two
+/// starting on each floor, and each changes floor once.
+#[test]
+fn the_building_protocol_surveys_each_floor_and_sends_visitors_between_them() {
+    let (s0, t0) = sim::building(1, 0);
+    let (s2, t2) = sim::building(1, 2);
+    assert_eq!((s0.len(), t0.len()), (8, 6));
+    for (floor, survey) in [(0i16, &s0), (2, &s2)] {
+        for t in survey {
+            assert!(
+                t.samples.iter().all(|s| s.floor == Some(floor)),
+                "{}",
+                t.recording
+            );
+            assert_eq!(t.floor, Some(floor));
+        }
+    }
+    let route = |t: &magloc_train::import::OwnedTrace| {
+        t.samples
+            .iter()
+            .step_by(50)
+            .map(|s| s.position.unwrap())
+            .collect::<Vec<_>>()
+    };
+    assert_ne!(route(&s0[0]), route(&s2[0]));
+    for (a, b) in t0.iter().zip(&t2) {
+        assert_eq!(a.recording, b.recording);
+        assert_eq!(a.samples.len(), b.samples.len());
+        assert_eq!(route(a), route(b));
+    }
+    let mut starts = [0; 3];
+    for t in &t0 {
+        let floors: Vec<i16> = t.samples.iter().map(|s| s.floor.unwrap()).collect();
+        assert_eq!(floors.windows(2).filter(|w| w[0] != w[1]).count(), 1);
+        starts[floors[0] as usize] += 1;
+    }
+    assert_eq!(starts, [2, 2, 2]);
+}

@@ -1523,11 +1523,13 @@ fn the_firmware_stays_within_its_pinned_sizes() {
             path.display()
         );
     }
-    // The flash budget is the real board's: the NUCLEO-F401RE's code
-    // region is 128 KiB (`memory-nucleo.x`; its linker refuses more). The
-    // QEMU board's (640 KiB) also holds the trace replayer, which the real
-    // board does not: its code and constants (134,712 B with the place
-    // filter) are pinned above, not held to 128 KiB.
+    // The flash budget is the real board's: the NUCLEO-F401RE's code goes
+    // in sectors 2-5, 224 KiB from `_stext` (`memory-nucleo.x`; its linker
+    // refuses more), its vector table in sector 0, and nothing the linker
+    // places may be in sector 1, the release store, which flashing the
+    // firmware must not erase. The QEMU board's (640 KiB) also holds the
+    // trace replayer, which the real board does not: its code and
+    // constants are pinned above.
     let nucleo = magloc_train::board::build_firmware_args(
         &repo_root(),
         "nucleo",
@@ -1538,19 +1540,42 @@ fn the_firmware_stays_within_its_pinned_sizes() {
     .expect("the NUCLEO firmware builds");
     let bytes = std::fs::read(nucleo).unwrap();
     let file = object::File::parse(&*bytes).unwrap();
-    let flash: u64 = file
-        .sections()
-        .filter(|s| s.address() != 0 && !s.name().unwrap_or("").starts_with(".defmt"))
-        .filter(|s| {
-            matches!(
+    let [release, release_len] = magloc_shared::format::slots::NUCLEO_F401RE.release;
+    let (release, release_end) = (u64::from(release), u64::from(release + release_len));
+    let mut flash = 0;
+    for s in file.sections() {
+        let name = s.name().unwrap_or("");
+        if s.address() == 0 || name.starts_with(".defmt") {
+            continue;
+        }
+        let (start, end) = (s.address(), s.address() + s.size());
+        if s.kind() != SectionKind::UninitializedData && s.size() > 0 {
+            assert!(
+                end <= release || start >= release_end || start >= 0x2000_0000,
+                "{name} at {start:#x}..{end:#x} is in the release store's sector"
+            );
+        }
+        let code = name != ".vector_table"
+            && matches!(
                 s.kind(),
                 SectionKind::Text | SectionKind::ReadOnlyData | SectionKind::ReadOnlyString
-            ) || s.name() == Ok(".vector_table")
-        })
-        .map(|s| s.size())
-        .sum();
+            );
+        if code {
+            assert!(
+                start >= release_end,
+                "{name} at {start:#x} is before the code's sectors"
+            );
+            flash += s.size();
+        }
+        if name == ".vector_table" {
+            assert!(
+                end <= release,
+                "the vector table ends at {end:#x}, in the release store"
+            );
+        }
+    }
     assert!(
-        flash <= 128 * 1024,
-        "the NUCLEO's code and constants: {flash} B of its 128 KiB"
+        flash <= 224 * 1024,
+        "the NUCLEO's code and constants: {flash} B of its 224 KiB"
     );
 }

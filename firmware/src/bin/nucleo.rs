@@ -40,7 +40,7 @@ impl ReadNorFlash for Sector {
 
 impl NorFlash for Sector {
     const WRITE_SIZE: usize = 1;
-    const ERASE_SIZE: usize = 128 * 1024;
+    const ERASE_SIZE: usize = 16 * 1024;
     fn erase(&mut self, from: u32, to: u32) -> Result<(), Self::Error> {
         NorFlash::erase(&mut self.0.unlocked(), from, to)
     }
@@ -178,7 +178,7 @@ mod app {
     #[idle(local = [consumer, producer, i2c, syst, delay, flash, rate], shared = [sampler])]
     fn idle(mut cx: idle::Context) -> ! {
         let delay = cx.local.delay;
-        // The release store (memory-nucleo.x's sector 5): a store that
+        // The release store (memory-nucleo.x's sector 1): a store that
         // cannot be read is reported, and the board waits rather than run
         // unchecked.
         let Some(flash) = cx.local.flash.take() else {

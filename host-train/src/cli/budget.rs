@@ -61,7 +61,10 @@ struct Limits {
     binary: &'static str,
     features: &'static [&'static str],
     clock_hz: f64,
-    /// The linker's FLASH region (code, read-only data, initialised data).
+    /// The linker's room for code, read-only data and initialised data
+    /// (the NUCLEO's from `_stext`: its vector table, counted in the
+    /// measure too, is in a sector of its own, so the verdict is
+    /// conservative by its few hundred bytes).
     code_region: u64,
     ram: u64,
 }
@@ -80,7 +83,7 @@ const NUCLEO: Limits = Limits {
     binary: "nucleo",
     features: &["--features", "nucleo"],
     clock_hz: 84e6,
-    code_region: 128 * 1024,
+    code_region: 224 * 1024,
     ram: 96 * 1024,
 };
 

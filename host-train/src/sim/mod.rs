@@ -97,24 +97,7 @@ pub fn simulate(cfg: &Config) -> Simulation {
     let mut traces = Vec::new();
     let mut footprints = Vec::new();
     let make = |name: String, device: &str, samples| sim_trace(name, device, cfg.rate, samples);
-    // Floors above the ground floor: their own steel from their own seeds.
-    let floors: Vec<Building> = if cfg.floors > 1 {
-        (0..cfg.floors)
-            .map(|f| {
-                if f == 0 {
-                    building.clone()
-                } else {
-                    Building::generate(
-                        cfg.seed ^ (f as u64).wrapping_mul(0xF1_00F1_00F1),
-                        cfg.size,
-                        building.earth,
-                    )
-                }
-            })
-            .collect()
-    } else {
-        Vec::new()
-    };
+    let floors = floors_of(cfg, &building);
     for w in 0..cfg.walkers {
         let mut r = rng.fork(100 + w as u64);
         let (path, levels_of) = if floors.is_empty() {
@@ -194,6 +177,109 @@ pub fn simulate(cfg: &Config) -> Simulation {
         footprints,
         traces,
     }
+}
+
+/// The floors of a simulation of several (none for one): the ground
+/// floor `building`, and above it floors of the same corridors whose steel
+/// comes from their own seeds.
+fn floors_of(cfg: &Config, building: &Building) -> Vec<Building> {
+    if cfg.floors <= 1 {
+        return Vec::new();
+    }
+    (0..cfg.floors)
+        .map(|f| {
+            if f == 0 {
+                building.clone()
+            } else {
+                Building::generate(
+                    cfg.seed ^ (f as u64).wrapping_mul(0xF1_00F1_00F1),
+                    cfg.size,
+                    building.earth,
+                )
+            }
+        })
+        .collect()
+}
+
+/// Floors of the building protocol ([`building`]).
+pub const BUILDING_FLOORS: usize = 3;
+
+/// The building protocol: [`BUILDING_FLOORS`] floors of the same corridors,
+/// each its own steel, a lift off the central junction (the building of
+/// `magloc simulate --floors 3`). Floor `floor`'s survey: four walkers of
+/// its own, each on a route of its own that stays on the floor, walked
+/// twice (a floor surveyed as the new-routes protocol surveys its one).
+/// The test walks are the building's visitors, the same for every floor's
+/// config: six walkers, two starting on each floor, each on a route of its
+/// own that rides the lift once to another floor. `(survey, test)`.
+pub fn building(seed: u64, floor: usize) -> (Vec<OwnedTrace>, Vec<OwnedTrace>) {
+    let cfg = Config {
+        seed,
+        floors: BUILDING_FLOORS,
+        ..Config::default()
+    };
+    let ground = Building::generate(
+        cfg.seed,
+        cfg.size,
+        earth_field(cfg.earth[0], cfg.earth[1], cfg.earth[2]),
+    );
+    let floors = floors_of(&cfg, &ground);
+    let floor = floor.min(BUILDING_FLOORS - 1);
+    // The survey's draws the floor's own, the visitors' the same for every
+    // floor's config.
+    let mut rng = Rng::new(seed ^ 0x6275_696c ^ ((floor as u64) << 40));
+    let mut visitors = Rng::new(seed ^ 0x7669_7369);
+    let walk = |name: String, path: &[[f64; 2]], levels: &motion::Levels<'_>, rng: &mut Rng| {
+        let speed = rng.range(1.0, 1.5);
+        let lateral = rng.range(-0.3, 0.3);
+        let s = motion::traverse(
+            levels,
+            path,
+            Carrier::Pedestrian,
+            speed,
+            lateral,
+            cfg.rate,
+            &cfg.noise,
+            rng,
+        );
+        let mut t = sim_trace(name, "sim-phone", cfg.rate, s);
+        t.floor = t.samples.first().and_then(|s| s.floor);
+        t
+    };
+    let mut survey = Vec::new();
+    let stay = motion::Levels {
+        floors: &floors,
+        height_m: cfg.floor_height_m,
+        first: floor,
+        rides: &[],
+    };
+    for w in 0..4 {
+        let mut r = rng.fork(100 + w);
+        let path = motion::route(&ground, &mut r, cfg.legs);
+        for k in 0..2 {
+            let mut rr = r.fork(k);
+            let name = format!("floor{floor}-survey{w:02}-rep{:02}", k + 1);
+            survey.push(walk(name, &path, &stay, &mut rr));
+        }
+    }
+    let mut test = Vec::new();
+    for w in 0..6 {
+        let mut r = visitors.fork(w as u64);
+        let first = w % BUILDING_FLOORS;
+        let (path, to) = motion::route_with_lift(&ground, &mut r, cfg.legs, first, BUILDING_FLOORS);
+        let rides = [motion::Ride {
+            at: motion::lift(&ground).1,
+            to,
+        }];
+        let levels = motion::Levels {
+            floors: &floors,
+            height_m: cfg.floor_height_m,
+            first,
+            rides: &rides,
+        };
+        test.push(walk(format!("visitor{w:02}"), &path, &levels, &mut r));
+    }
+    (survey, test)
 }
 
 /// The new-routes protocol: a survey of four walkers, each on a route of

@@ -10,7 +10,8 @@
 //! skipped. The confirmed release is the highest whole record: a cut never
 //! lowers it, and never raises it to a release that was not written whole.
 //! Nothing is ever erased, so no cut can lose it; a full region (one record
-//! per raise: 16,384 in a 128 KiB sector) refuses to go higher and says so.
+//! per raise: 16,384 in a 128 KiB sector, 2,048 in 16 KiB) refuses to go
+//! higher and says so.
 //!
 //! The store works over any [`embedded_storage::nor_flash::NorFlash`]: the
 //! NUCLEO-F401RE's flash through stm32f4xx-hal, a file on the QEMU board.

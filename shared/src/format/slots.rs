@@ -47,11 +47,12 @@ pub const QEMU_BOARD: SlotMap = SlotMap {
 };
 
 /// The NUCLEO-F401RE (STM32F401RE, 512 KiB): flash sectors 6 and 7; the
-/// release store in sector 5.
+/// release store in sector 1 (16 KiB, between the vector table's sector 0
+/// and the code's sectors 2-5).
 pub const NUCLEO_F401RE: SlotMap = SlotMap {
     starts: [0x0804_0000, 0x0806_0000],
     len: 128 * 1024,
-    release: [0x0802_0000, 128 * 1024],
+    release: [0x0800_4000, 16 * 1024],
 };
 
 /// A slot's header.

@@ -576,6 +576,22 @@ impl FloorMap<'_> {
         }
         ll
     }
+
+    /// The log of the prior's density of a step's field `obs` (its
+    /// normal's, the constant `2 pi` left out): what puts
+    /// [`FloorMap::cell_log_evidence`]'s ratios of two floors' maps on one
+    /// scale, the log density under the cell's estimate being the ratio
+    /// plus this.
+    pub fn prior_log_density(&self, obs: [f32; 2]) -> f32 {
+        let mut ll = 0.0f32;
+        for (k, o) in obs.iter().enumerate() {
+            let (s, n) = (self.prior_std[k], self.noise[k]);
+            let prior = s * s + n * n;
+            let d0 = o - self.prior_mean[k];
+            ll += -0.5 * d0 * d0 / prior - 0.5 * crate::pipeline::fastmath::ln(prior);
+        }
+        ll
+    }
 }
 
 #[cfg(test)]

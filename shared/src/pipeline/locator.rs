@@ -35,7 +35,7 @@ use crate::pipeline::baro::{Barometer, FloorTracker};
 use crate::pipeline::floormap::FloorMap;
 use crate::pipeline::heads::{carried_step, fc_scores, instance_step, GruPair};
 use crate::pipeline::motion::{CueAccumulator, CUES};
-use crate::pipeline::particles::ParticleFilter;
+use crate::pipeline::particles::{ParticleFilter, MAX_SPAN};
 use crate::pipeline::pathfilter::{BlockMean, TurnHistory};
 use crate::pipeline::pdr::StepDetector;
 use crate::pipeline::placefilter::{OffMap, PlaceMap, Progress};
@@ -315,6 +315,14 @@ pub struct Locator<
     unmapped: bool,
     /// Where the steps have taken the walker on a floor without a map.
     reckoned: [f32; 2],
+    /// A belief over several floors (the walk's start and floor not
+    /// given, the building's floors with floor maps): their floors and
+    /// maps, the weights' own first; empty otherwise, and again from the
+    /// first floor change the barometer says.
+    span_floors: heapless::Vec<i16, MAX_SPAN>,
+    span_maps: heapless::Vec<FloorMap<'w>, MAX_SPAN>,
+    /// The floor that held most of that belief at the last fix.
+    span_floor: Option<i16>,
 }
 
 /// The floor tracker of `w`'s floors from `start` (or the survey's floor);
@@ -475,6 +483,9 @@ impl<
             on,
             unmapped: false,
             reckoned: [0.0; 2],
+            span_floors: heapless::Vec::new(),
+            span_maps: heapless::Vec::new(),
+            span_floor: None,
         })
     }
 
@@ -721,7 +732,9 @@ impl<
                 }),
                 _ => None,
             };
-            if let Some(f) = floor.filter(|f| Some(*f) != self.on) {
+            let floor = self.spanned_floor(floor, height_m);
+            let spanning = self.span_floor.is_some();
+            if let Some(f) = floor.filter(|f| Some(*f) != self.on && !spanning) {
                 // From the next reading on, the other floor's map.
                 self.enter_floor(f);
             }
@@ -732,6 +745,34 @@ impl<
                 ..f
             }
         }))
+    }
+
+    /// The floor of a fix while the belief spans floors: the one that
+    /// holds most of it, until the barometer's tracker (which started on
+    /// the weights' own floor) says the walker has changed floor. Then the
+    /// floor the belief held is taken as the walk's first, the tracker
+    /// starts again from it with the height so far, and the localiser
+    /// moves to the floor that gives (one floor's maps from then on).
+    /// `tracked` as it is otherwise.
+    fn spanned_floor(&mut self, tracked: Option<i16>, height_m: Option<f32>) -> Option<i16> {
+        let (Some(held), Some(f), Some(floors)) = (self.span_floor, tracked, self.w.floors) else {
+            return tracked;
+        };
+        if Some(f) == self.home.site.and_then(|s| s.floor) {
+            return Some(held);
+        }
+        self.span_floor = None;
+        self.span_floors.clear();
+        self.span_maps.clear();
+        let mut t = FloorTracker::new(&floors, held)?;
+        let now = height_m.map_or(t.floor, |h| t.update(&floors, h));
+        self.floor = Some(t);
+        // From the next reading on, that floor's maps (the belief's floor's
+        // own where the move is not one floor: the localiser starts again
+        // about the last position either way).
+        self.on = None;
+        self.enter_floor(now);
+        Some(now)
     }
 
     /// The floor the walk starts on, where the weights name the building's
@@ -965,23 +1006,75 @@ impl<
         index: u32,
     ) -> Option<Fix> {
         let t0 = self.tick();
+        if self.particles.is_none() {
+            self.span_floors.clear();
+            self.span_maps.clear();
+            self.span_floor = None;
+            if self.last.or(self.start).is_none() && self.start_floor.is_none() {
+                self.gather_span(fm);
+            }
+        }
         let (state, rest) = self.work.split_at_mut(self.layout.base);
+        let spans = self.span_maps.len() > 1;
         let pf = match &mut self.particles {
             Some(pf) => pf,
             None => {
                 let mut pf = ParticleFilter::new(&fm, self.seed);
-                pf.start(&fm, state, self.last.or(self.start));
+                if spans {
+                    pf.start_on(&self.span_maps, state);
+                } else {
+                    pf.start(&fm, state, self.last.or(self.start));
+                }
                 self.steps.clear();
                 self.trial = 0;
                 self.particles.insert(pf)
             }
         };
         if let Some(e) = self.steps.push(&fm.pdr, acc, q, world, dt) {
-            pf.step(&fm, state, &mut rest[..self.layout.floor_scratch], &e);
+            let scratch = &mut rest[..self.layout.floor_scratch];
+            if spans {
+                pf.step_on(&self.span_maps, state, scratch, &e);
+            } else {
+                pf.step(&fm, state, scratch, &e);
+            }
         }
-        let fix = trial_due(&mut self.trial, self.w.features.step)
-            .then(|| Fix::at(index, pf.estimate(&fm, state), false));
+        let fix = trial_due(&mut self.trial, self.w.features.step).then(|| {
+            if spans {
+                let (g, at) = pf.estimate_on(&self.span_maps, state);
+                self.span_floor = self.span_floors.get(g).copied();
+                Fix::at(index, at, false)
+            } else {
+                Fix::at(index, pf.estimate(&fm, state), false)
+            }
+        });
         self.localiser_done(t0, fix)
+    }
+
+    /// The floors a belief without a start spans: the weights' own floor
+    /// (`fm`, its floor map) and every storey with a floor map, up to
+    /// [`MAX_SPAN`] (the particles are the weights' own map's count, shared
+    /// between the floors); none where the weights name no floors or no
+    /// storey has one.
+    fn gather_span(&mut self, fm: FloorMap<'w>) {
+        let (Some(home), Some(storeys)) = (self.home.site.and_then(|s| s.floor), self.w.storeys)
+        else {
+            return;
+        };
+        if self.on != Some(home) {
+            return;
+        }
+        let _ = self.span_floors.push(home);
+        let _ = self.span_maps.push(fm);
+        for w in storeys.iter().flatten() {
+            let (Some(m), Some(f)) = (w.floor_map, w.site.and_then(|s| s.floor)) else {
+                continue;
+            };
+            if self.span_maps.is_full() {
+                break;
+            }
+            let _ = self.span_floors.push(f);
+            let _ = self.span_maps.push(m);
+        }
     }
 
     /// One reading on a floor without a map: the last floor's step model
