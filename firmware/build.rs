@@ -22,15 +22,19 @@ const CASES: &[&str] = &[
 
 fn main() {
     let out = PathBuf::from(env::var_os("OUT_DIR").unwrap());
-    // The real board (feature `nucleo`) has its own memory layout.
+    // The real board (feature `nucleo`) has its own memory layout. Neither
+    // script is called memory.x in this folder: the linker looks for
+    // cortex-m-rt's `INCLUDE memory.x` in its working directory (this
+    // one) before the search path, so a memory.x here was every build's,
+    // the NUCLEO's too (which then put its slots past its flash).
     let memory = if env::var_os("CARGO_FEATURE_NUCLEO").is_some() {
         "memory-nucleo.x"
     } else {
-        "memory.x"
+        "memory-qemu.x"
     };
     fs::copy(memory, out.join("memory.x")).unwrap();
     println!("cargo:rustc-link-search={}", out.display());
-    println!("cargo:rerun-if-changed=memory.x");
+    println!("cargo:rerun-if-changed=memory-qemu.x");
     println!("cargo:rerun-if-changed=memory-nucleo.x");
 
     let fixture = PathBuf::from("../tests/fixtures/golden.json");

@@ -3,7 +3,7 @@
 //! The I2C bus is `magloc_shared::board::replay::Replayer`, which answers
 //! the drivers' register reads with the trace's samples as sensor counts;
 //! the trace is read over semihosting, a chunk at a time. Weights come from
-//! the newest usable of two flash slots (`memory.x`,
+//! the newest usable of two flash slots (`memory-qemu.x`,
 //! `magloc_shared::format::slots`), put there by `qemu -device loader`.
 //!
 //! Time (RTIC 2, `magloc_firmware::app`): SysTick ticks four times a
@@ -125,7 +125,7 @@ fn c_path<'a>(s: &str, buf: &'a mut [u8; 121]) -> Option<&'a core::ffi::CStr> {
 }
 
 /// The release store: the `store=` file standing in for the sector
-/// `memory.x` reserves, or RAM for this run when there is none (or it does
+/// `memory-qemu.x` reserves, or RAM for this run when there is none (or it does
 /// not open), with a warning either way.
 fn release_store(args: &Args) -> ReleaseStore<FileFlash> {
     let (_, len) = magloc_firmware::slot::release_region();

@@ -15,7 +15,7 @@ use crate::import::OwnedTrace;
 use crate::inference::{QuantModel, StartPlan};
 use magloc_shared::board::contract::FixLine;
 
-/// Where `memory.x` puts the weight slots on the QEMU board.
+/// Where `memory-qemu.x` puts the weight slots on the QEMU board.
 pub use crate::flash::QEMU_BOARD;
 
 /// One trace's run on the board.

@@ -26,7 +26,7 @@ pub struct Layout {
     pub page: usize,
 }
 
-/// The QEMU board (`firmware/memory.x`), its slots [`slots::QEMU_BOARD`].
+/// The QEMU board (`firmware/memory-qemu.x`), its slots [`slots::QEMU_BOARD`].
 pub const QEMU_BOARD: Layout = Layout::of(
     "netduinoplus2 (QEMU)",
     "STM32F405RGTx",

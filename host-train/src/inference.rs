@@ -927,6 +927,12 @@ pub struct FloorShare {
     pub walks: usize,
     /// Of those, the ones whose last such window is on the right floor.
     pub walks_right_at_end: usize,
+    /// The walks that change floor: their windows on the right floor (with
+    /// ground truth) before their first change, and the mean error there
+    /// (0 and 0 where no walk changes floor).
+    pub before_change: (usize, f64),
+    /// The same from their first change on.
+    pub after_change: (usize, f64),
 }
 
 impl FloorShare {
@@ -958,6 +964,12 @@ impl FloorShare {
             s.push_str(&format!(
                 "; the right floor at the walk's end in {} of {} walks",
                 self.walks_right_at_end, self.walks
+            ));
+        }
+        if self.after_change.0 > 0 {
+            s.push_str(&format!(
+                "; the walks that change floor, on the right one: {:.2} m before their first change ({} windows), {:.2} m from it on ({})",
+                self.before_change.1, self.before_change.0, self.after_change.1, self.after_change.0
             ));
         }
         s
@@ -1005,7 +1017,23 @@ impl Report {
             }
         }
         let (mut walks, mut walks_right_at_end) = (0, 0);
+        let (mut before, mut after) = (Vec::new(), Vec::new());
         for tw in &ds.traces {
+            let first = tw.windows.first().and_then(|&i| ds.windows[i].true_floor);
+            let changes = tw
+                .windows
+                .iter()
+                .any(|&i| ds.windows[i].true_floor.is_some() && ds.windows[i].true_floor != first);
+            let mut changed = false;
+            for &i in tw.windows.iter().filter(|_| changes) {
+                let w = &ds.windows[i];
+                changed |= w.true_floor.is_some() && w.true_floor != first;
+                if w.floor.is_some() && w.floor == w.true_floor && !w.target[0].is_nan() {
+                    let (p, t) = (pred[i], w.target);
+                    let e = ((p[0] - t[0]) as f64).hypot((p[1] - t[1]) as f64);
+                    if changed { &mut after } else { &mut before }.push(e);
+                }
+            }
             let last = tw.windows.iter().rev().find_map(|&i| {
                 let w = &ds.windows[i];
                 Some(w.floor? == w.true_floor?)
@@ -1018,6 +1046,8 @@ impl Report {
         let floors = (scored > 0).then(|| FloorShare {
             walks,
             walks_right_at_end,
+            before_change: (before.len(), mean_of(&before)),
+            after_change: (after.len(), mean_of(&after)),
             scored,
             right,
             error_on_right_m: mean_of(&on_right),

@@ -306,6 +306,15 @@ fn a_building_of_two_mall_floors_runs_each_floor_as_its_own_file() {
     assert!(magloc_train::board::board_file(&b).unwrap().len() < 60_000);
     let names = ilc_walks("F5");
     let traces = [recording(Format::Ilc, &names[3], &b)];
+    // Without a start, the belief spans both floors' maps (the recording
+    // has no pressure, so only a belief over both can say another floor
+    // within the walk), the board's floors and positions the host's.
+    same_bits(&b, &traces, Start::Unknown);
+    let (ds, _) = b
+        .predict(&traces, Start::Unknown, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    let said: std::collections::BTreeSet<i16> = ds.windows.iter().filter_map(|w| w.floor).collect();
+    assert_eq!(said, [4, 5].into(), "the floors said without a start");
     b.set_start_floor(5).unwrap();
     let board = same_bits(&b, &traces, Start::Noisy);
     let (_, own) = alone
@@ -1447,7 +1456,10 @@ fn the_linker_scripts_place_the_slots_where_shared_declares_them() {
         };
         (origin, len)
     }
-    for (file, map) in [("memory.x", QEMU_SLOTS), ("memory-nucleo.x", NUCLEO_F401RE)] {
+    for (file, map) in [
+        ("memory-qemu.x", QEMU_SLOTS),
+        ("memory-nucleo.x", NUCLEO_F401RE),
+    ] {
         let script = std::fs::read_to_string(repo_root().join("firmware").join(file)).unwrap();
         let (a, la) = region(&script, "SLOT_A");
         let (b, lb) = region(&script, "SLOT_B");
@@ -1540,6 +1552,26 @@ fn the_firmware_stays_within_its_pinned_sizes() {
     .expect("the NUCLEO firmware builds");
     let bytes = std::fs::read(nucleo).unwrap();
     let file = object::File::parse(&*bytes).unwrap();
+    // Linked with its own layout (memory-nucleo.x, not the QEMU board's):
+    // its slots, release store, code start and stack where the chip has them.
+    {
+        use object::ObjectSymbol;
+        let nucleo = magloc_shared::format::slots::NUCLEO_F401RE;
+        let sym = |n: &str| {
+            file.symbols()
+                .find(|s| s.name() == Ok(n))
+                .unwrap_or_else(|| panic!("{n} in the NUCLEO's ELF"))
+                .address() as u32
+        };
+        assert_eq!(
+            [sym("_slot_a_start"), sym("_slot_b_start"), sym("_slot_len")],
+            [nucleo.starts[0], nucleo.starts[1], nucleo.len]
+        );
+        assert_eq!([sym("_release_start"), sym("_release_len")], nucleo.release);
+        assert_eq!(sym("_stext"), nucleo.release[0] + nucleo.release[1]);
+        // The F401RE's 96 KiB of SRAM: the stack starts at its top.
+        assert_eq!(sym("_stack_start"), 0x2000_0000 + 96 * 1024);
+    }
     let [release, release_len] = magloc_shared::format::slots::NUCLEO_F401RE.release;
     let (release, release_end) = (u64::from(release), u64::from(release + release_len));
     let mut flash = 0;

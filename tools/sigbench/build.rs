@@ -12,7 +12,7 @@ fn hex(s: &str) -> Vec<u8> {
 
 fn main() {
     let out = PathBuf::from(std::env::var_os("OUT_DIR").unwrap());
-    std::fs::copy("../../firmware/memory.x", out.join("memory.x")).unwrap();
+    std::fs::copy("../../firmware/memory-qemu.x", out.join("memory.x")).unwrap();
     println!("cargo:rustc-link-search={}", out.display());
     let g = "../../tests/fixtures/signature-golden.json";
     println!("cargo:rerun-if-changed={g}");

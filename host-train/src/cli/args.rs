@@ -1,5 +1,6 @@
 //! The argument groups and value parsers that several commands share.
 
+use anyhow::Context as _;
 use std::path::PathBuf;
 
 use magloc_shared::format::trace::Geodetic;
@@ -10,11 +11,16 @@ use magloc_train::import::Format;
 #[derive(clap::Args)]
 pub struct Recordings {
     /// Traces, or raw recordings with --format.
-    #[arg(long, num_args = 1.., required = true)]
+    #[arg(long, num_args = 1.., required_unless_present = "config")]
     pub input: Vec<PathBuf>,
     /// Raw recording format (ipin, ilc, aalto).
     #[arg(long)]
     pub format: Option<Format>,
+    /// Instead of --input: the validation walks of this config (its split's
+    /// test walks, as `magloc localise` and `magloc places --locate` take
+    /// them: a simulator protocol's too).
+    #[arg(long, conflicts_with_all = ["input", "format"])]
+    pub config: Option<PathBuf>,
     /// Run traces from another site than the model's (another source, or
     /// an origin kilometres away) instead of refusing them.
     #[arg(long)]
@@ -47,15 +53,35 @@ impl Recordings {
             }
         }
         let (rate, origin) = m.rate_and_origin();
-        let traces = read_for_frame(
-            &self.input,
-            self.format,
-            rate,
-            origin,
-            &m.frame(),
-            self.any_site,
-        )?;
+        let traces = match &self.config {
+            Some(c) => {
+                let cfg = magloc_train::config::Config::read(c)?;
+                let (_, mut test) = magloc_train::split::load_split(&cfg)?;
+                magloc_train::inference::check_rate(&test, rate, "the weights expect")
+                    .with_context(|| format!("{}'s validation walks", c.display()))?;
+                for line in magloc_train::site::into_frame(&mut test, &m.frame(), self.any_site)? {
+                    eprintln!("{line}");
+                }
+                test
+            }
+            None => read_for_frame(
+                &self.input,
+                self.format,
+                rate,
+                origin,
+                &m.frame(),
+                self.any_site,
+            )?,
+        };
         Ok((m, traces))
+    }
+
+    /// What names trace `k` of [`Recordings::read_for`]'s: its file, or its
+    /// recording's name.
+    pub fn name_of(&self, k: usize, t: &magloc_train::import::OwnedTrace) -> String {
+        self.input
+            .get(k)
+            .map_or_else(|| t.recording.clone(), |p| p.display().to_string())
     }
 }
 

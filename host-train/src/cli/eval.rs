@@ -41,13 +41,11 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (mut m, traces) = args.recordings.read_for(&args.model)?;
     super::args::set_start_floor(&mut m, args.start_floor)?;
-    let without: Vec<String> = args
-        .recordings
-        .input
+    let without: Vec<String> = traces
         .iter()
-        .zip(&traces)
+        .enumerate()
         .filter(|(_, t)| !t.has_position)
-        .map(|(p, _)| p.display().to_string())
+        .map(|(k, t)| args.recordings.name_of(k, t))
         .collect();
     anyhow::ensure!(
         without.is_empty(),

@@ -24,7 +24,7 @@ pub const HEADER_LEN: usize = 32;
 pub const BODY_OFFSET: usize = 256;
 
 /// Where a board keeps its two slots: declared once, here. The
-/// firmware's linker scripts (`firmware/memory.x`, `memory-nucleo.x`) must
+/// firmware's linker scripts (`firmware/memory-qemu.x`, `memory-nucleo.x`) must
 /// say the same (a test in `tests/tests/firmware.rs` reads them), and the
 /// host's flash plans (`magloc_train::flash`) are built from these.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
