@@ -189,7 +189,7 @@ pub struct Data {
     /// their own routes twice; the test walks take new routes through the
     /// same corridors, and one survey route backwards) or `building`
     /// (three floors, each surveyed by its own four walkers, twice; the
-    /// test walks ride the lift between floors: [`crate::sim::building`]).
+    /// test walks ride the lift between floors: [`crate::sim::building_protocol`]).
     #[serde(default)]
     pub sim: Option<String>,
     /// The floor whose survey a `building` simulation's config maps (0, 1

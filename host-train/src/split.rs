@@ -50,7 +50,10 @@ fn load_split_as_recorded(cfg: &Config) -> Result<(Vec<OwnedTrace>, Vec<OwnedTra
             "data.sim_floor: {floor}, the simulator's building has floors 0 to {}",
             crate::sim::BUILDING_FLOORS - 1
         );
-        return Ok(crate::sim::building(cfg.data.seed.unwrap_or(1), floor));
+        return Ok(crate::sim::building_protocol(
+            cfg.data.seed.unwrap_or(1),
+            floor,
+        ));
     }
     if cfg.data.format == "sim" {
         let sim = crate::sim::simulate(&crate::sim::Config {

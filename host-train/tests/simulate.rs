@@ -218,8 +218,8 @@ fn a_building_of_floors_joined_by_a_lift() {
 /// starting on each floor, and each changes floor once.
 #[test]
 fn the_building_protocol_surveys_each_floor_and_sends_visitors_between_them() {
-    let (s0, t0) = sim::building(1, 0);
-    let (s2, t2) = sim::building(1, 2);
+    let (s0, t0) = sim::building_protocol(1, 0);
+    let (s2, t2) = sim::building_protocol(1, 2);
     assert_eq!((s0.len(), t0.len()), (8, 6));
     for (floor, survey) in [(0i16, &s0), (2, &s2)] {
         for t in survey {

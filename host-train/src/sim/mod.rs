@@ -201,7 +201,7 @@ fn floors_of(cfg: &Config, building: &Building) -> Vec<Building> {
         .collect()
 }
 
-/// Floors of the building protocol ([`building`]).
+/// Floors of the building protocol ([`building_protocol`]).
 pub const BUILDING_FLOORS: usize = 3;
 
 /// The building protocol: [`BUILDING_FLOORS`] floors of the same corridors,
@@ -212,7 +212,7 @@ pub const BUILDING_FLOORS: usize = 3;
 /// The test walks are the building's visitors, the same for every floor's
 /// config: six walkers, two starting on each floor, each on a route of its
 /// own that rides the lift once to another floor. `(survey, test)`.
-pub fn building(seed: u64, floor: usize) -> (Vec<OwnedTrace>, Vec<OwnedTrace>) {
+pub fn building_protocol(seed: u64, floor: usize) -> (Vec<OwnedTrace>, Vec<OwnedTrace>) {
     let cfg = Config {
         seed,
         floors: BUILDING_FLOORS,
