@@ -37,8 +37,12 @@ pub struct Args {
     #[arg(long)]
     pub format: Option<Format>,
     /// Start position X,Y (metres) instead of the first ground truth plus noise.
-    #[arg(long, value_parser = parse_xy)]
+    #[arg(long, value_parser = parse_xy, conflicts_with = "no_start")]
     pub start: Option<[f32; 2]>,
+    /// No start position at all (a building's floor maps: the belief
+    /// spans its floors).
+    #[arg(long)]
+    pub no_start: bool,
     /// The board whose budgets are shown.
     #[arg(long, value_enum, default_value = "qemu")]
     pub board: Board,
@@ -142,7 +146,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         magloc_train::board::build_firmware(&root, QEMU.binary, true)?
     };
-    let start = args.start.map_or(Start::Noisy, Start::At);
+    let start = match (args.start, args.no_start) {
+        (_, true) => Start::Unknown,
+        (Some(p), false) => Start::At(p),
+        (None, false) => Start::Noisy,
+    };
     // The QEMU board stands for this board's clock: readings arrive at
     // their recorded times on it.
     let (_, _, runs) = magloc_train::board::predict_with(

@@ -210,9 +210,14 @@ impl Recording {
                 orientation: ori.quat_at(t).map(|q| q.map(|x| x as f32)),
                 position: pos.at(t).map(|p| p.map(|x| x as f32)),
                 pressure: pressure.at(t).map(|p| p[0] as f32),
-                // The reference points' floor, or the recording's where it
-                // has no floor stream (ILC: the floor its header names).
-                floor: floor.nearest(t).map(|f| f[0] as i16).or(self.floor),
+                // The reference points' floor (none outside their span),
+                // or the recording's where it has no floor stream at all
+                // (ILC: the floor its header names).
+                floor: if self.floors.is_empty() {
+                    self.floor
+                } else {
+                    floor.nearest(t).map(|f| f[0] as i16)
+                },
             });
         }
         Ok(OwnedTrace {
