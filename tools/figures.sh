@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey|protocols [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols|building [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -32,6 +32,15 @@
 #   DEFAULT=0: its weight file, five start draws; as walked, played
 #   backwards, backwards facing the way walked, no start, each route left
 #   out of the survey), about 4 minutes here. The release checklist runs it.
+#
+# building: a building's figures in docs/your-building.md: IPIN's three-floor
+#   walk (trial 51 repetition 2, configs/ipin-building.toml, five start
+#   draws), ILC site2's F4 + F5 file on both floors' test walks without a
+#   start (the belief over both floors' maps), and the simulator's
+#   building (configs/sim-building.toml: six visitors who ride the lift;
+#   five start draws, and no start); each file `magloc export --config C`,
+#   each figure `magloc eval`'s report.json. About 10 minutes here. The
+#   release checklist runs it.
 #
 # MAGLOC (default target/release/magloc, or $CARGO_TARGET_DIR's) is the
 # binary; build it first.
@@ -234,12 +243,57 @@ for key, label in names:
 PY
 }
 
+building() {
+    local o=$out/building
+    mkdir -p "$o"
+    "$magloc" export --config configs/ipin-building.toml --output "$o/ipin.mlw" > "$o/export-ipin.log" 2>&1
+    "$magloc" export --config configs/ilc-site2-building.toml --output "$o/ilc.mlw" > "$o/export-ilc.log" 2>&1
+    "$magloc" export --config configs/sim-building.toml --output "$o/sim.mlw" > "$o/export-sim.log" 2>&1
+    local t51="$data/ipin2023-track3/multi-floor/IPIN2023_T3_TrainingTrial51_repetition02.txt"
+    for k in 1 2 3 4 5; do
+        "$magloc" eval --model "$o/ipin.mlw" --format ipin --input "$t51" --seed "$k" --output "$o/t51-$k" > "$o/t51-$k.log" 2>&1
+        "$magloc" eval --model "$o/sim.mlw" --config configs/sim-building.toml --seed "$k" --output "$o/sim-$k" > "$o/sim-$k.log" 2>&1
+    done
+    for f in f4 f5; do
+        "$magloc" eval --model "$o/ilc.mlw" --config "configs/ilc-site2-$f.toml" --no-start --output "$o/ilc-$f" > "$o/ilc-$f.log" 2>&1
+    done
+    "$magloc" eval --model "$o/sim.mlw" --config configs/sim-building.toml --no-start --output "$o/sim-none" > "$o/sim-none.log" 2>&1
+    python3 - "$o" <<'PY'
+import json, sys
+o = sys.argv[1]
+def floors(*runs):
+    return [json.load(open(f"{o}/{r}/report.json"))["floors"] for r in runs]
+def row(label, runs):
+    fs = floors(*runs)
+    first = fs[0]
+    share = 100 * first["right"] / first["scored"]
+    end = f"{first['walks_right_at_end']} of {first['walks']}"
+    errs = " ".join(f"{f['error_on_right_m']:.2f}" for f in fs)
+    b, a = first["before_change"], first["after_change"]
+    change = f"{b[1]:.2f} / {a[1]:.2f} m" if a[0] > 0 else "-"
+    print(f"| {label} | {share:.1f}% | {end} | {errs} m | {change} |")
+def pooled(label, runs):
+    fs = floors(*runs)
+    right, scored = sum(f["right"] for f in fs), sum(f["scored"] for f in fs)
+    end = f"{sum(f['walks_right_at_end'] for f in fs)} of {sum(f['walks'] for f in fs)}"
+    err = sum(f["error_on_right_m"] * f["right"] for f in fs) / max(right, 1)
+    print(f"| {label} | {100 * right / scored:.1f}% | {end} | {err:.2f} m | - |")
+print("| protocol | the right floor (draw 1) | at the walk's end (draw 1) | error on the right floor, draws 1-5 | before / after the walk's first floor change (draw 1) |")
+print("|---|---:|---:|---:|---:|")
+row("IPIN trial 51 rep 2 (`configs/ipin-building.toml`: floors 0 and -2 mapped), a noisy start", [f"t51-{k}" for k in range(1, 6)])
+pooled("ILC site2 F4 + F5 (`configs/ilc-site2-building.toml`), both floors' test walks, no start", ["ilc-f4", "ilc-f5"])
+row("simulator building (`configs/sim-building.toml`), the six visitors, a noisy start", [f"sim-{k}" for k in range(1, 6)])
+row("the same, no start", ["sim-none"])
+PY
+}
+
 mkdir -p "$out"
 case $table in
     aalto) aalto | tee "$out/aalto.md" ;;
     survey) survey | tee "$out/survey.md" ;;
     protocols) protocols | tee "$out/protocols.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey|protocols [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    building) building | tee "$out/building.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols|building [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then

@@ -1428,13 +1428,22 @@ fn unphysical_readings_among_good_ones_are_dropped_alike_on_the_host_and_the_boa
     eprintln!("{bad} unphysical readings among good ones: the board's implausible count {n}, its positions the host's bit for bit");
 }
 
+/// The address of the ELF `file`'s symbol `name` (the linker scripts'
+/// `_slot_a_start`, ...).
+fn symbol(file: &object::File<'_>, name: &str) -> u32 {
+    use object::{Object, ObjectSymbol};
+    file.symbols()
+        .find(|s| s.name() == Ok(name))
+        .unwrap_or_else(|| panic!("{name} in the ELF"))
+        .address() as u32
+}
+
 /// The slots the linker scripts give each board are the ones declared in
 /// `magloc_shared::format::slots` (from which the host's flash plans are built),
 /// and the QEMU firmware was linked with them.
 #[test]
 fn the_linker_scripts_place_the_slots_where_shared_declares_them() {
     use magloc_shared::format::slots::{SlotMap, NUCLEO_F401RE, QEMU_BOARD as QEMU_SLOTS};
-    use object::{Object, ObjectSymbol};
     fn region(script: &str, name: &str) -> (u32, u32) {
         let line = script
             .lines()
@@ -1477,12 +1486,7 @@ fn the_linker_scripts_place_the_slots_where_shared_declares_them() {
     }
     let bytes = std::fs::read(elf()).unwrap();
     let file = object::File::parse(&*bytes).unwrap();
-    let sym = |n: &str| {
-        file.symbols()
-            .find(|s| s.name() == Ok(n))
-            .unwrap_or_else(|| panic!("{n} in the ELF"))
-            .address() as u32
-    };
+    let sym = |n: &str| symbol(&file, n);
     assert_eq!(
         [sym("_slot_a_start"), sym("_slot_b_start"), sym("_slot_len")],
         [QEMU_SLOTS.starts[0], QEMU_SLOTS.starts[1], QEMU_SLOTS.len]
@@ -1555,14 +1559,8 @@ fn the_firmware_stays_within_its_pinned_sizes() {
     // Linked with its own layout (memory-nucleo.x, not the QEMU board's):
     // its slots, release store, code start and stack where the chip has them.
     {
-        use object::ObjectSymbol;
         let nucleo = magloc_shared::format::slots::NUCLEO_F401RE;
-        let sym = |n: &str| {
-            file.symbols()
-                .find(|s| s.name() == Ok(n))
-                .unwrap_or_else(|| panic!("{n} in the NUCLEO's ELF"))
-                .address() as u32
-        };
+        let sym = |n: &str| symbol(&file, n);
         assert_eq!(
             [sym("_slot_a_start"), sym("_slot_b_start"), sym("_slot_len")],
             [nucleo.starts[0], nucleo.starts[1], nucleo.len]

@@ -230,19 +230,7 @@ pub fn building_protocol(seed: u64, floor: usize) -> (Vec<OwnedTrace>, Vec<Owned
     let mut rng = Rng::new(seed ^ 0x6275_696c ^ ((floor as u64) << 40));
     let mut visitors = Rng::new(seed ^ 0x7669_7369);
     let walk = |name: String, path: &[[f64; 2]], levels: &motion::Levels<'_>, rng: &mut Rng| {
-        let speed = rng.range(1.0, 1.5);
-        let lateral = rng.range(-0.3, 0.3);
-        let s = motion::traverse(
-            levels,
-            path,
-            Carrier::Pedestrian,
-            speed,
-            lateral,
-            cfg.rate,
-            &cfg.noise,
-            rng,
-        );
-        let mut t = sim_trace(name, "sim-phone", cfg.rate, s);
+        let mut t = pedestrian(&cfg, name, path, levels, rng);
         t.floor = t.samples.first().and_then(|s| s.floor);
         t
     };
@@ -297,21 +285,9 @@ pub fn new_routes(seed: u64) -> (Vec<OwnedTrace>, Vec<OwnedTrace>) {
         cfg.size,
         earth_field(cfg.earth[0], cfg.earth[1], cfg.earth[2]),
     );
-    let walk = |name: String, path: &[[f64; 2]], rng: &mut Rng| {
-        let speed = rng.range(1.0, 1.5);
-        let lateral = rng.range(-0.3, 0.3);
-        let s = motion::traverse(
-            &motion::Levels::one(&building),
-            path,
-            Carrier::Pedestrian,
-            speed,
-            lateral,
-            cfg.rate,
-            &cfg.noise,
-            rng,
-        );
-        sim_trace(name, "sim-phone", cfg.rate, s)
-    };
+    let one = motion::Levels::one(&building);
+    let walk =
+        |name: String, path: &[[f64; 2]], rng: &mut Rng| pedestrian(&cfg, name, path, &one, rng);
     let (mut survey, mut test) = (Vec::new(), Vec::new());
     let mut first = Vec::new();
     for w in 0..4 {
@@ -338,6 +314,30 @@ pub fn new_routes(seed: u64) -> (Vec<OwnedTrace>, Vec<OwnedTrace>) {
     let mut r = rng.fork(300);
     test.push(walk("survey00-reversed".into(), &first, &mut r));
     (survey, test)
+}
+
+/// A pedestrian's pass over `path` through `levels` (the protocols'
+/// walkers): a speed and a sideways offset of its own, drawn from `rng`.
+fn pedestrian(
+    cfg: &Config,
+    name: String,
+    path: &[[f64; 2]],
+    levels: &motion::Levels<'_>,
+    rng: &mut Rng,
+) -> OwnedTrace {
+    let speed = rng.range(1.0, 1.5);
+    let lateral = rng.range(-0.3, 0.3);
+    let s = motion::traverse(
+        levels,
+        path,
+        Carrier::Pedestrian,
+        speed,
+        lateral,
+        cfg.rate,
+        &cfg.noise,
+        rng,
+    );
+    sim_trace(name, "sim-phone", cfg.rate, s)
 }
 
 /// A simulated trace of `samples`.

@@ -83,8 +83,7 @@ pub const MAX_SPAN: usize = 5;
 /// and its field's density (not a ratio to its own prior) to this power: the
 /// field tells floors apart only as far as every floor's survey found that
 /// it places a walker. (On ILC site2, whose F4 survey weighs the field 0,
-/// weighing it between F4 and F5 anyway put fewer walks on their floor:
-/// docs/your-building.md.)
+/// no power of it told F4 from F5 better than chance: docs/your-building.md.)
 pub fn floor_evidence(maps: &[FloorMap<'_>]) -> f32 {
     let w = maps
         .iter()
