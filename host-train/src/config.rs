@@ -76,9 +76,38 @@ pub struct BuildingConfig {
     /// walker there by steps.
     #[serde(default)]
     pub maps: Vec<PathBuf>,
+    /// Where the floors connect: stairs, lifts, escalators, each `[x, y]`
+    /// in metres in this config's frame (its survey's ground truth's). At
+    /// a floor change the board starts again at the one nearest its last
+    /// position, within 10 m (weight file version 14,
+    /// [`magloc_shared::format::weights::Connectors`]).
+    #[serde(default)]
+    pub connectors: Vec<[f32; 2]>,
 }
 
 impl BuildingConfig {
+    /// The connectors, checked as the weight file checks them.
+    ///
+    /// # Errors
+    /// Naming the field: more than the file holds, or a point not finite
+    /// or beyond 1,000 km.
+    pub fn connectors(&self) -> Result<Vec<[f32; 2]>> {
+        use magloc_shared::format::weights::{Connectors, MAX_CONNECTORS};
+        if self.connectors.len() > MAX_CONNECTORS {
+            bail!(
+                "building.connectors: {} points, the weight file holds at most {MAX_CONNECTORS}",
+                self.connectors.len()
+            );
+        }
+        for (k, p) in self.connectors.iter().enumerate() {
+            let one = Connectors::encode(&[*p]);
+            if !(Connectors { records: &one }).is_valid() {
+                bail!("building.connectors[{k}]: {p:?} is not a point in metres (finite, within 1,000 km)");
+            }
+        }
+        Ok(self.connectors.clone())
+    }
+
     /// Each floor with its level.
     ///
     /// # Errors

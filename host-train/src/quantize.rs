@@ -365,6 +365,7 @@ pub fn export(
         floors: None,
         storeys: None,
         climb: None,
+        connectors: None,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;
@@ -416,6 +417,7 @@ pub fn export_localiser(
         floors: None,
         storeys: None,
         climb: None,
+        connectors: None,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;

@@ -41,6 +41,10 @@ pub struct SiteInfo {
     /// (version 13).
     #[serde(default)]
     pub climb_sigma_mps: Option<f32>,
+    /// Where the building's floors connect (the config's
+    /// `[building] connectors`, metres in its frame; version 14).
+    #[serde(default)]
+    pub connectors: Vec<[f32; 2]>,
 }
 
 /// The spread (root mean square) of the barometer's climb rate over
@@ -111,6 +115,7 @@ impl SiteInfo {
             area,
             floors: Vec::new(),
             climb_sigma_mps: None,
+            connectors: Vec::new(),
         })
     }
 
@@ -131,6 +136,7 @@ impl SiteInfo {
             area: s.area,
             floors: Vec::new(),
             climb_sigma_mps: None,
+            connectors: Vec::new(),
         }
     }
 
@@ -161,6 +167,7 @@ impl SiteInfo {
         }
         self.floors = floors;
         self.climb_sigma_mps = flat_climb_sigma(tr);
+        self.connectors = b.connectors()?;
         Ok(self)
     }
 
@@ -179,7 +186,8 @@ impl SiteInfo {
 }
 
 /// `bytes`, a weight file, re-encoded to say it is for `site` (version 6),
-/// and, where `site` names them, its building's floors (version 12).
+/// and, where `site` names them, its building's floors (version 12) and
+/// where they connect (version 14).
 ///
 /// # Errors
 /// A file that does not decode, or a site out of range.
@@ -195,6 +203,9 @@ pub fn stamp(bytes: &[u8], site: &SiteInfo) -> Result<Vec<u8>> {
         .map(|s| magloc_shared::pipeline::baro::Climb {
             flat_sigma_mps: s.clamp(0.001, 1.0),
         });
+    let points = magloc_shared::format::weights::Connectors::encode(&site.connectors);
+    w.connectors = (!site.connectors.is_empty() && w.floors.is_some())
+        .then_some(magloc_shared::format::weights::Connectors { records: &points });
     w.version = w.layout_version();
     let out = w.to_bytes().context("encoding the weight file")?;
     Weights::from_bytes(&out)

@@ -534,6 +534,18 @@ fn every_bad_option_and_config_key_is_refused_by_name() {
         ),
         (
             a(&[
+                "export",
+                "--config",
+                &config(&s, "building-bad-connector", |t| {
+                    t + "\n[building]\nfloors = [0, 1]\nfloor_height_m = 3.0\nconnectors = [[1.0, 2.0], [inf, 0.0]]\n"
+                }),
+                "--output",
+                &o,
+            ]),
+            "building.connectors[1]: [inf, 0.0] is not a point in metres",
+        ),
+        (
+            a(&[
                 "predict",
                 "--model",
                 &w,

@@ -48,7 +48,7 @@ pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so that
 /// a build that reads an older version names a file it cannot run by its
 /// version.
-pub const VERSION: u16 = 13;
+pub const VERSION: u16 = 14;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -319,6 +319,85 @@ pub struct Weights<'a> {
     /// Stored after the floors; only with them.
     #[serde(skip)]
     pub climb: Option<crate::pipeline::baro::Climb>,
+    /// Where the building's floors connect (version 14): stairs, lifts,
+    /// escalators, in this file's frame; the locator starts again at the
+    /// one nearest the walker when the barometer says another floor.
+    /// Stored after the packed grids; only with the floors.
+    #[serde(skip)]
+    pub connectors: Option<Connectors<'a>>,
+}
+
+/// The most connectors a building's file holds.
+pub const MAX_CONNECTORS: usize = 64;
+
+/// How far from the walker's last position a connector is taken as the
+/// one the walker changed floor at, metres (a belief a few metres off
+/// still finds the stairs it took; beyond this, the last position is
+/// kept).
+pub const CONNECTOR_REACH_M: f32 = 10.0;
+
+/// Where a building's floors connect (version 14): points of 8 bytes, `x`
+/// then `y` (metres, `f32` little-endian), read in place.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Connectors<'a> {
+    /// The points' bytes.
+    #[serde(borrow)]
+    pub records: &'a [u8],
+}
+
+impl Connectors<'_> {
+    /// Points held.
+    pub fn len(&self) -> usize {
+        self.records.len() / 8
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.records.len() < 8
+    }
+
+    /// Point `k`.
+    pub fn get(&self, k: usize) -> Option<[f32; 2]> {
+        let r = self.records.get(8 * k..8 * k + 8)?;
+        Some([
+            f32::from_le_bytes([r[0], r[1], r[2], r[3]]),
+            f32::from_le_bytes([r[4], r[5], r[6], r[7]]),
+        ])
+    }
+
+    /// Whether the bytes are 1 to [`MAX_CONNECTORS`] whole points, each
+    /// finite and within the frame's 1,000 km.
+    pub fn is_valid(&self) -> bool {
+        let n = self.len();
+        self.records.len() % 8 == 0
+            && (1..=MAX_CONNECTORS).contains(&n)
+            && (0..n).all(|k| {
+                self.get(k)
+                    .is_some_and(|p| p.iter().all(|v| v.is_finite() && v.abs() <= 1.0e6))
+            })
+    }
+
+    /// The point nearest `at` within [`CONNECTOR_REACH_M`], if any.
+    pub fn nearest(&self, at: [f32; 2]) -> Option<[f32; 2]> {
+        let mut best: Option<([f32; 2], f32)> = None;
+        for k in 0..self.len() {
+            let Some(p) = self.get(k) else { continue };
+            let d2 = (p[0] - at[0]) * (p[0] - at[0]) + (p[1] - at[1]) * (p[1] - at[1]);
+            if d2 <= CONNECTOR_REACH_M * CONNECTOR_REACH_M && best.is_none_or(|(_, b)| d2 < b) {
+                best = Some((p, d2));
+            }
+        }
+        best.map(|(p, _)| p)
+    }
+
+    /// The bytes of `points`.
+    #[cfg(feature = "std")]
+    pub fn encode(points: &[[f32; 2]]) -> std::vec::Vec<u8> {
+        points
+            .iter()
+            .flat_map(|p| p[0].to_le_bytes().into_iter().chain(p[1].to_le_bytes()))
+            .collect()
+    }
 }
 
 /// A building's other floors (version 13): weight files, one a floor,
@@ -496,6 +575,7 @@ impl<'a> From<WeightsV2<'a>> for Weights<'a> {
             floors: None,
             storeys: None,
             climb: None,
+            connectors: None,
         }
     }
 }
@@ -753,6 +833,13 @@ impl<'a> Weights<'a> {
                 (None, None) => {}
             }
         }
+        if version >= 14 {
+            // Where the floors connect follows the packed grids.
+            let (connectors, l) = postcard::take_from_bytes::<Option<Connectors<'a>>>(left)
+                .map_err(|_| WeightError::Malformed)?;
+            left = l;
+            w.connectors = connectors;
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -766,7 +853,8 @@ impl<'a> Weights<'a> {
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: 13 for a building's file with its other
+    /// writer puts in `version`: 14 for a building's file that says where
+    /// its floors connect, 13 for a building's file with its other
     /// floors' maps, 12 for a file that names its building's
     /// floors, 11 for a step model with a facing gain,
     /// 10 for a place map with an `off_rel`, 9
@@ -775,7 +863,9 @@ impl<'a> Weights<'a> {
     /// with a [`Site`], 5 for a path map with turns, 4 for a
     /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self.storeys.is_some()
+        if self.connectors.is_some() {
+            14
+        } else if self.storeys.is_some()
             || self.climb.is_some()
             || self.floor_map.is_some_and(|m| m.packed.is_some())
         {
@@ -867,6 +957,14 @@ impl<'a> Weights<'a> {
         }
         if let Some(s) = &self.storeys {
             self.check_storeys(s)?;
+        }
+        if let Some(c) = &self.connectors {
+            if self.floors.is_none() {
+                return Err(WeightError::Shape("connectors"));
+            }
+            if !c.is_valid() {
+                return Err(WeightError::BadValue("connectors"));
+            }
         }
         if let Some(c) = &self.climb {
             if self.floors.is_none() {
@@ -1178,6 +1276,9 @@ impl<'a> Weights<'a> {
             out.extend(postcard::to_stdvec(&self.storeys)?);
             out.extend(postcard::to_stdvec(&self.floor_map.and_then(|m| m.packed))?);
         }
+        if self.version >= 14 {
+            out.extend(postcard::to_stdvec(&self.connectors)?);
+        }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
         Ok(out)
@@ -1310,6 +1411,7 @@ pub(crate) mod tests {
             floors: None,
             storeys: None,
             climb: None,
+            connectors: None,
         }
     }
 
@@ -1690,6 +1792,76 @@ pub(crate) mod tests {
             Weights::from_bytes(&f.to_bytes().unwrap()),
             Err(WeightError::Shape("floors"))
         );
+    }
+
+    /// Where a building's floors connect is version 14: points after the
+    /// packed grids, borrowed from the file; refused without floors
+    /// (`Shape("connectors")`), and empty, cut short, too many, not finite
+    /// or beyond the frame (`BadValue("connectors")`); the nearest within
+    /// reach is the one a walker changed floor at.
+    #[test]
+    fn a_building_s_connectors_are_version_14() {
+        use crate::pipeline::baro::Floors;
+        let o = owned();
+        let mut w = weights(&o);
+        let source = std::string::String::from("magloc-sim");
+        w.site = Some(Site {
+            source: &source,
+            floor: Some(0),
+            area: [0.0, 0.0, 10.0, 10.0],
+        });
+        let rec = Floors::encode(&[(0, 0.0), (1, 3.5)]);
+        w.floors = Some(Floors { records: &rec });
+        w.version = w.layout_version();
+        assert_eq!(w.version, 12);
+        let pts = Connectors::encode(&[[22.8, 17.8], [-3.0, 40.0]]);
+        let mut c = w.clone();
+        c.connectors = Some(Connectors { records: &pts });
+        assert_eq!(c.layout_version(), 14);
+        c.version = 14;
+        let v14 = c.to_bytes().unwrap();
+        let back = Weights::from_bytes(&v14).unwrap();
+        assert_eq!(back, c);
+        let got = back.connectors.unwrap();
+        assert!(v14.as_ptr_range().contains(&got.records.as_ptr()));
+        assert_eq!(got.len(), 2);
+        assert_eq!(got.get(1), Some([-3.0, 40.0]));
+        // The nearest within reach, or none beyond it.
+        assert_eq!(got.nearest([20.0, 15.0]), Some([22.8, 17.8]));
+        assert_eq!(got.nearest([0.0, 35.0]), Some([-3.0, 40.0]));
+        assert_eq!(got.nearest([40.0, 40.0]), None);
+        // Version 13 of the same file has no place for them.
+        let mut v13 = c.clone();
+        v13.version = 13;
+        assert_eq!(
+            Weights::from_bytes(&v13.to_bytes().unwrap())
+                .unwrap()
+                .connectors,
+            None
+        );
+        let mut none = c.clone();
+        none.floors = None;
+        assert_eq!(
+            Weights::from_bytes(&none.to_bytes().unwrap()),
+            Err(WeightError::Shape("connectors"))
+        );
+        let many = Connectors::encode(&std::vec![[1.0, 1.0]; MAX_CONNECTORS + 1]);
+        for bad in [
+            std::vec::Vec::new(),
+            pts[..12].to_vec(),
+            many,
+            Connectors::encode(&[[f32::NAN, 0.0]]),
+            Connectors::encode(&[[0.0, f32::INFINITY]]),
+            Connectors::encode(&[[2.0e6, 0.0]]),
+        ] {
+            let mut f = c.clone();
+            f.connectors = Some(Connectors { records: &bad });
+            assert_eq!(
+                Weights::from_bytes(&f.to_bytes().unwrap()),
+                Err(WeightError::BadValue("connectors")),
+                "{bad:?}"
+            );
+        }
     }
 
     /// A building's file is version 13: steps on stairs and the other

@@ -596,8 +596,18 @@ impl<
     /// The localiser moves to floor `floor`'s maps: the weights' own, a
     /// storey's ([`Weights::storeys`]), or none (the walker then goes by
     /// steps alone until a floor with a map). It starts again from the
-    /// last position (its start spread about it), as after a gap.
+    /// last position (its start spread about it), as after a gap: the
+    /// nearest of the building's connectors ([`Weights::connectors`])
+    /// within [`crate::format::weights::CONNECTOR_REACH_M`] of it, where
+    /// there is one.
     fn enter_floor(&mut self, floor: i16) {
+        // A move between floors is made at stairs or a lift: where the
+        // building's file says one is near, the walker is there.
+        if let (Some(c), Some(at)) = (self.w.connectors, self.last) {
+            if let Some(p) = c.nearest(at) {
+                self.last = Some(p);
+            }
+        }
         self.on = Some(floor);
         let home = self.home.site.and_then(|s| s.floor);
         let maps = if home == Some(floor) {
