@@ -326,6 +326,35 @@ fn a_building_of_two_mall_floors_runs_each_floor_as_its_own_file() {
     }
 }
 
+/// The simulator's building (three floors of floor maps, a lift; version
+/// 14: where the floors connect): a visitor who rides the lift, from a
+/// noisy start (on the truth's floor) and from none (the belief over the
+/// three floors' maps until the barometer says the ride), on the board as
+/// on the host, bit for bit, floors included; with a start, the floor said
+/// at the end is the one the visitor rode to.
+#[test]
+fn a_simulated_building_s_visitor_rides_the_lift_on_the_board() {
+    let dir = tempfile::tempdir().unwrap();
+    beside("sim-building-1.toml", dir.path());
+    beside("sim-building-2.toml", dir.path());
+    let m = localiser("sim-building.toml", Localiser::Floor, dir.path());
+    let w = m.weights();
+    assert_eq!(w.version, 14);
+    assert_eq!(w.connectors.unwrap().get(0), Some([22.8, 17.8]));
+    assert_eq!(w.storeys.unwrap().len(), 2);
+    let (_, visitors) = magloc_train::sim::building_protocol(1, 0);
+    let traces = [visitors[0].clone()];
+    same_bits(&m, &traces, Start::Noisy);
+    same_bits(&m, &traces, Start::Unknown);
+    let (ds, _) = m
+        .predict(&traces, Start::Noisy, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    let (first, last) = (&ds.windows[0], ds.windows.last().unwrap());
+    assert_ne!(first.true_floor, last.true_floor);
+    assert_eq!(first.floor, first.true_floor);
+    assert_eq!(last.floor, last.true_floor);
+}
+
 #[test]
 fn the_floor_localiser_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     let dir = tempfile::tempdir().unwrap();
