@@ -984,6 +984,11 @@ fn mean_of(v: &[f64]) -> f64 {
 impl Report {
     /// Compares predictions with the ground truth.
     pub fn of(model: &str, ds: &Dataset, pred: &[[f32; 2]]) -> Self {
+        // Window i's distance from the ground truth.
+        let error = |i: usize| {
+            let (p, t) = (pred[i], ds.windows[i].target);
+            ((p[0] - t[0]) as f64).hypot((p[1] - t[1]) as f64)
+        };
         let mut all = Vec::new();
         let mut per_trace = Vec::new();
         for tw in &ds.traces {
@@ -991,17 +996,14 @@ impl Report {
                 .windows
                 .iter()
                 .filter(|&&i| !ds.windows[i].target[0].is_nan())
-                .map(|&i| {
-                    let (p, t) = (pred[i], ds.windows[i].target);
-                    ((p[0] - t[0]) as f64).hypot((p[1] - t[1]) as f64)
-                })
+                .map(|&i| error(i))
                 .collect();
             all.extend(d.iter().copied());
             per_trace.push((tw.name.clone(), Errors::of_distances(&d)));
         }
         let (mut scored, mut right, mut unmapped) = (0, 0, 0);
         let (mut on_right, mut mapped, mut steps) = (Vec::new(), Vec::new(), Vec::new());
-        for (w, p) in ds.windows.iter().zip(pred) {
+        for (i, w) in ds.windows.iter().enumerate() {
             let (Some(f), Some(t)) = (w.floor, w.true_floor) else {
                 continue;
             };
@@ -1010,7 +1012,7 @@ impl Report {
                 right += 1;
                 unmapped += usize::from(w.unmapped);
                 if !w.target[0].is_nan() {
-                    let e = ((p[0] - w.target[0]) as f64).hypot((p[1] - w.target[1]) as f64);
+                    let e = error(i);
                     on_right.push(e);
                     if w.unmapped { &mut steps } else { &mut mapped }.push(e);
                 }
@@ -1029,9 +1031,7 @@ impl Report {
                 let w = &ds.windows[i];
                 changed |= w.true_floor.is_some() && w.true_floor != first;
                 if w.floor.is_some() && w.floor == w.true_floor && !w.target[0].is_nan() {
-                    let (p, t) = (pred[i], w.target);
-                    let e = ((p[0] - t[0]) as f64).hypot((p[1] - t[1]) as f64);
-                    if changed { &mut after } else { &mut before }.push(e);
+                    if changed { &mut after } else { &mut before }.push(error(i));
                 }
             }
             let last = tw.windows.iter().rev().find_map(|&i| {

@@ -59,9 +59,7 @@ impl Recordings {
                 let (_, mut test) = magloc_train::split::load_split(&cfg)?;
                 magloc_train::inference::check_rate(&test, rate, "the weights expect")
                     .with_context(|| format!("{}'s validation walks", c.display()))?;
-                for line in magloc_train::site::into_frame(&mut test, &m.frame(), self.any_site)? {
-                    eprintln!("{line}");
-                }
+                into_frame_noted(&mut test, &m.frame(), self.any_site)?;
                 test
             }
             None => read_for_frame(
@@ -100,10 +98,20 @@ pub fn read_for_frame(
     any_site: bool,
 ) -> anyhow::Result<Vec<magloc_train::import::OwnedTrace>> {
     let mut traces = magloc_train::inference::read_inputs(input, format, rate, origin)?;
-    for line in magloc_train::site::into_frame(&mut traces, frame, any_site)? {
+    into_frame_noted(&mut traces, frame, any_site)?;
+    Ok(traces)
+}
+
+/// [`magloc_train::site::into_frame`], its warnings and notes printed.
+fn into_frame_noted(
+    traces: &mut [magloc_train::import::OwnedTrace],
+    frame: &magloc_train::site::Frame,
+    any_site: bool,
+) -> anyhow::Result<()> {
+    for line in magloc_train::site::into_frame(traces, frame, any_site)? {
         eprintln!("{line}");
     }
-    Ok(traces)
+    Ok(())
 }
 
 /// The path filter a float CNN+GRU is fused with (`predict`, `eval`).

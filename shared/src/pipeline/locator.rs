@@ -593,6 +593,11 @@ impl<
         }
     }
 
+    /// The weights' own floor (their survey's), where they name one.
+    fn home_floor(&self) -> Option<i16> {
+        self.home.site.and_then(|s| s.floor)
+    }
+
     /// The localiser moves to floor `floor`'s maps: the weights' own, a
     /// storey's ([`Weights::storeys`]), or none (the walker then goes by
     /// steps alone until a floor with a map). It starts again from the
@@ -609,7 +614,7 @@ impl<
             }
         }
         self.on = Some(floor);
-        let home = self.home.site.and_then(|s| s.floor);
+        let home = self.home_floor();
         let maps = if home == Some(floor) {
             Some(self.home)
         } else {
@@ -768,7 +773,7 @@ impl<
         let (Some(held), Some(f), Some(floors)) = (self.span_floor, tracked, self.w.floors) else {
             return tracked;
         };
-        if Some(f) == self.home.site.and_then(|s| s.floor) {
+        if Some(f) == self.home_floor() {
             return Some(held);
         }
         self.span_floor = None;
@@ -1066,8 +1071,7 @@ impl<
     /// between the floors); none where the weights name no floors or no
     /// storey has one.
     fn gather_span(&mut self, fm: FloorMap<'w>) {
-        let (Some(home), Some(storeys)) = (self.home.site.and_then(|s| s.floor), self.w.storeys)
-        else {
+        let (Some(home), Some(storeys)) = (self.home_floor(), self.w.storeys) else {
             return;
         };
         if self.on != Some(home) {

@@ -391,7 +391,7 @@ impl ParticleFilter {
             let p = parts(state, n);
             let obs = obs[g];
             let (mut ex, mut ew) = ([0.0f32; 2], 0.0f32);
-            let (mut mass, mut moved) = (0.0f32, 0.0f32);
+            let mut mass = 0.0f32;
             let weigh = self.steps >= u32::from(fp.field_after_steps) && fp.field_weight > 0.0;
             for i in range {
                 let d = (p.dh[i] + fp.heading_drift * self.rng.normal()).clamp(-half_pi, half_pi);
@@ -422,12 +422,11 @@ impl ParticleFilter {
                 total += p.w[i] * f * r;
                 if groups > 1 {
                     let between_ll = if between { lambda * ratio } else { 0.0 };
-                    moved += p.w[i];
                     mass += p.w[i] * f * exp(between_ll.max(-60.0));
                 }
                 p.w[i] *= f * r + 1e-9;
             }
-            if groups > 1 && moved > 0.0 && mass > 0.0 {
+            if groups > 1 && mass > 0.0 {
                 // The ratios are to this floor's prior: its density of the
                 // step's field brings them to one scale.
                 let prior = if between {
@@ -537,10 +536,9 @@ impl ParticleFilter {
     /// it.
     pub fn estimate_on(&self, maps: &[FloorMap<'_>], state: &[f32]) -> (usize, [f32; 2]) {
         let groups = usize::from(self.groups).min(maps.len());
-        let w = &state[4 * self.n..5 * self.n];
+        let shares = self.floor_shares(state);
         let mut best = (0, f32::NEG_INFINITY);
-        for g in 0..groups {
-            let m: f32 = w[self.group(g)].iter().sum();
+        for (g, &m) in shares.iter().enumerate().take(groups) {
             if m > best.1 {
                 best = (g, m);
             }
