@@ -1021,7 +1021,9 @@ impl Report {
         let (mut walks, mut walks_right_at_end) = (0, 0);
         let (mut before, mut after) = (Vec::new(), Vec::new());
         for tw in &ds.traces {
-            let first = tw.windows.first().and_then(|&i| ds.windows[i].true_floor);
+            // The walk's first floor: its first window's that has one (IPIN's
+            // windows before the first reference point have none).
+            let first = tw.windows.iter().find_map(|&i| ds.windows[i].true_floor);
             let changes = tw
                 .windows
                 .iter()
