@@ -633,6 +633,78 @@ fn field_samples(
     Ok(out)
 }
 
+/// The cells of a grid (`origin`, `size` cells of `wc` metres) that a
+/// floor plan ([`ilc_floor_plan`]) makes walkable: a cell is when most of
+/// the plan's pixels in it are, and when most of its neighbours are (the
+/// labels' holes).
+fn plan_grid(
+    plan: &(Vec<u8>, f32, f32, usize, usize),
+    origin: [f32; 2],
+    size: [usize; 2],
+    wc: f32,
+) -> Vec<bool> {
+    let (px, width, height, w, h) = plan;
+    let [nx, ny] = size;
+    let mut walk = vec![false; nx * ny];
+    // A cell is walkable when most of the plan's pixels in it are.
+    let mut votes = vec![(0u32, 0u32); nx * ny];
+    for v in 0..*h {
+        for u in 0..*w {
+            let x = (u as f32 + 0.5) / *w as f32 * width;
+            let y = (1.0 - (v as f32 + 0.5) / *h as f32) * height;
+            let ix = ((x - origin[0]) / wc) as usize;
+            let iy = ((y - origin[1]) / wc) as usize;
+            if ix < nx && iy < ny {
+                let e = &mut votes[iy * nx + ix];
+                match px[v * w + u] {
+                    1 => e.0 += 1,
+                    0 => e.1 += 1,
+                    _ => {}
+                }
+            }
+        }
+    }
+    for (c, (yes, no)) in walk.iter_mut().zip(&votes) {
+        *c = *yes > 0 && yes >= no;
+    }
+    // Labels leave holes: a cell most of whose neighbours are
+    // walkable is.
+    let before = walk.clone();
+    for iy in 1..ny.saturating_sub(1) {
+        for ix in 1..nx.saturating_sub(1) {
+            let i = iy * nx + ix;
+            let around = [
+                i - nx - 1,
+                i - nx,
+                i - nx + 1,
+                i - 1,
+                i + 1,
+                i + nx - 1,
+                i + nx,
+                i + nx + 1,
+            ]
+            .iter()
+            .filter(|j| before[**j])
+            .count();
+            if !before[i] && around >= 5 {
+                walk[i] = true;
+            }
+        }
+    }
+    walk
+}
+
+/// A floor plan's walkable cells on a grid of `wc` metres from the plan's
+/// corner (0, 0): `(cells, [nx, ny])`, row by row from y = 0.
+///
+/// # Errors
+/// An unreadable plan (its `floor_info.json` or `floor_image.png`).
+pub fn floor_plan_cells(dir: &Path, wc: f32) -> Result<(Vec<bool>, [usize; 2])> {
+    let plan = ilc_floor_plan(dir)?;
+    let size = [(plan.1 / wc).ceil() as usize, (plan.2 / wc).ceil() as usize];
+    Ok((plan_grid(&plan, [0.0, 0.0], size, wc), size))
+}
+
 /// The floor plan of an ILC floor: `(walkable, width_m, height_m, pixels
 /// wide, pixels high)`, per pixel 1 walkable (a corridor), 0 not (a shop,
 /// outside), 2 no vote (a label, a line); row 0 at the top (the map's
@@ -793,54 +865,10 @@ impl Floor {
             bail!("floor map: walkable grid {walk_size:?} too large; raise [floor] walk_cell_m");
         }
         let (nx, ny) = (walk_size[0], walk_size[1]);
-        let mut walk = vec![false; nx * ny];
-        if let Some((px, width, height, w, h)) = &plan {
-            // A cell is walkable when most of the plan's pixels in it are.
-            let mut votes = vec![(0u32, 0u32); nx * ny];
-            for v in 0..*h {
-                for u in 0..*w {
-                    let x = (u as f32 + 0.5) / *w as f32 * width;
-                    let y = (1.0 - (v as f32 + 0.5) / *h as f32) * height;
-                    let ix = ((x - origin[0]) / wc) as usize;
-                    let iy = ((y - origin[1]) / wc) as usize;
-                    if ix < nx && iy < ny {
-                        let e = &mut votes[iy * nx + ix];
-                        match px[v * w + u] {
-                            1 => e.0 += 1,
-                            0 => e.1 += 1,
-                            _ => {}
-                        }
-                    }
-                }
-            }
-            for (c, (yes, no)) in walk.iter_mut().zip(&votes) {
-                *c = *yes > 0 && yes >= no;
-            }
-            // Labels leave holes: a cell most of whose neighbours are
-            // walkable is.
-            let before = walk.clone();
-            for iy in 1..ny.saturating_sub(1) {
-                for ix in 1..nx.saturating_sub(1) {
-                    let i = iy * nx + ix;
-                    let around = [
-                        i - nx - 1,
-                        i - nx,
-                        i - nx + 1,
-                        i - 1,
-                        i + 1,
-                        i + nx - 1,
-                        i + nx,
-                        i + nx + 1,
-                    ]
-                    .iter()
-                    .filter(|j| before[**j])
-                    .count();
-                    if !before[i] && around >= 5 {
-                        walk[i] = true;
-                    }
-                }
-            }
-        }
+        let mut walk = match &plan {
+            Some(plan) => plan_grid(plan, origin, [nx, ny], wc),
+            None => vec![false; nx * ny],
+        };
         let plan_cells = walk.iter().filter(|c| **c).count();
         let on_plan = samples
             .iter()

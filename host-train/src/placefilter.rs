@@ -520,7 +520,44 @@ impl<'t> LeftOut<'t> {
     /// As [`PlaceFilter::build`] and [`PlaceFilter::locate`].
     pub fn error(&self, cfg: PlaceConfig) -> Result<Option<f64>> {
         let mut sum = (0.0f64, 0usize);
-        for (_, ways, outs) in &self.walks {
+        self.each_located(cfg, false, |_, t, from, locate| {
+            crate::choose::add_walk_error(t, from, locate, &mut sum)
+        })?;
+        Ok((sum.1 > 0).then(|| sum.0 / sum.1 as f64))
+    }
+
+    /// Each survey walk's mean error, metres, and its points (a point a
+    /// second), located as walked from its true start on a map of the
+    /// others with `cfg`: `(trace index, mean, points)`. A walk whose
+    /// route no other walk covers is off that map, and shows here.
+    ///
+    /// # Errors
+    /// As [`LeftOut::error`].
+    pub fn per_walk(&self, cfg: PlaceConfig) -> Result<Vec<(usize, f64, usize)>> {
+        let mut out = Vec::new();
+        self.each_located(cfg, true, |k, t, from, locate| {
+            let mut sum = (0.0f64, 0usize);
+            crate::choose::add_walk_error(t, from, locate, &mut sum)?;
+            if sum.1 > 0 {
+                out.push((k, sum.0 / sum.1 as f64, sum.1));
+            }
+            Ok(())
+        })?;
+        Ok(out)
+    }
+
+    /// Calls `f` for each walk left out (`alone`: as walked and by itself
+    /// only; else every way, alone and with its twins), in order, with the
+    /// walk's index, the way, its first sample with ground truth and its
+    /// locator on the map of the others.
+    fn each_located(
+        &self,
+        cfg: PlaceConfig,
+        alone: bool,
+        mut f: impl FnMut(usize, &OwnedTrace, usize, Locate<'_>) -> Result<()>,
+    ) -> Result<()> {
+        for (k, ways, outs) in &self.walks {
+            let outs = if alone { &outs[..1] } else { &outs[..] };
             for out in outs {
                 let others: Vec<OwnedTrace> = self
                     .walks
@@ -532,19 +569,27 @@ impl<'t> LeftOut<'t> {
                     continue;
                 }
                 let map = PlaceFilter::build(&others, self.attitude, cfg)?;
+                let ways = if alone { &ways[..1] } else { &ways[..] };
                 for t in ways {
                     let Some(from) = t.samples.iter().position(|s| s.position.is_some()) else {
                         continue;
                     };
                     let start = t.samples[from].position;
-                    let locate = |at: &[usize]| map.locate(t, from, start, at);
-                    crate::choose::add_walk_error(t, from, locate, &mut sum)?;
+                    f(
+                        *k,
+                        t,
+                        from,
+                        Box::new(|at: &[usize]| map.locate(t, from, start, at)),
+                    )?;
                 }
             }
         }
-        Ok((sum.1 > 0).then(|| sum.0 / sum.1 as f64))
+        Ok(())
     }
 }
+
+/// A walk's locator on a map: the estimates at the samples asked for.
+type Locate<'a> = Box<dyn FnOnce(&[usize]) -> Result<Vec<[f32; 2]>> + 'a>;
 
 /// Why the board cannot hold a map (None: it can), as
 /// [`crate::workflow::export::place_misfit`] says.

@@ -615,6 +615,116 @@ fn paths_panel(
     Ok(())
 }
 
+/// A survey check's map ([`crate::workflow::survey::SurveyCheck`]): the
+/// floor plan's walkable cells (grey; pink where no place is within
+/// [`crate::workflow::survey::REACH_M`]) and the places, orange where one
+/// walk alone went through, light blue two, dark blue three or more, with
+/// a legend.
+///
+/// # Errors
+/// A drawing/encoding error naming the file.
+pub fn survey_map(check: &crate::workflow::survey::SurveyCheck, path: &Path) -> Result<()> {
+    let places = &check.places.places;
+    let mut pts: Vec<[f64; 2]> = places
+        .iter()
+        .map(|p| [f64::from(p.pos[0]), f64::from(p.pos[1])])
+        .collect();
+    if let Some(plan) = &check.plan {
+        pts.extend(
+            (0..plan.cells.len())
+                .filter(|&i| plan.cells[i].0)
+                .map(|i| plan.centre(i))
+                .map(|c| [f64::from(c[0]), f64::from(c[1])]),
+        );
+    }
+    let (lo, hi) = bounds(pts.into_iter()).ok_or_else(|| anyhow!("no place to draw"))?;
+    atomic_png(path, |file| {
+        let e = err(path);
+        let root = BitMapBackend::new(file, (820, 820)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let mut chart = framed(
+            &root,
+            "the survey's places, by the walks through each",
+            ("x (m)", "y (m)"),
+            lo[0]..hi[0],
+            lo[1]..hi[1],
+            true,
+        )
+        .map_err(&e)?;
+        if let Some(plan) = &check.plan {
+            let h = f64::from(plan.cell_m) / 2.0;
+            let cell = |i: usize, colour: RGBColor| {
+                let c = plan.centre(i);
+                let (x, y) = (f64::from(c[0]), f64::from(c[1]));
+                Rectangle::new([(x - h, y - h), (x + h, y + h)], colour.filled())
+            };
+            let known = RGBColor(225, 225, 225);
+            let unknown = RGBColor(250, 190, 200);
+            chart
+                .draw_series(
+                    (0..plan.cells.len())
+                        .filter(|&i| plan.cells[i] == (true, true))
+                        .map(|i| cell(i, known)),
+                )
+                .map_err(&e)?
+                .label("walkable, a place within reach")
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 12, y + 5)], known.filled())
+                });
+            chart
+                .draw_series(
+                    (0..plan.cells.len())
+                        .filter(|&i| plan.cells[i] == (true, false))
+                        .map(|i| cell(i, unknown)),
+                )
+                .map_err(&e)?
+                .label(format!(
+                    "walkable, no place within {} m",
+                    crate::workflow::survey::REACH_M
+                ))
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 12, y + 5)], unknown.filled())
+                });
+        }
+        let kinds = [
+            (1u32, 1u32, RGBColor(230, 130, 0), "one walk"),
+            (2, 2, RGBColor(110, 170, 230), "two walks"),
+            (3, u32::MAX, RGBColor(20, 60, 160), "three walks or more"),
+        ];
+        for (from, to, colour, label) in kinds {
+            chart
+                .draw_series(
+                    places
+                        .iter()
+                        .zip(&check.walks_through)
+                        .filter(|(_, &n)| (from..=to).contains(&n.max(1)))
+                        .map(|(p, _)| {
+                            Circle::new(
+                                (f64::from(p.pos[0]), f64::from(p.pos[1])),
+                                3,
+                                colour.filled(),
+                            )
+                        }),
+                )
+                .map_err(&e)?
+                .label(label)
+                .legend(move |(x, y)| Circle::new((x + 6, y), 3, colour.filled()));
+        }
+        if font() {
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 14))
+                .draw()
+                .map_err(&e)?;
+        }
+        root.present().map_err(&e)?;
+        Ok(())
+    })
+}
+
 #[cfg(test)]
 mod panel_tests {
     use super::*;

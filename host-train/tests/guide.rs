@@ -67,14 +67,53 @@ fn the_guide_runs_end_to_end_on_the_simulator() {
     // 2. The config, the guide's own text.
     let cfg = d.join("building.toml");
     std::fs::write(&cfg, guide_config(d)).unwrap();
-    // 3. The weight file, chosen on the survey's own walks.
+    // 3. The survey checked before the file is made: two passes of every
+    //    route are not thin, and a picture is drawn. One pass, or one
+    //    route of three, is thin, and --strict says so.
+    let check = d.join("check");
+    let out = ok(&magloc(&[
+        "survey-check",
+        "--config",
+        s(&cfg),
+        "--strict",
+        "--output",
+        s(&check),
+    ]));
+    assert!(out.contains("the survey is not thin"), "{out}");
+    // The simulation's corridors are its floor plan, all within reach.
+    assert!(out.contains("m^2 walkable, 0 m^2 (0%) more than"), "{out}");
+    assert!(check.join("survey-check.png").is_file());
+    assert!(check.join("survey-check.txt").is_file());
+    let text = guide_config(d);
+    let both = "train = [\"walk*-rep01.mlt\", \"walk*-rep02.mlt\"]";
+    assert!(text.contains(both), "{text}");
+    for (train, finding) in [
+        ("train = [\"walk*-rep01.mlt\"]", "from one walk alone"),
+        (
+            "train = [\"walk00-rep01.mlt\", \"walk00-rep02.mlt\"]",
+            "more than 2 m from every place",
+        ),
+    ] {
+        let thin = d.join("thin.toml");
+        std::fs::write(&thin, text.replace(both, train)).unwrap();
+        let o = magloc(&["survey-check", "--config", s(&thin), "--strict"]);
+        let out = String::from_utf8_lossy(&o.stdout);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{train}: {out}");
+        assert!(err.contains("the survey is thin"), "{train}: {err}");
+        assert!(
+            out.contains("THIN: ") && out.contains(finding),
+            "{train}: {out}"
+        );
+    }
+    // 4. The weight file, chosen on the survey's own walks.
     let w = d.join("building.mlw");
     let o = magloc(&["export", "--config", s(&cfg), "--output", s(&w)]);
     let out = ok(&o);
     let said = format!("{out}{}", String::from_utf8_lossy(&o.stderr));
     assert!(said.contains("localiser: "), "{said}");
     assert!(w.is_file());
-    // 4. Checked on the walks the survey kept back: the guide's bar for a
+    // 5. Checked on the walks the survey kept back: the guide's bar for a
     //    usable map is a mean under 2 m.
     let tests: Vec<PathBuf> = (0..3)
         .map(|k| rec.join(format!("walk{k:02}-rep03.mlt")))
@@ -89,7 +128,7 @@ fn the_guide_runs_end_to_end_on_the_simulator() {
     eprintln!("the withheld walks: {all}");
     assert!(common::eval_mean(&out) < 2.0, "{all}");
     assert!(ev.join("paths.png").is_file());
-    // 5. Signed with the owner's key, and checked as a board checks it.
+    // 6. Signed with the owner's key, and checked as a board checks it.
     let keys = d.join("keys");
     ok(&magloc(&[
         "keygen",
@@ -117,7 +156,7 @@ fn the_guide_runs_end_to_end_on_the_simulator() {
         "--key",
         s(&keys.join("owner.pub")),
     ]));
-    // 6. The board's budgets, on a walk of the survey's.
+    // 7. The board's budgets, on a walk of the survey's.
     let out = ok(&magloc(&[
         "budget",
         "--weights",
@@ -137,7 +176,7 @@ fn the_guide_runs_end_to_end_on_the_simulator() {
         let line = common::table_row(&out, row);
         assert!(line.ends_with("| met |"), "{line}");
     }
-    // 7. The board under QEMU says what the host says, bit for bit.
+    // 8. The board under QEMU says what the host says, bit for bit.
     let host = d.join("host.csv");
     ok(&magloc(&[
         "predict",
@@ -164,7 +203,7 @@ fn the_guide_runs_end_to_end_on_the_simulator() {
     );
     assert!(h.lines().count() > 10, "{h}");
     assert_eq!(h, b);
-    // 8. The QEMU board's flash written with the signed file.
+    // 9. The QEMU board's flash written with the signed file.
     let img = d.join("flash.img");
     ok(&magloc(&[
         "flash",

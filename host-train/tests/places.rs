@@ -22,16 +22,22 @@ fn split(
     Vec<magloc_train::import::OwnedTrace>,
     Vec<magloc_train::import::OwnedTrace>,
 ) {
+    let (_dir, cfg) = config("ipin-floor0.toml", Some((train, test)));
+    magloc_train::split::load_split(&cfg).unwrap()
+}
+
+/// `configs/NAME` read from a copy in a temporary folder (returned, to
+/// keep), its data root the test data's and, where given, its training and
+/// validation recordings replaced.
+fn config(name: &str, recordings: Option<(&str, &str)>) -> (tempfile::TempDir, Config) {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let text = std::fs::read_to_string(root.join("configs/ipin-floor0.toml")).unwrap();
+    let text = std::fs::read_to_string(root.join("configs").join(name)).unwrap();
     let mut lines: Vec<String> = Vec::new();
     for l in text.lines() {
-        if l.starts_with("train = ") {
-            lines.push(format!("train = {train}"));
-        } else if l.starts_with("test = ") {
-            lines.push(format!("test = {test}"));
-        } else {
-            lines.push(l.to_string());
+        match recordings {
+            Some((train, _)) if l.starts_with("train = ") => lines.push(format!("train = {train}")),
+            Some((_, test)) if l.starts_with("test = ") => lines.push(format!("test = {test}")),
+            _ => lines.push(l.to_string()),
         }
         if l == "[data]" {
             lines.push(format!("root = {:?}", data()));
@@ -41,7 +47,7 @@ fn split(
     let p = dir.path().join("c.toml");
     std::fs::write(&p, lines.join("\n")).unwrap();
     let cfg = Config::read(&p).unwrap();
-    magloc_train::split::load_split(&cfg).unwrap()
+    (dir, cfg)
 }
 
 #[test]
@@ -380,5 +386,104 @@ fn the_fit_tries_no_map_the_board_cannot_hold() {
             "not tried, the board cannot hold the map: spacing_m={finest}"
         )),
         "{line}"
+    );
+}
+
+/// `magloc survey-check`'s findings on real surveys: IPIN floor 0 walked
+/// once a route rests on one walk everywhere and every walk is off a map
+/// of the others; walked twice, neither; ILC site2/F4's survey, whose
+/// paths are never repeated, leaves most of its floor plan's corridors
+/// out of reach.
+#[test]
+fn a_survey_check_says_what_a_thin_survey_misses() {
+    use magloc_train::workflow::survey::{check, ONE_WALK_SHARE, UNKNOWN_SHARE, WALK_OFF_M};
+    let test = r#"["IPIN2023_T3_TrainingTrial21_repetition03.txt"]"#;
+    let (_d1, once) = config(
+        "ipin-floor0.toml",
+        Some((r#"["IPIN2023_T3_TrainingTrial0?_repetition01.txt"]"#, test)),
+    );
+    let (_d2, twice) = config(
+        "ipin-floor0.toml",
+        Some((
+            r#"["IPIN2023_T3_TrainingTrial0?_repetition01.txt", "IPIN2023_T3_TrainingTrial0?_repetition02.txt"]"#,
+            test,
+        )),
+    );
+    let run = |cfg: &Config| {
+        let (train, _) = magloc_train::split::load_split(cfg).unwrap();
+        check(cfg, &train, false).unwrap()
+    };
+    let one = run(&once);
+    for l in one.lines() {
+        eprintln!("{l}");
+    }
+    let places = one.places.places.len();
+    assert_eq!(one.walks.len(), 5);
+    assert!(
+        one.one_walk() as f64 > 0.9 * places as f64,
+        "{}",
+        one.one_walk()
+    );
+    assert!(
+        one.walks.iter().all(|w| w.mean_m > WALK_OFF_M),
+        "{:?}",
+        one.walks
+    );
+    assert!(one.plan.is_none(), "IPIN has no floor plan");
+    let found = one.findings();
+    assert_eq!(found.len(), 2, "{found:?}");
+    assert!(found[0].contains("one walk alone"), "{found:?}");
+    assert!(found[1].contains("5 of 5 survey walks"), "{found:?}");
+    let two = run(&twice);
+    for l in two.lines() {
+        eprintln!("{l}");
+    }
+    assert_eq!(two.walks.len(), 10);
+    assert!(
+        (two.one_walk() as f64) < ONE_WALK_SHARE * two.places.places.len() as f64,
+        "{}",
+        two.one_walk()
+    );
+    assert!(
+        two.walks.iter().all(|w| w.mean_m < WALK_OFF_M),
+        "{:?}",
+        two.walks
+    );
+    assert!(two.findings().is_empty(), "{:?}", two.findings());
+    // Every reference point's walk, twice, sees places the once-walked
+    // survey has too.
+    assert!(two.places.places.len() as f64 > 0.8 * places as f64);
+    let (_d3, ilc) = config("ilc-site2-f4.toml", None);
+    let c = run(&ilc);
+    for l in c.lines() {
+        eprintln!("{l}");
+    }
+    let plan = c.plan.as_ref().expect("ILC's floor has a plan");
+    let (all, unknown) = (plan.walkable_m2(), plan.unknown_m2());
+    assert!(all > 0.0 && unknown < all, "{all} {unknown}");
+    assert!(unknown / all > UNKNOWN_SHARE, "{unknown} of {all}");
+    // The plan and the survey's ground truth agree: most places stand on
+    // the plan's walkable floor.
+    let on = c
+        .places
+        .places
+        .iter()
+        .filter(|p| {
+            let (ix, iy) = (
+                (p.pos[0] / plan.cell_m) as usize,
+                (p.pos[1] / plan.cell_m) as usize,
+            );
+            ix < plan.size[0] && iy < plan.size[1] && plan.cells[iy * plan.size[0] + ix].0
+        })
+        .count();
+    eprintln!(
+        "{on} of {} places on the plan's walkable floor",
+        c.places.places.len()
+    );
+    assert!(on as f64 > 0.8 * c.places.places.len() as f64, "{on}");
+    assert!(
+        c.findings().iter().any(|f| f.contains("floor plan")),
+        "{:?}",
+        c.findings()
     );
 }

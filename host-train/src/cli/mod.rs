@@ -29,6 +29,7 @@ pub mod plot;
 pub mod predict;
 pub mod qemu;
 pub mod simulate;
+pub mod survey_check;
 pub mod train;
 
 /// The command line.
@@ -71,6 +72,11 @@ enum Command {
     /// metres, visits of any walk and direction pooled into places, edges
     /// both ways), beside the path filter's map of passes.
     Places(places::Args),
+    /// Whether a config's survey makes a map good enough to flash: the
+    /// places one walk alone made, each survey walk located on a map of
+    /// the others, the floor plan's walkable floor no place is near, and a
+    /// picture; with --strict, an error where the survey is thin.
+    SurveyCheck(survey_check::Args),
     /// Locate a config's validation walks with the floor localiser (steps,
     /// walls and a map of the field over the floor, a particle filter), in
     /// the deployable mode, with dead reckoning alone beside it.
@@ -141,6 +147,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Baseline(a) => baseline::run(a),
         Command::Pathfilter(a) => pathfilter::run(a),
         Command::Places(a) => places::run(a),
+        Command::SurveyCheck(a) => survey_check::run(a),
         Command::Localise(a) => localise::run(a),
         Command::Train(a) => train::run(a),
         Command::Predict(a) => predict::run(a),

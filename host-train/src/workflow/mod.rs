@@ -8,4 +8,5 @@ pub mod demo;
 pub mod evaluate;
 pub mod export;
 pub mod simulate;
+pub mod survey;
 pub mod train;
