@@ -9,10 +9,10 @@
 //! from the other folds', as walked and played backwards facing the way
 //! walked ([`crate::attitude::turned_round`]: the same corridors the other
 //! way, which a user's walkers take as often as the survey's way), from
-//! their first ground truth moved by the config's start noise (the same
-//! draw for every candidate), and the mean distance to the truth once a
-//! second is the candidate's error. The least error wins. No test walk is
-//! read.
+//! their first ground truth moved by the config's start noise, each walk
+//! from [`START_DRAWS`] draws (the same draws for every candidate), and
+//! the mean distance to the truth once a second is the candidate's error.
+//! The least error wins. No test walk is read.
 
 use anyhow::Result;
 
@@ -20,6 +20,14 @@ use crate::import::OwnedTrace;
 
 /// The most folds the survey's walks are dealt into.
 pub const FOLDS: usize = 10;
+
+/// The start draws each walk is located from, each way. One draw let a
+/// single start far off decide: on IPIN floor 0 with trial 2's route left
+/// out, one walk's one draw put the place filter 15.7 m off on it and
+/// 1.35 m off overall, against the floor localiser's 1.24 m, though the
+/// place filter is the better of the two on that route's own walk
+/// (`docs/localisers.md`).
+pub const START_DRAWS: usize = 3;
 
 /// A localiser's estimates on one walk: `(trace, first sample, start,
 /// samples)` -> an estimate at each of the samples.
@@ -37,7 +45,9 @@ pub struct Folds<'t> {
 
 struct Walk {
     index: usize,
-    ways: Vec<(OwnedTrace, usize, [f32; 2])>,
+    /// The walk each way, its first sample with ground truth, and its
+    /// [`START_DRAWS`] starts.
+    ways: Vec<(OwnedTrace, usize, Vec<[f32; 2]>)>,
 }
 
 impl<'t> Folds<'t> {
@@ -54,17 +64,25 @@ impl<'t> Folds<'t> {
         let mut folds: Vec<Vec<Walk>> = (0..k).map(|_| Vec::new()).collect();
         for (j, &i) in with_truth.iter().enumerate() {
             let mut rng = crate::sim::rng::Rng::new(0xc405e ^ i as u64);
-            let ways = [
+            let mut ways: Vec<(OwnedTrace, usize, Vec<[f32; 2]>)> = [
                 traces[i].clone(),
                 crate::attitude::turned_round(&traces[i].played_backwards()),
             ]
             .into_iter()
             .filter_map(|t| {
                 let from = t.samples.iter().position(|s| s.position.is_some())?;
-                let start = rng.around(t.samples[from].position?, start_noise_m);
-                Some((t, from, start))
+                Some((t, from, Vec::with_capacity(START_DRAWS)))
             })
             .collect();
+            // Draw by draw, each way in turn: the first draws are what a
+            // single draw would be.
+            for _ in 0..START_DRAWS {
+                for (t, from, starts) in &mut ways {
+                    if let Some(truth) = t.samples[*from].position {
+                        starts.push(rng.around(truth, start_noise_m));
+                    }
+                }
+            }
             folds[j % k].push(Walk { index: i, ways });
         }
         Some(Folds { traces, folds })
@@ -98,8 +116,10 @@ impl<'t> Folds<'t> {
                 .collect();
             let locate = build(&others)?;
             for w in fold {
-                for ((t, from, start), way) in w.ways.iter().zip(&mut sum) {
-                    add_walk_error(t, *from, |at| locate(t, *from, Some(*start), at), way)?;
+                for ((t, from, starts), way) in w.ways.iter().zip(&mut sum) {
+                    for start in starts {
+                        add_walk_error(t, *from, |at| locate(t, *from, Some(*start), at), way)?;
+                    }
                 }
             }
         }

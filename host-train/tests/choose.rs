@@ -30,7 +30,7 @@ fn each_walk_is_scored_on_a_map_without_it_both_ways() {
     assert_eq!(folds.len(), n.min(magloc_train::choose::FOLDS));
     // A "localiser" that answers the truth moved by (3, 4) m: 5 m at every
     // point, and it sees each walk only on a map made without it.
-    let located = RefCell::new(Vec::<String>::new());
+    let located = RefCell::new(Vec::<(String, [f32; 2])>::new());
     let built = RefCell::new(0usize);
     let e = folds
         .error(|others: &[OwnedTrace]| {
@@ -44,7 +44,9 @@ fn each_walk_is_scored_on_a_map_without_it_both_ways() {
                     t.recording
                 );
                 assert!(start.is_some() && from < t.samples.len());
-                located.borrow_mut().push(t.recording.clone());
+                located
+                    .borrow_mut()
+                    .push((t.recording.clone(), start.unwrap()));
                 Ok(at
                     .iter()
                     .map(|&i| {
@@ -60,16 +62,25 @@ fn each_walk_is_scored_on_a_map_without_it_both_ways() {
         assert!((m - 5.0).abs() < 1e-4, "{e}");
     }
     assert_eq!(*built.borrow(), folds.len());
-    // Every survey walk, as walked and backwards.
+    // Every survey walk, as walked and backwards, from START_DRAWS starts
+    // each, all different.
+    let draws = magloc_train::choose::START_DRAWS;
     let located = located.into_inner();
-    assert_eq!(located.len(), 2 * n, "{located:?}");
+    assert_eq!(located.len(), 2 * n * draws, "{located:?}");
     for t in &survey {
-        assert_eq!(
-            located.iter().filter(|r| **r == t.recording).count(),
-            1,
-            "{}",
-            t.recording
-        );
+        let starts: Vec<[f32; 2]> = located
+            .iter()
+            .filter(|r| r.0 == t.recording)
+            .map(|r| r.1)
+            .collect();
+        assert_eq!(starts.len(), draws, "{}", t.recording);
+        for (i, a) in starts.iter().enumerate() {
+            assert!(
+                starts[i + 1..].iter().all(|b| a != b),
+                "{}: {starts:?}",
+                t.recording
+            );
+        }
     }
 }
 

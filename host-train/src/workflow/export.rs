@@ -531,8 +531,9 @@ fn floor_file(
     let (l, bytes, _) = scored.swap_remove(best);
     let how = match &folds {
         Some(f) => format!(
-            "chosen on the survey ({} folds, each located on a map of the others, as walked and backwards facing the way walked): {}",
+            "chosen on the survey ({} folds, each located on a map of the others, as walked and backwards facing the way walked, from {} start draws): {}",
             f.len(),
+            crate::choose::START_DRAWS,
             lines.join(", ")
         ),
         None => "fewer than two survey walks with ground truth: the first that could be made".to_string(),
