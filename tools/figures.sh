@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey|protocols|building [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols|building|survey-check [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -41,6 +41,13 @@
 #   five start draws, and no start); each file `magloc export --config C`,
 #   each figure `magloc eval`'s report.json. About 10 minutes here. The
 #   release checklist runs it.
+#
+# survey-check: what `magloc survey-check --no-fit` says of the project's
+#   surveys (docs/your-building.md, step 3): IPIN floor 0 walked twice and
+#   once, ILC site2/F4 with its floor plan, and the guide's simulated survey
+#   (seed 4, three routes) walked twice, once, and one route of three,
+#   with the simulation's corridors as its plan. Under a minute with a
+#   release binary; .ci/run checks it.
 #
 # MAGLOC (default target/release/magloc, or $CARGO_TARGET_DIR's) is the
 # binary; build it first.
@@ -287,13 +294,78 @@ row("the same, no start", ["sim-none"])
 PY
 }
 
+# One survey's row of the survey-check table: `magloc survey-check --no-fit`
+# on config $3, its report parsed.
+check_row() {
+    local o=$1 label=$2 cfg=$3 name
+    name=$(printf '%s' "$label" | tr -c 'a-zA-Z0-9' '-')
+    "$magloc" survey-check --config "$cfg" --no-fit --output "$o/$name" > "$o/$name.log" 2>&1
+    python3 - "$o/$name/survey-check.txt" "$label" <<'PY'
+import re, sys
+text, label = open(sys.argv[1]).read(), sys.argv[2]
+m = re.search(r"^(\d+) places every .*?; (\d+) \(\d+%\) from one walk alone", text, re.M)
+places, one = int(m.group(1)), int(m.group(2))
+walks = [float(w) for w in re.findall(r"^  \S+: ([0-9.]+) m \(\d+ points\)", text, re.M)]
+off = sum(1 for w in walks if w > 2.0)
+plan = re.search(r"^floor plan: ([0-9]+) m\^2 walkable, ([0-9]+) m\^2", text, re.M)
+far = f"{int(plan.group(2)):,} of {int(plan.group(1)):,} m^2" if plan else "no plan"
+print(f"| {label} | {one:,} of {places:,} | {off} of {len(walks)} ({min(walks):.2f}-{max(walks):.2f} m) | {far} |")
+PY
+}
+
+survey_check() {
+    local o=$out/survey-check root
+    mkdir -p "$o"
+    root=$(cd "$data" && pwd)
+    # IPIN floor 0 and ILC site2/F4, their data root made absolute and the
+    # survey's recordings as given.
+    cfg_with() {
+        python3 - "$1" "$root" "$2" "$3" <<'PY'
+import re, sys
+src, root, train, out = sys.argv[1:5]
+text = open(src).read().replace("[data]\n", f'[data]\nroot = "{root}"\n', 1)
+if train != "-":
+    text, n = re.subn(r"(?m)^train = .*$", lambda _: f"train = {train}", text)
+    assert n == 1, f"{src}: one train line expected"
+open(out, "w").write(text)
+PY
+    }
+    cfg_with configs/ipin-floor0.toml - "$o/ipin-2.toml"
+    cfg_with configs/ipin-floor0.toml '["IPIN2023_T3_TrainingTrial0?_repetition01.txt"]' "$o/ipin-1.toml"
+    cfg_with configs/ilc-site2-f4.toml - "$o/ilc.toml"
+    # The guide's survey and its config, from the guide's own text.
+    "$magloc" simulate --seed 4 --walkers 3 --robots 0 --repeats 3 --output "$o/sim/recordings" > "$o/simulate.log" 2>&1
+    python3 - docs/your-building.md "$o/sim" <<'PY'
+import sys
+doc, d = sys.argv[1], sys.argv[2]
+text = open(doc).read()
+a = text.index("```toml\n") + len("```toml\n")
+cfg = text[a:text.index("```", a)]
+both = 'train = ["walk*-rep01.mlt", "walk*-rep02.mlt"]'
+assert both in cfg
+cfg = cfg.replace('root = "."', f'root = "{d}"')
+open(f"{d}/two.toml", "w").write(cfg)
+open(f"{d}/one.toml", "w").write(cfg.replace(both, 'train = ["walk*-rep01.mlt"]'))
+open(f"{d}/route.toml", "w").write(cfg.replace(both, 'train = ["walk00-rep01.mlt", "walk00-rep02.mlt"]'))
+PY
+    echo "| survey | places from one walk | survey walks more than 2 m off | walkable floor out of reach |"
+    echo "|---|---:|---:|---:|"
+    check_row "$o" "IPIN floor 0, repetitions 1-2 (\`configs/ipin-floor0.toml\`)" "$o/ipin-2.toml"
+    check_row "$o" "IPIN floor 0, repetition 1 alone" "$o/ipin-1.toml"
+    check_row "$o" "ILC site2/F4 (\`configs/ilc-site2-f4.toml\`)" "$o/ilc.toml"
+    check_row "$o" "the guide's simulated survey (two passes of three routes)" "$o/sim/two.toml"
+    check_row "$o" "the same, one pass" "$o/sim/one.toml"
+    check_row "$o" "the same, two passes of one route" "$o/sim/route.toml"
+}
+
 mkdir -p "$out"
 case $table in
     aalto) aalto | tee "$out/aalto.md" ;;
     survey) survey | tee "$out/survey.md" ;;
     protocols) protocols | tee "$out/protocols.md" ;;
     building) building | tee "$out/building.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey|protocols|building [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    survey-check) survey_check | tee "$out/survey-check.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then
