@@ -454,6 +454,22 @@ pub enum Backdrop<'a> {
 /// metre of a corridor's centre line).
 const CORRIDOR_M: f64 = 2.0;
 
+/// `chart`'s legend of its labelled series, upper right, where a font
+/// is at hand.
+fn legend<'a, 'b: 'a>(chart: &mut Chart<'a, 'b>, path: &Path) -> Result<()> {
+    if font() {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .map_err(err(path))?;
+    }
+    Ok(())
+}
+
 /// Estimated (red) against true (black) paths of every trace, each walk's
 /// start (a green dot) and the estimates more than [`FAR_M`] off (orange
 /// crosses), with a legend, over `backdrop` (grey). Where the windows say
@@ -602,17 +618,7 @@ fn paths_panel(
                 .legend(move |(x, y)| Circle::new((x + 9, y), 5, start.filled()));
         }
     }
-    if font() {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .map_err(&e)?;
-    }
-    Ok(())
+    legend(&mut chart, path)
 }
 
 /// A survey check's map ([`crate::workflow::survey::SurveyCheck`]): the
@@ -710,16 +716,7 @@ pub fn survey_map(check: &crate::workflow::survey::SurveyCheck, path: &Path) -> 
                 .label(label)
                 .legend(move |(x, y)| Circle::new((x + 6, y), 3, colour.filled()));
         }
-        if font() {
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 14))
-                .draw()
-                .map_err(&e)?;
-        }
+        legend(&mut chart, path)?;
         root.present().map_err(&e)?;
         Ok(())
     })
