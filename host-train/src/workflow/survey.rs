@@ -21,9 +21,9 @@ use crate::places::Places;
 pub const ONE_WALK_SHARE: f64 = 0.25;
 
 /// A survey walk located further off than this, metres (the mean, on a
-/// map of the other walks), is one the map does not know well: the
-/// paths plot's "more than 2 m off" ([`crate::plot::FAR_M`]).
-pub const WALK_OFF_M: f64 = crate::plot::FAR_M;
+/// map of the other walks), is one the map does not know well: the same
+/// 2 m as the paths plot's "more than 2 m off".
+pub const WALK_OFF_M: f64 = 2.0;
 
 /// A walkable cell of the floor plan further than this from every place,
 /// metres, is floor the map knows nothing about.
