@@ -414,6 +414,12 @@ fn a_survey_check_says_what_a_thin_survey_misses() {
         check(cfg, &train, false).unwrap()
     };
     let one = run(&once);
+    // `magloc export` warns of the places one walk alone made.
+    let (train, _) = magloc_train::split::load_split(&once).unwrap();
+    let warning = magloc_train::workflow::survey::thin_places(&once, &train)
+        .unwrap()
+        .expect("a thin survey");
+    assert!(warning.contains("rest on one walk alone"), "{warning}");
     for l in one.lines() {
         eprintln!("{l}");
     }
@@ -450,6 +456,11 @@ fn a_survey_check_says_what_a_thin_survey_misses() {
         two.walks
     );
     assert!(two.findings().is_empty(), "{:?}", two.findings());
+    let (train, _) = magloc_train::split::load_split(&twice).unwrap();
+    assert_eq!(
+        magloc_train::workflow::survey::thin_places(&twice, &train).unwrap(),
+        None
+    );
     // Every reference point's walk, twice, sees places the once-walked
     // survey has too.
     assert!(two.places.places.len() as f64 > 0.8 * places as f64);

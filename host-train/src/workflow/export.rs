@@ -386,6 +386,11 @@ fn floor_file(
         }
     }
     let attitude = cfg.features.attitude;
+    if let Some(w) = crate::workflow::survey::thin_places(cfg, &tr)
+        .with_context(|| format!("{}", config.display()))?
+    {
+        eprintln!("{}: {w}", config.display());
+    }
     let survey = Survey::of(cfg, &tr).with_context(|| format!("{}", config.display()))?;
     let plan = cfg.floor_plan_dir();
     let make = |l: Localiser| -> anyhow::Result<Made> {

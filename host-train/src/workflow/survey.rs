@@ -198,6 +198,44 @@ impl SurveyCheck {
     }
 }
 
+/// Where more than [`ONE_WALK_SHARE`] of the places `train` makes (with
+/// `cfg`'s place filter parameters) rest on one walk alone, the warning
+/// `magloc export` prints, pointing at `magloc survey-check` (None: the
+/// survey is not thin by its places).
+///
+/// # Errors
+/// The map's.
+pub fn thin_places(cfg: &Config, train: &[OwnedTrace]) -> Result<Option<String>> {
+    let p = cfg.places;
+    let places = Places::build_merging(train, cfg.features.attitude, p.spacing_m, p.merge_m)?;
+    let one = one_walk_of(&places);
+    let n = places.places.len().max(1);
+    let share = one as f64 / n as f64;
+    Ok((share > ONE_WALK_SHARE).then(|| {
+        format!(
+            "warning: the survey is thin: {one} of {n} places ({:.0}%) rest on one walk alone; walk every route at least twice (`magloc survey-check` on this config says more)",
+            100.0 * share
+        )
+    }))
+}
+
+/// Per place, how many of the survey's walks went through it.
+fn walks_through(places: &Places) -> Vec<u32> {
+    let mut through: Vec<std::collections::HashSet<u32>> =
+        vec![Default::default(); places.places.len()];
+    for &(t, _, k) in &places.walks {
+        if k != u32::MAX {
+            through[k as usize].insert(t);
+        }
+    }
+    through.iter().map(|s| s.len() as u32).collect()
+}
+
+/// The places only one walk went through.
+fn one_walk_of(places: &Places) -> usize {
+    walks_through(places).iter().filter(|&&n| n <= 1).count()
+}
+
 /// Checks `cfg`'s survey `train`: with `fit`, the place filter's
 /// parameters chosen on the survey as `magloc export` chooses them (its
 /// board budgets aside), else the config's.
@@ -219,14 +257,7 @@ pub fn check(cfg: &Config, train: &[OwnedTrace], fit: bool) -> Result<SurveyChec
         )
     };
     let places = Places::build_merging(train, attitude, params.spacing_m, params.merge_m)?;
-    let mut through: Vec<std::collections::HashSet<u32>> =
-        vec![Default::default(); places.places.len()];
-    for &(t, _, k) in &places.walks {
-        if k != u32::MAX {
-            through[k as usize].insert(t);
-        }
-    }
-    let walks_through = through.iter().map(|s| s.len() as u32).collect();
+    let walks_through = walks_through(&places);
     let walks = match LeftOut::new(train, attitude, params.spacing_m, false)? {
         Some(l) => l
             .per_walk(params)?
