@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey|protocols|building|survey-check [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -48,6 +48,11 @@
 #   (seed 4, three routes) walked twice, once, and one route of three,
 #   with the simulation's corridors as its plan. Under a minute with a
 #   release binary; .ci/run checks it.
+#
+# choice: which localiser each config's default file holds, and each
+#   candidate's survey error as `magloc export --config C` prints it
+#   (docs/localisers.md, "Which localiser a config's default file holds"):
+#   eight configs, about 6 minutes here. The release checklist runs it.
 #
 # MAGLOC (default target/release/magloc, or $CARGO_TARGET_DIR's) is the
 # binary; build it first.
@@ -358,6 +363,31 @@ PY
     check_row "$o" "the same, two passes of one route" "$o/sim/route.toml"
 }
 
+choice() {
+    local o=$out/choice c
+    mkdir -p "$o"
+    echo "| config | place filter | path filter | floor localiser | default file |"
+    echo "|---|---:|---:|---:|---|"
+    for c in ipin-floor0 ipin-floor-2 aalto-invensense sim sim-robots sim-new-routes ilc-site2-f4 ilc-site2-f5; do
+        MAGLOC_DATA=$data "$magloc" export --config "configs/$c.toml" --output "$o/$c.mlw" > "$o/$c.log" 2>&1
+        python3 - "$o/$c.log" "$c" <<'PY'
+import re, sys
+log, name = sys.argv[1], sys.argv[2]
+line = next(l for l in open(log) if l.startswith("localiser: "))
+chose = line.split()[1]
+cells = {}
+for k, m, w, b in re.findall(r"(places|path|floor) ([0-9.]+) m \(([0-9.]+) as walked / ([0-9.]+) backwards\)", line):
+    cells[k] = f"{float(m):.2f} m ({float(w):.2f} / {float(b):.2f})"
+for k in re.findall(r"(places|path|floor): not made", line):
+    cells[k] = "not made"
+label = {"places": "place filter", "path": "path filter", "floor": "floor localiser"}
+row = [cells.get(k, "-") for k in ("places", "path", "floor")]
+row = [f"**{c}**" if k == chose else c for k, c in zip(("places", "path", "floor"), row)]
+print(f"| `{name}.toml` | {' | '.join(row)} | {label[chose]} |")
+PY
+    done
+}
+
 mkdir -p "$out"
 case $table in
     aalto) aalto | tee "$out/aalto.md" ;;
@@ -365,7 +395,8 @@ case $table in
     protocols) protocols | tee "$out/protocols.md" ;;
     building) building | tee "$out/building.md" ;;
     survey-check) survey_check | tee "$out/survey-check.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    choice) choice | tee "$out/choice.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then
