@@ -554,7 +554,7 @@ impl<'t> LeftOut<'t> {
         &self,
         cfg: PlaceConfig,
         alone: bool,
-        mut f: impl FnMut(usize, &OwnedTrace, usize, Locate<'_>) -> Result<()>,
+        mut f: impl FnMut(usize, &OwnedTrace, usize, &Locate<'_>) -> Result<()>,
     ) -> Result<()> {
         for (k, ways, outs) in &self.walks {
             let outs = if alone { &outs[..1] } else { &outs[..] };
@@ -575,12 +575,7 @@ impl<'t> LeftOut<'t> {
                         continue;
                     };
                     let start = t.samples[from].position;
-                    f(
-                        *k,
-                        t,
-                        from,
-                        Box::new(|at: &[usize]| map.locate(t, from, start, at)),
-                    )?;
+                    f(*k, t, from, &|at: &[usize]| map.locate(t, from, start, at))?;
                 }
             }
         }
@@ -589,7 +584,7 @@ impl<'t> LeftOut<'t> {
 }
 
 /// A walk's locator on a map: the estimates at the samples asked for.
-type Locate<'a> = Box<dyn FnOnce(&[usize]) -> Result<Vec<[f32; 2]>> + 'a>;
+type Locate<'a> = dyn Fn(&[usize]) -> Result<Vec<[f32; 2]>> + 'a;
 
 /// Why the board cannot hold a map (None: it can), as
 /// [`crate::workflow::export::place_misfit`] says.

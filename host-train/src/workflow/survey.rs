@@ -10,7 +10,7 @@ use anyhow::Result;
 
 use crate::config::Config;
 use crate::import::OwnedTrace;
-use crate::placefilter::{LeftOut, PlaceConfig};
+use crate::placefilter::LeftOut;
 use crate::places::Places;
 
 /// More than this share of the places made by one walk alone is a thin
@@ -89,9 +89,8 @@ pub struct SurveyCheck {
     pub places: Places,
     /// Per place, how many survey walks went through it.
     pub walks_through: Vec<u32>,
-    /// The place filter's parameters the walks were located with.
-    pub params: PlaceConfig,
-    /// How they were chosen.
+    /// The place filter's parameters the walks were located with, and how
+    /// they were chosen.
     pub params_line: String,
     /// Each survey walk with ground truth, located on a map of the others.
     pub walks: Vec<WalkCheck>,
@@ -102,14 +101,13 @@ pub struct SurveyCheck {
 impl SurveyCheck {
     /// The places only one walk went through.
     pub fn one_walk(&self) -> usize {
-        self.walks_through.iter().filter(|&&n| n <= 1).count()
+        one_walk(&self.walks_through).0
     }
 
     /// What makes the survey thin, a sentence each (empty: nothing).
     pub fn findings(&self) -> Vec<String> {
         let mut out = Vec::new();
-        let n = self.places.places.len().max(1);
-        let one = self.one_walk() as f64 / n as f64;
+        let one = one_walk(&self.walks_through).1;
         if one > ONE_WALK_SHARE {
             out.push(format!(
                 "{:.0}% of the places are from one walk alone (more than {:.0}%): walk every route at least twice",
@@ -150,14 +148,13 @@ impl SurveyCheck {
 
     /// The report, a line each.
     pub fn lines(&self) -> Vec<String> {
-        let n = self.places.places.len();
+        let (one, share) = one_walk(&self.walks_through);
         let mut out = vec![format!(
-            "{} places every {} m, {:.0} m of corridor; {} ({:.0}%) from one walk alone, {} walked both ways",
-            n,
+            "{} places every {} m, {:.0} m of corridor; {one} ({:.0}%) from one walk alone, {} walked both ways",
+            self.places.places.len(),
             self.places.spacing_m,
             self.places.corridor_m(),
-            self.one_walk(),
-            100.0 * self.one_walk() as f64 / n.max(1) as f64,
+            100.0 * share,
             self.places.both_ways()
         )];
         out.push(format!(
@@ -208,9 +205,8 @@ impl SurveyCheck {
 pub fn thin_places(cfg: &Config, train: &[OwnedTrace]) -> Result<Option<String>> {
     let p = cfg.places;
     let places = Places::build_merging(train, cfg.features.attitude, p.spacing_m, p.merge_m)?;
-    let one = one_walk_of(&places);
-    let n = places.places.len().max(1);
-    let share = one as f64 / n as f64;
+    let (one, share) = one_walk(&walks_through(&places));
+    let n = places.places.len();
     Ok((share > ONE_WALK_SHARE).then(|| {
         format!(
             "warning: the survey is thin: {one} of {n} places ({:.0}%) rest on one walk alone; walk every route at least twice (`magloc survey-check` on this config says more)",
@@ -231,9 +227,11 @@ fn walks_through(places: &Places) -> Vec<u32> {
     through.iter().map(|s| s.len() as u32).collect()
 }
 
-/// The places only one walk went through.
-fn one_walk_of(places: &Places) -> usize {
-    walks_through(places).iter().filter(|&&n| n <= 1).count()
+/// Of places each gone through by `counts` walks, those only one walk
+/// went through, and their share of them all.
+fn one_walk(counts: &[u32]) -> (usize, f64) {
+    let one = counts.iter().filter(|&&n| n <= 1).count();
+    (one, one as f64 / counts.len().max(1) as f64)
 }
 
 /// Checks `cfg`'s survey `train`: with `fit`, the place filter's
@@ -305,7 +303,6 @@ pub fn check(cfg: &Config, train: &[OwnedTrace], fit: bool) -> Result<SurveyChec
     Ok(SurveyCheck {
         places,
         walks_through,
-        params,
         params_line,
         walks,
         plan,

@@ -1711,6 +1711,15 @@ pub(crate) mod tests {
         );
     }
 
+    /// A survey of `source` on `floor`, over a 10 m square.
+    fn site_on(source: &str, floor: i16) -> Site<'_> {
+        Site {
+            source,
+            floor: Some(floor),
+            area: [0.0, 0.0, 10.0, 10.0],
+        }
+    }
+
     /// `w` without its place map as a file of `version`, its last field
     /// before the CRC (that version's own) set to `value`, the CRC made
     /// again: a value that belongs to a map the file does not hold.
@@ -1737,12 +1746,7 @@ pub(crate) mod tests {
         use crate::pipeline::baro::Floors;
         let o = owned();
         let mut w = weights(&o);
-        let source = std::string::String::from("ipin2023-track3");
-        w.site = Some(Site {
-            source: &source,
-            floor: Some(0),
-            area: [0.0, 0.0, 10.0, 10.0],
-        });
+        w.site = Some(site_on("ipin2023-track3", 0));
         w.version = w.layout_version();
         assert_eq!(w.version, 6);
         let plain = w.to_bytes().unwrap();
@@ -1804,12 +1808,7 @@ pub(crate) mod tests {
         use crate::pipeline::baro::Floors;
         let o = owned();
         let mut w = weights(&o);
-        let source = std::string::String::from("magloc-sim");
-        w.site = Some(Site {
-            source: &source,
-            floor: Some(0),
-            area: [0.0, 0.0, 10.0, 10.0],
-        });
+        w.site = Some(site_on("magloc-sim", 0));
         let rec = Floors::encode(&[(0, 0.0), (1, 3.5)]);
         w.floors = Some(Floors { records: &rec });
         w.version = w.layout_version();
@@ -1876,12 +1875,7 @@ pub(crate) mod tests {
         let o = owned();
         let net = weights(&o);
         let (c0, c2) = (corridor(12), corridor(7));
-        let source = std::string::String::from("ipin2023-track3");
-        let site = |floor| Site {
-            source: &source,
-            floor: Some(floor),
-            area: [0.0, 0.0, 10.0, 10.0],
-        };
+        let site = |floor| site_on("ipin2023-track3", floor);
         let mut home = Weights {
             images: None,
             levels: None,
