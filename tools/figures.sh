@@ -148,6 +148,25 @@ PY
     cat "$o/weights.txt"
 }
 
+# A copy of config $1 written to $2, its train patterns $3 (a TOML list;
+# "-" or none keeps the config's) and its data root $4 (absolute; none
+# keeps the config's).
+config_copy() {
+    python3 - "$@" <<'PY'
+import re, sys
+src, out = sys.argv[1:3]
+train = sys.argv[3] if len(sys.argv) > 3 else "-"
+root = sys.argv[4] if len(sys.argv) > 4 else None
+text = open(src).read()
+if root is not None:
+    text = text.replace("[data]\n", f'[data]\nroot = "{root}"\n', 1)
+if train != "-":
+    text, n = re.subn(r"(?m)^train = .*$", lambda _: f"train = {train}", text)
+    assert n == 1, f"{src}: one train line expected"
+open(out, "w").write(text)
+PY
+}
+
 # One survey's row: a config made from $4 with the train patterns $5, its
 # default file, and that file's errors on the test walks (the rest: eval's
 # --input and --format).
@@ -156,14 +175,7 @@ survey_row() {
     shift 5
     local name chose
     name=$(printf '%s-%s' "$label" "$what" | tr -c 'a-zA-Z0-9' '-')
-    python3 - "$base" "$train" "$o/$name.toml" <<'PY'
-import re, sys
-base, train, out = sys.argv[1:4]
-text = open(base).read()
-text, n = re.subn(r"(?m)^train = .*$", lambda _: f"train = {train}", text)
-assert n == 1, f"{base}: one train line expected"
-open(out, "w").write(text)
-PY
+    config_copy "$base" "$o/$name.toml" "$train"
     "$magloc" export --config "$o/$name.toml" --output "$o/$name.mlw" > "$o/$name-export.log" 2>&1
     chose=$(grep -o '^localiser: [a-z]*' "$o/$name-export.log" | head -1 | cut -d' ' -f2)
     case $chose in
@@ -197,12 +209,7 @@ survey() {
     local ipintest=("$ipin_dir"/IPIN2023_T3_TrainingTrial0?_repetition03.txt)
     local root
     root=$(cd "$data" && pwd)
-    python3 - configs/ipin-floor0.toml "$root" "$o/ipin-base.toml" <<'PY'
-import sys
-src, root, out = sys.argv[1:4]
-text = open(src).read().replace("[data]\n", f"[data]\nroot = {root!r}\n".replace("'", '"'), 1)
-open(out, "w").write(text)
-PY
+    config_copy configs/ipin-floor0.toml "$o/ipin-base.toml" - "$root"
     echo "| survey | what it covers | default file | walks kept back: mean (median, p90) |"
     echo "|---|---|---|---:|"
     # The TOML list of the file names NAME (a printf format of the route or
@@ -324,20 +331,9 @@ survey_check() {
     root=$(cd "$data" && pwd)
     # IPIN floor 0 and ILC site2/F4, their data root made absolute and the
     # survey's recordings as given.
-    cfg_with() {
-        python3 - "$1" "$root" "$2" "$3" <<'PY'
-import re, sys
-src, root, train, out = sys.argv[1:5]
-text = open(src).read().replace("[data]\n", f'[data]\nroot = "{root}"\n', 1)
-if train != "-":
-    text, n = re.subn(r"(?m)^train = .*$", lambda _: f"train = {train}", text)
-    assert n == 1, f"{src}: one train line expected"
-open(out, "w").write(text)
-PY
-    }
-    cfg_with configs/ipin-floor0.toml - "$o/ipin-2.toml"
-    cfg_with configs/ipin-floor0.toml '["IPIN2023_T3_TrainingTrial0?_repetition01.txt"]' "$o/ipin-1.toml"
-    cfg_with configs/ilc-site2-f4.toml - "$o/ilc.toml"
+    config_copy configs/ipin-floor0.toml "$o/ipin-2.toml" - "$root"
+    config_copy configs/ipin-floor0.toml "$o/ipin-1.toml" '["IPIN2023_T3_TrainingTrial0?_repetition01.txt"]' "$root"
+    config_copy configs/ilc-site2-f4.toml "$o/ilc.toml" - "$root"
     # The guide's survey and its config, from the guide's own text.
     "$magloc" simulate --seed 4 --walkers 3 --robots 0 --repeats 3 --output "$o/sim/recordings" > "$o/simulate.log" 2>&1
     python3 - docs/your-building.md "$o/sim" <<'PY'
