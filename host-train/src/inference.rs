@@ -772,8 +772,11 @@ impl StartPlan {
             };
             return Ok(plan(0, noisy(p)));
         }
+        // A place map starts its belief at the first window's end, with a
+        // place recogniser too.
         let windowed = matches!(w.head, Head::Gru { .. } | Head::GruCarried { .. })
-            || (matches!(w.head, Head::None) && (w.path_map.is_some() || w.place_map.is_some()));
+            || w.place_map.is_some()
+            || (matches!(w.head, Head::None) && w.path_map.is_some());
         let (wl, step) = (w.features.window_len, w.features.step);
         let n = t.samples.len();
         if !windowed || n < wl {

@@ -30,6 +30,7 @@ pub mod placefilter;
 pub mod places;
 pub mod plot;
 pub mod quantize;
+pub mod recognise;
 pub mod report;
 pub mod sim;
 pub mod site;

@@ -266,6 +266,24 @@ impl PlaceFilter {
         start: Option<[f32; 2]>,
         at: &[usize],
     ) -> Result<Vec<[f32; 2]>> {
+        self.locate_seeing(t, from, start, at, &|_| None)
+    }
+
+    /// As [`PlaceFilter::locate`], the belief weighed at each sample of
+    /// `at` by what `seen` gives for it: a place recogniser's scores, their
+    /// regions' centres and the likelihood's floor
+    /// ([`shared::PlaceMap::recognise`]; None: nothing seen there).
+    ///
+    /// # Errors
+    /// As [`PlaceFilter::locate`].
+    pub fn locate_seeing(
+        &self,
+        t: &OwnedTrace,
+        from: usize,
+        start: Option<[f32; 2]>,
+        at: &[usize],
+        seen: &dyn Fn(usize) -> Option<(Vec<f32>, Vec<f32>, f32)>,
+    ) -> Result<Vec<[f32; 2]>> {
         let view = self.view();
         // The board's attitude (its clock, not the recorded times), so that
         // these are the weight file's positions bit for bit.
@@ -313,6 +331,11 @@ impl PlaceFilter {
                     dt,
                 );
                 next += 1;
+            }
+            if let Some((scores, centres, floor)) = seen(q) {
+                view.recognise(&mut p, &scores, floor, |r| {
+                    [centres[2 * r], centres[2 * r + 1]]
+                });
             }
             out.push(view.estimate(&p, &mut scratch, &off));
         }

@@ -213,6 +213,53 @@ pub fn export(
     ranges: &Ranges,
     path_map: Option<magloc_shared::pipeline::pathfilter::PathMap<'_>>,
 ) -> Result<Vec<u8>> {
+    export_with(model, ranges, path_map, None)
+}
+
+/// How a place recogniser's scores are folded into its last layer, so
+/// that the board's scores are the regions' tempered log-likelihoods
+/// ([`crate::recognise`]): `(z_r / temperature - log_prior[r]) * weight`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fold {
+    /// The temperature.
+    pub temperature: f32,
+    /// Each region's prior, as a natural logarithm.
+    pub log_prior: Vec<f32>,
+    /// The observation's exponent.
+    pub weight: f32,
+    /// At every how many windows' ends it looks ([`Weights::recognise_every`]).
+    pub every: u16,
+    /// Its likelihood's floor ([`Weights::recognise_floor`]).
+    pub floor: f32,
+}
+
+/// [`export`] of a landmark head that recognises the places of
+/// `place_map` (its scores folded by `fold`), the map in the file beside
+/// it.
+///
+/// # Errors
+/// As [`export`]; a network that is not a landmark head, or a fold of
+/// another number of regions.
+pub fn export_recogniser(
+    model: &Model,
+    ranges: &Ranges,
+    place_map: magloc_shared::pipeline::placefilter::PlaceMap<'_>,
+    fold: &Fold,
+) -> Result<Vec<u8>> {
+    anyhow::ensure!(
+        matches!(model.net, Trained::Landmarks(_))
+            && fold.log_prior.len() == model.saved.meta.landmarks.len(),
+        "a place recogniser is a landmark head with one prior a region"
+    );
+    export_with(model, ranges, None, Some((place_map, fold)))
+}
+
+fn export_with(
+    model: &Model,
+    ranges: &Ranges,
+    path_map: Option<magloc_shared::pipeline::pathfilter::PathMap<'_>>,
+    place: Option<(magloc_shared::pipeline::placefilter::PlaceMap<'_>, &Fold)>,
+) -> Result<Vec<u8>> {
     let s = &model.saved;
     let meta = &s.meta;
     let encoder = match &model.net {
@@ -253,7 +300,14 @@ pub fn export(
         Trained::Fc(n) | Trained::Landmarks(n) => {
             let (hr, hb) = linear_rows(&n.hidden);
             owned_head.push(quantize_rows(&hr, &hb, embedding_q.scale)?);
-            let (or, ob) = linear_rows(&n.out);
+            let (mut or, mut ob) = linear_rows(&n.out);
+            if let Some((_, f)) = place {
+                let k = f.weight / f.temperature;
+                for ((row, b), lp) in or.iter_mut().zip(ob.iter_mut()).zip(&f.log_prior) {
+                    row.iter_mut().for_each(|v| *v *= k);
+                    *b = (*b / f.temperature - lp) * f.weight;
+                }
+            }
             owned_head.push(quantize_rows(&or, &ob, hidden_q.scale)?);
             for p in &meta.landmarks {
                 positions.extend(p[0].to_le_bytes());
@@ -361,11 +415,13 @@ pub fn export(
         floor_map: None,
         self_test: None,
         site: None,
-        place_map: None,
+        place_map: place.map(|(m, _)| m),
         floors: None,
         storeys: None,
         climb: None,
         connectors: None,
+        recognise_every: place.map_or(0, |(_, f)| f.every),
+        recognise_floor: place.map_or(0.0, |(_, f)| f.floor),
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;
@@ -418,6 +474,8 @@ pub fn export_localiser(
         storeys: None,
         climb: None,
         connectors: None,
+        recognise_every: 0,
+        recognise_floor: 0.0,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;

@@ -453,6 +453,63 @@ fn the_place_filter_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
     far(&back, &same_bits(&m, &back, Start::Noisy));
 }
 
+/// The place filter with a place recogniser (`magloc recognise
+/// --output`): the CNN over each window's images scoring regions of the
+/// map, weighing the belief every fourth window. Trained here for two
+/// epochs (the test's time: the bits, not the skill, are what it checks;
+/// `tools/recognise.sh` measures the skill). Version 15, and the board
+/// computes the host's positions bit for bit, with and without a start,
+/// in real time with no reading lost; the recogniser moves them (they are
+/// not the place filter's alone).
+#[test]
+fn the_place_recogniser_runs_bit_for_bit_on_the_board_with_and_without_a_start() {
+    use magloc_shared::format::weights::Head;
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(repo_root().join("configs/ipin-floor0.toml"))
+        .unwrap()
+        .replacen("[data]", &format!("[data]\nroot = {:?}", data()), 1)
+        .replacen("epochs = 20", "epochs = 2", 1);
+    let local = dir.path().join("recogniser.toml");
+    std::fs::write(&local, text).unwrap();
+    let cfg = magloc_train::config::Config::read(&local).unwrap();
+    let (train, _) = magloc_train::split::load_split(&cfg).unwrap();
+    let o = magloc_train::recognise::Options {
+        cfg: cfg.clone(),
+        region_m: 5.0,
+        places: cfg.places,
+        every: 4,
+    };
+    let mut r = magloc_train::recognise::train(&o, &train).unwrap();
+    // Weighed whatever the survey chose (two epochs may not help).
+    r.weight = 4.0 / 7.0;
+    r.floor = 0.01;
+    let map =
+        magloc_train::placefilter::PlaceFilter::build(&train, cfg.features.attitude, cfg.places)
+            .unwrap();
+    let write = |name: &str, bytes: Vec<u8>| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, bytes).unwrap();
+        QuantModel::load(&p).unwrap()
+    };
+    let m = write("seeing.mlw", r.weight_file(&cfg, &train, &map).unwrap());
+    let alone = write(
+        "alone.mlw",
+        magloc_train::workflow::export::place_file(&cfg, &train, &map).unwrap(),
+    );
+    let w = m.weights();
+    assert_eq!((w.version, w.recognise_every), (15, 4));
+    assert!(w.place_map.is_some() && matches!(w.head, Head::Landmarks { .. }));
+    let traces = [walk(4, 40.0, &m)];
+    let noisy = same_bits(&m, &traces, Start::Noisy);
+    let nowhere = same_bits(&m, &traces, Start::Unknown);
+    assert_ne!(noisy, nowhere);
+    let (_, without) = alone
+        .predict(&traces, Start::Unknown, DEFAULT_START_NOISE_M, DEFAULT_SEED)
+        .unwrap();
+    assert_eq!(without.len(), nowhere.len());
+    assert_ne!(without, nowhere);
+}
+
 #[test]
 fn no_reading_is_lost_on_whole_walks_and_a_board_too_slow_counts_what_it_lost() {
     use magloc_shared::board::contract::clock_arg;

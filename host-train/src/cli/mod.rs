@@ -28,6 +28,7 @@ pub mod places;
 pub mod plot;
 pub mod predict;
 pub mod qemu;
+pub mod recognise;
 pub mod simulate;
 pub mod survey_check;
 pub mod train;
@@ -77,6 +78,11 @@ enum Command {
     /// the others, the floor plan's walkable floor no place is near, and a
     /// picture; with --strict, an error where the survey is thin.
     SurveyCheck(survey_check::Args),
+    /// A place recogniser (the paper's CNN over a window's images, scoring
+    /// regions of the map of places) trained on a config's survey: its
+    /// calibration on held-out survey walks, its skill on the validation
+    /// walks, and the place filter with and without it.
+    Recognise(recognise::Args),
     /// Locate a config's validation walks with the floor localiser (steps,
     /// walls and a map of the field over the floor, a particle filter), in
     /// the deployable mode, with dead reckoning alone beside it.
@@ -148,6 +154,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Pathfilter(a) => pathfilter::run(a),
         Command::Places(a) => places::run(a),
         Command::SurveyCheck(a) => survey_check::run(a),
+        Command::Recognise(a) => recognise::run(a),
         Command::Localise(a) => localise::run(a),
         Command::Train(a) => train::run(a),
         Command::Predict(a) => predict::run(a),

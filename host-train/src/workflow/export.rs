@@ -255,6 +255,19 @@ impl<'c> Survey<'c> {
     }
 }
 
+/// The weight file of the place filter `pf` made from `cfg`'s survey `tr`,
+/// as `magloc export --config` writes it.
+///
+/// # Errors
+/// The survey's facts, the encoding's.
+pub fn place_file(
+    cfg: &crate::config::Config,
+    tr: &[OwnedTrace],
+    pf: &crate::placefilter::PlaceFilter,
+) -> anyhow::Result<Vec<u8>> {
+    Survey::of(cfg, tr)?.file(&Made::Places(pf.clone()))
+}
+
 /// Why the board cannot hold a place filter made from `cfg`'s survey `tr`,
 /// in the file `magloc export` would write (None: it can): what
 /// [`crate::placefilter::fit`] asks of each map it tries. The survey's

@@ -48,7 +48,7 @@ pub const MAGIC: [u8; 8] = *b"MAGLOCWT";
 /// GRU that carries its state ([`Head::GruCarried`]), 3 otherwise, so that
 /// a build that reads an older version names a file it cannot run by its
 /// version.
-pub const VERSION: u16 = 14;
+pub const VERSION: u16 = 15;
 /// The oldest layout version this code reads (version 2 has no
 /// `floor_map`; it is read as a file without one).
 pub const OLDEST_VERSION: u16 = 2;
@@ -325,7 +325,25 @@ pub struct Weights<'a> {
     /// Stored after the packed grids; only with the floors.
     #[serde(skip)]
     pub connectors: Option<Connectors<'a>>,
+    /// How often a place recogniser weighs the place filter (version 15):
+    /// at every `recognise_every`-th window's end (1: every window), the
+    /// window's images, the CNN and the landmark head's scores, one a
+    /// region ([`crate::pipeline::placefilter::PlaceMap::recognise`]); 0
+    /// without a recogniser (a place map beside a landmark head needs 1 to
+    /// [`MAX_RECOGNISE_EVERY`]). Stored after the connectors.
+    #[serde(skip)]
+    pub recognise_every: u16,
+    /// The floor of the place recogniser's likelihood (version 15, stored
+    /// after `recognise_every`): the chance that it is wrong and says
+    /// nothing ([`crate::pipeline::placefilter::PlaceMap::recognise`]); 0
+    /// without a recogniser, else
+    /// [`crate::pipeline::placefilter::MIN_RECOGNISE_FLOOR`] to 1.
+    #[serde(skip)]
+    pub recognise_floor: f32,
 }
+
+/// The most windows a place recogniser may skip between two looks.
+pub const MAX_RECOGNISE_EVERY: u16 = 60;
 
 /// The most connectors a building's file holds.
 pub const MAX_CONNECTORS: usize = 64;
@@ -576,6 +594,8 @@ impl<'a> From<WeightsV2<'a>> for Weights<'a> {
             storeys: None,
             climb: None,
             connectors: None,
+            recognise_every: 0,
+            recognise_floor: 0.0,
         }
     }
 }
@@ -840,6 +860,17 @@ impl<'a> Weights<'a> {
             left = l;
             w.connectors = connectors;
         }
+        if version >= 15 {
+            // The recogniser's cadence follows the connectors.
+            let (every, l) =
+                postcard::take_from_bytes::<u16>(left).map_err(|_| WeightError::Malformed)?;
+            left = l;
+            w.recognise_every = every;
+            let (floor, l) =
+                postcard::take_from_bytes::<f32>(left).map_err(|_| WeightError::Malformed)?;
+            left = l;
+            w.recognise_floor = floor;
+        }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
         }
@@ -848,12 +879,18 @@ impl<'a> Weights<'a> {
             // something other than this code.
             return Err(WeightError::BadValue("head"));
         }
+        if w.place_map.is_some() && matches!(w.head, Head::Landmarks { .. }) && version < 15 {
+            // Nor a file before 15 a place recogniser.
+            return Err(WeightError::BadValue("head"));
+        }
         w.check()?;
         Ok(w)
     }
 
     /// The oldest layout version that holds these weights, which the
-    /// writer puts in `version`: 14 for a building's file that says where
+    /// writer puts in `version`: 15 for a place map with a place recogniser
+    /// (a [`Head::Landmarks`] whose scores weigh the place filter; the
+    /// layout of 14), 14 for a building's file that says where
     /// its floors connect, 13 for a building's file with its other
     /// floors' maps, 12 for a file that names its building's
     /// floors, 11 for a step model with a facing gain,
@@ -863,7 +900,9 @@ impl<'a> Weights<'a> {
     /// with a [`Site`], 5 for a path map with turns, 4 for a
     /// [`Head::GruCarried`], 3 otherwise.
     pub fn layout_version(&self) -> u16 {
-        if self.connectors.is_some() {
+        if self.place_map.is_some() && !matches!(self.head, Head::None) {
+            15
+        } else if self.connectors.is_some() {
             14
         } else if self.storeys.is_some()
             || self.climb.is_some()
@@ -980,14 +1019,26 @@ impl<'a> Weights<'a> {
                 return Err(WeightError::BadValue("floor_map"));
             }
         }
+        if (self.recognise_every != 0 || self.recognise_floor != 0.0) && self.place_map.is_none() {
+            return Err(WeightError::BadValue("recognise_every"));
+        }
         if let Some(m) = &self.place_map {
             m.check()?;
             if self.path_map.is_some() || self.floor_map.is_some() {
                 return Err(WeightError::BadValue("place_map"));
             }
-            if !matches!(self.head, Head::None) {
-                // The network weighing the place filter is not built.
+            if !matches!(self.head, Head::None | Head::Landmarks { .. }) {
+                // Only a place recogniser (a landmark head scoring regions)
+                // weighs the place filter.
                 return Err(WeightError::BadValue("place_map"));
+            }
+            let seeing = matches!(self.head, Head::Landmarks { .. });
+            if seeing != (1..=MAX_RECOGNISE_EVERY).contains(&self.recognise_every) {
+                return Err(WeightError::BadValue("recognise_every"));
+            }
+            let floors = crate::pipeline::placefilter::MIN_RECOGNISE_FLOOR..=1.0;
+            if seeing != floors.contains(&self.recognise_floor) {
+                return Err(WeightError::BadValue("recognise_floor"));
             }
             // Window ends fall on block ends, also after a window restart.
             let b = usize::from(m.params.block);
@@ -1279,6 +1330,10 @@ impl<'a> Weights<'a> {
         if self.version >= 14 {
             out.extend(postcard::to_stdvec(&self.connectors)?);
         }
+        if self.version >= 15 {
+            out.extend(postcard::to_stdvec(&self.recognise_every)?);
+            out.extend(postcard::to_stdvec(&self.recognise_floor)?);
+        }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
         Ok(out)
@@ -1318,6 +1373,9 @@ pub(crate) mod tests {
             (6, 18),
             (6, 18),
             (6, 2),
+            // A landmark head on the embedding: hidden, then 3 scores.
+            (8, 8),
+            (8, 3),
         ];
         let mats = shapes
             .iter()
@@ -1333,17 +1391,20 @@ pub(crate) mod tests {
         Owned { mats }
     }
 
+    /// The `k`-th of `o`'s matrices.
+    pub(crate) fn matrix(o: &Owned, k: usize) -> Matrix<'_> {
+        let (i, out, w, b, s) = &o.mats[k];
+        Matrix {
+            inputs: *i,
+            outputs: *out,
+            weights: w,
+            bias: b,
+            scales: s,
+        }
+    }
+
     pub(crate) fn weights(o: &Owned) -> Weights<'_> {
-        let m = |k: usize| {
-            let (i, out, w, b, s) = &o.mats[k];
-            Matrix {
-                inputs: *i,
-                outputs: *out,
-                weights: w,
-                bias: b,
-                scales: s,
-            }
-        };
+        let m = |k: usize| matrix(o, k);
         let relu = QParams {
             scale: 0.02,
             zero: -128,
@@ -1412,6 +1473,8 @@ pub(crate) mod tests {
             storeys: None,
             climb: None,
             connectors: None,
+            recognise_every: 0,
+            recognise_floor: 0.0,
         }
     }
 
@@ -1560,6 +1623,53 @@ pub(crate) mod tests {
             },
             WeightError::BadValue("place_map"),
         );
+        // Beside a place recogniser (a landmark head scoring regions):
+        // version 15, and the locator takes it.
+        let positions: Vec<u8> = [0.0f32, 0.0, 2.5, 0.0, 5.0, 0.0]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let mut seeing = Weights {
+            place_map: Some(map(&c)),
+            head: Head::Landmarks {
+                hidden: matrix(&o, 8),
+                hidden_q: QParams::covering(0.0, 4.0),
+                out: matrix(&o, 9),
+                positions: &positions,
+            },
+            features: w.features.clone(),
+            recognise_every: 1,
+            recognise_floor: 0.01,
+            ..net.clone()
+        };
+        assert_eq!(seeing.layout_version(), 15);
+        seeing.version = 15;
+        let v15 = seeing.to_bytes().unwrap();
+        assert_eq!(Weights::from_bytes(&v15).unwrap(), seeing);
+        crate::pipeline::locator::HostLocator::fits(&seeing).unwrap();
+        refused(
+            &Weights {
+                version: 14,
+                ..seeing.clone()
+            },
+            WeightError::BadValue("head"),
+        );
+        for (every, floor, what) in [
+            (0, 0.01, "recognise_every"),
+            (61, 0.01, "recognise_every"),
+            (1, 0.0, "recognise_floor"),
+            (1, 1.5, "recognise_floor"),
+            (1, f32::NAN, "recognise_floor"),
+        ] {
+            refused(
+                &Weights {
+                    recognise_every: every,
+                    recognise_floor: floor,
+                    ..seeing.clone()
+                },
+                WeightError::BadValue(what),
+            );
+        }
         // A broken map, by name.
         let mut next = c.next.clone();
         next[0] = 9;

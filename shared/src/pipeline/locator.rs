@@ -257,7 +257,8 @@ pub struct Locator<
     start: Option<[f32; 2]>,
     last: Option<[f32; 2]>,
     history: HistoryBuf<Step, MAX_STEPS>,
-    /// Windows since the trial started (a carried GRU pair's restarts).
+    /// Windows since the trial started (a carried GRU pair's restarts, a
+    /// place recogniser's cadence).
     windows: u32,
     /// A GRU pair's younger state's step, put off from the window's reading
     /// (whose output it does not give) to the next reading: which state,
@@ -965,6 +966,10 @@ impl<
         let wl = self.w.features.window_len as u32;
         let step = self.w.features.step as u32;
         let t0 = self.tick();
+        let recogniser = matches!(self.w.head, Head::Landmarks { .. });
+        if recogniser {
+            self.window.push(world);
+        }
         let (kept, rest) = self.work.split_at_mut(self.layout.base);
         let belief = &mut kept[self.layout.places..self.layout.nodes];
         if self.filtering {
@@ -999,13 +1004,56 @@ impl<
                 self.progress.clear();
                 self.filtering = true;
             }
-            Some(Fix::at(
+            // The recogniser at the trial's first window and every
+            // `recognise_every`-th after it.
+            let t = self.windows;
+            self.windows = t.wrapping_add(1);
+            let every = u32::from(self.w.recognise_every.max(1));
+            let seen = if recogniser && t % every == 0 {
+                self.recognise(m)
+            } else {
+                Profile::default()
+            };
+            let (kept, rest) = self.work.split_at_mut(self.layout.base);
+            let belief = &mut kept[self.layout.places..self.layout.nodes];
+            let fix = Some(Fix::at(
                 index,
                 m.estimate(belief, &mut rest[..self.layout.place_scratch], &self.off),
                 false,
-            ))
+            ));
+            // The window's stages are counted as such, not as the filter's.
+            let window = seen.transforms + seen.cnn + seen.head;
+            self.filter_ticks = self.filter_ticks.wrapping_sub(window);
+            let fix = self.localiser_done(t0, fix);
+            self.profile = Profile {
+                filter: self.profile.filter,
+                ..seen
+            };
+            return fix;
         };
         self.localiser_done(t0, fix)
+    }
+
+    /// The place recogniser at a window's end: the window's images, the
+    /// CNN and the landmark head's scores, one a region, which weigh the
+    /// place filter's belief ([`PlaceMap::recognise`]; the scores are the
+    /// regions' tempered log-likelihoods, the head's positions their
+    /// centres). A window the network cannot compute weighs nothing.
+    /// Returns the window's stages' ticks.
+    fn recognise(&mut self, m: PlaceMap<'w>) -> Profile {
+        if self.window_done([0.0; CUES]).is_err() {
+            return Profile::default();
+        }
+        let seen = self.profile;
+        if let Head::Landmarks { out, positions, .. } = &self.w.head {
+            let l = (out.outputs as usize).min(self.values.len());
+            let belief = &mut self.work[self.layout.places..self.layout.nodes];
+            let positions = *positions;
+            m.recognise(belief, &self.values[..l], self.w.recognise_floor, |r| {
+                [f32_at(positions, 2 * r), f32_at(positions, 2 * r + 1)]
+            });
+        }
+        seen
     }
 
     /// One reading through the floor localiser: the particles start at the

@@ -167,6 +167,10 @@ pub const HEADING_SPEED_MPS: f32 = 0.2;
 /// The share of a new step's heading in the smoothed one.
 pub const HEADING_SMOOTHING: f32 = 0.3;
 
+/// The smallest floor of a place recogniser's likelihood
+/// ([`PlaceMap::recognise`]).
+pub const MIN_RECOGNISE_FLOOR: f32 = 1e-6;
+
 /// The most places a block may move the walker on.
 pub const MAX_HOPS: usize = 3;
 
@@ -687,6 +691,46 @@ impl PlaceMap<'_> {
         normalise(&mut p[..self.len()]);
     }
 
+    /// Weighs `p` by a place recogniser's scores for a window that ends
+    /// now: `scores[r]` is the log-likelihood (up to a constant, already
+    /// tempered) that the window ends in region `r`, the region of a place
+    /// being the one whose centre (`centre(r)`, metres) is nearest. Each
+    /// place's states are multiplied by `floor + (1 - floor) exp(scores[r]
+    /// - max)`: the recogniser is wrong with a chance `floor`, and then
+    /// says nothing, so that no state is ruled out for good (at least
+    /// [`MIN_RECOGNISE_FLOOR`]). Then the belief is normalised; the off-map
+    /// state is left as it is. No scores, or one that is not finite, leave
+    /// the belief as it is (returns false).
+    pub fn recognise(
+        &self,
+        p: &mut [f32],
+        scores: &[f32],
+        floor: f32,
+        centre: impl Fn(usize) -> [f32; 2],
+    ) -> bool {
+        if scores.is_empty() || scores.iter().any(|v| !v.is_finite()) || !floor.is_finite() {
+            return false;
+        }
+        let floor = floor.clamp(MIN_RECOGNISE_FLOOR, 1.0);
+        let top = scores.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
+        for i in 0..self.places() {
+            let a = self.pos(i);
+            let mut best = (0usize, f32::INFINITY);
+            for r in 0..scores.len() {
+                let d = dist2(a, centre(r));
+                if d < best.1 {
+                    best = (r, d);
+                }
+            }
+            let k = floor + (1.0 - floor) * libm::expf(scores[best.0] - top);
+            for s in self.states_of(i) {
+                p[s] *= k;
+            }
+        }
+        normalise(&mut p[..self.len()]);
+        true
+    }
+
     /// The estimate: the posterior mean of the places within
     /// `mode_radius_m` of the most probable place's, and the off-map
     /// position, weighed by the off-map state's mass (once it has a
@@ -1045,6 +1089,44 @@ pub(crate) mod tests {
         let fwd = walk(&m, 5, 55);
         let back = walk(&m, 55, 5);
         assert!(fwd < 1.0 && back < 1.0, "{fwd} m, {back} m");
+    }
+
+    #[test]
+    fn a_recogniser_moves_a_uniform_belief_to_the_region_it_scores() {
+        // A 30 m corridor (places 0.5 m apart) in three regions centred at
+        // 5, 15 and 25 m.
+        let c = corridor(60);
+        let m = map(&c);
+        let n = m.len();
+        let mut p = vec![1.0 / n as f32; n];
+        let centres = [5.0f32, 0.0, 15.0, 0.0, 25.0, 0.0];
+        let centre = |r: usize| [centres[2 * r], centres[2 * r + 1]];
+        // Region 2 scored e^2 times as likely as the others.
+        assert!(m.recognise(&mut p, &[0.0, 0.0, 2.0], 0.0, centre));
+        let mass = |p: &[f32], lo: f32, hi: f32| -> f32 {
+            m.each()
+                .filter(|&(_, i)| (lo..hi).contains(&m.pos(i)[0]))
+                .map(|(s, _)| p[s])
+                .sum()
+        };
+        // Places past 20 m are nearest 25 m (20 m itself is as near 15 m,
+        // and goes to the first): 18 places of two states and the dead
+        // end's one, against 81 states elsewhere.
+        let e2 = core::f32::consts::E.powi(2);
+        let k = MIN_RECOGNISE_FLOOR + (1.0 - MIN_RECOGNISE_FLOOR) / e2;
+        let expect = 37.0 / (81.0 * k + 37.0);
+        let got = mass(&p, 20.25, 30.0);
+        assert!((got - expect).abs() < 1e-4, "{got} against {expect}");
+        assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-4);
+        // Scores that are not finite, or none, weigh nothing.
+        let before = p.clone();
+        assert!(!m.recognise(&mut p, &[0.0, f32::NAN, 1.0], 0.0, centre));
+        assert!(!m.recognise(&mut p, &[], 0.0, centre));
+        assert!(!m.recognise(&mut p, &[0.0, 0.0, 1.0], f32::NAN, centre));
+        assert_eq!(p, before);
+        // A floor of 1: the recogniser says nothing.
+        assert!(m.recognise(&mut p, &[0.0, 0.0, 9.0], 1.0, centre));
+        assert!(p.iter().zip(&before).all(|(a, b)| (a - b).abs() < 1e-7));
     }
 
     #[test]

@@ -1,0 +1,251 @@
+//! `magloc recognise`: a place recogniser (the paper's CNN over a window's
+//! images, a softmax over regions of the map of places) trained on a
+//! config's survey, its calibration on held-out survey walks, its skill on
+//! the config's validation walks, and the place filter on those walks with
+//! and without it ([`magloc_train::recognise`]).
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+use magloc_train::dataset::{Dataset, WindowSpec};
+use magloc_train::placefilter::PlaceFilter;
+use magloc_train::recognise::{self, Options, Skill};
+
+use super::args::f32_in;
+
+/// Arguments.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The config (its survey, validation walks, features and network).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Metres between regions' centres.
+    #[arg(long, value_parser = f32_in(0.5, 100.0), default_value_t = 5.0)]
+    pub region_m: f32,
+    /// The network's training seed (the config's unless given).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override the config's epochs.
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// The recogniser looks at every EVERY-th window's end (1: every one).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=60))]
+    pub every: u16,
+    /// Start draws of the place filter (seeds 1..=N).
+    #[arg(long, default_value_t = 5)]
+    pub draws: u64,
+    /// The validation walks played backwards.
+    #[arg(long)]
+    pub backwards: bool,
+    /// The place filter's parameters as the config sets them, not chosen on
+    /// the survey.
+    #[arg(long)]
+    pub no_fit: bool,
+    /// Write `DIR/recogniser.mlw` (the place filter with the recogniser)
+    /// and `DIR/places.mlw` (the same place filter alone).
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+}
+
+fn skill_line(what: &str, s: &Skill) -> String {
+    format!(
+        "{what}: {} windows, top-1 {:.1}%, top-5 {:.1}%, {:+.2} nats a window against the prior, calibration error {:.1} points",
+        s.n,
+        100.0 * s.top1,
+        100.0 * s.top5,
+        s.gain_nats,
+        100.0 * s.ece
+    )
+}
+
+/// Runs it.
+///
+/// # Errors
+/// The config's, the recordings', training's.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut cfg = magloc_train::config::Config::read(&args.config)?;
+    if let Some(s) = args.seed {
+        cfg.train.seed = s;
+    }
+    if let Some(e) = args.epochs {
+        cfg.train.epochs = e;
+    }
+    let (train, mut test) = magloc_train::split::load_split(&cfg)?;
+    if args.backwards {
+        test = test.iter().map(|t| t.played_backwards()).collect();
+    }
+    let spec = WindowSpec {
+        features: cfg.feature_spec()?,
+        attitude: cfg.features.attitude,
+    };
+    let pc = if args.no_fit {
+        cfg.places
+    } else {
+        let misfit = magloc_train::workflow::export::place_misfit(&cfg, &train)?;
+        let (pc, line) = magloc_train::placefilter::fit(
+            &train,
+            cfg.features.attitude,
+            cfg.places,
+            &cfg.places_set,
+            false,
+            &misfit,
+        )?;
+        println!("{line}");
+        pc
+    };
+    let o = Options {
+        cfg: cfg.clone(),
+        region_m: args.region_m,
+        places: pc,
+        every: args.every,
+    };
+    let r = recognise::train(&o, &train)?;
+    println!(
+        "{}: {} regions {} m apart, trained in {:.0} s (seed {}); temperature {:.2}, weight {:.3}, every {} window(s)",
+        cfg.name,
+        r.centres.len(),
+        args.region_m,
+        r.seconds,
+        cfg.train.seed,
+        r.temperature,
+        r.weight,
+        r.every
+    );
+    println!("  the weight and floor chosen on the held-out survey walks (mean error with a start, without one):");
+    for (w, f, a, b) in &r.tried {
+        let chosen = if (*w, *f) == (r.weight, r.floor) || (*w == 0.0 && r.weight == 0.0) {
+            "  <- chosen"
+        } else {
+            ""
+        };
+        println!("    weight {w:.3}, floor {f}: {a:.2} m, {b:.2} m{chosen}");
+    }
+    println!(
+        "  {}",
+        skill_line("held-out survey walks, raw", &r.held_out[0])
+    );
+    println!(
+        "  {}",
+        skill_line("held-out survey walks, calibrated", &r.held_out[1])
+    );
+    println!("  reliability (calibrated): confidence bin, windows, mean confidence, accuracy");
+    for b in r.held_out[1].bins.iter().filter(|b| b.n > 0) {
+        println!(
+            "    {:.1}-{:.1}  {:5}  {:.3}  {:.3}",
+            b.lo, b.hi, b.n, b.confidence, b.accuracy
+        );
+    }
+    let ds = Dataset::build(&test, &spec)?;
+    let z = r.logits(&ds);
+    let labelled: Vec<(Vec<f32>, usize)> = z
+        .iter()
+        .zip(&ds.windows)
+        .map(|(z, w)| (z.clone(), recognise::region_of(&r.centres, w.target)))
+        .collect();
+    println!(
+        "  {}",
+        skill_line(
+            "validation walks, calibrated",
+            &Skill::of(&labelled, r.temperature, &r.prior)
+        )
+    );
+    // Each window's scores by its trace and end sample.
+    let mut seen: HashMap<(String, usize), Vec<f32>> = HashMap::new();
+    for (tw, t) in ds.traces.iter().zip(&test) {
+        for (k, &i) in tw.windows.iter().enumerate() {
+            if k % usize::from(r.every) == 0 {
+                seen.insert((t.recording.clone(), ds.windows[i].end), r.scores(&z[i]));
+            }
+        }
+    }
+    let centres = r.flat_centres();
+    let map = PlaceFilter::build(&train, cfg.features.attitude, pc)?;
+    if let Some(dir) = &args.output {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+        let alone = magloc_train::workflow::export::place_file(&cfg, &train, &map)?;
+        let with = if r.weight > 0.0 {
+            r.weight_file(&cfg, &train, &map)?
+        } else {
+            println!("  the recogniser does not help on the held-out survey walks: recogniser.mlw is the place filter alone");
+            alone.clone()
+        };
+        for (name, bytes) in [("recogniser.mlw", &with), ("places.mlw", &alone)] {
+            let path = dir.join(name);
+            magloc_train::atomic::write_atomically(&path, |w| Ok(w.write_all(bytes)?))?;
+            println!("  {} B -> {}", bytes.len(), path.display());
+        }
+    }
+    let mut pcfg = cfg.clone();
+    pcfg.features.channels = 0;
+    pcfg.features.levels = true;
+    let pspec = WindowSpec {
+        features: pcfg.feature_spec()?,
+        attitude: pcfg.features.attitude,
+    };
+    let pds = Dataset::build(&test, &pspec)?;
+    let truth: Vec<[f32; 2]> = pds.windows.iter().map(|w| w.target).collect();
+    for no_start in [false, true] {
+        let draws = if no_start { 1 } else { args.draws };
+        for with in [false, true] {
+            let mut means = Vec::new();
+            let mut first = None;
+            let mut converged: Vec<String> = Vec::new();
+            for seed in 1..=draws {
+                let pred = magloc_train::pathfilter::predict_with(
+                    &test,
+                    &pds,
+                    cfg.train.start_noise_m,
+                    seed,
+                    no_start,
+                    |t, from, start, at| {
+                        map.locate_seeing(t, from, start, at, &|q| {
+                            with.then(|| seen.get(&(t.recording.clone(), q)).cloned())
+                                .flatten()
+                                .map(|s| (s, centres.clone(), r.floor))
+                        })
+                    },
+                )
+                .context("the place filter")?;
+                let e = magloc_train::eval::Errors::of(&pred, &truth);
+                if no_start {
+                    converged = pds
+                        .traces
+                        .iter()
+                        .map(|tw| {
+                            let t: Vec<[f32; 2]> =
+                                tw.windows.iter().map(|&i| pds.windows[i].target).collect();
+                            let p: Vec<[f32; 2]> = tw.windows.iter().map(|&i| pred[i]).collect();
+                            magloc_train::eval::metres_to_converge(&t, &p, 2.0)
+                                .map_or("never".to_string(), |m| format!("{m:.1}"))
+                        })
+                        .collect();
+                }
+                means.push(e.mean);
+                first.get_or_insert(e);
+            }
+            let e = first.expect("at least one draw");
+            println!(
+                "  place filter{}{}: mean {:.2} m over {} draw(s) ({}), median {:.2} m, p90 {:.2} m (first draw)",
+                if with { " + recogniser" } else { "" },
+                if no_start { ", no start" } else { "" },
+                means.iter().sum::<f64>() / means.len() as f64,
+                means.len(),
+                means
+                    .iter()
+                    .map(|m| format!("{m:.2}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                e.median,
+                e.p90
+            );
+            if no_start {
+                println!(
+                    "    within 2 m for good after {} m walked",
+                    converged.join(", ")
+                );
+            }
+        }
+    }
+    Ok(())
+}
