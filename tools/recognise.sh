@@ -12,17 +12,20 @@
 # the five means and their mean, or the no-start mean and the metres each
 # walk went before it was within 2 m for good.
 #   tools/recognise.sh [MAGLOC] [OUTDIR]
-# CONFIGS="ipin-floor0 ipin-floor-2 ilc-site2-f4 sim-new-routes" (the
-# default) and SEEDS="1 2 3" pick what runs. About 30 minutes with a
-# release build.
+# CONFIGS="ipin-floor0 ipin-floor-2 sim-new-routes" (the default) and
+# SEEDS="1 2 3" pick what runs (ILC's test walks are shorter than a
+# window: `magloc eval` refuses them for the place filter). About 30
+# minutes with a release build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 M=${1:-${CARGO_TARGET_DIR:-target}/release/magloc}
 OUT=${2:-$(mktemp -d)}
 DATA=${MAGLOC_DATA:-../shared/data}
 export MAGLOC_DATA=$DATA
-CONFIGS=${CONFIGS:-ipin-floor0 ipin-floor-2 ilc-site2-f4 sim-new-routes}
+CONFIGS=${CONFIGS:-ipin-floor0 ipin-floor-2 sim-new-routes}
 SEEDS=${SEEDS:-1 2 3}
+# More of `magloc recognise`'s arguments (for example `--levels true`).
+ARGS=${ARGS:-}
 mkdir -p "$OUT"
 
 # "m1 .. m5 | mean" of five start draws of `eval` ($1: the file, $2: the
@@ -52,7 +55,8 @@ for name in $CONFIGS; do
     for seed in $SEEDS; do
         d=$OUT/$name-$seed
         echo "== $name, training seed $seed"
-        "$M" recognise --config "$c" --seed "$seed" --draws 1 --output "$d" 2>/dev/null |
+        # shellcheck disable=SC2086
+        "$M" recognise --config "$c" --seed "$seed" --draws 1 --output "$d" $ARGS 2>/dev/null |
             grep -v '^    [0-9]' | grep -v 'place filter' | sed 's/^/  /'
         for f in places recogniser; do
             echo "  $name $f, five draws: $(five "$d/$f.mlw" "$c")"

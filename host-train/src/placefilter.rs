@@ -16,6 +16,20 @@ use crate::places::Places;
 
 pub use crate::config::PlaceConfig;
 
+/// What a place recogniser saw at a window's end
+/// ([`PlaceFilter::locate_seeing`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Seen {
+    /// The regions' scores (tempered log-likelihoods).
+    pub scores: Vec<f32>,
+    /// Their centres, `x, y` pairs.
+    pub centres: Vec<f32>,
+    /// The likelihood's floor.
+    pub floor: f32,
+    /// The belief's share at which it is not weighed.
+    pub sure: f32,
+}
+
 /// A map of places as the board stores it.
 #[derive(Debug, Clone)]
 pub struct PlaceFilter {
@@ -270,9 +284,8 @@ impl PlaceFilter {
     }
 
     /// As [`PlaceFilter::locate`], the belief weighed at each sample of
-    /// `at` by what `seen` gives for it: a place recogniser's scores, their
-    /// regions' centres and the likelihood's floor
-    /// ([`shared::PlaceMap::recognise`]; None: nothing seen there).
+    /// `at` by what `seen` gives for it ([`shared::PlaceMap::recognise_spread`];
+    /// None: nothing seen there).
     ///
     /// # Errors
     /// As [`PlaceFilter::locate`].
@@ -282,7 +295,7 @@ impl PlaceFilter {
         from: usize,
         start: Option<[f32; 2]>,
         at: &[usize],
-        seen: &dyn Fn(usize) -> Option<(Vec<f32>, Vec<f32>, f32)>,
+        seen: &dyn Fn(usize) -> Option<Seen>,
     ) -> Result<Vec<[f32; 2]>> {
         let view = self.view();
         // The board's attitude (its clock, not the recorded times), so that
@@ -332,9 +345,9 @@ impl PlaceFilter {
                 );
                 next += 1;
             }
-            if let Some((scores, centres, floor)) = seen(q) {
-                view.recognise(&mut p, &scores, floor, |r| {
-                    [centres[2 * r], centres[2 * r + 1]]
+            if let Some(s) = seen(q) {
+                view.recognise_spread(&mut p, &mut scratch, &s.scores, s.floor, s.sure, |r| {
+                    [s.centres[2 * r], s.centres[2 * r + 1]]
                 });
             }
             out.push(view.estimate(&p, &mut scratch, &off));

@@ -231,6 +231,8 @@ pub struct Fold {
     pub every: u16,
     /// Its likelihood's floor ([`Weights::recognise_floor`]).
     pub floor: f32,
+    /// The belief's share at which it is not weighed ([`Weights::recognise_sure`]).
+    pub sure: f32,
 }
 
 /// [`export`] of a landmark head that recognises the places of
@@ -422,6 +424,7 @@ fn export_with(
         connectors: None,
         recognise_every: place.map_or(0, |(_, f)| f.every),
         recognise_floor: place.map_or(0.0, |(_, f)| f.floor),
+        recognise_sure: place.map_or(0.0, |(_, f)| f.sure),
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;
@@ -476,6 +479,7 @@ pub fn export_localiser(
         connectors: None,
         recognise_every: 0,
         recognise_floor: 0.0,
+        recognise_sure: 0.0,
     };
     w.version = w.layout_version();
     let bytes = w.to_bytes().context("encoding the weight file")?;

@@ -224,9 +224,12 @@ pub struct Recogniser {
     /// exp(score - max)` (the recogniser wrong with that chance, and then
     /// saying nothing), chosen with the weight.
     pub floor: f32,
-    /// Each `(weight, floor)` tried, with the held-out walks' mean error
-    /// with a start and without one, metres.
-    pub tried: Vec<(f32, f32, f64, f64)>,
+    /// The belief's share within its mode radius at which the recogniser
+    /// is not weighed (1: always), chosen with the weight.
+    pub sure: f32,
+    /// Each `(weight, floor, sure)` tried, with the held-out walks' mean
+    /// error with a start and without one, metres.
+    pub tried: Vec<Tried>,
     /// At every how many windows' ends it looks.
     pub every: u16,
     /// Seconds spent training (the two folds and the final network).
@@ -279,6 +282,7 @@ impl Recogniser {
                 .collect(),
             weight: self.weight,
             floor: self.floor,
+            sure: self.sure,
             every: self.every,
         };
         let bytes = crate::quantize::export_recogniser(&self.model, &ranges, place.view(), &fold)?;
@@ -456,6 +460,7 @@ pub fn train(o: &Options, tr: &[OwnedTrace]) -> Result<Recogniser> {
     Ok(Recogniser {
         weight: choice.weight,
         floor: choice.floor,
+        sure: choice.sure,
         tried: choice.tried,
         every,
         model: crate::inference::Model {
@@ -481,20 +486,42 @@ struct HeldOut {
     prior: Vec<f64>,
 }
 
-/// The weight and floor chosen, and every one tried.
+/// One candidate [`train`] tried, and the held-out walks' mean errors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tried {
+    /// The weight.
+    pub weight: f32,
+    /// The floor.
+    pub floor: f32,
+    /// The gate.
+    pub sure: f32,
+    /// Mean error from a noisy start, metres.
+    pub with_start_m: f64,
+    /// ... and from none.
+    pub no_start_m: f64,
+}
+
+/// The weight, floor and gate chosen, and every one tried.
 struct Choice {
     weight: f32,
     floor: f32,
-    tried: Vec<(f32, f32, f64, f64)>,
+    sure: f32,
+    tried: Vec<Tried>,
 }
 
-/// The weights [`choose`] tries, in multiples of `every * step / window`
-/// (0: no recogniser), and the floors.
-pub const WEIGHTS: [f32; 4] = [0.0, 0.5, 1.0, 2.0];
-/// The floors [`choose`] tries.
-pub const FLOORS: [f32; 3] = [1e-6, 0.01, 0.1];
+/// The weights [`train`] tries, in multiples of `every * step / window`
+/// (0: no recogniser; 1 counts each reading once, the most a likelihood
+/// of overlapping windows may: more over-counts the evidence, and on
+/// IPIN floor 0 two units chosen on the survey's folds gave 28.8 m
+/// without a start on the test walks).
+pub const WEIGHTS: [f32; 3] = [0.0, 0.5, 1.0];
+/// The floors [`train`] tries.
+pub const FLOORS: [f32; 2] = [1e-6, 0.1];
+/// The gates [`train`] tries: the belief's share within its mode radius
+/// at which the recogniser is not weighed (1: always weighed).
+pub const SURE: [f32; 3] = [1.0, 0.9, 0.5];
 
-/// Chooses the weight and the floor on the held-out survey walks: each
+/// Chooses the weight, the floor and the gate on the held-out survey walks: each
 /// fold's held-out walks located by the place filter on a map of the
 /// fold's other walks, weighed by that fold's network, from a noisy start
 /// (the config's noise, draw 1) and from none; the pair with the lowest
@@ -509,8 +536,15 @@ fn choose(
     every: u16,
 ) -> Result<Choice> {
     let flat: Vec<f32> = centres.iter().flat_map(|c| [c[0], c[1]]).collect();
-    let mut pspec = o.spec()?;
-    pspec.features.transforms.clear();
+    // The place filter's windows: levels alone, as `magloc places` makes
+    // them (the same ends).
+    let mut pc = o.cfg.clone();
+    pc.features.channels = 0;
+    pc.features.levels = true;
+    let pspec = WindowSpec {
+        features: pc.feature_spec()?,
+        attitude: pc.features.attitude,
+    };
     let mut maps = Vec::new();
     for h in folds {
         let map =
@@ -518,12 +552,21 @@ fn choose(
         let pds = Dataset::build(&h.held, &pspec)?;
         maps.push((map, pds));
     }
-    let mut tried = Vec::new();
-    let mut best: Option<(f64, f32, f32)> = None;
+    let mut tried: Vec<Tried> = Vec::new();
+    let mut candidates = Vec::new();
     for &m in &WEIGHTS {
-        let floors: &[f32] = if m == 0.0 { &FLOORS[..1] } else { &FLOORS };
-        for &floor in floors {
-            let weight = m * base;
+        if m == 0.0 {
+            candidates.push((0.0, FLOORS[0], 1.0));
+            continue;
+        }
+        for &floor in &FLOORS {
+            for &sure in &SURE {
+                candidates.push((m * base, floor, sure));
+            }
+        }
+    }
+    for (weight, floor, sure) in candidates {
+        {
             let mut errs = [0.0f64; 2];
             let mut counts = [0usize; 2];
             for (h, (map, pds)) in folds.iter().zip(&maps) {
@@ -554,8 +597,14 @@ fn choose(
                         no_start,
                         |t, from, start, at| {
                             map.locate_seeing(t, from, start, at, &|q| {
-                                seen.get(&(t.recording.clone(), q))
-                                    .map(|s| (s.clone(), flat.clone(), floor))
+                                seen.get(&(t.recording.clone(), q)).map(|s| {
+                                    crate::placefilter::Seen {
+                                        scores: s.clone(),
+                                        centres: flat.clone(),
+                                        floor,
+                                        sure,
+                                    }
+                                })
                             })
                         },
                     )?;
@@ -569,16 +618,31 @@ fn choose(
                 errs[0] / counts[0].max(1) as f64,
                 errs[1] / counts[1].max(1) as f64,
             ];
-            tried.push((weight, floor, e[0], e[1]));
-            if best.is_none_or(|b| e[0] + e[1] < b.0) {
-                best = Some((e[0] + e[1], weight, floor));
-            }
+            tried.push(Tried {
+                weight,
+                floor,
+                sure,
+                with_start_m: e[0],
+                no_start_m: e[1],
+            });
         }
     }
-    let (_, weight, floor) = best.expect("at least one tried");
+    // The first of the lowest: no recogniser unless it helps.
+    let best = tried
+        .iter()
+        .copied()
+        .reduce(|b, t| {
+            if t.with_start_m + t.no_start_m < b.with_start_m + b.no_start_m {
+                t
+            } else {
+                b
+            }
+        })
+        .expect("at least one tried");
     Ok(Choice {
-        weight,
-        floor,
+        weight: best.weight,
+        floor: best.floor,
+        sure: best.sure,
         tried,
     })
 }

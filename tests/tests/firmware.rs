@@ -483,6 +483,7 @@ fn the_place_recogniser_runs_bit_for_bit_on_the_board_with_and_without_a_start()
     // Weighed whatever the survey chose (two epochs may not help).
     r.weight = 4.0 / 7.0;
     r.floor = 0.01;
+    r.sure = 0.9;
     let map =
         magloc_train::placefilter::PlaceFilter::build(&train, cfg.features.attitude, cfg.places)
             .unwrap();

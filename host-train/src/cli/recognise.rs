@@ -29,9 +29,16 @@ pub struct Args {
     /// Override the config's epochs.
     #[arg(long)]
     pub epochs: Option<usize>,
-    /// The recogniser looks at every EVERY-th window's end (1: every one).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=60))]
+    /// The recogniser looks at every EVERY-th window's end (1: every one;
+    /// 4 keeps IPIN's 9-channel CNN within 1.5 M instructions a second
+    /// on the board).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u16).range(1..=60))]
     pub every: u16,
+    /// The network reads the level channels too (the config's `levels`);
+    /// by default the images alone, whose calibration holds on walks of
+    /// another day (the levels carry the walk's field offset).
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub levels: bool,
     /// Start draws of the place filter (seeds 1..=N).
     #[arg(long, default_value_t = 5)]
     pub draws: u64,
@@ -71,6 +78,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(e) = args.epochs {
         cfg.train.epochs = e;
     }
+    cfg.features.levels = args.levels;
     let (train, mut test) = magloc_train::split::load_split(&cfg)?;
     if args.backwards {
         test = test.iter().map(|t| t.played_backwards()).collect();
@@ -102,7 +110,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let r = recognise::train(&o, &train)?;
     println!(
-        "{}: {} regions {} m apart, trained in {:.0} s (seed {}); temperature {:.2}, weight {:.3}, every {} window(s)",
+        "{}: {} regions {} m apart, trained in {:.0} s (seed {}); temperature {:.2}, weight {:.3}, floor {}, sure {}, every {} window(s)",
         cfg.name,
         r.centres.len(),
         args.region_m,
@@ -110,16 +118,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         cfg.train.seed,
         r.temperature,
         r.weight,
+        r.floor,
+        r.sure,
         r.every
     );
     println!("  the weight and floor chosen on the held-out survey walks (mean error with a start, without one):");
-    for (w, f, a, b) in &r.tried {
-        let chosen = if (*w, *f) == (r.weight, r.floor) || (*w == 0.0 && r.weight == 0.0) {
+    for t in &r.tried {
+        let chosen = if (t.weight, t.floor, t.sure) == (r.weight, r.floor, r.sure) {
             "  <- chosen"
         } else {
             ""
         };
-        println!("    weight {w:.3}, floor {f}: {a:.2} m, {b:.2} m{chosen}");
+        println!(
+            "    weight {:.3}, floor {}, sure {}: {:.2} m, {:.2} m{chosen}",
+            t.weight, t.floor, t.sure, t.with_start_m, t.no_start_m
+        );
     }
     println!(
         "  {}",
@@ -202,7 +215,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         map.locate_seeing(t, from, start, at, &|q| {
                             with.then(|| seen.get(&(t.recording.clone(), q)).cloned())
                                 .flatten()
-                                .map(|s| (s, centres.clone(), r.floor))
+                                .map(|s| magloc_train::placefilter::Seen {
+                                    scores: s,
+                                    centres: centres.clone(),
+                                    floor: r.floor,
+                                    sure: r.sure,
+                                })
                         })
                     },
                 )

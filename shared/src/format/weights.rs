@@ -340,6 +340,12 @@ pub struct Weights<'a> {
     /// [`crate::pipeline::placefilter::MIN_RECOGNISE_FLOOR`] to 1.
     #[serde(skip)]
     pub recognise_floor: f32,
+    /// The share of the place filter's belief within its mode radius at
+    /// or above which the recogniser is not weighed (version 15, after
+    /// `recognise_floor`; [`crate::pipeline::placefilter::PlaceMap::recognise_spread`]):
+    /// 1 always weighs it; 0 without a recogniser, else above 0 to 1.
+    #[serde(skip)]
+    pub recognise_sure: f32,
 }
 
 /// The most windows a place recogniser may skip between two looks.
@@ -596,6 +602,7 @@ impl<'a> From<WeightsV2<'a>> for Weights<'a> {
             connectors: None,
             recognise_every: 0,
             recognise_floor: 0.0,
+            recognise_sure: 0.0,
         }
     }
 }
@@ -870,6 +877,10 @@ impl<'a> Weights<'a> {
                 postcard::take_from_bytes::<f32>(left).map_err(|_| WeightError::Malformed)?;
             left = l;
             w.recognise_floor = floor;
+            let (sure, l) =
+                postcard::take_from_bytes::<f32>(left).map_err(|_| WeightError::Malformed)?;
+            left = l;
+            w.recognise_sure = sure;
         }
         if !left.is_empty() {
             return Err(WeightError::TrailingBytes);
@@ -1019,7 +1030,8 @@ impl<'a> Weights<'a> {
                 return Err(WeightError::BadValue("floor_map"));
             }
         }
-        if (self.recognise_every != 0 || self.recognise_floor != 0.0) && self.place_map.is_none() {
+        let recognition = [self.recognise_floor, self.recognise_sure];
+        if (self.recognise_every != 0 || recognition != [0.0; 2]) && self.place_map.is_none() {
             return Err(WeightError::BadValue("recognise_every"));
         }
         if let Some(m) = &self.place_map {
@@ -1039,6 +1051,10 @@ impl<'a> Weights<'a> {
             let floors = crate::pipeline::placefilter::MIN_RECOGNISE_FLOOR..=1.0;
             if seeing != floors.contains(&self.recognise_floor) {
                 return Err(WeightError::BadValue("recognise_floor"));
+            }
+            let sure = self.recognise_sure;
+            if seeing != (sure > 0.0 && sure <= 1.0) {
+                return Err(WeightError::BadValue("recognise_sure"));
             }
             // Window ends fall on block ends, also after a window restart.
             let b = usize::from(m.params.block);
@@ -1333,6 +1349,7 @@ impl<'a> Weights<'a> {
         if self.version >= 15 {
             out.extend(postcard::to_stdvec(&self.recognise_every)?);
             out.extend(postcard::to_stdvec(&self.recognise_floor)?);
+            out.extend(postcard::to_stdvec(&self.recognise_sure)?);
         }
         let crc = crate::format::crc::crc32(&out);
         out.extend_from_slice(&crc.to_le_bytes());
@@ -1475,6 +1492,7 @@ pub(crate) mod tests {
             connectors: None,
             recognise_every: 0,
             recognise_floor: 0.0,
+            recognise_sure: 0.0,
         }
     }
 
@@ -1640,6 +1658,7 @@ pub(crate) mod tests {
             features: w.features.clone(),
             recognise_every: 1,
             recognise_floor: 0.01,
+            recognise_sure: 0.9,
             ..net.clone()
         };
         assert_eq!(seeing.layout_version(), 15);
@@ -1668,6 +1687,15 @@ pub(crate) mod tests {
                     ..seeing.clone()
                 },
                 WeightError::BadValue(what),
+            );
+        }
+        for sure in [0.0, 1.5, f32::NAN] {
+            refused(
+                &Weights {
+                    recognise_sure: sure,
+                    ..seeing.clone()
+                },
+                WeightError::BadValue("recognise_sure"),
             );
         }
         // A broken map, by name.

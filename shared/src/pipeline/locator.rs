@@ -1047,11 +1047,17 @@ impl<
         let seen = self.profile;
         if let Head::Landmarks { out, positions, .. } = &self.w.head {
             let l = (out.outputs as usize).min(self.values.len());
-            let belief = &mut self.work[self.layout.places..self.layout.nodes];
+            let (kept, rest) = self.work.split_at_mut(self.layout.base);
+            let belief = &mut kept[self.layout.places..self.layout.nodes];
             let positions = *positions;
-            m.recognise(belief, &self.values[..l], self.w.recognise_floor, |r| {
-                [f32_at(positions, 2 * r), f32_at(positions, 2 * r + 1)]
-            });
+            m.recognise_spread(
+                belief,
+                &mut rest[..self.layout.place_scratch],
+                &self.values[..l],
+                self.w.recognise_floor,
+                self.w.recognise_sure,
+                |r| [f32_at(positions, 2 * r), f32_at(positions, 2 * r + 1)],
+            );
         }
         seen
     }

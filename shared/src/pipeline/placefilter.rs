@@ -695,8 +695,9 @@ impl PlaceMap<'_> {
     /// now: `scores[r]` is the log-likelihood (up to a constant, already
     /// tempered) that the window ends in region `r`, the region of a place
     /// being the one whose centre (`centre(r)`, metres) is nearest. Each
-    /// place's states are multiplied by `floor + (1 - floor) exp(scores[r]
-    /// - max)`: the recogniser is wrong with a chance `floor`, and then
+    /// place's states are multiplied by
+    /// `floor + (1 - floor) exp(scores[r] - max)`: the recogniser is wrong
+    /// with a chance `floor`, and then
     /// says nothing, so that no state is ruled out for good (at least
     /// [`MIN_RECOGNISE_FLOOR`]). Then the belief is normalised; the off-map
     /// state is left as it is. No scores, or one that is not finite, leave
@@ -711,6 +712,40 @@ impl PlaceMap<'_> {
         if scores.is_empty() || scores.iter().any(|v| !v.is_finite()) || !floor.is_finite() {
             return false;
         }
+        self.recognise_unchecked(p, scores, floor, centre);
+        true
+    }
+
+    /// [`PlaceMap::recognise`] only where the belief is spread: where the
+    /// mass within `mode_radius_m` of its most probable place
+    /// ([`PlaceMap::estimate`]'s) is below `sure` (1: always). A sure
+    /// belief is left to the field and the turns, so that a window the
+    /// recogniser takes for another place cannot pull a walker who is
+    /// found away; a spread one (no start, or lost) is reweighed.
+    /// `scratch`: at least [`PlaceMap::places`] values. Returns whether
+    /// the belief was weighed.
+    pub fn recognise_spread(
+        &self,
+        p: &mut [f32],
+        scratch: &mut [f32],
+        scores: &[f32],
+        floor: f32,
+        sure: f32,
+        centre: impl Fn(usize) -> [f32; 2],
+    ) -> bool {
+        if sure < 1.0 && self.mode(p, scratch).1 >= sure {
+            return false;
+        }
+        self.recognise(p, scores, floor, centre)
+    }
+
+    fn recognise_unchecked(
+        &self,
+        p: &mut [f32],
+        scores: &[f32],
+        floor: f32,
+        centre: impl Fn(usize) -> [f32; 2],
+    ) {
         let floor = floor.clamp(MIN_RECOGNISE_FLOOR, 1.0);
         let top = scores.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
         for i in 0..self.places() {
@@ -728,7 +763,6 @@ impl PlaceMap<'_> {
             }
         }
         normalise(&mut p[..self.len()]);
-        true
     }
 
     /// The estimate: the posterior mean of the places within
@@ -1124,6 +1158,14 @@ pub(crate) mod tests {
         assert!(!m.recognise(&mut p, &[], 0.0, centre));
         assert!(!m.recognise(&mut p, &[0.0, 0.0, 1.0], f32::NAN, centre));
         assert_eq!(p, before);
+        // A belief sure of a place is left alone below `sure`, weighed at 1.
+        let mut scratch = vec![0.0; m.places()];
+        let mut sure = vec![0.0; n];
+        sure[m.states_of(10).start] = 1.0;
+        let held = sure.clone();
+        assert!(!m.recognise_spread(&mut sure, &mut scratch, &[0.0, 0.0, 2.0], 0.0, 0.5, centre));
+        assert_eq!(sure, held);
+        assert!(m.recognise_spread(&mut sure, &mut scratch, &[0.0, 0.0, 2.0], 0.0, 1.0, centre));
         // A floor of 1: the recogniser says nothing.
         assert!(m.recognise(&mut p, &[0.0, 0.0, 9.0], 1.0, centre));
         assert!(p.iter().zip(&before).all(|(a, b)| (a - b).abs() < 1e-7));
