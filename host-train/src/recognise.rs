@@ -311,6 +311,12 @@ pub struct Options {
     pub places: crate::placefilter::PlaceConfig,
     /// At every how many windows' ends the recogniser looks.
     pub every: u16,
+    /// The weight in units of `every * step / window`, set by the user
+    /// (None: chosen on the survey's folds).
+    pub weight: Option<f32>,
+    /// Train on each window once more with its level channels offset
+    /// ([`with_offsets`]).
+    pub offsets: bool,
 }
 
 impl Options {
@@ -343,7 +349,10 @@ fn fit_net(
     centres: &[[f32; 2]],
 ) -> Result<(crate::training::Outcome, Dataset)> {
     let spec = o.spec()?;
-    let ds = Dataset::build_augmented(tr, &spec)?;
+    let mut ds = Dataset::build_augmented(tr, &spec)?;
+    if o.offsets && o.cfg.features.levels {
+        with_offsets(&mut ds, o.places.bias_max, o.cfg.train.seed);
+    }
     let model = ModelConfig {
         kind: ModelKind::Landmarks,
         ..o.cfg.model.clone()
@@ -362,6 +371,29 @@ fn fit_net(
         centres,
     )?;
     Ok((out, ds))
+}
+
+/// Each window of `ds` once more with its level channels offset, as a
+/// walk of another day reads the field: `|m_h|` and `m_z` each moved by
+/// an offset drawn uniformly within `max` uT (the largest offset the place
+/// filter follows, `bias_max`), `|m|` recomputed from them.
+fn with_offsets(ds: &mut Dataset, max: f32, seed: u64) {
+    let mut rng = crate::sim::rng::Rng::new(seed ^ 0x0ff5e7);
+    let n = ds.windows.len();
+    for i in 0..n {
+        let mut w = ds.windows[i].clone();
+        let s = w.levels.len() / 3;
+        let dh = ((2.0 * rng.uniform() - 1.0) * f64::from(max)) as f32;
+        let dz = ((2.0 * rng.uniform() - 1.0) * f64::from(max)) as f32;
+        for k in 0..s {
+            let h = w.levels[k] + dh;
+            let z = w.levels[s + k] + dz;
+            w.levels[k] = h;
+            w.levels[s + k] = z;
+            w.levels[2 * s + k] = h.hypot(z);
+        }
+        ds.windows.push(w);
+    }
 }
 
 /// The survey's walks in two folds, each walk's first twin (a walk of the
@@ -437,7 +469,16 @@ pub fn train(o: &Options, tr: &[OwnedTrace]) -> Result<Recogniser> {
     let every = o.every.max(1);
     let f = &spec.features;
     let base = (f32::from(every) * f.step as f32 / f.window_len as f32).min(1.0);
-    let choice = choose(o, &held_folds, &centres, temperature, base, every)?;
+    let choice = match o.weight {
+        // Set by the user: nothing chosen (no floor, no gate).
+        Some(units) => Choice {
+            weight: units * base,
+            floor: magloc_shared::pipeline::placefilter::MIN_RECOGNISE_FLOOR,
+            sure: 1.0,
+            tried: Vec::new(),
+        },
+        None => choose(o, &held_folds, &centres, temperature, base, every)?,
+    };
     let f = &spec.features;
     let cfg = &o.cfg;
     let saved = crate::inference::SavedModel {

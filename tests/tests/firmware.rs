@@ -478,11 +478,14 @@ fn the_place_recogniser_runs_bit_for_bit_on_the_board_with_and_without_a_start()
         region_m: 5.0,
         places: cfg.places,
         every: 4,
+        // Weighed whatever the survey would choose (two epochs may not
+        // help): one unit.
+        weight: Some(1.0),
+        offsets: false,
     };
     let mut r = magloc_train::recognise::train(&o, &train).unwrap();
-    // Weighed whatever the survey chose (two epochs may not help).
-    r.weight = 4.0 / 7.0;
-    r.floor = 0.01;
+    assert_eq!(r.weight, 4.0 / 7.0);
+    // The gate as a survey may choose it.
     r.sure = 0.9;
     let map =
         magloc_train::placefilter::PlaceFilter::build(&train, cfg.features.attitude, cfg.places)

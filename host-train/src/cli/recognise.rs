@@ -39,6 +39,16 @@ pub struct Args {
     /// another day (the levels carry the walk's field offset).
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     pub levels: bool,
+    /// With the level channels: train on each window once more with its
+    /// levels offset within the place filter's `bias_max`, as a walk of
+    /// another day reads the field.
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub offsets: bool,
+    /// The weight, in units of `every * step / window` (one counts each
+    /// reading once), instead of the one chosen on the survey's folds
+    /// (with no floor and no gate).
+    #[arg(long, value_parser = f32_in(0.0, 4.0))]
+    pub weight: Option<f32>,
     /// Start draws of the place filter (seeds 1..=N).
     #[arg(long, default_value_t = 5)]
     pub draws: u64,
@@ -107,6 +117,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         region_m: args.region_m,
         places: pc,
         every: args.every,
+        weight: args.weight,
+        offsets: args.offsets,
     };
     let r = recognise::train(&o, &train)?;
     println!(
