@@ -55,6 +55,39 @@ pub struct SavedModel {
     pub site: Option<crate::site::SiteInfo>,
 }
 
+impl SavedModel {
+    /// What a network trained by `cfg` on the survey `tr` saves beside its
+    /// parameters: `meta`, its windows' `features`, and the config's
+    /// facts.
+    ///
+    /// # Errors
+    /// The survey's site.
+    pub fn of_training(
+        cfg: &crate::config::Config,
+        meta: ModelMeta,
+        features: magloc_shared::FeatureSpec,
+        tr: &[OwnedTrace],
+    ) -> Result<Self> {
+        Ok(SavedModel {
+            name: cfg.name.clone(),
+            meta,
+            features,
+            images: cfg.features.channels > 0,
+            attitude: cfg.features.attitude,
+            start_noise_m: cfg.train.start_noise_m,
+            seed: cfg.train.seed,
+            origin: tr.iter().find_map(|t| t.origin),
+            rate: cfg.data.rate,
+            world_frame: tr
+                .iter()
+                .all(|t| t.frame == magloc_shared::format::trace::Frame::World),
+            config: Some(cfg.clone()),
+            bpk_crc32: None,
+            site: Some(crate::site::SiteInfo::of_survey(tr)?),
+        })
+    }
+}
+
 /// A loaded model.
 pub struct Model {
     /// Metadata.

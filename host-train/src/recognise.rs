@@ -481,23 +481,7 @@ pub fn train(o: &Options, tr: &[OwnedTrace]) -> Result<Recogniser> {
     };
     let f = &spec.features;
     let cfg = &o.cfg;
-    let saved = crate::inference::SavedModel {
-        name: cfg.name.clone(),
-        meta: out.meta,
-        features: f.clone(),
-        images: cfg.features.channels > 0,
-        attitude: cfg.features.attitude,
-        start_noise_m: cfg.train.start_noise_m,
-        seed: cfg.train.seed,
-        origin: tr.iter().find_map(|t| t.origin),
-        rate: cfg.data.rate,
-        world_frame: tr
-            .iter()
-            .all(|t| t.frame == magloc_shared::format::trace::Frame::World),
-        config: Some(cfg.clone()),
-        bpk_crc32: None,
-        site: Some(crate::site::SiteInfo::of_survey(tr)?),
-    };
+    let saved = crate::inference::SavedModel::of_training(cfg, out.meta, f.clone(), tr)?;
     Ok(Recogniser {
         weight: choice.weight,
         floor: choice.floor,

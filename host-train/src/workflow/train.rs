@@ -187,23 +187,12 @@ pub fn train(opts: &TrainOptions, summary: &mut dyn Write) -> anyhow::Result<()>
         }
         _ => None,
     };
-    let saved = crate::inference::SavedModel {
-        name: cfg.name.clone(),
-        meta: out.meta.clone(),
-        features: build_spec.features.clone(),
-        images: cfg.features.channels > 0,
-        attitude: cfg.features.attitude,
-        start_noise_m: cfg.train.start_noise_m,
-        seed: cfg.train.seed,
-        origin: tr.iter().find_map(|t| t.origin),
-        rate: cfg.data.rate,
-        world_frame: tr
-            .iter()
-            .all(|t| t.frame == magloc_shared::format::trace::Frame::World),
-        config: Some(cfg.clone()),
-        bpk_crc32: None,
-        site: Some(crate::site::SiteInfo::of_survey(&tr)?),
-    };
+    let saved = crate::inference::SavedModel::of_training(
+        &cfg,
+        out.meta.clone(),
+        build_spec.features.clone(),
+        &tr,
+    )?;
     crate::inference::Model::save(&saved, &out.net, output)?;
     let report = crate::inference::Report::of(&cfg.name, &test_ds, &deploy);
     let json = serde_json::to_string_pretty(&serde_json::json!({
