@@ -346,6 +346,62 @@ pub fn error_cdf(ds: &crate::dataset::Dataset, pred: &[[f32; 2]], path: &Path) -
     })
 }
 
+/// A place recogniser's reliability diagram: for each series (a name, its
+/// bins, a colour), each non-empty bin's mean top probability against how
+/// often its top region was right, beside the diagonal of a calibrated
+/// recogniser.
+///
+/// # Errors
+/// A drawing/encoding error naming the file.
+pub fn reliability(
+    series: &[(&str, &[crate::recognise::Bin], RGBColor)],
+    path: &Path,
+) -> Result<()> {
+    atomic_png(path, |file| {
+        let e = err(path);
+        let root = BitMapBackend::new(file, (640, 640)).into_drawing_area();
+        root.fill(&WHITE).map_err(&e)?;
+        let mut chart = framed(
+            &root,
+            "place recogniser: reliability",
+            ("top region's probability", "share right"),
+            0.0..1.0,
+            0.0..1.0,
+            true,
+        )
+        .map_err(&e)?;
+        chart
+            .draw_series(LineSeries::new(
+                [(0.0, 0.0), (1.0, 1.0)],
+                RGBColor(160, 160, 160).stroke_width(1),
+            ))
+            .map_err(&e)?;
+        let has_font = font();
+        for (name, bins, colour) in series {
+            let pts: Vec<(f64, f64)> = bins
+                .iter()
+                .filter(|b| b.n > 0)
+                .map(|b| (b.confidence, b.accuracy))
+                .collect();
+            let drawn = chart
+                .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))
+                .map_err(&e)?;
+            if has_font {
+                let c = *colour;
+                drawn.label(*name).legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 16, y)], c.stroke_width(2))
+                });
+            }
+            chart
+                .draw_series(pts.iter().map(|p| Circle::new(*p, 4, colour.filled())))
+                .map_err(&e)?;
+        }
+        legend(&mut chart, path)?;
+        root.present().map_err(&e)?;
+        Ok(())
+    })
+}
+
 /// A floor map's walkable cells inside `lo..hi`, as grey squares.
 fn walkable_cells<'m>(
     floor: &'m magloc_shared::pipeline::floormap::FloorMap<'_>,

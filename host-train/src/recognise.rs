@@ -314,8 +314,9 @@ pub struct Options {
     /// The weight in units of `every * step / window`, set by the user
     /// (None: chosen on the survey's folds).
     pub weight: Option<f32>,
-    /// Train on each window once more with its level channels offset
-    /// ([`with_offsets`]).
+    /// Train on each window once more with its level channels offset, as
+    /// a walk of another day reads the field (`|m_h|` and `m_z` each moved
+    /// within the place filter's `bias_max`).
     pub offsets: bool,
 }
 

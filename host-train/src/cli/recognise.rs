@@ -168,13 +168,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .zip(&ds.windows)
         .map(|(z, w)| (z.clone(), recognise::region_of(&r.centres, w.target)))
         .collect();
+    let validation = Skill::of(&labelled, r.temperature, &r.prior);
     println!(
         "  {}",
-        skill_line(
-            "validation walks, calibrated",
-            &Skill::of(&labelled, r.temperature, &r.prior)
-        )
+        skill_line("validation walks, calibrated", &validation)
     );
+    if let Some(dir) = &args.output {
+        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+        let png = dir.join("reliability.png");
+        magloc_train::plot::reliability(
+            &[
+                (
+                    "held-out survey walks",
+                    &r.held_out[1].bins,
+                    plotters::style::BLUE,
+                ),
+                ("validation walks", &validation.bins, plotters::style::RED),
+            ],
+            &png,
+        )?;
+        println!("  reliability diagram -> {}", png.display());
+    }
     // Each window's scores by its trace and end sample.
     let mut seen: HashMap<(String, usize), Vec<f32>> = HashMap::new();
     for (tw, t) in ds.traces.iter().zip(&test) {
