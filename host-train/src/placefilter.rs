@@ -16,14 +16,13 @@ use crate::places::Places;
 
 pub use crate::config::PlaceConfig;
 
-/// What a place recogniser saw at a window's end
-/// ([`PlaceFilter::locate_seeing`]).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Seen {
-    /// The regions' scores (tempered log-likelihoods).
-    pub scores: Vec<f32>,
-    /// Their centres, `x, y` pairs.
-    pub centres: Vec<f32>,
+/// What a place recogniser sees on a walk ([`PlaceFilter::locate_seeing`]).
+pub struct Seeing<'a> {
+    /// The regions' scores (tempered log-likelihoods) at a window's end
+    /// sample (None: it does not look there).
+    pub scores: &'a dyn Fn(usize) -> Option<&'a [f32]>,
+    /// The regions' centres, `x, y` pairs.
+    pub centres: &'a [f32],
     /// The likelihood's floor.
     pub floor: f32,
     /// The belief's share at which it is not weighed.
@@ -280,12 +279,12 @@ impl PlaceFilter {
         start: Option<[f32; 2]>,
         at: &[usize],
     ) -> Result<Vec<[f32; 2]>> {
-        self.locate_seeing(t, from, start, at, &|_| None)
+        self.locate_with(t, from, start, at, None)
     }
 
     /// As [`PlaceFilter::locate`], the belief weighed at each sample of
-    /// `at` by what `seen` gives for it ([`shared::PlaceMap::recognise_spread`];
-    /// None: nothing seen there).
+    /// `at` where `seeing` has scores for it
+    /// ([`shared::PlaceMap::recognise_spread`]).
     ///
     /// # Errors
     /// As [`PlaceFilter::locate`].
@@ -295,7 +294,18 @@ impl PlaceFilter {
         from: usize,
         start: Option<[f32; 2]>,
         at: &[usize],
-        seen: &dyn Fn(usize) -> Option<Seen>,
+        seeing: &Seeing<'_>,
+    ) -> Result<Vec<[f32; 2]>> {
+        self.locate_with(t, from, start, at, Some(seeing))
+    }
+
+    fn locate_with(
+        &self,
+        t: &OwnedTrace,
+        from: usize,
+        start: Option<[f32; 2]>,
+        at: &[usize],
+        seeing: Option<&Seeing<'_>>,
     ) -> Result<Vec<[f32; 2]>> {
         let view = self.view();
         // The board's attitude (its clock, not the recorded times), so that
@@ -345,10 +355,12 @@ impl PlaceFilter {
                 );
                 next += 1;
             }
-            if let Some(s) = seen(q) {
-                view.recognise_spread(&mut p, &mut scratch, &s.scores, s.floor, s.sure, |r| {
-                    [s.centres[2 * r], s.centres[2 * r + 1]]
-                });
+            if let Some(s) = seeing {
+                if let Some(scores) = (s.scores)(q) {
+                    view.recognise_spread(&mut p, &mut scratch, scores, s.floor, s.sure, |r| {
+                        [s.centres[2 * r], s.centres[2 * r + 1]]
+                    });
+                }
             }
             out.push(view.estimate(&p, &mut scratch, &off));
         }

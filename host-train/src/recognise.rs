@@ -23,6 +23,8 @@
 //!   so each reading is counted once), at most 1. As scores
 //!   (log-likelihoods): `(z_r / T - ln p(r)) * weight`.
 
+use std::collections::HashMap;
+
 use anyhow::{ensure, Result};
 use burn::tensor::Device;
 
@@ -242,15 +244,22 @@ impl Recogniser {
     /// The scores [`magloc_shared::pipeline::placefilter::PlaceMap::recognise`]
     /// weighs a window by, from its logits.
     pub fn scores(&self, z: &[f32]) -> Vec<f32> {
-        z.iter()
-            .zip(&self.prior)
-            .map(|(v, p)| (v / self.temperature - p.max(1e-12).ln() as f32) * self.weight)
-            .collect()
+        scores(z, self.temperature, &self.prior, self.weight)
     }
 
-    /// The centres as `x, y` pairs.
-    pub fn flat_centres(&self) -> Vec<f32> {
-        self.centres.iter().flat_map(|c| [c[0], c[1]]).collect()
+    /// What it sees on the walks `traces` (their windows `ds`, `logits`
+    /// its logits for them).
+    pub fn looks(&self, traces: &[OwnedTrace], ds: &Dataset, logits: &[Vec<f32>]) -> Looks {
+        Looks::new(
+            traces,
+            ds,
+            logits,
+            self.every,
+            |z| self.scores(z),
+            &self.centres,
+            self.floor,
+            self.sure,
+        )
     }
 
     /// Every window's logits.
@@ -296,6 +305,95 @@ impl Recogniser {
             attitude: self.model.saved.attitude,
         }
     }
+}
+
+/// A window's scores from its logits `z`: `(z_r / temperature - ln
+/// prior_r) * weight`, the regions' tempered log-likelihoods.
+pub fn scores(z: &[f32], temperature: f32, prior: &[f64], weight: f32) -> Vec<f32> {
+    z.iter()
+        .zip(prior)
+        .map(|(v, p)| (v / temperature - p.max(1e-12).ln() as f32) * weight)
+        .collect()
+}
+
+/// What a recogniser sees on some walks: the scores of each walk's
+/// first window and every `every`-th after it (as the board looks), by
+/// the walk's recording and the window's end sample, with the regions'
+/// centres, the floor and the gate they are weighed with.
+pub struct Looks {
+    scores: HashMap<(String, usize), Vec<f32>>,
+    centres: Vec<f32>,
+    floor: f32,
+    sure: f32,
+}
+
+impl Looks {
+    /// The looks at the windows `ds` of `traces`, `logits` a window,
+    /// scored by `score`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        traces: &[OwnedTrace],
+        ds: &Dataset,
+        logits: &[Vec<f32>],
+        every: u16,
+        score: impl Fn(&[f32]) -> Vec<f32>,
+        centres: &[[f32; 2]],
+        floor: f32,
+        sure: f32,
+    ) -> Looks {
+        let mut scores = HashMap::new();
+        for (tw, t) in ds.traces.iter().zip(traces) {
+            for (k, &i) in tw.windows.iter().enumerate() {
+                if k % usize::from(every.max(1)) == 0 {
+                    scores.insert((t.recording.clone(), ds.windows[i].end), score(&logits[i]));
+                }
+            }
+        }
+        Looks {
+            scores,
+            centres: centres.iter().flat_map(|c| [c[0], c[1]]).collect(),
+            floor,
+            sure,
+        }
+    }
+}
+
+/// The place filter `map`'s deployable predictions at every window of
+/// `ds` (built from `traces`), weighed by `looks` where given, from each
+/// walk's noisy start (`start_noise_m`, `seed`) or, with `no_start`, from
+/// none ([`crate::pathfilter::predict_with`]).
+///
+/// # Errors
+/// As [`crate::placefilter::PlaceFilter::locate`].
+pub fn locate(
+    map: &crate::placefilter::PlaceFilter,
+    traces: &[OwnedTrace],
+    ds: &Dataset,
+    looks: Option<&Looks>,
+    start_noise_m: f64,
+    seed: u64,
+    no_start: bool,
+) -> Result<Vec<[f32; 2]>> {
+    crate::pathfilter::predict_with(
+        traces,
+        ds,
+        start_noise_m,
+        seed,
+        no_start,
+        |t, from, start, at| {
+            let Some(l) = looks else {
+                return map.locate(t, from, start, at);
+            };
+            let scores = |q: usize| l.scores.get(&(t.recording.clone(), q)).map(Vec::as_slice);
+            let seeing = crate::placefilter::Seeing {
+                scores: &scores,
+                centres: &l.centres,
+                floor: l.floor,
+                sure: l.sure,
+            };
+            map.locate_seeing(t, from, start, at, &seeing)
+        },
+    )
 }
 
 /// What to train.
@@ -561,24 +659,10 @@ fn choose(
     base: f32,
     every: u16,
 ) -> Result<Choice> {
-    let flat: Vec<f32> = centres.iter().flat_map(|c| [c[0], c[1]]).collect();
-    // The place filter's windows: levels alone, as `magloc places` makes
-    // them (the same ends).
-    let mut pc = o.cfg.clone();
-    pc.features.channels = 0;
-    pc.features.levels = true;
-    let pspec = WindowSpec {
-        features: pc.feature_spec()?,
-        attitude: pc.features.attitude,
-    };
-    let mut maps = Vec::new();
-    for h in folds {
-        let map =
-            crate::placefilter::PlaceFilter::build(&h.fit, o.cfg.features.attitude, o.places)?;
-        let pds = Dataset::build(&h.held, &pspec)?;
-        maps.push((map, pds));
-    }
-    let mut tried: Vec<Tried> = Vec::new();
+    let maps = folds
+        .iter()
+        .map(|h| crate::placefilter::PlaceFilter::build(&h.fit, o.cfg.features.attitude, o.places))
+        .collect::<Result<Vec<_>>>()?;
     let mut candidates = Vec::new();
     for &m in &WEIGHTS {
         if m == 0.0 {
@@ -591,67 +675,38 @@ fn choose(
             }
         }
     }
+    let mut tried: Vec<Tried> = Vec::new();
     for (weight, floor, sure) in candidates {
-        {
-            let mut errs = [0.0f64; 2];
-            let mut counts = [0usize; 2];
-            for (h, (map, pds)) in folds.iter().zip(&maps) {
-                let mut seen = std::collections::HashMap::new();
-                if weight > 0.0 {
-                    for (tw, t) in h.ds.traces.iter().zip(&h.held) {
-                        for (k, &i) in tw.windows.iter().enumerate() {
-                            if k % usize::from(every) == 0 {
-                                let s: Vec<f32> = h.logits[i]
-                                    .iter()
-                                    .zip(&h.prior)
-                                    .map(|(v, p)| {
-                                        (v / temperature - p.max(1e-12).ln() as f32) * weight
-                                    })
-                                    .collect();
-                                seen.insert((t.recording.clone(), h.ds.windows[i].end), s);
-                            }
-                        }
-                    }
-                }
-                let truth: Vec<[f32; 2]> = pds.windows.iter().map(|w| w.target).collect();
-                for (j, no_start) in [false, true].into_iter().enumerate() {
-                    let pred = crate::pathfilter::predict_with(
-                        &h.held,
-                        pds,
-                        o.cfg.train.start_noise_m,
-                        1,
-                        no_start,
-                        |t, from, start, at| {
-                            map.locate_seeing(t, from, start, at, &|q| {
-                                seen.get(&(t.recording.clone(), q)).map(|s| {
-                                    crate::placefilter::Seen {
-                                        scores: s.clone(),
-                                        centres: flat.clone(),
-                                        floor,
-                                        sure,
-                                    }
-                                })
-                            })
-                        },
-                    )?;
-                    for (p, q) in pred.iter().zip(&truth) {
-                        errs[j] += f64::from((p[0] - q[0]).hypot(p[1] - q[1]));
-                        counts[j] += 1;
-                    }
-                }
-            }
-            let e = [
-                errs[0] / counts[0].max(1) as f64,
-                errs[1] / counts[1].max(1) as f64,
-            ];
-            tried.push(Tried {
-                weight,
-                floor,
-                sure,
-                with_start_m: e[0],
-                no_start_m: e[1],
+        // Both folds' held-out walks, from a noisy start and from none.
+        let (mut pred, mut truth) = ([Vec::new(), Vec::new()], Vec::new());
+        for (h, map) in folds.iter().zip(&maps) {
+            let looks = (weight > 0.0).then(|| {
+                Looks::new(
+                    &h.held,
+                    &h.ds,
+                    &h.logits,
+                    every,
+                    |z| scores(z, temperature, &h.prior, weight),
+                    centres,
+                    floor,
+                    sure,
+                )
             });
+            for (j, no_start) in [false, true].into_iter().enumerate() {
+                let noise = o.cfg.train.start_noise_m;
+                let p = locate(map, &h.held, &h.ds, looks.as_ref(), noise, 1, no_start)?;
+                pred[j].extend(p);
+            }
+            truth.extend(h.ds.windows.iter().map(|w| w.target));
         }
+        let [with, without] = pred.map(|p| crate::eval::Errors::of(&p, &truth).mean);
+        tried.push(Tried {
+            weight,
+            floor,
+            sure,
+            with_start_m: with,
+            no_start_m: without,
+        });
     }
     // The first of the lowest: no recogniser unless it helps.
     let best = tried

@@ -4,7 +4,6 @@
 //! the config's validation walks, and the place filter on those walks with
 //! and without it ([`magloc_train::recognise`]).
 
-use std::collections::HashMap;
 use std::path::PathBuf;
 
 use anyhow::Context as _;
@@ -173,6 +172,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "  {}",
         skill_line("validation walks, calibrated", &validation)
     );
+    let map = PlaceFilter::build(&train, cfg.features.attitude, pc)?;
     if let Some(dir) = &args.output {
         std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
         let png = dir.join("reliability.png");
@@ -188,20 +188,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &png,
         )?;
         println!("  reliability diagram -> {}", png.display());
-    }
-    // Each window's scores by its trace and end sample.
-    let mut seen: HashMap<(String, usize), Vec<f32>> = HashMap::new();
-    for (tw, t) in ds.traces.iter().zip(&test) {
-        for (k, &i) in tw.windows.iter().enumerate() {
-            if k % usize::from(r.every) == 0 {
-                seen.insert((t.recording.clone(), ds.windows[i].end), r.scores(&z[i]));
-            }
-        }
-    }
-    let centres = r.flat_centres();
-    let map = PlaceFilter::build(&train, cfg.features.attitude, pc)?;
-    if let Some(dir) = &args.output {
-        std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
         let alone = magloc_train::workflow::export::place_file(&cfg, &train, &map)?;
         let with = if r.weight > 0.0 {
             r.weight_file(&cfg, &train, &map)?
@@ -215,15 +201,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!("  {} B -> {}", bytes.len(), path.display());
         }
     }
-    let mut pcfg = cfg.clone();
-    pcfg.features.channels = 0;
-    pcfg.features.levels = true;
-    let pspec = WindowSpec {
-        features: pcfg.feature_spec()?,
-        attitude: pcfg.features.attitude,
-    };
-    let pds = Dataset::build(&test, &pspec)?;
-    let truth: Vec<[f32; 2]> = pds.windows.iter().map(|w| w.target).collect();
+    let looks = r.looks(&test, &ds, &z);
+    let truth: Vec<[f32; 2]> = ds.windows.iter().map(|w| w.target).collect();
     for no_start in [false, true] {
         let draws = if no_start { 1 } else { args.draws };
         for with in [false, true] {
@@ -231,34 +210,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let mut first = None;
             let mut converged: Vec<String> = Vec::new();
             for seed in 1..=draws {
-                let pred = magloc_train::pathfilter::predict_with(
+                let pred = magloc_train::recognise::locate(
+                    &map,
                     &test,
-                    &pds,
+                    &ds,
+                    with.then_some(&looks),
                     cfg.train.start_noise_m,
                     seed,
                     no_start,
-                    |t, from, start, at| {
-                        map.locate_seeing(t, from, start, at, &|q| {
-                            with.then(|| seen.get(&(t.recording.clone(), q)).cloned())
-                                .flatten()
-                                .map(|s| magloc_train::placefilter::Seen {
-                                    scores: s,
-                                    centres: centres.clone(),
-                                    floor: r.floor,
-                                    sure: r.sure,
-                                })
-                        })
-                    },
                 )
                 .context("the place filter")?;
                 let e = magloc_train::eval::Errors::of(&pred, &truth);
                 if no_start {
-                    converged = pds
+                    converged = ds
                         .traces
                         .iter()
                         .map(|tw| {
                             let t: Vec<[f32; 2]> =
-                                tw.windows.iter().map(|&i| pds.windows[i].target).collect();
+                                tw.windows.iter().map(|&i| ds.windows[i].target).collect();
                             let p: Vec<[f32; 2]> = tw.windows.iter().map(|&i| pred[i]).collect();
                             magloc_train::eval::metres_to_converge(&t, &p, 2.0)
                                 .map_or("never".to_string(), |m| format!("{m:.1}"))

@@ -712,7 +712,23 @@ impl PlaceMap<'_> {
         if scores.is_empty() || scores.iter().any(|v| !v.is_finite()) || !floor.is_finite() {
             return false;
         }
-        self.recognise_unchecked(p, scores, floor, centre);
+        let floor = floor.clamp(MIN_RECOGNISE_FLOOR, 1.0);
+        let top = scores.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
+        for i in 0..self.places() {
+            let a = self.pos(i);
+            let mut best = (0usize, f32::INFINITY);
+            for r in 0..scores.len() {
+                let d = dist2(a, centre(r));
+                if d < best.1 {
+                    best = (r, d);
+                }
+            }
+            let k = floor + (1.0 - floor) * libm::expf(scores[best.0] - top);
+            for s in self.states_of(i) {
+                p[s] *= k;
+            }
+        }
+        normalise(&mut p[..self.len()]);
         true
     }
 
@@ -737,32 +753,6 @@ impl PlaceMap<'_> {
             return false;
         }
         self.recognise(p, scores, floor, centre)
-    }
-
-    fn recognise_unchecked(
-        &self,
-        p: &mut [f32],
-        scores: &[f32],
-        floor: f32,
-        centre: impl Fn(usize) -> [f32; 2],
-    ) {
-        let floor = floor.clamp(MIN_RECOGNISE_FLOOR, 1.0);
-        let top = scores.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b));
-        for i in 0..self.places() {
-            let a = self.pos(i);
-            let mut best = (0usize, f32::INFINITY);
-            for r in 0..scores.len() {
-                let d = dist2(a, centre(r));
-                if d < best.1 {
-                    best = (r, d);
-                }
-            }
-            let k = floor + (1.0 - floor) * libm::expf(scores[best.0] - top);
-            for s in self.states_of(i) {
-                p[s] *= k;
-            }
-        }
-        normalise(&mut p[..self.len()]);
     }
 
     /// The estimate: the posterior mean of the places within
