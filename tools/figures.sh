@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -33,7 +33,7 @@
 #   backwards, backwards facing the way walked, no start, each route left
 #   out of the survey), about 4 minutes here. The release checklist runs it.
 #
-# building: a building's figures in docs/your-building.md: IPIN's three-floor
+# building: a building's figures in docs/buildings.md: IPIN's three-floor
 #   walk (trial 51 repetition 2, configs/ipin-building.toml, five start
 #   draws), ILC site2's F4 + F5 file on both floors' test walks without a
 #   start (the belief over both floors' maps), and the simulator's
@@ -53,6 +53,31 @@
 #   candidate's survey error as `magloc export --config C` prints it
 #   (docs/localisers.md, "Which localiser a config's default file holds"):
 #   eight configs, about 6 minutes here. The release checklist runs it.
+#
+# results: the README's results table: every protocol's default file
+#   through `magloc eval` from five start draws (IPIN floor 0's protocols
+#   by tools/protocols.sh, for the place filter and the floor localiser),
+#   dead reckoning (`magloc localise --seeds 5`) and IPIN floor 0's CNN+GRU
+#   as the paper trains it (`magloc train`). About half an hour here. The
+#   release checklist runs it. `results-table` renders the table again
+#   from an earlier run's outputs under --out.
+#
+# board: the README's board table, `magloc budget` on IPIN floor 0's
+#   default file (trial 2 rep 3, the NUCLEO's limits). Under 3 minutes with
+#   the test build; .ci/run checks it.
+#
+# attitude, baselines, places: the attitude filter against the phones' own
+#   orientation (docs/traces.md), the kNN yardsticks (docs/trainer.md) and
+#   the surveys' maps of places (docs/localisers.md). Seconds each; .ci/run
+#   checks them.
+#
+# localise: dead reckoning and the floor localiser on the host, the motion
+#   fitted and fixed (docs/localisers.md). About a minute here (a few with
+#   the test build); .ci/run checks it.
+#
+# floors: the floor on IPIN's three-floor walk, between reference points
+#   and in transit (tools/floors.py; docs/buildings.md). About 2
+#   minutes here. The release checklist runs it.
 #
 # MAGLOC (default target/release/magloc, or $CARGO_TARGET_DIR's) is the
 # binary; build it first.
@@ -306,6 +331,273 @@ row("the same, no start", ["sim-none"])
 PY
 }
 
+# The mean of five start draws of `magloc eval` of weight file $2 (the rest:
+# eval's walks), each draw's report in $1-K; prints nothing (results reads
+# the reports).
+five_draws() {
+    local ev=$1 w=$2 k
+    shift 2
+    for k in 1 2 3 4 5; do
+        "$magloc" eval --model "$w" "$@" --seed "$k" --output "$ev-$k" > "$ev-$k.log" 2>&1
+    done
+}
+
+results() {
+    local o=$out/results c
+    mkdir -p "$o"
+    # The configs as they are, their recordings under --data.
+    local MAGLOC_DATA
+    MAGLOC_DATA=$(cd "$data" && pwd)
+    export MAGLOC_DATA
+    # The IPIN floor 0 protocols (as walked, backwards, no start, each route
+    # left out) for the place filter and the floor localiser, and which the
+    # default file holds.
+    LOCALISERS="places floor" DEFAULT=1 tools/protocols.sh "$magloc" "$o/protocols" > "$o/protocols.log" 2> "$o/protocols.err"
+    # Each single-floor config's default file on its test walks, and dead
+    # reckoning from the same noise (`magloc localise`).
+    for c in ipin-floor-2 ilc-site2-f4 ilc-site2-f5 sim-new-routes aalto-invensense; do
+        "$magloc" export --config "configs/$c.toml" --output "$o/$c.mlw" > "$o/export-$c.log" 2>&1
+        five_draws "$o/ev-$c" "$o/$c.mlw" --config "configs/$c.toml"
+        if [ "$c" != aalto-invensense ]; then
+            "$magloc" localise --config "configs/$c.toml" --seeds 5 > "$o/dr-$c.log" 2>&1
+        fi
+    done
+    "$magloc" localise --config configs/ipin-floor0.toml --seeds 5 > "$o/dr-ipin-floor0.log" 2>&1
+    # The paper's network: IPIN floor 0's CNN+GRU as the config trains it
+    # (about 8 minutes here), and the Aalto robots' (the committed int8
+    # file that `tools/figures.sh aalto` trains and checks).
+    "$magloc" train --config configs/ipin-floor0.toml --output "$o/net-ipin-floor0" > "$o/net-ipin-floor0.log" 2>&1
+    "$magloc" eval --model tests/fixtures/aalto-invensense.mlw --config configs/aalto-invensense.toml --output "$o/net-aalto" > "$o/net-aalto.log" 2>&1
+    # Buildings: IPIN's three-floor walk; ILC's F4 + F5 file, each floor's
+    # walks from a start on it and without a start; the simulator's.
+    "$magloc" export --config configs/ipin-building.toml --output "$o/ipin-building.mlw" > "$o/export-ipin-building.log" 2>&1
+    "$magloc" export --config configs/ilc-site2-building.toml --output "$o/ilc-building.mlw" > "$o/export-ilc-building.log" 2>&1
+    "$magloc" export --config configs/sim-building.toml --output "$o/sim-building.mlw" > "$o/export-sim-building.log" 2>&1
+    five_draws "$o/ev-t51" "$o/ipin-building.mlw" --format ipin --input "$data/ipin2023-track3/multi-floor/IPIN2023_T3_TrainingTrial51_repetition02.txt"
+    five_draws "$o/ev-sim-building" "$o/sim-building.mlw" --config configs/sim-building.toml
+    for c in f4 f5; do
+        five_draws "$o/ev-ilc-building-$c" "$o/ilc-building.mlw" --config "configs/ilc-site2-$c.toml"
+        "$magloc" eval --model "$o/ilc-building.mlw" --config "configs/ilc-site2-$c.toml" --no-start --output "$o/ev-ilc-building-$c-none" > "$o/ev-ilc-building-$c-none.log" 2>&1
+    done
+    results_table "$o"
+}
+
+# The README's results table from the runs of `results` in $1.
+results_table() {
+    python3 - "$1" <<'PY'
+import json, re, sys
+o = sys.argv[1]
+proto = open(f"{o}/protocols.log").read().splitlines()
+def chosen(log):
+    m = re.search(r"^localiser: ([a-z]+)", open(log).read(), re.M)
+    return {"places": "place filter", "path": "path filter", "floor": "floor localiser"}[m.group(1)]
+def report(run):
+    return json.load(open(f"{o}/{run}/report.json"))
+def five(run):
+    """Mean of the five draws (median, p90 of the first)."""
+    r = [report(f"{run}-{k}")["overall"] for k in range(1, 6)]
+    return f"**{sum(x['mean'] for x in r) / 5:.2f} m** ({r[0]['median']:.2f}, {r[0]['p90']:.2f})"
+def dr(c):
+    m = re.search(r"dead reckoning alone \(noisy start, 5 seeds\): mean ([0-9.]+) m", open(f"{o}/dr-{c}.log").read())
+    return f"{float(m.group(1)):.2f} m"
+def proto_line(key):
+    line = next(l for l in proto if l.startswith("ipin-floor0 " + key))
+    draws, rest = line.split(key, 1)[1].split("|")
+    return [float(v) for v in draws.split()], re.search(r"mean ([0-9.]+) m \(median ([0-9.]+), p90 ([0-9.]+)\)", rest)
+def proto_cell(key):
+    _, m = proto_line(key)
+    return f"**{m.group(1)} m** ({m.group(2)}, {m.group(3)})"
+default = {"places": "place filter", "floor": "floor localiser"}
+f0 = default[next(l for l in proto if l.startswith("ipin-floor0 default file:")).split(": ")[1]]
+short = "places" if f0 == "place filter" else "floor"
+net = json.load(open(f"{o}/net-ipin-floor0/report.json"))["validation"]["overall"]["mean"]
+print("| protocol | magloc: mean (median, p90) | its localiser | dead reckoning alone | the paper's CNN+GRU | the command (W: the config's default file) |")
+print("|---|---:|---|---:|---:|---|")
+def ev(c):
+    return f"`magloc eval --model W --config configs/{c}.toml --seed K`"
+P = "`tools/protocols.sh`"
+print(f"| IPIN floor 0, reps 1-2 -> 3 | {proto_cell(f'reps 1-2 -> 3, {short}:')} | {f0} | {dr('ipin-floor0')} | {net:.2f} m | {P} |")
+print(f"| the same walks played backwards (the phone facing the survey's way) | {proto_cell(f'reps 1-2 -> 3 played backwards, {short}:')} | {f0} | | | {P} |")
+print(f"| the same walks played backwards, facing the way walked | {proto_cell(f'reps 1-2 -> 3 played backwards facing the way walked, {short}:')} | {f0} | | | {P} |")
+print(f"| IPIN floor 0 rep 3, no start | {proto_cell(f'rep 3 without a start, {short}:')} | {f0} | | | {P} |")
+for r in range(1, 6):
+    d = next(l for l in proto if l.startswith(f"ipin-floor0 leave route {r} out, default file:")).split(": ")[1]
+    other = "floor" if d == "places" else "places"
+    _, m = proto_line(f"leave route {r} out, {d}:")
+    _, n = proto_line(f"leave route {r} out, {other}:")
+    print(f"| IPIN floor 0, route {r} left out of the survey | **{m.group(1)} m** ({m.group(2)}, {m.group(3)}) | {default[d]} (the {default[other]}: {n.group(1)} m) | | | {P} |")
+print(f"| IPIN floor -2, reps 1-2 -> 3 | {five('ev-ipin-floor-2')} | {chosen(o + '/export-ipin-floor-2.log')} | {dr('ipin-floor-2')} | | {ev('ipin-floor-2')} |")
+for c, label in (("ilc-site2-f4", "ILC site2/F4, every 4th walk"), ("ilc-site2-f5", "ILC site2/F5, every 4th walk")):
+    print(f"| {label} | {five('ev-' + c)} | {chosen(o + '/export-' + c + '.log')} | {dr(c)} | | {ev(c)} |")
+print(f"| simulator, new routes incl. backwards | {five('ev-sim-new-routes')} | {chosen(o + '/export-sim-new-routes.log')} | {dr('sim-new-routes')} | | {ev('sim-new-routes')} |")
+aalto = report("net-aalto")["overall"]["mean"]
+print(f"| Aalto InvenSense robots, sequence 5 | {five('ev-aalto-invensense')} | {chosen(o + '/export-aalto-invensense.log')} | (no steps) | {aalto:.2f} m (int8) | {ev('aalto-invensense')} |")
+def floors(run):
+    return report(run)["floors"]
+fs = [floors(f"ev-t51-{k}") for k in range(1, 6)]
+print(f"| IPIN trial 51 rep 2: three floors, two mapped (`configs/ipin-building.toml`), on the right floor | **{sum(f['error_on_right_m'] for f in fs) / 5:.2f} m**, the right floor at {100 * fs[0]['right'] / fs[0]['scored']:.1f}% | {chosen(o + '/export-ipin-building.log')} | | | `magloc eval --model W --format ipin --input T --seed K` |")
+for c, label in (("f4", "F4"), ("f5", "F5")):
+    print(f"| ILC site2 F4 + F5 in one file (`configs/ilc-site2-building.toml`), {label}'s walks started on {label} | {five('ev-ilc-building-' + c)} | {chosen(o + '/export-ilc-building.log')} | | | {ev('ilc-site2-' + c)} |")
+n = [floors(f"ev-ilc-building-{c}-none") for c in ("f4", "f5")]
+right, walks = sum(f["walks_right_at_end"] for f in n), sum(f["walks"] for f in n)
+print(f"| ILC site2 F4 + F5, no start: the right floor at the walk's end | {right} of {walks} walks | {chosen(o + '/export-ilc-building.log')} | | | `magloc eval --model W --config configs/ilc-site2-fN.toml --no-start` for N = 4, 5 |")
+fs = [floors(f"ev-sim-building-{k}") for k in range(1, 6)]
+print(f"| simulator building: three floors, a lift (`configs/sim-building.toml`), on the right floor | **{sum(f['error_on_right_m'] for f in fs) / 5:.2f} m**, the right floor at {100 * fs[0]['right'] / fs[0]['scored']:.1f}% | {chosen(o + '/export-sim-building.log')} | | | {ev('sim-building')} |")
+PY
+}
+
+# The board's budgets as `magloc budget` prints them: IPIN floor 0's
+# default file on trial 2 rep 3, the NUCLEO-F401RE's limits, the QEMU
+# board's instructions under -icount (exact). Under a minute once the
+# firmware is built; .ci/run checks it.
+board() {
+    local o=$out/board
+    mkdir -p "$o"
+    MAGLOC_DATA=$(cd "$data" && pwd) "$magloc" export --config configs/ipin-floor0.toml --output "$o/ipin-floor0.mlw" > "$o/export.log" 2>&1
+    "$magloc" budget --weights "$o/ipin-floor0.mlw" --format ipin --board nucleo \
+        --trace "$data/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)/IPIN2023_T3_TrainingTrial02_repetition03.txt" \
+        > "$o/budget.log" 2>&1
+    grep '^|' "$o/budget.log"
+}
+
+# The floor on IPIN's three-floor walk between reference points and in
+# transit (docs/buildings.md): configs/ipin-building.toml's file,
+# `magloc eval --seed 1` on trial 51 rep 2, split by tools/floors.py.
+# About 2 minutes here.
+floors() {
+    local o=$out/floors
+    mkdir -p "$o"
+    local t51="$data/ipin2023-track3/multi-floor/IPIN2023_T3_TrainingTrial51_repetition02.txt"
+    MAGLOC_DATA=$(cd "$data" && pwd) "$magloc" export --config configs/ipin-building.toml --output "$o/ipin.mlw" > "$o/export.log" 2>&1
+    "$magloc" eval --model "$o/ipin.mlw" --format ipin --input "$t51" --seed 1 --output "$o/t51" > "$o/t51.log" 2>&1
+    python3 tools/floors.py "$o/t51/predictions.csv" "$t51" > "$o/floors.log"
+    python3 - "$o/floors.log" <<'PY'
+import re, sys
+text = open(sys.argv[1]).read()
+print("| windows | of them | on the truth's floor |")
+print("|---|---:|---:|")
+for key, label in (("between points on one floor", "between two reference points on one floor"),
+                   ("in transit between floors", "in transit between reference points on two floors"),
+                   ("every window", "every window")):
+    m = re.search(rf"^{key}: (\d+) windows, on the truth's floor (\d+) \(([0-9.]+)%\)", text, re.M)
+    print(f"| {label} | {m.group(1)} | {m.group(2)} ({m.group(3)}%) |")
+m = re.search(r"^the best fixed height thresholds with hindsight \((-?[0-9.]+) m, (-?[0-9.]+) m\): (\d+) of (\d+) \(([0-9.]+)%\)", text, re.M)
+print(f"| the best two fixed height thresholds, chosen with hindsight on this walk ({m.group(1)} m, {m.group(2)} m): a bound for any rule that reads the height alone, not a method | {m.group(4)} | {m.group(3)} ({m.group(5)}%) |")
+PY
+}
+
+# The attitude filter against the phones' own orientation
+# (docs/traces.md): `magloc attitude` on every IPIN walk of floors 0 and -2,
+# ILC site2/F4's walks, and the simulator's walkers (seed 1, where the
+# truth is known). Seconds; .ci/run checks it.
+attitude() {
+    local o=$out/attitude
+    mkdir -p "$o"
+    local ipin="$data/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)"
+    rm -rf "$o/ipin" "$o/ilc" "$o/sim"
+    "$magloc" import --format ipin --input "$ipin"/*.txt --output "$o/ipin" > "$o/import-ipin.log" 2>&1
+    "$magloc" import --format ilc --input "$data"/indoor-location-competition-20-sample/data/site2/F4/path_data_files/*.txt --output "$o/ilc" > "$o/import-ilc.log" 2>&1
+    "$magloc" simulate --seed 1 --output "$o/sim" > "$o/simulate.log" 2>&1
+    echo "| data | filter | samples | tilt median | tilt p95 | heading median | heading p95 |"
+    echo "|---|---|---:|---:|---:|---:|---:|"
+    local label set
+    for set in "ipin:IPIN (21 walks):ipin/*.mlt" "ilc:ILC (26 walks):ilc/*.mlt" "sim:simulator, seed 1 (truth):sim/walk*.mlt"; do
+        IFS=: read -r _ label glob <<<"$set"
+        # shellcheck disable=SC2086
+        "$magloc" attitude $(cd "$o" && printf "$o/%s " $glob) > "$o/${set%%:*}.log"
+        python3 - "$o/${set%%:*}.log" "$label" <<'PY'
+import sys
+label = sys.argv[2]
+for line in open(sys.argv[1]):
+    c = [x.strip() for x in line.strip().strip("|").split("|")]
+    if c[0] != "all":
+        continue
+    kind = "6-axis (acc + gyro)" if c[1].startswith("6-axis") else "9-axis (+ mag heading)"
+    print(f"| {label} | {kind} | {int(c[2]):,} | {' | '.join(c[3:])} |")
+PY
+    done
+}
+
+# The yardsticks of docs/trainer.md: `magloc baseline --config C` (kNN on
+# |m| and on the world-frame levels, and the training mean) on the data
+# README's protocols. Seconds; .ci/run checks it.
+baselines() {
+    local o=$out/baselines c
+    mkdir -p "$o"
+    echo "| protocol | kNN on \|m\| mean / median | kNN on world-frame levels mean / median | predict the mean |"
+    echo "|---|---|---|---|"
+    for c in "ipin-floor0:IPIN floor 0 (reps 1-2 -> 3)" "ipin-floor-2:IPIN floor -2 (trials 21-22)" \
+        "aalto-invensense:Aalto InvenSense 1-4 -> 5" "ilc-site2-f4:ILC site2/F4 (every 4th test)"; do
+        MAGLOC_DATA=$(cd "$data" && pwd) "$magloc" baseline --config "configs/${c%%:*}.toml" > "$o/${c%%:*}.log" 2>&1
+        python3 - "$o/${c%%:*}.log" "${c#*:}" <<'PY'
+import re, sys
+text, label = open(sys.argv[1]).read(), sys.argv[2]
+def row(key):
+    m = re.search(rf"^\| {re.escape(key)} \| ([0-9.]+ m) \| ([0-9.]+ m) \|", text, re.M)
+    return m.group(1), m.group(2)
+a, b, c = row("kNN (k=1) on |m|"), row("kNN (k=1) on world-frame levels"), row("predict the training mean")
+print(f"| {label} | {a[0]} / {a[1]} | {b[0]} / {b[1]} | {c[0]} |")
+PY
+    done
+}
+
+# The map of places each survey makes (docs/localisers.md, "A map of
+# places"): `magloc places --config C` (visits every 0.5 m pooled within
+# 0.5 m), beside the path filter's nodes of passes of the same survey.
+# Seconds; .ci/run checks it.
+places() {
+    local o=$out/places root
+    mkdir -p "$o"
+    root=$(cd "$data" && pwd)
+    config_copy configs/ipin-floor0.toml "$o/f0.toml" - "$root"
+    config_copy configs/ipin-floor0.toml "$o/f0-all.toml" '["IPIN2023_T3_TrainingTrial0?_repetition0?.txt"]' "$root"
+    sed -i -e 's/^block = .*/block = 10/' -e 's/^test = .*/test = ["IPIN2023_T3_TrainingTrial21_repetition03.txt"]/' "$o/f0-all.toml"
+    config_copy configs/ipin-floor-2.toml "$o/f-2.toml" - "$root"
+    config_copy configs/ilc-site2-f4.toml "$o/ilc.toml" - "$root"
+    echo "| survey (\`magloc places --config C\`) | visits | places | corridor | field spread within a place (median, \|m_h\| / m_z) | the path filter's nodes of passes |"
+    echo "|---|---:|---:|---:|---:|---:|"
+    local c
+    for c in "f0:IPIN floor 0, reps 1-2 (10 walks)" "f0-all:IPIN floor 0, reps 1-3 (15 walks)" "f-2:IPIN floor -2, reps 1-2" \
+        "ilc:ILC site2/F4, 20 survey walks" "sim-new-routes:simulator, new routes' survey"; do
+        local cfg="$o/${c%%:*}.toml"
+        [ "${c%%:*}" = sim-new-routes ] && cfg=configs/sim-new-routes.toml
+        "$magloc" places --config "$cfg" > "$o/${c%%:*}.log" 2>&1
+        python3 - "$o/${c%%:*}.log" "${c#*:}" <<'PY'
+import re, sys
+text, label = open(sys.argv[1]).read(), sys.argv[2]
+m = re.search(r"(\d+) visits every [0-9.]+ m -> (\d+) places \(.*?; (\d+) pooled from more than one visit, (\d+) walked both ways\), \d+ edges, (\d+) m of corridor", text)
+visits, places, pooled, both, metres = m.groups()
+f = re.search(r"\|m_h\| ([0-9.]+) uT, m_z ([0-9.]+) uT", text)
+n = re.search(r"(\d+) nodes of passes \(block = (\d+) readings\)", text)
+print(f"| {label} | {int(visits):,} | {int(places):,} ({int(both):,} walked both ways) | {metres} m | {f.group(1)} / {f.group(2)} uT | {int(n.group(1)):,} (block {n.group(2)}) |")
+PY
+    done
+}
+
+# Dead reckoning and the floor localiser on the host (docs/localisers.md,
+# "Where dead reckoning's metres went"): `magloc localise --config C
+# --seeds 5`, the motion fitted on the survey and fixed (`--set
+# fit_motion=false`). About a minute here; .ci/run checks it.
+localise() {
+    local o=$out/localise c
+    mkdir -p "$o"
+    echo "| five start draws (\`magloc localise --config C --seeds 5\`) | dead reckoning alone | floor localiser (motion fitted) | floor localiser, fixed motion (\`--set fit_motion=false\`) |"
+    echo "|---|---:|---:|---:|"
+    for c in "ipin-floor0:IPIN floor 0 rep 3" "ipin-floor-2:IPIN floor -2 rep 3" \
+        "ilc-site2-f4:ILC site2/F4" "sim-new-routes:simulator new routes"; do
+        MAGLOC_DATA=$(cd "$data" && pwd) "$magloc" localise --config "configs/${c%%:*}.toml" --seeds 5 > "$o/${c%%:*}.log" 2>&1
+        MAGLOC_DATA=$(cd "$data" && pwd) "$magloc" localise --config "configs/${c%%:*}.toml" --seeds 5 --set fit_motion=false > "$o/${c%%:*}-fixed.log" 2>&1
+        python3 - "$o/${c%%:*}.log" "$o/${c%%:*}-fixed.log" "${c#*:}" <<'PY'
+import re, sys
+fitted, fixed, label = open(sys.argv[1]).read(), open(sys.argv[2]).read(), sys.argv[3]
+def cell(text, what):
+    m = re.search(rf"{what} \(noisy start, 5 seeds\): mean ([0-9.]+) m \(per seed [0-9.-]+\), median ([0-9.]+) m, p75 [0-9.]+ m, p90 ([0-9.]+) m", text)
+    return f"{m.group(1)} m ({m.group(2)}, {m.group(3)})"
+print(f"| {label} | {cell(fitted, 'dead reckoning alone')} | {cell(fitted, 'floor localiser')} | {cell(fixed, 'floor localiser')} |")
+PY
+    done
+}
+
 # One survey's row of the survey-check table: `magloc survey-check --no-fit`
 # on config $3, its report parsed.
 check_row() {
@@ -392,11 +684,19 @@ case $table in
     building) building | tee "$out/building.md" ;;
     survey-check) survey_check | tee "$out/survey-check.md" ;;
     choice) choice | tee "$out/choice.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    results) results | tee "$out/results.md" ;;
+    results-table) results_table "$out/results" | tee "$out/results-table.md" ;;
+    board) board | tee "$out/board.md" ;;
+    floors) floors | tee "$out/floors.md" ;;
+    attitude) attitude | tee "$out/attitude.md" ;;
+    baselines) baselines | tee "$out/baselines.md" ;;
+    places) places | tee "$out/places.md" ;;
+    localise) localise | tee "$out/localise.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then
-    python3 - "$table" "$out/$table.md" README.md docs/*.md <<'PY'
+    python3 - "${table%-table}" "$out/$table.md" README.md docs/*.md <<'PY'
 import re, sys
 name, fresh, pages = sys.argv[1], sys.argv[2], sys.argv[3:]
 found = [(p, m) for p in pages

@@ -187,7 +187,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ("CNN", get(s, "CNN")?),
         ("head (network)", get(s, "head")?),
         (
-            "path filter or floor localiser (with its work between updates)",
+            "the localiser: path, place or floor (with its work between updates)",
             get(s, "path filter")?,
         ),
     ];
