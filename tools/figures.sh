@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8 [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -74,6 +74,10 @@
 # localise: dead reckoning and the floor localiser on the host, the motion
 #   fitted and fixed (docs/localisers.md). About a minute here (a few with
 #   the test build); .ci/run checks it.
+#
+# int8: float against int8 on IPIN floor 0 (docs/int8.md), the network
+#   alone and fused with the path filter, on the host and the QEMU board.
+#   About 12 minutes here. The release checklist runs it.
 #
 # floors: the floor on IPIN's three-floor walk, between reference points
 #   and in transit (tools/floors.py; docs/buildings.md). About 2
@@ -598,6 +602,48 @@ PY
     done
 }
 
+# float against int8 on IPIN floor 0 (docs/int8.md): the config's CNN+GRU
+# trained (about 8 minutes here), exported to int8 alone and with the path
+# filter's map, each evaluated in float (burn) and in int8 on the host, and
+# run on the QEMU board (its positions compared with the host's `magloc
+# predict` byte for byte). The release checklist runs it.
+int8() {
+    local o=$out/int8 root
+    mkdir -p "$o"
+    root=$(cd "$data" && pwd)
+    local ipin="$data/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)"
+    local rep3=("$ipin"/IPIN2023_T3_TrainingTrial0?_repetition03.txt)
+    export MAGLOC_DATA=$root
+    "$magloc" train --config configs/ipin-floor0.toml --output "$o/model" > "$o/train.log" 2>&1
+    "$magloc" export --model "$o/model" --config configs/ipin-floor0.toml --output "$o/alone.mlw" > "$o/export-alone.log" 2>&1
+    "$magloc" export --model "$o/model" --config configs/ipin-floor0.toml --path-filter --output "$o/fused.mlw" > "$o/export-fused.log" 2>&1
+    "$magloc" eval --model "$o/model" --format ipin --input "${rep3[@]}" --output "$o/f32-alone" > "$o/f32-alone.log" 2>&1
+    "$magloc" eval --model "$o/model" --map configs/ipin-floor0.toml --format ipin --input "${rep3[@]}" --output "$o/f32-fused" > "$o/f32-fused.log" 2>&1
+    local w
+    for w in alone fused; do
+        "$magloc" eval --model "$o/$w.mlw" --format ipin --input "${rep3[@]}" --output "$o/int8-$w" > "$o/int8-$w.log" 2>&1
+        "$magloc" predict --model "$o/$w.mlw" --format ipin --input "${rep3[@]}" --output "$o/host-$w.csv" 2> "$o/host-$w.log"
+        "$magloc" qemu --weights "$o/$w.mlw" --format ipin --trace "${rep3[@]}" --output "$o/board-$w.csv" > "$o/board-$w.log" 2>&1
+        if cmp -s "$o/host-$w.csv" "$o/board-$w.csv"; then echo same > "$o/board-$w.cmp"; else echo differs > "$o/board-$w.cmp"; fi
+    done
+    python3 - "$o" <<'PY'
+import json, re, sys
+o = sys.argv[1]
+def cells(run):
+    r = json.load(open(f"{o}/{run}/report.json"))["overall"]
+    return f"{r['mean']:.2f} m | {r['median']:.2f} m | {r['p90']:.2f} m"
+def board(w):
+    m = re.search(r"board \(QEMU\): mean error ([0-9.]+) m, median ([0-9.]+) m", open(f"{o}/board-{w}.log").read())
+    same = open(f"{o}/board-{w}.cmp").read().strip() == "same"
+    return f"{float(m.group(1)):.2f} m | {float(m.group(2)):.2f} m | {'= host' if same else 'NOT the host'}"
+print("| | CNN+GRU alone: mean | median | p90 | + path filter: mean | median | p90 |")
+print("|---|---:|---:|---:|---:|---:|---:|")
+print(f"| float (burn) | {cells('f32-alone')} | {cells('f32-fused')} |")
+print(f"| int8 (`magloc-shared`, host, readings through the sensors' counts) | {cells('int8-alone')} | {cells('int8-fused')} |")
+print(f"| int8 on the board (QEMU, `magloc qemu`) | {board('alone')} | {board('fused')} |")
+PY
+}
+
 # One survey's row of the survey-check table: `magloc survey-check --no-fit`
 # on config $3, its report parsed.
 check_row() {
@@ -692,7 +738,8 @@ case $table in
     baselines) baselines | tee "$out/baselines.md" ;;
     places) places | tee "$out/places.md" ;;
     localise) localise | tee "$out/localise.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    int8) int8 | tee "$out/int8.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8 [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then
