@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8 [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -74,6 +74,9 @@
 # localise: dead reckoning and the floor localiser on the host, the motion
 #   fitted and fixed (docs/localisers.md). About a minute here (a few with
 #   the test build); .ci/run checks it.
+#
+# network: `magloc budget` on the committed CNN+GRU file with floor 0's
+#   path filter (docs/int8.md). Seconds; .ci/run checks it.
 #
 # int8: float against int8 on IPIN floor 0 (docs/int8.md), the network
 #   alone and fused with the path filter, on the host and the QEMU board.
@@ -644,6 +647,19 @@ print(f"| int8 on the board (QEMU, `magloc qemu`) | {board('alone')} | {board('f
 PY
 }
 
+# The paper's network on the board (docs/int8.md): `magloc budget` on the
+# committed CNN+GRU file with floor 0's path filter
+# (tests/fixtures/ipin-floor0.mlw), trial 2 rep 3, the QEMU board's limits.
+# Seconds once the firmware is built; .ci/run checks it.
+network() {
+    local o=$out/network
+    mkdir -p "$o"
+    "$magloc" budget --weights tests/fixtures/ipin-floor0.mlw --format ipin \
+        --trace "$data/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)/IPIN2023_T3_TrainingTrial02_repetition03.txt" \
+        > "$o/budget.log" 2>&1
+    grep '^|' "$o/budget.log"
+}
+
 # One survey's row of the survey-check table: `magloc survey-check --no-fit`
 # on config $3, its report parsed.
 check_row() {
@@ -739,7 +755,8 @@ case $table in
     places) places | tee "$out/places.md" ;;
     localise) localise | tee "$out/localise.md" ;;
     int8) int8 | tee "$out/int8.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8 [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    network) network | tee "$out/network.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then
