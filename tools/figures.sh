@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -66,10 +66,15 @@
 #   default file (trial 2 rep 3, the NUCLEO's limits). Under 3 minutes with
 #   the test build; .ci/run checks it.
 #
-# attitude, baselines, places: the attitude filter against the phones' own
-#   orientation (docs/traces.md), the kNN yardsticks (docs/trainer.md) and
+# attitude, calibration, baselines, places: the attitude filter against the
+#   phones' own orientation and the magnetometer's calibration
+#   (docs/traces.md), the kNN yardsticks (docs/trainer.md) and
 #   the surveys' maps of places (docs/localisers.md). Seconds each; .ci/run
 #   checks them.
+#
+# localisers: the three localisers on IPIN floor 0's protocols
+#   (docs/localisers.md). About 12 minutes here. The release checklist
+#   runs it.
 #
 # localise: dead reckoning and the floor localiser on the host, the motion
 #   fitted and fixed (docs/localisers.md). About a minute here (a few with
@@ -660,6 +665,59 @@ network() {
     grep '^|' "$o/budget.log"
 }
 
+# The magnetometer's calibration on real data (docs/traces.md): `magloc
+# calibrate` on two IPIN segments where the phone is turned about every
+# axis. Seconds; .ci/run checks it.
+calibration() {
+    local o=$out/calibration
+    mkdir -p "$o"
+    local ipin="$data/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)"
+    rm -rf "$o/ipin"
+    "$magloc" import --format ipin --input "$ipin"/IPIN2023_T3_TrainingTrial01_repetition03.txt "$ipin"/IPIN2023_T3_TrainingTrial03_repetition02.txt --output "$o/ipin" > "$o/import.log" 2>&1
+    echo "| recording, segment | readings | fit | std of \|m\| before | after |"
+    echo "|---|---:|---|---:|---:|"
+    local seg
+    for seg in "01:03:5:20:IPIN trial 01 rep 03, 5-20 s (phone turned about all axes at the start)" \
+        "03:02:25:45:IPIN trial 03 rep 02, 25-45 s (idem; Android had already calibrated)"; do
+        IFS=: read -r trial rep from to label <<<"$seg"
+        "$magloc" calibrate --trace "$o/ipin/IPIN2023_T3_TrainingTrial${trial}_repetition${rep}.mlt" --from "$from" --to "$to" > "$o/$trial-$rep.log" 2>&1
+        python3 - "$o/$trial-$rep.log" "$label" <<'PY'
+import re, sys
+text, label = open(sys.argv[1]).read(), sys.argv[2]
+m = re.search(r": (\d+) readings, (\w+) fit,", text)
+s = re.search(r"before: mean [0-9.]+, std ([0-9.]+); after: mean [0-9.]+, std ([0-9.]+)", text)
+print(f"| {label} | {m.group(1)} | {m.group(2).lower()} | {s.group(1)} uT | {s.group(2)} uT |")
+PY
+    done
+}
+
+# The three localisers on IPIN floor 0's protocols (docs/localisers.md,
+# the first table): `tools/protocols.sh` for the path filter, the floor
+# localiser and the place filter, each from its weight file, five start
+# draws. About 12 minutes here. The release checklist runs it.
+localisers() {
+    local o=$out/localisers
+    mkdir -p "$o"
+    LOCALISERS="path floor places" DEFAULT=0 MAGLOC_DATA=$data tools/protocols.sh "$magloc" "$o" > "$o/protocols.log" 2> "$o/protocols.err"
+    python3 - "$o/protocols.log" <<'PY'
+import re, sys
+lines = open(sys.argv[1]).read().splitlines()
+def cell(key, loc, spread=True):
+    line = next(l for l in lines if l.startswith(f"ipin-floor0 {key}, {loc}:"))
+    m = re.search(r"mean ([0-9.]+) m \(median ([0-9.]+), p90 ([0-9.]+)\)", line)
+    return f"{m.group(1)} m ({m.group(2)}, {m.group(3)})" if spread else f"{m.group(1)} m"
+rows = [("reps 1-2 -> 3", "reps 1-2 -> 3", True),
+        ("reps 1-2 -> 3 played backwards (the phone facing the survey's way)", "reps 1-2 -> 3 played backwards", True),
+        ("the same facing the way walked (`magloc backwards --turned`)", "reps 1-2 -> 3 played backwards facing the way walked", True),
+        ("rep 3 without a start (`eval --no-start`)", "rep 3 without a start", True)]
+rows += [(f"leave route {r} out", f"leave route {r} out", False) for r in range(1, 6)]
+print("| IPIN floor 0 (`tools/protocols.sh`): mean (median, p90 of draw 1) | path filter | floor localiser | place filter |")
+print("|---|---:|---:|---:|")
+for label, key, spread in rows:
+    print(f"| {label} | {' | '.join(cell(key, l, spread) for l in ('path', 'floor', 'places'))} |")
+PY
+}
+
 # One survey's row of the survey-check table: `magloc survey-check --no-fit`
 # on config $3, its report parsed.
 check_row() {
@@ -756,7 +814,9 @@ case $table in
     localise) localise | tee "$out/localise.md" ;;
     int8) int8 | tee "$out/int8.md" ;;
     network) network | tee "$out/network.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    calibration) calibration | tee "$out/calibration.md" ;;
+    localisers) localisers | tee "$out/localisers.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then
