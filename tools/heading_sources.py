@@ -12,11 +12,16 @@ the screen), by two headings:
 - the gyroscope alone: the world-vertical rate (the AHRS's tilt) integrated
   from the first reference point, with the one constant offset that fits
   the walk best (the circular mean of its errors: an oracle start heading,
-  which no board has; it says what the gyroscope alone gets wrong).
+  which no board has; it says what the gyroscope alone gets wrong);
+- the walking direction from the acceleration: the principal axis of the
+  stretch's world-frame horizontal acceleration (through the AHRS), its
+  sign the one nearer the phone's forward axis (a phone turned in the hand
+  would show here as a heading that the acceleration does not share).
 
 Prints a Markdown row a walk: stretches, the AHRS heading's median |error|
-and its mean (signed) error over the walk, and the gyroscope's median
-|error| about its best offset; then the pooled medians and p90.
+and its mean (signed) error over the walk, the gyroscope's median |error|
+about its best offset, and the acceleration's axis's median |error|; then
+the pooled medians and p90.
 
     tools/heading_sources.py LOGFILE...
 """
@@ -27,17 +32,19 @@ import numpy as np
 
 
 def load(path):
-    """The GYRO, AHRS and POSI records of one IPIN logfile."""
-    gyro, ahrs, posi = [], [], []
+    """The GYRO, ACCE, AHRS and POSI records of one IPIN logfile."""
+    gyro, acce, ahrs, posi = [], [], [], []
     for line in open(path):
         p = line.strip().split(";")
-        if p[0] == "GYRO":
+        if p[0] == "ACCE":
+            acce.append([float(p[1])] + [float(x) for x in p[3:6]])
+        elif p[0] == "GYRO":
             gyro.append([float(p[1])] + [float(x) for x in p[3:6]])
         elif p[0] == "AHRS":
             ahrs.append([float(p[1])] + [float(x) for x in p[6:9]])
         elif p[0] == "POSI":
             posi.append([float(p[1]), float(p[3]), float(p[4])])
-    return np.array(gyro), np.array(ahrs), np.array(posi)
+    return np.array(gyro), np.array(acce), np.array(ahrs), np.array(posi)
 
 
 def rotation(q):
@@ -60,8 +67,9 @@ def circular_mean(a):
 
 
 def walk(path):
-    """Signed errors (radians) of the AHRS heading and of the gyroscope's."""
-    gyro, ahrs, posi = load(path)
+    """Signed errors (radians) of the AHRS heading, the gyroscope's and the
+    acceleration's axis."""
+    gyro, acce, ahrs, posi = load(path)
     lat0, lon0 = posi[0, 1], posi[0, 2]
     x = (posi[:, 2] - lon0) * 111320.0 * math.cos(math.radians(lat0))
     y = (posi[:, 1] - lat0) * 110540.0
@@ -74,11 +82,15 @@ def walk(path):
         rate[i] = (r @ gyro[i, 1:])[2]
         f = r @ np.array([0.0, 1.0, 0.0])
         forward[i] = math.atan2(f[1], f[0])
+    ta = acce[:, 0]
+    qa = np.stack([np.interp(ta, ahrs[:, 0], ahrs[:, i]) for i in (1, 2, 3)], 1)
+    horizontal = np.array([(rotation(qa[i]) @ acce[i, 1:])[:2] for i in range(len(ta))])
+    forward_a = np.array([math.atan2(*(rotation(qa[i]) @ np.array([0.0, 1.0, 0.0]))[1::-1]) for i in range(len(ta))])
     dt = np.diff(t, prepend=t[0])
     start = np.searchsorted(t, posi[0, 0])
     integrated = np.cumsum(rate * dt)
     integrated -= integrated[start]
-    e_ahrs, e_gyro = [], []
+    e_ahrs, e_gyro, e_axis = [], [], []
     t0 = posi[0, 0]
     while t0 + 10.0 <= posi[-1, 0]:
         x0, y0 = np.interp(t0, posi[:, 0], x), np.interp(t0, posi[:, 0], y)
@@ -88,10 +100,17 @@ def walk(path):
             s = (t >= t0) & (t < t0 + 10.0)
             e_ahrs.append(wrap(circular_mean(forward[s]) - truth))
             e_gyro.append(wrap(circular_mean(integrated[s]) - truth))
+            sa = (ta >= t0) & (ta < t0 + 10.0)
+            h = horizontal[sa] - horizontal[sa].mean(0)
+            axis = np.linalg.eigh(h.T @ h)[1][:, 1]
+            along = math.atan2(axis[1], axis[0])
+            if abs(wrap(along - circular_mean(forward_a[sa]))) > math.pi / 2:
+                along = wrap(along + math.pi)
+            e_axis.append(wrap(along - truth))
         t0 += 1.0
     e_gyro = np.array(e_gyro)
     e_gyro = np.array([wrap(e - circular_mean(e_gyro)) for e in e_gyro])
-    return np.array(e_ahrs), e_gyro
+    return np.array(e_ahrs), e_gyro, np.array(e_axis)
 
 
 def main():
@@ -99,16 +118,17 @@ def main():
     if not paths:
         sys.exit(__doc__)
     deg = np.degrees
-    print("| walk | stretches | AHRS: median abs error | AHRS: mean error | gyroscope about its best offset: median abs error |")
-    print("|---|---:|---:|---:|---:|")
-    pooled_a, pooled_g = [], []
+    print("| walk | stretches | AHRS: median abs error | AHRS: mean error | gyroscope about its best offset: median abs error | acceleration's axis: median abs error |")
+    print("|---|---:|---:|---:|---:|---:|")
+    pooled_a, pooled_g, pooled_x = [], [], []
     for p in paths:
-        a, g = walk(p)
+        a, g, x = walk(p)
         name = p.rsplit("/", 1)[-1].removesuffix(".txt").replace("IPIN2023_T3_Training", "")
-        print(f"| {name} | {len(a)} | {deg(np.median(abs(a))):.1f} deg | {deg(circular_mean(a)):+.1f} deg | {deg(np.median(abs(g))):.1f} deg |")
+        print(f"| {name} | {len(a)} | {deg(np.median(abs(a))):.1f} deg | {deg(circular_mean(a)):+.1f} deg | {deg(np.median(abs(g))):.1f} deg | {deg(np.median(abs(x))):.1f} deg |")
         pooled_a.extend(abs(a))
         pooled_g.extend(abs(g))
-    print(f"| all | {len(pooled_a)} | {deg(np.median(pooled_a)):.1f} deg (p90 {deg(np.percentile(pooled_a, 90)):.1f}) | | {deg(np.median(pooled_g)):.1f} deg (p90 {deg(np.percentile(pooled_g, 90)):.1f}) |")
+        pooled_x.extend(abs(x))
+    print(f"| all | {len(pooled_a)} | {deg(np.median(pooled_a)):.1f} deg (p90 {deg(np.percentile(pooled_a, 90)):.1f}) | | {deg(np.median(pooled_g)):.1f} deg (p90 {deg(np.percentile(pooled_g, 90)):.1f}) | {deg(np.median(pooled_x)):.1f} deg (p90 {deg(np.percentile(pooled_x, 90)):.1f}) |")
 
 
 if __name__ == "__main__":
