@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers|robots|simbuilding [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -71,6 +71,13 @@
 #   (docs/traces.md), the kNN yardsticks (docs/trainer.md) and
 #   the surveys' maps of places (docs/localisers.md). Seconds each; .ci/run
 #   checks them.
+#
+# simbuilding: the simulator's building, place maps and floor maps
+#   (docs/buildings.md). About 5 minutes here. The release checklist runs
+#   it.
+#
+# robots: two simulated robots and one map, aligned (docs/alignment.md).
+#   About 10 minutes here. The release checklist runs it.
 #
 # localisers: the three localisers on IPIN floor 0's protocols
 #   (docs/localisers.md). About 12 minutes here. The release checklist
@@ -718,6 +725,79 @@ for label, key, spread in rows:
 PY
 }
 
+# Two simulated robots, one map (docs/alignment.md): the simulator's robots
+# on one route (seed 1), CNN+FC and CNN+GRU trained on robot 0
+# (configs/sim-robots.toml), exported to int8, robot 1 aligned on its
+# first pass's first 60 s (linear and deep), every file located on robot
+# 1's pass 3. About 10 minutes here. The release checklist runs it.
+robots() {
+    local o=$out/robots k m
+    mkdir -p "$o"
+    rm -rf "$o/simr"
+    "$magloc" simulate --seed 1 --shared-route --output "$o/simr" > "$o/simulate.log" 2>&1
+    for k in gru fc; do
+        "$magloc" train --config configs/sim-robots.toml --kind "$k" --output "$o/$k" > "$o/train-$k.log" 2>&1
+        "$magloc" export --model "$o/$k" --output "$o/$k.mlw" > "$o/export-$k.log" 2>&1
+        "$magloc" eval --model "$o/$k.mlw" --input "$o/simr/robot01-rep03.mlt" --output "$o/ev-$k-none" > "$o/ev-$k-none.log" 2>&1
+        for m in linear deep; do
+            "$magloc" align --reference "$o/simr/robot00-rep01.mlt" "$o/simr/robot00-rep02.mlt" --target "$o/simr/robot01-rep01.mlt" \
+                --from 0 --to 60 --method "$m" --weights "$o/$k.mlw" --output "$o/$k-$m.mlw" > "$o/align-$k-$m.log" 2>&1
+            "$magloc" eval --model "$o/$k-$m.mlw" --input "$o/simr/robot01-rep03.mlt" --output "$o/ev-$k-$m" > "$o/ev-$k-$m.log" 2>&1
+        done
+    done
+    python3 - "$o" <<'PY'
+import json, sys
+o = sys.argv[1]
+def cell(k, m):
+    r = json.load(open(f"{o}/ev-{k}-{m}/report.json"))["overall"]
+    return f"{r['mean']:.2f} / {r['median']:.2f} m"
+n = json.load(open(f"{o}/ev-gru-none/report.json"))["overall"]["n"]
+lin = json.load(open(f"{o}/gru-linear.json"))["residual_held_out"]
+deep = json.load(open(f"{o}/gru-deep.json"))["residual_held_out"]
+print(f"| robot 1, pass 3 ({n} positions) | no alignment | linear (similarity, device frame) | deep |")
+print("|---|---:|---:|---:|")
+for k, label in (("fc", "CNN+FC"), ("gru", "CNN+GRU")):
+    print(f"| {label}, mean / median | {cell(k, 'none')} | {cell(k, 'linear')} | {cell(k, 'deep')} |")
+print(f"| field residual, held-out pairs (RMS) | {lin['before']:.2f} uT | {lin['after']:.2f} uT | {deep['after']:.2f} uT |")
+PY
+}
+
+# The simulator's building (docs/buildings.md): configs/sim-building.toml's
+# file (place maps) and `--localiser floor` (floor maps), five start draws
+# and no start; the right floor, the error on it, and draw 1's error before
+# and from the walk's ride. About 5 minutes here. The release checklist
+# runs it.
+simbuilding() {
+    local o=$out/simbuilding k
+    mkdir -p "$o"
+    "$magloc" export --config configs/sim-building.toml --output "$o/places.mlw" > "$o/export-places.log" 2>&1
+    "$magloc" export --config configs/sim-building.toml --localiser floor --output "$o/floor.mlw" > "$o/export-floor.log" 2>&1
+    for k in 1 2 3 4 5; do
+        "$magloc" eval --model "$o/places.mlw" --config configs/sim-building.toml --seed "$k" --output "$o/places-$k" > "$o/places-$k.log" 2>&1
+        "$magloc" eval --model "$o/floor.mlw" --config configs/sim-building.toml --seed "$k" --output "$o/floor-$k" > "$o/floor-$k.log" 2>&1
+    done
+    "$magloc" eval --model "$o/places.mlw" --config configs/sim-building.toml --no-start --output "$o/places-none" > "$o/places-none.log" 2>&1
+    python3 - "$o" <<'PY'
+import json, sys
+o = sys.argv[1]
+def floors(run):
+    return json.load(open(f"{o}/{run}/report.json"))["floors"]
+def row(label, runs):
+    fs = [floors(r) for r in runs]
+    shares = [f"{100 * f['right'] / f['scored']:.1f}%" for f in fs]
+    share = shares[0] + (" (every draw)" if len(fs) > 1 and len(set(shares)) == 1 else "")
+    errs = [f["error_on_right_m"] for f in fs]
+    err = f"{min(errs):.2f}-{max(errs):.2f} m" if len(errs) > 1 else f"{errs[0]:.2f} m"
+    b, a = fs[0]["before_change"], fs[0]["after_change"]
+    print(f"| {label} | {share} | {err} | {b[1]:.2f} m | {a[1]:.2f} m |")
+print("| | the right floor | error on it | before the walk's ride (draw 1) | from the ride on (draw 1) |")
+print("|---|---:|---:|---:|---:|")
+row("the building's file (place maps), with a start", [f"places-{k}" for k in range(1, 6)])
+row("the same, no start (the belief starts on floor 0)", ["places-none"])
+row("`--localiser floor` (floor maps), with a start", [f"floor-{k}" for k in range(1, 6)])
+PY
+}
+
 # One survey's row of the survey-check table: `magloc survey-check --no-fit`
 # on config $3, its report parsed.
 check_row() {
@@ -816,7 +896,9 @@ case $table in
     network) network | tee "$out/network.md" ;;
     calibration) calibration | tee "$out/calibration.md" ;;
     localisers) localisers | tee "$out/localisers.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    robots) robots | tee "$out/robots.md" ;;
+    simbuilding) simbuilding | tee "$out/simbuilding.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers|robots|simbuilding [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then
