@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers|robots|simbuilding [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers|robots|simbuilding|reliability [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -71,6 +71,10 @@
 #   (docs/traces.md), the kNN yardsticks (docs/trainer.md) and
 #   the surveys' maps of places (docs/localisers.md). Seconds each; .ci/run
 #   checks them.
+#
+# reliability: the place recogniser's calibration on held-out survey walks
+#   (docs/recogniser.md). About 4 minutes here. The release checklist runs
+#   it.
 #
 # simbuilding: the simulator's building, place maps and floor maps
 #   (docs/buildings.md). About 5 minutes here. The release checklist runs
@@ -798,6 +802,28 @@ row("`--localiser floor` (floor maps), with a start", [f"floor-{k}" for k in ran
 PY
 }
 
+# The place recogniser's reliability on held-out survey walks
+# (docs/recogniser.md): `magloc recognise --config configs/ipin-floor0.toml
+# --seed 2 --every 1`, its calibrated bins. About 4 minutes here. The
+# release checklist runs it.
+reliability() {
+    local o=$out/reliability
+    mkdir -p "$o"
+    MAGLOC_DATA=$(cd "$data" && pwd) "$magloc" recognise --config configs/ipin-floor0.toml --seed 2 --every 1 > "$o/recognise.log" 2>&1
+    python3 - "$o/recognise.log" <<'PY'
+import re, sys
+text = open(sys.argv[1]).read()
+block = text.split("reliability (calibrated):", 1)[1].split("\n", 1)[1]
+print("| top probability | windows | mean probability | right |")
+print("|---|---:|---:|---:|")
+for line in block.splitlines():
+    m = re.match(r"\s+([0-9.]+-[0-9.]+)\s+(\d+)\s+([0-9.]+)\s+([0-9.]+)$", line)
+    if not m:
+        break
+    print(f"| {m.group(1)} | {int(m.group(2)):,} | {m.group(3)} | {m.group(4)} |")
+PY
+}
+
 # One survey's row of the survey-check table: `magloc survey-check --no-fit`
 # on config $3, its report parsed.
 check_row() {
@@ -898,7 +924,8 @@ case $table in
     localisers) localisers | tee "$out/localisers.md" ;;
     robots) robots | tee "$out/robots.md" ;;
     simbuilding) simbuilding | tee "$out/simbuilding.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers|robots|simbuilding [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    reliability) reliability | tee "$out/reliability.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers|robots|simbuilding|reliability [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then
