@@ -5,7 +5,7 @@
 # one page of README.md and docs/*.md) and fails on any difference beyond
 # the printed precision.
 #
-#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers|robots|simbuilding|reliability [--ci] [--check] [--data DIR] [--out DIR]
+#   tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers|robots|simbuilding|reliability|ipinbuilding [--ci] [--check] [--data DIR] [--out DIR]
 #
 # aalto: the cross-sensor alignment table. The full run imports InvenSense,
 #   Nexus and Trivisio sequences 1-5, trains configs/aalto-invensense.toml
@@ -75,6 +75,10 @@
 # reliability: the place recogniser's calibration on held-out survey walks
 #   (docs/recogniser.md). About 4 minutes here. The release checklist runs
 #   it.
+#
+# ipinbuilding: IPIN's building on its three-floor walk, with floor -2's
+#   map and without (docs/buildings.md). About 4 minutes here. The release
+#   checklist runs it.
 #
 # simbuilding: the simulator's building, place maps and floor maps
 #   (docs/buildings.md). About 5 minutes here. The release checklist runs
@@ -824,6 +828,44 @@ for line in block.splitlines():
 PY
 }
 
+# IPIN's building on its three-floor walk (docs/buildings.md): the
+# building's file (floors 0 and -2 mapped) and the same config without
+# its other floors' maps (`maps` left out: floor 0's map alone), five
+# start draws each on trial 51 rep 2; the error on the right floor, on the
+# floors with a map and on floor -1 by steps. About 4 minutes here. The
+# release checklist runs it.
+ipinbuilding() {
+    local o=$out/ipinbuilding root k w
+    mkdir -p "$o"
+    root=$(cd "$data" && pwd)
+    local t51="$data/ipin2023-track3/multi-floor/IPIN2023_T3_TrainingTrial51_repetition02.txt"
+    config_copy configs/ipin-building.toml "$o/both.toml" - "$root"
+    config_copy configs/ipin-floor-2.toml "$o/ipin-floor-2.toml" - "$root"
+    grep -v '^maps = ' "$o/both.toml" > "$o/alone.toml"
+    for w in both alone; do
+        "$magloc" export --config "$o/$w.toml" --output "$o/$w.mlw" > "$o/export-$w.log" 2>&1
+        for k in 1 2 3 4 5; do
+            "$magloc" eval --model "$o/$w.mlw" --format ipin --input "$t51" --seed "$k" --output "$o/$w-$k" > "$o/$w-$k.log" 2>&1
+        done
+    done
+    python3 - "$o" <<'PY'
+import json, os, sys
+o = sys.argv[1]
+def span(v):
+    lo, hi = min(v), max(v)
+    return f"{lo:.2f} m" if f"{lo:.2f}" == f"{hi:.2f}" else f"{lo:.2f}-{hi:.2f} m"
+def row(label, w):
+    fs = [json.load(open(f"{o}/{w}-{k}/report.json"))["floors"] for k in range(1, 6)]
+    cells = [span([f[key] for f in fs]) for key in ("error_on_right_m", "error_on_mapped_m", "error_on_unmapped_m")]
+    print(f"| {label} | {' | '.join(cells)} |")
+print("| weight file | on the right floor | on floors with a map | by steps alone |")
+print("|---|---:|---:|---:|")
+size = os.path.getsize(f"{o}/both.mlw")
+row(f"`configs/ipin-building.toml` (floor 0's and floor -2's maps, {size:,} B)", "both")
+row("floor 0's map alone (`maps` left out), steps on the other floors", "alone")
+PY
+}
+
 # One survey's row of the survey-check table: `magloc survey-check --no-fit`
 # on config $3, its report parsed.
 check_row() {
@@ -925,7 +967,8 @@ case $table in
     robots) robots | tee "$out/robots.md" ;;
     simbuilding) simbuilding | tee "$out/simbuilding.md" ;;
     reliability) reliability | tee "$out/reliability.md" ;;
-    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers|robots|simbuilding|reliability [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
+    ipinbuilding) ipinbuilding | tee "$out/ipinbuilding.md" ;;
+    *) echo "usage: tools/figures.sh aalto|survey|protocols|building|survey-check|choice|results|board|floors|attitude|baselines|places|localise|int8|network|calibration|localisers|robots|simbuilding|reliability|ipinbuilding [--ci] [--check] [--data DIR] [--out DIR]" >&2; exit 2 ;;
 esac
 
 if $check; then
