@@ -481,7 +481,15 @@ board() {
     local o=$out/board
     mkdir -p "$o"
     MAGLOC_DATA=$(cd "$data" && pwd) "$magloc" export --config configs/ipin-floor0.toml --output "$o/ipin-floor0.mlw" > "$o/export.log" 2>&1
-    "$magloc" budget --weights "$o/ipin-floor0.mlw" --format ipin --board nucleo \
+    budget_table "$o" "$o/ipin-floor0.mlw" --board nucleo
+}
+
+# `magloc budget`'s table for weight file $2 on IPIN trial 2 rep 3 (its
+# log in $1/budget.log; the rest: budget's arguments).
+budget_table() {
+    local o=$1 w=$2
+    shift 2
+    "$magloc" budget --weights "$w" --format ipin "$@" \
         --trace "$data/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)/IPIN2023_T3_TrainingTrial02_repetition03.txt" \
         > "$o/budget.log" 2>&1
     grep '^|' "$o/budget.log"
@@ -606,14 +614,15 @@ PY
 # --seeds 5`, the motion fitted on the survey and fixed (`--set
 # fit_motion=false`). About a minute here; .ci/run checks it.
 localise() {
-    local o=$out/localise c
+    local o=$out/localise c root
     mkdir -p "$o"
+    root=$(cd "$data" && pwd)
     echo "| five start draws (\`magloc localise --config C --seeds 5\`) | dead reckoning alone | floor localiser (motion fitted) | floor localiser, fixed motion (\`--set fit_motion=false\`) |"
     echo "|---|---:|---:|---:|"
     for c in "ipin-floor0:IPIN floor 0 rep 3" "ipin-floor-2:IPIN floor -2 rep 3" \
         "ilc-site2-f4:ILC site2/F4" "sim-new-routes:simulator new routes"; do
-        MAGLOC_DATA=$(cd "$data" && pwd) "$magloc" localise --config "configs/${c%%:*}.toml" --seeds 5 > "$o/${c%%:*}.log" 2>&1
-        MAGLOC_DATA=$(cd "$data" && pwd) "$magloc" localise --config "configs/${c%%:*}.toml" --seeds 5 --set fit_motion=false > "$o/${c%%:*}-fixed.log" 2>&1
+        MAGLOC_DATA=$root "$magloc" localise --config "configs/${c%%:*}.toml" --seeds 5 > "$o/${c%%:*}.log" 2>&1
+        MAGLOC_DATA=$root "$magloc" localise --config "configs/${c%%:*}.toml" --seeds 5 --set fit_motion=false > "$o/${c%%:*}-fixed.log" 2>&1
         python3 - "$o/${c%%:*}.log" "$o/${c%%:*}-fixed.log" "${c#*:}" <<'PY'
 import re, sys
 fitted, fixed, label = open(sys.argv[1]).read(), open(sys.argv[2]).read(), sys.argv[3]
@@ -674,10 +683,7 @@ PY
 network() {
     local o=$out/network
     mkdir -p "$o"
-    "$magloc" budget --weights tests/fixtures/ipin-floor0.mlw --format ipin \
-        --trace "$data/ipin2023-track3/01 Logfiles/01 IPIN2023_T3_TrainingTrials (training)/IPIN2023_T3_TrainingTrial02_repetition03.txt" \
-        > "$o/budget.log" 2>&1
-    grep '^|' "$o/budget.log"
+    budget_table "$o" tests/fixtures/ipin-floor0.mlw
 }
 
 # The magnetometer's calibration on real data (docs/traces.md): `magloc

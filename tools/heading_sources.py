@@ -80,12 +80,15 @@ def walk(path):
     for i in range(len(t)):
         r = rotation(q[i])
         rate[i] = (r @ gyro[i, 1:])[2]
-        f = r @ np.array([0.0, 1.0, 0.0])
-        forward[i] = math.atan2(f[1], f[0])
+        forward[i] = math.atan2(r[1, 1], r[0, 1])
     ta = acce[:, 0]
     qa = np.stack([np.interp(ta, ahrs[:, 0], ahrs[:, i]) for i in (1, 2, 3)], 1)
-    horizontal = np.array([(rotation(qa[i]) @ acce[i, 1:])[:2] for i in range(len(ta))])
-    forward_a = np.array([math.atan2(*(rotation(qa[i]) @ np.array([0.0, 1.0, 0.0]))[1::-1]) for i in range(len(ta))])
+    horizontal = np.empty((len(ta), 2))
+    forward_a = np.empty(len(ta))
+    for i in range(len(ta)):
+        r = rotation(qa[i])
+        horizontal[i] = (r @ acce[i, 1:])[:2]
+        forward_a[i] = math.atan2(r[1, 1], r[0, 1])
     dt = np.diff(t, prepend=t[0])
     start = np.searchsorted(t, posi[0, 0])
     integrated = np.cumsum(rate * dt)

@@ -374,6 +374,9 @@ pub fn locate(
     seed: u64,
     no_start: bool,
 ) -> Result<Vec<[f32; 2]>> {
+    let Some(l) = looks else {
+        return crate::placefilter::predict(map, traces, ds, start_noise_m, seed, no_start);
+    };
     crate::pathfilter::predict_with(
         traces,
         ds,
@@ -381,9 +384,6 @@ pub fn locate(
         seed,
         no_start,
         |t, from, start, at| {
-            let Some(l) = looks else {
-                return map.locate(t, from, start, at);
-            };
             let scores = |q: usize| l.scores.get(&(t.recording.clone(), q)).map(Vec::as_slice);
             let seeing = crate::placefilter::Seeing {
                 scores: &scores,
